@@ -1,0 +1,2 @@
+"""cosim: co-simulation of pendulum energy harvesters for battery-free TPMS."""
+__version__ = "0.1.0"

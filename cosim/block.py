@@ -1,0 +1,204 @@
+"""The FMI-like block protocol every component implements.
+
+A block mirrors an FMI 3.0 co-simulation instance:
+
+* it declares its variables (name, causality, variability, unit, start,
+  description) in the class attribute ``variables``;
+* parameters are set before :meth:`Block.initialize`; inputs are set with
+  :meth:`Block.set_inputs` and held constant over a step (zero-order hold);
+* :meth:`Block.get_outputs` returns outputs as a function of the current
+  state, parameters and inputs, so an output that *depends directly* on an
+  input (declared in ``Variable.depends_on``, like FMI's ModelStructure) sees
+  a new input value at once;
+* :meth:`Block.do_step` advances the internal state from ``t`` to ``t + h``;
+* :meth:`Block.get_state` / :meth:`Block.set_state` copy the full internal
+  state (FMI's get/set FMU state) so a master can roll a step back.
+
+Values are NumPy arrays, never bare Python floats: a block built with
+``batch_shape=(n,)`` steps ``n`` design variants at once, and every component
+computes with array operations that broadcast over that shape.
+
+Energy ledger
+-------------
+Each block reports cumulative energy terms as ordinary output variables named
+``E_<kind>_<mechanism>_J`` (joules), so FMUs carry them too:
+
+``in``        work entering the modelled system from outside (e.g. wheel work)
+``loss``      energy dissipated by a mechanism (copper, friction, ...)
+``stored``    energy currently stored (kinetic, magnetic, ...); the ledger
+              uses its change since the start
+``delivered`` energy consumed by the end load
+``port``      energy that entered the block through one of its power ports
+              (``E_port_<port>_J``, positive into the block); the two sides of
+              a connection sum to the coupling's interface energy error.
+
+A power port ``P`` is the set of the block's variables named ``P_*``.
+"""
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field
+from typing import ClassVar, Mapping
+
+import numpy as np
+
+from .errors import ConfigError
+
+CAUSALITIES = ("parameter", "input", "output")
+LEDGER_KINDS = ("in", "loss", "stored", "delivered", "port")
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One declared variable of a block (an FMI ``ModelVariable``).
+
+    ``depends_on`` lists, for an output, the inputs it depends on *directly*
+    (within the same instant); outputs computed only from state leave it empty.
+    """
+
+    name: str
+    causality: str
+    unit: str = "1"
+    start: float | None = None
+    description: str = ""
+    variability: str = "continuous"
+    depends_on: tuple[str, ...] = field(default=())
+
+    def __post_init__(self):
+        if self.causality not in CAUSALITIES:
+            raise ValueError(f"variable {self.name!r}: causality {self.causality!r} not in {CAUSALITIES}")
+
+
+def param(name, start, unit, description, variability="fixed"):
+    """Declare a parameter (FMI variability ``fixed`` or ``tunable``)."""
+    return Variable(name, "parameter", unit, start, description, variability)
+
+
+def inp(name, unit, description, start=0.0):
+    """Declare a continuous input with a start value."""
+    return Variable(name, "input", unit, start, description)
+
+
+def out(name, unit, description, depends_on=()):
+    """Declare a continuous output and the inputs it depends on directly."""
+    return Variable(name, "output", unit, None, description, depends_on=tuple(depends_on))
+
+
+def energy(kind, mechanism, description):
+    """Declare a ledger output ``E_<kind>_<mechanism>_J`` (joules)."""
+    if kind not in LEDGER_KINDS:
+        raise ValueError(f"ledger kind {kind!r} not in {LEDGER_KINDS}")
+    return out(f"E_{kind}_{mechanism}_J", "J", description)
+
+
+def parse_ledger_name(name: str) -> tuple[str, str] | None:
+    """``'E_loss_copper_J'`` -> ``('loss', 'copper')``; None if not a ledger name."""
+    if not (name.startswith("E_") and name.endswith("_J")):
+        return None
+    kind, _, mechanism = name[2:-2].partition("_")
+    return (kind, mechanism) if kind in LEDGER_KINDS and mechanism else None
+
+
+class Block:
+    """Base class of in-process components (see the module docstring).
+
+    Subclasses declare ``variables`` and implement :meth:`initial_state`,
+    :meth:`outputs` and :meth:`advance`; the base class does the bookkeeping.
+    """
+
+    variables: ClassVar[tuple[Variable, ...]] = ()
+    parameter_sets: ClassVar[Mapping[str, Mapping[str, float]]] = {}
+    """Named parameter sets; each maps parameter names to values and holds a
+    ``"source"`` entry naming where the numbers come from."""
+
+    def __init__(self, name: str, parameters: Mapping[str, float] | None = None,
+                 batch_shape: tuple[int, ...] = ()):
+        self.name = name
+        self.batch_shape = tuple(batch_shape)
+        self._vars = {v.name: v for v in self.variables}
+        self.params = {v.name: self._array(v.start) for v in self.variables if v.causality == "parameter"}
+        self.inputs = {v.name: self._array(v.start) for v in self.variables if v.causality == "input"}
+        self.state: dict[str, np.ndarray] = {}
+        self.time = 0.0
+        self.set_parameters(parameters or {})
+
+    # -- declarations ----------------------------------------------------
+    def variable(self, name: str) -> Variable:
+        try:
+            return self._vars[name]
+        except KeyError:
+            raise ConfigError(f"component {self.name!r} has no variable {name!r}; "
+                              f"valid: {', '.join(sorted(self._vars))}") from None
+
+    def names(self, causality: str) -> list[str]:
+        return [v.name for v in self._vars.values() if v.causality == causality]
+
+    def output_dependencies(self) -> dict[str, tuple[str, ...]]:
+        """For each output, the inputs it depends on directly."""
+        return {v.name: v.depends_on for v in self._vars.values() if v.causality == "output"}
+
+    def ledger_names(self) -> list[str]:
+        return [n for n in self.names("output") if parse_ledger_name(n)]
+
+    # -- parameters, inputs, outputs --------------------------------------
+    def set_parameters(self, values: Mapping[str, float]):
+        for key, value in values.items():
+            if key not in self.params:
+                raise ConfigError(f"component {self.name!r} has no parameter {key!r}; "
+                                  f"valid: {', '.join(sorted(self.params))}")
+            self.params[key] = self._array(value)
+
+    def set_inputs(self, values: Mapping[str, np.ndarray]):
+        for key, value in values.items():
+            if key not in self.inputs:
+                self.variable(key)
+                raise ConfigError(f"{self.name}.{key} is not an input")
+            self.inputs[key] = value
+
+    def get_outputs(self, names=None) -> dict[str, np.ndarray]:
+        values = self.outputs()
+        return values if names is None else {n: values[n] for n in names}
+
+    # -- life cycle --------------------------------------------------------
+    def initialize(self, t0: float = 0.0):
+        """Enter the initialised state at time ``t0`` (FMI initialization mode)."""
+        self.time = float(t0)
+        self.validate_parameters()
+        self.state = {k: self._array(v) for k, v in self.initial_state().items()}
+
+    def do_step(self, t: float, h: float):
+        """Advance from ``t`` to ``t + h`` with the inputs held."""
+        self.advance(t, h)
+        self.time = t + h
+
+    def get_state(self):
+        return copy.deepcopy((self.time, self.state, self.inputs))
+
+    def set_state(self, snapshot):
+        self.time, state, inputs = copy.deepcopy(snapshot)
+        self.state, self.inputs = state, inputs
+
+    # -- to implement ------------------------------------------------------
+    def validate_parameters(self):
+        """Raise ConfigError for physically meaningless parameters."""
+
+    def initial_state(self) -> dict[str, np.ndarray]:
+        return {}
+
+    def outputs(self) -> dict[str, np.ndarray]:
+        raise NotImplementedError
+
+    def advance(self, t: float, h: float):
+        raise NotImplementedError
+
+    # -- helpers -------------------------------------------------------------
+    def _array(self, value) -> np.ndarray:
+        if value is None:
+            return None
+        return np.broadcast_to(np.asarray(value, dtype=float), self.batch_shape).copy() \
+            if self.batch_shape else np.asarray(value, dtype=float)
+
+    def require_positive(self, *names):
+        for n in names:
+            if np.any(self.params[n] <= 0):
+                raise ConfigError(f"{self.name}.{n} must be > 0, got {self.params[n]}")

@@ -1,0 +1,1 @@
+"""Physical components, one file each, along the harvester chain."""

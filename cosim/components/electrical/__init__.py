@@ -1,0 +1,1 @@
+"""Electrical loads and power electronics downstream of the generator."""

@@ -1,0 +1,155 @@
+"""DC generator with RL armature: Portescap 16N78 Athlonix (coreless, brushed).
+
+Equations (SI; thesis eq. 3.1, 3.6, 3.7; DESIGN.md §2.4)::
+
+    L di/dt = kE*w - R_G*i - v               armature mesh   [V]
+    tau     = kT*i + T_c*tanh(w/w_s) + b*w   shaft torque    [N m]
+
+``w`` is the shaft speed relative to the housing [rad/s], ``v`` the terminal
+voltage [V], ``i`` the armature current [A] flowing out of the + terminal.
+The Coulomb friction ``T_c`` is smoothed over ``w_s``; the viscous part ``b``
+is fitted to the datasheet's no-load current (4.0 mA at 8200 rpm:
+b = (kT*I0 - T_c)/w0).  The rotor turns with the driving shaft, so its inertia
+J is not applied here as a delayed torque: it is an output
+(``shaft_inertia_kgm2``) that the driving mechanism adds to its own equations
+exactly (the pendulum's rigid-body model includes it, with the rim's
+rotation), and the rotor's kinetic energy is booked there.
+
+Stiff coupling
+--------------
+L/(R_G + R_load) is ~20 us.  Over a step the inputs are held and the load is
+linearised through the interface Jacobian ``terminal_resistance_ohm``
+(R_d = dv/di, supplied by the load): v(s) = v + R_d*(i(s) - i_n).  The mesh
+equation is then linear with constant coefficients and is solved *exactly*
+(exponential), so it is stable and accurate at any macro step; with R_d = 0
+the load voltage is simply held (zero-order hold).  The energy integrals over
+the step (charge, i^2) are exact too, so the generator's own ledger closes to
+rounding.  The mechanical side gets the same treatment: the output
+``shaft_damping_Nms_per_rad`` = d(tau)/dw (quasi-static electrical damping
+kE*kT/(R_G + R_d) plus the friction slope) lets the driver linearise the torque
+over its step instead of holding it.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..block import Block, energy, inp, out, param
+
+RPM = 2 * np.pi / 60  # rad/s per rpm
+
+_DATASHEET = {
+    "emf_constant_Vs_per_rad": 2.90e-3 / RPM,
+    "torque_constant_Nm_per_A": 27.7e-3,
+    "resistance_ohm": 60.5,
+    "inductance_H": 2.40e-3,
+    "rotor_inertia_kgm2": 1.18e-7,
+    "friction_torque_Nm": 0.08e-3,
+    "viscous_friction_Nms_per_rad": (27.7e-3 * 4.0e-3 - 0.08e-3) / (8200 * RPM),
+}
+_K_OMEGA_59 = 1.576e-3 / RPM  # V s/rad at 59 ohm, thesis bench characterisation
+_MEASURED_KE = (1 + 63.4 / 59.0) * _K_OMEGA_59  # thesis eq. 3.8
+
+
+class DCGenerator(Block):
+    """Permanent-magnet DC generator with RL armature (see module docstring)."""
+
+    parameter_sets = {
+        "datasheet": {
+            "source": "Portescap 16N78 Athlonix datasheet (thesis Table 3.1)",
+            **_DATASHEET,
+        },
+        "measured": {
+            "source": "thesis ch. 3.2.3 bench: R_G = 63.4 ohm, K_w = 1.576 mV/rpm at 59 ohm; "
+                      "kE from eq. 3.8, kT = kE (lossless conversion); L, J, friction from datasheet",
+            **_DATASHEET,
+            "emf_constant_Vs_per_rad": _MEASURED_KE,
+            "torque_constant_Nm_per_A": _MEASURED_KE,
+            "resistance_ohm": 63.4,
+        },
+    }
+
+    variables = (
+        param("emf_constant_Vs_per_rad", _DATASHEET["emf_constant_Vs_per_rad"], "V.s/rad", "back-EMF constant kE"),
+        param("torque_constant_Nm_per_A", _DATASHEET["torque_constant_Nm_per_A"], "N.m/A", "torque constant kT"),
+        param("resistance_ohm", _DATASHEET["resistance_ohm"], "Ohm", "armature resistance R_G"),
+        param("inductance_H", _DATASHEET["inductance_H"], "H", "armature inductance L"),
+        param("rotor_inertia_kgm2", _DATASHEET["rotor_inertia_kgm2"], "kg.m2",
+              "rotor inertia J (1.18 g cm2), handed to the driving shaft"),
+        param("friction_torque_Nm", _DATASHEET["friction_torque_Nm"], "N.m", "Coulomb friction T_c"),
+        param("viscous_friction_Nms_per_rad", _DATASHEET["viscous_friction_Nms_per_rad"], "N.m.s/rad",
+              "viscous friction b (fitted to the no-load current)"),
+        param("friction_smoothing_rad_s", 1.0, "rad/s", "speed w_s over which Coulomb friction is smoothed"),
+        param("initial_current_A", 0.0, "A", "armature current at t0"),
+        inp("shaft_speed_rad_s", "rad/s", "shaft speed relative to the housing"),
+        inp("terminal_voltage_V", "V", "terminal voltage imposed by the load"),
+        inp("terminal_resistance_ohm", "Ohm", "load's incremental resistance dv/di (interface Jacobian)"),
+        out("shaft_torque_Nm", "N.m", "torque the shaft exerts against its drive", ("shaft_speed_rad_s",)),
+        out("shaft_damping_Nms_per_rad", "N.m.s/rad", "d(torque)/d(speed), quasi-static (interface Jacobian)",
+            ("shaft_speed_rad_s", "terminal_resistance_ohm")),
+        out("shaft_inertia_kgm2", "kg.m2", "rotor inertia the driving shaft carries"),
+        out("terminal_current_A", "A", "armature current out of the + terminal"),
+        out("emf_V", "V", "back-EMF kE*w", ("shaft_speed_rad_s",)),
+        energy("port", "shaft", "mechanical work received at the shaft"),
+        energy("port", "terminal", "electrical energy received at the terminals (negative: delivered)"),
+        energy("loss", "copper", "armature copper loss R_G*i^2"),
+        energy("loss", "friction", "Coulomb and viscous friction loss"),
+        energy("loss", "conversion", "(kT - kE)*w*i: zero for a consistent parameter set"),
+        energy("stored", "magnetic", "armature inductance energy L*i^2/2"),
+    )
+
+    def validate_parameters(self):
+        self.require_positive("emf_constant_Vs_per_rad", "torque_constant_Nm_per_A", "resistance_ohm",
+                              "inductance_H", "friction_smoothing_rad_s")
+
+    def initial_state(self):
+        z = 0.0
+        return {"i": self.params["initial_current_A"], "E_shaft": z, "E_terminal": z,
+                "E_copper": z, "E_friction": z, "E_conversion": z}
+
+    def _friction(self, w):
+        p = self.params
+        return p["friction_torque_Nm"] * np.tanh(w / p["friction_smoothing_rad_s"]) \
+            + p["viscous_friction_Nms_per_rad"] * w
+
+    def _friction_slope(self, w):
+        p = self.params
+        return p["friction_torque_Nm"] / p["friction_smoothing_rad_s"] / np.cosh(w / p["friction_smoothing_rad_s"]) ** 2 \
+            + p["viscous_friction_Nms_per_rad"]
+
+    def outputs(self):
+        p, s, w = self.params, self.state, self.inputs["shaft_speed_rad_s"]
+        electrical_damping = p["emf_constant_Vs_per_rad"] * p["torque_constant_Nm_per_A"] \
+            / (p["resistance_ohm"] + self.inputs["terminal_resistance_ohm"])
+        return {
+            "shaft_torque_Nm": p["torque_constant_Nm_per_A"] * s["i"] + self._friction(w),
+            "shaft_damping_Nms_per_rad": electrical_damping + self._friction_slope(w),
+            "shaft_inertia_kgm2": p["rotor_inertia_kgm2"] + 0 * w,
+            "terminal_current_A": s["i"],
+            "emf_V": p["emf_constant_Vs_per_rad"] * w,
+            "E_port_shaft_J": s["E_shaft"],
+            "E_port_terminal_J": s["E_terminal"],
+            "E_loss_copper_J": s["E_copper"],
+            "E_loss_friction_J": s["E_friction"],
+            "E_loss_conversion_J": s["E_conversion"],
+            "E_stored_magnetic_J": 0.5 * p["inductance_H"] * s["i"] ** 2,
+        }
+
+    def advance(self, t, h):
+        p, s = self.params, self.state
+        w, v, r_d = (self.inputs[k] for k in ("shaft_speed_rad_s", "terminal_voltage_V", "terminal_resistance_ohm"))
+        i0 = s["i"]
+        r_total = p["resistance_ohm"] + r_d
+        tau = p["inductance_H"] / r_total
+        i_inf = (p["emf_constant_Vs_per_rad"] * w - v + r_d * i0) / r_total
+        one_minus_d = -np.expm1(-h / tau)
+        one_minus_d2 = -np.expm1(-2 * h / tau)
+        di = i0 - i_inf
+        charge = i_inf * h + di * tau * one_minus_d                       # integral of i  [C]
+        i_sq = i_inf ** 2 * h + 2 * i_inf * di * tau * one_minus_d + di ** 2 * tau / 2 * one_minus_d2  # [A^2 s]
+        friction = self._friction(w)
+        s["E_shaft"] = s["E_shaft"] + (p["torque_constant_Nm_per_A"] * charge + friction * h) * w
+        s["E_terminal"] = s["E_terminal"] - ((v - r_d * i0) * charge + r_d * i_sq)
+        s["E_copper"] = s["E_copper"] + p["resistance_ohm"] * i_sq
+        s["E_friction"] = s["E_friction"] + friction * w * h
+        s["E_conversion"] = s["E_conversion"] + (p["torque_constant_Nm_per_A"] - p["emf_constant_Vs_per_rad"]) * w * charge
+        s["i"] = i_inf + di * np.exp(-h / tau)

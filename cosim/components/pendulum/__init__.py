@@ -1,0 +1,1 @@
+"""Pendulum designs on the rim, one file each; equations from derive.py."""

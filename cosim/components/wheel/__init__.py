@@ -1,0 +1,1 @@
+"""Wheel drives: the source of the rim kinematics the pendulum needs."""

@@ -1,0 +1,73 @@
+"""Energy ledger of a run: every component's energy terms and the balance.
+
+Terms come from the components' ``E_<kind>_<mechanism>_J`` outputs (see
+:mod:`cosim.block`).  The balance reads
+
+    input = losses + change in stored energy + delivered + coupling + residual
+
+``coupling`` is, bond by bond, the energy that the co-simulation's coupling
+destroyed (positive) or created (negative): what left one side of a power
+port minus what the other side received.  ``residual`` is what is left after
+that: the blocks' own integration error.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from .block import parse_ledger_name
+
+
+@dataclass
+class Balance:
+    terms: pd.DataFrame          # columns: component, kind, mechanism, energy_J
+    coupling: pd.DataFrame       # columns: bond, energy_J
+    input_J: float
+    losses_J: float
+    stored_J: float
+    delivered_J: float
+    coupling_J: float
+
+    @property
+    def residual_J(self) -> float:
+        """input - losses - stored - delivered (includes the coupling error)."""
+        return self.input_J - self.losses_J - self.stored_J - self.delivered_J
+
+    @property
+    def relative_residual(self) -> float:
+        return self.residual_J / self.input_J if self.input_J else float("nan")
+
+    def as_dict(self) -> dict:
+        return {"input_J": self.input_J, "losses_J": self.losses_J, "stored_change_J": self.stored_J,
+                "delivered_J": self.delivered_J, "residual_J": self.residual_J,
+                "relative_residual": self.relative_residual, "coupling_J": self.coupling_J,
+                "unexplained_J": self.residual_J - self.coupling_J,
+                "coupling_by_bond_J": dict(zip(self.coupling["bond"], self.coupling["energy_J"]))}
+
+
+def snapshot(master) -> dict[tuple[str, str], float]:
+    """Current value of every ledger output of the master's system."""
+    out = {}
+    for (comp, var), value in master.values.items():
+        if parse_ledger_name(var):
+            out[(comp, var)] = float(np.asarray(value))
+    return out
+
+
+def balance(system, start: dict, end: dict) -> Balance:
+    rows = []
+    for (comp, var), value in end.items():
+        kind, mech = parse_ledger_name(var)
+        rows.append((comp, kind, mech, value - start.get((comp, var), 0.0)))
+    terms = pd.DataFrame(rows, columns=["component", "kind", "mechanism", "energy_J"])
+    coupling = pd.DataFrame(
+        [(f"{a}.{pa} <-> {b}.{pb}", -(end[(a, f"E_port_{pa}_J")] + end[(b, f"E_port_{pb}_J")]))
+         for (a, pa), (b, pb) in system.bonds], columns=["bond", "energy_J"])
+
+    def total(kind):
+        return float(terms.loc[terms.kind == kind, "energy_J"].sum())
+
+    return Balance(terms, coupling, total("in"), total("loss"), total("stored"), total("delivered"),
+                   float(coupling["energy_J"].sum()))

@@ -1,0 +1,135 @@
+"""Fixed-step co-simulation master: Jacobi or Gauss-Seidel, with recording.
+
+Each macro step, blocks advance from t to t + h with their inputs held:
+
+* ``jacobi``: every block takes its inputs from the outputs at t, all step
+  (they could run in parallel);
+* ``gauss-seidel``: blocks step one after the other in the system's stepping
+  order, each taking the freshest outputs of the blocks before it.
+
+After the step, outputs with direct feedthrough are refreshed in dependency
+order so every recorded value and every input of the next step is consistent
+at t + h.  A non-finite value or one beyond ``divergence_limit`` stops the run
+with a :class:`~cosim.errors.SimulationError` naming the variable and time.
+"""
+from __future__ import annotations
+
+import math
+import time as wallclock
+
+import numpy as np
+import pandas as pd
+
+from .errors import SimulationError
+from .system import System
+
+ALGORITHMS = ("jacobi", "gauss-seidel")
+
+
+class Master:
+    """Steps a :class:`System` with a fixed macro step ``h`` [s]."""
+
+    def __init__(self, system: System, step_s: float, algorithm: str = "gauss-seidel",
+                 divergence_limit: float = 1e9):
+        if algorithm not in ALGORITHMS:
+            raise ValueError(f"algorithm {algorithm!r} not in {ALGORITHMS}")
+        if not step_s > 0:
+            raise ValueError(f"macro step must be > 0 s, got {step_s}")
+        self.system, self.h, self.algorithm = system, float(step_s), algorithm
+        self.divergence_limit = divergence_limit
+        self.values: dict[tuple[str, str], np.ndarray] = {}
+        self.time = 0.0
+        self._inputs_of = {n: [(c.dst[1], c.src) for c in system.connections if c.dst[0] == n]
+                           for n in system.components}
+
+    # -- plumbing ----------------------------------------------------------------
+    def _gather(self, name):
+        return {var: self.values[src] for var, src in self._inputs_of[name]}
+
+    def _read(self, name):
+        for var, value in self.system.components[name].get_outputs().items():
+            self.values[(name, var)] = value
+
+    def _refresh_feedthrough(self):
+        for name in self.system.feedthrough_order:
+            self.system.components[name].set_inputs(self._gather(name))
+            self._read(name)
+
+    def _check_finite(self):
+        # one cheap sum catches NaN, inf and divergence; the search runs only on failure
+        total = float(np.max(sum(map(abs, self.values.values()))))
+        if math.isfinite(total) and total <= self.divergence_limit:
+            return
+        for key, value in self.values.items():
+            bad = not np.all(np.isfinite(value))
+            if bad or np.any(np.abs(value) > self.divergence_limit):
+                what = "is not finite" if bad else f"diverged beyond {self.divergence_limit:g}"
+                raise SimulationError(f"{'.'.join(key)} {what} at t = {self.time:.6g} s (value {value})")
+        raise SimulationError(f"the sum of all magnitudes diverged beyond {self.divergence_limit:g} "
+                              f"at t = {self.time:.6g} s")
+
+    # -- life cycle ----------------------------------------------------------------
+    def initialize(self, t0: float = 0.0):
+        """Initialise every block, then make all outputs consistent at ``t0``."""
+        self.time = float(t0)
+        comps = self.system.components
+        for name in self.system.stepping_order:
+            comps[name].initialize(self.time)
+            self._read(name)
+        for name in self.system.stepping_order:
+            comps[name].set_inputs(self._gather(name))
+        self._refresh_feedthrough()
+        self._check_finite()
+
+    def step(self):
+        comps, t, h = self.system.components, self.time, self.h
+        if self.algorithm == "jacobi":
+            inputs = {n: self._gather(n) for n in self.system.stepping_order}
+            for name, values in inputs.items():
+                comps[name].set_inputs(values)
+                comps[name].do_step(t, h)
+            for name in inputs:
+                self._read(name)
+        else:
+            for name in self.system.stepping_order:
+                comps[name].set_inputs(self._gather(name))
+                comps[name].do_step(t, h)
+                self._read(name)
+        self.time = t + h
+        self._refresh_feedthrough()
+        self._check_finite()
+
+    def run(self, duration_s: float, record=(), record_every: int = 1, on_start=None) -> pd.DataFrame:
+        """Initialise, step to ``duration_s`` and return the recorded variables
+        (``'component.variable'``, outputs or inputs) as a DataFrame indexed by time [s].
+        ``on_start(master)`` is called once the system is initialised."""
+        keys = [self._record_key(r) for r in record]
+        n_steps = int(round(duration_s / self.h))
+        if not math.isclose(n_steps * self.h, duration_s, rel_tol=1e-9, abs_tol=1e-12):
+            raise ValueError(f"duration {duration_s} s is not a multiple of the macro step {self.h} s")
+        self.initialize(0.0)
+        if on_start:
+            on_start(self)
+        rows, times = [self._sample(keys)], [self.time]
+        start = wallclock.perf_counter()
+        for k in range(1, n_steps + 1):
+            self.step()
+            if k % record_every == 0 or k == n_steps:
+                rows.append(self._sample(keys))
+                times.append(self.time)
+        self.wall_time_s = wallclock.perf_counter() - start
+        self.steps = n_steps
+        return pd.DataFrame(rows, index=pd.Index(times, name="time_s"), columns=list(record))
+
+    def _record_key(self, ref):
+        comp, _, var = ref.partition(".")
+        kind = self.system.components[comp].variable(var).causality if comp in self.system.components \
+            else self.system._var(comp, var)
+        if kind == "parameter":
+            raise ValueError(f"cannot record parameter {ref}")
+        return comp, var, kind
+
+    def _sample(self, keys):
+        comps = self.system.components
+        return [float(self.values[(c, v)]) if kind == "output" else float(comps[c].inputs[v])
+                for c, v, kind in keys]

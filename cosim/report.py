@@ -1,0 +1,49 @@
+"""What a run leaves behind: summary.json, timeseries.csv, a plot, and the budget table."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+
+def budget_table(result) -> str:
+    """The energy budget as a short text table (mJ)."""
+    b = result.balance
+    lines = [f"{result.scenario.name}: {result.summary()['simulated_time_s']:g} s simulated, "
+             f"{result.steps} steps of {result.macro_step_s:g} s ({result.algorithm}), "
+             f"wall {result.wall_time_s:.2f} s", "", f"{'energy term':<38}{'mJ':>12}"]
+    for c, kind, mech, e in b.terms.itertuples(index=False):
+        if kind != "port":
+            lines.append(f"{c + '.' + kind + '.' + mech:<38}{e * 1e3:>12.5f}")
+    for bond, e in b.coupling.itertuples(index=False):
+        lines.append(f"{'coupling ' + bond:<38}{e * 1e3:>12.5f}")
+    lines += ["", f"{'input':<38}{b.input_J * 1e3:>12.5f}",
+              f"{'losses + stored + delivered':<38}{(b.losses_J + b.stored_J + b.delivered_J) * 1e3:>12.5f}",
+              f"{'residual (relative)':<38}{b.residual_J * 1e3:>12.5f}   ({b.relative_residual:.2e})"]
+    for key, value in result.metrics.items():
+        lines.append(f"{key:<38}{value:>12.6g}")
+    return "\n".join(lines)
+
+
+def write_outputs(result, folder: Path):
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "summary.json").write_text(json.dumps(result.summary(), indent=2))
+    result.series.to_csv(folder / "timeseries.csv")
+    plot_run(result.series, folder / "transducer_and_voltage.png")
+
+
+def plot_run(series, path: Path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    panels = [(c, label) for c, label in (("pendulum.shaft_speed_rad_s", "joint speed [rad/s]"),
+                                           ("generator.terminal_voltage_V", "terminal voltage [V]")) if c in series]
+    fig, axes = plt.subplots(len(panels), 1, sharex=True, figsize=(8, 2.6 * len(panels)), squeeze=False)
+    for ax, (col, label) in zip(axes[:, 0], panels):
+        ax.plot(series.index, series[col], lw=0.6)
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel("time [s]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

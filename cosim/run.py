@@ -1,0 +1,50 @@
+"""One run of a scenario: build, simulate, balance the ledger, compute metrics."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import pandas as pd
+
+from . import ledger, metrics
+from .master import Master
+from .scenario import Scenario
+
+
+@dataclass
+class RunResult:
+    scenario: Scenario
+    algorithm: str
+    macro_step_s: float
+    series: pd.DataFrame
+    balance: ledger.Balance
+    metrics: dict
+    steps: int
+    wall_time_s: float
+
+    def summary(self) -> dict:
+        terms = self.balance.terms
+        return {
+            "scenario": self.scenario.name, "description": self.scenario.description,
+            "algorithm": self.algorithm, "macro_step_s": self.macro_step_s,
+            "simulated_time_s": float(self.series.index[-1]), "steps": self.steps,
+            "wall_time_s": self.wall_time_s,
+            "energy_J": {f"{c}.E_{k}_{m}_J": float(e) for c, k, m, e in terms.itertuples(index=False)},
+            "energy_balance": self.balance.as_dict(), "metrics": self.metrics,
+        }
+
+
+def run(scenario: Scenario, overrides=None, step_s=None, algorithm=None, record=None) -> RunResult:
+    """Simulate ``scenario`` (optionally with parameter overrides, another macro
+    step or algorithm) and return its series, ledger balance and metrics."""
+    system = scenario.build(overrides)
+    h = step_s or scenario.macro_step_s
+    master = Master(system, h, algorithm or scenario.algorithm)
+    record = list(record or dict.fromkeys(metrics.default_record(system) + scenario.record))
+    start = {}
+    series = master.run(scenario.duration_s, record=record, on_start=lambda m: start.update(ledger.snapshot(m)))
+    end = ledger.snapshot(master)
+    balance = ledger.balance(system, start, end)
+    energy = {f"{c}.{v}": e - start.get((c, v), 0.0) for (c, v), e in end.items()}
+    return RunResult(scenario, master.algorithm, h, series, balance,
+                     metrics.harvester_metrics(series, energy, scenario.duration_s),
+                     master.steps, master.wall_time_s)

@@ -1,0 +1,160 @@
+"""Scenario files (TOML) in, a ready-to-run :class:`~cosim.system.System` out.
+
+A scenario names its components and where each comes from:
+
+* ``type = "generator:DCGenerator"``: a class of :mod:`cosim.components`
+  (module path below ``cosim.components``, then the class);
+* ``type = "my_load.py:MyLoad"``: a user block in a Python file (relative to
+  the scenario file);
+* ``type = "path/to/load.fmu"``: an FMI 2.0 / 3.0 co-simulation FMU.
+
+``parameter_set`` picks one of the class' named sets, ``parameters``
+overrides single values, and ``overrides`` (``{"load.resistance_ohm": 200}``,
+from ``--set`` on the command line) win over both.
+"""
+from __future__ import annotations
+
+import importlib
+import importlib.resources
+import importlib.util
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .errors import ConfigError
+from .system import System
+
+DEFAULT_SCENARIO = "thesis_transient"
+SCENARIO_KEYS = {"name", "description", "duration_s", "macro_step_s", "algorithm", "connections", "record"}
+COMPONENT_KEYS = {"type", "parameter_set", "parameters"}
+
+
+@dataclass
+class Scenario:
+    name: str
+    description: str
+    duration_s: float
+    macro_step_s: float
+    algorithm: str
+    components: dict            # name -> {"type", "parameter_set", "parameters"}
+    connections: list
+    source: str                 # file the scenario came from
+    record: list = field(default_factory=list)
+
+    def build(self, overrides: dict[str, float] | None = None) -> System:
+        """Instantiate the components (with overrides ``{'comp.param': value}``) and wire them."""
+        per_comp: dict[str, dict] = {}
+        for key, value in (overrides or {}).items():
+            comp, dot, par = key.partition(".")
+            if not dot or comp not in self.components:
+                raise ConfigError(f"--set {key}: unknown component {comp!r}; "
+                                  f"components: {', '.join(self.components)}")
+            per_comp.setdefault(comp, {})[par] = value
+        blocks = {name: make_component(name, spec, per_comp.get(name, {}), self.base_dir)
+                  for name, spec in self.components.items()}
+        return System(blocks, self.connections)
+
+    @property
+    def base_dir(self) -> Path:
+        return Path(self.source).parent
+
+
+def load(ref: str | None) -> Scenario:
+    """Load a scenario file, or the built-in scenario of that name (default if None)."""
+    if ref is None or (not Path(ref).exists() and "/" not in ref and not ref.endswith(".toml")):
+        name = ref or DEFAULT_SCENARIO
+        res = importlib.resources.files("cosim.scenarios") / f"{name}.toml"
+        if not res.is_file():
+            raise ConfigError(f"no scenario file or built-in scenario named {name!r}")
+        return parse(res.read_text(), str(res))
+    path = Path(ref)
+    if not path.is_file():
+        raise ConfigError(f"{ref}: scenario file not found")
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{ref}: cannot read scenario ({exc})") from None
+    return parse(text, str(path))
+
+
+def parse(text: str, source: str) -> Scenario:
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{source}: not valid TOML ({exc})") from None
+    head = _table(data, "scenario", source)
+    unknown = set(head) - SCENARIO_KEYS
+    if unknown:
+        raise ConfigError(f"{source}: unknown key(s) in [scenario]: {', '.join(sorted(unknown))}; "
+                          f"valid: {', '.join(sorted(SCENARIO_KEYS))}")
+    components = _table(data, "components", source)
+    for name, spec in components.items():
+        if not isinstance(spec, dict) or "type" not in spec:
+            raise ConfigError(f"{source}: [components.{name}] needs a 'type'")
+        bad = set(spec) - COMPONENT_KEYS
+        if bad:
+            raise ConfigError(f"{source}: unknown key(s) in [components.{name}]: {', '.join(sorted(bad))}; "
+                              f"valid: {', '.join(sorted(COMPONENT_KEYS))}")
+    return Scenario(
+        name=str(head.get("name", Path(source).stem)), description=str(head.get("description", "")),
+        duration_s=_positive(head, "duration_s", source), macro_step_s=_positive(head, "macro_step_s", source),
+        algorithm=str(head.get("algorithm", "gauss-seidel")), components=components,
+        connections=list(head.get("connections", [])), source=source, record=list(head.get("record", [])))
+
+
+def _table(data, key, source):
+    if not isinstance(data.get(key), dict):
+        raise ConfigError(f"{source}: missing table [{key}]")
+    return data[key]
+
+
+def _positive(head, key, source):
+    value = head.get(key)
+    if not isinstance(value, (int, float)) or isinstance(value, bool) or not value > 0:
+        raise ConfigError(f"{source}: [scenario] {key} must be a number > 0, got {value!r}")
+    return float(value)
+
+
+def make_component(name: str, spec: dict, overrides: dict, base_dir: Path):
+    """Instantiate one component from its scenario table."""
+    kind = spec["type"]
+    if kind.endswith(".fmu"):
+        from .fmu import load_fmu  # FMPy is only needed when an FMU is used
+        path = Path(kind) if Path(kind).is_absolute() else base_dir / kind
+        block = load_fmu(path, name)
+    else:
+        block = resolve_class(kind, base_dir)(name)
+    values = {}
+    if "parameter_set" in spec:
+        sets = getattr(block, "parameter_sets", {})
+        if spec["parameter_set"] not in sets:
+            raise ConfigError(f"component {name!r}: unknown parameter_set {spec['parameter_set']!r}; "
+                              f"valid: {', '.join(sets) or 'none'}")
+        values.update({k: v for k, v in sets[spec["parameter_set"]].items() if k != "source"})
+    values.update(spec.get("parameters", {}))
+    values.update(overrides)
+    block.set_parameters(values)
+    return block
+
+
+def resolve_class(kind: str, base_dir: Path):
+    """``'generator:DCGenerator'`` (in cosim.components) or ``'file.py:Class'``."""
+    module_name, colon, class_name = kind.rpartition(":")
+    if not colon:
+        raise ConfigError(f"component type {kind!r} must look like 'module:Class', 'file.py:Class' or 'x.fmu'")
+    if module_name.endswith(".py"):
+        path = Path(module_name) if Path(module_name).is_absolute() else base_dir / module_name
+        if not path.is_file():
+            raise ConfigError(f"component type {kind!r}: file {path} not found")
+        spec = importlib.util.spec_from_file_location(path.stem, path)
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+    else:
+        try:
+            module = importlib.import_module(f"cosim.components.{module_name}")
+        except ModuleNotFoundError:
+            raise ConfigError(f"component type {kind!r}: no module cosim.components.{module_name}") from None
+    cls = getattr(module, class_name, None)
+    if cls is None:
+        raise ConfigError(f"component type {kind!r}: {module_name} has no class {class_name!r}")
+    return cls

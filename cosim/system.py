@@ -1,0 +1,217 @@
+"""A system: named components and the connections between them (output -> input).
+
+Building a :class:`System` validates the wiring and derives what the master
+needs: the Gauss-Seidel stepping order, the order in which direct-feedthrough
+outputs are refreshed, and the power bonds the ledger checks.  Every wiring
+mistake is a :class:`~cosim.errors.ConfigError` naming the culprit.
+"""
+from __future__ import annotations
+
+from collections import defaultdict, deque
+from dataclasses import dataclass
+
+from .block import parse_ledger_name
+from .errors import ConfigError
+
+
+@dataclass(frozen=True)
+class Connection:
+    """``src`` output of one component drives ``dst`` input of another: (component, variable)."""
+
+    src: tuple[str, str]
+    dst: tuple[str, str]
+
+    def __str__(self):
+        return f"{'.'.join(self.src)} -> {'.'.join(self.dst)}"
+
+
+def _split(ref: str) -> tuple[str, str]:
+    comp, dot, var = ref.strip().partition(".")
+    if not dot or not comp or not var:
+        raise ConfigError(f"connection end {ref!r} must look like 'component.variable'")
+    return comp, var
+
+
+def expand_connection(text: str, components) -> list[Connection]:
+    """``'a.x -> b.y'`` is one connection; ``'a -> b'`` connects every output of
+    ``a`` to the input of ``b`` with the same name."""
+    left, arrow, right = text.partition("->")
+    if not arrow:
+        raise ConfigError(f"connection {text!r} must look like 'a.x -> b.y' or 'a -> b'")
+    left, right = left.strip(), right.strip()
+    if "." in left or "." in right:
+        return [Connection(_split(left), _split(right))]
+    for comp in (left, right):
+        if comp not in components:
+            raise ConfigError(f"connection {text!r}: unknown component {comp!r}; "
+                              f"components: {', '.join(components)}")
+    inputs = set(components[right].names("input"))
+    pairs = [Connection((left, n), (right, n)) for n in components[left].names("output") if n in inputs]
+    if not pairs:
+        raise ConfigError(f"connection {text!r}: no output of {left!r} has the name of an input of {right!r}")
+    return pairs
+
+
+class System:
+    """Components (blocks or FMUs, by name) and validated connections."""
+
+    def __init__(self, components: dict, connections):
+        self.components = dict(components)
+        conns = []
+        for c in connections:
+            conns.extend(expand_connection(c, self.components) if isinstance(c, str) else [c])
+        self.connections = conns
+        self.source_of: dict[tuple[str, str], tuple[str, str]] = {}
+        for c in conns:
+            self._check(c)
+        self._check_unconnected_inputs()
+        self.feedthrough_order = self._feedthrough_order()
+        self.stepping_order = self._gauss_seidel_order()
+        self.bonds = self._bonds()
+
+    # -- validation ------------------------------------------------------------
+    def _var(self, comp, var):
+        if comp not in self.components:
+            raise ConfigError(f"unknown component {comp!r}; components: {', '.join(self.components)}")
+        return self.components[comp].variable(var)
+
+    def _check(self, c: Connection):
+        src, dst = self._var(*c.src), self._var(*c.dst)
+        if src.causality != "output":
+            raise ConfigError(f"connection {c}: {'.'.join(c.src)} is a {src.causality}, not an output")
+        if dst.causality == "output":
+            raise ConfigError(f"connection {c} connects two outputs; the right side must be an input")
+        if dst.causality != "input":
+            raise ConfigError(f"connection {c}: {'.'.join(c.dst)} is a {dst.causality}, not an input")
+        if src.unit != dst.unit:
+            raise ConfigError(f"connection {c}: unit mismatch, {src.unit!r} -> {dst.unit!r}")
+        if c.dst in self.source_of:
+            raise ConfigError(f"input {'.'.join(c.dst)} is connected twice "
+                              f"(from {'.'.join(self.source_of[c.dst])} and {'.'.join(c.src)})")
+        self.source_of[c.dst] = c.src
+
+    def _check_unconnected_inputs(self):
+        for name, comp in self.components.items():
+            for var in comp.names("input"):
+                if (name, var) not in self.source_of and comp.variable(var).start is None:
+                    raise ConfigError(f"input {name}.{var} is not connected and has no start value")
+
+    # -- graphs ------------------------------------------------------------------
+    def _feedthrough_order(self) -> list[str]:
+        """Components with direct feedthrough, ordered so each sees fresh inputs;
+        a cycle through direct dependencies is an algebraic loop."""
+        graph = defaultdict(set)  # (comp, var) -> (comp, var)
+        for c in self.connections:
+            graph[c.src].add(c.dst)
+        for name, comp in self.components.items():
+            for out_name, deps in comp.output_dependencies().items():
+                for d in deps:
+                    graph[(name, d)].add((name, out_name))
+        order = _toposort(graph, on_cycle=lambda cycle: ConfigError(
+            "algebraic loop through direct dependencies: " + " -> ".join(".".join(v) for v in cycle)))
+        seen, result = set(), []
+        for comp, var in order:
+            has_ft = any(self.components[comp].output_dependencies().values())
+            if has_ft and comp not in seen and self.components[comp].variable(var).causality == "output":
+                seen.add(comp)
+                result.append(comp)
+        return result
+
+    def _gauss_seidel_order(self) -> list[str]:
+        """Upstream first: strongly connected groups in topological order; inside a
+        group breadth-first from the members fed from outside it."""
+        names = list(self.components)
+        edges = defaultdict(set)
+        for c in self.connections:
+            if c.src[0] != c.dst[0]:
+                edges[c.src[0]].add(c.dst[0])
+        groups = _strongly_connected(names, edges)
+        group_of = {n: i for i, g in enumerate(groups) for n in g}
+        dag = defaultdict(set)
+        for a in names:
+            for b in edges[a]:
+                if group_of[a] != group_of[b]:
+                    dag[group_of[a]].add(group_of[b])
+        group_order = _toposort({i: dag[i] for i in range(len(groups))}, on_cycle=None)
+        order = []
+        for gi in group_order:
+            group = groups[gi]
+            fed = [n for n in names if n in group and any(a not in group and n in edges[a] for a in names)]
+            queue, seen = deque(fed or [min(group, key=names.index)]), set()
+            while queue:
+                n = queue.popleft()
+                if n in seen:
+                    continue
+                seen.add(n)
+                order.append(n)
+                queue.extend(sorted((b for b in edges[n] if b in group), key=names.index))
+            order.extend(n for n in names if n in group and n not in seen)
+        return order
+
+    def _bonds(self):
+        """Pairs of power ports joined by connections: ((comp, port), (comp, port))."""
+        bonds = set()
+        for c in self.connections:
+            ports = [self._port_of(*end) for end in (c.src, c.dst)]
+            if all(ports):
+                bonds.add(tuple(sorted(ports)))
+        return sorted(bonds)
+
+    def _port_of(self, comp, var):
+        ledger = (parse_ledger_name(n) for n in self.components[comp].names("output"))
+        ports = [mech for kind, mech in filter(None, ledger) if kind == "port"]
+        match = [p for p in ports if var.startswith(p + "_")]
+        return (comp, match[0]) if match else None
+
+
+def _toposort(graph, on_cycle):
+    """Depth-first topological order of a dict-of-sets graph (keys and targets)."""
+    nodes = list(dict.fromkeys([*graph, *(v for targets in graph.values() for v in targets)]))
+    state, order = {}, []
+
+    def visit(node, path):
+        if state.get(node) == "done":
+            return
+        if state.get(node) == "active":
+            if on_cycle:
+                raise on_cycle(path[path.index(node):] + [node])
+            return
+        state[node] = "active"
+        for nxt in sorted(graph.get(node, ()), key=nodes.index):
+            visit(nxt, path + [nxt])
+        state[node] = "done"
+        order.append(node)
+
+    for node in nodes:
+        visit(node, [node])
+    return order[::-1]
+
+
+def _strongly_connected(names, edges):
+    """Tarjan's algorithm; returns the groups as sets."""
+    index, low, stack, on_stack, groups = {}, {}, [], set(), []
+
+    def connect(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in edges[v]:
+            if w not in index:
+                connect(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            group = set()
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                group.add(w)
+                if w == v:
+                    break
+            groups.append(group)
+
+    for v in names:
+        if v not in index:
+            connect(v)
+    return groups
