@@ -200,5 +200,10 @@ class Block:
 
     def require_positive(self, *names):
         for n in names:
-            if np.any(self.params[n] <= 0):
+            if not np.all(self.params[n] > 0):
                 raise ConfigError(f"{self.name}.{n} must be > 0, got {self.params[n]}")
+
+    def require_non_negative(self, *names):
+        for n in names:
+            if not np.all(self.params[n] >= 0):
+                raise ConfigError(f"{self.name}.{n} must be >= 0, got {self.params[n]}")

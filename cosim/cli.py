@@ -8,6 +8,7 @@ complete, so a failed run never leaves partial output.
 from __future__ import annotations
 
 import argparse
+import math
 import shutil
 import sys
 import tempfile
@@ -25,9 +26,12 @@ def _parse_set(items) -> dict[str, float]:
         if not eq or "." not in key:
             raise ConfigError(f"--set {item!r}: expected COMPONENT.PARAM=VALUE")
         try:
-            out[key.strip()] = float(value)
+            number = float(value)
         except ValueError:
             raise ConfigError(f"--set {item!r}: value {value!r} is not a number") from None
+        if not math.isfinite(number):
+            raise ConfigError(f"--set {item!r}: value {value!r} is not a finite number")
+        out[key.strip()] = number
     return out
 
 

@@ -36,8 +36,9 @@ class Balance:
         return self.input_J - self.losses_J - self.stored_J - self.delivered_J
 
     @property
-    def relative_residual(self) -> float:
-        return self.residual_J / self.input_J if self.input_J else float("nan")
+    def relative_residual(self) -> float | None:
+        """residual / input; None when there was no input."""
+        return self.residual_J / self.input_J if self.input_J else None
 
     def as_dict(self) -> dict:
         return {"input_J": self.input_J, "losses_J": self.losses_J, "stored_change_J": self.stored_J,
@@ -57,13 +58,11 @@ def snapshot(master) -> dict[tuple[str, str], float]:
 
 
 def balance(system, start: dict, end: dict) -> Balance:
-    rows = []
-    for (comp, var), value in end.items():
-        kind, mech = parse_ledger_name(var)
-        rows.append((comp, kind, mech, value - start.get((comp, var), 0.0)))
+    change = {key: value - start.get(key, 0.0) for key, value in end.items()}
+    rows = [(comp, *parse_ledger_name(var), value) for (comp, var), value in change.items()]
     terms = pd.DataFrame(rows, columns=["component", "kind", "mechanism", "energy_J"])
     coupling = pd.DataFrame(
-        [(f"{a}.{pa} <-> {b}.{pb}", -(end[(a, f"E_port_{pa}_J")] + end[(b, f"E_port_{pb}_J")]))
+        [(f"{a}.{pa} <-> {b}.{pb}", -(change[(a, f"E_port_{pa}_J")] + change[(b, f"E_port_{pb}_J")]))
          for (a, pa), (b, pb) in system.bonds], columns=["bond", "energy_J"])
 
     def total(kind):

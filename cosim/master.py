@@ -20,7 +20,7 @@ import time as wallclock
 import numpy as np
 import pandas as pd
 
-from .errors import SimulationError
+from .errors import ConfigError, SimulationError
 from .system import System
 
 ALGORITHMS = ("jacobi", "gauss-seidel")
@@ -32,13 +32,14 @@ class Master:
     def __init__(self, system: System, step_s: float, algorithm: str = "gauss-seidel",
                  divergence_limit: float = 1e9):
         if algorithm not in ALGORITHMS:
-            raise ValueError(f"algorithm {algorithm!r} not in {ALGORITHMS}")
+            raise ConfigError(f"algorithm {algorithm!r} not in {ALGORITHMS}")
         if not step_s > 0:
-            raise ValueError(f"macro step must be > 0 s, got {step_s}")
+            raise ConfigError(f"macro step must be > 0 s, got {step_s}")
         self.system, self.h, self.algorithm = system, float(step_s), algorithm
         self.divergence_limit = divergence_limit
         self.values: dict[tuple[str, str], np.ndarray] = {}
-        self.time = 0.0
+        self.time = self.t0 = 0.0
+        self.steps = 0
         self._inputs_of = {n: [(c.dst[1], c.src) for c in system.connections if c.dst[0] == n]
                            for n in system.components}
 
@@ -56,7 +57,8 @@ class Master:
             self._read(name)
 
     def _check_finite(self):
-        # one cheap sum catches NaN, inf and divergence; the search runs only on failure
+        # one cheap sum bounds every magnitude and catches NaN and inf; only when it
+        # exceeds the limit are the values searched (the sum may, while no value does)
         total = float(np.max(sum(map(abs, self.values.values()))))
         if math.isfinite(total) and total <= self.divergence_limit:
             return
@@ -65,20 +67,25 @@ class Master:
             if bad or np.any(np.abs(value) > self.divergence_limit):
                 what = "is not finite" if bad else f"diverged beyond {self.divergence_limit:g}"
                 raise SimulationError(f"{'.'.join(key)} {what} at t = {self.time:.6g} s (value {value})")
-        raise SimulationError(f"the sum of all magnitudes diverged beyond {self.divergence_limit:g} "
-                              f"at t = {self.time:.6g} s")
 
     # -- life cycle ----------------------------------------------------------------
     def initialize(self, t0: float = 0.0):
         """Initialise every block, then make all outputs consistent at ``t0``."""
-        self.time = float(t0)
-        comps = self.system.components
-        for name in self.system.stepping_order:
+        self.time = self.t0 = float(t0)
+        self.steps = 0
+        comps, order = self.system.components, self.system.stepping_order
+        for name in order:
             comps[name].initialize(self.time)
-            self._read(name)
-        for name in self.system.stepping_order:
-            comps[name].set_inputs(self._gather(name))
+        # a block with direct feedthrough and an input without start value (it must
+        # be connected) cannot answer before its inputs are set: the refresh reads it
+        for name in order:
+            comp = comps[name]
+            if name not in self.system.feedthrough_order or \
+                    all(comp.variable(v).start is not None for v in comp.names("input")):
+                self._read(name)
         self._refresh_feedthrough()
+        for name in order:
+            comps[name].set_inputs(self._gather(name))
         self._check_finite()
 
     def step(self):
@@ -95,7 +102,8 @@ class Master:
                 comps[name].set_inputs(self._gather(name))
                 comps[name].do_step(t, h)
                 self._read(name)
-        self.time = t + h
+        self.steps += 1
+        self.time = self.t0 + self.steps * h  # no round-off drift from summing h
         self._refresh_feedthrough()
         self._check_finite()
 
@@ -106,7 +114,7 @@ class Master:
         keys = [self._record_key(r) for r in record]
         n_steps = int(round(duration_s / self.h))
         if not math.isclose(n_steps * self.h, duration_s, rel_tol=1e-9, abs_tol=1e-12):
-            raise ValueError(f"duration {duration_s} s is not a multiple of the macro step {self.h} s")
+            raise ConfigError(f"duration {duration_s} s is not a multiple of the macro step {self.h} s")
         self.initialize(0.0)
         if on_start:
             on_start(self)
@@ -118,7 +126,6 @@ class Master:
                 rows.append(self._sample(keys))
                 times.append(self.time)
         self.wall_time_s = wallclock.perf_counter() - start
-        self.steps = n_steps
         return pd.DataFrame(rows, index=pd.Index(times, name="time_s"), columns=list(record))
 
     def _record_key(self, ref):
@@ -126,10 +133,14 @@ class Master:
         kind = self.system.components[comp].variable(var).causality if comp in self.system.components \
             else self.system._var(comp, var)
         if kind == "parameter":
-            raise ValueError(f"cannot record parameter {ref}")
+            raise ConfigError(f"cannot record parameter {ref}")
         return comp, var, kind
 
     def _sample(self, keys):
-        comps = self.system.components
-        return [float(self.values[(c, v)]) if kind == "output" else float(comps[c].inputs[v])
+        # a connected input is sampled from its source: the value it takes at this
+        # time, not the one held over the previous step
+        comps, source_of = self.system.components, self.system.source_of
+        return [float(self.values[(c, v)]) if kind == "output"
+                else float(self.values[source_of[(c, v)]]) if (c, v) in source_of
+                else float(comps[c].inputs[v])
                 for c, v, kind in keys]

@@ -18,7 +18,7 @@ def budget_table(result) -> str:
         lines.append(f"{'coupling ' + bond:<38}{e * 1e3:>12.5f}")
     lines += ["", f"{'input':<38}{b.input_J * 1e3:>12.5f}",
               f"{'losses + stored + delivered':<38}{(b.losses_J + b.stored_J + b.delivered_J) * 1e3:>12.5f}",
-              f"{'residual (relative)':<38}{b.residual_J * 1e3:>12.5f}   ({b.relative_residual:.2e})"]
+              f"{'residual (relative)':<38}{b.residual_J * 1e3:>12.5f}   ({b.relative_residual if b.relative_residual is None else format(b.relative_residual, '.2e')})"]
     for key, value in result.metrics.items():
         lines.append(f"{key:<38}{value:>12.6g}")
     return "\n".join(lines)

@@ -17,6 +17,7 @@ from __future__ import annotations
 import importlib
 import importlib.resources
 import importlib.util
+import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -110,8 +111,8 @@ def _table(data, key, source):
 
 def _positive(head, key, source):
     value = head.get(key)
-    if not isinstance(value, (int, float)) or isinstance(value, bool) or not value > 0:
-        raise ConfigError(f"{source}: [scenario] {key} must be a number > 0, got {value!r}")
+    if not isinstance(value, (int, float)) or isinstance(value, bool) or not 0 < value < math.inf:
+        raise ConfigError(f"{source}: [scenario] {key} must be a finite number > 0, got {value!r}")
     return float(value)
 
 
@@ -148,7 +149,11 @@ def resolve_class(kind: str, base_dir: Path):
             raise ConfigError(f"component type {kind!r}: file {path} not found")
         spec = importlib.util.spec_from_file_location(path.stem, path)
         module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
+        try:
+            spec.loader.exec_module(module)
+        except Exception as exc:  # a user's file: report it, do not crash
+            raise ConfigError(f"component type {kind!r}: importing {path} failed: "
+                              f"{type(exc).__name__}: {exc}") from None
     else:
         try:
             module = importlib.import_module(f"cosim.components.{module_name}")

@@ -174,7 +174,7 @@ def _toposort(graph, on_cycle):
             return
         if state.get(node) == "active":
             if on_cycle:
-                raise on_cycle(path[path.index(node):] + [node])
+                raise on_cycle(path[path.index(node):])  # path ends with node again
             return
         state[node] = "active"
         for nxt in sorted(graph.get(node, ()), key=nodes.index):

@@ -46,6 +46,7 @@ class SimplePendulum(RimPendulum):
 
     def validate_parameters(self):
         self.require_positive("length_m", "mass_kg", "max_substep_s")
+        self.require_non_negative("damping_Nms_per_rad")
 
     @staticmethod
     def bodies(rim, pivot, q, p):

@@ -1,0 +1,30 @@
+"""The co-simulation against the monolithic reference (tests/monolithic.py)."""
+import numpy as np
+import pytest
+
+from cosim import scenario
+from cosim.run import run
+from monolithic import scenario_params, thesis_chain
+
+
+@pytest.fixture(scope="module")
+def default():
+    return scenario.load(None)
+
+
+def test_default_scenario_matches_the_monolithic_reference(default):
+    result = run(default)
+    _, reference = thesis_chain(scenario_params(default.build()), default.duration_s)
+    harvested = result.metrics["harvested_electrical_J"]
+    assert harvested == pytest.approx(reference, rel=0.01)
+    assert abs(result.balance.relative_residual) < 0.01
+
+
+def test_cosimulation_converges_at_first_order(default):
+    short = scenario.parse(open(default.source).read(), default.source)
+    short.duration_s = 4.0
+    _, reference = thesis_chain(scenario_params(short.build()), short.duration_s)
+    steps = [4e-3, 2e-3, 1e-3]
+    errors = [abs(run(short, step_s=h).metrics["harvested_electrical_J"] - reference) for h in steps]
+    orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    assert np.all((orders > 0.8) & (orders < 1.4)), (errors, orders)
