@@ -107,6 +107,8 @@ class Block:
     """
 
     variables: ClassVar[tuple[Variable, ...]] = ()
+    metric_variables: ClassVar[tuple[str, ...]] = ()
+    """Variables (inputs or outputs) a run records for :meth:`metrics`."""
     parameter_sets: ClassVar[Mapping[str, Mapping[str, float]]] = {}
     """Named parameter sets; each maps parameter names to values and holds a
     ``"source"`` entry naming where the numbers come from."""
@@ -179,6 +181,11 @@ class Block:
         self.state, self.inputs = state, inputs
 
     # -- to implement ------------------------------------------------------
+    def metrics(self, series) -> dict:
+        """Figures of merit of a finished run for ``summary.json``; ``series`` is a
+        DataFrame of the recorded ``metric_variables`` (column = variable name)."""
+        return {}
+
     def validate_parameters(self):
         """Raise ConfigError for physically meaningless parameters."""
 

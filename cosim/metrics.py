@@ -17,10 +17,25 @@ RECORDED = {
 
 
 def default_record(system) -> list[str]:
-    """The variables a harvester run records, among those the system has."""
-    return [f"{comp}.{var}" for comp, names in RECORDED.items() if comp in system.components
-            for var in names if var in {v for c in ("input", "output")
-                                        for v in system.components[comp].names(c)}]
+    """The variables a harvester run records, among those the system has: the
+    chain's (above) and each component's ``metric_variables``."""
+    wanted = [(comp, var) for comp, names in RECORDED.items() for var in names]
+    wanted += [(name, var) for name, comp in system.components.items()
+               for var in getattr(comp, "metric_variables", ())]
+    present = {(name, v) for name, comp in system.components.items()
+               for c in ("input", "output") for v in comp.names(c)}
+    return [f"{comp}.{var}" for comp, var in dict.fromkeys(wanted) if (comp, var) in present]
+
+
+def component_metrics(system, series: pd.DataFrame) -> dict:
+    """Each component's own figures of merit (``Block.metrics``) on its recorded variables."""
+    out = {}
+    for name, comp in system.components.items():
+        if hasattr(comp, "metrics"):
+            prefix = f"{name}."
+            own = series[[c for c in series.columns if c.startswith(prefix)]]
+            out.update(comp.metrics(own.rename(columns=lambda c: c[len(prefix):])))
+    return out
 
 
 def rms(series: pd.Series) -> float:

@@ -45,6 +45,6 @@ def run(scenario: Scenario, overrides=None, step_s=None, algorithm=None, record=
     end = ledger.snapshot(master)
     balance = ledger.balance(system, start, end)
     energy = {f"{c}.{v}": e - start.get((c, v), 0.0) for (c, v), e in end.items()}
-    return RunResult(scenario, master.algorithm, h, series, balance,
-                     metrics.harvester_metrics(series, energy, scenario.duration_s),
-                     master.steps, master.wall_time_s)
+    figures = {**metrics.harvester_metrics(series, energy, scenario.duration_s),
+               **metrics.component_metrics(system, series)}
+    return RunResult(scenario, master.algorithm, h, series, balance, figures, master.steps, master.wall_time_s)

@@ -1,0 +1,4 @@
+"""Subcommands of ``tpms-cosim``; each module has ``register(subparsers)``."""
+from . import run
+
+SUBCOMMANDS = [run]

@@ -1,0 +1,41 @@
+"""Helpers shared by the subcommands."""
+from __future__ import annotations
+
+import math
+import shutil
+import tempfile
+from pathlib import Path
+
+from ..errors import ConfigError
+
+
+def parse_set(items) -> dict[str, float]:
+    """``['load.resistance_ohm=200']`` -> ``{'load.resistance_ohm': 200.0}``."""
+    out = {}
+    for item in items or []:
+        key, eq, value = item.partition("=")
+        if not eq or "." not in key:
+            raise ConfigError(f"--set {item!r}: expected COMPONENT.PARAM=VALUE")
+        try:
+            number = float(value)
+        except ValueError:
+            raise ConfigError(f"--set {item!r}: value {value!r} is not a number") from None
+        if not math.isfinite(number):
+            raise ConfigError(f"--set {item!r}: value {value!r} is not a finite number")
+        out[key.strip()] = number
+    return out
+
+
+def write_atomically(out: Path, write):
+    """Call ``write(folder)`` on a temporary folder that replaces ``out`` only
+    when complete, so a failure never leaves partial output behind."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    try:
+        write(tmp)
+        if out.exists():
+            shutil.rmtree(out)
+        tmp.rename(out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
