@@ -140,7 +140,7 @@ def chain_generator_resistor(g, r_load, w, h, n):
     currents = []
     for _ in range(n):
         lo = load.get_outputs()
-        g.set_inputs({"terminal_voltage_V": lo["terminal_voltage_V"],
+        g.set_inputs({"terminal_source_voltage_V": lo["terminal_source_voltage_V"],
                       "terminal_resistance_ohm": lo["terminal_resistance_ohm"]})
         g.do_step(g.time, h)
         load.set_inputs({"terminal_current_A": g.get_outputs()["terminal_current_A"]})
@@ -165,7 +165,8 @@ def test_measured_set_reproduces_the_bench_characterisation():
     g = generator("measured")
     for rpm in (100.0, 400.0, 1000.0):
         currents, load = chain_generator_resistor(g, 59.0, rpm * RPM, 1e-3, 50)
-        voltage = 59.0 * currents[-1]
+        voltage = float(load.get_outputs()["voltage_V"])
+        assert voltage == pytest.approx(59.0 * currents[-1], rel=1e-12)
         assert voltage / rpm == pytest.approx(1.576e-3, rel=1e-3)           # K_w, thesis ch. 3.2.3
         # P(w) fit [mW]: the thesis' own K_w and P fit differ by 1.2 % (1.576e-3^2/59 = 4.21e-8 W/rpm^2)
         assert voltage ** 2 / 59.0 * 1e3 == pytest.approx(4.16e-5 * rpm ** 2, rel=0.015)
@@ -175,7 +176,7 @@ def test_generator_ledger_closes_to_rounding():
     g = generator()
     rng = np.random.default_rng(1)
     for w, v, rd in zip(rng.normal(0, 30, 300), rng.normal(0, 0.3, 300), rng.uniform(0, 100, 300)):
-        g.set_inputs({"shaft_speed_rad_s": np.asarray(w), "terminal_voltage_V": np.asarray(v),
+        g.set_inputs({"shaft_speed_rad_s": np.asarray(w), "terminal_source_voltage_V": np.asarray(v),
                       "terminal_resistance_ohm": np.asarray(rd)})
         g.do_step(g.time, 1e-3)
     o = g.get_outputs()

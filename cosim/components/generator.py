@@ -17,17 +17,18 @@ rotation), and the rotor's kinetic energy is booked there.
 
 Stiff coupling
 --------------
-L/(R_G + R_load) is ~20 us.  Over a step the inputs are held and the load is
-linearised through the interface Jacobian ``terminal_resistance_ohm``
-(R_d = dv/di, supplied by the load): v(s) = v + R_d*(i(s) - i_n).  The mesh
-equation is then linear with constant coefficients and is solved *exactly*
-(exponential), so it is stable and accurate at any macro step; with R_d = 0
-the load voltage is simply held (zero-order hold).  The energy integrals over
-the step (charge, i^2) are exact too, so the generator's own ledger closes to
-rounding.  The mechanical side gets the same treatment: the output
+L/(R_G + R_load) is ~20 us.  The load is seen through its Thevenin equivalent
+at the terminals, v = v_th + R_th*i (inputs ``terminal_source_voltage_V`` and
+``terminal_resistance_ohm``; a resistor is (0, R), a nonlinear load gives the
+tangent of its characteristic, a load that only knows its voltage gives (v, 0),
+a held voltage).  Over a step the mesh equation is then linear with constant
+coefficients and is solved *exactly* (exponential), so it is stable and
+accurate at any macro step.  The energy integrals over the step (charge, i^2)
+are exact too, so the generator's own ledger closes to rounding.  The
+mechanical side gets the same treatment: the output
 ``shaft_damping_Nms_per_rad`` = d(tau)/dw (quasi-static electrical damping
-kE*kT/(R_G + R_d) plus the friction slope) lets the driver linearise the torque
-over its step instead of holding it.
+kE*kT/(R_G + R_th) plus the friction slope) lets the driver linearise the
+torque over its step instead of holding it.  See docs/coupling.md.
 """
 from __future__ import annotations
 
@@ -81,13 +82,15 @@ class DCGenerator(Block):
         param("friction_smoothing_rad_s", 1.0, "rad/s", "speed w_s over which Coulomb friction is smoothed"),
         param("initial_current_A", 0.0, "A", "armature current at t0"),
         inp("shaft_speed_rad_s", "rad/s", "shaft speed relative to the housing"),
-        inp("terminal_voltage_V", "V", "terminal voltage imposed by the load"),
-        inp("terminal_resistance_ohm", "Ohm", "load's incremental resistance dv/di (interface Jacobian)"),
+        inp("terminal_source_voltage_V", "V", "load's Thevenin voltage v_th (v = v_th + R_th*i)"),
+        inp("terminal_resistance_ohm", "Ohm", "load's Thevenin resistance R_th = dv/di (interface Jacobian)"),
         out("shaft_torque_Nm", "N.m", "torque the shaft exerts against its drive", ("shaft_speed_rad_s",)),
         out("shaft_damping_Nms_per_rad", "N.m.s/rad", "d(torque)/d(speed), quasi-static (interface Jacobian)",
             ("shaft_speed_rad_s", "terminal_resistance_ohm")),
         out("shaft_inertia_kgm2", "kg.m2", "rotor inertia the driving shaft carries"),
         out("terminal_current_A", "A", "armature current out of the + terminal"),
+        out("terminal_voltage_V", "V", "terminal voltage v_th + R_th*i",
+            ("terminal_source_voltage_V", "terminal_resistance_ohm")),
         out("emf_V", "V", "back-EMF kE*w", ("shaft_speed_rad_s",)),
         energy("port", "shaft", "mechanical work received at the shaft"),
         energy("port", "terminal", "electrical energy received at the terminals (negative: delivered)"),
@@ -118,13 +121,14 @@ class DCGenerator(Block):
 
     def outputs(self):
         p, s, w = self.params, self.state, self.inputs["shaft_speed_rad_s"]
-        electrical_damping = p["emf_constant_Vs_per_rad"] * p["torque_constant_Nm_per_A"] \
-            / (p["resistance_ohm"] + self.inputs["terminal_resistance_ohm"])
+        r_th = self.inputs["terminal_resistance_ohm"]
+        electrical_damping = p["emf_constant_Vs_per_rad"] * p["torque_constant_Nm_per_A"] / (p["resistance_ohm"] + r_th)
         return {
             "shaft_torque_Nm": p["torque_constant_Nm_per_A"] * s["i"] + self._friction(w),
             "shaft_damping_Nms_per_rad": electrical_damping + self._friction_slope(w),
             "shaft_inertia_kgm2": p["rotor_inertia_kgm2"] + 0 * w,
             "terminal_current_A": s["i"],
+            "terminal_voltage_V": self.inputs["terminal_source_voltage_V"] + r_th * s["i"],
             "emf_V": p["emf_constant_Vs_per_rad"] * w,
             "E_port_shaft_J": s["E_shaft"],
             "E_port_terminal_J": s["E_terminal"],
@@ -136,11 +140,12 @@ class DCGenerator(Block):
 
     def advance(self, t, h):
         p, s = self.params, self.state
-        w, v, r_d = (self.inputs[k] for k in ("shaft_speed_rad_s", "terminal_voltage_V", "terminal_resistance_ohm"))
+        w, v_th, r_th = (self.inputs[k] for k in ("shaft_speed_rad_s", "terminal_source_voltage_V",
+                                                   "terminal_resistance_ohm"))
         i0 = s["i"]
-        r_total = p["resistance_ohm"] + r_d
+        r_total = p["resistance_ohm"] + r_th
         tau = p["inductance_H"] / r_total
-        i_inf = (p["emf_constant_Vs_per_rad"] * w - v + r_d * i0) / r_total
+        i_inf = (p["emf_constant_Vs_per_rad"] * w - v_th) / r_total
         one_minus_d = -np.expm1(-h / tau)
         one_minus_d2 = -np.expm1(-2 * h / tau)
         di = i0 - i_inf
@@ -148,7 +153,7 @@ class DCGenerator(Block):
         i_sq = i_inf ** 2 * h + 2 * i_inf * di * tau * one_minus_d + di ** 2 * tau / 2 * one_minus_d2  # [A^2 s]
         friction = self._friction(w)
         s["E_shaft"] = s["E_shaft"] + (p["torque_constant_Nm_per_A"] * charge + friction * h) * w
-        s["E_terminal"] = s["E_terminal"] - ((v - r_d * i0) * charge + r_d * i_sq)
+        s["E_terminal"] = s["E_terminal"] - (v_th * charge + r_th * i_sq)
         s["E_copper"] = s["E_copper"] + p["resistance_ohm"] * i_sq
         s["E_friction"] = s["E_friction"] + friction * w * h
         s["E_conversion"] = s["E_conversion"] + (p["torque_constant_Nm_per_A"] - p["emf_constant_Vs_per_rad"]) * w * charge
