@@ -9,7 +9,13 @@ Each macro step, blocks advance from t to t + h with their inputs held:
 
 After the step, outputs with direct feedthrough are refreshed in dependency
 order so every recorded value and every input of the next step is consistent
-at t + h.  A non-finite value or one beyond ``divergence_limit`` stops the run
+at t + h.
+
+Strongly coupled groups (``iterate``) are stepped as one unit: their members
+step in order, then the step is rolled back (get/set state) and repeated with
+the members' latest outputs until the inputs they used agree with the outputs
+they produced (relative ``tolerance``), i.e. the coupling is solved
+implicitly at the end of the step.  See docs/coupling.md.  A non-finite value or one beyond ``divergence_limit`` stops the run
 with a :class:`~cosim.errors.SimulationError` naming the variable and time.
 """
 from __future__ import annotations
@@ -30,7 +36,7 @@ class Master:
     """Steps a :class:`System` with a fixed macro step ``h`` [s]."""
 
     def __init__(self, system: System, step_s: float, algorithm: str = "gauss-seidel",
-                 divergence_limit: float = 1e9):
+                 divergence_limit: float = 1e9, iterate=(), tolerance: float = 1e-9, max_iterations: int = 50):
         if algorithm not in ALGORITHMS:
             raise ConfigError(f"algorithm {algorithm!r} not in {ALGORITHMS}")
         if not step_s > 0:
@@ -42,6 +48,27 @@ class Master:
         self.steps = 0
         self._inputs_of = {n: [(c.dst[1], c.src) for c in system.connections if c.dst[0] == n]
                            for n in system.components}
+        self.tolerance, self.max_iterations = float(tolerance), int(max_iterations)
+        self.units = self._stepping_units([list(g) for g in iterate])
+        self.iterations = 0
+
+    def _stepping_units(self, groups):
+        """The stepping order with each iterated group as one unit, at its first member."""
+        seen = {}
+        for group in groups:
+            for name in group:
+                if name not in self.system.components:
+                    raise ConfigError(f"iterate group {group}: unknown component {name!r}; "
+                                      f"components: {', '.join(self.system.components)}")
+                if name in seen:
+                    raise ConfigError(f"component {name!r} is in two iterate groups")
+                seen[name] = group
+        order, units = self.system.stepping_order, []
+        for name in order:
+            unit = name if name not in seen else tuple(n for n in order if n in seen[name])
+            if unit not in units:
+                units.append(unit)
+        return units
 
     # -- plumbing ----------------------------------------------------------------
     def _gather(self, name):
@@ -51,10 +78,37 @@ class Master:
         for var, value in self.system.components[name].get_outputs().items():
             self.values[(name, var)] = value
 
-    def _refresh_feedthrough(self):
+    def _refresh_feedthrough(self, members=None):
         for name in self.system.feedthrough_order:
-            self.system.components[name].set_inputs(self._gather(name))
-            self._read(name)
+            if members is None or name in members:
+                self.system.components[name].set_inputs(self._gather(name))
+                self._read(name)
+
+    def _advance(self, name, t, h):
+        inputs = self._gather(name)
+        self.system.components[name].set_inputs(inputs)
+        self.system.components[name].do_step(t, h)
+        self._read(name)
+        return inputs
+
+    def _step_group(self, group, t, h):
+        """Repeat the group's step with rollback until its coupling is consistent."""
+        comps = self.system.components
+        saved = {n: comps[n].get_state() for n in group}
+        for k in range(1, self.max_iterations + 1):
+            used = {n: self._advance(n, t, h) for n in group}
+            self._refresh_feedthrough(group)
+            if all(self._agree(used[n], self._gather(n)) for n in group):
+                self.iterations += k
+                return
+            for n in group:
+                comps[n].set_state(saved[n])
+        raise SimulationError(f"iterate group {list(group)} did not converge in {self.max_iterations} "
+                              f"iterations at t = {t:.6g} s")
+
+    def _agree(self, used, now):
+        return all(np.all(np.abs(used[k] - now[k]) <= self.tolerance * (np.abs(now[k]) + 1e-30))
+                   for k in used)
 
     def _check_finite(self):
         # one cheap sum bounds every magnitude and catches NaN and inf; only when it
@@ -91,17 +145,21 @@ class Master:
     def step(self):
         comps, t, h = self.system.components, self.time, self.h
         if self.algorithm == "jacobi":
-            inputs = {n: self._gather(n) for n in self.system.stepping_order}
+            # groups first: they only read the others' outputs at t, which stay until all have stepped
+            inputs = {n: self._gather(n) for n in self.units if isinstance(n, str)}
+            for group in (u for u in self.units if not isinstance(u, str)):
+                self._step_group(group, t, h)
             for name, values in inputs.items():
                 comps[name].set_inputs(values)
                 comps[name].do_step(t, h)
             for name in inputs:
                 self._read(name)
         else:
-            for name in self.system.stepping_order:
-                comps[name].set_inputs(self._gather(name))
-                comps[name].do_step(t, h)
-                self._read(name)
+            for unit in self.units:
+                if isinstance(unit, str):
+                    self._advance(unit, t, h)
+                else:
+                    self._step_group(unit, t, h)
         self.steps += 1
         self.time = self.t0 + self.steps * h  # no round-off drift from summing h
         self._refresh_feedthrough()

@@ -38,7 +38,7 @@ def run(scenario: Scenario, overrides=None, step_s=None, algorithm=None, record=
     step or algorithm) and return its series, ledger balance and metrics."""
     system = scenario.build(overrides)
     h = step_s or scenario.macro_step_s
-    master = Master(system, h, algorithm or scenario.algorithm)
+    master = Master(system, h, algorithm or scenario.algorithm, **scenario.coupling)
     record = list(record or dict.fromkeys(metrics.default_record(system) + scenario.record))
     start = {}
     series = master.run(scenario.duration_s, record=record, on_start=lambda m: start.update(ledger.snapshot(m)))

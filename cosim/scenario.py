@@ -27,6 +27,7 @@ from .system import System
 
 DEFAULT_SCENARIO = "thesis_transient"
 SCENARIO_KEYS = {"name", "description", "duration_s", "macro_step_s", "algorithm", "connections", "record"}
+COUPLING_KEYS = {"iterate", "tolerance", "max_iterations"}
 COMPONENT_KEYS = {"type", "parameter_set", "parameters"}
 
 
@@ -41,6 +42,7 @@ class Scenario:
     connections: list
     source: str                 # file the scenario came from
     record: list = field(default_factory=list)
+    coupling: dict = field(default_factory=dict)  # Master options: iterate, tolerance, max_iterations
 
     def build(self, overrides: dict[str, float] | None = None) -> System:
         """Instantiate the components (with overrides ``{'comp.param': value}``) and wire them."""
@@ -89,6 +91,9 @@ def parse(text: str, source: str) -> Scenario:
         raise ConfigError(f"{source}: unknown key(s) in [scenario]: {', '.join(sorted(unknown))}; "
                           f"valid: {', '.join(sorted(SCENARIO_KEYS))}")
     components = _table(data, "components", source)
+    coupling = data.get("coupling", {})
+    if not isinstance(coupling, dict) or set(coupling) - COUPLING_KEYS:
+        raise ConfigError(f"{source}: [coupling] accepts only {', '.join(sorted(COUPLING_KEYS))}")
     for name, spec in components.items():
         if not isinstance(spec, dict) or "type" not in spec:
             raise ConfigError(f"{source}: [components.{name}] needs a 'type'")
@@ -100,7 +105,8 @@ def parse(text: str, source: str) -> Scenario:
         name=str(head.get("name", Path(source).stem)), description=str(head.get("description", "")),
         duration_s=_positive(head, "duration_s", source), macro_step_s=_positive(head, "macro_step_s", source),
         algorithm=str(head.get("algorithm", "gauss-seidel")), components=components,
-        connections=list(head.get("connections", [])), source=source, record=list(head.get("record", [])))
+        connections=list(head.get("connections", [])), source=source, record=list(head.get("record", [])),
+        coupling=coupling)
 
 
 def _table(data, key, source):

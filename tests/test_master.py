@@ -195,6 +195,32 @@ def test_split_linear_decay_amplification_factors(first):
     assert not np.allclose(jac, gs)             # the two schemes really differ
 
 
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_iterated_group_solves_the_coupling_implicitly(algorithm):
+    """Iterating plant + ctrl with rollback until consistent makes x' = -a x
+    backward Euler: x_{n+1} = x_n / (1 + a h)."""
+    a, h, x0, n = 2.0, 0.1, 1.5, 30
+    blocks = {"plant": Integrator("plant", {"x0": x0}), "ctrl": SampledGain("ctrl", {"a": a, "y0": -a * x0})}
+    master = Master(System(blocks, ["plant.y -> ctrl.u", "ctrl.y -> plant.u"]), h, algorithm,
+                    iterate=[["plant", "ctrl"]], tolerance=1e-13)
+    x = master.run(n * h, record=["plant.y"])["plant.y"].to_numpy()
+    np.testing.assert_allclose(x[1:], x0 / (1 + a * h) ** np.arange(1, n + 1), rtol=1e-11)
+    assert master.iterations > 10 * n  # contraction 0.2 per pass: it really iterated
+
+
+def test_iterated_group_that_cannot_converge_is_an_error():
+    blocks = {"plant": Integrator("plant", {"x0": 1.0}), "ctrl": SampledGain("ctrl", {"a": 30.0, "y0": -30.0})}
+    master = Master(System(blocks, ["plant.y -> ctrl.u", "ctrl.y -> plant.u"]), 0.1, iterate=[["plant", "ctrl"]])
+    with pytest.raises(SimulationError, match=r"iterate group \['plant', 'ctrl'\] did not converge"):
+        master.run(1.0)
+
+
+def test_iterate_group_with_unknown_component():
+    blocks = {"plant": Integrator("plant"), "ctrl": SampledGain("ctrl")}
+    with pytest.raises(ConfigError, match="unknown component 'nope'"):
+        Master(System(blocks, ["plant.y -> ctrl.u", "ctrl.y -> plant.u"]), 0.1, iterate=[["plant", "nope"]])
+
+
 # -- Gauss-Seidel order ---------------------------------------------------------------
 
 def test_gauss_seidel_order_upstream_first_whatever_the_declaration_order():
