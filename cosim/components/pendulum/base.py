@@ -149,11 +149,13 @@ class RimPendulum(Block):
         self.state["y"] = np.array(y, dtype=float) if scalar else np.stack(y)
 
     def kinetic_energy(self):
+        """Kinetic energy relative to the rim [J] (rotor included)."""
         n = len(self.coordinates)
-        y = self.state["y"]
-        kin = [self.inputs[v.name] for v in KINEMATIC_VARIABLES]
-        zeros = [0 * y[0]] * len(self.torque_names)
-        return self.model().batch(*y[:2 * n], *kin, *self._symbol_values(np.asarray), *zeros)[-1]
+        conv = float if not self.batch_shape else np.asarray
+        y = [conv(v) for v in self.state["y"][:2 * n]]
+        kin = [conv(self.inputs[v.name]) for v in KINEMATIC_VARIABLES]
+        zeros = [0.0] * len(self.torque_names)
+        return self._eval(*y, *kin, *self._symbol_values(conv), *zeros)[-1]
 
     def outputs(self):
         n = len(self.coordinates)
