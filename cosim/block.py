@@ -174,11 +174,11 @@ class Block:
         self.time = t + h
 
     def get_state(self):
-        return copy.deepcopy((self.time, self.state, self.inputs))
+        """A deep copy of everything that evolves: time, state, inputs, parameters."""
+        return copy.deepcopy((self.time, self.state, self.inputs, self.params))
 
     def set_state(self, snapshot):
-        self.time, state, inputs = copy.deepcopy(snapshot)
-        self.state, self.inputs = state, inputs
+        self.time, self.state, self.inputs, self.params = copy.deepcopy(snapshot)
 
     # -- to implement ------------------------------------------------------
     def metrics(self, series) -> dict:

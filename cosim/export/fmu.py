@@ -3,7 +3,7 @@
 :func:`build_fmu` writes a small slave script next to a copy of the ``cosim``
 package and hands both to pythonfmu3 (FMI 3.0) or pythonfmu (FMI 2.0)::
 
-    # <name>.py in the FMU's resources/ (generated)
+    # resources/_cosim_fmu3_DCGenerator_<build id>.py (generated)
     sys.path.insert(0, <resources folder>)
     from pythonfmu3 import Fmi3Slave
     from cosim.export.fmu import BlockSlave
@@ -48,6 +48,7 @@ import re
 import shutil
 import sys
 import tempfile
+import uuid
 from pathlib import Path
 from typing import Any
 from xml.etree.ElementTree import Element, SubElement
@@ -55,17 +56,34 @@ from xml.etree.ElementTree import Element, SubElement
 import numpy as np
 
 from ..block import Block
-from ..components.electrical.resistor import Resistor
-from ..components.generator import DCGenerator
-from ..components.wheel.vehicle import AnalyticVehicleDrive
 from ..errors import ConfigError
 
-COMPONENTS: dict[str, type[Block]] = {
-    "generator": DCGenerator,
-    "load": Resistor,
-    "wheel": AnalyticVehicleDrive,
-}
-"""Blocks that ``fmus/build_all.py`` exports (name -> Block subclass)."""
+
+def _components() -> dict[str, type[Block]]:
+    """Blocks that ``fmus/build_all.py`` exports (name -> Block subclass); add new ones here.
+
+    Imported on first access of ``COMPONENTS`` (not at module import): an FMU's
+    slave imports this module, and must import only its own block's dependencies.
+    """
+    from ..components.electrical.resistor import Resistor
+    from ..components.generator import DCGenerator
+    from ..components.pendulum.simple import SimplePendulum
+    from ..components.wheel.vehicle import AnalyticVehicleDrive
+
+    return {
+        "generator": DCGenerator,
+        "load": Resistor,
+        "pendulum": SimplePendulum,
+        "wheel": AnalyticVehicleDrive,
+    }
+
+
+def __getattr__(name):  # PEP 562: ``COMPONENTS`` is built lazily, then cached
+    if name == "COMPONENTS":
+        components = globals()["COMPONENTS"] = _components()
+        return components
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 DEFAULT_EXPERIMENT = (0.0, 1.0, 1e-3)
 """(startTime, stopTime, stepSize) written to the FMU's DefaultExperiment."""
@@ -292,8 +310,8 @@ def _complete_model_description(root: Element, slave: BlockSlave):
         name_of = {str(r): n for n, r in vr.items()}
         for element in root.find("ModelVariables"):
             var = declared.get(element.get("name"))
-            if var is not None and var.start is not None:
-                element.set("start", repr(float(var.start)))
+            if var is not None and var.causality != "output" and var.start is not None:
+                element.set("start", repr(float(var.start)))  # exact; pythonfmu3 writes %.16g
         for element in structure.findall("Output"):
             deps = declared[name_of[element.get("valueReference")]].depends_on
             element.set("dependencies", " ".join(str(vr[d]) for d in deps))
@@ -311,8 +329,8 @@ def _complete_model_description(root: Element, slave: BlockSlave):
         real = element.find("Real")
         if _fmi_unit(var.unit):
             real.set("unit", var.unit)
-        if var.start is not None:
-            real.set("start", repr(float(var.start)))
+        if var.causality != "output" and var.start is not None:
+            real.set("start", repr(float(var.start)))  # exact; pythonfmu writes %.16g
     units = sorted({v.unit for v in declared.values() if _fmi_unit(v.unit)})
     if units:
         definitions = Element("UnitDefinitions")
@@ -352,6 +370,20 @@ class {name}(BlockSlave, {base}):
     block_class = _Block
     fmi_version = {fmi_version}
     experiment = {experiment!r}
+{extra}'''
+
+# pythonfmu 0.7's FMI 2.0 runtime (findClass in PySlaveInstance.cpp) Py_DECREFs the
+# slave module's __dict__, a *borrowed* reference, once per fmi2Instantiate: the
+# second instance of an FMU in one process then crashes.  The slave gives the
+# reference back when it is constructed (fmi2Reset constructs without the decrement
+# and leaks one reference, harmlessly); defining the method here also makes its
+# __globals__ keep the dict alive.  (findClass also never releases an MRO list, so
+# each instantiation leaks one re-evaluated copy of the class: small, not fixable here.)
+_FMI2_REFCOUNT_FIX = '''
+    def __init__(self, **kwargs):
+        import ctypes
+        ctypes.pythonapi.Py_IncRef(ctypes.py_object(globals()))  # see cosim.export.fmu._FMI2_REFCOUNT_FIX
+        super().__init__(**kwargs)
 '''
 
 
@@ -408,14 +440,16 @@ def build_fmu(block_class: type[Block], out_dir, fmi_version: int = 3, name: str
         options = dict(needsExecutionTool=True, canHandleVariableCommunicationStepSize=True,
                        canInterpolateInputs=False, canBeInstantiatedOnlyOncePerProcess=False,
                        canGetAndSetFMUstate=True, canSerializeFMUstate=False)
-    # the module name must be unique per FMU: the executing Python caches it in sys.modules
-    module_name = f"_cosim_fmu{fmi_version}_{name}"
+    # the slave module's name must be unique per build: the executing Python caches it in
+    # sys.modules, and two FMUs loaded in one process must not share it
+    module_name = f"_cosim_fmu{fmi_version}_{name}_{uuid.uuid4().hex[:8]}"
     with tempfile.TemporaryDirectory(prefix="cosim_fmu_") as tmp:
         stage = Path(tmp)
         script = stage / f"{module_name}.py"
         script.write_text(_SCRIPT.format(
             fmi_version=fmi_version, module=block_class.__module__, qualname=block_class.__qualname__,
-            runtime=runtime, base=base, name=name, experiment=tuple(float(x) for x in experiment)))
+            runtime=runtime, base=base, name=name, experiment=tuple(float(x) for x in experiment),
+            extra=_FMI2_REFCOUNT_FIX if fmi_version == 2 else ""))
         project_files = _project_files(block_class, stage)
         sys_path = list(sys.path)
         try:

@@ -1,0 +1,379 @@
+"""Any FMI 2.0 / 3.0 co-simulation FMU seen by the master as a :class:`cosim.block.Block`.
+
+:class:`FMUBlock` is a thin wrapper over FMPy (``read_model_description``,
+``extract``, ``FMU2Slave`` / ``FMU3Slave``) with the block interface the master
+uses: ``names``, ``variable``, ``output_dependencies``, ``ledger_names``,
+``set_parameters``, ``set_inputs``, ``get_outputs``, ``initialize``,
+``do_step``, ``get_state`` / ``set_state`` and ``terminate``.
+
+* Variables are built from the modelDescription: causality (only
+  ``parameter``, ``input`` and ``output`` are exposed), variability, unit
+  (``"1"`` when the FMU declares none), start and description; an output's
+  ``depends_on`` comes from the ModelStructure, and an output without
+  dependency information depends on *all* inputs, as the FMI standard says.
+* Parameters and inputs set before :meth:`FMUBlock.initialize` are written
+  between instantiation and initialization mode; the FMU keeps its own start
+  values for everything else.  After initialization, inputs and tunable
+  parameters go to the FMU at once, so direct-feedthrough outputs see them.
+* Values come back as NumPy 0-d float arrays; an FMU instance is scalar
+  (``batch_shape == ()``).
+* A failed FMI call raises :class:`~cosim.errors.SimulationError` naming the
+  FMU and the time, with the FMU's last log messages.
+"""
+from __future__ import annotations
+
+import shutil
+import weakref
+from collections import deque
+from ctypes import byref
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+
+from .block import CAUSALITIES, Variable, parse_ledger_name
+from .errors import ConfigError, SimulationError
+
+_FLOAT_TYPES = {"Real", "Float64", "Float32"}
+# FMPy accessor suffix per FMI type (get<suffix> / set<suffix>)
+_ACCESSORS = {
+    2: {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean"},
+    3: {"Float64": "Float64", "Float32": "Float32", "Int8": "Int8", "UInt8": "UInt8", "Int16": "Int16",
+        "UInt16": "UInt16", "Int32": "Int32", "UInt32": "UInt32", "Int64": "Int64", "UInt64": "UInt64",
+        "Enumeration": "Int64", "Boolean": "Boolean"},
+}
+
+
+class _Snapshot:
+    """An FMU state taken by :meth:`FMUBlock.get_state`; freed when garbage-collected."""
+
+    def __init__(self, owner: "FMUBlock", handle, time: float):
+        self.owner, self.handle, self.time = owner, handle, time
+        self.generation = owner._generation
+
+    def free(self):
+        owner, handle = self.owner, self.handle
+        self.handle = None
+        if handle is not None and owner._fmu is not None and owner._generation == self.generation:
+            try:
+                owner._fmu.freeFMUState(handle)
+            except Exception:  # freeing must never raise (called from __del__)
+                pass
+
+    def __del__(self):
+        self.free()
+
+
+class FMUBlock:
+    """A co-simulation FMU with the interface of a :class:`cosim.block.Block`."""
+
+    parameter_sets: Mapping[str, Mapping[str, float]] = {}
+
+    def __init__(self, path, name: str | None = None, batch_shape: tuple[int, ...] = ()):
+        from fmpy import read_model_description
+
+        self.path = Path(path)
+        if not self.path.exists():
+            raise ConfigError(f"FMU file {str(self.path)!r} does not exist")
+        if tuple(batch_shape):
+            raise ConfigError(f"FMU {self.path.name}: an FMU instance is scalar, batch_shape must be ()")
+        try:
+            md = read_model_description(str(self.path))
+        except Exception as exc:
+            raise ConfigError(f"cannot read the modelDescription of {self.path}: {exc}") from exc
+        if md.coSimulation is None:
+            raise ConfigError(f"FMU {self.path.name} does not support co-simulation")
+        self.model_description = md
+        self.fmi_version = md.fmiMajorVersion
+        if self.fmi_version not in (2, 3):
+            raise ConfigError(f"FMU {self.path.name}: FMI {md.fmiVersion} is not supported (2.0 or 3.0)")
+        self.name = name or md.modelName
+        self.batch_shape = ()
+        self.time = float(md.defaultExperiment.startTime) if md.defaultExperiment and \
+            md.defaultExperiment.startTime is not None else 0.0
+
+        accessors = _ACCESSORS[self.fmi_version]
+        self._mv = {v.name: v for v in md.modelVariables
+                    if v.causality in CAUSALITIES and v.type in accessors and not v.dimensions}
+        inputs = [n for n, v in self._mv.items() if v.causality == "input"]
+        deps = {u.variable.name: u.dependencies for u in md.outputs}
+        self._vars: dict[str, Variable] = {}
+        for n, v in self._mv.items():
+            depends_on: tuple[str, ...] = ()
+            if v.causality == "output":
+                listed = deps.get(n)
+                # no dependency information: the output depends on all inputs (FMI 2.0 / 3.0 ModelStructure)
+                depends_on = tuple(inputs) if listed is None else \
+                    tuple(d.name for d in listed if d.name in self._mv and self._mv[d.name].causality == "input")
+            variability = v.variability or ("continuous" if v.type in _FLOAT_TYPES else "discrete")
+            if v.start is None:
+                start = None
+            elif v.type == "Boolean":
+                start = float(str(v.start).lower() in ("true", "1"))
+            else:
+                start = float(v._python_type(v.start))
+            unit = v.unit or (v.declaredType.unit if v.declaredType is not None else None) or "1"
+            self._vars[n] = Variable(n, v.causality, unit, start, v.description or "", variability, depends_on)
+
+        self._params: dict[str, float] = {}  # set before initialize()
+        self._inputs: dict[str, float] = {}
+        self._fmu = None
+        self._unzipdir: str | None = None
+        self._generation = 0
+        self._snapshots: weakref.WeakSet = weakref.WeakSet()
+        self._log: deque = deque(maxlen=20)
+        self._callbacks = None
+
+    # -- declarations ----------------------------------------------------
+    def variable(self, name: str) -> Variable:
+        try:
+            return self._vars[name]
+        except KeyError:
+            raise ConfigError(f"FMU {self.name!r} ({self.path.name}) has no variable {name!r}; "
+                              f"valid: {', '.join(sorted(self._vars))}") from None
+
+    def names(self, causality: str) -> list[str]:
+        if causality not in CAUSALITIES:
+            raise ConfigError(f"causality {causality!r} not in {CAUSALITIES}")
+        return [n for n, v in self._vars.items() if v.causality == causality]
+
+    def output_dependencies(self) -> dict[str, tuple[str, ...]]:
+        return {n: v.depends_on for n, v in self._vars.items() if v.causality == "output"}
+
+    def ledger_names(self) -> list[str]:
+        return [n for n in self.names("output") if parse_ledger_name(n)]
+
+    # -- parameters, inputs, outputs --------------------------------------
+    def _check(self, name: str, causality: str) -> Variable:
+        var = self.variable(name)
+        if var.causality != causality:
+            raise ConfigError(f"{self.name}.{name} is not an {causality} (it is a {var.causality}); "
+                              f"valid: {', '.join(sorted(self.names(causality)))}")
+        return var
+
+    def _scalar(self, name, value) -> float:
+        array = np.asarray(value, dtype=float)
+        if array.size != 1:
+            raise ConfigError(f"{self.name}.{name}: an FMU takes scalar values, got shape {array.shape}")
+        return float(array.reshape(()))
+
+    def set_parameters(self, values: Mapping[str, float]):
+        checked = {}
+        for key, value in values.items():
+            var = self._check(key, "parameter")
+            if self._fmu is not None and var.variability != "tunable":
+                raise ConfigError(f"{self.name}.{key} is a {var.variability} parameter: "
+                                  "it can only be set before initialize()")
+            checked[key] = self._scalar(key, value)
+        self._params.update(checked)
+        if self._fmu is not None:
+            self._write(checked, "set parameters")
+
+    def set_inputs(self, values: Mapping[str, np.ndarray]):
+        checked = {}
+        for key, value in values.items():
+            self._check(key, "input")
+            checked[key] = self._scalar(key, value)
+        self._inputs.update(checked)
+        if self._fmu is not None:
+            self._write(checked, "set inputs")
+
+    def get_outputs(self, names=None) -> dict[str, np.ndarray]:
+        names = self.names("output") if names is None else list(names)
+        for n in names:
+            self._check(n, "output")
+        return {n: np.asarray(v, dtype=float) for n, v in zip(names, self._read(names))}
+
+    # -- life cycle --------------------------------------------------------
+    def initialize(self, t0: float = 0.0):
+        """Instantiate, write the parameters and inputs set so far, enter and exit initialization mode."""
+        from fmpy import extract
+        from fmpy.fmi2 import FMU2Slave
+        from fmpy.fmi3 import FMU3Slave
+
+        if self._fmu is not None:
+            self.terminate()
+        self.time = float(t0)
+        md = self.model_description
+        self._unzipdir = extract(str(self.path))
+        cls = FMU3Slave if self.fmi_version == 3 else FMU2Slave
+        try:
+            fmu = cls(guid=md.guid, unzipDirectory=self._unzipdir, instanceName=self.name,
+                      modelIdentifier=md.coSimulation.modelIdentifier)
+        except Exception as exc:
+            self._cleanup()
+            raise ConfigError(f"FMU {self.name!r} ({self.path.name}): cannot load its binary: {exc}") from exc
+        self._log.clear()
+        try:
+            if self.fmi_version == 3:
+                fmu.instantiate(logMessage=self._log_message_3)
+            else:  # pythonfmu's FMI 2.0 runtime forwards the slave's log only with loggingOn
+                fmu.instantiate(callbacks=self._callbacks_2(), loggingOn=True)
+        except Exception as exc:
+            try:
+                fmu.freeLibrary()
+            except Exception:
+                pass
+            self._cleanup()
+            raise ConfigError(f"FMU {self.name!r} ({self.path.name}) cannot be instantiated: "
+                              f"{exc}{self._log_text()}") from exc
+        self._fmu = fmu
+        self._generation += 1
+        try:
+            if self.fmi_version == 2:
+                fmu.setupExperiment(startTime=self.time)
+            self._write({**self._params, **self._inputs}, "set start values")
+            if self.fmi_version == 3:
+                fmu.enterInitializationMode(startTime=self.time)
+            else:
+                fmu.enterInitializationMode()
+            fmu.exitInitializationMode()
+        except Exception as exc:
+            self._release(terminate=False)  # after an error FMI allows only fmiFreeInstance
+            raise ConfigError(f"FMU {self.name!r} ({self.path.name}) failed to initialize at t={self.time}: "
+                              f"{exc}{self._log_text()}") from exc
+
+    def do_step(self, t: float, h: float):
+        """Advance from ``t`` to ``t + h`` with the inputs held."""
+        fmu = self._require("do_step")
+        try:
+            if self.fmi_version == 3:
+                _, terminate, _, _ = fmu.doStep(t, h, noSetFMUStatePriorToCurrentPoint=False)
+                if terminate:
+                    raise RuntimeError("the FMU requested to terminate the simulation")
+            else:
+                fmu.doStep(t, h, noSetFMUStatePriorToCurrentPoint=False)
+        except Exception as exc:
+            raise SimulationError(f"FMU {self.name!r} ({self.path.name}): doStep failed at t={t} "
+                                  f"(h={h}): {exc}{self._log_text()}") from exc
+        self.time = t + h
+
+    def get_state(self):
+        """A snapshot of the FMU state (fmiGetFMUState) for :meth:`set_state`."""
+        fmu = self._require("get_state")
+        self._require_rollback()
+        try:
+            handle = fmu.getFMUState()
+        except Exception as exc:
+            raise SimulationError(f"FMU {self.name!r}: getFMUState failed at t={self.time}: "
+                                  f"{exc}{self._log_text()}") from exc
+        snapshot = _Snapshot(self, handle, self.time)
+        snapshot.inputs = dict(self._inputs)
+        snapshot.params = dict(self._params)
+        self._snapshots.add(snapshot)
+        return snapshot
+
+    def set_state(self, snapshot):
+        fmu = self._require("set_state")
+        self._require_rollback()
+        if not isinstance(snapshot, _Snapshot) or snapshot.owner is not self \
+                or snapshot.generation != self._generation or snapshot.handle is None:
+            raise SimulationError(f"FMU {self.name!r}: set_state needs a snapshot taken by get_state() "
+                                  "of this instance since its last initialize()")
+        try:
+            fmu.setFMUState(snapshot.handle)
+        except Exception as exc:
+            raise SimulationError(f"FMU {self.name!r}: setFMUState to t={snapshot.time} failed: "
+                                  f"{exc}{self._log_text()}") from exc
+        self.time = snapshot.time
+        self._inputs, self._params = dict(snapshot.inputs), dict(snapshot.params)
+
+    def terminate(self):
+        """Terminate and free the instance (idempotent); the block can be initialized again."""
+        self._release(terminate=True)
+
+    def _release(self, terminate: bool):
+        if self._fmu is not None:
+            for snapshot in list(self._snapshots):
+                snapshot.free()  # while the instance is alive
+            fmu, self._fmu = self._fmu, None
+            for call in ((fmu.terminate, fmu.freeInstance) if terminate else (fmu.freeInstance,)):
+                try:
+                    call()
+                except Exception:  # e.g. fmiTerminate refused after a failed step; free it anyway
+                    pass
+        self._cleanup()
+
+    def __del__(self):
+        try:
+            self.terminate()
+        except Exception:
+            pass
+
+    def __repr__(self):
+        return f"FMUBlock({str(self.path)!r}, name={self.name!r}, FMI {self.model_description.fmiVersion})"
+
+    # -- FMPy plumbing -------------------------------------------------------
+    def _require(self, what):
+        if self._fmu is None:
+            raise SimulationError(f"FMU {self.name!r}: {what} before initialize()")
+        return self._fmu
+
+    def _require_rollback(self):
+        if not self.model_description.coSimulation.canGetAndSetFMUstate:
+            raise SimulationError(f"FMU {self.name!r} ({self.path.name}) can't roll back: it does not "
+                                  "declare canGetAndSetFMUState, so get_state/set_state are unavailable")
+
+    def _grouped(self, names):
+        groups: dict[str, list[str]] = {}
+        for n in names:
+            groups.setdefault(_ACCESSORS[self.fmi_version][self._mv[n].type], []).append(n)
+        return groups
+
+    def _write(self, values: Mapping[str, float], what: str):
+        fmu = self._fmu
+        try:
+            for accessor, names in self._grouped(values).items():
+                vrs = [self._mv[n].valueReference for n in names]
+                data = [values[n] if accessor.startswith("Float") or accessor == "Real"
+                        else bool(values[n]) if accessor == "Boolean" else int(round(values[n])) for n in names]
+                getattr(fmu, "set" + accessor)(vrs, data)
+        except Exception as exc:
+            raise SimulationError(f"FMU {self.name!r}: {what} ({', '.join(values)}) failed at t={self.time}: "
+                                  f"{exc}{self._log_text()}") from exc
+
+    def _read(self, names) -> list[float]:
+        fmu = self._require("get_outputs")
+        values: dict[str, float] = {}
+        try:
+            for accessor, group in self._grouped(names).items():
+                vrs = [self._mv[n].valueReference for n in group]
+                values.update(zip(group, map(float, getattr(fmu, "get" + accessor)(vrs))))
+        except Exception as exc:
+            raise SimulationError(f"FMU {self.name!r}: reading outputs failed at t={self.time}: "
+                                  f"{exc}{self._log_text()}") from exc
+        return [values[n] for n in names]
+
+    def _log_message_3(self, env, status, category, message):
+        self._log.append((int(status), message.decode("utf-8", "replace") if message else ""))
+
+    def _log_message_2(self, env, instance, status, category, message):
+        self._log.append((int(status), message.decode("utf-8", "replace") if message else ""))
+
+    def _callbacks_2(self):
+        from fmpy.fmi1 import calloc, free
+        from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+        from fmpy.logging import addLoggerProxy
+
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = fmi2CallbackLoggerTYPE(self._log_message_2)
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        addLoggerProxy(byref(callbacks))  # formats the variadic message in C
+        self._callbacks = callbacks  # keep alive while the instance lives
+        return callbacks
+
+    def _log_text(self) -> str:
+        problems = [m for s, m in self._log if s > 0 and m]
+        return ("; FMU log: " + " | ".join(problems[-5:])) if problems else ""
+
+    def _cleanup(self):
+        if self._unzipdir is not None:
+            shutil.rmtree(self._unzipdir, ignore_errors=True)
+            self._unzipdir = None
+
+
+def load_fmu(path, name: str | None = None) -> FMUBlock:
+    """Load a co-simulation FMU as a block named ``name`` (default: its modelName)."""
+    return FMUBlock(path, name)
