@@ -14,6 +14,8 @@ from ``--set`` on the command line) win over both.
 """
 from __future__ import annotations
 
+import copy
+import dataclasses
 import importlib
 import importlib.resources
 import importlib.util
@@ -60,6 +62,23 @@ class Scenario:
     @property
     def base_dir(self) -> Path:
         return Path(self.source).parent
+
+    def with_fmus(self, names, folder: Path, fmi_version: int = 3) -> "Scenario":
+        """A copy in which the named in-process components (or ``'all'``) are
+        replaced by FMUs built from the same classes into ``folder``; their
+        parameter sets are expanded into plain parameters."""
+        from .export.fmu import build_fmu
+
+        names = [n for n in self.components if names == "all" or n in names]
+        components = copy.deepcopy(self.components)
+        for name in names:
+            spec = components[name]
+            block_class = resolve_class(spec["type"], self.base_dir)
+            values = parameter_set_values(block_class, name, spec.get("parameter_set"))
+            values.update(spec.get("parameters", {}))
+            path = build_fmu(block_class, folder, fmi_version=fmi_version, name=f"{name}_fmi{fmi_version}")
+            components[name] = {"type": str(path), "parameters": values}
+        return dataclasses.replace(self, components=components)
 
 
 def load(ref: str | None) -> Scenario:
@@ -131,17 +150,22 @@ def make_component(name: str, spec: dict, overrides: dict, base_dir: Path):
         block = load_fmu(path, name)
     else:
         block = resolve_class(kind, base_dir)(name)
-    values = {}
-    if "parameter_set" in spec:
-        sets = getattr(block, "parameter_sets", {})
-        if spec["parameter_set"] not in sets:
-            raise ConfigError(f"component {name!r}: unknown parameter_set {spec['parameter_set']!r}; "
-                              f"valid: {', '.join(sets) or 'none'}")
-        values.update({k: v for k, v in sets[spec["parameter_set"]].items() if k != "source"})
+    values = parameter_set_values(block, name, spec.get("parameter_set"))
     values.update(spec.get("parameters", {}))
     values.update(overrides)
     block.set_parameters(values)
     return block
+
+
+def parameter_set_values(block, name: str, set_name: str | None) -> dict:
+    """The values of a block's (or block class') named parameter set, without its source."""
+    if set_name is None:
+        return {}
+    sets = getattr(block, "parameter_sets", {})
+    if set_name not in sets:
+        raise ConfigError(f"component {name!r}: unknown parameter_set {set_name!r}; "
+                          f"valid: {', '.join(sets) or 'none'}")
+    return {k: v for k, v in sets[set_name].items() if k != "source"}
 
 
 def resolve_class(kind: str, base_dir: Path):
