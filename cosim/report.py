@@ -1,4 +1,4 @@
-"""What a run leaves behind: summary.json, timeseries.csv, a plot, and the budget table."""
+"""What a run leaves behind: summary.json, timeseries.csv, a plot, report.html, and the budget table."""
 from __future__ import annotations
 
 import json
@@ -18,17 +18,24 @@ def budget_table(result) -> str:
         lines.append(f"{'coupling ' + bond:<38}{e * 1e3:>12.5f}")
     lines += ["", f"{'input':<38}{b.input_J * 1e3:>12.5f}",
               f"{'losses + stored + delivered':<38}{(b.losses_J + b.stored_J + b.delivered_J) * 1e3:>12.5f}",
-              f"{'residual (relative)':<38}{b.residual_J * 1e3:>12.5f}   ({b.relative_residual if b.relative_residual is None else format(b.relative_residual, '.2e')})"]
+              f"{'residual (relative)':<38}{b.residual_J * 1e3:>12.5f}   ({_relative(b.relative_residual)})"]
     for key, value in result.metrics.items():
-        lines.append(f"{key:<38}{value:>12.6g}")
+        lines.append(f"{key:<38}{value:>12.6g}" if isinstance(value, (int, float)) else f"{key:<38}{value!s:>12}")
     return "\n".join(lines)
 
 
+def _relative(value):
+    return "n/a" if value is None else f"{value:.2e}"
+
+
 def write_outputs(result, folder: Path):
+    from .budget.html import run_report
+
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "summary.json").write_text(json.dumps(result.summary(), indent=2))
     result.series.to_csv(folder / "timeseries.csv")
     plot_run(result.series, folder / "transducer_and_voltage.png")
+    (folder / "report.html").write_text(run_report(result))
 
 
 def plot_run(series, path: Path):

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 import pandas as pd
 
 from . import ledger, metrics
+from .budget.table import ledger_table
 from .master import Master
 from .scenario import Scenario
 
@@ -20,6 +21,8 @@ class RunResult:
     metrics: dict
     steps: int
     wall_time_s: float
+    ledger: pd.DataFrame        # the balance along the chain (cosim.budget.table)
+    parameters: list            # (component, parameter, value, unit, description / source)
 
     def summary(self) -> dict:
         terms = self.balance.terms
@@ -30,6 +33,7 @@ class RunResult:
             "wall_time_s": self.wall_time_s,
             "energy_J": {f"{c}.E_{k}_{m}_J": float(e) for c, k, m, e in terms.itertuples(index=False)},
             "energy_balance": self.balance.as_dict(), "metrics": self.metrics,
+            "ledger": self.ledger.to_dict(orient="records"),
         }
 
 
@@ -47,4 +51,21 @@ def run(scenario: Scenario, overrides=None, step_s=None, algorithm=None, record=
     energy = {f"{c}.{v}": e - start.get((c, v), 0.0) for (c, v), e in end.items()}
     figures = {**metrics.harvester_metrics(series, energy, scenario.duration_s),
                **metrics.component_metrics(system, series)}
-    return RunResult(scenario, master.algorithm, h, series, balance, figures, master.steps, master.wall_time_s)
+    return RunResult(scenario, master.algorithm, h, series, balance, figures, master.steps, master.wall_time_s,
+                     ledger_table(balance, system.stepping_order), parameter_rows(scenario, system))
+
+
+def parameter_rows(scenario: Scenario, system) -> list[tuple]:
+    """Every parameter's value with its unit and description; a named parameter
+    set's source is given for the parameters it set."""
+    rows = []
+    for name, comp in system.components.items():
+        spec = scenario.components.get(name, {})
+        chosen = comp.parameter_sets.get(spec.get("parameter_set"), {}) if hasattr(comp, "parameter_sets") else {}
+        for par in comp.names("parameter"):
+            var = comp.variable(par)
+            source = f"; set {spec['parameter_set']!r}: {chosen['source']}" if par in chosen else ""
+            explicit = "; scenario value" if par in spec.get("parameters", {}) else ""
+            rows.append((name, par, float(comp.params[par]) if hasattr(comp, "params") else var.start,
+                         var.unit, var.description + source + explicit))
+    return rows

@@ -1,4 +1,4 @@
 """Subcommands of ``tpms-cosim``; each module has ``register(subparsers)``."""
-from . import run
+from . import report, run
 
-SUBCOMMANDS = [run]
+SUBCOMMANDS = [run, report]

@@ -32,6 +32,7 @@ def write_atomically(out: Path, write):
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     try:
+        tmp.chmod(0o755)  # mkdtemp makes it private; a results folder is not
         write(tmp)
         if out.exists():
             shutil.rmtree(out)

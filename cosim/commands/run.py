@@ -1,4 +1,4 @@
-"""``tpms-cosim run [SCENARIO] [--out DIR] [--set C.P=V ...] [--step S] [--algorithm A]``."""
+"""``tpms-cosim run [SCENARIO] [--out DIR] [--set C.P=V ...] [--step S] [--algorithm A] [--profile P]``."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -16,6 +16,8 @@ def register(sub):
     run.add_argument("--set", action="append", metavar="COMPONENT.PARAM=VALUE", help="override a parameter")
     run.add_argument("--step", type=float, metavar="SECONDS", help="macro step [s]")
     run.add_argument("--algorithm", choices=ALGORITHMS, help="coupling algorithm")
+    run.add_argument("--profile", metavar="FILE_OR_CYCLE",
+                     help="drive the scenario's wheel along a GPS trace or standard cycle (duration: the profile's)")
     run.set_defaults(func=command)
 
 
@@ -24,6 +26,8 @@ def command(args) -> int:
     from ..run import run
 
     scenario = scenarios.load(args.scenario)
+    if args.profile:
+        scenario = scenario.with_profile(args.profile)
     if args.step is not None and not args.step > 0:
         raise ConfigError(f"--step must be > 0 s, got {args.step}")
     result = run(scenario, parse_set(args.set), args.step, args.algorithm)

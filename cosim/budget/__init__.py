@@ -1,0 +1,1 @@
+"""The energy budget a run ends in: ledger table, Sankey, figures, HTML report."""

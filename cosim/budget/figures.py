@@ -1,0 +1,46 @@
+"""Figures of a run: time series per component, harvested power vs. wheel speed."""
+from __future__ import annotations
+
+import numpy as np
+
+
+def plot_series(series, columns, fig):
+    """One panel per recorded variable, sharing the time axis [s]."""
+    axes = fig.subplots(len(columns), 1, sharex=True, squeeze=False)[:, 0]
+    for ax, col in zip(axes, columns):
+        ax.plot(series.index, series[col], lw=0.6)
+        ax.set_ylabel(col.replace(".", ".\n", 1), fontsize=8)
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("time [s]")
+    return axes
+
+
+def harvested_power_vs_speed(series, n_bins=20):
+    """Mean electrical power out of the generator [W] per bin of |wheel speed| [rad/s].
+
+    Returns (bin centres, mean power, time share of each bin) or None when the
+    run did not record the generator's terminal voltage and current and the wheel speed."""
+    need = ("generator.terminal_voltage_V", "generator.terminal_current_A", "wheel.wheel_speed_rad_s")
+    if not all(c in series for c in need):
+        return None
+    power = (series[need[0]] * series[need[1]]).to_numpy()
+    speed = np.abs(series[need[2]].to_numpy())
+    edges = np.linspace(0.0, speed.max() * (1 + 1e-9) + 1e-12, n_bins + 1)
+    which = np.clip(np.digitize(speed, edges) - 1, 0, n_bins - 1)
+    counts = np.bincount(which, minlength=n_bins)
+    sums = np.bincount(which, weights=power, minlength=n_bins)
+    keep = counts > 0
+    centres = 0.5 * (edges[1:] + edges[:-1])
+    return centres[keep], sums[keep] / counts[keep], counts[keep] / counts.sum()
+
+
+def plot_power_vs_speed(series, ax):
+    binned = harvested_power_vs_speed(series)
+    if binned is None:
+        return False
+    centres, mean_power, share = binned
+    ax.bar(centres, mean_power * 1e6, width=0.9 * (centres[1] - centres[0]) if len(centres) > 1 else 1.0)
+    ax.set_xlabel("|wheel speed| [rad/s]")
+    ax.set_ylabel("mean harvested power [uW]")
+    ax.grid(alpha=0.3)
+    return True

@@ -1,0 +1,127 @@
+"""The energy budget: ledger against recomputation from the series, closure on
+every shipped scenario, Sankey flows, HTML reports rendered in Chromium."""
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from cosim import scenario
+from cosim.budget.figures import harvested_power_vs_speed
+from cosim.budget.sankey import sankey_flows
+from cosim.cli import main
+from cosim.run import run
+
+ROOT = Path(__file__).resolve().parents[1]
+SHIPPED = sorted((ROOT / "scenarios").glob("*.toml"))
+CLOSE_WITHIN_S = 3.0  # long scenarios are checked on their first seconds (CI time)
+
+
+def shortened(path, duration=CLOSE_WITHIN_S):
+    sc = scenario.load(str(path))
+    sc.duration_s = min(sc.duration_s, duration)
+    sc.duration_s -= sc.duration_s % sc.macro_step_s
+    return sc
+
+
+@pytest.fixture(scope="module")
+def default_run():
+    record = ["generator.terminal_current_A", "generator.shaft_torque_Nm", "generator.shaft_speed_rad_s",
+              "load.voltage_V", "pendulum.shaft_speed_rad_s"]
+    return run(shortened(ROOT / "scenarios" / "thesis_transient.toml"), record=record)
+
+
+def integral(series, values):
+    return float(np.trapezoid(values, series.index.to_numpy()))
+
+
+def term(result, component, kind, mechanism):
+    t = result.ledger
+    return float(t[(t.component == component) & (t.kind == kind) & (t.mechanism == mechanism)].energy_J.iloc[0])
+
+
+def test_ledger_terms_match_recomputation_from_the_series(default_run):
+    s, gen = default_run.series, default_run.scenario.build().components["generator"]
+    p = {k: float(v) for k, v in gen.params.items()}
+    i, w = s["generator.terminal_current_A"], s["generator.shaft_speed_rad_s"]
+    copper = integral(s, p["resistance_ohm"] * i ** 2)
+    friction = integral(s, (p["friction_torque_Nm"] * np.tanh(w / p["friction_smoothing_rad_s"])
+                            + p["viscous_friction_Nms_per_rad"] * w) * w)
+    delivered = integral(s, s["load.voltage_V"] * i)
+    assert term(default_run, "generator", "loss", "copper") == pytest.approx(copper, rel=0.01)
+    assert term(default_run, "generator", "loss", "friction") == pytest.approx(friction, rel=0.01)
+    assert term(default_run, "load", "delivered", "load") == pytest.approx(delivered, rel=0.01)
+    inertia = 0.01 * 0.02 ** 2 + p["rotor_inertia_kgm2"]
+    kinetic = 0.5 * inertia * s["pendulum.shaft_speed_rad_s"].iloc[-1] ** 2
+    assert term(default_run, "pendulum", "stored", "kinetic") == pytest.approx(kinetic, rel=1e-9)
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=[p.stem for p in SHIPPED])
+def test_ledger_closes_on_every_shipped_scenario(path):
+    result = run(shortened(path))
+    assert abs(result.balance.relative_residual) < 0.005
+
+
+def test_sankey_flows_balance(default_run):
+    labels, flows = sankey_flows(default_run.ledger, min_share=0.0)
+    assert len(labels) == len(flows) == len(default_run.ledger)
+    assert sum(flows) == pytest.approx(0.0, abs=1e-12 * default_run.balance.input_J)
+
+
+def test_power_vs_speed_bins_are_exact_means():
+    speed = np.repeat([1.0, 2.0, 3.0], 4)
+    power = np.repeat([2.0, 5.0, 7.0], 4) + np.tile([-1.0, 1.0, -0.5, 0.5], 3)
+    series = pd.DataFrame({"generator.terminal_voltage_V": power, "generator.terminal_current_A": 1.0,
+                           "wheel.wheel_speed_rad_s": -speed})
+    centres, mean, share = harvested_power_vs_speed(series, n_bins=3)
+    np.testing.assert_allclose(mean, [2.0, 5.0, 7.0])
+    np.testing.assert_allclose(share, [1 / 3] * 3)
+
+
+def chromium_text(html_file: Path, tmp_path) -> str:
+    browser = shutil.which("chromium") or shutil.which("chromium-browser")
+    assert browser, "Chromium is needed to render the report (.ci/run installs Debian's chromium)"
+    flags = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+             "--disable-background-networking", "--disable-component-update", "--disable-sync",
+             f"--user-data-dir={tmp_path / 'chromium-profile'}", "--dump-dom", html_file.as_uri()]
+    done = subprocess.run([browser, *flags], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    return done.stdout
+
+
+def test_run_report_renders_in_headless_chromium(tmp_path):
+    source = (ROOT / "scenarios" / "thesis_transient.toml").read_text().replace("duration_s = 20.0", "duration_s = 0.5")
+    (tmp_path / "short.toml").write_text(source)
+    assert main(["run", str(tmp_path / "short.toml"), "--out", str(tmp_path / "run")]) == 0
+    report = tmp_path / "run" / "report.html"
+    dom = chromium_text(report, tmp_path)
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    for text in ("Energy budget", "Metrics", "Parameters", "Versions", "harvested_electrical_J",
+                 "Portescap 16N78 Athlonix datasheet", f"{summary['metrics']['harvested_electrical_J']:.6g}"):
+        assert text in dom, text
+    raw = report.read_text()
+    assert raw.count("<img") >= 3 and raw.count('src="data:image/png;base64,') == raw.count("<img")
+    assert "http://" not in raw and "https://" not in raw  # self-contained
+
+
+def test_comparison_report_lists_every_run(tmp_path):
+    source = (ROOT / "scenarios" / "thesis_transient.toml").read_text().replace("duration_s = 20.0", "duration_s = 0.3")
+    (tmp_path / "short.toml").write_text(source)
+    outs = []
+    for r in ("59", "200"):
+        out = tmp_path / f"load{r}"
+        assert main(["run", str(tmp_path / "short.toml"), "--set", f"load.resistance_ohm={r}", "--out", str(out)]) == 0
+        outs.append(out)
+    assert main(["report", *map(str, outs), "--out", str(tmp_path / "cmp.html")]) == 0
+    dom = chromium_text(tmp_path / "cmp.html", tmp_path)
+    for out in outs:
+        harvested = json.loads((out / "summary.json").read_text())["metrics"]["harvested_electrical_J"]
+        assert out.name in dom and f"{harvested:.6g}" in dom
+
+
+def test_report_of_a_folder_without_results_is_a_user_error(tmp_path, capsys):
+    assert main(["report", str(tmp_path)]) == 2
+    assert "neither a run folder" in capsys.readouterr().err
