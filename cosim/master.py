@@ -188,8 +188,7 @@ class Master:
 
     def _record_key(self, ref):
         comp, _, var = ref.partition(".")
-        kind = self.system.components[comp].variable(var).causality if comp in self.system.components \
-            else self.system._var(comp, var)
+        kind = self.system.variable(comp, var).causality
         if kind == "parameter":
             raise ConfigError(f"cannot record parameter {ref}")
         return comp, var, kind

@@ -70,13 +70,14 @@ class System:
         self.bonds = self._bonds()
 
     # -- validation ------------------------------------------------------------
-    def _var(self, comp, var):
+    def variable(self, comp, var):
+        """The declaration of ``comp.var``; ConfigError naming what is unknown."""
         if comp not in self.components:
             raise ConfigError(f"unknown component {comp!r}; components: {', '.join(self.components)}")
         return self.components[comp].variable(var)
 
     def _check(self, c: Connection):
-        src, dst = self._var(*c.src), self._var(*c.dst)
+        src, dst = self.variable(*c.src), self.variable(*c.dst)
         if src.causality != "output":
             raise ConfigError(f"connection {c}: {'.'.join(c.src)} is a {src.causality}, not an output")
         if dst.causality == "output":

@@ -84,7 +84,8 @@ def default_run(tmp_path_factory):
 
 def test_outputs_and_no_leftovers(default_run):
     folder, out = default_run
-    assert sorted(p.name for p in out.iterdir()) == ["summary.json", "timeseries.csv", "transducer_and_voltage.png"]
+    assert sorted(p.name for p in out.iterdir()) == ["report.html", "summary.json", "timeseries.csv",
+                                                     "transducer_and_voltage.png"]
     assert sorted(p.name for p in folder.iterdir()) == ["out", "short.toml"]  # no temporary folder left
 
 
