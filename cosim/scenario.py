@@ -66,10 +66,12 @@ class Scenario:
     def with_fmus(self, names, folder: Path, fmi_version: int = 3) -> "Scenario":
         """A copy in which the named in-process components (or ``'all'``) are
         replaced by FMUs built from the same classes into ``folder``; their
-        parameter sets are expanded into plain parameters."""
+        parameter sets are expanded into plain parameters.  ``'all'`` leaves
+        components that already are FMUs as they are."""
         from .export.fmu import build_fmu
 
-        names = [n for n in self.components if names == "all" or n in names]
+        names = [n for n, spec in self.components.items()
+                 if (not spec["type"].endswith(".fmu") if names == "all" else n in names)]
         components = copy.deepcopy(self.components)
         for name in names:
             spec = components[name]

@@ -1,4 +1,4 @@
 """Subcommands of ``tpms-cosim``; each module has ``register(subparsers)``."""
-from . import report, run
+from . import export, report, run
 
-SUBCOMMANDS = [run, report]
+SUBCOMMANDS = [run, report, export]

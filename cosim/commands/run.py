@@ -1,6 +1,9 @@
-"""``tpms-cosim run [SCENARIO] [--out DIR] [--set C.P=V ...] [--step S] [--algorithm A] [--profile P]``."""
+"""``tpms-cosim run [SCENARIO] [--out DIR] [--set C.P=V ...] [--step S] [--algorithm A] [--profile P]
+[--as-fmu NAME,...|all]``; SCENARIO may also be an SSP archive (``system.ssp``)."""
 from __future__ import annotations
 
+import contextlib
+import tempfile
 from pathlib import Path
 
 from .. import scenario as scenarios
@@ -18,16 +21,25 @@ def register(sub):
     run.add_argument("--algorithm", choices=ALGORITHMS, help="coupling algorithm")
     run.add_argument("--profile", metavar="FILE_OR_CYCLE",
                      help="drive the scenario's wheel along a GPS trace or standard cycle (duration: the profile's)")
+    run.add_argument("--as-fmu", metavar="NAME,...|all",
+                     help="run these components (or all) as FMI 3.0 FMUs built from the same classes")
     run.set_defaults(func=command)
 
 
 def command(args) -> int:
+    with contextlib.ExitStack() as stack:  # the temporary folders of an SSP's and of --as-fmu's FMUs
+        return _command(args, stack)
+
+
+def _command(args, stack) -> int:
     from ..report import budget_table, write_outputs
     from ..run import run
 
-    scenario = scenarios.load(args.scenario)
+    scenario = load_scenario(args.scenario, stack)
     if args.profile:
         scenario = scenario.with_profile(args.profile)
+    if args.as_fmu:
+        scenario = as_fmus(scenario, args.as_fmu, stack)
     if args.step is not None and not args.step > 0:
         raise ConfigError(f"--step must be > 0 s, got {args.step}")
     result = run(scenario, parse_set(args.set), args.step, args.algorithm)
@@ -36,3 +48,22 @@ def command(args) -> int:
     print(budget_table(result))
     print(f"results written to {out}")
     return 0
+
+
+def load_scenario(ref, stack):
+    """A scenario file or built-in name, or an SSP archive extracted into a temporary folder."""
+    if ref is not None and ref.endswith(".ssp"):
+        from ..export.ssp import open_ssp
+        return stack.enter_context(open_ssp(ref))
+    return scenarios.load(ref)
+
+
+def as_fmus(scenario, spec: str, stack):
+    """``--as-fmu generator,load`` or ``all``: those components as FMUs in a temporary folder."""
+    names = "all" if spec.strip() == "all" else [n.strip() for n in spec.split(",") if n.strip()]
+    unknown = [n for n in names if n not in scenario.components] if names != "all" else []
+    if unknown or not names:
+        raise ConfigError(f"--as-fmu {spec!r}: unknown component(s) {', '.join(unknown) or '(none given)'}; "
+                          f"components: {', '.join(scenario.components)}")
+    folder = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="cosim_as_fmu_")))
+    return scenario.with_fmus(names, folder)

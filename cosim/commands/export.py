@@ -1,0 +1,62 @@
+"""``tpms-cosim export-fmu NAME|--all [--fmi 3|2] [--out DIR]`` and
+``tpms-cosim export-ssp SCENARIO [--fmi 3|2] --out system.ssp``."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from .. import scenario as scenarios
+from ..errors import ConfigError
+
+
+def register(sub):
+    fmu = sub.add_parser("export-fmu", help="build co-simulation FMUs of components (FMI 3.0 or 2.0)")
+    fmu.add_argument("names", nargs="*", metavar="NAME", help="component(s) of cosim.export.fmu.COMPONENTS")
+    fmu.add_argument("--all", action="store_true", help="every component of cosim.export.fmu.COMPONENTS")
+    fmu.add_argument("--fmi", type=int, choices=(2, 3), default=3, help="FMI version (default 3)")
+    fmu.add_argument("--out", type=Path, default=Path("fmus/build"),
+                     help="output folder; the FMUs go to OUT/fmi<version>/<Class>.fmu (default fmus/build)")
+    fmu.set_defaults(func=export_fmu)
+    ssp = sub.add_parser("export-ssp", help="write a scenario as an SSP 1.0 archive with its components as FMUs")
+    ssp.add_argument("scenario", help="scenario TOML file or built-in name")
+    ssp.add_argument("--fmi", type=int, choices=(2, 3), default=3,
+                     help="FMI version of the FMUs inside (default 3; libcosim needs 2)")
+    ssp.add_argument("--out", type=Path, required=True, help="the .ssp file to write")
+    ssp.set_defaults(func=export_ssp)
+
+
+def export_fmu(args) -> int:
+    from fmpy.validation import validate_fmu
+
+    from ..export.fmu import COMPONENTS, build_fmu
+
+    names = selected_components(args.names, args.all, COMPONENTS)
+    problems = 0
+    for name in names:
+        path = build_fmu(COMPONENTS[name], args.out / f"fmi{args.fmi}", fmi_version=args.fmi)
+        found = validate_fmu(str(path))
+        problems += len(found)
+        print(f"{name:12s} FMI {args.fmi}.0  {path}  " + ("valid" if not found else "INVALID: " + "; ".join(found)))
+    return 1 if problems else 0
+
+
+def selected_components(names, everything: bool, components) -> list[str]:
+    """The names asked for: ``--all`` or a non-empty list of known components."""
+    if everything == bool(names):
+        raise ConfigError("export-fmu needs component names or --all (not both); "
+                          f"components: {', '.join(components)}")
+    unknown = [n for n in names if n not in components]
+    if unknown:
+        raise ConfigError(f"unknown component(s) {', '.join(unknown)}; valid: {', '.join(components)}")
+    return list(components) if everything else list(dict.fromkeys(names))
+
+
+def export_ssp(args) -> int:
+    from ..export.ssp import write_ssp
+
+    if args.out.suffix != ".ssp":
+        raise ConfigError(f"--out {args.out}: an SSP archive must end in .ssp")
+    scenario = scenarios.load(args.scenario)
+    write_ssp(scenario, args.out, fmi_version=args.fmi)
+    print(f"{args.out}: scenario {scenario.name!r}, {len(scenario.components)} components as FMI {args.fmi}.0 FMUs "
+          f"({', '.join(scenario.components)})")
+    return 0
