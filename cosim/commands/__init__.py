@@ -1,4 +1,4 @@
 """Subcommands of ``tpms-cosim``; each module has ``register(subparsers)``."""
-from . import export, report, run
+from . import export, profile, report, run
 
-SUBCOMMANDS = [run, report, export]
+SUBCOMMANDS = [run, report, profile, export]

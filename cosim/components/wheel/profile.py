@@ -1,0 +1,201 @@
+"""Wheel drive replaying a driving profile (GPS trace or standard cycle) through the drive loop.
+
+At initialisation the profile is read and cleaned (:mod:`cosim.profiles`) and
+the drive loop (:mod:`.drive_loop`) is simulated over the whole of it at
+``loop_step_s``, giving the vehicle speed v_k and acceleration a_k on a
+uniform grid.  Between grid points the speed is the cubic Hermite
+interpolant of (v_k, a_k) (C1 speed, continuous acceleration); acceleration
+and distance are its exact derivative and integral, so the rim kinematics are
+consistent at every instant (SI)::
+
+    v(s) = c0 + c1 s + c2 s^2 + c3 s^3,  s = (t - t_k)/h in [0, 1],
+           c0 = v_k, c1 = h a_k, c2 = 3(v_k+1 - v_k) - h(2 a_k + a_k+1),
+           c3 = 2(v_k - v_k+1) + h(a_k + a_k+1)
+    a    = dv/dt,   x = x_k + h * integral_0^s v(s') ds'     (x_0 = 0)
+    theta = theta0 - x / R0,  dtheta/dt = -v / R0,  d2theta/dt2 = -a / R0
+
+(rolling without slip, thesis ch. 2; the hub moves along +x, no vertical
+motion).  The outputs are those of
+:class:`~.vehicle.AnalyticVehicleDrive`, plus the reference speed, the
+distance and the drive force.  The state is the time alone (the response is
+precomputed), so get/set state rolls the block back exactly; a step beyond the
+profile's end is a ConfigError.
+
+The profile is not a number: give it as ``parameters = { profile = "FILE or
+cycle name" }`` in a scenario, or ``tpms-cosim run --profile``.
+"""
+from __future__ import annotations
+
+import dataclasses
+import functools
+from pathlib import Path
+
+import numpy as np
+
+from ...block import Block, out, param
+from ...errors import ConfigError
+from ...metrics import rms
+from .drive_loop import DriverSpec, Vehicle, design, simulate
+
+KMH = 1 / 3.6  # m/s per km/h
+
+VEHICLE_PARAMETERS = (
+    param("mass_kg", 1300.0, "kg", "vehicle mass with driver (compact car, EST)"),
+    param("drag_coefficient", 0.30, "1", "aerodynamic drag coefficient c_d (EST)"),
+    param("frontal_area_m2", 2.2, "m2", "frontal area A (EST)"),
+    param("rolling_resistance", 0.010, "1", "rolling resistance coefficient c_r (EST)"),
+    param("air_density_kg_m3", 1.204, "kg/m3", "air density (20 degC, 1 atm)"),
+    param("road_grade_rad", 0.0, "rad", "road grade angle phi (uphill > 0)"),
+    param("gravity_m_s2", 9.81, "m/s2", "gravitational acceleration g"),
+    param("max_accel_m_s2", 3.0, "m/s2", "traction force limit / mass (EST)"),
+    param("max_decel_m_s2", 8.0, "m/s2", "braking force limit / mass (EST)"),
+    param("actuator_time_constant_s", 0.2, "s", "powertrain / brake response lag tau (EST)"),
+)
+DRIVER_PARAMETERS = (
+    param("crossover_rad_s", 1.0, "rad/s", "driver loop crossover frequency target"),
+    param("integral_ratio", 4.0, "1", "PI integral time T_i = integral_ratio / crossover"),
+    param("design_speed_kmh", 50.0, "km/h", "speed at which the plant is linearised for the design"),
+    param("loop_step_s", 0.05, "s", "sample time of the discrete drive loop"),
+    param("feedforward", 1.0, "1", "1: driver feeds forward m dv_ref/dt + F_road(v_ref); 0: feedback only"),
+    param("anti_windup", 1.0, "1", "1: back-calculation anti-windup; 0: none"),
+)
+BOOLEAN_PARAMETERS = ("feedforward", "anti_windup")
+
+
+@dataclasses.dataclass(frozen=True)
+class Kinematics:
+    """The precomputed response: rows [x, c0, c1, c2, c3, v_ref, dv_ref, F, dF] per grid interval."""
+
+    step_s: float
+    end_s: float
+    table: np.ndarray
+
+
+class ProfileDrive(Block):
+    """Rim kinematics of a car driven along a cleaned profile by the PI drive loop."""
+
+    variables = (
+        param("rolling_radius_m", 0.31725, "m", "rolling radius R0 of a 195/65 R15 tyre"),
+        param("initial_angle_rad", 0.0, "rad", "wheel angle theta at t = 0"),
+        *VEHICLE_PARAMETERS, *DRIVER_PARAMETERS,
+        out("wheel_angle_rad", "rad", "wheel angle theta"),
+        out("wheel_speed_rad_s", "rad/s", "wheel angular speed dtheta/dt"),
+        out("wheel_accel_rad_s2", "rad/s2", "wheel angular acceleration"),
+        out("hub_velocity_x_m_s", "m/s", "hub velocity along the road"),
+        out("hub_velocity_y_m_s", "m/s", "hub vertical velocity"),
+        out("hub_accel_x_m_s2", "m/s2", "hub acceleration along the road"),
+        out("hub_accel_y_m_s2", "m/s2", "hub vertical acceleration"),
+        out("vehicle_speed_kmh", "km/h", "vehicle speed"),
+        out("reference_speed_kmh", "km/h", "speed of the cleaned profile the driver tracks"),
+        out("distance_m", "m", "distance travelled since t = 0"),
+        out("drive_force_N", "N", "traction (> 0) or braking (< 0) force at the wheels"),
+    )
+    metric_variables = ("vehicle_speed_kmh", "reference_speed_kmh", "distance_m")
+
+    def __init__(self, name, parameters=None, batch_shape=()):
+        self.profile = None
+        self.kinematics: Kinematics | None = None
+        super().__init__(name, parameters, batch_shape)
+
+    def set_parameters(self, values):
+        """As :meth:`Block.set_parameters`, plus ``profile``: a trace file or cycle name (text)."""
+        values = dict(values)
+        if "profile" in values:
+            self.profile = str(values.pop("profile"))
+        super().set_parameters(values)
+
+    def validate_parameters(self):
+        if self.profile is None:
+            raise ConfigError(f"component {self.name!r}: no profile; set parameters.profile to a trace file "
+                              f"or cycle name, or use tpms-cosim run --profile")
+        self.require_positive("rolling_radius_m")
+
+    def initialize(self, t0=0.0):
+        super().initialize(t0)
+        self.kinematics = self.compute_kinematics()
+
+    def compute_kinematics(self) -> Kinematics:
+        """The drive loop's response over the whole profile (cached per profile and parameters)."""
+        self.validate_parameters()
+        values = {n: self._scalar(n) for n in self.params}
+        vehicle = Vehicle(**{p.name: values[p.name] for p in VEHICLE_PARAMETERS})
+        driver = DriverSpec(**{p.name: bool(values[p.name]) if p.name in BOOLEAN_PARAMETERS else values[p.name]
+                               for p in DRIVER_PARAMETERS})
+        return _kinematics(*_profile_key(self.profile), vehicle, driver)
+
+    def outputs(self):
+        kin = self.kinematics
+        k = min(int(self.time / kin.step_s), len(kin.table) - 1)
+        s = self.time / kin.step_s - k
+        x0, c0, c1, c2, c3, vr, dvr, f, df = kin.table[k].tolist()
+        h, r0 = kin.step_s, float(self.params["rolling_radius_m"])
+        v = c0 + s * (c1 + s * (c2 + s * c3))
+        a = (c1 + s * (2 * c2 + 3 * s * c3)) / h
+        x = x0 + h * s * (c0 + s * (c1 / 2 + s * (c2 / 3 + s * c3 / 4)))
+        values = {"wheel_angle_rad": float(self.params["initial_angle_rad"]) - x / r0,
+                  "wheel_speed_rad_s": -v / r0, "wheel_accel_rad_s2": -a / r0,
+                  "hub_velocity_x_m_s": v, "hub_velocity_y_m_s": 0.0, "hub_accel_x_m_s2": a,
+                  "hub_accel_y_m_s2": 0.0, "vehicle_speed_kmh": v / KMH,
+                  "reference_speed_kmh": (vr + s * dvr) / KMH, "distance_m": x, "drive_force_N": f + s * df}
+        return {n: self._array(value) if self.batch_shape else np.float64(value) for n, value in values.items()}
+
+    def advance(self, t, h):
+        if t + h > self.kinematics.end_s * (1 + 1e-12) + 1e-9:
+            raise ConfigError(f"component {self.name!r}: profile {self.profile} ends at "
+                              f"{self.kinematics.end_s:g} s; the run goes beyond it (tpms-cosim run "
+                              f"--profile sets the duration to the profile's)")
+
+    def metrics(self, series) -> dict:
+        t = series.index.to_numpy(dtype=float)
+        reference = series["reference_speed_kmh"].to_numpy(dtype=float)
+        distance = series["distance_m"].to_numpy(dtype=float)
+        return {"profile_duration_s": float(t[-1] - t[0]),
+                "profile_distance_km": float(np.trapezoid(reference, t)) * KMH / 1000.0,
+                "vehicle_distance_km": float(distance[-1] - distance[0]) / 1000.0,
+                "speed_tracking_rms_kmh": rms(series["vehicle_speed_kmh"] - series["reference_speed_kmh"])}
+
+    def _scalar(self, name) -> float:
+        values = np.unique(self.params[name])
+        if len(values) != 1:
+            raise ConfigError(f"{self.name}.{name}: a profile wheel takes one value for the whole batch")
+        return float(values[0])
+
+
+def _profile_key(ref: str) -> tuple[str, int]:
+    """(absolute path or cycle name, modification time) so that an edited file is read again."""
+    path = Path(ref)
+    return (str(path.resolve()), path.stat().st_mtime_ns) if path.is_file() else (ref, 0)
+
+
+@functools.lru_cache(maxsize=8)
+def _kinematics(ref: str, _mtime_ns: int, vehicle: Vehicle, driver: DriverSpec) -> Kinematics:
+    from ...profiles import load_profile
+
+    profile = load_profile(ref)
+    response = simulate(design(vehicle, driver), profile.time_s, profile.speed_m_s)
+    return Kinematics(driver.loop_step_s, float(response.time_s[-1] - response.time_s[0]),
+                      hermite_table(response, driver.loop_step_s))
+
+
+def hermite_table(response, h: float) -> np.ndarray:
+    """Per-interval rows [x_k, c0..c3, v_ref, dv_ref, F, dF] (module docstring)."""
+    v, a = response.speed_m_s, response.accel_m_s2
+    c0, c1 = v[:-1], h * a[:-1]
+    c2 = 3 * (v[1:] - v[:-1]) - h * (2 * a[:-1] + a[1:])
+    c3 = 2 * (v[:-1] - v[1:]) + h * (a[:-1] + a[1:])
+    x = np.concatenate([[0.0], np.cumsum(h * (c0 + c1 / 2 + c2 / 3 + c3 / 4))])[:-1]
+    vr, force = response.reference_m_s, response.force_N
+    return np.column_stack([x, c0, c1, c2, c3, vr[:-1], np.diff(vr), force[:-1], np.diff(force)])
+
+
+def profile_wheel(ref: str, old: dict | None = None) -> tuple[dict, float]:
+    """Scenario table of a profile wheel replaying ``ref`` (keeping the parameters of
+    ``old`` that a profile wheel has) and the profile's end time [s]."""
+    path = Path(ref)
+    profile = str(path.resolve()) if path.is_file() else ref
+    names = {v.name for v in ProfileDrive.variables if v.causality == "parameter"}
+    kept = {k: v for k, v in ((old or {}).get("parameters") or {}).items() if k in names}
+    spec = {"type": "wheel.profile:ProfileDrive", "parameters": {**kept, "profile": profile}}
+    wheel = ProfileDrive("wheel", spec["parameters"])
+    return spec, wheel.compute_kinematics().end_s
+
