@@ -112,7 +112,7 @@ def compare(ssp, step_s):
 def test_same_coupling_same_trajectories(frictionless_ssp):
     theirs, ours, state_only, feedthrough = compare(frictionless_ssp, H)
     assert len(theirs) == round(DURATION / H) and len(state_only) >= 15
-    assert theirs["pendulum.joint_speed_rad_s"].abs().max() > 1.0  # the pendulum swings
+    assert theirs["pendulum.shaft_speed_rad_s"].abs().max() > 1.0  # the pendulum swings
     difference = largest_relative_difference(theirs[state_only], ours)
     assert difference.max() < 1e-12, difference.sort_values().tail(3)
     # an output fed through from an input that changes is libcosim's one step late
