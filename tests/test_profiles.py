@@ -305,6 +305,16 @@ def test_nan_rows_are_removed():
     np.testing.assert_allclose(p.speed_m_s, 1.0)
 
 
+def test_invalid_positions_are_dropped():
+    t = np.arange(11.0)
+    trace = equator_trace(t, 10.0 * t)
+    trace.frame.loc[3, "lat_deg"] = 95.0                      # beyond the pole
+    trace.frame.loc[6, ["lat_deg", "lon_deg"]] = 0.0          # the (0, 0) of a receiver without fix
+    p = clean(trace, NO_SMOOTHING)
+    assert p.report["cleaning"]["invalid_positions"] == 2 and p.report["cleaning"]["nan_removed"] == 2
+    assert p.report["distance_km"] * 1000 == pytest.approx(100.0, rel=1e-9)   # straight line: nothing lost
+
+
 def test_speed_jump_is_rejected_and_interpolated():
     v = np.full(11, 10.0)
     v[5] = 40.0                        # 30 m/s in 1 s: 3 g

@@ -104,10 +104,6 @@ class Profile:
     raw_speed_m_s: np.ndarray
     report: dict = field(default_factory=dict)
 
-    @property
-    def duration_s(self) -> float:
-        return float(self.time_s[-1] - self.time_s[0])
-
 
 def clean(trace: RawTrace, params: CleanParams = CleanParams()) -> Profile:
     """Run the cleaning rules (module docstring) on ``trace``."""

@@ -47,10 +47,6 @@ class RawTrace:
     start_utc: str | None = None    # ISO time of the earliest sample, if the file has absolute times
     counts: dict = field(default_factory=dict)  # what the reader skipped, per reason
 
-    @property
-    def has_positions(self) -> bool:
-        return bool(self.frame[["lat_deg", "lon_deg"]].notna().all(axis=1).sum() >= 2)
-
 
 def read_text(path: Path) -> str:
     """The file's text (NUL bytes removed); ConfigError if missing, empty or binary."""
@@ -80,10 +76,8 @@ def make_trace(source, kind, time_s, lat=None, lon=None, speed=None, start_utc=N
     """Assemble and validate a :class:`RawTrace` (see the module rules)."""
     n = len(time_s)
     nan = np.full(n, np.nan)
-    frame = pd.DataFrame({"time_s": np.asarray(time_s, dtype=float),
-                          "lat_deg": nan if lat is None else np.asarray(lat, dtype=float),
-                          "lon_deg": nan if lon is None else np.asarray(lon, dtype=float),
-                          "speed_m_s": nan if speed is None else np.asarray(speed, dtype=float)})
+    values = (time_s, *(nan if x is None else x for x in (lat, lon, speed)))
+    frame = pd.DataFrame({name: np.asarray(x, dtype=float) for name, x in zip(COLUMNS, values)})
     trace = RawTrace(str(source), kind, frame, start_utc, dict(counts or {}))
     _validate(trace)
     return trace

@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import control
 import numpy as np
@@ -226,7 +226,3 @@ def _rk4_step(accel, v, force, u_sat, h, tau):
     k4 = accel(max(v + h * k3, 0.0), f_end)
     return max(v + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), 0.0)
 
-
-def design_report(loop: DriveLoopDesign) -> dict:
-    """The design's figures with the vehicle and driver parameters (JSON-ready)."""
-    return {**loop.figures, "vehicle": asdict(loop.vehicle), "driver": asdict(loop.driver)}
