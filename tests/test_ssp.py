@@ -244,3 +244,11 @@ def test_corrupt_fmu_and_cli_exit_code(ssp, tmp_path, capsys):
     (tmp_path / "garbage.ssp").write_text("garbage")
     assert main(["run", str(tmp_path / "garbage.ssp")]) == 2
     assert "not a readable SSP archive" in capsys.readouterr().err
+
+
+def test_export_ssp_errors_leave_no_file(tmp_path, capsys):
+    assert main(["export-ssp", str(tmp_path / "missing.toml"), "--out", str(tmp_path / "a.ssp")]) == 2
+    assert main(["export-ssp", "thesis_transient", "--out", str(tmp_path / "a.zip")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and "scenario file not found" in err[0] and "must end in .ssp" in err[1]
+    assert list(tmp_path.iterdir()) == []
