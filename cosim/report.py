@@ -28,12 +28,16 @@ def _relative(value):
     return "n/a" if value is None else f"{value:.2e}"
 
 
+MAX_CSV_ROWS = 200_000  # longer runs are written decimated (metrics use every step)
+
+
 def write_outputs(result, folder: Path):
     from .budget.html import run_report
 
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "summary.json").write_text(json.dumps(result.summary(), indent=2))
-    result.series.to_csv(folder / "timeseries.csv")
+    every = -(-len(result.series) // MAX_CSV_ROWS)
+    result.series.iloc[::every].to_csv(folder / "timeseries.csv")
     plot_run(result.series, folder / "transducer_and_voltage.png")
     (folder / "report.html").write_text(run_report(result))
 

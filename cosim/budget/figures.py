@@ -4,11 +4,21 @@ from __future__ import annotations
 import numpy as np
 
 
+MAX_POINTS = 20_000
+
+
 def plot_series(series, columns, fig):
-    """One panel per recorded variable, sharing the time axis [s]."""
+    """One panel per recorded variable, sharing the time axis [s]; long runs are
+    drawn as the min-max envelope of blocks of samples so no swing is lost."""
     axes = fig.subplots(len(columns), 1, sharex=True, squeeze=False)[:, 0]
+    block = -(-len(series) // MAX_POINTS)
+    groups = series[columns].groupby(np.arange(len(series)) // block)
+    low, high, times = groups.min(), groups.max(), series.index.to_numpy()[::block]
     for ax, col in zip(axes, columns):
-        ax.plot(series.index, series[col], lw=0.6)
+        if block > 1:
+            ax.fill_between(times, low[col], high[col], lw=0.3)
+        else:
+            ax.plot(series.index, series[col], lw=0.6)
         ax.set_ylabel(col.replace(".", ".\n", 1), fontsize=8)
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("time [s]")
