@@ -176,13 +176,14 @@ class Master:
         self.initialize(0.0)
         if on_start:
             on_start(self)
-        rows, times = [self._sample(keys)], [self.time]
+        n_rows = 1 + n_steps // record_every + (n_steps % record_every > 0)
+        rows, times = np.empty((n_rows, len(keys))), np.empty(n_rows)  # preallocated: hours of 1 ms steps
+        rows[0], times[0], row = self._sample(keys), self.time, 1
         start = wallclock.perf_counter()
         for k in range(1, n_steps + 1):
             self.step()
             if k % record_every == 0 or k == n_steps:
-                rows.append(self._sample(keys))
-                times.append(self.time)
+                rows[row], times[row], row = self._sample(keys), self.time, row + 1
         self.wall_time_s = wallclock.perf_counter() - start
         return pd.DataFrame(rows, index=pd.Index(times, name="time_s"), columns=list(record))
 
