@@ -204,6 +204,8 @@ BROKEN = {
     "unknown connector": (dict(edit=lambda t: t.replace('endConnector="terminal_current_A"',
                                                        'endConnector="i_A"', 1)), "no variable 'i_A'"),
     "missing FMU": (dict(drop=("resources/load.fmu",)), "component 'load': source 'resources/load.fmu' is not in"),
+    "FMU outside": (dict(edit=lambda t: t.replace('source="resources/load.fmu"', 'source="file:///etc/load.fmu"')),
+                    "source 'file:///etc/load.fmu' points outside the archive"),
     "unknown parameter": (dict(edit=lambda t: t.replace('name="resistance_ohm"', 'name="resistance"')),
                           "has no variable 'resistance'"),
     "bad value": (dict(edit=lambda t: t.replace('value="59.0"', 'value="fifty-nine"')),

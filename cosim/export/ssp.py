@@ -297,6 +297,8 @@ class _Reader:
         if parsed.scheme not in ("", "file") or parsed.netloc:
             raise self.error(f"{where}: source {uri!r} is not a file inside the archive")
         path = (self.base / urllib.parse.unquote(parsed.path)).resolve()
+        if not path.is_relative_to(self.base.resolve()):
+            raise self.error(f"{where}: source {uri!r} points outside the archive")
         if not path.is_file():
             raise self.error(f"{where}: source {uri!r} is not in the archive")
         return path
