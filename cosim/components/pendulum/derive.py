@@ -18,6 +18,10 @@ the energy ledger *in the rim frame*:
 so that d(T_rel)/dt = drive_power + q'^T Q_joint exactly; the joint torques
 (damping, transducer) take the rest.  Velocity-product terms of F are kept in
 ``drive_power`` through the M' term (they do no net work).
+
+``joint_map`` is B = dF/dT, the constant matrix that maps the joint torques T
+onto the generalised forces (Q_joint = B T); B^T q' are the joints' relative
+speeds [rad/s].
 """
 from __future__ import annotations
 
@@ -41,6 +45,7 @@ class Derivation:
     scalar: Callable           # math version -> (*mass rows, forcing, drive_power, kinetic)
     batch: Callable            # the same with NumPy, for batched variants
     expressions: dict          # the sympy expressions, for inspection and tests
+    joint_map: tuple = ()      # B = dF/dT as rows of floats (coordinate x joint)
 
 
 def derive(coordinates, parameters, torque_names, bodies, joint_torques) -> Derivation:
@@ -93,9 +98,25 @@ def derive(coordinates, parameters, torque_names, bodies, joint_torques) -> Deri
     if leftover:
         raise RuntimeError(f"derivation kept absolute hub terms {leftover}")
 
+    joint_map = force.jacobian(tq)
+    if joint_map.free_symbols:
+        raise RuntimeError(f"joint torques enter the forcing non-linearly: {joint_map}")
     args = (*q_syms, *qd_syms, *kin, *p, *tq)
-    rhs = [*mass.tolist(), list(force), drive, kinetic]
     return Derivation(tuple(coordinates), tuple(parameters), tuple(torque_names),
-                      sp.lambdify(args, rhs, modules="math", cse=True),
-                      sp.lambdify(args, rhs, modules="numpy", cse=True),
-                      {"mass_matrix": mass, "forcing": force, "kinetic": kinetic, "drive_power": drive})
+                      _evaluator(args, mass, force, drive, kinetic, "math"),
+                      _evaluator(args, mass, force, drive, kinetic, "numpy"),
+                      {"mass_matrix": mass, "forcing": force, "kinetic": kinetic, "drive_power": drive},
+                      tuple(tuple(float(v) for v in row) for row in joint_map.tolist()))
+
+
+def _evaluator(args, mass, force, drive, kinetic, module):
+    """``f(*args) -> (*mass rows, forcing, drive_power, kinetic)``, lambdified as one flat
+    list so that common subexpressions are shared across all of it (lambdify's cse
+    leaves nested lists alone)."""
+    n = len(force)
+    flat = sp.lambdify(args, [*mass, *force, drive, kinetic], modules=module, cse=True)
+
+    def evaluate(*values):
+        v = flat(*values)
+        return [*(v[i * n:(i + 1) * n] for i in range(n)), v[n * n:n * n + n], v[-2], v[-1]]
+    return evaluate
