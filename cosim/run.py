@@ -5,7 +5,7 @@ from dataclasses import dataclass
 
 import pandas as pd
 
-from . import ledger, metrics
+from . import ledger, metrics, regime
 from .budget.table import ledger_table
 from .master import Master
 from .scenario import Scenario
@@ -50,7 +50,7 @@ def run(scenario: Scenario, overrides=None, step_s=None, algorithm=None, record=
     balance = ledger.balance(system, start, end)
     energy = {f"{c}.{v}": e - start.get((c, v), 0.0) for (c, v), e in end.items()}
     figures = {**metrics.harvester_metrics(series, energy, scenario.duration_s),
-               **metrics.component_metrics(system, series)}
+               **metrics.component_metrics(system, series), **regime.window_metrics(series, scenario.analysis)}
     return RunResult(scenario, master.algorithm, h, series, balance, figures, master.steps, master.wall_time_s,
                      ledger_table(balance, system.stepping_order), parameter_rows(scenario, system))
 

@@ -11,6 +11,9 @@ A scenario names its components and where each comes from:
 ``parameter_set`` picks one of the class' named sets, ``parameters``
 overrides single values, and ``overrides`` (``{"load.resistance_ohm": 200}``,
 from ``--set`` on the command line) win over both.
+
+An optional ``[analysis]`` table (``start_s``, ``end_s`` [s]) sets the window
+over which steady-state metrics are computed (:mod:`cosim.regime`).
 """
 from __future__ import annotations
 
@@ -31,6 +34,7 @@ DEFAULT_SCENARIO = "thesis_transient"
 SCENARIO_KEYS = {"name", "description", "duration_s", "macro_step_s", "algorithm", "connections", "record"}
 COUPLING_KEYS = {"iterate", "tolerance", "max_iterations"}
 COMPONENT_KEYS = {"type", "parameter_set", "parameters"}
+ANALYSIS_KEYS = {"start_s", "end_s"}
 
 
 @dataclass
@@ -44,6 +48,7 @@ class Scenario:
     connections: list
     source: str                 # file the scenario came from
     record: list = field(default_factory=list)
+    analysis: dict = field(default_factory=dict)  # steady-state window {"start_s", "end_s"} [s]
     coupling: dict = field(default_factory=dict)  # Master options: iterate, tolerance, max_iterations
 
     def build(self, overrides: dict[str, float] | None = None) -> System:
@@ -145,7 +150,20 @@ def parse(text: str, source: str) -> Scenario:
         duration_s=_positive(head, "duration_s", source), macro_step_s=_positive(head, "macro_step_s", source),
         algorithm=str(head.get("algorithm", "gauss-seidel")), components=components,
         connections=list(head.get("connections", [])), source=source, record=list(head.get("record", [])),
-        coupling=coupling)
+        coupling=coupling, analysis=_analysis(data, source))
+
+
+def _analysis(data, source):
+    table = data.get("analysis", {})
+    bad = set(table) - ANALYSIS_KEYS if isinstance(table, dict) else {"(not a table)"}
+    if bad:
+        raise ConfigError(f"{source}: unknown key(s) in [analysis]: {', '.join(sorted(bad))}; "
+                          f"valid: {', '.join(sorted(ANALYSIS_KEYS))}")
+    for key in table:
+        _positive(table, key, f"{source}: [analysis]")
+    if table.get("start_s", 0.0) >= table.get("end_s", math.inf):
+        raise ConfigError(f"{source}: [analysis] start_s must be below end_s")
+    return {k: float(v) for k, v in table.items()}
 
 
 def _table(data, key, source):
