@@ -6,6 +6,7 @@ from dataclasses import dataclass
 import pandas as pd
 
 from . import ledger, metrics, regime
+from .budget.autonomy import autonomy_metrics
 from .budget.table import ledger_table
 from .master import Master
 from .scenario import Scenario
@@ -51,8 +52,10 @@ def run(scenario: Scenario, overrides=None, step_s=None, algorithm=None, record=
     energy = {f"{c}.{v}": e - start.get((c, v), 0.0) for (c, v), e in end.items()}
     figures = {**metrics.harvester_metrics(series, energy, scenario.duration_s),
                **metrics.component_metrics(system, series), **regime.window_metrics(series, scenario.analysis)}
+    table = ledger_table(balance, system.stepping_order)
+    figures.update(autonomy_metrics(table, figures, series, system.stepping_order, scenario.duration_s))
     return RunResult(scenario, master.algorithm, h, series, balance, figures, master.steps, master.wall_time_s,
-                     ledger_table(balance, system.stepping_order), parameter_rows(scenario, system))
+                     table, parameter_rows(scenario, system))
 
 
 def parameter_rows(scenario: Scenario, system) -> list[tuple]:

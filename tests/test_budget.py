@@ -125,3 +125,25 @@ def test_comparison_report_lists_every_run(tmp_path):
 def test_report_of_a_folder_without_results_is_a_user_error(tmp_path, capsys):
     assert main(["report", str(tmp_path)]) == 2
     assert "neither a run folder" in capsys.readouterr().err
+
+
+def test_autonomy_figures_from_a_known_ledger():
+    from cosim.budget.autonomy import autonomy_metrics
+
+    rows = [("pendulum", "in", "drive", 10.0), ("generator", "loss", "copper", 2.0),
+            ("storage", "loss", "leakage", 0.5), ("storage", "stored", "electric", -1.5),
+            ("node", "delivered", "sleep", 1.0), ("node", "delivered", "transmit", 3.0)]
+    table = pd.DataFrame(rows, columns=["component", "kind", "mechanism", "energy_J"])
+    t = np.linspace(0.0, 100.0, 101)
+    series = pd.DataFrame({"wheel.vehicle_speed_kmh": 36.0}, index=pd.Index(t))  # 10 m/s: 1 km
+    metrics = {"tpms_frames_due": 4, "tpms_frames_sent": 3, "harvested_electrical_J": 5.0}
+    out = autonomy_metrics(table, metrics, series, ["wheel", "pendulum", "generator", "storage", "node"], 100.0)
+    assert out["distance_km"] == pytest.approx(1.0)
+    assert out["tpms_frames_sent_fraction"] == 0.75
+    assert out["node_energy_J"] == 4.0 and out["energy_surplus_J"] == -1.5
+    assert out["energy_surplus_per_km_J"] == pytest.approx(-1.5)
+    assert out["energy_surplus_per_hour_J"] == pytest.approx(-54.0)
+    assert out["break_even_storage_input_power_W"] == pytest.approx(0.045)
+    assert out["mean_storage_input_power_W"] == pytest.approx(0.03)
+    no_node = autonomy_metrics(table, {"harvested_electrical_J": 5.0}, series, ["wheel", "generator", "load"], 100.0)
+    assert no_node == {"distance_km": pytest.approx(1.0), "harvested_energy_per_km_J": pytest.approx(5.0)}
