@@ -94,6 +94,7 @@ class Master:
     def _step_group(self, group, t, h):
         """Repeat the group's step with rollback until its coupling is consistent."""
         comps = self.system.components
+        self._refresh_feedthrough(group)  # start from outputs consistent with the fresh inputs from upstream
         saved = {n: comps[n].get_state() for n in group}
         for k in range(1, self.max_iterations + 1):
             used = {n: self._advance(n, t, h) for n in group}
@@ -142,6 +143,17 @@ class Master:
             comps[name].set_inputs(self._gather(name))
         self._check_finite()
 
+    def restore(self, states: dict):
+        """Set the named components' snapshots (from another run) and make the
+        outputs consistent again."""
+        for name, snapshot in states.items():
+            self.system.components[name].set_state(snapshot)
+        for name in self.system.stepping_order:
+            self._read(name)
+        self._refresh_feedthrough()
+        for name in self.system.stepping_order:
+            self.system.components[name].set_inputs(self._gather(name))
+
     def step(self):
         comps, t, h = self.system.components, self.time, self.h
         if self.algorithm == "jacobi":
@@ -165,15 +177,19 @@ class Master:
         self._refresh_feedthrough()
         self._check_finite()
 
-    def run(self, duration_s: float, record=(), record_every: int = 1, on_start=None) -> pd.DataFrame:
-        """Initialise, step to ``duration_s`` and return the recorded variables
+    def run(self, duration_s: float, record=(), record_every: int = 1, on_start=None,
+            t0: float = 0.0, states=None) -> pd.DataFrame:
+        """Initialise at ``t0``, step ``duration_s`` and return the recorded variables
         (``'component.variable'``, outputs or inputs) as a DataFrame indexed by time [s].
-        ``on_start(master)`` is called once the system is initialised."""
+        ``states`` (``{name: get_state() snapshot}``) continues those components
+        from an earlier run; ``on_start(master)`` is called once the system is initialised."""
         keys = [self._record_key(r) for r in record]
         n_steps = int(round(duration_s / self.h))
         if not math.isclose(n_steps * self.h, duration_s, rel_tol=1e-9, abs_tol=1e-12):
             raise ConfigError(f"duration {duration_s} s is not a multiple of the macro step {self.h} s")
-        self.initialize(0.0)
+        self.initialize(t0)
+        if states:
+            self.restore(states)
         if on_start:
             on_start(self)
         n_rows = 1 + n_steps // record_every + (n_steps % record_every > 0)

@@ -120,7 +120,8 @@ class System:
 
     def _gauss_seidel_order(self) -> list[str]:
         """Upstream first: strongly connected groups in topological order; inside a
-        group breadth-first from the members fed from outside it."""
+        group breadth-first from the members fed from outside it, one after the
+        other in declaration order."""
         names = list(self.components)
         edges = defaultdict(set)
         for c in self.connections:
@@ -138,14 +139,18 @@ class System:
         for gi in group_order:
             group = groups[gi]
             fed = [n for n in names if n in group and any(a not in group and n in edges[a] for a in names)]
-            queue, seen = deque(fed or [min(group, key=names.index)]), set()
-            while queue:
-                n = queue.popleft()
-                if n in seen:
-                    continue
-                seen.add(n)
-                order.append(n)
-                queue.extend(sorted((b for b in edges[n] if b in group), key=names.index))
+            seen = set()
+            # one entry at a time: a loop fed at several members (a chain whose last block
+            # also reads an outside signal) is stepped along the first entry's flow
+            for entry in fed or [min(group, key=names.index)]:
+                queue = deque([entry])
+                while queue:
+                    n = queue.popleft()
+                    if n in seen:
+                        continue
+                    seen.add(n)
+                    order.append(n)
+                    queue.extend(sorted((b for b in edges[n] if b in group), key=names.index))
             order.extend(n for n in names if n in group and n not in seen)
         return order
 

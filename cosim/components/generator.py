@@ -28,7 +28,9 @@ are exact too, so the generator's own ledger closes to rounding.  The
 mechanical side gets the same treatment: the output
 ``shaft_damping_Nms_per_rad`` = d(tau)/dw (quasi-static electrical damping
 kE*kT/(R_G + R_th) plus the friction slope) lets the driver linearise the
-torque over its step instead of holding it.  See docs/coupling.md.
+torque over its step instead of holding it.  A nonlinear load (rectifier,
+PMIC) reads the generator's own pair (``emf_V``, ``source_resistance_ohm``)
+to place its tangent at the operating point it will reach.  See docs/coupling.md.
 """
 from __future__ import annotations
 
@@ -92,6 +94,8 @@ class DCGenerator(Block):
         out("terminal_voltage_V", "V", "terminal voltage v_th + R_th*i",
             ("terminal_source_voltage_V", "terminal_resistance_ohm")),
         out("emf_V", "V", "back-EMF kE*w", ("shaft_speed_rad_s",)),
+        out("source_resistance_ohm", "Ohm", "R_G: with emf_V the source's Thevenin pair seen by a "
+            "nonlinear load (interface Jacobian -dv/di)"),
         energy("port", "shaft", "mechanical work received at the shaft"),
         energy("port", "terminal", "electrical energy received at the terminals (negative: delivered)"),
         energy("loss", "copper", "armature copper loss R_G*i^2"),
@@ -130,6 +134,7 @@ class DCGenerator(Block):
             "terminal_current_A": s["i"],
             "terminal_voltage_V": self.inputs["terminal_source_voltage_V"] + r_th * s["i"],
             "emf_V": p["emf_constant_Vs_per_rad"] * w,
+            "source_resistance_ohm": p["resistance_ohm"] + 0 * w,
             "E_port_shaft_J": s["E_shaft"],
             "E_port_terminal_J": s["E_terminal"],
             "E_loss_copper_J": s["E_copper"],

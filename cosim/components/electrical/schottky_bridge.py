@@ -1,0 +1,66 @@
+"""Passive full-bridge rectifier of four Schottky diodes (BAT54 class), SI.
+
+Each diode (see :class:`.bridge.Diode`)::
+
+    I = I_s(T)*(exp(V_j/(n*k*T/q)) - 1) + G(T)*V_j,    u = V_j + R_s*I      [A, V]
+    I_s(T) = I_s*2**((T - 25 degC)/10 K),   G(T) = G*2**((T - 25 degC)/10 K)
+
+The bridge's equations, its operating point between the generator and the
+storage and its tangent are in :mod:`.bridge`.  Two diodes conduct in series,
+so the harvest needs |e| > V_dc + 2*V_f: at the tenths of a volt a pendulum
+generator makes, the drops swallow most of it.
+
+Parameter sources: I_s, n, R_s are a least-squares fit (DS fit) of the BAT54
+datasheet's typical forward voltages 0.22 / 0.29 / 0.35 / 0.41 / 0.52 V at
+0.1 / 1 / 10 / 30 / 100 mA (25 degC; fit within 6 mV); the shunt G gives the
+datasheet's typical reverse leakage 0.5 uA at 25 V together with I_s (DS); the
+doubling of I_s and G every 10 K is an estimate (EST, DS: leakage "rising
+steeply at 85-125 degC").
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ...block import energy, param
+from ...errors import ConfigError
+from .arrays import value
+from .bridge import RECTIFIER_PORTS, BridgeRectifier, Diode, emission_voltage
+
+BAT54 = {"saturation_current_A": 2.2177e-8, "ideality": 1.0283, "series_resistance_ohm": 1.1544,
+         "reverse_current_A": 0.5e-6, "reverse_voltage_V": 25.0}
+
+
+class SchottkyBridge(BridgeRectifier):
+    """Four Schottky diodes in a full bridge (see module docstring)."""
+
+    loss_mechanism = "diodes"
+    parameter_sets = {"BAT54": {"source": "BAT54 datasheet typical values (forward fit, leakage at 25 V)",
+                                **BAT54}}
+    variables = (
+        param("saturation_current_A", BAT54["saturation_current_A"], "A",
+              "diode saturation current I_s at 25 degC (DS fit, BAT54)"),
+        param("ideality", BAT54["ideality"], "1", "emission coefficient n (DS fit, BAT54)"),
+        param("series_resistance_ohm", BAT54["series_resistance_ohm"], "Ohm",
+              "diode series resistance R_s (DS fit, BAT54)"),
+        param("reverse_current_A", BAT54["reverse_current_A"], "A",
+              "typical reverse leakage at reverse_voltage_V, 25 degC (DS, BAT54)"),
+        param("reverse_voltage_V", BAT54["reverse_voltage_V"], "V", "voltage of the leakage figure (DS)"),
+        param("temperature_C", 25.0, "degC", "diode temperature (tyre interior: -40 to 125 degC)", "tunable"),
+        *RECTIFIER_PORTS,
+        energy("loss", "diodes", "conduction and leakage loss of the four diodes"),
+    )
+
+    def validate_parameters(self):
+        self.require_positive("saturation_current_A", "ideality", "series_resistance_ohm", "reverse_voltage_V")
+        p = self.params
+        if not np.all(p["reverse_current_A"] > p["saturation_current_A"]):
+            raise ConfigError(f"{self.name}.reverse_current_A must exceed saturation_current_A "
+                              "(the leakage shunt adds to I_s)")
+
+    def element(self):
+        p = {k: value(v) for k, v in self.params.items()}
+        scale = 2.0 ** ((p["temperature_C"] - 25.0) / 10.0)
+        shunt = (p["reverse_current_A"] - p["saturation_current_A"]) / p["reverse_voltage_V"]
+        return Diode(p["saturation_current_A"] * scale, emission_voltage(p["ideality"], p["temperature_C"]),
+                     p["series_resistance_ohm"], shunt * scale)
+

@@ -1,0 +1,66 @@
+"""Supercapacitor (EDLC) with ESR and voltage-dependent leakage, at a temperature T, SI.
+
+The equations are the capacitor's (:mod:`.capacitor`: C dv/dt = i_dc - i_load - G v,
+v_T = v + ESR (i_dc - i_load), exact integration, same storage interface), with
+the leakage proportional to the voltage and the parts' temperature laws::
+
+    G(T)   = I_leak * 10**((T - 25 degC)/60 K) / V_rated      leakage  [S]
+    C(T)   = C   * (1 - 0.3*c(T)),   c(T) = clip((25 degC - T)/65 K, 0, 1)
+    ESR(T) = ESR * (1 + 4*c(T))
+
+so the leakage is I_leak at the rated voltage at 25 degC and ten times that at
+85 degC, and at -40 degC the capacitance is 30 % lower and the ESR five times
+higher.
+
+Parameter sources: 0.22 F, 5.5 V (DS); ESR 0.1 ohm prismatic or ~75 ohm coin
+cell type (DS); leakage ~2 uA at 25 degC, ~20 uA at 85 degC (EST, consistent
+with the DS "< 30 uA at 85 degC"); -30 % C and x5 ESR at the cold extreme (DS);
+their linear and exponential shapes between the anchor points are EST.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ...block import energy, param
+from .capacitor import STORAGE_LEDGER, STORAGE_PORTS, Capacitor
+
+COLD_SPAN_K = 65.0  # 25 degC down to -40 degC
+
+
+class Supercapacitor(Capacitor):
+    """0.22 F / 5.5 V EDLC with temperature-dependent C, ESR and leakage."""
+
+    parameter_sets = {
+        "prismatic": {"source": "0.22 F 5.5 V prismatic EDLC datasheet class (ESR 0.1 ohm)", "esr_ohm": 0.1},
+        "coin_cell": {"source": "0.22 F 5.5 V coin-cell EDLC datasheet class (ESR ~75 ohm)", "esr_ohm": 75.0},
+    }
+    variables = (
+        param("capacitance_F", 0.22, "F", "capacitance C at 25 degC (DS)"),
+        param("esr_ohm", 0.1, "Ohm", "ESR at 25 degC (DS: 0.1 prismatic, ~75 coin cell)"),
+        param("leakage_current_A", 2e-6, "A", "leakage current at the rated voltage, 25 degC (EST)"),
+        param("rated_voltage_V", 5.5, "V", "rated voltage V_rated (DS)"),
+        param("temperature_C", 25.0, "degC", "part temperature (tyre interior: -40 to 125 degC)"),
+        param("initial_voltage_V", 0.0, "V", "capacitor voltage at t0"),
+        *STORAGE_PORTS, *STORAGE_LEDGER,
+        energy("stored", "electric", "electric energy C*v^2/2"),
+    )
+
+    def validate_parameters(self):
+        self.require_positive("capacitance_F", "rated_voltage_V")
+        self.require_non_negative("esr_ohm", "leakage_current_A")
+
+    def initialize(self, t0=0.0):
+        p = self.params
+        cold = np.clip((25.0 - p["temperature_C"]) / COLD_SPAN_K, 0.0, 1.0)
+        self._parts = (p["capacitance_F"] * (1 - 0.3 * cold), p["esr_ohm"] * (1 + 4 * cold),
+                       p["leakage_current_A"] * 10.0 ** ((p["temperature_C"] - 25.0) / 60.0) / p["rated_voltage_V"])
+        super().initialize(t0)
+
+    def capacitance(self):
+        return self._parts[0]
+
+    def esr(self):
+        return self._parts[1]
+
+    def leakage_conductance(self):
+        return self._parts[2]
