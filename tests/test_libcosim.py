@@ -14,12 +14,17 @@ at t + h are consistent (docs/coupling.md).  Hence:
   round-off, and an unconnected feedthrough output (emf_V, the load's voltage_V) is
   libcosim's one step late;
 * with the generator's friction, the torque handed to the pendulum is evaluated at
-  the shaft speed of the step before: a first-order difference that halves with h.
+  the shaft speed of the step before: a first-order difference that halves with h;
+  the same holds for an electrical chain (active rectifier, supercapacitor, TPMS
+  node), whose rectifier places its tangent with the generator's emf of the step
+  before (its ``[coupling] iterate`` group is not used: libcosim does not iterate).
 """
 from __future__ import annotations
 
+import dataclasses
 import importlib.resources
 import time
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -34,6 +39,7 @@ from cosim.export.ssp import open_ssp, write_ssp
 from cosim.master import Master
 
 DEFAULT = (importlib.resources.files("cosim.scenarios") / "thesis_transient.toml").read_text()
+ELECTRICAL = Path(__file__).resolve().parents[1] / "scenarios" / "chain_active_supercap_tpms.toml"
 DURATION = 0.2
 H = 1e-3
 NS = 1_000_000_000  # libcosim's time unit: nanoseconds per second
@@ -96,6 +102,12 @@ def default_ssp(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
+def electrical_ssp(tmp_path_factory):
+    scenario = dataclasses.replace(scenarios.load(str(ELECTRICAL)), duration_s=DURATION)
+    return write_ssp(scenario, tmp_path_factory.mktemp("electrical") / "system.ssp", fmi_version=2)
+
+
+@pytest.fixture(scope="module")
 def frictionless_ssp(tmp_path_factory):
     return chain_ssp(tmp_path_factory.mktemp("frictionless"),
                      {"friction_torque_Nm": 0.0, "viscous_friction_Nms_per_rad": 0.0})
@@ -123,11 +135,12 @@ def test_same_coupling_same_trajectories(frictionless_ssp):
         assert late.max() < 1e-12 < largest_relative_difference(theirs[[name]], ours)[name]
 
 
-def test_default_chain_differs_at_first_order(default_ssp):
-    """With friction the two masters differ by O(h): the difference halves with h."""
+@pytest.mark.parametrize("ssp", ["default_ssp", "electrical_ssp"])
+def test_chain_differs_at_first_order(ssp, request):
+    """With friction (and a rectifier) the two masters differ by O(h): the difference halves with h."""
     gaps = []
     for step in (H, H / 2):
-        theirs, ours, state_only, _ = compare(default_ssp, step)
+        theirs, ours, state_only, _ = compare(request.getfixturevalue(ssp), step)
         gaps.append(largest_relative_difference(theirs[state_only], ours).max())
     assert 1e-4 < gaps[0] < 2e-2
     assert 1.7 < gaps[0] / gaps[1] < 2.3, gaps
