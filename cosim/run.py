@@ -24,6 +24,11 @@ class RunResult:
     wall_time_s: float
     ledger: pd.DataFrame        # the balance along the chain (cosim.budget.table)
     parameters: list            # (component, parameter, value, unit, description / source)
+    system: object = None       # the simulated System, in its final state
+
+    def final_states(self, names) -> dict:
+        """Snapshots of the named components at the end of the run."""
+        return {n: self.system.components[n].get_state() for n in names}
 
     def summary(self) -> dict:
         terms = self.balance.terms
@@ -38,15 +43,19 @@ class RunResult:
         }
 
 
-def run(scenario: Scenario, overrides=None, step_s=None, algorithm=None, record=None) -> RunResult:
+def run(scenario: Scenario, overrides=None, step_s=None, algorithm=None, record=None,
+        t0: float = 0.0, states=None) -> RunResult:
     """Simulate ``scenario`` (optionally with parameter overrides, another macro
-    step or algorithm) and return its series, ledger balance and metrics."""
+    step or algorithm) and return its series, ledger balance and metrics.
+    ``t0`` and ``states`` continue components from an earlier run (see
+    :meth:`RunResult.final_states`)."""
     system = scenario.build(overrides)
     h = step_s or scenario.macro_step_s
     master = Master(system, h, algorithm or scenario.algorithm, **scenario.coupling)
     record = list(record or dict.fromkeys(metrics.default_record(system) + scenario.record))
     start = {}
-    series = master.run(scenario.duration_s, record=record, on_start=lambda m: start.update(ledger.snapshot(m)))
+    series = master.run(scenario.duration_s, record=record, on_start=lambda m: start.update(ledger.snapshot(m)),
+                        t0=t0, states=states)
     end = ledger.snapshot(master)
     balance = ledger.balance(system, start, end)
     energy = {f"{c}.{v}": e - start.get((c, v), 0.0) for (c, v), e in end.items()}
@@ -55,7 +64,7 @@ def run(scenario: Scenario, overrides=None, step_s=None, algorithm=None, record=
     table = ledger_table(balance, system.stepping_order)
     figures.update(autonomy_metrics(table, figures, series, system.stepping_order, scenario.duration_s))
     return RunResult(scenario, master.algorithm, h, series, balance, figures, master.steps, master.wall_time_s,
-                     table, parameter_rows(scenario, system))
+                     table, parameter_rows(scenario, system), system)
 
 
 def parameter_rows(scenario: Scenario, system) -> list[tuple]:

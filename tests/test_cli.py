@@ -129,7 +129,9 @@ def test_summary_metrics_match_the_time_series(default_run):
     summary, series = load(default_run[1])
     m = summary["metrics"]
     assert set(m) == {"transducer_speed_rms_rad_s", "generator_terminal_voltage_rms_V",
-                      "generator_terminal_voltage_pp_V", "harvested_electrical_J", "mean_harvested_power_W"}
+                      "generator_terminal_voltage_pp_V", "harvested_electrical_J", "mean_harvested_power_W",
+                      "distance_km", "harvested_energy_per_km_J"}
+    assert m["harvested_energy_per_km_J"] == pytest.approx(m["harvested_electrical_J"] / m["distance_km"], rel=1e-12)
     assert m["harvested_electrical_J"] == -summary["energy_J"]["generator.E_port_terminal_J"]
     assert m["harvested_electrical_J"] > 0
     assert m["mean_harvested_power_W"] == pytest.approx(m["harvested_electrical_J"] / 0.2, rel=1e-12)

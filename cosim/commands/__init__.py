@@ -1,4 +1,4 @@
 """Subcommands of ``tpms-cosim``; each module has ``register(subparsers)``."""
-from . import export, profile, report, run, sweep
+from . import budget, export, profile, report, run, sweep
 
-SUBCOMMANDS = [run, report, profile, export, sweep]
+SUBCOMMANDS = [run, report, profile, export, sweep, budget]

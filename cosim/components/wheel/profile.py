@@ -112,6 +112,7 @@ class ProfileDrive(Block):
 
     def initialize(self, t0=0.0):
         super().initialize(t0)
+        self.state["start_s"] = np.asarray(float(t0))  # the profile starts when the block does
         self.kinematics = self.compute_kinematics()
 
     def compute_kinematics(self) -> Kinematics:
@@ -125,8 +126,9 @@ class ProfileDrive(Block):
 
     def outputs(self):
         kin = self.kinematics
-        k = min(int(self.time / kin.step_s), len(kin.table) - 1)
-        s = self.time / kin.step_s - k
+        elapsed = self.time - float(self.state["start_s"])
+        k = min(int(elapsed / kin.step_s), len(kin.table) - 1)
+        s = elapsed / kin.step_s - k
         x0, c0, c1, c2, c3, vr, dvr, f, df = kin.table[k].tolist()
         h, r0 = kin.step_s, float(self.params["rolling_radius_m"])
         v = c0 + s * (c1 + s * (c2 + s * c3))
@@ -140,7 +142,7 @@ class ProfileDrive(Block):
         return {n: self._array(value) if self.batch_shape else np.float64(value) for n, value in values.items()}
 
     def advance(self, t, h):
-        if t + h > self.kinematics.end_s * (1 + 1e-12) + 1e-9:
+        if t + h - float(self.state["start_s"]) > self.kinematics.end_s * (1 + 1e-12) + 1e-9:
             raise ConfigError(f"component {self.name!r}: profile {self.profile} ends at "
                               f"{self.kinematics.end_s:g} s; the run goes beyond it (tpms-cosim run "
                               f"--profile sets the duration to the profile's)")

@@ -1,0 +1,99 @@
+"""Energy budget over a long time: driving profiles and parking, one after the other.
+
+``phases`` are driving profiles (a trace file or a cycle name, replayed by the
+scenario's wheel through the drive loop) or ``park:SECONDS`` (the car stands
+still).  Each phase is its own run; the electrical side (every component after
+the generator in stepping order: rectifier or PMIC, storage, node) carries
+its full state from one phase to the next (get/set state), so the storage
+voltage and the node's schedule continue.  While parked only the electrical
+side is simulated, with the generator's outputs at their start values (no
+current, no EMF) and a longer macro step (``park_step_s``): nothing mechanical
+moves, and the node integrates its events exactly whatever the step.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import pandas as pd
+
+from ..errors import ConfigError
+from ..scenario import Scenario
+
+PARK = "park:"
+
+
+@dataclass
+class Phase:
+    kind: str          # "drive" or "park"
+    ref: str           # profile reference, or the parking duration as text
+    duration_s: float | None = None
+
+
+def parse_phases(profiles, repeat: int = 1) -> list[Phase]:
+    if repeat < 1:
+        raise ConfigError(f"--repeat must be >= 1, got {repeat}")
+    phases = []
+    for ref in profiles:
+        if ref.startswith(PARK):
+            try:
+                seconds = float(ref[len(PARK):])
+            except ValueError:
+                seconds = -1.0
+            if not seconds > 0 or not math.isfinite(seconds):
+                raise ConfigError(f"--profile {ref!r}: expected park:SECONDS with SECONDS > 0")
+            phases.append(Phase("park", ref, seconds))
+        else:
+            phases.append(Phase("drive", ref))
+    return phases * repeat
+
+
+def electrical_side(scenario: Scenario) -> list[str]:
+    system = scenario.build()
+    order = system.stepping_order
+    if "generator" not in order:
+        raise ConfigError(f"{scenario.source}: the budget needs a component named 'generator'")
+    side = order[order.index("generator") + 1:]
+    if not side:
+        raise ConfigError(f"{scenario.source}: nothing downstream of the generator to carry between phases")
+    return side
+
+
+def parked(scenario: Scenario, keep, duration_s: float, step_s: float) -> Scenario:
+    """The scenario reduced to the components ``keep``, for ``duration_s`` at ``step_s``."""
+    def ends(text):
+        left, _, right = text.partition("->")
+        return {left.strip().split(".")[0], right.strip().split(".")[0]}
+
+    steps = max(1, round(duration_s / step_s))
+    groups = [[n for n in g if n in keep] for g in scenario.coupling.get("iterate", [])]
+    coupling = {**scenario.coupling, "iterate": [g for g in groups if len(g) > 1]}
+    return dataclasses.replace(
+        scenario, components={n: s for n, s in scenario.components.items() if n in keep},
+        connections=[c for c in scenario.connections if ends(c) <= set(keep)],
+        duration_s=steps * step_s, macro_step_s=step_s, coupling=coupling)
+
+
+def run_budget(scenario: Scenario, phases, park_step_s: float = 1.0, record=()):
+    """Run the phases in sequence; returns (phase table, concatenated series)."""
+    from ..run import run
+
+    keep = electrical_side(scenario)
+    states, t0, rows, pieces = None, 0.0, [], []
+    for k, phase in enumerate(phases):
+        sc = scenario.with_profile(phase.ref) if phase.kind == "drive" else \
+            parked(scenario, keep, phase.duration_s, park_step_s)
+        result = run(sc, record=record or None, t0=t0, states=states)
+        states = result.final_states(keep)
+        series = result.series
+        rows.append({"phase": k, "kind": phase.kind, "profile": phase.ref, "start_s": t0,
+                     "duration_s": sc.duration_s, "macro_step_s": sc.macro_step_s,
+                     "wall_time_s": result.wall_time_s, **_scalars(result.metrics)})
+        pieces.append(series if not pieces else series.iloc[1:])
+        t0 += sc.duration_s
+    return pd.DataFrame(rows), pd.concat(pieces)
+
+
+def _scalars(metrics):
+    return {k: v for k, v in metrics.items() if v is None or isinstance(v, (int, float))}
