@@ -8,7 +8,9 @@ Terms come from the components' ``E_<kind>_<mechanism>_J`` outputs (see
 ``coupling`` is, bond by bond, the energy that the co-simulation's coupling
 destroyed (positive) or created (negative): what left one side of a power
 port minus what the other side received.  ``residual`` is what is left after
-that: the blocks' own integration error.
+that: the blocks' own integration error.  The relative residual divides by
+the energy the run drew on (input plus energy released from storage), so a
+parked run living on its supercapacitor is judged on what it used.
 """
 from __future__ import annotations
 
@@ -36,12 +38,19 @@ class Balance:
         return self.input_J - self.losses_J - self.stored_J - self.delivered_J
 
     @property
+    def sources_J(self) -> float:
+        """Energy the run drew on: the input plus what storage released (the sum of
+        the negative stored-energy changes), the scale of the relative residual."""
+        stored = self.terms.loc[self.terms.kind == "stored", "energy_J"]
+        return self.input_J + float(-stored[stored < 0].sum())
+
+    @property
     def relative_residual(self) -> float | None:
-        """residual / input; None when there was no input."""
-        return self.residual_J / self.input_J if self.input_J else None
+        """residual / sources; None when the run drew on no energy at all."""
+        return self.residual_J / self.sources_J if self.sources_J > 0 else None
 
     def as_dict(self) -> dict:
-        return {"input_J": self.input_J, "losses_J": self.losses_J, "stored_change_J": self.stored_J,
+        return {"input_J": self.input_J, "sources_J": self.sources_J, "losses_J": self.losses_J, "stored_change_J": self.stored_J,
                 "delivered_J": self.delivered_J, "residual_J": self.residual_J,
                 "relative_residual": self.relative_residual, "coupling_J": self.coupling_J,
                 "unexplained_J": self.residual_J - self.coupling_J,

@@ -147,3 +147,15 @@ def test_autonomy_figures_from_a_known_ledger():
     assert out["mean_storage_input_power_W"] == pytest.approx(0.03)
     no_node = autonomy_metrics(table, {"harvested_electrical_J": 5.0}, series, ["wheel", "generator", "load"], 100.0)
     assert no_node == {"distance_km": pytest.approx(1.0), "harvested_energy_per_km_J": pytest.approx(5.0)}
+
+
+def test_relative_residual_is_taken_on_the_energy_drawn():
+    from cosim.ledger import Balance
+
+    terms = pd.DataFrame([("storage", "stored", "electric", -2.0), ("node", "delivered", "sleep", 1.9),
+                          ("pendulum", "stored", "kinetic", 0.5), ("pendulum", "in", "drive", 0.6)],
+                         columns=["component", "kind", "mechanism", "energy_J"])
+    balance = Balance(terms, pd.DataFrame(columns=["bond", "energy_J"]), 0.6, 0.0, -1.5, 1.9, 0.0)
+    assert balance.sources_J == pytest.approx(2.6)        # 0.6 J in + 2 J out of the supercapacitor
+    assert balance.residual_J == pytest.approx(0.2)
+    assert balance.relative_residual == pytest.approx(0.2 / 2.6)
