@@ -39,7 +39,7 @@ from __future__ import annotations
 import numpy as np
 
 from ...block import Block, energy, out, param
-from .arrays import ValueState
+from .arrays import ValueState, value, where
 from .bridge import RECTIFIER_PORTS, Switch, cached, operating_point
 
 EFFICIENCY_LOG10_W = np.array([-6.0, -5.0, -4.0, -3.0])
@@ -100,9 +100,9 @@ class HarvestingPMIC(ValueState, Block):
     def flags(self):
         """(boost running, load switch closed) [bool arrays]; before the first step
         both follow the storage voltage (thresholds V_chgen and V_uv)."""
-        p, s, v_s = self.params, self.state, self.inputs["dc_source_voltage_V"]
-        running = np.where(np.isnan(s["running"]), v_s >= p["chgen_voltage_V"], s["running"] > 0)
-        load_on = np.where(np.isnan(s["load_on"]), v_s >= p["undervoltage_V"], s["load_on"] > 0)
+        p, s, v_s = self.params, self.state, value(self.inputs["dc_source_voltage_V"])
+        running = where(np.isnan(s["running"]), v_s >= p["chgen_voltage_V"], s["running"] > 0)
+        load_on = where(np.isnan(s["load_on"]), v_s >= p["undervoltage_V"], s["load_on"] > 0)
         return running, load_on
 
     def mode(self):
@@ -112,13 +112,13 @@ class HarvestingPMIC(ValueState, Block):
         sampling = running & (self.time - s["period_start"] < p["mppt_sample_s"])
         v_mpp = p["mppt_ratio"] * s["v_oc"]
         regulated = running & ~sampling & (v_mpp >= p["min_input_voltage_V"])
-        mode = np.where(v_s >= p["overvoltage_V"], OPEN,
-                        np.where(~running, COLD, np.where(regulated, REGULATED, OPEN)))
-        return mode, np.where(mode == COLD, p["coldstart_voltage_V"], np.where(mode == REGULATED, v_mpp, 0.0))
+        mode = where(v_s >= p["overvoltage_V"], OPEN,
+                        where(~running, COLD, where(regulated, REGULATED, OPEN)))
+        return mode, where(mode == COLD, p["coldstart_voltage_V"], where(mode == REGULATED, v_mpp, 0.0))
 
     def point(self):
         mode, v_reg = self.mode()
-        return cached(self, mode.tobytes() + np.asarray(v_reg).tobytes(), lambda: self._solve(mode, v_reg))
+        return cached(self, np.asarray(mode).tobytes() + np.asarray(v_reg).tobytes(), lambda: self._solve(mode, v_reg))
 
     def _solve(self, mode, v_reg):
         p, x = self.params, self.inputs
@@ -126,15 +126,15 @@ class HarvestingPMIC(ValueState, Block):
         bridge = operating_point(front, x["emf_V"], x["source_resistance_ohm"], v_reg, 0.0)
         is_open = mode == OPEN
         i_open = x["emf_V"] / (x["source_resistance_ohm"] + p["open_resistance_ohm"])
-        current = np.where(is_open, i_open, bridge.current_A)
-        p_in = np.where(is_open, 0.0, bridge.dc_voltage_V * bridge.dc_current_A)
-        eta = np.where(mode == COLD, np.where(p_in >= p["coldstart_power_W"], p["coldstart_efficiency"], 0.0),
+        current = where(is_open, i_open, bridge.current_A)
+        p_in = where(is_open, 0.0, bridge.dc_voltage_V * bridge.dc_current_A)
+        eta = where(mode == COLD, where(p_in >= p["coldstart_power_W"], p["coldstart_efficiency"], 0.0),
                        efficiency(p_in, v_reg))
-        i_q = np.where(self.flags()[0], p["quiescent_current_A"], 0.0)
+        i_q = where(self.flags()[0], p["quiescent_current_A"], 0.0)
         v_store, i_charge = self._output(eta * p_in, i_q)
         return {"mode": mode, "v_reg": v_reg, "current": current,
                 "voltage": x["emf_V"] - x["source_resistance_ohm"] * current,
-                "tangent": np.where(is_open, p["open_resistance_ohm"], bridge.resistance_ohm),
+                "tangent": where(is_open, p["open_resistance_ohm"], bridge.resistance_ohm),
                 "p_in": p_in, "v_store": v_store, "i_charge": i_charge, "i_q": i_q}
 
     def _output(self, p_out, i_q):
@@ -144,7 +144,7 @@ class HarvestingPMIC(ValueState, Block):
         floor = self.params["floor_voltage_V"]
         b = v_th - r * i_q
         v = 0.5 * (b + np.sqrt(b * b + 4 * r * p_out))
-        v = np.where(v >= floor, v, v_th + r * (p_out / floor - i_q))
+        v = where(v >= floor, v, v_th + r * (p_out / floor - i_q))
         return v, p_out / np.maximum(v, floor)
 
     # -- block protocol -----------------------------------------------------------------
@@ -154,7 +154,7 @@ class HarvestingPMIC(ValueState, Block):
                 "terminal_resistance_ohm": op["tangent"], "terminal_voltage_V": op["voltage"],
                 "terminal_current_A": op["current"], "dc_current_A": op["i_charge"] - op["i_q"],
                 "dc_voltage_V": op["v_store"], "input_regulation_V": op["v_reg"],
-                "load_enable": self.flags()[1].astype(float),
+                "load_enable": value(self.flags()[1]),
                 "E_port_terminal_J": s["E_terminal"], "E_port_dc_J": s["E_dc"], "E_loss_frontend_J": s["E_frontend"],
                 "E_loss_conversion_J": s["E_conversion"], "E_loss_quiescent_J": s["E_quiescent"]}
 
@@ -174,12 +174,12 @@ class HarvestingPMIC(ValueState, Block):
         p, s = self.params, self.state
         running = self.flags()[0]
         in_window = running & (t - s["period_start"] < p["mppt_sample_s"])
-        s["v_oc_max"] = np.where(in_window, np.maximum(s["v_oc_max"], np.abs(self.inputs["emf_V"])), s["v_oc_max"])
+        s["v_oc_max"] = where(in_window, np.maximum(s["v_oc_max"], np.abs(self.inputs["emf_V"])), s["v_oc_max"])
         closes = in_window & (t + h - s["period_start"] >= p["mppt_sample_s"])
-        s["v_oc"] = np.where(closes, s["v_oc_max"], s["v_oc"])
+        s["v_oc"] = where(closes, s["v_oc_max"], s["v_oc"])
         new_period = running & (t + h - s["period_start"] >= p["mppt_period_s"])
-        s["period_start"] = np.where(new_period, s["period_start"] + p["mppt_period_s"], s["period_start"])
-        s["v_oc_max"] = np.where(new_period, 0.0, s["v_oc_max"])
+        s["period_start"] = where(new_period, s["period_start"] + p["mppt_period_s"], s["period_start"])
+        s["v_oc_max"] = where(new_period, 0.0, s["v_oc_max"])
 
     def _update_thresholds(self, t_next, v_store):
         p, s = self.params, self.state
@@ -187,8 +187,8 @@ class HarvestingPMIC(ValueState, Block):
         running = v_store >= p["chgen_voltage_V"]
         starts = ~was_running & running
         s["running"] = np.asarray(running, dtype=float)
-        s["period_start"] = np.where(starts, t_next, s["period_start"])
-        s["v_oc_max"] = np.where(starts, 0.0, s["v_oc_max"])
-        s["load_on"] = np.where(v_store < p["undervoltage_V"], 0.0,
-                                np.where(v_store >= p["undervoltage_V"] + p["undervoltage_hysteresis_V"],
+        s["period_start"] = where(starts, t_next, s["period_start"])
+        s["v_oc_max"] = where(starts, 0.0, s["v_oc_max"])
+        s["load_on"] = where(v_store < p["undervoltage_V"], 0.0,
+                                where(v_store >= p["undervoltage_V"] + p["undervoltage_hysteresis_V"],
                                          1.0, np.asarray(load_on, dtype=float)))

@@ -95,7 +95,7 @@ class ThinFilmCell(Storage):
         p, s = self.params, self.state
         soc = s["q"] / self.capacity_C()
         ocv = self.ocv(soc)
-        blocked = ((soc >= 1) & (s["v"] > ocv)) | ((soc <= 0) & (s["v"] < ocv))
+        blocked = ((soc >= 1) & (s["v"] >= ocv)) | ((soc <= 0) & (s["v"] <= ocv))
         g_cell = np.where(blocked, 0.0, 1 / p["internal_resistance_ohm"])
         g_leak = p["buffer_leakage_conductance_S"]
         i_net = self.inputs["dc_current_A"] - self.inputs["supply_current_A"]

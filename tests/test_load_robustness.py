@@ -1,0 +1,161 @@
+"""The load-robustness matrix: at the default macro step (1 ms), every load the
+generator can be given stays stable and matches a monolithic reference of the
+same circuit within 1 % on the harvested electrical energy.
+
+* direct resistive loads on the thesis transient (3 s, pendulum + generator +
+  resistor; reference: tests/monolithic.py with tolerances scaled to the load):
+  short circuit (a 1 uOhm resistor), 1, 59, 200, 1e4, 1e6 ohm and open circuit
+  (a 1 GOhm resistor: no current a volt-metre would notice);
+* each rectifier (passive BAT54 bridge, active bridge, PMIC) with each storage
+  (1 mF capacitor from 0 V, 0.22 F supercapacitor at 2.5 V, thin-film cell at
+  SoC 0.5) and a TPMS node in alert mode, the generator driven at a prescribed
+  speed W sin(2 pi 2.5 Hz t) (1 s; reference: tests/electrical_reference.py).
+
+``python tests/test_load_robustness.py`` prints the figures.
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+from electrical_reference import PMIC, Bridge, PrescribedDrive, chain, diode, switch  # noqa: E402
+from monolithic import scenario_params, thesis_chain  # noqa: E402
+
+from cosim import scenario  # noqa: E402
+from cosim.components.electrical.active_rectifier import ActiveRectifier  # noqa: E402
+from cosim.components.electrical.bridge import emission_voltage  # noqa: E402
+from cosim.components.electrical.capacitor import Capacitor  # noqa: E402
+from cosim.components.electrical.pmic import HarvestingPMIC, efficiency  # noqa: E402
+from cosim.components.electrical.schottky_bridge import SchottkyBridge  # noqa: E402
+from cosim.components.electrical.supercapacitor import Supercapacitor  # noqa: E402
+from cosim.components.electrical.thin_film_cell import ThinFilmCell  # noqa: E402
+from cosim.components.electrical.tpms_node import TPMSNode  # noqa: E402
+from cosim.components.generator import DCGenerator  # noqa: E402
+from cosim.master import Master  # noqa: E402
+from cosim.run import run  # noqa: E402
+from cosim.system import System  # noqa: E402
+
+STEP_S = 1e-3
+RESISTIVE_S = 3.0
+ELECTRICAL_S = 1.0
+LOADS_OHM = {"short (1 uOhm)": 1e-6, "1 ohm": 1.0, "59 ohm": 59.0, "200 ohm": 200.0, "10 kohm": 1e4,
+             "1 Mohm": 1e6, "open (1 GOhm)": 1e9}
+RECTIFIERS = {"bridge": SchottkyBridge, "active": ActiveRectifier, "pmic": HarvestingPMIC}
+STORAGES = {"capacitor": (Capacitor, {}), "supercap": (Supercapacitor, {"initial_voltage_V": 2.5}),
+            "cell": (ThinFilmCell, {})}
+# speed amplitudes [rad/s]: emf peaks of 2 V (empty capacitor; PMIC), 4.4 V (2.5 V supercap), 5.8 V (cell)
+AMPLITUDE = {"capacitor": 72.0, "supercap": 160.0, "cell": 210.0}
+NODE = {"alert_mode": 1.0, "frame_phase_s": 0.5, "measurement_phase_s": 0.2}
+
+
+def floats(block):
+    return {k: float(v) for k, v in block.params.items()}
+
+
+# -- resistive loads ------------------------------------------------------------------------------
+
+def resistive_case(load_ohm):
+    """(co-simulated, reference) harvested energy [J] of the thesis transient into ``load_ohm``."""
+    sc = scenario.load("thesis_transient")
+    sc.duration_s = RESISTIVE_S
+    overrides = {"load.resistance_ohm": load_ohm}
+    harvested = run(sc, overrides=overrides, step_s=STEP_S).metrics["harvested_electrical_J"]
+    params = scenario_params(sc.build(overrides))
+    r_total = params["generator"]["resistance_ohm"] + load_ohm
+    atol = np.array([1e-12, 1e-10, 1e-12 / r_total, 1e-16 * min(1.0, load_ohm / r_total)])
+    return harvested, thesis_chain(params, sc.duration_s, rtol=1e-10, atol=atol)[1]
+
+
+@pytest.mark.parametrize("load", LOADS_OHM)
+def test_resistive_load_matches_the_reference(load):
+    harvested, reference = resistive_case(LOADS_OHM[load])
+    assert np.isfinite(harvested) and reference > 0
+    assert harvested == pytest.approx(reference, rel=0.01)
+
+
+# -- rectifier x storage -----------------------------------------------------------------------
+
+def cosimulate(rectifier, storage, amplitude):
+    comps = {"drive": PrescribedDrive("drive", {"amplitude_rad_s": amplitude}), "generator": DCGenerator("generator"),
+             "rectifier": rectifier, "storage": storage, "node": TPMSNode("node", NODE)}
+    conns = ["drive -> generator", "generator -> drive", "generator -> rectifier", "rectifier -> generator",
+             "rectifier -> storage", "storage -> rectifier", "storage -> node", "node -> storage", "drive -> node"]
+    if isinstance(rectifier, HarvestingPMIC):
+        conns.append("rectifier.load_enable -> node.supply_enable")
+    master = Master(System(comps, conns), STEP_S, iterate=[["generator", "rectifier"]])
+    master.run(ELECTRICAL_S)
+    v = master.values
+    return {"harvested_J": -float(v[("generator", "E_port_terminal_J")]),
+            "to_storage_J": float(v[("storage", "E_port_dc_J")]), "voltage_V": float(v[("storage", "voltage_V")])}
+
+
+def reference_rectifier(name, block, v0, amplitude):
+    """The same rectifier for the reference, from the block's parameters."""
+    p = floats(block)
+    if name == "bridge":
+        el = block.element()
+        return Bridge(diode(float(el.saturation_A), float(el.emission_V), float(el.series_ohm), float(el.shunt_S)))
+    if name == "active":
+        body = diode(p["body_saturation_current_A"], float(emission_voltage(p["body_ideality"], 25.0)),
+                     p["on_resistance_ohm"], 1 / p["off_resistance_ohm"])
+        return Bridge(switch(p["on_resistance_ohm"], p["off_resistance_ohm"], p["threshold_V"]),
+                      (p["min_supply_V"], body, p["quiescent_current_A"]))
+    v_oc = floats(DCGenerator("g"))["emf_constant_Vs_per_rad"] * amplitude    # the sine's peak, sampled at t = 0.1 s
+    return PMIC({**p, "running": v0 >= p["chgen_voltage_V"], "v_oc": v_oc,
+                 "efficiency": lambda power, volts: float(efficiency(power, volts))},
+                switch(p["front_on_resistance_ohm"], p["open_resistance_ohm"], 0.0))
+
+
+def reference_storage(block):
+    if isinstance(block, ThinFilmCell):
+        p = floats(block)
+        return {"capacitance_F": p["buffer_capacitance_F"], "esr_ohm": p["buffer_esr_ohm"],
+                "leakage_conductance_S": p["buffer_leakage_conductance_S"], "initial_voltage_V": float(block.state["v"]),
+                "cell": (lambda soc: float(block.ocv(soc)), p["capacity_Ah"] * 3600, p["internal_resistance_ohm"],
+                         p["initial_state_of_charge"])}
+    return {"capacitance_F": float(block.capacitance()), "esr_ohm": float(block.esr()),
+            "leakage_conductance_S": float(block.leakage_conductance()), "initial_voltage_V": float(block.state["v"])}
+
+
+def electrical_case(rect_name, storage_name):
+    """(co-simulated, reference) figures of one rectifier with one storage."""
+    amplitude = 72.0 if rect_name == "pmic" else AMPLITUDE[storage_name]
+    cls, params = STORAGES[storage_name]
+    co = cosimulate(RECTIFIERS[rect_name]("rectifier"), cls("storage", params), amplitude)
+    rect, store = RECTIFIERS[rect_name]("r"), cls("s", params)
+    rect.initialize()
+    store.initialize()
+    storage = reference_storage(store)
+    node = floats(TPMSNode("n", NODE)) if storage["initial_voltage_V"] >= 1.9 else None   # else browned out
+    ref = chain({"amplitude_rad_s": amplitude, "frequency_Hz": 2.5}, floats(DCGenerator("g")),
+                reference_rectifier(rect_name, rect, storage["initial_voltage_V"], amplitude), storage,
+                ELECTRICAL_S, node=node)
+    return co, ref
+
+
+@pytest.mark.parametrize("storage", STORAGES)
+@pytest.mark.parametrize("rectifier", RECTIFIERS)
+def test_rectifier_with_storage_matches_the_reference(rectifier, storage):
+    co, ref = electrical_case(rectifier, storage)
+    assert co["harvested_J"] == pytest.approx(ref["harvested_J"], rel=0.01)
+    assert co["to_storage_J"] == pytest.approx(ref["to_storage_J"], rel=0.01)
+    assert co["voltage_V"] == pytest.approx(ref["voltage_V"], rel=0.01)
+
+
+if __name__ == "__main__":
+    print("| load | harvested [J] | reference [J] | error |\n|---|---|---|---|")
+    for name, ohm in LOADS_OHM.items():
+        h, r = resistive_case(ohm)
+        print(f"| {name} | {h:.5e} | {r:.5e} | {(h - r) / r:+.2e} |")
+    print("\n| rectifier | storage | harvested [J] | reference [J] | error | to storage [J] | reference [J] | error |")
+    print("|---|---|---|---|---|---|---|---|")
+    for rect in RECTIFIERS:
+        for store in STORAGES:
+            co, ref = electrical_case(rect, store)
+            print(f"| {rect} | {store} | {co['harvested_J']:.5e} | {ref['harvested_J']:.5e} | "
+                  f"{(co['harvested_J'] - ref['harvested_J']) / ref['harvested_J']:+.2e} | {co['to_storage_J']:.5e} | "
+                  f"{ref['to_storage_J']:.5e} | {(co['to_storage_J'] - ref['to_storage_J']) / ref['to_storage_J']:+.2e} |")
