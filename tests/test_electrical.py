@@ -377,3 +377,15 @@ def test_user_fmu_replaces_the_load(tmp_path):
     fmu_run = run(sc)
     for key in ("load.E_delivered_load_J", "storage.E_port_supply_J"):
         assert fmu_run.summary()["energy_J"][key] == pytest.approx(block_run.summary()["energy_J"][key], rel=1e-9)
+
+
+def test_batched_active_rectifier_mixes_its_modes_per_variant():
+    """Variants in body-diode and in switching mode in one batch equal the scalar blocks."""
+    inputs = {"emf_V": [2.0, 2.0, -1.0], "dc_source_voltage_V": [0.2, 0.6, 1.0], "dc_resistance_ohm": [0.1] * 3}
+    batch = ActiveRectifier("r", batch_shape=(3,))
+    batch.initialize(0.0)
+    out = steps(batch, {**inputs, "source_resistance_ohm": [60.5] * 3}, 1e-3, 1)
+    for k in range(3):
+        one = steps(block(ActiveRectifier), {n: v[k] for n, v in inputs.items()}, 1e-3, 1)
+        for name in ("terminal_voltage_V", "dc_current_A", "E_loss_quiescent_J", "E_port_dc_J"):
+            assert out[name][k] == pytest.approx(float(one[name]), rel=1e-12, abs=1e-18), name

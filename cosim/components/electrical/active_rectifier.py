@@ -84,10 +84,5 @@ class _Either:
         self.mask, self.first, self.second = mask, first, second
 
     def current(self, u, extra_ohm=0.0):
-        return self._pick(self.first.current(u, extra_ohm), self.second.current(u, extra_ohm))
-
-    def voltage(self, current):
-        return self._pick(self.first.voltage(current), self.second.voltage(current))
-
-    def _pick(self, a, b):
+        a, b = self.first.current(u, extra_ohm), self.second.current(u, extra_ohm)
         return tuple(np.where(self.mask, x, y) for x, y in zip(a, b))
