@@ -33,6 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from ...block import Block, out, param
+from . import RIM_KINEMATICS
 from ...errors import ConfigError
 from ...metrics import rms
 from .drive_loop import DriverSpec, Vehicle, design, simulate
@@ -78,14 +79,7 @@ class ProfileDrive(Block):
         param("rolling_radius_m", 0.31725, "m", "rolling radius R0 of a 195/65 R15 tyre"),
         param("initial_angle_rad", 0.0, "rad", "wheel angle theta at t = 0"),
         *VEHICLE_PARAMETERS, *DRIVER_PARAMETERS,
-        out("wheel_angle_rad", "rad", "wheel angle theta"),
-        out("wheel_speed_rad_s", "rad/s", "wheel angular speed dtheta/dt"),
-        out("wheel_accel_rad_s2", "rad/s2", "wheel angular acceleration"),
-        out("hub_velocity_x_m_s", "m/s", "hub velocity along the road"),
-        out("hub_velocity_y_m_s", "m/s", "hub vertical velocity"),
-        out("hub_accel_x_m_s2", "m/s2", "hub acceleration along the road"),
-        out("hub_accel_y_m_s2", "m/s2", "hub vertical acceleration"),
-        out("vehicle_speed_kmh", "km/h", "vehicle speed"),
+        *RIM_KINEMATICS,
         out("reference_speed_kmh", "km/h", "speed of the cleaned profile the driver tracks"),
         out("distance_m", "m", "distance travelled since t = 0"),
         out("drive_force_N", "N", "traction (> 0) or braking (< 0) force at the wheels"),

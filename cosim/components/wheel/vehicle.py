@@ -16,7 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ...block import Block, out, param
+from ...block import Block, param
+from . import RIM_KINEMATICS
 
 KMH = 1 / 3.6  # m/s per km/h
 
@@ -29,14 +30,7 @@ class AnalyticVehicleDrive(Block):
         param("accel_rate_per_s", 0.25, "1/s", "acceleration rate k (reproduces 111.67 turns in 20 s)"),
         param("rolling_radius_m", 0.31725, "m", "rolling radius R0 of a 195/65 R15 tyre"),
         param("initial_angle_rad", 0.0, "rad", "wheel angle theta at t = 0"),
-        out("wheel_angle_rad", "rad", "wheel angle theta"),
-        out("wheel_speed_rad_s", "rad/s", "wheel angular speed dtheta/dt"),
-        out("wheel_accel_rad_s2", "rad/s2", "wheel angular acceleration"),
-        out("hub_velocity_x_m_s", "m/s", "hub velocity along the road"),
-        out("hub_velocity_y_m_s", "m/s", "hub vertical velocity"),
-        out("hub_accel_x_m_s2", "m/s2", "hub acceleration along the road"),
-        out("hub_accel_y_m_s2", "m/s2", "hub vertical acceleration"),
-        out("vehicle_speed_kmh", "km/h", "vehicle speed"),
+        *RIM_KINEMATICS,
     )
 
     def validate_parameters(self):
