@@ -1,6 +1,6 @@
 """Export blocks as standard FMUs (see :mod:`cosim.export.fmu`).
 
-``COMPONENTS`` (name -> Block subclass, the blocks ``fmus/build_all.py``
+``COMPONENTS`` (name -> Block subclass, the blocks ``tpms-cosim export-fmu --all``
 exports) is resolved lazily so that importing this package, as every FMU's
 slave does, imports no component.
 """

@@ -60,7 +60,7 @@ from ..errors import ConfigError
 
 
 def _components() -> dict[str, type[Block]]:
-    """Blocks that ``fmus/build_all.py`` exports (name -> Block subclass); add new ones here.
+    """Blocks that ``tpms-cosim export-fmu --all`` exports (name -> Block subclass); add new ones here.
 
     Imported on first access of ``COMPONENTS`` (not at module import): an FMU's
     slave imports this module, and must import only its own block's dependencies.
