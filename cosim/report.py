@@ -43,18 +43,18 @@ def write_outputs(result, folder: Path):
 
 
 def plot_run(series, path: Path):
+    """Transducer joint speed and generator terminal voltage against time."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    panels = [(c, label) for c, label in (("pendulum.shaft_speed_rad_s", "joint speed [rad/s]"),
-                                           ("generator.terminal_voltage_V", "terminal voltage [V]")) if c in series]
-    fig, axes = plt.subplots(len(panels), 1, sharex=True, figsize=(8, 2.6 * len(panels)), squeeze=False)
-    for ax, (col, label) in zip(axes[:, 0], panels):
-        ax.plot(series.index, series[col], lw=0.6)
-        ax.set_ylabel(label)
-        ax.grid(alpha=0.3)
-    axes[-1, 0].set_xlabel("time [s]")
+    from .budget.figures import plot_series
+
+    columns = [c for c in ("pendulum.shaft_speed_rad_s", "generator.terminal_voltage_V") if c in series]
+    if not columns:
+        return
+    fig = plt.figure(figsize=(8, 2.6 * len(columns)))
+    plot_series(series, columns, fig)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
