@@ -181,9 +181,12 @@ class Block:
         self.time, self.state, self.inputs, self.params = copy.deepcopy(snapshot)
 
     # -- to implement ------------------------------------------------------
-    def metrics(self, series) -> dict:
+    @staticmethod
+    def metrics(series) -> dict:
         """Figures of merit of a finished run for ``summary.json``; ``series`` is a
-        DataFrame of the recorded ``metric_variables`` (column = variable name)."""
+        DataFrame of the recorded ``metric_variables`` (column = variable name).
+        A pure function of ``series``, so an FMU exported from the block reports
+        the same figures (:class:`cosim.fmu.FMUBlock` borrows it)."""
         return {}
 
     def validate_parameters(self):

@@ -17,13 +17,20 @@ uses: ``names``, ``variable``, ``output_dependencies``, ``ledger_names``,
   parameters go to the FMU at once, so direct-feedthrough outputs see them.
 * Values come back as NumPy 0-d float arrays; an FMU instance is scalar
   (``batch_shape == ()``).
+* An FMU exported by :func:`cosim.export.fmu.build_fmu` names its block class
+  in a tool annotation; when that class (in ``cosim``) is importable, the FMU
+  records the class' ``metric_variables`` and reports its ``metrics`` (pure
+  functions of the recorded series), so a run's summary is the same with the
+  block in-process or as an FMU.
 * A failed FMI call raises :class:`~cosim.errors.SimulationError` naming the
   FMU and the time, with the FMU's last log messages.
 """
 from __future__ import annotations
 
+import importlib
 import shutil
 import weakref
+import zipfile
 from collections import deque
 from ctypes import byref
 from pathlib import Path
@@ -33,6 +40,9 @@ import numpy as np
 
 from .block import CAUSALITIES, Variable, parse_ledger_name
 from .errors import ConfigError, SimulationError
+
+ANNOTATION_TOOL = "cosim"
+"""Tool name of the modelDescription annotation naming the exported block class."""
 
 _FLOAT_TYPES = {"Real", "Float64", "Float32"}
 # FMPy accessor suffix per FMI type (get<suffix> / set<suffix>)
@@ -84,6 +94,8 @@ class FMUBlock:
         if md.coSimulation is None:
             raise ConfigError(f"FMU {self.path.name} does not support co-simulation")
         self.model_description = md
+        self._block_class = _annotated_block_class(self.path, md.fmiMajorVersion)
+        self.metric_variables = getattr(self._block_class, "metric_variables", ())
         self.fmi_version = md.fmiMajorVersion
         if self.fmi_version not in (2, 3):
             raise ConfigError(f"FMU {self.path.name}: FMI {md.fmiVersion} is not supported (2.0 or 3.0)")
@@ -142,6 +154,10 @@ class FMUBlock:
 
     def ledger_names(self) -> list[str]:
         return [n for n in self.names("output") if parse_ledger_name(n)]
+
+    def metrics(self, series) -> dict:
+        """The exported block class' figures of merit (:meth:`cosim.block.Block.metrics`), if known."""
+        return self._block_class.metrics(series) if self._block_class else {}
 
     # -- parameters, inputs, outputs --------------------------------------
     def _check(self, name: str, causality: str) -> Variable:
@@ -372,6 +388,31 @@ class FMUBlock:
         if self._unzipdir is not None:
             shutil.rmtree(self._unzipdir, ignore_errors=True)
             self._unzipdir = None
+
+
+def _annotated_block_class(path: Path, fmi_version: int):
+    """The ``cosim`` block class an FMU's tool annotation names, or None (another
+    tool's FMU, or a class this installation does not have)."""
+    from xml.etree import ElementTree
+
+    try:
+        if path.is_dir():
+            root = ElementTree.parse(path / "modelDescription.xml").getroot()
+        else:
+            with zipfile.ZipFile(path) as archive:
+                root = ElementTree.fromstring(archive.read("modelDescription.xml"))
+    except (OSError, KeyError, zipfile.BadZipFile, ElementTree.ParseError):
+        return None
+    where = f"Annotations/Annotation[@type='{ANNOTATION_TOOL}']/Block" if fmi_version == 3 else \
+        f"VendorAnnotations/Tool[@name='{ANNOTATION_TOOL}']/Block"
+    element = root.find(where)
+    module_name, _, class_name = (element.get("class", "") if element is not None else "").partition(":")
+    if not module_name.startswith("cosim."):  # borrow only this package's code, never an arbitrary module
+        return None
+    try:
+        return getattr(importlib.import_module(module_name), class_name)
+    except (ImportError, AttributeError):
+        return None
 
 
 def load_fmu(path, name: str | None = None) -> FMUBlock:

@@ -3,6 +3,7 @@ with fmpy.simulate_fmu like their blocks, and an all-FMU run equals the in-proce
 from __future__ import annotations
 
 import importlib.resources
+from pathlib import Path
 
 import fmpy
 import numpy as np
@@ -10,8 +11,10 @@ import pandas as pd
 import pytest
 from fmpy.validation import validate_fmu
 
+from cosim import scenario
 from cosim.cli import main
 from cosim.export.fmu import COMPONENTS
+from cosim.run import run
 
 VERSIONS = (3, 2)
 H = 1e-3
@@ -140,3 +143,16 @@ def test_as_fmu_some_and_errors(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "unknown component(s) nope" in err
     assert not (tmp_path / "bad").exists()
+
+
+def test_all_fmu_chain_reports_the_same_metrics(tmp_path):
+    """The exported FMUs name their block classes, so an all-FMU run of the electrical
+    chain (storage, TPMS node: metric_variables and metrics) summarises like the blocks."""
+    chain = scenario.load(str(Path(__file__).resolve().parents[1] / "scenarios" / "chain_pmic_supercap_tpms.toml"))
+    chain.duration_s = 0.2
+    blocks, fmus = (run(sc) for sc in (chain, chain.with_fmus("all", tmp_path)))
+    assert {"storage_final_voltage_V", "tpms_frames_due", "energy_surplus_J"} <= set(blocks.metrics)
+    assert fmus.metrics.keys() == blocks.metrics.keys()
+    for name, value in blocks.metrics.items():
+        assert fmus.metrics[name] == (value if value is None else pytest.approx(value, rel=1e-9, abs=1e-300)), name
+    assert list(fmus.series.columns) == list(blocks.series.columns)

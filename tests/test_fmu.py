@@ -10,6 +10,7 @@ import textwrap
 import zipfile
 
 import numpy as np
+import pandas as pd
 import pytest
 
 fmpy = pytest.importorskip("fmpy")
@@ -137,20 +138,43 @@ def test_units_are_si():
     assert si_unit("furlong") is None
 
 
+def _rewritten(source, target, edit):
+    """A copy of the FMU ``source`` at ``target`` with ``edit`` applied to its modelDescription text."""
+    with zipfile.ZipFile(source) as zin, zipfile.ZipFile(target, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item)
+            zout.writestr(item, edit(data.decode()).encode() if item.filename == "modelDescription.xml" else data)
+    return target
+
+
+@pytest.mark.parametrize("v", VERSIONS)
+def test_exported_fmu_names_its_block_class(fmus, v, tmp_path):
+    """The tool annotation names the class, whose metrics the FMU block then borrows;
+    without it (another tool's FMU, or a class outside cosim) there are none."""
+    from cosim.components.electrical.capacitor import Capacitor
+
+    path = build_fmu(Capacitor, tmp_path, fmi_version=v)
+    annotated = FMUBlock(path, "storage")
+    assert annotated.metric_variables == ("voltage_V",)
+    series = pd.DataFrame({"voltage_V": [0.5, 1.25]}, index=[0.0, 1.0])
+    assert annotated.metrics(series) == {"storage_final_voltage_V": 1.25}
+    outsider = _rewritten(path, tmp_path / "outsider.fmu",
+                          lambda text: text.replace(f'class="{Capacitor.__module__}:', 'class="os:'))
+    for path in (fmus["exploding", v], outsider):  # ExplodingBlock lives in tests, not cosim
+        fb = FMUBlock(path, "x")
+        assert fb.metric_variables == () and fb.metrics(series) == {}
+
+
 def test_missing_dependencies_mean_all_inputs(fmus, tmp_path):
     """An FMU whose ModelStructure has no dependency information depends on all inputs."""
     source = fmus["generator", 3]
-    stripped = tmp_path / source.name
-    with zipfile.ZipFile(source) as zin, zipfile.ZipFile(stripped, "w") as zout:
-        for item in zin.infolist():
-            data = zin.read(item)
-            if item.filename == "modelDescription.xml":
-                text = data.decode()
-                for attr in ("dependencies", "dependenciesKind"):
-                    text = re.sub(rf' {attr}="[^"]*"', "", text)
-                data = text.replace('canGetAndSetFMUState="true"', 'canGetAndSetFMUState="false"').encode()
-            zout.writestr(item, data)
-    fb = FMUBlock(stripped, "gen")
+
+    def strip(text):
+        for attr in ("dependencies", "dependenciesKind"):
+            text = re.sub(rf' {attr}="[^"]*"', "", text)
+        return text.replace('canGetAndSetFMUState="true"', 'canGetAndSetFMUState="false"')
+
+    fb = FMUBlock(_rewritten(source, tmp_path / source.name, strip), "gen")
     inputs = tuple(fb.names("input"))
     assert all(deps == inputs for deps in fb.output_dependencies().values())
     fb.initialize(0.0)

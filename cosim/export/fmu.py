@@ -28,7 +28,9 @@ does the mapping:
 * ``to_xml`` is extended to write what pythonfmu cannot express by itself:
   ``ModelStructure`` output dependencies from ``Variable.depends_on``, exact
   (``repr``) start values, and for FMI 2.0 the ``UnitDefinitions``, ``unit``
-  attributes and ``InitialUnknowns`` (pythonfmu 0.7 writes none of these).
+  attributes and ``InitialUnknowns`` (pythonfmu 0.7 writes none of these);
+  a tool annotation names the block class, whose pure ``metrics`` an imported
+  FMU then reports too.
 
 Only numpy (and whatever the block itself imports) must be installed in the
 Python that executes the FMU: ``cosim`` and pythonfmu's runtime are bundled
@@ -57,6 +59,7 @@ import numpy as np
 
 from ..block import Block
 from ..errors import ConfigError
+from ..fmu import ANNOTATION_TOOL
 
 
 def _components() -> dict[str, type[Block]]:
@@ -297,7 +300,21 @@ class BlockSlave:
     def to_xml(self, model_options=None):
         root = super().to_xml(model_options or {})
         _complete_model_description(root, self)
+        _annotate_block_class(root, self)
         return root
+
+
+def _annotate_block_class(root: Element, slave: BlockSlave):
+    """Name the exported class in the tool annotations (``<Block class="module:Class"/>``),
+    so :class:`cosim.fmu.FMUBlock` can borrow its ``metrics`` and ``metric_variables``."""
+    cls = slave.block_class
+    block = Element("Block", {"class": f"{cls.__module__}:{cls.__qualname__}"})
+    if slave.fmi_version == 3:  # fmi3ModelDescription: Annotations come last
+        SubElement(SubElement(root, "Annotations"), "Annotation", {"type": ANNOTATION_TOOL}).append(block)
+        return
+    vendor = Element("VendorAnnotations")  # fmi2ModelDescription: right before ModelVariables
+    SubElement(vendor, "Tool", {"name": ANNOTATION_TOOL}).append(block)
+    root.insert(list(root).index(root.find("ModelVariables")), vendor)
 
 
 def _complete_model_description(root: Element, slave: BlockSlave):

@@ -124,7 +124,8 @@ class Storage(ValueState, Block):
         s["E_esr"] = s["E_esr"] + esr * i_net * i_net * h
         s.update(i_dc=i_dc, i_load=i_load)
 
-    def metrics(self, series):
+    @staticmethod
+    def metrics(series):
         return {"storage_final_voltage_V": float(series["voltage_V"].iloc[-1])} if "voltage_V" in series else {}
 
 

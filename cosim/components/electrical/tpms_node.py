@@ -118,7 +118,8 @@ class TPMSNode(ValueState, Block):
                 new[k][index] = s[k]
         self.state.update(new)
 
-    def metrics(self, series):
+    @staticmethod
+    def metrics(series):
         if series.empty:
             return {}
         last = series.iloc[-1]

@@ -141,7 +141,8 @@ class ProfileDrive(Block):
                               f"{self.kinematics.end_s:g} s; the run goes beyond it (tpms-cosim run "
                               f"--profile sets the duration to the profile's)")
 
-    def metrics(self, series) -> dict:
+    @staticmethod
+    def metrics(series) -> dict:
         t = series.index.to_numpy(dtype=float)
         reference = series["reference_speed_kmh"].to_numpy(dtype=float)
         distance = series["distance_m"].to_numpy(dtype=float)
