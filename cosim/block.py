@@ -112,6 +112,9 @@ class Block:
     parameter_sets: ClassVar[Mapping[str, Mapping[str, float]]] = {}
     """Named parameter sets; each maps parameter names to values and holds a
     ``"source"`` entry naming where the numbers come from."""
+    text_parameters: ClassVar[Mapping[str, str]] = {}
+    """Parameters that are text, not numbers (name -> description), e.g. a file
+    name; :meth:`set_parameters` keeps them in ``self.text`` (FMU: String)."""
 
     def __init__(self, name: str, parameters: Mapping[str, float] | None = None,
                  batch_shape: tuple[int, ...] = ()):
@@ -120,6 +123,7 @@ class Block:
         self._vars = {v.name: v for v in self.variables}
         self.params = {v.name: self._array(v.start) for v in self.variables if v.causality == "parameter"}
         self.inputs = {v.name: self._array(v.start) for v in self.variables if v.causality == "input"}
+        self.text = {name: "" for name in self.text_parameters}
         self.state: dict[str, np.ndarray] = {}
         self.time = 0.0
         self.set_parameters(parameters or {})
@@ -143,12 +147,17 @@ class Block:
         return [n for n in self.names("output") if parse_ledger_name(n)]
 
     # -- parameters, inputs, outputs --------------------------------------
-    def set_parameters(self, values: Mapping[str, float]):
+    def set_parameters(self, values: Mapping[str, float | str]):
         for key, value in values.items():
-            if key not in self.params:
+            if key in self.text:
+                if not isinstance(value, str):
+                    raise ConfigError(f"{self.name}.{key} is text ({self.text_parameters[key]}), got {value!r}")
+                self.text[key] = value
+            elif key in self.params:
+                self.params[key] = self._array(value)
+            else:
                 raise ConfigError(f"component {self.name!r} has no parameter {key!r}; "
-                                  f"valid: {', '.join(sorted(self.params))}")
-            self.params[key] = self._array(value)
+                                  f"valid: {', '.join(sorted([*self.params, *self.text]))}")
 
     def set_inputs(self, values: Mapping[str, np.ndarray]):
         for key, value in values.items():

@@ -127,6 +127,11 @@ class FMUBlock:
             unit = v.unit or (v.declaredType.unit if v.declaredType is not None else None) or "1"
             self._vars[n] = Variable(n, v.causality, unit, start, v.description or "", variability, depends_on)
 
+        self._strings = {v.name: v for v in md.modelVariables
+                         if v.causality == "parameter" and v.type == "String" and not v.dimensions}
+        self.text_parameters = {n: v.description or "" for n, v in self._strings.items()}
+        self.text = {n: v.start or "" for n, v in self._strings.items()}  # as Block.text
+
         self._params: dict[str, float] = {}  # set before initialize()
         self._inputs: dict[str, float] = {}
         self._fmu = None
@@ -155,6 +160,11 @@ class FMUBlock:
     def ledger_names(self) -> list[str]:
         return [n for n in self.names("output") if parse_ledger_name(n)]
 
+    @property
+    def params(self) -> dict[str, float]:
+        """Every parameter's value as set here, else the FMU's start value (units: the variables')."""
+        return {n: self._params.get(n, self._vars[n].start) for n in self.names("parameter")}
+
     def metrics(self, series) -> dict:
         """The exported block class' figures of merit (:meth:`cosim.block.Block.metrics`), if known."""
         return self._block_class.metrics(series) if self._block_class else {}
@@ -173,9 +183,12 @@ class FMUBlock:
             raise ConfigError(f"{self.name}.{name}: an FMU takes scalar values, got shape {array.shape}")
         return float(array.reshape(()))
 
-    def set_parameters(self, values: Mapping[str, float]):
+    def set_parameters(self, values: Mapping[str, float | str]):
         checked = {}
         for key, value in values.items():
+            if key in self.text:
+                self._set_text(key, value)
+                continue
             var = self._check(key, "parameter")
             if self._fmu is not None and var.variability != "tunable":
                 raise ConfigError(f"{self.name}.{key} is a {var.variability} parameter: "
@@ -184,6 +197,23 @@ class FMUBlock:
         self._params.update(checked)
         if self._fmu is not None:
             self._write(checked, "set parameters")
+
+    def _set_text(self, key: str, value):
+        if not isinstance(value, str):
+            raise ConfigError(f"{self.name}.{key} is text ({self.text_parameters[key]}), got {value!r}")
+        if self._fmu is not None and self._strings[key].variability != "tunable":
+            raise ConfigError(f"{self.name}.{key} is a {self._strings[key].variability} parameter: "
+                              "it can only be set before initialize()")
+        self.text[key] = value
+        if self._fmu is not None:
+            self._write_text([key], "set parameters")
+
+    def _write_text(self, names, what: str):
+        try:
+            self._fmu.setString([self._strings[n].valueReference for n in names], [self.text[n] for n in names])
+        except Exception as exc:
+            raise SimulationError(f"FMU {self.name!r}: {what} ({', '.join(names)}) failed at t={self.time}: "
+                                  f"{exc}{self._log_text()}") from exc
 
     def set_inputs(self, values: Mapping[str, np.ndarray]):
         checked = {}
@@ -239,6 +269,8 @@ class FMUBlock:
             if self.fmi_version == 2:
                 fmu.setupExperiment(startTime=self.time)
             self._write({**self._params, **self._inputs}, "set start values")
+            if self.text:
+                self._write_text(list(self.text), "set start values")
             if self.fmi_version == 3:
                 fmu.enterInitializationMode(startTime=self.time)
             else:

@@ -74,10 +74,14 @@ def parameter_rows(scenario: Scenario, system) -> list[tuple]:
     for name, comp in system.components.items():
         spec = scenario.components.get(name, {})
         chosen = comp.parameter_sets.get(spec.get("parameter_set"), {}) if hasattr(comp, "parameter_sets") else {}
+
+        def provenance(par):
+            source = f"; set {spec['parameter_set']!r}: {chosen['source']}" if par in chosen else ""
+            return source + ("; scenario value" if par in spec.get("parameters", {}) else "")
+
         for par in comp.names("parameter"):
             var = comp.variable(par)
-            source = f"; set {spec['parameter_set']!r}: {chosen['source']}" if par in chosen else ""
-            explicit = "; scenario value" if par in spec.get("parameters", {}) else ""
-            rows.append((name, par, float(comp.params[par]) if hasattr(comp, "params") else var.start,
-                         var.unit, var.description + source + explicit))
+            rows.append((name, par, float(comp.params[par]), var.unit, var.description + provenance(par)))
+        rows += [(name, par, comp.text[par], "", description + provenance(par))
+                 for par, description in comp.text_parameters.items()]
     return rows

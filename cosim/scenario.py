@@ -23,6 +23,7 @@ import importlib
 import importlib.resources
 import importlib.util
 import math
+import sys
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -206,6 +207,22 @@ def parameter_set_values(block, name: str, set_name: str | None) -> dict:
     return {k: v for k, v in sets[set_name].items() if k != "source"}
 
 
+def _user_module(kind: str, path: Path):
+    """The module of a user's file, imported once under its stem (so that build_fmu can bundle it)."""
+    known = sys.modules.get(path.stem)
+    if known is not None and Path(getattr(known, "__file__", None) or "").resolve() == path.resolve():
+        return known
+    spec = importlib.util.spec_from_file_location(path.stem, path)
+    module = importlib.util.module_from_spec(spec)
+    try:
+        spec.loader.exec_module(module)
+    except Exception as exc:  # a user's file: report it, do not crash
+        raise ConfigError(f"component type {kind!r}: importing {path} failed: "
+                          f"{type(exc).__name__}: {exc}") from None
+    sys.modules.setdefault(path.stem, module)
+    return module
+
+
 def resolve_class(kind: str, base_dir: Path):
     """``'generator:DCGenerator'`` (in cosim.components) or ``'file.py:Class'``."""
     module_name, colon, class_name = kind.rpartition(":")
@@ -215,13 +232,7 @@ def resolve_class(kind: str, base_dir: Path):
         path = Path(module_name) if Path(module_name).is_absolute() else base_dir / module_name
         if not path.is_file():
             raise ConfigError(f"component type {kind!r}: file {path} not found")
-        spec = importlib.util.spec_from_file_location(path.stem, path)
-        module = importlib.util.module_from_spec(spec)
-        try:
-            spec.loader.exec_module(module)
-        except Exception as exc:  # a user's file: report it, do not crash
-            raise ConfigError(f"component type {kind!r}: importing {path} failed: "
-                              f"{type(exc).__name__}: {exc}") from None
+        module = _user_module(kind, path)
     else:
         try:
             module = importlib.import_module(f"cosim.components.{module_name}")

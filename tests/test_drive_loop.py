@@ -273,3 +273,21 @@ def test_wltc_budget_scenario_is_wired():
     system = scenario.build()
     assert system.components["wheel"].profile == "wltc_class3b"
     assert scenario.duration_s == 1800.0
+
+
+def test_profile_is_a_text_parameter(tmp_path):
+    with pytest.raises(ConfigError, match=r"w\.profile is text .*got 3\.0"):
+        ProfileDrive("w", {"profile": 3.0})
+    with pytest.raises(ConfigError, match="no parameter 'nope'; valid: .*profile"):
+        ProfileDrive("w", {"nope": 1.0})
+    from cosim.export.fmu import build_fmu
+    from cosim.fmu import FMUBlock
+
+    fmu = FMUBlock(build_fmu(ProfileDrive, tmp_path), "w")
+    assert fmu.text == {"profile": ""} and "cycle" in fmu.text_parameters["profile"]
+    fmu.set_parameters({"profile": "us06"})
+    fmu.initialize(0.0)
+    assert fmu.text == {"profile": "us06"}
+    with pytest.raises(ConfigError, match="fixed parameter"):
+        fmu.set_parameters({"profile": "wltc_class3b"})
+    fmu.terminate()

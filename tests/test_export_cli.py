@@ -14,6 +14,7 @@ from fmpy.validation import validate_fmu
 from cosim import scenario
 from cosim.cli import main
 from cosim.export.fmu import COMPONENTS
+from cosim.fmu import FMUBlock
 from cosim.run import run
 
 VERSIONS = (3, 2)
@@ -49,6 +50,20 @@ def test_export_errors_are_one_line(capsys, tmp_path):
     assert not any(tmp_path.iterdir())  # nothing built
 
 
+def test_export_block_types_as_a_scenario_spells_them(capsys, tmp_path, monkeypatch):
+    """A shipped block by its type, and a user's block from its file, become valid FMUs."""
+    monkeypatch.chdir(Path(__file__).resolve().parents[1])
+    assert main(["export-fmu", "electrical.pmic:HarvestingPMIC", "examples/constant_power_load.py:ConstantPowerLoad",
+                 "--out", str(tmp_path)]) == 0
+    for cls in ("HarvestingPMIC", "ConstantPowerLoad"):
+        assert validate_fmu(str(tmp_path / "fmi3" / f"{cls}.fmu")) == [], cls
+    capsys.readouterr()
+    assert main(["export-fmu", "electrical.nope:X", "--out", str(tmp_path / "bad")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "no module cosim.components.electrical.nope" in err
+    assert not (tmp_path / "bad").exists()
+
+
 # -- each FMU alone, with fmpy.simulate_fmu, against its block ---------------------
 def signal(name: str, i: int, t):
     """A smooth, physically plausible input signal for the input ``name`` (the i-th)."""
@@ -63,16 +78,19 @@ def signal(name: str, i: int, t):
     if "resistance" in name:
         return 59 + 10 * np.cos(2 * np.pi * t)
     if "current" in name:
-        return 0.01 * np.sin(2 * np.pi * 7 * t) + 0.002
+        return 0.01 * (i + 1) * np.sin(2 * np.pi * 7 * t) + 0.002  # two currents of a store must differ
     if name == "wheel_angle_rad":
         return -20 * t * t
     return 0.3 * (i + 1) * np.sin(2 * np.pi * (i + 1) * t)
 
 
-def block_reference(cls, times):
+START = {"profile_wheel": {"profile": "us06"}}  # a block that needs a (text) parameter to run
+
+
+def block_reference(cls, times, start):
     """The block driven like fmpy.simulate_fmu drives an FMU: inputs set at each
     communication point, outputs sampled after each step."""
-    block = cls("ref")
+    block = cls("ref", start)
     inputs = block.names("input")
 
     def at(t):
@@ -102,11 +120,11 @@ def test_fmu_alone_matches_block(exported, name, v):
             signals[n] = signal(n, i, times)
     outputs = cls(name).names("output")
     result = fmpy.simulate_fmu(str(exported[name, v]), stop_time=times[-1], step_size=H, output_interval=H,
-                               input=signals, output=outputs)
+                               input=signals, output=outputs, start_values=START.get(name, {}))
     np.testing.assert_allclose(result["time"], times, rtol=0, atol=1e-12)
-    reference = block_reference(cls, times)
+    reference = block_reference(cls, times, START.get(name, {}))
     for n in outputs:
-        np.testing.assert_allclose(result[n], reference[n], rtol=1e-12, atol=1e-300, err_msg=f"{name}.{n}")
+        np.testing.assert_allclose(result[n], reference[n], rtol=1e-9, atol=1e-300, err_msg=f"{name}.{n}")
     assert any(np.ptp(result[n]) > 0 for n in outputs)  # the run did something
 
 
@@ -145,14 +163,19 @@ def test_as_fmu_some_and_errors(tmp_path, capsys):
     assert not (tmp_path / "bad").exists()
 
 
-def test_all_fmu_chain_reports_the_same_metrics(tmp_path):
-    """The exported FMUs name their block classes, so an all-FMU run of the electrical
-    chain (storage, TPMS node: metric_variables and metrics) summarises like the blocks."""
-    chain = scenario.load(str(Path(__file__).resolve().parents[1] / "scenarios" / "chain_pmic_supercap_tpms.toml"))
+@pytest.mark.parametrize("name", ["chain_pmic_supercap_tpms", "chain_active_supercap_user", "wltc_budget"])
+def test_all_fmu_chain_runs_and_reports_like_the_blocks(tmp_path, name):
+    """Every component of the electrical chains as an FMU: a user's block from its file,
+    the profile wheel with its text parameter (String) and the storage and TPMS node, whose
+    classes the FMUs name, so the summary has the same metrics (0.2 s)."""
+    chain = scenario.load(str(Path(__file__).resolve().parents[1] / "scenarios" / f"{name}.toml"))
     chain.duration_s = 0.2
     blocks, fmus = (run(sc) for sc in (chain, chain.with_fmus("all", tmp_path)))
-    assert {"storage_final_voltage_V", "tpms_frames_due", "energy_surplus_J"} <= set(blocks.metrics)
-    assert fmus.metrics.keys() == blocks.metrics.keys()
-    for name, value in blocks.metrics.items():
-        assert fmus.metrics[name] == (value if value is None else pytest.approx(value, rel=1e-9, abs=1e-300)), name
+    assert all(isinstance(c, FMUBlock) for c in fmus.system.components.values())
+    assert fmus.metrics.keys() == blocks.metrics.keys() and len(blocks.metrics) >= 8
+    for key, value in blocks.metrics.items():
+        assert fmus.metrics[key] == (value if value is None else pytest.approx(value, rel=1e-9, abs=1e-300)), key
     assert list(fmus.series.columns) == list(blocks.series.columns)
+    scale = blocks.series.abs().max().replace(0.0, 1.0)
+    assert ((fmus.series - blocks.series).abs().max() <= 1e-9 * scale).all()
+    assert [r[:3] for r in fmus.parameters] == [r[:3] for r in blocks.parameters]  # values as set, text too

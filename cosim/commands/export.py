@@ -1,4 +1,4 @@
-"""``tpms-cosim export-fmu NAME|--all [--fmi 3|2] [--out DIR]`` and
+"""``tpms-cosim export-fmu NAME|TYPE|--all [--fmi 3|2] [--out DIR]`` and
 ``tpms-cosim export-ssp SCENARIO [--fmi 3|2] --out system.ssp``."""
 from __future__ import annotations
 
@@ -10,7 +10,9 @@ from ..errors import ConfigError
 
 def register(sub):
     fmu = sub.add_parser("export-fmu", help="build co-simulation FMUs of components (FMI 3.0 or 2.0)")
-    fmu.add_argument("names", nargs="*", metavar="NAME", help="component(s) of cosim.export.fmu.COMPONENTS")
+    fmu.add_argument("names", nargs="*", metavar="NAME",
+                     help="component(s) of cosim.export.fmu.COMPONENTS, or block types as a scenario "
+                          "spells them ('electrical.pmic:HarvestingPMIC', 'my_load.py:MyLoad')")
     fmu.add_argument("--all", action="store_true", help="every component of cosim.export.fmu.COMPONENTS")
     fmu.add_argument("--fmi", type=int, choices=(2, 3), default=3, help="FMI version (default 3)")
     fmu.add_argument("--out", type=Path, default=Path("fmus/build"),
@@ -29,25 +31,29 @@ def export_fmu(args) -> int:
 
     from ..export.fmu import COMPONENTS, build_fmu
 
-    names = selected_components(args.names, args.all, COMPONENTS)
     problems = 0
-    for name in names:
-        path = build_fmu(COMPONENTS[name], args.out / f"fmi{args.fmi}", fmi_version=args.fmi)
+    for name, block_class in selected_components(args.names, args.all, COMPONENTS).items():
+        path = build_fmu(block_class, args.out / f"fmi{args.fmi}", fmi_version=args.fmi)
         found = validate_fmu(str(path))
         problems += len(found)
         print(f"{name:12s} FMI {args.fmi}.0  {path}  " + ("valid" if not found else "INVALID: " + "; ".join(found)))
     return 1 if problems else 0
 
 
-def selected_components(names, everything: bool, components) -> list[str]:
-    """The names asked for: ``--all`` or a non-empty list of known components."""
+def selected_components(names, everything: bool, components) -> dict:
+    """The blocks asked for (name -> class): ``--all``, or known component names and
+    block types (``module:Class`` as in a scenario, resolved from the current folder)."""
     if everything == bool(names):
         raise ConfigError("export-fmu needs component names or --all (not both); "
                           f"components: {', '.join(components)}")
-    unknown = [n for n in names if n not in components]
+    unknown = [n for n in names if n not in components and ":" not in n]
     if unknown:
-        raise ConfigError(f"unknown component(s) {', '.join(unknown)}; valid: {', '.join(components)}")
-    return list(components) if everything else list(dict.fromkeys(names))
+        raise ConfigError(f"unknown component(s) {', '.join(unknown)}; valid: {', '.join(components)} "
+                          "or a block type such as 'electrical.pmic:HarvestingPMIC'")
+    if everything:
+        return dict(components)
+    return {n: components[n] if n in components else scenarios.resolve_class(n, Path.cwd())
+            for n in dict.fromkeys(names)}
 
 
 def export_ssp(args) -> int:

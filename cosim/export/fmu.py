@@ -19,7 +19,8 @@ does the mapping:
 
 * every declared :class:`~cosim.block.Variable` becomes an FMI variable
   (parameters ``fixed``/``tunable`` with their exact start values, inputs and
-  outputs ``continuous``) with its description and unit;
+  outputs ``continuous``) with its description and unit, and each of the
+  block's ``text_parameters`` a ``fixed`` String parameter;
 * output getters call ``block.get_outputs()`` on the current state, inputs and
   parameters (cached until the next set/step), so a direct-feedthrough output
   sees a freshly set input;
@@ -63,21 +64,39 @@ from ..fmu import ANNOTATION_TOOL
 
 
 def _components() -> dict[str, type[Block]]:
-    """Blocks that ``tpms-cosim export-fmu --all`` exports (name -> Block subclass); add new ones here.
+    """Blocks that ``tpms-cosim export-fmu --all`` exports (name -> Block subclass): every
+    shipped component, along the chain; add new ones here.
 
     Imported on first access of ``COMPONENTS`` (not at module import): an FMU's
     slave imports this module, and must import only its own block's dependencies.
     """
-    from ..components.electrical.resistor import Resistor
-    from ..components.generator import DCGenerator
-    from ..components.pendulum.simple import SimplePendulum
-    from ..components.wheel.vehicle import AnalyticVehicleDrive
+    from ..components import generator
+    from ..components.electrical import (active_rectifier, capacitor, pmic, resistor, schottky_bridge,
+                                         supercapacitor, thin_film_cell, tpms_node)
+    from ..components.pendulum import bench as bench_pendulum, double, rigid_rott, rott, simple, tilted
+    from ..components.wheel import bench as bench_wheel, profile, vehicle
 
     return {
-        "generator": DCGenerator,
-        "load": Resistor,
-        "pendulum": SimplePendulum,
-        "wheel": AnalyticVehicleDrive,
+        "wheel": vehicle.AnalyticVehicleDrive,
+        "bench_wheel": bench_wheel.BenchDrive,
+        "profile_wheel": profile.ProfileDrive,
+        "pendulum": simple.SimplePendulum,
+        "double_pendulum": double.DoublePendulum,
+        "tilted_pendulum": tilted.TiltedPendulum,
+        "rott_pendulum": rott.RottPendulum,
+        "rigid_rott_pendulum": rigid_rott.RigidRottPendulum,
+        "bench_simple_pendulum": bench_pendulum.BenchSimplePendulum,
+        "bench_double_pendulum": bench_pendulum.BenchDoublePendulum,
+        "bench_rott_pendulum": bench_pendulum.BenchRottPendulum,
+        "generator": generator.DCGenerator,
+        "load": resistor.Resistor,
+        "schottky_bridge": schottky_bridge.SchottkyBridge,
+        "active_rectifier": active_rectifier.ActiveRectifier,
+        "pmic": pmic.HarvestingPMIC,
+        "capacitor": capacitor.Capacitor,
+        "supercapacitor": supercapacitor.Supercapacitor,
+        "thin_film_cell": thin_film_cell.ThinFilmCell,
+        "tpms_node": tpms_node.TPMSNode,
     }
 
 
@@ -212,9 +231,15 @@ class BlockSlave:
                                         description="simulation time", getter=lambda: float(self.block.time)))
             units = sorted({v.unit for v in self.block.variables if _fmi_unit(v.unit)})
             self.register_units([Unit(u, **self._unit_kwargs(u)) for u in units])
+            from pythonfmu3 import String
         else:
-            from pythonfmu import Real
+            from pythonfmu import Real, String
             from pythonfmu.enums import Fmi2Causality as Causality, Fmi2Variability as Variability
+        for name, description in self.block.text_parameters.items():
+            self.register_variable(String(name, causality=Causality.parameter, variability=Variability.fixed,
+                                          description=description, start="",
+                                          getter=lambda n=name: self.block.text[n],
+                                          setter=lambda value, n=name: self._set_parameter(n, str(value))))
         for var in self.block.variables:
             kwargs: dict[str, Any] = dict(causality=Causality[var.causality],
                                           variability=Variability[var.variability],
@@ -240,7 +265,7 @@ class BlockSlave:
         return dict(factor=factor, offset=offset, **exps)
 
     def _set_parameter(self, name, value):
-        self.block.set_parameters({name: float(value)})
+        self.block.set_parameters({name: value if name in self.block.text else float(value)})
         self._cache = None
 
     def _set_input(self, name, value):
@@ -342,7 +367,9 @@ def _complete_model_description(root: Element, slave: BlockSlave):
     index = {v.name: i + 1 for i, v in enumerate(registered)}
     name_of = {str(i): n for n, i in index.items()}
     for element in root.find("ModelVariables"):
-        var = declared[element.get("name")]
+        var = declared.get(element.get("name"))
+        if var is None:  # a text parameter (String)
+            continue
         real = element.find("Real")
         if _fmi_unit(var.unit):
             real.set("unit", var.unit)
@@ -416,7 +443,10 @@ def _project_files(block_class: type[Block], stage: Path) -> list[Path]:
         tops.append(top)
     files = []
     for name in tops:
-        module = importlib.import_module(name)
+        module = sys.modules.get(name) or importlib.import_module(name)  # a user's file.py is only in sys.modules
+        if name == block_class.__module__ and getattr(module, block_class.__name__, None) is not block_class:
+            raise ConfigError(f"cannot export {block_class.__qualname__}: its module name {name!r} is taken by "
+                              f"{getattr(module, '__file__', 'a built-in module')}; rename its file")
         source = Path(module.__file__)
         if source.name == "__init__.py":
             shutil.copytree(source.parent, stage / name, ignore=ignore)

@@ -85,21 +85,18 @@ class ProfileDrive(Block):
         out("drive_force_N", "N", "traction (> 0) or braking (< 0) force at the wheels"),
     )
     metric_variables = ("vehicle_speed_kmh", "reference_speed_kmh", "distance_m")
+    text_parameters = {"profile": "GPS trace file or standard cycle name the wheel replays"}
 
     def __init__(self, name, parameters=None, batch_shape=()):
-        self.profile = None
         self.kinematics: Kinematics | None = None
         super().__init__(name, parameters, batch_shape)
 
-    def set_parameters(self, values):
-        """As :meth:`Block.set_parameters`, plus ``profile``: a trace file or cycle name (text)."""
-        values = dict(values)
-        if "profile" in values:
-            self.profile = str(values.pop("profile"))
-        super().set_parameters(values)
+    @property
+    def profile(self) -> str:
+        return self.text["profile"]
 
     def validate_parameters(self):
-        if self.profile is None:
+        if not self.profile:
             raise ConfigError(f"component {self.name!r}: no profile; set parameters.profile to a trace file "
                               f"or cycle name, or use tpms-cosim run --profile")
         self.require_positive("rolling_radius_m")
