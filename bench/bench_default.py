@@ -6,7 +6,10 @@ Prints, measured in one run on this machine:
 3. the same chain with every component as an FMU (FMI 3.0, pythonfmu3);
 4. the monolithic scipy model (tests/monolithic.py, LSODA) at the same accuracy
    on ``harvested_electrical_J`` as the co-simulation at its default step;
-and the ratios between them.
+5. the same equations as a numba-compiled fixed-step RK4 loop
+   (tests/monolithic.py: fixed_step_chain), at the largest step as accurate as
+   the co-simulation: the practical speed limit of this chain;
+and the ratios between them.  Item 5 needs numba (``pip install -e '.[bench]'``).
 """
 from __future__ import annotations
 
@@ -21,7 +24,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 
-from monolithic import scenario_params, thesis_chain  # noqa: E402
+from monolithic import chain_constants, fixed_step_chain, scenario_params, thesis_chain  # noqa: E402
 
 from cosim import scenario  # noqa: E402
 from cosim.block import Block, inp, out  # noqa: E402
@@ -63,6 +66,29 @@ def monolithic_at_equal_accuracy(params, duration, reference, target_error):
     raise RuntimeError("no tolerance reached the co-simulation's accuracy")
 
 
+def compiled_loop(params, duration, reference, target_error, cosim_step):
+    """[(step, wall [s], error [J])] of the numba-compiled loop at the largest step of
+    16, 8, 4, 2, 1 ms as accurate as the co-simulation, and at the co-simulation's
+    step (compilation not timed)."""
+    import numba
+
+    import monolithic
+    monolithic._chain_rhs = numba.njit(monolithic._chain_rhs)  # numba resolves the loop's globals when compiling
+    loop = numba.njit(fixed_step_chain)
+    constants = chain_constants(params)
+    loop(constants, 0.01, 1e-3)  # compile
+
+    def timed(h):
+        start = time.perf_counter()
+        energy = loop(constants, duration, h)
+        return h, time.perf_counter() - start, abs(energy - reference)
+
+    accurate = next((r for r in map(timed, (16e-3, 8e-3, 4e-3, 2e-3, 1e-3)) if r[2] <= target_error), None)
+    if accurate is None:
+        raise RuntimeError("no step reached the co-simulation's accuracy")
+    return [accurate, timed(cosim_step)]
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--fmu-seconds", type=float, default=2.0, help="simulated time of the all-FMU run [s]")
@@ -97,10 +123,22 @@ def main():
           f"(error {mono_error / reference:.2e} relative)")
     print(f"  all components as FMUs {fmu_run.wall_time_s:8.3f} s wall for {short.duration_s:g} s simulated "
           f"vs {in_process_short:.3f} s in-process (harvested energy differs by {fmu_gap:.1e})")
+    try:
+        compiled = compiled_loop(params, default.duration_s, reference, cosim_error, cosim_run.macro_step_s)
+    except ImportError:
+        compiled = None
+        print("  compiled loop          skipped: numba is not installed (pip install -e '.[bench]')")
+    else:
+        for c_step, c_wall, c_error in compiled:
+            print(f"  compiled loop (numba)  {c_wall:8.4f} s wall, RK4 at {c_step * 1e3:g} ms "
+                  f"(error {c_error / reference:.2e} relative)")
     print("ratios (measured in this run):")
     print(f"  co-simulation / monolithic at equal accuracy   {cosim_run.wall_time_s / mono_wall:8.2f}")
     print(f"  all-FMU / in-process co-simulation             {fmu_run.wall_time_s / in_process_short:8.2f}")
     print(f"  master overhead / co-simulation step           {overhead * steps_per_run / cosim_run.wall_time_s:8.3f}")
+    if compiled:
+        print(f"  co-simulation / compiled loop, equal accuracy  {cosim_run.wall_time_s / compiled[0][1]:8.0f}")
+        print(f"  co-simulation / compiled loop, equal step      {cosim_run.wall_time_s / compiled[1][1]:8.0f}")
 
 
 if __name__ == "__main__":

@@ -4,7 +4,7 @@ import pytest
 
 from cosim import scenario
 from cosim.run import run
-from monolithic import scenario_params, thesis_chain
+from monolithic import chain_constants, fixed_step_chain, scenario_params, thesis_chain
 
 
 @pytest.fixture(scope="module")
@@ -28,3 +28,14 @@ def test_cosimulation_converges_at_first_order(default):
     errors = [abs(run(short, step_s=h).metrics["harvested_electrical_J"] - reference) for h in steps]
     orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
     assert np.all((orders > 0.8) & (orders < 1.4)), (errors, orders)
+
+
+def test_compiled_loop_equations_match_the_reference(default):
+    """The fixed-step loop the benchmark compiles solves the reference's equations:
+    RK4 converges (4 ms vs 1 ms agree to 2e-6) to within the quasi-static-current
+    approximation (~(w L/R)^2 ~ 1e-5) of LSODA."""
+    params = scenario_params(default.build())
+    _, reference = thesis_chain(params, 4.0)
+    coarse, fine = (fixed_step_chain(chain_constants(params), 4.0, h) for h in (4e-3, 1e-3))
+    assert abs(coarse / fine - 1) < 2e-6
+    assert abs(fine / reference - 1) < 3e-5
