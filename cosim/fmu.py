@@ -19,9 +19,9 @@ uses: ``names``, ``variable``, ``output_dependencies``, ``ledger_names``,
   (``batch_shape == ()``).
 * An FMU exported by :func:`cosim.export.fmu.build_fmu` names its block class
   in a tool annotation; when that class (in ``cosim``) is importable, the FMU
-  records the class' ``metric_variables`` and reports its ``metrics`` (pure
-  functions of the recorded series), so a run's summary is the same with the
-  block in-process or as an FMU.
+  records the class' ``metric_variables``, reports its ``metrics`` (pure
+  functions of the recorded series) and knows its named ``parameter_sets``, so a
+  run's summary and report are the same with the block in-process or as an FMU.
 * A failed FMI call raises :class:`~cosim.errors.SimulationError` naming the
   FMU and the time, with the FMU's last log messages.
 """
@@ -96,6 +96,7 @@ class FMUBlock:
         self.model_description = md
         self._block_class = _annotated_block_class(self.path, md.fmiMajorVersion)
         self.metric_variables = getattr(self._block_class, "metric_variables", ())
+        self.parameter_sets = getattr(self._block_class, "parameter_sets", {})
         self.fmi_version = md.fmiMajorVersion
         if self.fmi_version not in (2, 3):
             raise ConfigError(f"FMU {self.path.name}: FMI {md.fmiVersion} is not supported (2.0 or 3.0)")

@@ -71,8 +71,9 @@ class Scenario:
 
     def with_fmus(self, names, folder: Path, fmi_version: int = 3) -> "Scenario":
         """A copy in which the named in-process components (or ``'all'``) are
-        replaced by FMUs built from the same classes into ``folder``; their
-        parameter sets are expanded into plain parameters.  ``'all'`` leaves
+        replaced by FMUs built from the same classes into ``folder``, with the same
+        parameters (an FMU of a ``cosim`` block knows its class' parameter sets;
+        other blocks' sets are expanded into plain parameters).  ``'all'`` leaves
         components that already are FMUs as they are."""
         from .export.fmu import build_fmu
 
@@ -82,10 +83,11 @@ class Scenario:
         for name in names:
             spec = components[name]
             block_class = resolve_class(spec["type"], self.base_dir)
-            values = parameter_set_values(block_class, name, spec.get("parameter_set"))
-            values.update(spec.get("parameters", {}))
             path = build_fmu(block_class, folder, fmi_version=fmi_version, name=f"{name}_fmi{fmi_version}")
-            components[name] = {"type": str(path), "parameters": values}
+            if not block_class.__module__.startswith("cosim."):
+                values = parameter_set_values(block_class, name, spec.pop("parameter_set", None))
+                spec["parameters"] = {**values, **spec.get("parameters", {})}
+            components[name] = {**spec, "type": str(path)}
         return dataclasses.replace(self, components=components)
 
     def with_profile(self, ref: str) -> "Scenario":

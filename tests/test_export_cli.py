@@ -178,4 +178,4 @@ def test_all_fmu_chain_runs_and_reports_like_the_blocks(tmp_path, name):
     assert list(fmus.series.columns) == list(blocks.series.columns)
     scale = blocks.series.abs().max().replace(0.0, 1.0)
     assert ((fmus.series - blocks.series).abs().max() <= 1e-9 * scale).all()
-    assert [r[:3] for r in fmus.parameters] == [r[:3] for r in blocks.parameters]  # values as set, text too
+    assert fmus.parameters == blocks.parameters  # values as set, text too, with their sources

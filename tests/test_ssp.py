@@ -4,8 +4,10 @@ written by hand (another tool's style) runs too, and broken archives are one-lin
 from __future__ import annotations
 
 import importlib.resources
+import re
 import shutil
 import zipfile
+from pathlib import Path
 from xml.etree import ElementTree as ET
 
 import fmpy
@@ -103,6 +105,30 @@ def test_ssp_round_trip_runs_like_the_scenario(ssp, in_process):
     assert_same_run(result.series, in_process.series)
     np.testing.assert_allclose(result.metrics["harvested_electrical_J"],
                                in_process.metrics["harvested_electrical_J"], rtol=1e-9)
+
+
+def test_text_parameters_and_the_electrical_chain_round_trip(tmp_path):
+    """The WLTC budget with the PMIC: the profile wheel's text parameter is an ssc:String
+    connector with an ssv:String value, the named parameter sets are expanded; the SSD
+    follows the schemas and the archive runs like the scenario, metrics included."""
+    source = Path(__file__).resolve().parents[1] / "scenarios" / "wltc_budget_pmic.toml"
+    short = tmp_path / "short.toml"
+    short.write_text(re.sub(r"(?m)^duration_s = .*$", f"duration_s = {DURATION}", source.read_text()))
+    out = tmp_path / "wltc.ssp"
+    assert main(["export-ssp", str(short), "--out", str(out)]) == 0
+    ssd = zipfile.ZipFile(out).read("SystemStructure.ssd").decode()
+    xmlschema.validate(ssd, str(ModelicaStandard.schemas["ssd"]))
+    root = ET.fromstring(ssd)
+    profile = [p for p in root.iter(q("ssv:Parameter")) if p.get("name") == "profile"]
+    assert len(profile) == 1 and profile[0].find(q("ssv:String")).get("value") == "wltc_class3b"
+    with open_ssp(out) as loaded:
+        result = run(loaded)
+    reference = run(scenarios.load(str(short)))
+    assert_same_run(result.series, reference.series)
+    assert result.metrics.keys() == reference.metrics.keys()
+    assert result.metrics["tpms_frames_due"] == reference.metrics["tpms_frames_due"]
+    np.testing.assert_allclose(result.metrics["harvested_electrical_J"], reference.metrics["harvested_electrical_J"],
+                               rtol=1e-9)
 
 
 def assert_same_run(series, reference, rtol=1e-9):

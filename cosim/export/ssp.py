@@ -38,7 +38,7 @@ from pathlib import Path, PurePosixPath
 from xml.etree import ElementTree as ET
 
 from ..errors import ConfigError
-from ..scenario import Scenario
+from ..scenario import Scenario, parameter_set_values
 from ..system import System
 from .fmu import si_unit
 
@@ -101,7 +101,9 @@ def _ssd(scenario: Scenario, system: System, sources: dict) -> ET.Element:
     sys_el = ET.SubElement(root, _q("ssd:System"), {"name": scenario.name})
     elements = ET.SubElement(sys_el, _q("ssd:Elements"))
     for name, block in system.components.items():
-        elements.append(_component(name, block, sources[name], scenario.components[name].get("parameters", {})))
+        spec = scenario.components[name]
+        values = {**parameter_set_values(block, name, spec.get("parameter_set")), **spec.get("parameters", {})}
+        elements.append(_component(name, block, sources[name], values))
     connections = ET.SubElement(sys_el, _q("ssd:Connections"))
     for c in system.connections:
         ET.SubElement(connections, _q("ssd:Connection"), {
@@ -125,6 +127,9 @@ def _component(name, block, source, parameters) -> ET.Element:
             if var.description:
                 connector.set("description", var.description)
             ET.SubElement(connector, _q("ssc:Real"), _unit_attribute(var.unit))
+    for text in block.text_parameters:
+        ET.SubElement(ET.SubElement(connectors, _q("ssd:Connector"), {"name": text, "kind": "parameter"}),
+                      _q("ssc:String"))
     if parameters:
         binding = ET.SubElement(ET.SubElement(element, _q("ssd:ParameterBindings")), _q("ssd:ParameterBinding"))
         values = ET.SubElement(binding, _q("ssd:ParameterValues"))
@@ -132,8 +137,11 @@ def _component(name, block, source, parameters) -> ET.Element:
         params = ET.SubElement(pset, _q("ssv:Parameters"))
         for key, value in parameters.items():
             parameter = ET.SubElement(params, _q("ssv:Parameter"), {"name": key})
-            ET.SubElement(parameter, _q("ssv:Real"), {"value": repr(float(value)),
-                                                      **_unit_attribute(block.variable(key).unit)})
+            if key in block.text_parameters:
+                ET.SubElement(parameter, _q("ssv:String"), {"value": value})
+            else:
+                ET.SubElement(parameter, _q("ssv:Real"), {"value": repr(float(value)),
+                                                          **_unit_attribute(block.variable(key).unit)})
     return element
 
 
@@ -333,7 +341,10 @@ class _Reader:
             raise self.error(f"{where}: {source} is not an ssv:ParameterSet")
         return pset
 
-    def _parameter_value(self, parameter, where) -> tuple[float, str | None]:
+    def _parameter_value(self, parameter, where) -> tuple[float | str, str | None]:
+        text_value = parameter.find(_q("ssv:String"))
+        if text_value is not None:
+            return self._attribute(text_value, "value", where), None
         for kind in ("Real", "Integer", "Boolean"):
             typed = parameter.find(_q(f"ssv:{kind}"))
             if typed is not None:
@@ -346,7 +357,7 @@ class _Reader:
                     return float(text), typed.get("unit")
                 except ValueError:
                     raise self.error(f"{where}: value {text!r} is not a number") from None
-        raise self.error(f"{where}: only Real, Integer and Boolean parameter values are supported")
+        raise self.error(f"{where}: only Real, Integer, Boolean and String parameter values are supported")
 
     def _connections(self, components) -> list[str]:
         element = self.system.find(_q("ssd:Connections"))
@@ -375,7 +386,8 @@ class _Reader:
         for name, comp in components.items():
             try:
                 block = load_fmu(comp["path"], name)
-                comp["parameters"] = {key: _convert(value, unit, block.variable(key).unit)
+                comp["parameters"] = {key: value if key in block.text_parameters
+                                      else _convert(value, unit, block.variable(key).unit)
                                       for key, value, unit in comp["values"]}
                 block.set_parameters(comp["parameters"])
             except ConfigError as exc:
