@@ -77,8 +77,6 @@ class _Snapshot:
 class FMUBlock:
     """A co-simulation FMU with the interface of a :class:`cosim.block.Block`."""
 
-    parameter_sets: Mapping[str, Mapping[str, float]] = {}
-
     def __init__(self, path, name: str | None = None, batch_shape: tuple[int, ...] = ()):
         from fmpy import read_model_description
 
@@ -96,7 +94,7 @@ class FMUBlock:
         self.model_description = md
         self._block_class = _annotated_block_class(self.path, md.fmiMajorVersion)
         self.metric_variables = getattr(self._block_class, "metric_variables", ())
-        self.parameter_sets = getattr(self._block_class, "parameter_sets", {})
+        self.parameter_sets: Mapping[str, Mapping[str, float]] = getattr(self._block_class, "parameter_sets", {})
         self.fmi_version = md.fmiMajorVersion
         if self.fmi_version not in (2, 3):
             raise ConfigError(f"FMU {self.path.name}: FMI {md.fmiVersion} is not supported (2.0 or 3.0)")
