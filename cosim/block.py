@@ -181,7 +181,7 @@ class Block:
         """Enter the initialised state at time ``t0`` (FMI initialization mode)."""
         self.time = float(t0)
         self.validate_parameters()
-        self.state = {k: self._array(v) for k, v in self.initial_state().items()}
+        self.state = {k: self._state_array(v) for k, v in self.initial_state().items()}
 
     def do_step(self, t: float, h: float):
         """Advance from ``t`` to ``t + h`` with the inputs held."""
@@ -223,6 +223,23 @@ class Block:
             return None
         return np.broadcast_to(np.asarray(value, dtype=float), self.batch_shape).copy() \
             if self.batch_shape else np.asarray(value, dtype=float)
+
+    def _state_array(self, value) -> np.ndarray:
+        """A state value as a float array; one that already ends in the batch shape (a
+        vector state per variant, shape (k, *batch_shape)) is kept, others are broadcast."""
+        array = np.asarray(value, dtype=float)
+        batch = self.batch_shape
+        if batch and array.shape[array.ndim - len(batch):] == batch:
+            return array.copy()
+        return self._array(array)
+
+    def single_value(self, name) -> float:
+        """The parameter's value, which must be the same for every variant of a batch
+        (a parameter the block's set-up, not its stepping, depends on)."""
+        values = np.unique(self.params[name])
+        if len(values) != 1:
+            raise ConfigError(f"{self.name}.{name}: takes one value for the whole batch, got {values}")
+        return float(values[0])
 
     def require_positive(self, *names):
         for n in names:

@@ -57,13 +57,21 @@ class Balance:
                 "coupling_by_bond_J": dict(zip(self.coupling["bond"], self.coupling["energy_J"]))}
 
 
-def snapshot(master) -> dict[tuple[str, str], float]:
-    """Current value of every ledger output of the master's system."""
+def snapshot(master, variant: int | None = None) -> dict[tuple[str, str], float]:
+    """Current value of every ledger output of the master's system [J]; of the
+    ``variant``-th (flattened) variant of a batched system."""
     out = {}
     for (comp, var), value in master.values.items():
         if parse_ledger_name(var):
-            out[(comp, var)] = float(np.asarray(value))
+            value = np.asarray(value, dtype=float)
+            out[(comp, var)] = float(value if variant is None else value.reshape(-1)[variant])
     return out
+
+
+def snapshots(master) -> list[dict[tuple[str, str], float]]:
+    """:func:`snapshot` of every variant (one for an unbatched system)."""
+    n = int(np.prod(master.system.batch_shape)) if master.system.batch_shape else 0
+    return [snapshot(master, k) for k in range(n)] if n else [snapshot(master)]
 
 
 def balance(system, start: dict, end: dict) -> Balance:

@@ -184,7 +184,8 @@ class Master:
     def run(self, duration_s: float, record=(), record_every: int = 1, on_start=None,
             t0: float = 0.0, states=None) -> pd.DataFrame:
         """Initialise at ``t0``, step ``duration_s`` and return the recorded variables
-        (``'component.variable'``, outputs or inputs) as a DataFrame indexed by time [s].
+        (``'component.variable'``, outputs or inputs) as a DataFrame indexed by time [s]
+        (a batched system: a list of them, one per variant, in flattened batch order).
         ``states`` (``{name: get_state() snapshot}``) continues those components
         from an earlier run; ``on_start(master)`` is called once the system is initialised."""
         keys = [self._record_key(r) for r in record]
@@ -197,15 +198,23 @@ class Master:
         if on_start:
             on_start(self)
         n_rows = 1 + n_steps // record_every + (n_steps % record_every > 0)
-        rows, times = np.empty((n_rows, len(keys))), np.empty(n_rows)  # preallocated: hours of 1 ms steps
-        rows[0], times[0], row = self._sample(keys), self.time, 1
+        batch = self.system.batch_shape
+        rows = np.empty((n_rows, len(keys), *batch))  # preallocated: hours of 1 ms steps
+        times = np.empty(n_rows)
+        self._sample(keys, rows[0])
+        times[0], row = self.time, 1
         start = wallclock.perf_counter()
         for k in range(1, n_steps + 1):
             self.step()
             if k % record_every == 0 or k == n_steps:
-                rows[row], times[row], row = self._sample(keys), self.time, row + 1
+                self._sample(keys, rows[row])
+                times[row], row = self.time, row + 1
         self.wall_time_s = wallclock.perf_counter() - start
-        return pd.DataFrame(rows, index=pd.Index(times, name="time_s"), columns=list(record))
+        index = pd.Index(times, name="time_s")
+        if not batch:
+            return pd.DataFrame(rows, index=index, columns=list(record))
+        variants = rows.reshape(n_rows, len(keys), -1)
+        return [pd.DataFrame(variants[:, :, k], index=index, columns=list(record)) for k in range(variants.shape[2])]
 
     def _record_key(self, ref):
         comp, _, var = ref.partition(".")
@@ -214,11 +223,17 @@ class Master:
             raise ConfigError(f"cannot record parameter {ref}")
         return comp, var, kind
 
-    def _sample(self, keys):
+    def _sample(self, keys, row):
+        """Write the recorded values into ``row`` (one per key, each broadcast to the batch)."""
         # a connected input is sampled from its source: the value it takes at this
         # time, not the one held over the previous step
         comps, source_of = self.system.components, self.system.source_of
-        return [float(self.values[(c, v)]) if kind == "output"
-                else float(self.values[source_of[(c, v)]]) if (c, v) in source_of
-                else float(comps[c].inputs[v])
-                for c, v, kind in keys]
+        values = [self.values[(c, v)] if kind == "output"
+                  else self.values[source_of[(c, v)]] if (c, v) in source_of
+                  else comps[c].inputs[v]
+                  for c, v, kind in keys]
+        if row.ndim == 1:  # unbatched: one float per key
+            row[:] = values
+        else:
+            for j, value in enumerate(values):
+                row[j] = value

@@ -1,13 +1,15 @@
-"""One run of a scenario: build, simulate, balance the ledger, compute metrics."""
+"""One run of a scenario (or a batch of variants): build, simulate, balance the ledger, compute metrics."""
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 import pandas as pd
 
 from . import ledger, metrics, regime
 from .budget.autonomy import autonomy_metrics
 from .budget.table import ledger_table
+from .errors import ConfigError
 from .master import Master
 from .scenario import Scenario
 
@@ -25,9 +27,12 @@ class RunResult:
     ledger: pd.DataFrame        # the balance along the chain (cosim.budget.table)
     parameters: list            # (component, parameter, value, unit, description / source)
     system: object = None       # the simulated System, in its final state
+    variant: int | None = None  # the result's index in a batch (run_batch), else None
 
     def final_states(self, names) -> dict:
         """Snapshots of the named components at the end of the run."""
+        if self.variant is not None:
+            raise ConfigError("a variant of a batch run has no states of its own to continue from")
         return {n: self.system.components[n].get_state() for n in names}
 
     def summary(self) -> dict:
@@ -49,27 +54,51 @@ def run(scenario: Scenario, overrides=None, step_s=None, algorithm=None, record=
     step or algorithm) and return its series, ledger balance and metrics.
     ``t0`` and ``states`` continue components from an earlier run (see
     :meth:`RunResult.final_states`)."""
-    system = scenario.build(overrides)
+    return _simulate(scenario, scenario.build(overrides), step_s, algorithm, record, t0, states)[0]
+
+
+def run_batch(scenario: Scenario, variants: list[dict], step_s=None, algorithm=None, record=None) -> list[RunResult]:
+    """Simulate the variants ``[{'comp.param': value, ...}, ...]`` (all with the same
+    keys) at once: every component steps them as one batch (NumPy arrays), which
+    costs little more than one run, and each variant gets its own RunResult,
+    the same as :func:`run` with its overrides gives (to round-off)."""
+    if not variants:
+        raise ConfigError("run_batch needs at least one variant")
+    keys = list(variants[0])
+    if any(list(v) != keys for v in variants):
+        raise ConfigError("run_batch: every variant must override the same parameters, in the same order")
+    overrides = {k: np.array([float(v[k]) for v in variants]) for k in keys}
+    return _simulate(scenario, scenario.build(overrides, batch_shape=(len(variants),)), step_s, algorithm, record)
+
+
+def _simulate(scenario, system, step_s, algorithm, record, t0=0.0, states=None) -> list[RunResult]:
     h = step_s or scenario.macro_step_s
     master = Master(system, h, algorithm or scenario.algorithm, **scenario.coupling)
     record = list(record or dict.fromkeys(metrics.default_record(system) + scenario.record))
-    start = {}
-    series = master.run(scenario.duration_s, record=record, on_start=lambda m: start.update(ledger.snapshot(m)),
+    start = []
+    series = master.run(scenario.duration_s, record=record, on_start=lambda m: start.extend(ledger.snapshots(m)),
                         t0=t0, states=states)
-    end = ledger.snapshot(master)
-    balance = ledger.balance(system, start, end)
-    energy = {f"{c}.{v}": e - start.get((c, v), 0.0) for (c, v), e in end.items()}
-    figures = {**metrics.harvester_metrics(series, energy, scenario.duration_s),
-               **metrics.component_metrics(system, series), **regime.window_metrics(series, scenario.analysis)}
-    table = ledger_table(balance, system.stepping_order)
-    figures.update(autonomy_metrics(table, figures, series, system.stepping_order, scenario.duration_s))
-    return RunResult(scenario, master.algorithm, h, series, balance, figures, master.steps, master.wall_time_s,
-                     table, parameter_rows(scenario, system), system)
+    batched = bool(system.batch_shape)
+    results = []
+    for k, (series_k, start_k, end_k) in enumerate(zip(series if batched else [series], start,
+                                                        ledger.snapshots(master))):
+        balance = ledger.balance(system, start_k, end_k)
+        energy = {f"{c}.{v}": e - start_k.get((c, v), 0.0) for (c, v), e in end_k.items()}
+        figures = {**metrics.harvester_metrics(series_k, energy, scenario.duration_s),
+                   **metrics.component_metrics(system, series_k),
+                   **regime.window_metrics(series_k, scenario.analysis)}
+        table = ledger_table(balance, system.stepping_order)
+        figures.update(autonomy_metrics(table, figures, series_k, system.stepping_order, scenario.duration_s))
+        results.append(RunResult(scenario, master.algorithm, h, series_k, balance, figures, master.steps,
+                                 master.wall_time_s, table, parameter_rows(scenario, system, k if batched else None),
+                                 system, k if batched else None))
+    return results
 
 
-def parameter_rows(scenario: Scenario, system) -> list[tuple]:
-    """Every parameter's value with its unit and description; a named parameter
-    set's source is given for the parameters it set."""
+def parameter_rows(scenario: Scenario, system, variant: int | None = None) -> list[tuple]:
+    """Every parameter's value with its unit and description (of the ``variant``-th
+    variant of a batched system); a named parameter set's source is given for the
+    parameters it set."""
     rows = []
     for name, comp in system.components.items():
         spec = scenario.components.get(name, {})
@@ -81,7 +110,9 @@ def parameter_rows(scenario: Scenario, system) -> list[tuple]:
 
         for par in comp.names("parameter"):
             var = comp.variable(par)
-            rows.append((name, par, float(comp.params[par]), var.unit, var.description + provenance(par)))
+            value = np.asarray(comp.params[par], dtype=float)
+            value = value if variant is None or value.ndim == 0 else value.reshape(-1)[variant]
+            rows.append((name, par, float(value), var.unit, var.description + provenance(par)))
         rows += [(name, par, comp.text[par], "", description + provenance(par))
                  for par, description in comp.text_parameters.items()]
     return rows

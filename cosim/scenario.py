@@ -52,8 +52,10 @@ class Scenario:
     analysis: dict = field(default_factory=dict)  # steady-state window {"start_s", "end_s"} [s]
     coupling: dict = field(default_factory=dict)  # Master options: iterate, tolerance, max_iterations
 
-    def build(self, overrides: dict[str, float] | None = None) -> System:
-        """Instantiate the components (with overrides ``{'comp.param': value}``) and wire them."""
+    def build(self, overrides: dict[str, float] | None = None, batch_shape: tuple[int, ...] = ()) -> System:
+        """Instantiate the components (with overrides ``{'comp.param': value}``) and wire
+        them; with a ``batch_shape`` every component steps that many variants at once
+        (an override may then be an array of that shape: one value per variant)."""
         per_comp: dict[str, dict] = {}
         for key, value in (overrides or {}).items():
             comp, dot, par = key.partition(".")
@@ -61,7 +63,7 @@ class Scenario:
                 raise ConfigError(f"--set {key}: unknown component {comp!r}; "
                                   f"components: {', '.join(self.components)}")
             per_comp.setdefault(comp, {})[par] = value
-        blocks = {name: make_component(name, spec, per_comp.get(name, {}), self.base_dir)
+        blocks = {name: make_component(name, spec, per_comp.get(name, {}), self.base_dir, batch_shape)
                   for name, spec in self.components.items()}
         return System(blocks, self.connections)
 
@@ -182,15 +184,15 @@ def _positive(head, key, source):
     return float(value)
 
 
-def make_component(name: str, spec: dict, overrides: dict, base_dir: Path):
+def make_component(name: str, spec: dict, overrides: dict, base_dir: Path, batch_shape: tuple[int, ...] = ()):
     """Instantiate one component from its scenario table."""
     kind = spec["type"]
     if kind.endswith(".fmu"):
-        from .fmu import load_fmu  # FMPy is only needed when an FMU is used
+        from .fmu import FMUBlock  # FMPy is only needed when an FMU is used
         path = Path(kind) if Path(kind).is_absolute() else base_dir / kind
-        block = load_fmu(path, name)
+        block = FMUBlock(path, name, batch_shape)
     else:
-        block = resolve_class(kind, base_dir)(name)
+        block = resolve_class(kind, base_dir)(name, batch_shape=batch_shape)
     values = parameter_set_values(block, name, spec.get("parameter_set"))
     values.update(spec.get("parameters", {}))
     values.update(overrides)

@@ -57,6 +57,11 @@ class System:
 
     def __init__(self, components: dict, connections):
         self.components = dict(components)
+        shapes = {tuple(getattr(c, "batch_shape", ())) for c in self.components.values()}
+        if len(shapes) > 1:
+            raise ConfigError("components step different batch shapes: " + ", ".join(
+                f"{n} {tuple(getattr(c, 'batch_shape', ()))}" for n, c in self.components.items()))
+        self.batch_shape: tuple[int, ...] = shapes.pop() if shapes else ()
         conns = []
         for c in connections:
             conns.extend(expand_connection(c, self.components) if isinstance(c, str) else [c])

@@ -1,5 +1,5 @@
 """``tpms-cosim sweep SCENARIO --vary KEY=V1,V2,... [--vary KEY=START:STOP:N ...] [--set C.P=V ...]
-[--out DIR] [--jobs N] [--scheduler ADDRESS] [--metric NAME] [--step S]``."""
+[--out DIR] [--jobs N] [--batch N] [--scheduler ADDRESS] [--metric NAME] [--step S]``."""
 from __future__ import annotations
 
 import os
@@ -19,6 +19,9 @@ def register(sub):
     sweep.add_argument("--out", type=Path, help="output folder (default ./results/sweep_<scenario>)")
     sweep.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
                        help="worker processes of the local Dask cluster (default: the cores)")
+    sweep.add_argument("--batch", type=int, default=1, metavar="N",
+                       help="points stepped together per task as one NumPy batch (default 1); "
+                            "large batches cost little more than one run")
     sweep.add_argument("--scheduler", metavar="ADDRESS", help="use the Dask scheduler at ADDRESS instead")
     sweep.add_argument("--metric", help="metric plotted against a single varied key")
     sweep.add_argument("--step", type=float, metavar="SECONDS", help="macro step [s]")
@@ -35,7 +38,7 @@ def command(args) -> int:
     if args.step is not None and not args.step > 0:
         raise ConfigError(f"--step must be > 0 s, got {args.step}")
     scenario.build({**fixed, **{k: v[0] for k, v in vary.items()}})  # names checked before any worker starts
-    table = sweep.run_sweep(scenario, vary, fixed, args.jobs, args.scheduler, args.step)
+    table = sweep.run_sweep(scenario, vary, fixed, args.jobs, args.scheduler, args.step, batch=args.batch)
     metric = args.metric or sweep.default_metric(table)
     if metric is not None and metric not in table:
         raise ConfigError(f"--metric {metric}: not a column of the sweep; columns: {', '.join(table.columns)}")

@@ -55,20 +55,24 @@ class BenchDrive(Block):
         self.require_non_negative("half_sine_s", "friction_Nms_per_rad")
 
     def initial_state(self):
-        p = self.params
-        loop = speed_loop.design(float(p["disk_inertia_kgm2"]), float(p["friction_Nms_per_rad"]),
-                                 float(p["drive_lag_s"]), float(p["crossover_rad_s"]))
-        self._loop = speed_loop.discrete_loop(loop, float(p["control_period_s"]))
-        x0 = np.zeros(self._loop.nstates)
-        x0[0] = float(p["initial_angle_rad"])
+        # one speed loop for the whole batch; the command and start angle may differ per variant
+        loop = speed_loop.design(*map(self.single_value, ("disk_inertia_kgm2", "friction_Nms_per_rad",
+                                                            "drive_lag_s", "crossover_rad_s")))
+        self._loop = speed_loop.discrete_loop(loop, self.single_value("control_period_s"))
+        x0 = np.zeros((self._loop.nstates, *self.batch_shape))
+        x0[0] = self.params["initial_angle_rad"]
         return {"x": x0}
 
     def command(self, t):
-        """Speed command [rad/s] at time t [s]."""
-        peak, duration = float(self.params["speed_rpm"]) * RPM, float(self.params["half_sine_s"])
-        if duration == 0:
-            return peak
-        return peak * math.sin(math.pi * t / duration) if t < duration else 0.0
+        """Speed command [rad/s] at time t [s] (per variant of a batch)."""
+        peak, duration = self.params["speed_rpm"] * RPM, self.params["half_sine_s"]
+        if not self.batch_shape:
+            peak, duration = float(peak), float(duration)
+            if duration == 0:
+                return peak
+            return peak * math.sin(math.pi * t / duration) if t < duration else 0.0
+        sine = peak * np.sin(math.pi * t / np.where(duration > 0, duration, 1.0))
+        return np.where(duration == 0, peak, np.where(t < duration, sine, 0.0))
 
     def outputs(self):
         theta, speed, accel = self._loop.C @ self.state["x"]
@@ -78,11 +82,12 @@ class BenchDrive(Block):
                 "speed_command_rpm": self.command(self.time) / RPM + zero}
 
     def advance(self, t, h):
-        period = float(self.params["control_period_s"])
+        period = self.single_value("control_period_s")
         n = round(h / period)
         if n < 1 or not math.isclose(n * period, h, rel_tol=1e-9):
             raise ConfigError(f"{self.name}: macro step {h} s is not a multiple of control_period_s {period} s")
-        a, b, x = self._loop.A, self._loop.B[:, 0], self.state["x"]
+        a, x = self._loop.A, self.state["x"]
+        b = self._loop.B[:, 0].reshape(-1, *[1] * len(self.batch_shape))  # one column per variant
         for k in range(n):
             x = a @ x + b * self.command(t + k * period)
         self.state["x"] = x

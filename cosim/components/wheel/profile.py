@@ -105,11 +105,12 @@ class ProfileDrive(Block):
         super().initialize(t0)
         self.state["start_s"] = np.asarray(float(t0))  # the profile starts when the block does
         self.kinematics = self.compute_kinematics()
+        self._rim = self.single_value("rolling_radius_m"), self.single_value("initial_angle_rad")  # one value per batch
 
     def compute_kinematics(self) -> Kinematics:
         """The drive loop's response over the whole profile (cached per profile and parameters)."""
         self.validate_parameters()
-        values = {n: self._scalar(n) for n in self.params}
+        values = {n: self.single_value(n) for n in self.params}
         vehicle = Vehicle(**{p.name: values[p.name] for p in VEHICLE_PARAMETERS})
         driver = DriverSpec(**{p.name: bool(values[p.name]) if p.name in BOOLEAN_PARAMETERS else values[p.name]
                                for p in DRIVER_PARAMETERS})
@@ -121,11 +122,11 @@ class ProfileDrive(Block):
         k = min(int(elapsed / kin.step_s), len(kin.table) - 1)
         s = elapsed / kin.step_s - k
         x0, c0, c1, c2, c3, vr, dvr, f, df = kin.table[k].tolist()
-        h, r0 = kin.step_s, float(self.params["rolling_radius_m"])
+        h, (r0, theta0) = kin.step_s, self._rim
         v = c0 + s * (c1 + s * (c2 + s * c3))
         a = (c1 + s * (2 * c2 + 3 * s * c3)) / h
         x = x0 + h * s * (c0 + s * (c1 / 2 + s * (c2 / 3 + s * c3 / 4)))
-        values = {"wheel_angle_rad": float(self.params["initial_angle_rad"]) - x / r0,
+        values = {"wheel_angle_rad": theta0 - x / r0,
                   "wheel_speed_rad_s": -v / r0, "wheel_accel_rad_s2": -a / r0,
                   "hub_velocity_x_m_s": v, "hub_velocity_y_m_s": 0.0, "hub_accel_x_m_s2": a,
                   "hub_accel_y_m_s2": 0.0, "vehicle_speed_kmh": v / KMH,
@@ -148,11 +149,6 @@ class ProfileDrive(Block):
                 "vehicle_distance_km": float(distance[-1] - distance[0]) / 1000.0,
                 "speed_tracking_rms_kmh": rms(series["vehicle_speed_kmh"] - series["reference_speed_kmh"])}
 
-    def _scalar(self, name) -> float:
-        values = np.unique(self.params[name])
-        if len(values) != 1:
-            raise ConfigError(f"{self.name}.{name}: a profile wheel takes one value for the whole batch")
-        return float(values[0])
 
 
 def _profile_key(ref: str) -> tuple[str, int]:
