@@ -23,7 +23,7 @@ class RunResult:
     balance: ledger.Balance
     metrics: dict
     steps: int
-    wall_time_s: float
+    wall_time_s: float          # of the whole run (a batch: of all its variants)
     ledger: pd.DataFrame        # the balance along the chain (cosim.budget.table)
     parameters: list            # (component, parameter, value, unit, description / source)
     system: object = None       # the simulated System, in its final state
@@ -72,27 +72,30 @@ def run_batch(scenario: Scenario, variants: list[dict], step_s=None, algorithm=N
 
 
 def _simulate(scenario, system, step_s, algorithm, record, t0=0.0, states=None) -> list[RunResult]:
+    """Run the system; one RunResult per variant (one for an unbatched system)."""
     h = step_s or scenario.macro_step_s
     master = Master(system, h, algorithm or scenario.algorithm, **scenario.coupling)
     record = list(record or dict.fromkeys(metrics.default_record(system) + scenario.record))
     start = []
     series = master.run(scenario.duration_s, record=record, on_start=lambda m: start.extend(ledger.snapshots(m)),
                         t0=t0, states=states)
-    batched = bool(system.batch_shape)
-    results = []
-    for k, (series_k, start_k, end_k) in enumerate(zip(series if batched else [series], start,
-                                                        ledger.snapshots(master))):
-        balance = ledger.balance(system, start_k, end_k)
-        energy = {f"{c}.{v}": e - start_k.get((c, v), 0.0) for (c, v), e in end_k.items()}
-        figures = {**metrics.harvester_metrics(series_k, energy, scenario.duration_s),
-                   **metrics.component_metrics(system, series_k),
-                   **regime.window_metrics(series_k, scenario.analysis)}
-        table = ledger_table(balance, system.stepping_order)
-        figures.update(autonomy_metrics(table, figures, series_k, system.stepping_order, scenario.duration_s))
-        results.append(RunResult(scenario, master.algorithm, h, series_k, balance, figures, master.steps,
-                                 master.wall_time_s, table, parameter_rows(scenario, system, k if batched else None),
-                                 system, k if batched else None))
-    return results
+    if not system.batch_shape:
+        return [_result(scenario, master, series, start[0], ledger.snapshot(master), None)]
+    return [_result(scenario, master, series_k, start_k, end_k, k)
+            for k, (series_k, start_k, end_k) in enumerate(zip(series, start, ledger.snapshots(master)))]
+
+
+def _result(scenario, master, series, start, end, variant) -> RunResult:
+    """The ledger, balance and metrics of one (variant of a) finished run."""
+    system = master.system
+    balance = ledger.balance(system, start, end)
+    energy = {f"{c}.{v}": e - start.get((c, v), 0.0) for (c, v), e in end.items()}
+    figures = {**metrics.harvester_metrics(series, energy, scenario.duration_s),
+               **metrics.component_metrics(system, series), **regime.window_metrics(series, scenario.analysis)}
+    table = ledger_table(balance, system.stepping_order)
+    figures.update(autonomy_metrics(table, figures, series, system.stepping_order, scenario.duration_s))
+    return RunResult(scenario, master.algorithm, master.h, series, balance, figures, master.steps, master.wall_time_s,
+                     table, parameter_rows(scenario, system, variant), system, variant)
 
 
 def parameter_rows(scenario: Scenario, system, variant: int | None = None) -> list[tuple]:
