@@ -223,7 +223,8 @@ def _user_module(kind: str, path: Path):
     except Exception as exc:  # a user's file: report it, do not crash
         raise ConfigError(f"component type {kind!r}: importing {path} failed: "
                           f"{type(exc).__name__}: {exc}") from None
-    sys.modules.setdefault(path.stem, module)
+    if path.stem not in sys.modules and importlib.util.find_spec(path.stem) is None:
+        sys.modules[path.stem] = module  # never shadow an importable module of the same name
     return module
 
 
