@@ -182,12 +182,13 @@ class Master:
         self._check_finite()
 
     def run(self, duration_s: float, record=(), record_every: int = 1, on_start=None,
-            t0: float = 0.0, states=None) -> pd.DataFrame:
+            t0: float = 0.0, states=None, progress=None) -> pd.DataFrame:
         """Initialise at ``t0``, step ``duration_s`` and return the recorded variables
         (``'component.variable'``, outputs or inputs) as a DataFrame indexed by time [s]
         (a batched system: a list of them, one per variant, in flattened batch order).
         ``states`` (``{name: get_state() snapshot}``) continues those components
-        from an earlier run; ``on_start(master)`` is called once the system is initialised."""
+        from an earlier run; ``on_start(master)`` is called once the system is initialised;
+        ``progress(steps_done, n_steps)`` about a thousand times over the run."""
         keys = [self._record_key(r) for r in record]
         n_steps = int(round(duration_s / self.h))
         if not math.isclose(n_steps * self.h, duration_s, rel_tol=1e-9, abs_tol=1e-12):
@@ -204,11 +205,14 @@ class Master:
         self._sample(keys, rows[0])
         times[0], row = self.time, 1
         start = wallclock.perf_counter()
+        report_every = max(1, n_steps // 1000) if progress else n_steps + 1
         for k in range(1, n_steps + 1):
             self.step()
             if k % record_every == 0 or k == n_steps:
                 self._sample(keys, rows[row])
                 times[row], row = self.time, row + 1
+            if k % report_every == 0 or (progress and k == n_steps):
+                progress(k, n_steps)
         self.wall_time_s = wallclock.perf_counter() - start
         index = pd.Index(times, name="time_s")
         if not batch:

@@ -49,12 +49,12 @@ class RunResult:
 
 
 def run(scenario: Scenario, overrides=None, step_s=None, algorithm=None, record=None,
-        t0: float = 0.0, states=None) -> RunResult:
+        t0: float = 0.0, states=None, progress=None) -> RunResult:
     """Simulate ``scenario`` (optionally with parameter overrides, another macro
     step or algorithm) and return its series, ledger balance and metrics.
     ``t0`` and ``states`` continue components from an earlier run (see
-    :meth:`RunResult.final_states`)."""
-    return _simulate(scenario, scenario.build(overrides), step_s, algorithm, record, t0, states)[0]
+    :meth:`RunResult.final_states`); ``progress(steps_done, n_steps)`` is told how far it is."""
+    return _simulate(scenario, scenario.build(overrides), step_s, algorithm, record, t0, states, progress)[0]
 
 
 def run_batch(scenario: Scenario, variants: list[dict], step_s=None, algorithm=None, record=None) -> list[RunResult]:
@@ -71,14 +71,14 @@ def run_batch(scenario: Scenario, variants: list[dict], step_s=None, algorithm=N
     return _simulate(scenario, scenario.build(overrides, batch_shape=(len(variants),)), step_s, algorithm, record)
 
 
-def _simulate(scenario, system, step_s, algorithm, record, t0=0.0, states=None) -> list[RunResult]:
+def _simulate(scenario, system, step_s, algorithm, record, t0=0.0, states=None, progress=None) -> list[RunResult]:
     """Run the system; one RunResult per variant (one for an unbatched system)."""
     h = step_s or scenario.macro_step_s
     master = Master(system, h, algorithm or scenario.algorithm, **scenario.coupling)
     record = list(record or dict.fromkeys(metrics.default_record(system) + scenario.record))
     start = []
     series = master.run(scenario.duration_s, record=record, on_start=lambda m: start.extend(ledger.snapshots(m)),
-                        t0=t0, states=states)
+                        t0=t0, states=states, progress=progress)
     if not system.batch_shape:
         return [_result(scenario, master, series, start[0], ledger.snapshot(master), None)]
     return [_result(scenario, master, series_k, start_k, end_k, k)

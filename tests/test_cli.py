@@ -263,3 +263,15 @@ def test_user_error_exits_2_as_a_subprocess(tmp_path):
     assert "Traceback" not in proc.stderr
     assert proc.stderr == f"tpms-cosim: error: {tmp_path / 'missing.toml'}: scenario file not found\n"
     assert list(tmp_path.iterdir()) == []
+
+
+def test_progress_bar_only_on_a_terminal(tmp_path, capsys, monkeypatch):
+    """A long run shows a tqdm bar on stderr when stderr is a terminal; logs get none."""
+    scenario = tmp_path / "short.toml"
+    scenario.write_text(DEFAULT.replace("duration_s = 20.0", "duration_s = 0.2"))
+    assert main(["run", str(scenario), "--out", str(tmp_path / "a")]) == 0
+    assert capsys.readouterr().err == ""
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True)
+    assert main(["run", str(scenario), "--out", str(tmp_path / "b")]) == 0
+    err = capsys.readouterr().err
+    assert "thesis_transient" in err and "step" in err

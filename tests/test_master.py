@@ -168,6 +168,14 @@ def test_source_integrator_chain_exact(algorithm):
     np.testing.assert_allclose(df["src.y"].to_numpy(), np.sin(k * h), rtol=0, atol=1e-15)
 
 
+def test_progress_is_reported_about_a_thousand_times_up_to_the_last_step():
+    calls = []
+    Master(System(sine_chain(), ["src.y -> int.u"]), 1e-3).run(2.5, progress=lambda k, n: calls.append((k, n)))
+    done = [k for k, _ in calls]
+    assert {n for _, n in calls} == {2500} and done[-1] == 2500 and done == sorted(set(done))
+    assert 900 <= len(calls) <= 1300
+
+
 @pytest.mark.parametrize("first", ["plant", "ctrl"])
 def test_split_linear_decay_amplification_factors(first):
     """x' = -a x split into an integrator (plant) and a sampled gain (ctrl).

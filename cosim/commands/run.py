@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import sys
 import tempfile
 from pathlib import Path
 
@@ -42,12 +43,29 @@ def _command(args, stack) -> int:
         scenario = as_fmus(scenario, args.as_fmu, stack)
     if args.step is not None and not args.step > 0:
         raise ConfigError(f"--step must be > 0 s, got {args.step}")
-    result = run(scenario, parse_set(args.set), args.step, args.algorithm)
+    with progress_bar(f"{scenario.name}", "step") as progress:
+        result = run(scenario, parse_set(args.set), args.step, args.algorithm, progress=progress)
     out = args.out or Path("results") / scenario.name
     write_atomically(out, lambda folder: write_outputs(result, folder))
     print(budget_table(result))
     print(f"results written to {out}")
     return 0
+
+
+@contextlib.contextmanager
+def progress_bar(label: str, unit: str):
+    """A ``progress(done, total)`` callback drawing a tqdm bar on stderr, when stderr is a
+    terminal (long runs take minutes to hours); None otherwise (logs stay clean)."""
+    if not sys.stderr.isatty():
+        yield None
+        return
+    from tqdm import tqdm
+
+    with tqdm(desc=label, unit=unit, unit_scale=True, mininterval=1.0, leave=False) as bar:
+        def progress(done, total):
+            bar.total = total
+            bar.update(done - bar.n)
+        yield progress
 
 
 def load_scenario(ref, stack):
