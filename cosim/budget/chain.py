@@ -12,6 +12,7 @@ moves, and the node integrates its events exactly whatever the step.
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 from dataclasses import dataclass
@@ -75,8 +76,10 @@ def parked(scenario: Scenario, keep, duration_s: float, step_s: float) -> Scenar
         duration_s=steps * step_s, macro_step_s=step_s, coupling=coupling)
 
 
-def run_budget(scenario: Scenario, phases, park_step_s: float = 1.0, record=()):
-    """Run the phases in sequence; returns (phase table, concatenated series)."""
+def run_budget(scenario: Scenario, phases, park_step_s: float = 1.0, record=(), progress=None):
+    """Run the phases in sequence; returns (phase table, concatenated series).
+    ``progress(label)``, if given, is a context manager yielding each phase's
+    ``progress(done, total)`` callback (see :func:`cosim.run.run`)."""
     from ..run import run
 
     keep = electrical_side(scenario)
@@ -84,7 +87,8 @@ def run_budget(scenario: Scenario, phases, park_step_s: float = 1.0, record=()):
     for k, phase in enumerate(phases):
         sc = scenario.with_profile(phase.ref) if phase.kind == "drive" else \
             parked(scenario, keep, phase.duration_s, park_step_s)
-        result = run(sc, record=record or None, t0=t0, states=states)
+        with progress(f"phase {k}: {phase.ref}") if progress else contextlib.nullcontext() as report:
+            result = run(sc, record=record or None, t0=t0, states=states, progress=report)
         states = result.final_states(keep)
         series = result.series
         rows.append({"phase": k, "kind": phase.kind, "profile": phase.ref, "start_s": t0,

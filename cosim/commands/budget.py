@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 
 from .. import scenario as scenarios
-from .common import write_atomically
+from .common import progress_bar, write_atomically
 
 
 def register(sub):
@@ -25,7 +25,8 @@ def command(args) -> int:
 
     scenario = scenarios.load(args.scenario)
     phases = parse_phases(args.profile, args.repeat)
-    table, series = run_budget(scenario, phases, park_step_s=args.park_step)
+    table, series = run_budget(scenario, phases, park_step_s=args.park_step,
+                               progress=lambda label: progress_bar(label, "step"))
     verdict = budget_verdict(table, series)
     out = args.out or Path("results") / f"{scenario.name}_budget"
     write_atomically(out, lambda folder: _write(folder, table, series, verdict))

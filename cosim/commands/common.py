@@ -1,8 +1,10 @@
 """Helpers shared by the subcommands."""
 from __future__ import annotations
 
+import contextlib
 import math
 import shutil
+import sys
 import tempfile
 from pathlib import Path
 
@@ -40,3 +42,19 @@ def write_atomically(out: Path, write):
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+
+
+@contextlib.contextmanager
+def progress_bar(label: str, unit: str):
+    """A ``progress(done, total)`` callback drawing a tqdm bar on stderr, when stderr is a
+    terminal (long runs take minutes to hours); None otherwise (logs stay clean)."""
+    if not sys.stderr.isatty():
+        yield None
+        return
+    from tqdm import tqdm
+
+    with tqdm(desc=label, unit=unit, unit_scale=True, mininterval=1.0, leave=False) as bar:
+        def progress(done, total):
+            bar.total = total
+            bar.update(done - bar.n)
+        yield progress

@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import contextlib
-import sys
 import tempfile
 from pathlib import Path
 
 from .. import scenario as scenarios
 from ..errors import ConfigError
 from ..master import ALGORITHMS
-from .common import parse_set, write_atomically
+from .common import parse_set, progress_bar, write_atomically
 
 
 def register(sub):
@@ -50,22 +49,6 @@ def _command(args, stack) -> int:
     print(budget_table(result))
     print(f"results written to {out}")
     return 0
-
-
-@contextlib.contextmanager
-def progress_bar(label: str, unit: str):
-    """A ``progress(done, total)`` callback drawing a tqdm bar on stderr, when stderr is a
-    terminal (long runs take minutes to hours); None otherwise (logs stay clean)."""
-    if not sys.stderr.isatty():
-        yield None
-        return
-    from tqdm import tqdm
-
-    with tqdm(desc=label, unit=unit, unit_scale=True, mininterval=1.0, leave=False) as bar:
-        def progress(done, total):
-            bar.total = total
-            bar.update(done - bar.n)
-        yield progress
 
 
 def load_scenario(ref, stack):
