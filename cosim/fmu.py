@@ -421,6 +421,12 @@ class FMUBlock:
             self._unzipdir = None
 
 
+def borrows_from(module_name: str) -> bool:
+    """Whether an FMU of a block from this module borrows its class' metrics and
+    parameter sets: only this package's code, never an arbitrary module."""
+    return module_name.startswith("cosim.")
+
+
 def _annotated_block_class(path: Path, fmi_version: int):
     """The ``cosim`` block class an FMU's tool annotation names, or None (another
     tool's FMU, or a class this installation does not have)."""
@@ -438,7 +444,7 @@ def _annotated_block_class(path: Path, fmi_version: int):
         f"VendorAnnotations/Tool[@name='{ANNOTATION_TOOL}']/Block"
     element = root.find(where)
     module_name, _, class_name = (element.get("class", "") if element is not None else "").partition(":")
-    if not module_name.startswith("cosim."):  # borrow only this package's code, never an arbitrary module
+    if not borrows_from(module_name):
         return None
     try:
         return getattr(importlib.import_module(module_name), class_name)

@@ -78,6 +78,7 @@ class Scenario:
         other blocks' sets are expanded into plain parameters).  ``'all'`` leaves
         components that already are FMUs as they are."""
         from .export.fmu import build_fmu
+        from .fmu import borrows_from
 
         names = [n for n, spec in self.components.items()
                  if (not spec["type"].endswith(".fmu") if names == "all" else n in names)]
@@ -86,7 +87,7 @@ class Scenario:
             spec = components[name]
             block_class = resolve_class(spec["type"], self.base_dir)
             path = build_fmu(block_class, folder, fmi_version=fmi_version, name=f"{name}_fmi{fmi_version}")
-            if not block_class.__module__.startswith("cosim."):
+            if not borrows_from(block_class.__module__):  # its FMU will not know the sets
                 values = parameter_set_values(block_class, name, spec.pop("parameter_set", None))
                 spec["parameters"] = {**values, **spec.get("parameters", {})}
             components[name] = {**spec, "type": str(path)}
