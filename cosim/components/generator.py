@@ -34,9 +34,13 @@ to place its tangent at the operating point it will reach.  See docs/coupling.md
 """
 from __future__ import annotations
 
-import numpy as np
+import math
 
-from ..block import Block, energy, inp, out, param
+import numpy as np
+from numba import njit
+
+from ..block import energy, inp, out, param
+from ..kernel import Kernel, KernelBlock
 
 RPM = 2 * np.pi / 60  # rad/s per rpm
 
@@ -53,7 +57,55 @@ _K_OMEGA_59 = 1.576e-3 / RPM  # V s/rad at 59 ohm, thesis bench characterisation
 _MEASURED_KE = (1 + 63.4 / 59.0) * _K_OMEGA_59  # thesis eq. 3.8
 
 
-class DCGenerator(Block):
+# Kernel layout (cosim.kernel): p = the parameters in declaration order,
+# u = (shaft speed, v_th, R_th), y = the outputs in declaration order.
+KE, KT, RG, L, J, TC, B, WS, I0 = range(9)
+I, E_SHAFT, E_TERMINAL, E_COPPER, E_FRICTION, E_CONVERSION = range(6)
+
+
+@njit(cache=True)
+def _friction(p, w):
+    """Coulomb (smoothed) plus viscous friction torque [N m] at shaft speed w [rad/s]."""
+    return p[TC] * math.tanh(w / p[WS]) + p[B] * w
+
+
+@njit(cache=True)
+def _outputs(p, x, u, y):
+    w, v_th, r_th = u[0], u[1], u[2]
+    slope = p[TC] / p[WS] / math.cosh(w / p[WS]) ** 2 + p[B]
+    y[0] = p[KT] * x[I] + _friction(p, w)                   # shaft_torque_Nm
+    y[1] = p[KE] * p[KT] / (p[RG] + r_th) + slope           # shaft_damping_Nms_per_rad
+    y[2] = p[J]                                             # shaft_inertia_kgm2
+    y[3] = x[I]                                             # terminal_current_A
+    y[4] = v_th + r_th * x[I]                               # terminal_voltage_V
+    y[5] = p[KE] * w                                        # emf_V
+    y[6] = p[RG]                                            # source_resistance_ohm
+    y[7], y[8], y[9], y[10], y[11] = x[E_SHAFT], x[E_TERMINAL], x[E_COPPER], x[E_FRICTION], x[E_CONVERSION]
+    y[12] = 0.5 * p[L] * x[I] ** 2                          # E_stored_magnetic_J
+
+
+@njit(cache=True)
+def _advance(p, x, u, t, h):
+    """Exact exponential solution of the mesh over the step, with exact charge and i^2 integrals."""
+    w, v_th, r_th = u[0], u[1], u[2]
+    r_total = p[RG] + r_th
+    tau = p[L] / r_total
+    i_inf = (p[KE] * w - v_th) / r_total
+    one_minus_d = -math.expm1(-h / tau)
+    one_minus_d2 = -math.expm1(-2 * h / tau)
+    di = x[I] - i_inf
+    charge = i_inf * h + di * tau * one_minus_d                                                  # [C]
+    i_sq = i_inf ** 2 * h + 2 * i_inf * di * tau * one_minus_d + di ** 2 * tau / 2 * one_minus_d2  # [A^2 s]
+    friction = _friction(p, w)
+    x[E_SHAFT] += (p[KT] * charge + friction * h) * w
+    x[E_TERMINAL] -= v_th * charge + r_th * i_sq
+    x[E_COPPER] += p[RG] * i_sq
+    x[E_FRICTION] += friction * w * h
+    x[E_CONVERSION] += (p[KT] - p[KE]) * w * charge
+    x[I] = i_inf + di * math.exp(-h / tau)
+
+
+class DCGenerator(KernelBlock):
     """Permanent-magnet DC generator with RL armature (see module docstring)."""
 
     parameter_sets = {
@@ -103,63 +155,13 @@ class DCGenerator(Block):
         energy("loss", "conversion", "(kT - kE)*w*i: zero for a consistent parameter set"),
         energy("stored", "magnetic", "armature inductance energy L*i^2/2"),
     )
+    kernel = Kernel(_outputs, _advance)
+    state_names = ("i", "E_shaft", "E_terminal", "E_copper", "E_friction", "E_conversion")
 
     def validate_parameters(self):
         self.require_positive("emf_constant_Vs_per_rad", "torque_constant_Nm_per_A", "resistance_ohm",
                               "inductance_H", "friction_smoothing_rad_s")
 
-    def initial_state(self):
-        z = 0.0
-        return {"i": self.params["initial_current_A"], "E_shaft": z, "E_terminal": z,
-                "E_copper": z, "E_friction": z, "E_conversion": z}
+    def kernel_initial_state(self):
+        return [self.params["initial_current_A"], 0.0, 0.0, 0.0, 0.0, 0.0]
 
-    def _friction(self, w):
-        p = self.params
-        return p["friction_torque_Nm"] * np.tanh(w / p["friction_smoothing_rad_s"]) \
-            + p["viscous_friction_Nms_per_rad"] * w
-
-    def _friction_slope(self, w):
-        p = self.params
-        return p["friction_torque_Nm"] / p["friction_smoothing_rad_s"] / np.cosh(w / p["friction_smoothing_rad_s"]) ** 2 \
-            + p["viscous_friction_Nms_per_rad"]
-
-    def outputs(self):
-        p, s, w = self.params, self.state, self.inputs["shaft_speed_rad_s"]
-        r_th = self.inputs["terminal_resistance_ohm"]
-        electrical_damping = p["emf_constant_Vs_per_rad"] * p["torque_constant_Nm_per_A"] / (p["resistance_ohm"] + r_th)
-        return {
-            "shaft_torque_Nm": p["torque_constant_Nm_per_A"] * s["i"] + self._friction(w),
-            "shaft_damping_Nms_per_rad": electrical_damping + self._friction_slope(w),
-            "shaft_inertia_kgm2": p["rotor_inertia_kgm2"] + 0 * w,
-            "terminal_current_A": s["i"],
-            "terminal_voltage_V": self.inputs["terminal_source_voltage_V"] + r_th * s["i"],
-            "emf_V": p["emf_constant_Vs_per_rad"] * w,
-            "source_resistance_ohm": p["resistance_ohm"] + 0 * w,
-            "E_port_shaft_J": s["E_shaft"],
-            "E_port_terminal_J": s["E_terminal"],
-            "E_loss_copper_J": s["E_copper"],
-            "E_loss_friction_J": s["E_friction"],
-            "E_loss_conversion_J": s["E_conversion"],
-            "E_stored_magnetic_J": 0.5 * p["inductance_H"] * s["i"] ** 2,
-        }
-
-    def advance(self, t, h):
-        p, s = self.params, self.state
-        w, v_th, r_th = (self.inputs[k] for k in ("shaft_speed_rad_s", "terminal_source_voltage_V",
-                                                   "terminal_resistance_ohm"))
-        i0 = s["i"]
-        r_total = p["resistance_ohm"] + r_th
-        tau = p["inductance_H"] / r_total
-        i_inf = (p["emf_constant_Vs_per_rad"] * w - v_th) / r_total
-        one_minus_d = -np.expm1(-h / tau)
-        one_minus_d2 = -np.expm1(-2 * h / tau)
-        di = i0 - i_inf
-        charge = i_inf * h + di * tau * one_minus_d                       # integral of i  [C]
-        i_sq = i_inf ** 2 * h + 2 * i_inf * di * tau * one_minus_d + di ** 2 * tau / 2 * one_minus_d2  # [A^2 s]
-        friction = self._friction(w)
-        s["E_shaft"] = s["E_shaft"] + (p["torque_constant_Nm_per_A"] * charge + friction * h) * w
-        s["E_terminal"] = s["E_terminal"] - (v_th * charge + r_th * i_sq)
-        s["E_copper"] = s["E_copper"] + p["resistance_ohm"] * i_sq
-        s["E_friction"] = s["E_friction"] + friction * w * h
-        s["E_conversion"] = s["E_conversion"] + (p["torque_constant_Nm_per_A"] - p["emf_constant_Vs_per_rad"]) * w * charge
-        s["i"] = i_inf + di * np.exp(-h / tau)

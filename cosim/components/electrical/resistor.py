@@ -4,14 +4,34 @@ The load is the generator's downstream: it takes the current ``terminal_current_
 flowing into it and answers its Thevenin equivalent v = v_th + R_th*i, here
 exactly (0, R), which the generator uses to integrate its stiff armature
 implicitly (see ``generator.py`` and docs/coupling.md).
-The energy it absorbs is the harvest delivered to the end load.
+The energy it absorbs is the harvest delivered to the end load::
+
+    E_load(t + h) = E_load(t) + R*i^2*h        (i held over the step)  [J]
 """
 from __future__ import annotations
 
-from ...block import Block, energy, inp, out, param
+from numba import njit
+
+from ...block import energy, inp, out, param
+from ...kernel import Kernel, KernelBlock
 
 
-class Resistor(Block):
+@njit(cache=True)
+def _outputs(p, x, u, y):
+    r, i = p[0], u[0]
+    y[0] = r * i   # voltage_V
+    y[1] = 0.0     # terminal_source_voltage_V
+    y[2] = r       # terminal_resistance_ohm
+    y[3] = x[0]    # E_port_terminal_J
+    y[4] = x[0]    # E_delivered_load_J
+
+
+@njit(cache=True)
+def _advance(p, x, u, t, h):
+    x[0] += p[0] * u[0] * u[0] * h
+
+
+class Resistor(KernelBlock):
     """Ohmic load R [Ohm]; dissipation integrated with the held input current."""
 
     variables = (
@@ -23,18 +43,11 @@ class Resistor(Block):
         energy("port", "terminal", "electrical energy received at the terminals"),
         energy("delivered", "load", "energy dissipated in the load resistor"),
     )
+    kernel = Kernel(_outputs, _advance)
+    state_names = ("E",)
 
     def validate_parameters(self):
         self.require_positive("resistance_ohm")
 
-    def initial_state(self):
-        return {"E": 0.0}
-
-    def outputs(self):
-        r, i = self.params["resistance_ohm"], self.inputs["terminal_current_A"]
-        return {"voltage_V": r * i, "terminal_source_voltage_V": 0 * r, "terminal_resistance_ohm": r + 0 * i,
-                "E_port_terminal_J": self.state["E"], "E_delivered_load_J": self.state["E"]}
-
-    def advance(self, t, h):
-        r, i = self.params["resistance_ohm"], self.inputs["terminal_current_A"]
-        self.state["E"] = self.state["E"] + r * i * i * h
+    def kernel_initial_state(self):
+        return [0.0]

@@ -10,19 +10,49 @@ The hub moves along +x, gravity is -g*y; the wheel turns clockwise (theta < 0)
 when the car drives forward.  V0 = 50 km/h and k = 0.25 1/s reproduce the
 thesis' "20 s = 111.67 wheel rotations"; R0 = 0.31725 m is the rolling radius
 of a 195/65 R15 tyre.  The hub has no vertical motion (road input zero).
-The outputs are closed-form functions of time, exact at every step.
+The outputs are closed-form functions of time, exact at every step; the
+state is the time alone.
 """
 from __future__ import annotations
 
-import numpy as np
+import math
 
-from ...block import Block, param
+from numba import njit
+
+from ...block import param
+from ...kernel import Kernel, KernelBlock
 from . import RIM_KINEMATICS
 
 KMH = 1 / 3.6  # m/s per km/h
+V0, K, R0, THETA0 = range(4)
 
 
-class AnalyticVehicleDrive(Block):
+@njit(cache=True)
+def kinematics(p, t):
+    """Distance [m], speed [m/s] and acceleration [m/s2] of the hub at time t [s]."""
+    v0, k = p[V0] * KMH, p[K]
+    decay = math.exp(-k * t)
+    return v0 / k * (decay + k * t - 1), v0 * (1 - decay), v0 * k * decay
+
+
+@njit(cache=True)
+def _outputs(p, x, u, y):
+    distance, v, a = kinematics(p, x[0])
+    r0 = p[R0]
+    y[0] = p[THETA0] - distance / r0   # wheel_angle_rad
+    y[1] = -v / r0                     # wheel_speed_rad_s
+    y[2] = -a / r0                     # wheel_accel_rad_s2
+    y[3], y[4] = v, 0.0                # hub velocity x, y
+    y[5], y[6] = a, 0.0                # hub acceleration x, y
+    y[7] = v / KMH                     # vehicle_speed_kmh
+
+
+@njit(cache=True)
+def _advance(p, x, u, t, h):
+    x[0] = t + h
+
+
+class AnalyticVehicleDrive(KernelBlock):
     """Rim kinematics of a car following dx0/dt = V0 (1 - exp(-k t))."""
 
     variables = (
@@ -33,23 +63,11 @@ class AnalyticVehicleDrive(Block):
         *RIM_KINEMATICS,
     )
 
+    kernel = Kernel(_outputs, _advance)
+    state_names = ("t",)
+
     def validate_parameters(self):
         self.require_positive("accel_rate_per_s", "rolling_radius_m")
 
-    def kinematics(self, t):
-        """Distance [m], speed [m/s] and acceleration [m/s2] of the hub at time t [s]."""
-        v0, k = self.params["cruise_speed_kmh"] * KMH, self.params["accel_rate_per_s"]
-        decay = np.exp(-k * t)
-        return v0 / k * (decay + k * t - 1), v0 * (1 - decay), v0 * k * decay
-
-    def outputs(self):
-        x, v, a = self.kinematics(self.time)
-        r0 = self.params["rolling_radius_m"]
-        zero = 0 * x
-        return {"wheel_angle_rad": self.params["initial_angle_rad"] - x / r0,
-                "wheel_speed_rad_s": -v / r0, "wheel_accel_rad_s2": -a / r0,
-                "hub_velocity_x_m_s": v, "hub_velocity_y_m_s": zero,
-                "hub_accel_x_m_s2": a, "hub_accel_y_m_s2": zero, "vehicle_speed_kmh": v / KMH}
-
-    def advance(self, t, h):
-        pass  # a closed form of time: nothing to integrate
+    def kernel_initial_state(self):
+        return [self.time]

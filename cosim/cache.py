@@ -1,0 +1,63 @@
+"""The disk cache of generated source: pendulum equations and compiled system loops.
+
+numba caches compiled functions on disk (``cache=True``) only for functions
+defined in a file it can find again, so generated source is written to a
+module file here and imported, never ``exec``'d.  Each file's name carries a
+key (a hash of everything its text depends on: the generating code, the
+library versions), so a stale file is never reused: a changed input gives a
+new name.  The folder is ``$COSIM_CACHE_DIR`` or ``~/.cache/cosim``;
+deleting it only costs the next run its compile time.
+"""
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import os
+import sys
+from pathlib import Path
+
+import numba
+import numpy as np
+
+
+def cache_dir() -> Path:
+    """The cache folder (created on first use)."""
+    folder = Path(os.environ.get("COSIM_CACHE_DIR") or Path.home() / ".cache" / "cosim")
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder
+
+
+def key(*parts) -> str:
+    """A short hash of ``parts`` (texts) with the numba and NumPy versions."""
+    digest = hashlib.sha256()
+    for part in (numba.__version__, np.__version__, sys.version, *parts):
+        digest.update(str(part).encode())
+        digest.update(b"\0")
+    return digest.hexdigest()[:16]
+
+
+def source_of(*modules) -> str:
+    """The text of the modules' files: part of a key, so that an edited kernel recompiles."""
+    return "\n".join(Path(m.__file__).read_text() for m in modules)
+
+
+def generated_module(name: str, source: str):
+    """Import the module ``name`` whose text is ``source``, writing its file in the
+    cache folder first if it is not there (atomically: a concurrent process
+    never sees a half-written file)."""
+    if name in sys.modules:
+        return sys.modules[name]
+    path = cache_dir() / f"{name}.py"
+    if not path.is_file() or path.read_text() != source:
+        partial = path.with_suffix(f".{os.getpid()}.tmp")
+        partial.write_text(source)
+        os.replace(partial, path)
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    try:
+        spec.loader.exec_module(module)
+    except BaseException:
+        del sys.modules[name]
+        raise
+    return module

@@ -1,0 +1,136 @@
+"""Kernel form of a block: its physics as compiled functions over flat float64 arrays.
+
+A :class:`KernelBlock` is an ordinary :class:`~cosim.block.Block` (same
+variables, parameters, life cycle, get/set state) whose equations live in two
+numba functions, the *kernel*, over four flat float64 vectors:
+
+``p``  parameters: by default the declared numeric parameters in declaration
+       order (:meth:`KernelBlock.kernel_parameters`); a block may append
+       derived numbers or tables after them
+``x``  state: whatever evolves (:meth:`KernelBlock.kernel_initial_state`)
+``u``  inputs, in declaration order (``block.names("input")``)
+``y``  outputs, in declaration order (``block.names("output")``)
+
+and the two functions (module-level ``@numba.njit(cache=True)`` in an
+importable file, so numba's disk cache finds them again in a new process)::
+
+    outputs(p, x, u, y)       fill y from p, x, u        (FMI get outputs)
+    advance(p, x, u, t, h)    advance x from t to t + h  (FMI doStep), u held
+
+``advance`` must not read ``y``: everything it needs is in ``p``, ``x``, ``u``.
+The Python block calls these kernels for :meth:`Block.outputs` and
+:meth:`Block.advance`, so there is one copy of each equation; the compiled
+engine (:mod:`cosim.engine`) calls the same kernels from one compiled step
+loop over the whole system.  A user's block opts in by subclassing
+:class:`KernelBlock` and giving ``kernel = Kernel(outputs, advance)``.
+
+A batched block (``batch_shape=(n,)``) holds ``p``, ``x`` as ``(n, len)``
+arrays; the Python side runs the kernel per variant, the compiled engine runs
+the variants in parallel (``numba.prange``).
+"""
+from __future__ import annotations
+
+from typing import Callable, ClassVar, NamedTuple
+
+import numpy as np
+
+from .block import Block
+
+
+class Kernel(NamedTuple):
+    """The two compiled functions of a block (see the module docstring)."""
+
+    outputs: Callable  # (p, x, u, y) -> None
+    advance: Callable  # (p, x, u, t, h) -> None
+
+
+class KernelBlock(Block):
+    """A block whose physics are a :class:`Kernel` (see the module docstring)."""
+
+    kernel: ClassVar[Kernel]
+    state_names: ClassVar[tuple[str, ...]] = ()
+    """Names of the entries of ``x`` (documentation, debugging, tests)."""
+
+    # -- to implement --------------------------------------------------------
+    def kernel_initial_state(self) -> list:
+        """Initial values of ``x`` (floats or arrays of the batch shape), in ``state_names`` order."""
+        raise NotImplementedError
+
+    def kernel_parameters(self) -> list:
+        """The values of ``p`` (floats or arrays of the batch shape): the declared numeric
+        parameters in order; override to append derived values (call super first)."""
+        return [self.params[n] for n in self.names("parameter")]
+
+    def kernel_for(self) -> Kernel:
+        """The kernel of this instance (a pendulum's is generated per class)."""
+        return self.kernel
+
+    # -- the Block API on top of the kernel --------------------------------------
+    def initialize(self, t0: float = 0.0):
+        super().initialize(t0)
+        self._kernel = self.kernel_for()
+        self._input_names = self.names("input")
+        self._output_names = self.names("output")
+        self.refresh_kernel_parameters()
+
+    def refresh_kernel_parameters(self):
+        """Rebuild ``p`` from the parameters (after they changed)."""
+        self.p = self._flat(self.kernel_parameters())
+
+    def initial_state(self):
+        return {"x": self._flat(self.kernel_initial_state())}
+
+    def set_parameters(self, values):
+        super().set_parameters(values)
+        if hasattr(self, "p"):
+            self.refresh_kernel_parameters()
+
+    def set_state(self, snapshot):
+        super().set_state(snapshot)
+        if hasattr(self, "p"):
+            self.refresh_kernel_parameters()
+
+    @property
+    def x(self) -> np.ndarray:
+        """The state vector (``(n_variants, len)`` for a batch)."""
+        return self.state["x"]
+
+    def input_vector(self) -> np.ndarray:
+        return self._flat([self.inputs[n] for n in self._input_names])
+
+    def outputs(self):
+        p, x, u = self.p, self.state["x"], self.input_vector()
+        if not self.batch_shape:
+            y = np.empty(len(self._output_names))
+            self._kernel.outputs(p, x, u, y)
+            return dict(zip(self._output_names, y))
+        y = np.empty((len(p), len(self._output_names)))
+        for k in range(len(p)):
+            self._kernel.outputs(p[k], x[k], u[k], y[k])
+        return {n: y[:, j].reshape(self.batch_shape) for j, n in enumerate(self._output_names)}
+
+    def advance(self, t, h):
+        p, x, u = self.p, self.state["x"], self.input_vector()  # in place: snapshots are copies
+        if not self.batch_shape:
+            self._kernel.advance(p, x, u, float(t), float(h))
+        else:
+            for k in range(len(p)):
+                self._kernel.advance(p[k], x[k], u[k], float(t), float(h))
+
+    def state_value(self, name: str):
+        """The state entry ``name`` (a float, or an array of the batch shape)."""
+        column = self.state["x"][..., self.state_names.index(name)]
+        return column.reshape(self.batch_shape) if self.batch_shape else float(column)
+
+    # -- helpers -------------------------------------------------------------------
+    def _flat(self, values) -> np.ndarray:
+        """Floats and 1-D tables as one float64 vector; for a batch, values of the batch
+        shape (one per variant) or tables of shape ``(n_variants, length)``, as ``(n, len)``."""
+        if not self.batch_shape:
+            parts = [np.atleast_1d(np.asarray(v, dtype=float)).ravel() for v in values]
+            return np.concatenate(parts) if parts else np.empty(0)
+        n = int(np.prod(self.batch_shape))
+        parts = [np.asarray(v, dtype=float) for v in values]
+        parts = [v.reshape(n, -1) if v.ndim == 2 and v.shape[0] == n and v.shape != self.batch_shape
+                 else np.broadcast_to(v, self.batch_shape).reshape(n, 1) for v in parts]
+        return np.ascontiguousarray(np.concatenate(parts, axis=1)) if parts else np.empty((n, 0))
