@@ -27,6 +27,7 @@ import numpy as np
 import pandas as pd
 
 from .errors import ConfigError, SimulationError
+from .recording import Recorder
 from .system import System
 
 ALGORITHMS = ("jacobi", "gauss-seidel")
@@ -185,7 +186,9 @@ class Master:
             t0: float = 0.0, states=None, progress=None) -> pd.DataFrame:
         """Initialise at ``t0``, step ``duration_s`` and return the recorded variables
         (``'component.variable'``, outputs or inputs) as a DataFrame indexed by time [s]
-        (a batched system: a list of them, one per variant, in flattened batch order).
+        (a batched system: a list of them, one per variant, in flattened batch order),
+        a row every ``record_every`` steps and at the end; ``self.recordings`` holds
+        their envelopes and full-rate statistics too (:mod:`cosim.recording`).
         ``states`` (``{name: get_state() snapshot}``) continues those components
         from an earlier run; ``on_start(master)`` is called once the system is initialised;
         ``progress(steps_done, n_steps)`` about a thousand times over the run."""
@@ -193,32 +196,38 @@ class Master:
         n_steps = int(round(duration_s / self.h))
         if not math.isclose(n_steps * self.h, duration_s, rel_tol=1e-9, abs_tol=1e-12):
             raise ConfigError(f"duration {duration_s} s is not a multiple of the macro step {self.h} s")
+        self.check_horizon(t0 + duration_s)
         self.initialize(t0)
         if states:
             self.restore(states)
         if on_start:
             on_start(self)
-        n_rows = 1 + n_steps // record_every + (n_steps % record_every > 0)
-        batch = self.system.batch_shape
-        rows = np.empty((n_rows, len(keys), *batch))  # preallocated: hours of 1 ms steps
-        times = np.empty(n_rows)
-        self._sample(keys, rows[0])
-        times[0], row = self.time, 1
+        recorder = Recorder(record, n_steps, max(1, int(record_every)), self.n_variants, self.h)
+        recorder.start(self.time, self._samples(keys))
         start = wallclock.perf_counter()
+        self._run_steps(n_steps, keys, recorder, progress)
+        self.wall_time_s = wallclock.perf_counter() - start
+        self.recordings = recorder.recordings()
+        series = [r.series for r in self.recordings]
+        return series if self.system.batch_shape else series[0]
+
+    def check_horizon(self, t_end: float):
+        """Ask every block that has a limited horizon (a replayed profile) whether it reaches ``t_end``."""
+        for comp in self.system.components.values():
+            if hasattr(comp, "check_horizon"):
+                comp.check_horizon(t_end)
+
+    @property
+    def n_variants(self) -> int:
+        return int(np.prod(self.system.batch_shape)) if self.system.batch_shape else 1
+
+    def _run_steps(self, n_steps, keys, recorder, progress):
         report_every = max(1, n_steps // 1000) if progress else n_steps + 1
         for k in range(1, n_steps + 1):
             self.step()
-            if k % record_every == 0 or k == n_steps:
-                self._sample(keys, rows[row])
-                times[row], row = self.time, row + 1
+            recorder.add(k, self.time, self._samples(keys))
             if k % report_every == 0 or (progress and k == n_steps):
                 progress(k, n_steps)
-        self.wall_time_s = wallclock.perf_counter() - start
-        index = pd.Index(times, name="time_s")
-        if not batch:
-            return pd.DataFrame(rows, index=index, columns=list(record))
-        variants = rows.reshape(n_rows, len(keys), -1)
-        return [pd.DataFrame(variants[:, :, k], index=index, columns=list(record)) for k in range(variants.shape[2])]
 
     def _record_key(self, ref):
         comp, _, var = ref.partition(".")
@@ -227,8 +236,8 @@ class Master:
             raise ConfigError(f"cannot record parameter {ref}")
         return comp, var, kind
 
-    def _sample(self, keys, row):
-        """Write the recorded values into ``row`` (one per key, each broadcast to the batch)."""
+    def _samples(self, keys) -> np.ndarray:
+        """The recorded values now, one row per variant: ``(n_variants, len(keys))``."""
         # a connected input is sampled from its source: the value it takes at this
         # time, not the one held over the previous step
         comps, source_of = self.system.components, self.system.source_of
@@ -236,8 +245,8 @@ class Master:
                   else self.values[source_of[(c, v)]] if (c, v) in source_of
                   else comps[c].inputs[v]
                   for c, v, kind in keys]
-        if row.ndim == 1:  # unbatched: one float per key
-            row[:] = values
-        else:
-            for j, value in enumerate(values):
-                row[j] = value
+        if not self.system.batch_shape:
+            return np.array([values], dtype=float)
+        n = self.n_variants
+        return np.stack([np.broadcast_to(np.asarray(v, dtype=float), self.system.batch_shape).reshape(n)
+                         for v in values], axis=1) if values else np.empty((n, 0))

@@ -1,0 +1,341 @@
+"""The compiled engine: a system of kernel blocks stepped by one generated numba loop.
+
+:func:`compiled_master` turns a :class:`~cosim.system.System` whose components
+are all :class:`~cosim.kernel.KernelBlock` s into a :class:`CompiledMaster`.
+Its loop has exactly the :class:`~cosim.master.Master`'s semantics — the
+stepping order, Jacobi or Gauss-Seidel, the direct-feedthrough refresh after
+each step, iterate groups stepped with rollback until their coupling agrees to
+the tolerance, the finite / divergence check of every output after every step —
+but as straight-line code: every block's ``p``, ``x``, ``u`` and ``y`` live at
+fixed offsets of four flat float64 arrays, a connection is an index copy
+``U[i] = Y[j]``, and each block is a call of its kernel.  Initialisation,
+restoring states and the ledger stay in Python (the Master's own code): the
+loop takes over the arrays once the system is initialised and hands them back
+at the end, so the blocks, ``master.values`` and snapshots are as after a
+Python run.
+
+The loop's source is generated per system structure and written to the cache
+folder (:mod:`cosim.cache`), keyed by its own text and the source of every
+kernel module, so a new process loads it compiled from numba's disk cache.
+A batch runs its variants in parallel (``numba.prange``), each variant's loop
+sequential in time.
+"""
+from __future__ import annotations
+
+import sys
+import time as wallclock
+
+import numpy as np
+
+from . import cache
+from .errors import SimulationError
+from .kernel import KernelBlock
+from .master import Master
+from .recording import Recorder
+
+STATUS_OK, STATUS_NOT_FINITE, STATUS_NO_CONVERGENCE = 0, 1, 2
+CHUNKS = 200  # loop calls per run: progress reports and Ctrl-C between them
+
+
+def unsupported_components(system) -> list[str]:
+    """Names of the components that have no kernel (an FMU, a user's Python block)."""
+    return [n for n, c in system.components.items() if not isinstance(c, KernelBlock)]
+
+
+class CompiledMaster(Master):
+    """A :class:`Master` whose stepping runs in the system's compiled loop."""
+
+    def __init__(self, system, step_s, algorithm="gauss-seidel", **options):
+        super().__init__(system, step_s, algorithm, **options)
+        missing = unsupported_components(system)
+        if missing:
+            raise ValueError(f"no kernel for {', '.join(missing)}: use the Python Master")
+        self.layout = Layout(system)
+        self._loop = None
+
+    def loop(self):
+        """The compiled loop module (generated and compiled on first use, then cached)."""
+        if self._loop is None:
+            self._loop = load_loop(self.layout, self.units, self.algorithm)
+        return self._loop
+
+    def _run_steps(self, n_steps, keys, recorder, progress):
+        module = self.loop()
+        arrays = self.layout.pack(self)
+        sample_index = self.layout.sample_index(keys)
+        batched = bool(self.system.batch_shape)
+        status = np.zeros((self.n_variants, 4))
+        chunk = max(1, -(-n_steps // CHUNKS))
+        for k0 in range(0, n_steps, chunk):
+            k1 = min(n_steps, k0 + chunk)
+            args = (*arrays, self.t0, self.h, k0, k1, n_steps, self.divergence_limit, self.tolerance,
+                    self.max_iterations, sample_index, recorder.every, recorder.rows, recorder.low, recorder.high,
+                    recorder.times, recorder.row, recorder.stats, status)
+            (module.run_batch if batched else module.run_one)(*args)
+            if status[:, 0].any():
+                self._finish(arrays, status, k1)
+                self._raise(status)
+            if progress:
+                progress(k1, n_steps)
+        self._finish(arrays, status, n_steps)
+
+    def _finish(self, arrays, status, steps_done):
+        failed = status[:, 0] != 0
+        steps = int(status[failed, 1].min()) if failed.any() else steps_done
+        self.steps = steps
+        self.time = self.t0 + steps * self.h
+        self.iterations += int(status[:, 3].sum())
+        self.layout.unpack(self, arrays)
+
+    def _raise(self, status):
+        failed = np.flatnonzero(status[:, 0])
+        v = failed[np.argmin(status[failed, 1])]
+        code, step, index = int(status[v, 0]), int(status[v, 1]), int(status[v, 2])
+        t = self.t0 + step * self.h
+        if code == STATUS_NO_CONVERGENCE:
+            group = self.units[index]
+            raise SimulationError(f"iterate group {list(group)} did not converge in {self.max_iterations} "
+                                  f"iterations at t = {self.t0 + (step - 1) * self.h:.6g} s")
+        comp, var = self.layout.outputs[index]
+        value = self.values[(comp, var)]
+        bad = not np.all(np.isfinite(value))
+        what = "is not finite" if bad else f"diverged beyond {self.divergence_limit:g}"
+        raise SimulationError(f"{comp}.{var} {what} at t = {t:.6g} s (value {value})")
+
+
+class Layout:
+    """Offsets of every block's p, x, u, y in the flat arrays P, X, U, Y."""
+
+    def __init__(self, system):
+        self.system = system
+        self.names = list(system.components)
+        self.outputs = [(n, v) for n in self.names for v in system.components[n].names("output")]
+        self.inputs = [(n, v) for n in self.names for v in system.components[n].names("input")]
+        self.y_index = {key: i for i, key in enumerate(self.outputs)}
+        self.u_index = {key: i for i, key in enumerate(self.inputs)}
+        self.y_range = self._ranges(lambda c: len(c.names("output")))
+        self.u_range = self._ranges(lambda c: len(c.names("input")))
+
+    def _ranges(self, size):
+        ranges, offset = {}, 0
+        for n in self.names:
+            k = size(self.system.components[n])
+            ranges[n], offset = (offset, offset + k), offset + k
+        return ranges
+
+    def p_range(self):
+        return self._ranges(lambda c: c.p.shape[-1])
+
+    def x_range(self):
+        return self._ranges(lambda c: c.x.shape[-1])
+
+    def pack(self, master):
+        """P, X, U, Y from the initialised blocks and master.values (rows per variant)."""
+        comps, n = self.system.components, master.n_variants
+        arrays = []
+        for part in (lambda c: c.p, lambda c: c.x, lambda c: c.input_vector()):
+            blocks = [np.asarray(part(comps[name]), dtype=float).reshape(n, -1) for name in self.names]
+            arrays.append(np.ascontiguousarray(np.concatenate(blocks, axis=1)))
+        values = [np.broadcast_to(np.asarray(master.values[key], dtype=float), master.system.batch_shape).reshape(n)
+                  for key in self.outputs]
+        arrays.append(np.ascontiguousarray(np.stack(values, axis=1)))
+        return arrays if master.system.batch_shape else [a[0] for a in arrays]
+
+    def unpack(self, master, arrays):
+        """Hand the arrays back: block states and inputs, master.values, block times."""
+        comps, batch = self.system.components, master.system.batch_shape
+        P, X, U, Y = (a.reshape(master.n_variants, -1) for a in arrays)
+        x_range = self.x_range()
+        for name in self.names:
+            comp = comps[name]
+            a, b = x_range[name]
+            comp.state["x"] = X[:, a:b].copy() if batch else X[0, a:b].copy()
+            for var in comp.names("input"):
+                value = U[:, self.u_index[(name, var)]]
+                comp.inputs[var] = value.reshape(batch).copy() if batch else np.float64(value[0])
+            comp.time = master.time
+        for j, key in enumerate(self.outputs):
+            master.values[key] = Y[:, j].reshape(batch).copy() if batch else np.float64(Y[0, j])
+
+    def sample_index(self, keys) -> np.ndarray:
+        """Per recorded key: >= 0 an index into Y, < 0 an index -1 - i into U."""
+        source_of = self.system.source_of
+        index = []
+        for c, v, kind in keys:
+            if kind == "output":
+                index.append(self.y_index[(c, v)])
+            elif (c, v) in source_of:
+                index.append(self.y_index[source_of[(c, v)]])
+            else:
+                index.append(-1 - self.u_index[(c, v)])
+        return np.array(index, dtype=np.int64)
+
+
+def load_loop(layout: Layout, units, algorithm):
+    """The compiled loop module of this system structure (from the cache if there)."""
+    source, modules = generate(layout, units, algorithm)
+    kernel_sources = cache.source_of(*(sys.modules[m] for m in sorted(modules)), sys.modules[__name__],
+                                     sys.modules["cosim.recording"])
+    return cache.generated_module("cosim_loop_" + cache.key(source, kernel_sources), source)
+
+
+def _kernel_ref(function):
+    """(module, name) under which a kernel function can be imported."""
+    py = function.py_func
+    module = sys.modules[py.__module__]
+    if getattr(module, py.__name__, None) is not function:
+        raise ValueError(f"kernel {py.__module__}.{py.__qualname__} is not a module-level function")
+    return py.__module__, py.__name__
+
+
+def generate(layout: Layout, units, algorithm) -> tuple[str, set]:
+    """Python source of the loop of this system (see the module docstring)."""
+    system, comps = layout.system, layout.system.components
+    p_range, x_range = layout.p_range(), layout.x_range()
+    imports, modules = [], set()
+    index = {n: b for b, n in enumerate(layout.names)}
+    for name, b in index.items():
+        kernel = comps[name].kernel_for()
+        for role, function in (("out", kernel.outputs), ("adv", kernel.advance)):
+            module, fname = _kernel_ref(function)
+            modules.add(module)
+            imports.append(f"from {module} import {fname} as k{b}_{role}")
+    inputs_of = {n: [(layout.u_index[c.dst], layout.y_index[c.src]) for c in system.connections if c.dst[0] == n]
+                 for n in layout.names}
+    feedthrough = system.feedthrough_order
+
+    def views(n):
+        b = index[n]
+        (pa, pb), (xa, xb), (ua, ub), (ya, yb) = p_range[n], x_range[n], layout.u_range[n], layout.y_range[n]
+        return [f"p{b} = P[{pa}:{pb}]", f"x{b} = X[{xa}:{xb}]", f"u{b} = U[{ua}:{ub}]", f"y{b} = Y[{ya}:{yb}]"]
+
+    def gather(n):
+        return [f"U[{u}] = Y[{y}]" for u, y in inputs_of[n]]
+
+    def read(n):
+        b = index[n]
+        return [f"k{b}_out(p{b}, x{b}, u{b}, y{b})"]
+
+    def advance(n):
+        b = index[n]
+        return [f"k{b}_adv(p{b}, x{b}, u{b}, t, h)"]
+
+    def refresh(members=None):
+        lines = []
+        for n in feedthrough:
+            if members is None or n in members:
+                lines += gather(n) + read(n)
+        return lines
+
+    def step_group(g, group):
+        saved = [(x_range[n], f"s{g}_{index[n]}") for n in group]
+        lines = refresh(group)
+        lines += [f"{var}[:] = X[{a}:{b}]" for (a, b), var in saved]
+        lines += ["converged = False", "for it in range(1, max_iterations + 1):"]
+        body, used = [], 0
+        for n in group:
+            for u, y in inputs_of[n]:
+                body += [f"U[{u}] = Y[{y}]", f"used{g}[{used}] = U[{u}]"]
+                used += 1
+            body += advance(n) + read(n)
+        body += refresh(group)
+        checks, k = [], 0
+        for n in group:
+            for _, y in inputs_of[n]:
+                checks.append(f"abs(used{g}[{k}] - Y[{y}]) <= tolerance * (abs(Y[{y}]) + 1e-30)")
+                k += 1
+        body.append(f"if {' and '.join(checks) or 'True'}:")
+        body += ["    iterations += it", "    converged = True", "    break"]
+        body += [f"X[{a}:{b}] = {var}" for (a, b), var in saved]
+        lines += ["    " + line for line in body]
+        lines += ["if not converged:", f"    status[0] = {STATUS_NO_CONVERGENCE}", "    status[1] = k + 1",
+                  f"    status[2] = {units.index(group)}", "    status[3] += iterations", "    return row"]
+        return lines, used, saved
+
+    step, allocations = [], []
+    groups = [u for u in units if not isinstance(u, str)]
+    singles = [u for u in units if isinstance(u, str)]
+
+    def group_lines(group):
+        g = groups.index(group)
+        lines, used, saved = step_group(g, group)
+        allocations.append(f"used{g} = np.empty({max(used, 1)})")
+        allocations.extend(f"{var} = np.empty({b - a})" for (a, b), var in saved)
+        return lines
+
+    if algorithm == "jacobi":
+        for n in singles:
+            step += gather(n)
+        for group in groups:
+            step += group_lines(group)
+        for n in singles:
+            step += advance(n)
+        for n in singles:
+            step += read(n)
+    else:
+        for unit in units:
+            step += (gather(unit) + advance(unit) + read(unit)) if isinstance(unit, str) else group_lines(unit)
+    step += ["t = t0 + (k + 1) * h"]
+    step += refresh()
+    n_y = len(layout.outputs)
+    step += [f"for j in range({n_y}):",
+             "    if not abs(Y[j]) <= limit:",
+             f"        status[0] = {STATUS_NOT_FINITE}", "        status[1] = k + 1", "        status[2] = j",
+             "        status[3] += iterations", "        return row",
+             "for j in range(n_rec):",
+             "    i = sample_index[j]",
+             "    sample[j] = Y[i] if i >= 0 else U[-1 - i]",
+             "row = record_step(sample, k + 1, n_steps, every, h, t, rows, low, high, times, row, stats)"]
+    setup = [line for n in layout.names for line in views(n)]
+    body = "\n".join("        " + line for line in step)
+    signature = ("P, X, U, Y, t0, h, k0, k1, n_steps, limit, tolerance, max_iterations, sample_index, every, "
+                 "rows, low, high, times, row, stats, status")
+    source = f'''"""Generated by cosim.engine: the compiled step loop of one system structure
+(components {", ".join(layout.names)}; {algorithm}).  Do not edit: regenerated on change."""
+import numpy as np
+from numba import njit, prange
+from cosim.recording import record_step
+{chr(10).join(imports)}
+
+
+@njit(cache=True)
+def step_range(P, X, U, Y, t0, h, k0, k1, n_steps, limit, tolerance, max_iterations, sample_index, every,
+               rows, low, high, times, row, stats, status):
+    """Steps k0 + 1 .. k1 of one variant; returns the next recording row."""
+{chr(10).join("    " + line for line in setup)}
+{chr(10).join("    " + line for line in allocations)}
+    n_rec = sample_index.shape[0]
+    sample = np.empty(n_rec)
+    iterations = 0
+    for k in range(k0, k1):
+        t = t0 + k * h
+{body}
+    status[3] += iterations
+    return row
+
+
+@njit(cache=True)
+def run_one({signature}):
+    row[0] = step_range(P, X, U, Y, t0, h, k0, k1, n_steps, limit, tolerance, max_iterations, sample_index,
+                        every, rows[0], low[0], high[0], times[0], row[0], stats[0], status[0])
+
+
+@njit(cache=True, parallel=True)
+def run_batch({signature}):
+    for v in prange(P.shape[0]):
+        row[v] = step_range(P[v], X[v], U[v], Y[v], t0, h, k0, k1, n_steps, limit, tolerance, max_iterations,
+                            sample_index, every, rows[v], low[v], high[v], times[v], row[v], stats[v], status[v])
+'''
+    return source, modules
+
+
+def compiled_master(system, step_s, algorithm="gauss-seidel", **options) -> CompiledMaster:
+    """A :class:`CompiledMaster` for ``system`` (ValueError if a component has no kernel)."""
+    return CompiledMaster(system, step_s, algorithm, **options)
+
+
+def compile_time_s(master: CompiledMaster) -> float:
+    """Seconds to generate, compile (or load from the disk cache) the master's loop."""
+    start = wallclock.perf_counter()
+    master.loop()
+    return wallclock.perf_counter() - start
