@@ -67,18 +67,18 @@ class KernelBlock(Block):
 
     # -- the Block API on top of the kernel --------------------------------------
     def initialize(self, t0: float = 0.0):
-        super().initialize(t0)
+        """Enter the initialised state at ``t0``: p from the parameters, then x."""
+        self.time = float(t0)
+        self.validate_parameters()
         self._kernel = self.kernel_for()
         self._input_names = self.names("input")
         self._output_names = self.names("output")
         self.refresh_kernel_parameters()
+        self.state = {"x": self._flat(self.kernel_initial_state())}
 
     def refresh_kernel_parameters(self):
         """Rebuild ``p`` from the parameters (after they changed)."""
         self.p = self._flat(self.kernel_parameters())
-
-    def initial_state(self):
-        return {"x": self._flat(self.kernel_initial_state())}
 
     def set_parameters(self, values):
         super().set_parameters(values)

@@ -107,6 +107,7 @@ def test_recording_interval_keeps_envelopes_and_full_rate_statistics():
 
 def test_generated_loop_is_straight_line_index_copies():
     master = CompiledMaster(chain_system(), 0.01)
+    master.initialize()
     source, modules = generate(master.layout, master.units, "gauss-seidel")
     assert "U[2] = Y[1]" in source  # g.y (Y[1]) -> i.u (U[2])
     assert "kernel_blocks" in modules

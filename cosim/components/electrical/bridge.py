@@ -26,42 +26,214 @@ reverse one I_r = I(r) at its voltage r <= 0, and the two loops give::
 
 so one unknown r, found by Newton's method safeguarded by the bracket
 [r0, r0 - D(r0)/2] (D' >= 2 bounds the root's distance): it converges for every
-input, vectorised.  Then i_ac = sign(e)*(I_f - I_r), v = e - R_s*i_ac,
-i_dc = I_f + I_r, and the tangent of the bridge's own characteristic there,
-R_th = dv/di_ac, by implicit differentiation (the interface Jacobian the
-generator integrates against).  The armature's inductance is left to the
-generator (its current reaches this point within L/(R_s + R_th) ~ 20 us).
+input (after 100 iterations without convergence the point is NaN).  Then
+i_ac = sign(e)*(I_f - I_r), v = e - R_s*i_ac, i_dc = I_f + I_r, and the tangent
+of the bridge's own characteristic there, R_th = dv/di_ac, by implicit
+differentiation (the interface Jacobian the generator integrates against).
+The armature's inductance is left to the generator (its current reaches this
+point within L/(R_s + R_th) ~ 20 us).
+
+A diode's current at a voltage (and its voltage at a current) solves
+k*x + b*exp(x/a) = c, in closed form with the Wright omega function
+omega(z) (omega + ln(omega) = z): x = c/k - a*omega(ln(b/(k a)) + c/(k a)).
+:func:`wright_omega` evaluates it for real z to full double precision: an
+initial guess per interval (exp(z) below -2, exp(2(z - 1)/3) on [-2, 1),
+z - ln z + ln z/z above) and one or two Fritsch-Shafer-Crowley steps (fourth
+order), exp(z) below -50 and z above 1e20 (Lawrence, Corless & Jeffrey,
+ACM TOMS 38 (2012), algorithm 917: the method of scipy.special.wrightomega).
+
+Kernel form
+-----------
+An element is a 5-tuple of floats for the compiled functions:
+``(DIODE, I_s, n*kT/q, R_s, G)`` or ``(SWITCH, R_on, R_off, V_on, 0)``.
+:func:`bridge_point` returns the operating point as
+``(i_ac, v, R_th, i_dc, V_dc)``; :class:`BridgeRectifier` keeps
+x = (E_terminal, E_dc, E_loss, E_quiescent) [J], and its subclasses'
+kernels evaluate the point in both ``outputs`` and ``advance`` (a few
+microseconds; no memo).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.special import wrightomega
+from numba import njit
 
-from ...block import Block, energy, inp, out
+from ...block import energy, inp, out
 from ...errors import SimulationError
-from .arrays import ValueState, every, value, where
+from ...kernel import KernelBlock
 
 BOLTZMANN_OVER_Q = 8.617333262e-5  # V/K
 KELVIN = 273.15
 MAX_ITERATIONS = 100
 TOLERANCE_V = 1e-13  # Newton step [V] (relative to 1 + |r|) at which the point is converged
+DIODE, SWITCH = 0.0, 1.0  # element kinds (first entry of an element tuple)
+_EPSILON = 2.220446049250313e-16
 
 
 def emission_voltage(ideality, temperature_C):
     """n*kT/q [V] of a junction of ideality ``n`` at ``temperature_C`` [degC]."""
-    return value(ideality) * BOLTZMANN_OVER_Q * (value(temperature_C) + KELVIN)
+    return np.asarray(ideality, dtype=float)[()] * BOLTZMANN_OVER_Q * (np.asarray(temperature_C, dtype=float)[()]
+                                                                       + KELVIN)
 
 
-def _solve_exp_linear(k, b, c, a):
+# -- compiled element and bridge functions ----------------------------------------------------
+
+@njit(cache=True)
+def _fsc_step(z, w):
+    """One Fritsch-Shafer-Crowley step for w + ln(w) = z: (new w, residual, w + 1)."""
+    r = z - w - math.log(w)
+    wp1 = w + 1.0
+    q = 2.0 * wp1 * (wp1 + 2.0 / 3.0 * r)
+    return w * (1.0 + r / wp1 * (q - r) / (q - 2.0 * r)), r, wp1
+
+
+@njit(cache=True)
+def wright_omega(z):
+    """Wright omega of a real z: the w > 0 with w + ln(w) = z (see the module docstring)."""
+    if z != z:
+        return z
+    if z > 1e20:           # omega = z to double precision (and +inf)
+        return z
+    if z < -50.0:          # omega = exp(z) to double precision (and 0 at -inf)
+        return math.exp(z)
+    if z < -2.0:
+        w = math.exp(z)
+    elif z < 1.0:
+        w = math.exp(2.0 * (z - 1.0) / 3.0)
+    else:
+        w = math.log(z)
+        w = z - w + w / z
+    w, r, wp1 = _fsc_step(z, w)
+    # a second step unless the first one's error estimate is below the rounding
+    if abs((2.0 * w * w - 8.0 * w - 1.0) * abs(r) ** 4) >= _EPSILON * 72.0 * abs(wp1) ** 6:
+        w = _fsc_step(z, w)[0]
+    return w
+
+
+@njit(cache=True)
+def solve_exp_linear(k, b, c, a):
     """x with k*x + b*exp(x/a) = c (k, b, a > 0), and exp(x/a); Wright omega, no overflow.
 
     x = c/k - a*w = a*ln(w*k*a/b) with w = omega(ln(b/(k a)) + c/(k a)); the first
     form is used for w < 1, the second for w >= 1, so neither cancels."""
-    w = wrightomega(np.log(b / (k * a)) + c / (k * a)).real
+    w = wright_omega(math.log(b / (k * a)) + c / (k * a))
     e = w * k * a / b
-    return where(w < 1, c / k - a * w, a * np.log(where(w < 1, 1.0, e))), e
+    if w < 1:
+        return c / k - a * w, e
+    return a * math.log(e), e
+
+
+@njit(cache=True)
+def element_current(element, u, extra_ohm):
+    """(I [A], du/dI of the element [Ohm]) at voltage ``u`` [V] across the element in
+    series with ``extra_ohm`` [Ohm]; ``element`` is a diode's or a switch's tuple."""
+    kind, q0, q1, q2, q3 = element
+    if kind == SWITCH:
+        on, off, threshold = q0, q1, q2
+        knee = threshold / off
+        if u > threshold + extra_ohm * knee:
+            return knee + (u - threshold - extra_ohm * knee) / (on + extra_ohm), on
+        return u / (off + extra_ohm), off
+    i_s, a, series, g = q0, q1, q2, q3
+    r = series + extra_ohm
+    v_j, e = solve_exp_linear(1 + r * g, r * i_s, u + r * i_s, a)
+    return i_s * (e - 1) + g * v_j, series + 1 / (i_s * e / a + g)
+
+
+@njit(cache=True)
+def diode_voltage(element, current):
+    """(u [V], du/dI [Ohm]) of a diode's tuple at the element current ``current`` [A]."""
+    i_s, a, series, g = element[1], element[2], element[3], element[4]
+    v_j, e = solve_exp_linear(g, i_s, current + i_s, a)
+    return v_j + series * current, series + 1 / (i_s * e / a + g)
+
+
+@njit(cache=True)
+def _residual(element, r, big_e, v_dc, half_loop, r_diff, r_sum):
+    """D(r), D'(r) and (I_r, z_r, I_f, z_f) at the reverse element's voltage r."""
+    i_r, z_r = element_current(element, r, 0.0)
+    i_f, z_f = element_current(element, 0.5 * (big_e - v_dc - r_diff * i_r), half_loop)
+    value = 2 * r + v_dc + big_e + r_diff * i_f + r_sum * i_r
+    slope = 2 + (r_sum - r_diff * r_diff / (2 * z_f + r_sum)) / z_r
+    return value, slope, i_r, z_r, i_f, z_f
+
+
+@njit(cache=True)
+def bridge_point(element, emf, source_ohm, dc_source_V, dc_resistance_ohm):
+    """The bridge of four ``element`` between a source (emf [V], R_s [Ohm]) and a storage
+    V_dc = dc_source_V + dc_resistance_ohm*i_dc: (i_ac [A], v [V], R_th [Ohm], i_dc [A],
+    V_dc [V]), NaN if Newton's method did not converge (see the module docstring)."""
+    r_s, v_dc, r_dc = source_ohm, dc_source_V, dc_resistance_ohm
+    big_e = abs(emf)
+    half_loop, r_diff, r_sum = 0.5 * (r_s + r_dc), r_dc - r_s, r_dc + r_s
+    i_f0 = element_current(element, 0.5 * (big_e - v_dc), half_loop)[0]
+    r = -0.5 * (v_dc + big_e + r_diff * i_f0)
+    g, slope, i_r, z_r, i_f, z_f = _residual(element, r, big_e, v_dc, half_loop, r_diff, r_sum)
+    if g > 0:
+        lo, hi = r - g / 2, r
+    else:
+        lo, hi = r, r - g / 2
+    converged = False
+    for _ in range(MAX_ITERATIONS):
+        step = g / slope
+        if abs(step) <= TOLERANCE_V * (1 + abs(r)):
+            converged = True
+            break
+        newton = r - step
+        r = newton if (newton > lo) and (newton < hi) else 0.5 * (lo + hi)
+        g, slope, i_r, z_r, i_f, z_f = _residual(element, r, big_e, v_dc, half_loop, r_diff, r_sum)
+        if g < 0:
+            lo = r
+        if g > 0:
+            hi = r
+    if not converged:
+        return math.nan, math.nan, math.nan, math.nan, math.nan
+    sign = 1.0 if emf > 0 else (-1.0 if emf < 0 else 0.0)
+    current = sign * (i_f - i_r)
+    y_r = 1 / z_r
+    tangent = z_f + (z_f + r_dc) * (1 - z_f * y_r) / (1 + y_r * (z_f + 2 * r_dc))
+    i_dc = i_f + i_r
+    return current, emf - r_s * current, tangent, i_dc, v_dc + r_dc * i_dc
+
+
+@njit(cache=True)
+def rectifier_outputs(element, i_q, x, u, y):
+    """The ports (y[0:6]) and the ledger (y[6:9]) of a rectifier with ``element`` drawing
+    ``i_q`` [A] from the storage; u = (e, R_s, v_dc, R_dc), x as :class:`BridgeRectifier`."""
+    current, v, tangent, i_dc, v_dc = bridge_point(element, u[0], u[1], u[2] - u[3] * i_q, u[3])
+    y[0] = v - tangent * current    # terminal_source_voltage_V
+    y[1] = tangent                  # terminal_resistance_ohm
+    y[2] = v                        # terminal_voltage_V
+    y[3] = current                  # terminal_current_A
+    y[4] = i_dc - i_q               # dc_current_A
+    y[5] = v_dc                     # dc_voltage_V
+    y[6] = x[0]                     # E_port_terminal_J
+    y[7] = x[1]                     # E_port_dc_J
+    y[8] = x[2]                     # E_loss_<elements>_J
+
+
+@njit(cache=True)
+def rectifier_advance(element, i_q, x, u, h):
+    """Integrate the ledger at the operating point of the held inputs over the step h [s]."""
+    current, v, tangent, i_dc, v_dc = bridge_point(element, u[0], u[1], u[2] - u[3] * i_q, u[3])
+    x[0] = x[0] + v * current * h
+    x[1] = x[1] - v_dc * (i_dc - i_q) * h
+    x[2] = x[2] + (v * current - v_dc * i_dc) * h
+    x[3] = x[3] + v_dc * i_q * h
+
+
+# -- the Python side: elements and operating points for set-up, tests and references ------------
+
+def _elementwise(function, *args):
+    """``function`` of float arguments returning a tuple, over broadcast arrays: a tuple of
+    floats for scalars, else a tuple of arrays of the broadcast shape."""
+    arrays = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in args))
+    if arrays[0].ndim == 0:
+        return function(*(float(a) for a in arrays))
+    results = [function(*(float(a[k]) for a in arrays)) for k in np.ndindex(arrays[0].shape)]
+    return tuple(np.array(column).reshape(arrays[0].shape) for column in zip(*results))
 
 
 @dataclass(frozen=True)
@@ -76,19 +248,21 @@ class Diode:
     series_ohm: float    # R_s > 0
     shunt_S: float       # G > 0
 
+    def parts(self):
+        return (self.saturation_A, self.emission_V, self.series_ohm, self.shunt_S)
+
+    @staticmethod
+    def tuple_of(*values):
+        return (DIODE, *values)
+
     def current(self, u, extra_ohm=0.0):
         """(I [A], du/dI of the element [Ohm]) at voltage ``u`` [V] across the
         element in series with ``extra_ohm``."""
-        i_s, a, g = self.saturation_A, self.emission_V, self.shunt_S
-        r = self.series_ohm + extra_ohm
-        v_j, e = _solve_exp_linear(1 + r * g, r * i_s, u + r * i_s, a)
-        return i_s * (e - 1) + g * v_j, self.series_ohm + 1 / (i_s * e / a + g)
+        return _elementwise(lambda *a: element_current((DIODE, *a[:4]), a[4], a[5]), *self.parts(), u, extra_ohm)
 
     def voltage(self, current):
         """(u [V], du/dI [Ohm]) at the element current ``current`` [A]."""
-        i_s, a, g = self.saturation_A, self.emission_V, self.shunt_S
-        v_j, e = _solve_exp_linear(g, i_s, current + i_s, a)
-        return v_j + self.series_ohm * current, self.series_ohm + 1 / (i_s * e / a + g)
+        return _elementwise(lambda *a: diode_voltage((DIODE, *a[:4]), a[4]), *self.parts(), current)
 
 
 @dataclass(frozen=True)
@@ -103,14 +277,17 @@ class Switch:
     off_ohm: float
     threshold_V: float
 
+    def parts(self):
+        return (self.on_ohm, self.off_ohm, self.threshold_V, 0.0)
+
+    @staticmethod
+    def tuple_of(*values):
+        return (SWITCH, *values)
+
     def current(self, u, extra_ohm=0.0):
         """(I [A], du/dI of the element [Ohm]) at voltage ``u`` [V] across the
         element in series with ``extra_ohm``."""
-        knee = self.threshold_V / self.off_ohm
-        on = u > self.threshold_V + extra_ohm * knee
-        return (where(on, knee + (u - self.threshold_V - extra_ohm * knee) / (self.on_ohm + extra_ohm),
-                      u / (self.off_ohm + extra_ohm)),
-                where(on, self.on_ohm, self.off_ohm))
+        return _elementwise(lambda *a: element_current((SWITCH, *a[:4]), a[4], a[5]), *self.parts(), u, extra_ohm)
 
 
 @dataclass(frozen=True)
@@ -135,43 +312,16 @@ class BridgePoint:
 
 
 def operating_point(element, emf_V, source_ohm, dc_source_V, dc_resistance_ohm) -> BridgePoint:
-    """The bridge of four ``element`` between a source (emf [V], R_s [Ohm]) and a
-    storage V_dc = dc_source_V + dc_resistance_ohm*i_dc (see the module docstring)."""
-    emf, r_s, v_dc, r_dc = (value(x) for x in (emf_V, source_ohm, dc_source_V, dc_resistance_ohm))
-    big_e = abs(emf)
-    half_loop, r_diff, r_sum = 0.5 * (r_s + r_dc), r_dc - r_s, r_dc + r_s
-
-    def d(r):
-        i_r, z_r = element.current(r)
-        i_f, z_f = element.current(0.5 * (big_e - v_dc - r_diff * i_r), half_loop)
-        value_ = 2 * r + v_dc + big_e + r_diff * i_f + r_sum * i_r
-        slope = 2 + (r_sum - r_diff * r_diff / (2 * z_f + r_sum)) / z_r
-        return value_, slope, (i_r, z_r, i_f, z_f)
-
-    i_f0 = element.current(0.5 * (big_e - v_dc), half_loop)[0]
-    r = -0.5 * (v_dc + big_e + r_diff * i_f0)
-    g, slope, parts = d(r)
-    lo, hi = where(g > 0, r - g / 2, r), where(g > 0, r, r - g / 2)
-    for _ in range(MAX_ITERATIONS):
-        step = g / slope
-        if every(abs(step) <= TOLERANCE_V * (1 + abs(r))):
-            break
-        newton = r - step
-        r = where((newton > lo) & (newton < hi), newton, 0.5 * (lo + hi))
-        g, slope, parts = d(r)
-        lo, hi = where(g < 0, r, lo), where(g > 0, r, hi)
-    else:
+    """The bridge of four ``element`` (a :class:`Diode` or :class:`Switch`) between a source
+    (emf [V], R_s [Ohm]) and a storage V_dc = dc_source_V + dc_resistance_ohm*i_dc (see the
+    module docstring); arrays broadcast, one solve per entry."""
+    kind = type(element)
+    point = _elementwise(lambda *a: bridge_point(kind.tuple_of(*a[:4]), *a[4:]),
+                         *element.parts(), emf_V, source_ohm, dc_source_V, dc_resistance_ohm)
+    if np.any(np.isnan(point[0])):
         raise SimulationError(f"full bridge: no operating point found for emf {emf_V} V, "
                               f"storage {dc_source_V} V + {dc_resistance_ohm} ohm")
-    return _point(emf, r_s, v_dc, r_dc, *parts)
-
-
-def _point(emf, r_s, v_dc, r_dc, i_r, z_r, i_f, z_f):
-    current = np.sign(emf) * (i_f - i_r)
-    y_r = 1 / z_r
-    tangent = z_f + (z_f + r_dc) * (1 - z_f * y_r) / (1 + y_r * (z_f + 2 * r_dc))
-    i_dc = i_f + i_r
-    return BridgePoint(current, emf - r_s * current, tangent, i_dc, v_dc + r_dc * i_dc)
+    return BridgePoint(*point)
 
 
 # -- the rectifier block ----------------------------------------------------------------------
@@ -179,20 +329,6 @@ def _point(emf, r_s, v_dc, r_dc, i_r, z_r, i_f, z_f):
 SOURCE_INPUTS = ("emf_V", "source_resistance_ohm")
 STORAGE_INPUTS = ("dc_source_voltage_V", "dc_resistance_ohm")
 FEEDTHROUGH = SOURCE_INPUTS + STORAGE_INPUTS
-
-
-def cached(block, extra_key: bytes, compute):
-    """``compute()`` for the block's present parameters, feedthrough inputs and
-    ``extra_key``, computed once: a step evaluates the same point in ``outputs``
-    and ``advance``.  Parameters are compared by identity (setting one binds a
-    new value; the entry keeps them alive, so an identity is never reused)."""
-    params = tuple(block.params.values())
-    key = tuple(value(block.inputs[k]).tobytes() for k in FEEDTHROUGH) + (extra_key,)
-    entry = getattr(block, "_cached", None)
-    if entry is None or entry[1] != key or any(a is not b for a, b in zip(entry[0], params)):
-        entry = block._cached = (params, key, compute())
-    return entry[2]
-
 
 RECTIFIER_PORTS = (
     inp("emf_V", "V", "source open-circuit voltage e (the generator's back-EMF)"),
@@ -213,56 +349,23 @@ RECTIFIER_PORTS = (
 )
 
 
-class BridgeRectifier(ValueState, Block):
-    """Base of the full-bridge rectifiers: a subclass gives :meth:`element` and,
-    optionally, a quiescent draw from the storage (:meth:`quiescent_current`).
+class BridgeRectifier(KernelBlock):
+    """Base of the full-bridge rectifiers: a subclass gives its kernel (built on
+    :func:`rectifier_outputs` and :func:`rectifier_advance` with its element and
+    quiescent draw from the storage) and :meth:`element`.
 
     Algebraic: each step is integrated at the operating point of the held
     inputs (source pair and storage pair), which is also where the tangent
     handed to the source is taken; in an ``[coupling] iterate`` group with the
-    generator the two agree at the end of each step."""
+    generator the two agree at the end of each step.
+    x = (E_terminal, E_dc, E_loss, E_quiescent) [J]."""
 
     loss_mechanism = "elements"
+    state_names = ("E_terminal", "E_dc", "E_loss", "E_quiescent")
 
     def element(self):
+        """The bridge's element (:class:`Diode` or :class:`Switch`) at the present inputs."""
         raise NotImplementedError
 
-    def quiescent_current(self):
-        """Current the rectifier's own circuit draws from the storage [A]."""
-        return 0.0
-
-    def initial_state(self):
-        return {"E_terminal": 0.0, "E_dc": 0.0, "E_loss": 0.0, "E_quiescent": 0.0}
-
-    def point(self):
-        """(BridgePoint, quiescent current [A]) of the held inputs."""
-        return cached(self, self._mode_key(), self._solve)
-
-    def _solve(self):
-        i_q, x = self.quiescent_current(), self.inputs
-        return operating_point(self.element(), x["emf_V"], x["source_resistance_ohm"],
-                               x["dc_source_voltage_V"] - x["dc_resistance_ohm"] * i_q,
-                               x["dc_resistance_ohm"]), i_q
-
-    def _mode_key(self):
-        return b""
-
-    def outputs(self):
-        p, i_q = self.point()
-        s = self.state
-        return {"terminal_source_voltage_V": p.source_voltage_V, "terminal_resistance_ohm": p.resistance_ohm,
-                "terminal_voltage_V": p.voltage_V, "terminal_current_A": p.current_A,
-                "dc_current_A": p.dc_current_A - i_q, "dc_voltage_V": p.dc_voltage_V,
-                "E_port_terminal_J": s["E_terminal"], "E_port_dc_J": s["E_dc"],
-                f"E_loss_{self.loss_mechanism}_J": s["E_loss"], **self._extra_ledger()}
-
-    def _extra_ledger(self):
-        return {}
-
-    def advance(self, t, h):
-        p, i_q = self.point()
-        s = self.state
-        s["E_terminal"] = s["E_terminal"] + p.voltage_V * p.current_A * h
-        s["E_dc"] = s["E_dc"] - p.dc_voltage_V * (p.dc_current_A - i_q) * h
-        s["E_loss"] = s["E_loss"] + p.loss_W * h
-        s["E_quiescent"] = s["E_quiescent"] + p.dc_voltage_V * i_q * h
+    def kernel_initial_state(self):
+        return [0.0, 0.0, 0.0, 0.0]

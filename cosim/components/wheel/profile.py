@@ -18,8 +18,14 @@ consistent at every instant (SI)::
 motion).  The outputs are those of
 :class:`~.vehicle.AnalyticVehicleDrive`, plus the reference speed, the
 distance and the drive force.  The state is the time alone (the response is
-precomputed), so get/set state rolls the block back exactly; a step beyond the
-profile's end is a ConfigError.
+precomputed), so get/set state rolls the block back exactly.  A run beyond
+the profile's end is a ConfigError (:meth:`ProfileDrive.check_horizon`, which
+the master asks before stepping; the kernel holds the end values past it).
+
+Kernel layout (:mod:`cosim.kernel`): ``p`` = the declared parameters, then
+[h, end, n_rows] and the table's rows (above) row-major; ``x`` = (t, t_start);
+no inputs.  The profile reading and the drive loop's simulation run in Python
+at set-up (cached per profile and parameters).
 
 The profile is not a number: give it as ``parameters = { profile = "FILE or
 cycle name" }`` in a scenario, or ``tpms-cosim run --profile``.
@@ -31,8 +37,10 @@ import functools
 from pathlib import Path
 
 import numpy as np
+from numba import njit
 
-from ...block import Block, out, param
+from ...block import out, param
+from ...kernel import Kernel, KernelBlock
 from . import RIM_KINEMATICS
 from ...errors import ConfigError
 from ...metrics import rms
@@ -71,8 +79,61 @@ class Kinematics:
     end_s: float
     table: np.ndarray
 
+    @functools.cached_property
+    def kernel_table(self) -> np.ndarray:
+        """What the kernel reads after the declared parameters: [h, end, n_rows, rows...]."""
+        flat = np.concatenate([[self.step_s, self.end_s, float(len(self.table))],
+                               np.ascontiguousarray(self.table, dtype=float).ravel()])
+        flat.flags.writeable = False
+        return flat
 
-class ProfileDrive(Block):
+
+# Kernel layout (cosim.kernel): p = the declared parameters (rolling radius, initial
+# angle, vehicle, driver), then [h, end, n_rows] and the table row-major (ROW_LEN a row);
+# x = (t, t_start): the profile starts when the block does; no inputs.
+R0, THETA0 = 0, 1
+N_PARAMETERS = 2 + len(VEHICLE_PARAMETERS) + len(DRIVER_PARAMETERS)
+STEP, END, ROWS, TABLE = N_PARAMETERS, N_PARAMETERS + 1, N_PARAMETERS + 2, N_PARAMETERS + 3
+ROW_LEN = 9
+T, START = 0, 1
+
+
+@njit(cache=True)
+def _outputs(p, x, u, y):
+    h, rows = p[STEP], int(p[ROWS])
+    elapsed = x[T] - x[START]
+    k = int(elapsed / h)
+    if k > rows - 1:      # at the end (s = 1) and beyond it: held at the end (check_horizon raises)
+        k = rows - 1
+    elif k < 0:
+        k = 0
+    s = elapsed / h - k
+    if s > 1.0:
+        s = 1.0
+    row = TABLE + ROW_LEN * k
+    x0, c0, c1, c2, c3 = p[row], p[row + 1], p[row + 2], p[row + 3], p[row + 4]
+    vr, dvr, f, df = p[row + 5], p[row + 6], p[row + 7], p[row + 8]
+    r0 = p[R0]
+    v = c0 + s * (c1 + s * (c2 + s * c3))
+    a = (c1 + s * (2 * c2 + 3 * s * c3)) / h
+    dist = x0 + h * s * (c0 + s * (c1 / 2 + s * (c2 / 3 + s * c3 / 4)))
+    y[0] = p[THETA0] - dist / r0       # wheel_angle_rad
+    y[1] = -v / r0                     # wheel_speed_rad_s
+    y[2] = -a / r0                     # wheel_accel_rad_s2
+    y[3], y[4] = v, 0.0                # hub velocity x, y
+    y[5], y[6] = a, 0.0                # hub acceleration x, y
+    y[7] = v / KMH                     # vehicle_speed_kmh
+    y[8] = (vr + s * dvr) / KMH        # reference_speed_kmh
+    y[9] = dist                        # distance_m
+    y[10] = f + s * df                 # drive_force_N
+
+
+@njit(cache=True)
+def _advance(p, x, u, t, h):
+    x[T] = t + h
+
+
+class ProfileDrive(KernelBlock):
     """Rim kinematics of a car driven along a cleaned profile by the PI drive loop."""
 
     variables = (
@@ -86,9 +147,12 @@ class ProfileDrive(Block):
     )
     metric_variables = ("vehicle_speed_kmh", "reference_speed_kmh", "distance_m")
     text_parameters = {"profile": "GPS trace file or standard cycle name the wheel replays"}
+    kernel = Kernel(_outputs, _advance)
+    state_names = ("t", "start_s")
 
     def __init__(self, name, parameters=None, batch_shape=()):
         self.kinematics: Kinematics | None = None
+        self._p_key = None
         super().__init__(name, parameters, batch_shape)
 
     @property
@@ -102,10 +166,8 @@ class ProfileDrive(Block):
         self.require_positive("rolling_radius_m")
 
     def initialize(self, t0=0.0):
+        self.kinematics = self.compute_kinematics()  # before p is built from it
         super().initialize(t0)
-        self.state["start_s"] = np.asarray(float(t0))  # the profile starts when the block does
-        self.kinematics = self.compute_kinematics()
-        self._rim = self.single_value("rolling_radius_m"), self.single_value("initial_angle_rad")  # one value per batch
 
     def compute_kinematics(self) -> Kinematics:
         """The drive loop's response over the whole profile (cached per profile and parameters)."""
@@ -116,28 +178,40 @@ class ProfileDrive(Block):
                                for p in DRIVER_PARAMETERS})
         return _kinematics(*_profile_key(self.profile), vehicle, driver)
 
-    def outputs(self):
-        kin = self.kinematics
-        elapsed = self.time - float(self.state["start_s"])
-        k = min(int(elapsed / kin.step_s), len(kin.table) - 1)
-        s = elapsed / kin.step_s - k
-        x0, c0, c1, c2, c3, vr, dvr, f, df = kin.table[k].tolist()
-        h, (r0, theta0) = kin.step_s, self._rim
-        v = c0 + s * (c1 + s * (c2 + s * c3))
-        a = (c1 + s * (2 * c2 + 3 * s * c3)) / h
-        x = x0 + h * s * (c0 + s * (c1 / 2 + s * (c2 / 3 + s * c3 / 4)))
-        values = {"wheel_angle_rad": theta0 - x / r0,
-                  "wheel_speed_rad_s": -v / r0, "wheel_accel_rad_s2": -a / r0,
-                  "hub_velocity_x_m_s": v, "hub_velocity_y_m_s": 0.0, "hub_accel_x_m_s2": a,
-                  "hub_accel_y_m_s2": 0.0, "vehicle_speed_kmh": v / KMH,
-                  "reference_speed_kmh": (vr + s * dvr) / KMH, "distance_m": x, "drive_force_N": f + s * df}
-        return {n: self._array(value) if self.batch_shape else np.float64(value) for n, value in values.items()}
+    def kernel_initial_state(self):
+        return [self.time, self.time]  # the profile starts when the block does
+
+    def kernel_parameters(self):
+        table = self.kinematics.kernel_table
+        if self.batch_shape:  # one response for the whole batch (compute_kinematics checks it)
+            table = np.broadcast_to(table, (int(np.prod(self.batch_shape)), len(table)))
+        return [*super().kernel_parameters(), table]
+
+    def refresh_kernel_parameters(self):
+        # p holds the whole table: rebuild it only when a parameter or the response changed
+        # (set_state restores the parameters, usually unchanged)
+        key = (self.kinematics, [self.params[n].tobytes() for n in self.names("parameter")])
+        if self._p_key is None or self._p_key[0] is not key[0] or self._p_key[1] != key[1]:
+            super().refresh_kernel_parameters()
+            self._p_key = key
+
+    def check_horizon(self, t_end_s: float, t0_s: float | None = None):
+        """Raise ConfigError if a run to ``t_end_s`` [s] goes beyond the profile's end.  The
+        profile starts at ``t0_s`` or, when not given, when the block was initialised (if it
+        was not yet, only the profile itself is checked: its start is not known)."""
+        kin = self.kinematics or self.compute_kinematics()
+        if t0_s is None:
+            if "x" not in self.state:
+                return
+            t0_s = float(np.min(self.state["x"][..., START]))
+        if t_end_s - t0_s > kin.end_s * (1 + 1e-12) + 1e-9:
+            raise ConfigError(f"component {self.name!r}: profile {self.profile} ends at "
+                              f"{kin.end_s:g} s; the run goes beyond it (tpms-cosim run "
+                              f"--profile sets the duration to the profile's)")
 
     def advance(self, t, h):
-        if t + h - float(self.state["start_s"]) > self.kinematics.end_s * (1 + 1e-12) + 1e-9:
-            raise ConfigError(f"component {self.name!r}: profile {self.profile} ends at "
-                              f"{self.kinematics.end_s:g} s; the run goes beyond it (tpms-cosim run "
-                              f"--profile sets the duration to the profile's)")
+        self.check_horizon(t + h)
+        super().advance(t, h)
 
     @staticmethod
     def metrics(series) -> dict:
@@ -148,7 +222,6 @@ class ProfileDrive(Block):
                 "profile_distance_km": float(np.trapezoid(reference, t)) * KMH / 1000.0,
                 "vehicle_distance_km": float(distance[-1] - distance[0]) / 1000.0,
                 "speed_tracking_rms_kmh": rms(series["vehicle_speed_kmh"] - series["reference_speed_kmh"])}
-
 
 
 def _profile_key(ref: str) -> tuple[str, int]:
