@@ -109,5 +109,5 @@ def test_generated_loop_is_straight_line_index_copies():
     master = CompiledMaster(chain_system(), 0.01)
     master.initialize()
     source, modules = generate(master.layout, master.units, "gauss-seidel")
-    assert "U[2] = Y[1]" in source  # g.y (Y[1]) -> i.u (U[2])
+    assert "U[0] = Y[2]" in source and "U[1] = Y[3]" in source  # g.y -> i.u, s.y -> g.u
     assert "kernel_blocks" in modules

@@ -12,6 +12,10 @@ so the leakage is I_leak at the rated voltage at 25 degC and ten times that at
 85 degC, and at -40 degC the capacitance is 30 % lower and the ESR five times
 higher.
 
+Kernel layout (:mod:`cosim.kernel`): p = (C, ESR, I_leak, V_rated, T, v0, C(T),
+ESR(T), G(T)), the last three computed at set-up (:func:`temperature_parts`);
+x, u, y as the capacitor's.
+
 Parameter sources: 0.22 F, 5.5 V (DS); ESR 0.1 ohm prismatic or ~75 ohm coin
 cell type (DS); leakage ~2 uA at 25 degC, ~20 uA at 85 degC (EST, consistent
 with the DS "< 30 uA at 85 degC"); -30 % C and x5 ESR at the cold extreme (DS);
@@ -19,12 +23,32 @@ their linear and exponential shapes between the anchor points are EST.
 """
 from __future__ import annotations
 
-import numpy as np
+from numba import njit
 
 from ...block import energy, param
-from .capacitor import STORAGE_LEDGER, STORAGE_PORTS, Capacitor
+from ...kernel import Kernel
+from .capacitor import STORAGE_LEDGER, STORAGE_PORTS, Capacitor, capacitor_advance, capacitor_outputs, elementwise
 
 COLD_SPAN_K = 65.0  # 25 degC down to -40 degC
+C_T, ESR_T, G_T = 6, 7, 8  # the derived parts in p
+
+
+@njit(cache=True)
+def temperature_parts(capacitance, esr, leakage_current, rated_voltage, temperature):
+    """(C(T) [F], ESR(T) [Ohm], G(T) [S]) from the 25 degC values at ``temperature`` [degC]."""
+    cold = min(max((25.0 - temperature) / COLD_SPAN_K, 0.0), 1.0)
+    return (capacitance * (1 - 0.3 * cold), esr * (1 + 4 * cold),
+            leakage_current * 10.0 ** ((temperature - 25.0) / 60.0) / rated_voltage)
+
+
+@njit(cache=True)
+def _outputs(p, x, u, y):
+    capacitor_outputs(p[C_T], p[ESR_T], x, y)
+
+
+@njit(cache=True)
+def _advance(p, x, u, t, h):
+    capacitor_advance(p[C_T], p[ESR_T], p[G_T], x, u, h)
 
 
 class Supercapacitor(Capacitor):
@@ -44,23 +68,15 @@ class Supercapacitor(Capacitor):
         *STORAGE_PORTS, *STORAGE_LEDGER,
         energy("stored", "electric", "electric energy C*v^2/2"),
     )
+    kernel = Kernel(_outputs, _advance)
+    PARTS = (C_T, ESR_T, G_T)
 
     def validate_parameters(self):
         self.require_positive("capacitance_F", "rated_voltage_V")
         self.require_non_negative("esr_ohm", "leakage_current_A")
 
-    def initialize(self, t0=0.0):
+    def kernel_parameters(self):
         p = self.params
-        cold = np.clip((25.0 - p["temperature_C"]) / COLD_SPAN_K, 0.0, 1.0)
-        self._parts = (p["capacitance_F"] * (1 - 0.3 * cold), p["esr_ohm"] * (1 + 4 * cold),
-                       p["leakage_current_A"] * 10.0 ** ((p["temperature_C"] - 25.0) / 60.0) / p["rated_voltage_V"])
-        super().initialize(t0)
-
-    def capacitance(self):
-        return self._parts[0]
-
-    def esr(self):
-        return self._parts[1]
-
-    def leakage_conductance(self):
-        return self._parts[2]
+        parts = elementwise(temperature_parts, p["capacitance_F"], p["esr_ohm"], p["leakage_current_A"],
+                            p["rated_voltage_V"], p["temperature_C"])
+        return [*super().kernel_parameters(), *parts]
