@@ -45,14 +45,27 @@ def rms(series: pd.Series) -> float:
     return float(np.sqrt(np.trapezoid(y * y, t) / (t[-1] - t[0])))
 
 
-def harvester_metrics(series: pd.DataFrame, energy_terms: dict, duration_s: float) -> dict:
+def statistics(series: pd.DataFrame) -> pd.DataFrame:
+    """Per column of a series: time-weighted mean and RMS (trapezoidal), min and max, as
+    :class:`cosim.recording.Recording` streams them over every step of a run."""
+    t = series.index.to_numpy(dtype=float)
+    y = series.to_numpy(dtype=float)
+    span = t[-1] - t[0]
+    return pd.DataFrame({"mean": np.trapezoid(y, t, axis=0) / span,
+                         "rms": np.sqrt(np.trapezoid(y * y, t, axis=0) / span),
+                         "min": y.min(axis=0), "max": y.max(axis=0)}, index=series.columns)
+
+
+def harvester_metrics(stats: pd.DataFrame, energy_terms: dict, duration_s: float) -> dict:
+    """The chain's figures from the recorded columns' statistics (:func:`statistics`)
+    and the energy terms' changes over the run."""
     out = {}
-    if "pendulum.shaft_speed_rad_s" in series:
-        out["transducer_speed_rms_rad_s"] = rms(series["pendulum.shaft_speed_rad_s"])
-    if "generator.terminal_voltage_V" in series:
-        v = series["generator.terminal_voltage_V"]
-        out["generator_terminal_voltage_rms_V"] = rms(v)
-        out["generator_terminal_voltage_pp_V"] = float(v.max() - v.min())
+    if "pendulum.shaft_speed_rad_s" in stats.index:
+        out["transducer_speed_rms_rad_s"] = float(stats.loc["pendulum.shaft_speed_rad_s", "rms"])
+    if "generator.terminal_voltage_V" in stats.index:
+        v = stats.loc["generator.terminal_voltage_V"]
+        out["generator_terminal_voltage_rms_V"] = float(v["rms"])
+        out["generator_terminal_voltage_pp_V"] = float(v["max"] - v["min"])
     if "generator.E_port_terminal_J" in energy_terms:
         harvested = -energy_terms["generator.E_port_terminal_J"]
         out["harvested_electrical_J"] = harvested

@@ -48,7 +48,7 @@ def window_metrics(series: pd.DataFrame, analysis: dict) -> dict:
     window = series.loc[analysis.get("start_s", series.index[0]):analysis.get("end_s", series.index[-1])]
     if len(window) < 2:
         return {}
-    found = metrics.harvester_metrics(window, {}, 0.0)
+    found = metrics.harvester_metrics(metrics.statistics(window), {}, 0.0)
     out = {k: found[k] for k in VOLTAGE_KEYS if k in found}
     if {"pendulum.joint_angle_rad", "pendulum.wheel_angle_rad"} <= set(window.columns):
         out.update(classify(window["pendulum.joint_angle_rad"], window["pendulum.wheel_angle_rad"]))

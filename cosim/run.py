@@ -11,7 +11,10 @@ from .budget.autonomy import autonomy_metrics
 from .budget.table import ledger_table
 from .errors import ConfigError
 from .master import Master
+from .recording import Recording, steps_per_row
 from .scenario import Scenario
+
+ENGINES = ("auto", "compiled", "python")
 
 
 @dataclass
@@ -28,6 +31,9 @@ class RunResult:
     parameters: list            # (component, parameter, value, unit, description / source)
     system: object = None       # the simulated System, in its final state
     variant: int | None = None  # the result's index in a batch (run_batch), else None
+    engine: str = "python"      # "compiled" (cosim.engine) or "python" (cosim.master)
+    engine_note: str = ""       # why a run asked for "auto" fell back to the Python master
+    recording: Recording | None = None  # envelopes and full-rate statistics of the series
 
     def final_states(self, names) -> dict:
         """Snapshots of the named components at the end of the run."""
@@ -39,7 +45,7 @@ class RunResult:
         terms = self.balance.terms
         return {
             "scenario": self.scenario.name, "description": self.scenario.description,
-            "algorithm": self.algorithm, "macro_step_s": self.macro_step_s,
+            "algorithm": self.algorithm, "macro_step_s": self.macro_step_s, "engine": self.engine,
             "simulated_time_s": float(self.series.index[-1]), "steps": self.steps,
             "wall_time_s": self.wall_time_s,
             "energy_J": {f"{c}.E_{k}_{m}_J": float(e) for c, k, m, e in terms.itertuples(index=False)},
@@ -49,15 +55,36 @@ class RunResult:
 
 
 def run(scenario: Scenario, overrides=None, step_s=None, algorithm=None, record=None,
-        t0: float = 0.0, states=None, progress=None) -> RunResult:
+        t0: float = 0.0, states=None, progress=None, engine: str | None = None) -> RunResult:
     """Simulate ``scenario`` (optionally with parameter overrides, another macro
     step or algorithm) and return its series, ledger balance and metrics.
     ``t0`` and ``states`` continue components from an earlier run (see
-    :meth:`RunResult.final_states`); ``progress(steps_done, n_steps)`` is told how far it is."""
-    return _simulate(scenario, scenario.build(overrides), step_s, algorithm, record, t0, states, progress)[0]
+    :meth:`RunResult.final_states`); ``progress(steps_done, n_steps)`` is told how far it is.
+    ``engine`` (default: the scenario's, ``"auto"``): ``"auto"`` runs the compiled loop when every
+    component has a kernel (:mod:`cosim.kernel`) and the Python master otherwise;
+    ``"compiled"`` or ``"python"`` force one."""
+    return _simulate(scenario, scenario.build(overrides), step_s, algorithm, record, t0, states, progress,
+                     engine)[0]
 
 
-def run_batch(scenario: Scenario, variants: list[dict], step_s=None, algorithm=None, record=None) -> list[RunResult]:
+def make_master(system, step_s: float, algorithm: str, coupling: dict, engine: str = "auto"):
+    """The master for ``system`` and a note (empty, or why ``auto`` fell back to Python)."""
+    from .engine import compiled_master, unsupported_components
+
+    if engine not in ENGINES:
+        raise ConfigError(f"--engine {engine!r}: expected one of {', '.join(ENGINES)}")
+    missing = unsupported_components(system) if engine != "python" else []
+    if engine == "compiled" and missing:
+        raise ConfigError(f"--engine compiled: {', '.join(missing)} has no compiled kernel "
+                          f"(an FMU or a Python block); use --engine python or auto")
+    if engine == "python" or missing:
+        note = f"Python master: {', '.join(missing)} has no compiled kernel" if missing else ""
+        return Master(system, step_s, algorithm, **coupling), note
+    return compiled_master(system, step_s, algorithm, **coupling), ""
+
+
+def run_batch(scenario: Scenario, variants: list[dict], step_s=None, algorithm=None, record=None,
+              engine: str | None = None) -> list[RunResult]:
     """Simulate the variants ``[{'comp.param': value, ...}, ...]`` (all with the same
     keys) at once: every component steps them as one batch (NumPy arrays), which
     costs little more than one run, and each variant gets its own RunResult,
@@ -68,34 +95,39 @@ def run_batch(scenario: Scenario, variants: list[dict], step_s=None, algorithm=N
     if any(list(v) != keys for v in variants):
         raise ConfigError("run_batch: every variant must override the same parameters, in the same order")
     overrides = {k: np.array([float(v[k]) for v in variants]) for k in keys}
-    return _simulate(scenario, scenario.build(overrides, batch_shape=(len(variants),)), step_s, algorithm, record)
+    return _simulate(scenario, scenario.build(overrides, batch_shape=(len(variants),)), step_s, algorithm, record,
+                     engine=engine)
 
 
-def _simulate(scenario, system, step_s, algorithm, record, t0=0.0, states=None, progress=None) -> list[RunResult]:
+def _simulate(scenario, system, step_s, algorithm, record, t0=0.0, states=None, progress=None,
+              engine=None) -> list[RunResult]:
     """Run the system; one RunResult per variant (one for an unbatched system)."""
     h = step_s or scenario.macro_step_s
-    master = Master(system, h, algorithm or scenario.algorithm, **scenario.coupling)
+    master, note = make_master(system, h, algorithm or scenario.algorithm, scenario.coupling,
+                               engine or scenario.engine)
     record = list(record or dict.fromkeys(metrics.default_record(system) + scenario.record))
+    every = steps_per_row(round(scenario.duration_s / h), h, scenario.record_interval_s)
     start = []
-    series = master.run(scenario.duration_s, record=record, on_start=lambda m: start.extend(ledger.snapshots(m)),
-                        t0=t0, states=states, progress=progress)
-    if not system.batch_shape:
-        return [_result(scenario, master, series, start[0], ledger.snapshot(master), None)]
-    return [_result(scenario, master, series_k, start_k, end_k, k)
-            for k, (series_k, start_k, end_k) in enumerate(zip(series, start, ledger.snapshots(master)))]
+    master.run(scenario.duration_s, record=record, record_every=every,
+               on_start=lambda m: start.extend(ledger.snapshots(m)), t0=t0, states=states, progress=progress)
+    ends = ledger.snapshots(master)
+    variants = [None] if not system.batch_shape else range(len(ends))
+    return [_result(scenario, master, recording, start_k, end_k, k, note)
+            for recording, start_k, end_k, k in zip(master.recordings, start, ends, variants)]
 
 
-def _result(scenario, master, series, start, end, variant) -> RunResult:
+def _result(scenario, master, recording, start, end, variant, note="") -> RunResult:
     """The ledger, balance and metrics of one (variant of a) finished run."""
-    system = master.system
+    system, series = master.system, recording.series
     balance = ledger.balance(system, start, end)
     energy = {f"{c}.{v}": e - start.get((c, v), 0.0) for (c, v), e in end.items()}
-    figures = {**metrics.harvester_metrics(series, energy, scenario.duration_s),
+    figures = {**metrics.harvester_metrics(recording.statistics, energy, scenario.duration_s),
                **metrics.component_metrics(system, series), **regime.window_metrics(series, scenario.analysis)}
     table = ledger_table(balance, system.stepping_order)
     figures.update(autonomy_metrics(table, figures, series, system.stepping_order, scenario.duration_s))
+    engine = "compiled" if type(master) is not Master else "python"
     return RunResult(scenario, master.algorithm, master.h, series, balance, figures, master.steps, master.wall_time_s,
-                     table, parameter_rows(scenario, system, variant), system, variant)
+                     table, parameter_rows(scenario, system, variant), system, variant, engine, note, recording)
 
 
 def parameter_rows(scenario: Scenario, system, variant: int | None = None) -> list[tuple]:

@@ -32,7 +32,8 @@ from .errors import ConfigError
 from .system import System
 
 DEFAULT_SCENARIO = "thesis_transient"
-SCENARIO_KEYS = {"name", "description", "duration_s", "macro_step_s", "algorithm", "connections", "record"}
+SCENARIO_KEYS = {"name", "description", "duration_s", "macro_step_s", "algorithm", "connections", "record",
+                 "record_interval_s", "engine"}
 COUPLING_KEYS = {"iterate", "tolerance", "max_iterations"}
 COMPONENT_KEYS = {"type", "parameter_set", "parameters"}
 ANALYSIS_KEYS = {"start_s", "end_s"}
@@ -51,6 +52,8 @@ class Scenario:
     record: list = field(default_factory=list)
     analysis: dict = field(default_factory=dict)  # steady-state window {"start_s", "end_s"} [s]
     coupling: dict = field(default_factory=dict)  # Master options: iterate, tolerance, max_iterations
+    record_interval_s: float | None = None  # time between recorded rows [s]; None: at most ~1e5 rows
+    engine: str = "auto"        # "auto" | "compiled" | "python" (cosim.run.make_master)
 
     def build(self, overrides: dict[str, float] | None = None, batch_shape: tuple[int, ...] = ()) -> System:
         """Instantiate the components (with overrides ``{'comp.param': value}``) and wire
@@ -156,7 +159,9 @@ def parse(text: str, source: str) -> Scenario:
         duration_s=_positive(head, "duration_s", source), macro_step_s=_positive(head, "macro_step_s", source),
         algorithm=str(head.get("algorithm", "gauss-seidel")), components=components,
         connections=list(head.get("connections", [])), source=source, record=list(head.get("record", [])),
-        coupling=coupling, analysis=_analysis(data, source))
+        coupling=coupling, analysis=_analysis(data, source),
+        record_interval_s=_positive(head, "record_interval_s", source) if "record_interval_s" in head else None,
+        engine=str(head.get("engine", "auto")))
 
 
 def _analysis(data, source):

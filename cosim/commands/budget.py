@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 
 from .. import scenario as scenarios
-from .common import progress_bar, write_atomically
+from .common import add_engine_options, progress_bar, write_atomically, with_engine_options
 
 
 def register(sub):
@@ -17,6 +17,7 @@ def register(sub):
     cmd.add_argument("--repeat", type=int, default=1, help="repeat the whole sequence N times")
     cmd.add_argument("--park-step", type=float, default=1.0, metavar="SECONDS", help="macro step while parked [s]")
     cmd.add_argument("--out", type=Path, help="output folder (default ./results/<scenario>_budget)")
+    add_engine_options(cmd)
     cmd.set_defaults(func=command)
 
 
@@ -24,6 +25,7 @@ def command(args) -> int:
     from ..budget.chain import parse_phases, run_budget
 
     scenario = scenarios.load(args.scenario)
+    scenario = with_engine_options(scenario, args)
     phases = parse_phases(args.profile, args.repeat)
     table, series = run_budget(scenario, phases, park_step_s=args.park_step,
                                progress=lambda label: progress_bar(label, "step"))

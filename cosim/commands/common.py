@@ -28,6 +28,29 @@ def parse_set(items) -> dict[str, float]:
     return out
 
 
+def add_engine_options(parser):
+    """``--engine`` and ``--record-interval``, shared by the commands that simulate."""
+    parser.add_argument("--engine", choices=("auto", "compiled", "python"),
+                        help="compiled loop or Python master (default auto: compiled when every "
+                             "component has a kernel)")
+    parser.add_argument("--record-interval", type=float, metavar="SECONDS",
+                        help="time between recorded rows [s] (default: at most ~100 000 rows per run)")
+
+
+def with_engine_options(scenario, args):
+    """The scenario with the command line's ``--engine`` and ``--record-interval``."""
+    import dataclasses
+
+    changes = {}
+    if getattr(args, "engine", None):
+        changes["engine"] = args.engine
+    if getattr(args, "record_interval", None) is not None:
+        if not args.record_interval > 0:
+            raise ConfigError(f"--record-interval must be > 0 s, got {args.record_interval}")
+        changes["record_interval_s"] = args.record_interval
+    return dataclasses.replace(scenario, **changes) if changes else scenario
+
+
 def write_atomically(out: Path, write):
     """Call ``write(folder)`` on a temporary folder that replaces ``out`` only
     when complete, so a failure never leaves partial output behind."""

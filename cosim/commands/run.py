@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import contextlib
+import sys
 import tempfile
 from pathlib import Path
 
 from .. import scenario as scenarios
 from ..errors import ConfigError
 from ..master import ALGORITHMS
-from .common import parse_set, progress_bar, write_atomically
+from .common import add_engine_options, parse_set, progress_bar, write_atomically, with_engine_options
 
 
 def register(sub):
@@ -23,6 +24,7 @@ def register(sub):
                      help="drive the scenario's wheel along a GPS trace or standard cycle (duration: the profile's)")
     run.add_argument("--as-fmu", metavar="NAME,...|all",
                      help="run these components (or all) as FMI 3.0 FMUs built from the same classes")
+    add_engine_options(run)
     run.set_defaults(func=command)
 
 
@@ -36,6 +38,7 @@ def _command(args, stack) -> int:
     from ..run import run
 
     scenario = load_scenario(args.scenario, stack)
+    scenario = with_engine_options(scenario, args)
     if args.profile:
         scenario = scenario.with_profile(args.profile)
     if args.as_fmu:
@@ -44,6 +47,8 @@ def _command(args, stack) -> int:
         raise ConfigError(f"--step must be > 0 s, got {args.step}")
     with progress_bar(f"{scenario.name}", "step") as progress:
         result = run(scenario, parse_set(args.set), args.step, args.algorithm, progress=progress)
+    if result.engine_note:
+        print(f"note: {result.engine_note}", file=sys.stderr)
     out = args.out or Path("results") / scenario.name
     write_atomically(out, lambda folder: write_outputs(result, folder))
     print(budget_table(result))

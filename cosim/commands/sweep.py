@@ -7,7 +7,7 @@ from pathlib import Path
 
 from .. import scenario as scenarios
 from ..errors import ConfigError
-from .common import parse_set, write_atomically
+from .common import add_engine_options, parse_set, write_atomically, with_engine_options
 
 
 def register(sub):
@@ -25,6 +25,7 @@ def register(sub):
     sweep.add_argument("--scheduler", metavar="ADDRESS", help="use the Dask scheduler at ADDRESS instead")
     sweep.add_argument("--metric", help="metric plotted against a single varied key")
     sweep.add_argument("--step", type=float, metavar="SECONDS", help="macro step [s]")
+    add_engine_options(sweep)
     sweep.set_defaults(func=command)
 
 
@@ -32,6 +33,7 @@ def command(args) -> int:
     from .. import sweep
 
     scenario = scenarios.load(args.scenario)
+    scenario = with_engine_options(scenario, args)
     vary, fixed = sweep.parse_vary(args.vary), parse_set(args.set)
     if args.jobs < 1:
         raise ConfigError(f"--jobs must be >= 1, got {args.jobs}")

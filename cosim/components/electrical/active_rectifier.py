@@ -19,22 +19,50 @@ Parameter sources (all EST, class of low-power active rectifiers for energy
 harvesting): R_on = 1 ohm (small-signal MOSFET pair), R_off = 10 Mohm,
 V_on = 5 mV comparator offset, I_q = 1 uA for four comparators, V_min = 0.5 V,
 body diode I_b = 1e-10 A with n_b = 1.3 (about 0.55 V at 1 mA).
+
+Kernel layout: p = the seven parameters in declaration order, then the body
+diode's n_b*kT/q [V] at 25 degC; x as :class:`.bridge.BridgeRectifier`;
+u = (e, R_s, v_dc, R_dc); y = the outputs in declaration order.
 """
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from ...block import energy, param
-from .arrays import value
-from .bridge import RECTIFIER_PORTS, BridgeRectifier, Diode, Switch, emission_voltage
+from ...kernel import Kernel
+from .bridge import (DIODE, RECTIFIER_PORTS, SWITCH, BridgeRectifier, Diode, Switch, emission_voltage,
+                     rectifier_advance, rectifier_outputs)
 
 BODY_DIODE_TEMPERATURE_C = 25.0
+R_ON, R_OFF, V_ON, I_Q, V_MIN, I_B, N_B, BODY_EMISSION = range(8)
+
+
+@njit(cache=True)
+def _mode(p, u):
+    """(element, quiescent current [A]): the switches when the storage's Thevenin voltage
+    reaches V_min, else the body diodes (no quiescent draw)."""
+    if u[2] >= p[V_MIN]:
+        return (SWITCH, p[R_ON], p[R_OFF], p[V_ON], 0.0), p[I_Q]
+    return (DIODE, p[I_B], p[BODY_EMISSION], p[R_ON], 1 / p[R_OFF]), 0.0
+
+
+@njit(cache=True)
+def _outputs(p, x, u, y):
+    element, i_q = _mode(p, u)
+    rectifier_outputs(element, i_q, x, u, y)
+    y[9] = x[3]    # E_loss_quiescent_J
+
+
+@njit(cache=True)
+def _advance(p, x, u, t, h):
+    element, i_q = _mode(p, u)
+    rectifier_advance(element, i_q, x, u, h)
 
 
 class ActiveRectifier(BridgeRectifier):
     """MOSFET full bridge with comparators (see module docstring)."""
 
-    loss_mechanism = "switches"
     variables = (
         param("on_resistance_ohm", 1.0, "Ohm", "switch on-resistance R_on (EST)"),
         param("off_resistance_ohm", 1e7, "Ohm", "switch off-resistance R_off (EST)"),
@@ -47,42 +75,29 @@ class ActiveRectifier(BridgeRectifier):
         energy("loss", "switches", "conduction and off-state loss of the four switches (or body diodes)"),
         energy("loss", "quiescent", "controller supply drawn from the storage, I_q*V_dc"),
     )
+    kernel = Kernel(_outputs, _advance)
 
     def validate_parameters(self):
         self.require_positive("on_resistance_ohm", "off_resistance_ohm", "body_saturation_current_A",
                               "body_ideality")
         self.require_non_negative("threshold_V", "quiescent_current_A", "min_supply_V")
 
+    def kernel_parameters(self):
+        return [*super().kernel_parameters(),
+                emission_voltage(self.params["body_ideality"], BODY_DIODE_TEMPERATURE_C)]
+
     def active(self):
         """True where the storage can supply the comparators [bool array]."""
         return np.asarray(self.inputs["dc_source_voltage_V"] >= self.params["min_supply_V"])
 
-    def _mode_key(self):
-        return self.active().tobytes()
-
-    def quiescent_current(self):
-        return np.where(self.active(), self.params["quiescent_current_A"], 0.0)
-
     def element(self):
-        p = {k: value(v) for k, v in self.params.items()}
-        switch = Switch(p["on_resistance_ohm"], p["off_resistance_ohm"], p["threshold_V"])
-        if np.all(self.active()):
-            return switch
-        body = Diode(p["body_saturation_current_A"],
-                     emission_voltage(p["body_ideality"], BODY_DIODE_TEMPERATURE_C),
-                     p["on_resistance_ohm"], 1 / p["off_resistance_ohm"])
-        return body if not np.any(self.active()) else _Either(self.active(), switch, body)
-
-    def _extra_ledger(self):
-        return {"E_loss_quiescent_J": self.state["E_quiescent"]}
-
-
-class _Either:
-    """Element-wise choice between two elements (batched variants in different modes)."""
-
-    def __init__(self, mask, first, second):
-        self.mask, self.first, self.second = mask, first, second
-
-    def current(self, u, extra_ohm=0.0):
-        a, b = self.first.current(u, extra_ohm), self.second.current(u, extra_ohm)
-        return tuple(np.where(self.mask, x, y) for x, y in zip(a, b))
+        """The switch, or below the minimum supply the body diode (every variant of a
+        batch in the same mode)."""
+        p = {k: self.p[..., i] for i, k in enumerate(("on", "off", "threshold", "i_q", "v_min", "i_b", "n_b",
+                                                      "emission"))}
+        active = self.active()
+        if np.all(active):
+            return Switch(p["on"], p["off"], p["threshold"])
+        if not np.any(active):
+            return Diode(p["i_b"], p["emission"], p["on"], 1 / p["off"])
+        raise ValueError(f"{self.name}: the variants are in different modes; take element() per variant")

@@ -360,7 +360,6 @@ class BridgeRectifier(KernelBlock):
     generator the two agree at the end of each step.
     x = (E_terminal, E_dc, E_loss, E_quiescent) [J]."""
 
-    loss_mechanism = "elements"
     state_names = ("E_terminal", "E_dc", "E_loss", "E_quiescent")
 
     def element(self):

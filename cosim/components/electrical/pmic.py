@@ -33,29 +33,172 @@ V_in,min = 0.1 V, I_q = 0.49 uA (DS, BQ25570); 256 ms sampling every 16 s
 5.0 V (5.5 V supercap; 4.2 V for a cell), V_uv = 2.2 V (EST, from DS plots and
 application notes); front end R_on = 1 ohm, R_off = R_open = 10 Mohm,
 V_floor = 0.1 V, hysteresis 0.1 V and 30 % at 1 uW (EST).
+
+Kernel layout: p = the fifteen parameters in declaration order; x = (running,
+period start [s], V_oc [V], largest |emf| of the window [V], load switch,
+E_terminal, E_dc, E_frontend, E_conversion, E_quiescent [J], time [s]) where
+running and load switch are 1/0, NaN before the first step (then decided from
+the storage voltage: a pre-charged storage starts running), and time is the
+step's start (the outputs need it for the MPPT window); u = (e, R_s, v_s, R_dc);
+y = the outputs in declaration order.  In OPEN mode the front end is not solved.
 """
 from __future__ import annotations
 
-import numpy as np
+import math
 
-from ...block import Block, energy, out, param
-from .arrays import ValueState, value, where
-from .bridge import RECTIFIER_PORTS, Switch, cached, operating_point
+import numpy as np
+from numba import njit
+
+from ...block import energy, out, param
+from ...kernel import Kernel, KernelBlock
+from .bridge import RECTIFIER_PORTS, SWITCH, bridge_point
 
 EFFICIENCY_LOG10_W = np.array([-6.0, -5.0, -4.0, -3.0])
 EFFICIENCY = np.array([0.30, 0.50, 0.75, 0.85])
 OPEN, COLD, REGULATED = 0, 1, 2
 
+# p: the parameters in declaration order
+(V_CS, P_CS, ETA_CS, V_CHGEN, V_IN_MIN, I_Q, K_MPPT, T_MPPT, T_SAMPLE, V_OV, V_UV, V_HYST, R_FRONT, R_OPEN,
+ V_FLOOR) = range(15)
+# x
+RUNNING, PERIOD_START, V_OC, V_OC_MAX, LOAD_ON, E_TERMINAL, E_DC, E_FRONTEND, E_CONVERSION, E_QUIESCENT, TIME = \
+    range(11)
+
+
+@njit(cache=True)
+def _efficiency(power_W, input_V):
+    """eta(P, V) of the module docstring: np.interp on log10 P, clamped at the table's ends."""
+    lg = math.log10(power_W if not power_W < 1e-30 else 1e-30)
+    xs, ys = EFFICIENCY_LOG10_W, EFFICIENCY
+    last = len(xs) - 1
+    if lg != lg:
+        eta = lg
+    elif lg < xs[0]:
+        eta = ys[0]
+    elif lg >= xs[last]:
+        eta = ys[last]
+    else:
+        j = 0
+        while lg >= xs[j + 1]:
+            j += 1
+        eta = ys[j] if lg == xs[j] else (ys[j + 1] - ys[j]) / (xs[j + 1] - xs[j]) * (lg - xs[j]) + ys[j]
+    low = (0.5 - input_V) / 0.3
+    low = 0.0 if low < 0.0 else (1.0 if low > 1.0 else low)
+    eta = eta - 0.15 * low
+    return 0.0 if eta < 0.0 else eta
+
+
+@njit(cache=True)
+def _flags(p, x, v_s):
+    """(boost running, load switch closed); before the first step both follow the storage
+    voltage (thresholds V_chgen and V_uv)."""
+    running = v_s >= p[V_CHGEN] if math.isnan(x[RUNNING]) else x[RUNNING] > 0
+    load_on = v_s >= p[V_UV] if math.isnan(x[LOAD_ON]) else x[LOAD_ON] > 0
+    return running, load_on
+
+
+@njit(cache=True)
+def _mode(p, x, v_s):
+    """(mode OPEN/COLD/REGULATED, V_reg [V]) for the step starting at x[TIME]."""
+    running = _flags(p, x, v_s)[0]
+    sampling = running and (x[TIME] - x[PERIOD_START] < p[T_SAMPLE])
+    v_mpp = p[K_MPPT] * x[V_OC]
+    if v_s >= p[V_OV]:
+        return OPEN, 0.0
+    if not running:
+        return COLD, p[V_CS]
+    if not sampling and v_mpp >= p[V_IN_MIN]:
+        return REGULATED, v_mpp
+    return OPEN, 0.0
+
+
+@njit(cache=True)
+def _point(p, x, u):
+    """(V_reg, i_ac, v, R_th, P_in, V_store, i_ch, I_q) of the held inputs and the mode."""
+    emf, r_s, v_s, r_dc = u[0], u[1], u[2], u[3]
+    mode, v_reg = _mode(p, x, v_s)
+    if mode == OPEN:
+        current, tangent, p_in = emf / (r_s + p[R_OPEN]), p[R_OPEN], 0.0
+    else:
+        current, _, tangent, i_in, v_in = bridge_point((SWITCH, p[R_FRONT], p[R_OPEN], 0.0, 0.0), emf, r_s, v_reg, 0.0)
+        p_in = v_in * i_in
+    if mode == COLD:
+        eta = p[ETA_CS] if p_in >= p[P_CS] else 0.0
+    else:
+        eta = _efficiency(p_in, v_reg)
+    i_q = p[I_Q] if _flags(p, x, v_s)[0] else 0.0
+    # the storage voltage V = v_s + R*(P_out/max(V, V_floor) - I_q) and the charge current
+    p_out, floor = eta * p_in, p[V_FLOOR]
+    b = v_s - r_dc * i_q
+    v_store = 0.5 * (b + math.sqrt(b * b + 4 * r_dc * p_out))
+    if not v_store >= floor:
+        v_store = v_s + r_dc * (p_out / floor - i_q)
+    i_charge = p_out / (v_store if v_store >= floor else floor)
+    return v_reg, current, emf - r_s * current, tangent, p_in, v_store, i_charge, i_q
+
+
+@njit(cache=True)
+def _outputs(p, x, u, y):
+    v_reg, current, voltage, tangent, p_in, v_store, i_charge, i_q = _point(p, x, u)
+    y[0] = voltage - tangent * current   # terminal_source_voltage_V
+    y[1] = tangent                       # terminal_resistance_ohm
+    y[2] = voltage                       # terminal_voltage_V
+    y[3] = current                       # terminal_current_A
+    y[4] = i_charge - i_q                # dc_current_A
+    y[5] = v_store                       # dc_voltage_V
+    y[6] = x[E_TERMINAL]                 # E_port_terminal_J
+    y[7] = x[E_DC]                       # E_port_dc_J
+    y[8] = v_reg                         # input_regulation_V
+    y[9] = 1.0 if _flags(p, x, u[2])[1] else 0.0   # load_enable
+    y[10] = x[E_FRONTEND]
+    y[11] = x[E_CONVERSION]
+    y[12] = x[E_QUIESCENT]
+
+
+@njit(cache=True)
+def _advance(p, x, u, t, h):
+    v_reg, current, voltage, tangent, p_in, v_store, i_charge, i_q = _point(p, x, u)
+    p_ac = voltage * current
+    p_store = v_store * i_charge
+    x[E_TERMINAL] = x[E_TERMINAL] + p_ac * h
+    x[E_DC] = x[E_DC] - v_store * (i_charge - i_q) * h
+    x[E_FRONTEND] = x[E_FRONTEND] + (p_ac - p_in) * h
+    x[E_CONVERSION] = x[E_CONVERSION] + (p_in - p_store) * h
+    x[E_QUIESCENT] = x[E_QUIESCENT] + v_store * i_q * h
+    was_running, load_on = _flags(p, x, u[2])
+    # MPPT: the window's largest |emf|, V_oc when it closes, a new period every T_mppt
+    if was_running and t - x[PERIOD_START] < p[T_SAMPLE]:
+        peak, e = x[V_OC_MAX], abs(u[0])
+        x[V_OC_MAX] = math.nan if (peak != peak or e != e) else max(peak, e)
+        if t + h - x[PERIOD_START] >= p[T_SAMPLE]:
+            x[V_OC] = x[V_OC_MAX]
+    if was_running and t + h - x[PERIOD_START] >= p[T_MPPT]:
+        x[PERIOD_START] = x[PERIOD_START] + p[T_MPPT]
+        x[V_OC_MAX] = 0.0
+    # thresholds at the step's end
+    running = v_store >= p[V_CHGEN]
+    x[RUNNING] = 1.0 if running else 0.0
+    if running and not was_running:
+        x[PERIOD_START] = t + h
+        x[V_OC_MAX] = 0.0
+    if v_store < p[V_UV]:
+        x[LOAD_ON] = 0.0
+    elif v_store >= p[V_UV] + p[V_HYST]:
+        x[LOAD_ON] = 1.0
+    else:
+        x[LOAD_ON] = 1.0 if load_on else 0.0
+    x[TIME] = t + h
+
 
 def efficiency(power_W, input_V):
     """Boost efficiency [1] at the input power [W] and input voltage [V] (EST curve)."""
-    eta = np.interp(np.log10(np.maximum(power_W, 1e-30)), EFFICIENCY_LOG10_W, EFFICIENCY)
-    return np.maximum(eta - 0.15 * np.clip((0.5 - input_V) / 0.3, 0.0, 1.0), 0.0)
+    if np.ndim(power_W) == 0 and np.ndim(input_V) == 0:
+        return _efficiency(float(power_W), float(input_V))
+    return np.vectorize(_efficiency, otypes=[float])(power_W, input_V)
 
 
-class HarvestingPMIC(ValueState, Block):
+class HarvestingPMIC(KernelBlock):
     """Boost charger with cold start, FOCV MPPT and storage thresholds (see module docstring)."""
-
     parameter_sets = {
         "supercap": {"source": "BQ25570 DS thresholds; V_ov 5.0 V for a 5.5 V supercap (EST)", "overvoltage_V": 5.0},
         "cell": {"source": "BQ25570 DS thresholds; V_ov 4.2 V for a Li thin-film cell (EST)", "overvoltage_V": 4.2},
@@ -90,105 +233,17 @@ class HarvestingPMIC(ValueState, Block):
         self.require_non_negative("coldstart_power_W", "coldstart_efficiency", "quiescent_current_A",
                                   "min_input_voltage_V", "mppt_ratio", "undervoltage_hysteresis_V")
 
-    def initial_state(self):
-        z = 0.0 * self.params["mppt_ratio"]
-        unset = z + np.nan  # decided from the storage voltage seen first (a pre-charged storage starts running)
-        return {"running": unset, "period_start": z, "v_oc": z, "v_oc_max": z, "load_on": unset,
-                "E_terminal": z, "E_dc": z, "E_frontend": z, "E_conversion": z, "E_quiescent": z}
+    kernel = Kernel(_outputs, _advance)
+    state_names = ("running", "period_start", "v_oc", "v_oc_max", "load_on", "E_terminal", "E_dc", "E_frontend",
+                   "E_conversion", "E_quiescent", "time")
 
-    # -- mode and operating point -----------------------------------------------------
-    def flags(self):
-        """(boost running, load switch closed) [bool arrays]; before the first step
-        both follow the storage voltage (thresholds V_chgen and V_uv)."""
-        p, s, v_s = self.params, self.state, value(self.inputs["dc_source_voltage_V"])
-        running = where(np.isnan(s["running"]), v_s >= p["chgen_voltage_V"], s["running"] > 0)
-        load_on = where(np.isnan(s["load_on"]), v_s >= p["undervoltage_V"], s["load_on"] > 0)
-        return running, load_on
+    def kernel_initial_state(self):
+        return [np.nan, 0.0, 0.0, 0.0, np.nan, 0.0, 0.0, 0.0, 0.0, 0.0, self.time]
 
     def mode(self):
         """(mode OPEN/COLD/REGULATED, V_reg [V]) for the step starting now."""
-        p, s, v_s = self.params, self.state, self.inputs["dc_source_voltage_V"]
-        running = self.flags()[0]
-        sampling = running & (self.time - s["period_start"] < p["mppt_sample_s"])
-        v_mpp = p["mppt_ratio"] * s["v_oc"]
-        regulated = running & ~sampling & (v_mpp >= p["min_input_voltage_V"])
-        mode = where(v_s >= p["overvoltage_V"], OPEN,
-                        where(~running, COLD, where(regulated, REGULATED, OPEN)))
-        return mode, where(mode == COLD, p["coldstart_voltage_V"], where(mode == REGULATED, v_mpp, 0.0))
-
-    def point(self):
-        mode, v_reg = self.mode()
-        return cached(self, np.asarray(mode).tobytes() + np.asarray(v_reg).tobytes(), lambda: self._solve(mode, v_reg))
-
-    def _solve(self, mode, v_reg):
-        p, x = self.params, self.inputs
-        front = Switch(p["front_on_resistance_ohm"], p["open_resistance_ohm"], 0.0)
-        bridge = operating_point(front, x["emf_V"], x["source_resistance_ohm"], v_reg, 0.0)
-        is_open = mode == OPEN
-        i_open = x["emf_V"] / (x["source_resistance_ohm"] + p["open_resistance_ohm"])
-        current = where(is_open, i_open, bridge.current_A)
-        p_in = where(is_open, 0.0, bridge.dc_voltage_V * bridge.dc_current_A)
-        eta = where(mode == COLD, where(p_in >= p["coldstart_power_W"], p["coldstart_efficiency"], 0.0),
-                       efficiency(p_in, v_reg))
-        i_q = where(self.flags()[0], p["quiescent_current_A"], 0.0)
-        v_store, i_charge = self._output(eta * p_in, i_q)
-        return {"mode": mode, "v_reg": v_reg, "current": current,
-                "voltage": x["emf_V"] - x["source_resistance_ohm"] * current,
-                "tangent": where(is_open, p["open_resistance_ohm"], bridge.resistance_ohm),
-                "p_in": p_in, "v_store": v_store, "i_charge": i_charge, "i_q": i_q}
-
-    def _output(self, p_out, i_q):
-        """Storage voltage [V] and charge current [A] for the output power [W]:
-        V = v_s + R*(P/max(V, V_floor) - I_q)."""
-        v_th, r = self.inputs["dc_source_voltage_V"], self.inputs["dc_resistance_ohm"]
-        floor = self.params["floor_voltage_V"]
-        b = v_th - r * i_q
-        v = 0.5 * (b + np.sqrt(b * b + 4 * r * p_out))
-        v = where(v >= floor, v, v_th + r * (p_out / floor - i_q))
-        return v, p_out / np.maximum(v, floor)
-
-    # -- block protocol -----------------------------------------------------------------
-    def outputs(self):
-        op, s = self.point(), self.state
-        return {"terminal_source_voltage_V": op["voltage"] - op["tangent"] * op["current"],
-                "terminal_resistance_ohm": op["tangent"], "terminal_voltage_V": op["voltage"],
-                "terminal_current_A": op["current"], "dc_current_A": op["i_charge"] - op["i_q"],
-                "dc_voltage_V": op["v_store"], "input_regulation_V": op["v_reg"],
-                "load_enable": value(self.flags()[1]),
-                "E_port_terminal_J": s["E_terminal"], "E_port_dc_J": s["E_dc"], "E_loss_frontend_J": s["E_frontend"],
-                "E_loss_conversion_J": s["E_conversion"], "E_loss_quiescent_J": s["E_quiescent"]}
-
-    def advance(self, t, h):
-        op, s = self.point(), self.state
-        p_ac = op["voltage"] * op["current"]
-        p_store = op["v_store"] * op["i_charge"]
-        s["E_terminal"] = s["E_terminal"] + p_ac * h
-        s["E_dc"] = s["E_dc"] - op["v_store"] * (op["i_charge"] - op["i_q"]) * h
-        s["E_frontend"] = s["E_frontend"] + (p_ac - op["p_in"]) * h
-        s["E_conversion"] = s["E_conversion"] + (op["p_in"] - p_store) * h
-        s["E_quiescent"] = s["E_quiescent"] + op["v_store"] * op["i_q"] * h
-        self._update_mppt(t, h)
-        self._update_thresholds(t + h, op["v_store"])
-
-    def _update_mppt(self, t, h):
-        p, s = self.params, self.state
-        running = self.flags()[0]
-        in_window = running & (t - s["period_start"] < p["mppt_sample_s"])
-        s["v_oc_max"] = where(in_window, np.maximum(s["v_oc_max"], np.abs(self.inputs["emf_V"])), s["v_oc_max"])
-        closes = in_window & (t + h - s["period_start"] >= p["mppt_sample_s"])
-        s["v_oc"] = where(closes, s["v_oc_max"], s["v_oc"])
-        new_period = running & (t + h - s["period_start"] >= p["mppt_period_s"])
-        s["period_start"] = where(new_period, s["period_start"] + p["mppt_period_s"], s["period_start"])
-        s["v_oc_max"] = where(new_period, 0.0, s["v_oc_max"])
-
-    def _update_thresholds(self, t_next, v_store):
-        p, s = self.params, self.state
-        was_running, load_on = self.flags()
-        running = v_store >= p["chgen_voltage_V"]
-        starts = ~was_running & running
-        s["running"] = np.asarray(running, dtype=float)
-        s["period_start"] = where(starts, t_next, s["period_start"])
-        s["v_oc_max"] = where(starts, 0.0, s["v_oc_max"])
-        s["load_on"] = where(v_store < p["undervoltage_V"], 0.0,
-                                where(v_store >= p["undervoltage_V"] + p["undervoltage_hysteresis_V"],
-                                         1.0, np.asarray(load_on, dtype=float)))
+        p, x, v_s = self.p, self.x, self.input_vector()[..., 2]
+        if not self.batch_shape:
+            return _mode(p, x, float(v_s))
+        modes = [_mode(p[k], x[k], float(v_s[k])) for k in range(len(p))]
+        return tuple(np.array(column).reshape(self.batch_shape) for column in zip(*modes))

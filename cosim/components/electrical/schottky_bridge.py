@@ -16,15 +16,38 @@ datasheet's typical forward voltages 0.22 / 0.29 / 0.35 / 0.41 / 0.52 V at
 datasheet's typical reverse leakage 0.5 uA at 25 V together with I_s (DS); the
 doubling of I_s and G every 10 K is an estimate (EST, DS: leakage "rising
 steeply at 85-125 degC").
+
+Kernel layout: p = the six parameters in declaration order, then the diode
+at the temperature (I_s(T), n*kT/q, R_s, G(T)); x as :class:`.bridge.BridgeRectifier`;
+u = (e, R_s, v_dc, R_dc); y = the outputs in declaration order.
 """
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from ...block import energy, param
 from ...errors import ConfigError
-from .arrays import value
-from .bridge import RECTIFIER_PORTS, BridgeRectifier, Diode, emission_voltage
+from ...kernel import Kernel
+from .bridge import (DIODE, RECTIFIER_PORTS, BridgeRectifier, Diode, emission_voltage, rectifier_advance,
+                     rectifier_outputs)
+
+N_PARAMETERS = 6  # the diode's tuple follows the declared parameters in p
+
+
+@njit(cache=True)
+def _diode(p):
+    return (DIODE, p[N_PARAMETERS], p[N_PARAMETERS + 1], p[N_PARAMETERS + 2], p[N_PARAMETERS + 3])
+
+
+@njit(cache=True)
+def _outputs(p, x, u, y):
+    rectifier_outputs(_diode(p), 0.0, x, u, y)
+
+
+@njit(cache=True)
+def _advance(p, x, u, t, h):
+    rectifier_advance(_diode(p), 0.0, x, u, h)
 
 BAT54 = {"saturation_current_A": 2.2177e-8, "ideality": 1.0283, "series_resistance_ohm": 1.1544,
          "reverse_current_A": 0.5e-6, "reverse_voltage_V": 25.0}
@@ -33,7 +56,6 @@ BAT54 = {"saturation_current_A": 2.2177e-8, "ideality": 1.0283, "series_resistan
 class SchottkyBridge(BridgeRectifier):
     """Four Schottky diodes in a full bridge (see module docstring)."""
 
-    loss_mechanism = "diodes"
     parameter_sets = {"BAT54": {"source": "BAT54 datasheet typical values (forward fit, leakage at 25 V)",
                                 **BAT54}}
     variables = (
@@ -49,6 +71,7 @@ class SchottkyBridge(BridgeRectifier):
         *RECTIFIER_PORTS,
         energy("loss", "diodes", "conduction and leakage loss of the four diodes"),
     )
+    kernel = Kernel(_outputs, _advance)
 
     def validate_parameters(self):
         self.require_positive("saturation_current_A", "ideality", "series_resistance_ohm", "reverse_voltage_V")
@@ -57,10 +80,14 @@ class SchottkyBridge(BridgeRectifier):
             raise ConfigError(f"{self.name}.reverse_current_A must exceed saturation_current_A "
                               "(the leakage shunt adds to I_s)")
 
-    def element(self):
-        p = {k: value(v) for k, v in self.params.items()}
+    def kernel_parameters(self):
+        p = {k: np.asarray(v, dtype=float)[()] for k, v in self.params.items()}
         scale = 2.0 ** ((p["temperature_C"] - 25.0) / 10.0)
         shunt = (p["reverse_current_A"] - p["saturation_current_A"]) / p["reverse_voltage_V"]
-        return Diode(p["saturation_current_A"] * scale, emission_voltage(p["ideality"], p["temperature_C"]),
-                     p["series_resistance_ohm"], shunt * scale)
+        return [*super().kernel_parameters(), p["saturation_current_A"] * scale,
+                emission_voltage(p["ideality"], p["temperature_C"]), p["series_resistance_ohm"], shunt * scale]
+
+    def element(self):
+        """The diode at the present temperature (fields are arrays for a batch)."""
+        return Diode(*(self.p[..., N_PARAMETERS + k] for k in range(4)))
 

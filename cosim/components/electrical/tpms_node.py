@@ -22,6 +22,16 @@ exactly, whatever the step: a burst that falls inside a step is drawn for its
 true duration.  The output ``supply_current_A`` is the step's mean current
 (charge / h); energy by state: integral of v(I)*I over the state's time.
 
+Kernel layout (:mod:`cosim.kernel`): p = the parameters in declaration order,
+then N rounded to an integer; u = (v_src, R_src, vehicle speed, load switch);
+x = (next_meas, meas_start, next_slot, frame_start, frame_ok, frames_due,
+frames_sent, brownout, first_frame, v_prev, r_prev, mean_current, E_sleep,
+E_measure, E_transmit, measurements): the next measurement and frame slot
+times, the start of the last measurement and of the active frame, whether that
+frame still runs, the counters, the supply pair seen at the last step's end
+(NaN before the first step: the inputs are used), the last step's mean
+current and the energies by state; y = the outputs in declaration order.
+
 Parameter sources (DESIGN.md 2.5): I_sleep 1 uA at 25 degC (~5 uA hot) (EST);
 Q_m ~ 5 uC over ~3 ms every 4 s driving, 20 s parked (EST/SEC); I_tx = 9 mA at
 +6 dBm (DS, UHF transmitter), 8 ms of chips + 1.1 ms overhead per burst, 3
@@ -34,17 +44,127 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
-from ...block import Block, energy, inp, out, param
-from .arrays import ValueState
+from ...block import energy, inp, out, param
+from ...kernel import Kernel, KernelBlock
 
 NEVER = -1.0  # first_frame_time_s before any frame was sent
 STATE_KEYS = ("next_meas", "meas_start", "next_slot", "frame_start", "frame_ok", "frames_due", "frames_sent",
               "brownout", "first_frame", "v_prev", "r_prev", "mean_current", "E_sleep", "E_measure",
               "E_transmit", "measurements")
+(NEXT_MEAS, MEAS_START, NEXT_SLOT, FRAME_START, FRAME_OK, FRAMES_DUE, FRAMES_SENT, BROWNOUT, FIRST_FRAME,
+ V_PREV, R_PREV, MEAN_CURRENT, E_SLEEP, E_MEASURE, E_TRANSMIT, MEASUREMENTS) = range(len(STATE_KEYS))
+(I_SLEEP, Q_MEAS, T_MEAS, T_MEAS_DRIVE, T_MEAS_PARK, MEAS_PHASE, I_TX, T_BURST, T_GAP, BURSTS, T_FRAME, T_ALERT,
+ ALERT, FRAME_PHASE, V_TX, V_DRIVE, V_BO, N_BURSTS) = range(18)
+SOURCE_V, SOURCE_R, SPEED, ENABLE = range(4)
 
 
-class TPMSNode(ValueState, Block):
+@njit(cache=True)
+def _overlap(t0, t1, start, duration):
+    """Time [s] of the pulse [start, start + duration] inside the step [t0, t1] (<= 0: none)."""
+    return min(t1, start + duration) - max(t0, start)
+
+
+@njit(cache=True)
+def _measurement_interval(p, speed):
+    return p[T_MEAS_DRIVE] if speed >= p[V_DRIVE] else p[T_MEAS_PARK]
+
+
+@njit(cache=True)
+def _frame_interval(p):
+    return p[T_ALERT] if p[ALERT] >= 0.5 else p[T_FRAME]
+
+
+@njit(cache=True)
+def _frame_bursts(p, x, t0, t1, charge, busy):
+    """Add the active frame's bursts within the step [t0, t1] to the step's transmit
+    ``charge`` [C] and ``busy`` time [s] (returned); count the frame once it ends."""
+    if x[FRAME_OK] <= 0:
+        return charge, busy
+    period = p[T_BURST] + p[T_GAP]
+    n = int(p[N_BURSTS])
+    for k in range(n):
+        overlap = _overlap(t0, t1, x[FRAME_START] + k * period, p[T_BURST])
+        if overlap > 0:
+            charge += p[I_TX] * overlap
+            busy += overlap
+    end = x[FRAME_START] + (n - 1) * period + p[T_BURST]
+    if end <= t1:
+        x[FRAMES_SENT] += 1
+        x[FRAME_OK] = 0.0
+        if x[FIRST_FRAME] == NEVER:
+            x[FIRST_FRAME] = end
+    return charge, busy
+
+
+@njit(cache=True)
+def _advance(p, x, u, t, h):
+    """One macro step [t, t + h] (see the module docstring)."""
+    t0, t1 = t, t + h
+    v_src = x[V_PREV] if not math.isnan(x[V_PREV]) else u[SOURCE_V]
+    r_src = x[R_PREV] if not math.isnan(x[R_PREV]) else u[SOURCE_R]
+    speed = u[SPEED]
+    i_measure = p[Q_MEAS] / p[T_MEAS]
+    q_sleep, q_measure, q_transmit, busy = 0.0, 0.0, 0.0, 0.0
+    powered = u[ENABLE] >= 0.5 and v_src - r_src * p[I_SLEEP] >= p[V_BO]
+    if powered:
+        # measurements: the last one started (it may run into this step), then the new ones
+        ok = v_src - r_src * i_measure >= p[V_BO]
+        if ok:
+            overlap = _overlap(t0, t1, x[MEAS_START], p[T_MEAS])
+            if overlap > 0:
+                q_measure += i_measure * overlap
+                busy += overlap
+        while x[NEXT_MEAS] < t1:
+            start = x[NEXT_MEAS]
+            x[MEAS_START] = start
+            x[MEASUREMENTS] += ok
+            x[NEXT_MEAS] += _measurement_interval(p, speed)
+            if ok:
+                overlap = _overlap(t0, t1, start, p[T_MEAS])
+                if overlap > 0:
+                    q_measure += i_measure * overlap
+                    busy += overlap
+        # frames: the active one, then the slots due in this step
+        ok = v_src - r_src * p[I_TX] >= p[V_BO]
+        x[FRAME_OK] = float(x[FRAME_OK] > 0 and ok)
+        q_transmit, busy = _frame_bursts(p, x, t0, t1, q_transmit, busy)
+        while x[NEXT_SLOT] < t1:
+            if speed >= p[V_TX]:
+                x[FRAMES_DUE] += 1
+                x[FRAME_START], x[FRAME_OK] = x[NEXT_SLOT], float(ok)
+                q_transmit, busy = _frame_bursts(p, x, t0, t1, q_transmit, busy)
+            x[NEXT_SLOT] += _frame_interval(p)
+        q_sleep = p[I_SLEEP] * max(h - busy, 0.0)
+    else:
+        x[BROWNOUT] += h
+        x[FRAME_OK] = 0.0
+        while x[NEXT_MEAS] < t1:
+            x[NEXT_MEAS] += _measurement_interval(p, speed)
+        while x[NEXT_SLOT] < t1:
+            x[FRAMES_DUE] += speed >= p[V_TX]
+            x[NEXT_SLOT] += _frame_interval(p)
+    x[E_SLEEP] += (v_src - r_src * p[I_SLEEP]) * q_sleep
+    x[E_MEASURE] += (v_src - r_src * i_measure) * q_measure
+    x[E_TRANSMIT] += (v_src - r_src * p[I_TX]) * q_transmit
+    x[MEAN_CURRENT] = (q_sleep + q_measure + q_transmit) / h
+    x[V_PREV], x[R_PREV] = u[SOURCE_V], u[SOURCE_R]
+
+
+@njit(cache=True)
+def _outputs(p, x, u, y):
+    y[0] = x[MEAN_CURRENT]                             # supply_current_A
+    y[1] = x[FRAMES_DUE]
+    y[2] = x[FRAMES_SENT]
+    y[3] = x[MEASUREMENTS]
+    y[4] = x[BROWNOUT]                                 # brownout_time_s
+    y[5] = x[FIRST_FRAME]                              # first_frame_time_s
+    y[6] = x[E_SLEEP] + x[E_MEASURE] + x[E_TRANSMIT]   # E_port_supply_J
+    y[7], y[8], y[9] = x[E_SLEEP], x[E_MEASURE], x[E_TRANSMIT]
+
+
+class TPMSNode(KernelBlock):
     """TPMS node state machine (see module docstring)."""
 
     variables = (
@@ -81,6 +201,8 @@ class TPMSNode(ValueState, Block):
         energy("delivered", "transmit", "energy used by RF bursts"),
     )
     metric_variables = ("frames_due", "frames_sent", "brownout_time_s", "first_frame_time_s")
+    kernel = Kernel(_outputs, _advance)
+    state_names = STATE_KEYS
 
     def validate_parameters(self):
         self.require_positive("measurement_duration_s", "measurement_interval_driving_s",
@@ -88,35 +210,14 @@ class TPMSNode(ValueState, Block):
                               "alert_interval_s", "bursts_per_frame")
         self.require_non_negative("sleep_current_A", "measurement_charge_C", "transmit_current_A", "burst_gap_s")
 
-    def initial_state(self):
+    def kernel_parameters(self):
+        return [*super().kernel_parameters(), np.round(self.params["bursts_per_frame"])]
+
+    def kernel_initial_state(self):
         p = self.params
-        inf = math.inf
-        start = {"next_meas": p["measurement_phase_s"], "meas_start": -inf, "next_slot": p["frame_phase_s"],
-                 "frame_start": -inf, "frame_ok": 0.0, "first_frame": NEVER, "v_prev": math.nan, "r_prev": math.nan}
-        return {k: np.broadcast_to(np.asarray(start.get(k, 0.0), dtype=float), self.batch_shape).copy()
-                for k in STATE_KEYS}
-
-    def outputs(self):
-        s = self.state
-        return {"supply_current_A": s["mean_current"], "frames_due": s["frames_due"],
-                "frames_sent": s["frames_sent"], "measurements": s["measurements"], "brownout_time_s": s["brownout"],
-                "first_frame_time_s": s["first_frame"],
-                "E_port_supply_J": s["E_sleep"] + s["E_measure"] + s["E_transmit"],
-                "E_delivered_sleep_J": s["E_sleep"], "E_delivered_measure_J": s["E_measure"],
-                "E_delivered_transmit_J": s["E_transmit"]}
-
-    def advance(self, t, h):
-        names = ("supply_source_voltage_V", "supply_resistance_ohm", "vehicle_speed_kmh", "supply_enable")
-        new = {k: np.array(self.state[k], dtype=float) for k in STATE_KEYS}  # the snapshot keeps the old ones
-        for index in np.ndindex(self.batch_shape):
-            p = {k: float(v[index]) if np.ndim(v) else float(v) for k, v in self.params.items()}
-            x = {k: float(self.inputs[k][index]) if np.ndim(self.inputs[k]) else float(self.inputs[k])
-                 for k in names}
-            s = {k: float(new[k][index]) for k in STATE_KEYS}
-            _Step(p, x, s, t, h).run()
-            for k in STATE_KEYS:
-                new[k][index] = s[k]
-        self.state.update(new)
+        start = {"next_meas": p["measurement_phase_s"], "meas_start": -math.inf, "next_slot": p["frame_phase_s"],
+                 "frame_start": -math.inf, "first_frame": NEVER, "v_prev": math.nan, "r_prev": math.nan}
+        return [start.get(k, 0.0) for k in STATE_KEYS]
 
     @staticmethod
     def metrics(series):
@@ -127,106 +228,3 @@ class TPMSNode(ValueState, Block):
         return {"tpms_frames_due": int(last["frames_due"]), "tpms_frames_sent": int(last["frames_sent"]),
                 "tpms_brownout_s": float(last["brownout_time_s"]),
                 "time_to_first_frame_s": None if first == NEVER else first}
-
-
-class _Step:
-    """One macro step [t, t + h] of one node (plain floats)."""
-
-    def __init__(self, p, x, s, t, h):
-        self.p, self.x, self.s, self.t0, self.t1, self.h = p, x, s, t, t + h, h
-        self.v_src = s["v_prev"] if not math.isnan(s["v_prev"]) else x["supply_source_voltage_V"]
-        self.r_src = s["r_prev"] if not math.isnan(s["r_prev"]) else x["supply_resistance_ohm"]
-        self.charge = {"sleep": 0.0, "measure": 0.0, "transmit": 0.0}
-        self.busy = 0.0
-
-    def volts(self, current):
-        """Supply voltage [V] while drawing ``current`` [A]."""
-        return self.v_src - self.r_src * current
-
-    def run(self):
-        p, s, h = self.p, self.s, self.h
-        powered = self.x["supply_enable"] >= 0.5 and self.volts(p["sleep_current_A"]) >= p["brownout_voltage_V"]
-        if powered:
-            self.measurements()
-            self.frames()
-            sleep_time = max(h - self.busy, 0.0)
-            self.charge["sleep"] = p["sleep_current_A"] * sleep_time
-        else:
-            s["brownout"] += h
-            s["frame_ok"] = 0.0
-            self.skip_schedule()
-        currents = {"sleep": p["sleep_current_A"], "measure": p["measurement_charge_C"] / p["measurement_duration_s"],
-                    "transmit": p["transmit_current_A"]}
-        for state, q in self.charge.items():
-            s["E_" + state] += self.volts(currents[state]) * q
-        s["mean_current"] = sum(self.charge.values()) / h
-        s["v_prev"], s["r_prev"] = self.x["supply_source_voltage_V"], self.x["supply_resistance_ohm"]
-
-    # -- schedules ---------------------------------------------------------------------
-    def measurement_interval(self):
-        p = self.p
-        driving = self.x["vehicle_speed_kmh"] >= p["driving_min_speed_kmh"]
-        return p["measurement_interval_driving_s"] if driving else p["measurement_interval_parked_s"]
-
-    def frame_interval(self):
-        return self.p["alert_interval_s"] if self.p["alert_mode"] >= 0.5 else self.p["frame_interval_s"]
-
-    def frame_due(self):
-        return self.x["vehicle_speed_kmh"] >= self.p["transmit_min_speed_kmh"]
-
-    def skip_schedule(self):
-        s = self.s
-        while s["next_meas"] < self.t1:
-            s["next_meas"] += self.measurement_interval()
-        while s["next_slot"] < self.t1:
-            s["frames_due"] += self.frame_due()
-            s["next_slot"] += self.frame_interval()
-
-    def measurements(self):
-        p, s = self.p, self.s
-        current = p["measurement_charge_C"] / p["measurement_duration_s"]
-        ok = self.volts(current) >= p["brownout_voltage_V"]
-        starts = [s["meas_start"]]
-        while s["next_meas"] < self.t1:
-            starts.append(s["next_meas"])
-            s["measurements"] += ok
-            s["next_meas"] += self.measurement_interval()
-        s["meas_start"] = starts[-1]
-        if ok:
-            for start in starts:
-                self.pulse("measure", current, start, p["measurement_duration_s"])
-
-    def frames(self):
-        p, s = self.p, self.s
-        ok = self.volts(p["transmit_current_A"]) >= p["brownout_voltage_V"]
-        s["frame_ok"] = float(s["frame_ok"] > 0 and ok)
-        self.frame_bursts()
-        while s["next_slot"] < self.t1:
-            if self.frame_due():
-                s["frames_due"] += 1
-                s["frame_start"], s["frame_ok"] = s["next_slot"], float(ok)
-                self.frame_bursts()
-            s["next_slot"] += self.frame_interval()
-
-    def frame_bursts(self):
-        """Draw the active frame's bursts within the step; count it once it ends."""
-        p, s = self.p, self.s
-        if s["frame_ok"] <= 0:
-            return
-        period = p["burst_duration_s"] + p["burst_gap_s"]
-        n = int(round(p["bursts_per_frame"]))
-        for k in range(n):
-            self.pulse("transmit", p["transmit_current_A"], s["frame_start"] + k * period, p["burst_duration_s"])
-        end = s["frame_start"] + (n - 1) * period + p["burst_duration_s"]
-        if end <= self.t1:
-            s["frames_sent"] += 1
-            s["frame_ok"] = 0.0
-            if s["first_frame"] == NEVER:
-                s["first_frame"] = end
-
-    def pulse(self, state, current, start, duration):
-        """Add the part of a pulse [start, start + duration] inside the step."""
-        overlap = min(self.t1, start + duration) - max(self.t0, start)
-        if overlap > 0:
-            self.charge[state] += current * overlap
-            self.busy += overlap

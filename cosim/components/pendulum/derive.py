@@ -22,11 +22,14 @@ so that d(T_rel)/dt = drive_power + q'^T Q_joint exactly; the joint torques
 ``joint_map`` is B = dF/dT, the constant matrix that maps the joint torques T
 onto the generalised forces (Q_joint = B T); B^T q' are the joints' relative
 speeds [rad/s].
+
+The blocks never evaluate these expressions through sympy: :mod:`.codegen`
+prints them (with common subexpressions) into a numba module in the cache
+folder, so the derivation runs once per design and version, not per process.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable
 
 import sympy as sp
 import sympy.physics.mechanics as me
@@ -37,15 +40,20 @@ KINEMATIC_INPUTS = ("theta", "theta_d", "theta_dd", "ax", "ay")
 
 @dataclass
 class Derivation:
-    """Lambdified model: both functions take (*q, *qd, *kinematics, *params, *torques)."""
+    """The derived model: expressions in the symbols ``arguments`` =
+    (*q, *qd, *kinematics, *params, *torques)."""
 
     coordinates: tuple[str, ...]
     parameters: tuple[str, ...]
     torques: tuple[str, ...]
-    scalar: Callable           # math version -> (*mass rows, forcing, drive_power, kinetic)
-    batch: Callable            # the same with NumPy, for batched variants
-    expressions: dict          # the sympy expressions, for inspection and tests
-    joint_map: tuple = ()      # B = dF/dT as rows of floats (coordinate x joint)
+    arguments: tuple            # the sympy symbols, in that order
+    expressions: dict           # mass_matrix, forcing (Matrix), kinetic, drive_power (expressions)
+    joint_map: tuple = ()       # B = dF/dT as rows of floats (coordinate x joint)
+
+    def flat(self) -> list:
+        """(*mass matrix row by row, *forcing, drive_power, kinetic): the order of the generated ``model``."""
+        e = self.expressions
+        return [*e["mass_matrix"], *e["forcing"], e["drive_power"], e["kinetic"]]
 
 
 def derive(coordinates, parameters, torque_names, bodies, joint_torques) -> Derivation:
@@ -102,21 +110,7 @@ def derive(coordinates, parameters, torque_names, bodies, joint_torques) -> Deri
     if joint_map.free_symbols:
         raise RuntimeError(f"joint torques enter the forcing non-linearly: {joint_map}")
     args = (*q_syms, *qd_syms, *kin, *p, *tq)
-    return Derivation(tuple(coordinates), tuple(parameters), tuple(torque_names),
-                      _evaluator(args, mass, force, drive, kinetic, "math"),
-                      _evaluator(args, mass, force, drive, kinetic, "numpy"),
+    return Derivation(tuple(coordinates), tuple(parameters), tuple(torque_names), args,
                       {"mass_matrix": mass, "forcing": force, "kinetic": kinetic, "drive_power": drive},
                       tuple(tuple(float(v) for v in row) for row in joint_map.tolist()))
 
-
-def _evaluator(args, mass, force, drive, kinetic, module):
-    """``f(*args) -> (*mass rows, forcing, drive_power, kinetic)``, lambdified as one flat
-    list so that common subexpressions are shared across all of it (lambdify's cse
-    leaves nested lists alone)."""
-    n = len(force)
-    flat = sp.lambdify(args, [*mass, *force, drive, kinetic], modules=module, cse=True)
-
-    def evaluate(*values):
-        v = flat(*values)
-        return [*(v[i * n:(i + 1) * n] for i in range(n)), v[n * n:n * n + n], v[-2], v[-1]]
-    return evaluate
