@@ -14,7 +14,7 @@ A block mirrors an FMI 3.0 co-simulation instance:
 * :meth:`Block.get_state` / :meth:`Block.set_state` copy the full internal
   state (FMI's get/set FMU state) so a master can roll a step back.
 
-Values are NumPy arrays, never bare Python floats: a block built with
+Values are float64 NumPy scalars or arrays, never bare Python floats: a block built with
 ``batch_shape=(n,)`` steps ``n`` design variants at once, and every component
 computes with array operations that broadcast over that shape.
 
@@ -219,10 +219,14 @@ class Block:
 
     # -- helpers -------------------------------------------------------------
     def _array(self, value) -> np.ndarray:
+        """A value as float64: a NumPy scalar unbatched (0-d arrays cost ~10x more per
+        operation), an array of the batch shape otherwise."""
         if value is None:
             return None
-        return np.broadcast_to(np.asarray(value, dtype=float), self.batch_shape).copy() \
-            if self.batch_shape else np.asarray(value, dtype=float)
+        array = np.asarray(value, dtype=float)
+        if self.batch_shape:
+            return np.broadcast_to(array, self.batch_shape).copy()
+        return array[()] if array.ndim == 0 else array
 
     def _state_array(self, value) -> np.ndarray:
         """A state value as a float array; one that already ends in the batch shape (a

@@ -49,6 +49,7 @@ class Master:
         self.steps = 0
         self._inputs_of = {n: [(c.dst[1], c.src) for c in system.connections if c.dst[0] == n]
                            for n in system.components}
+        self._keys = {n: {v: (n, v) for v in comp.names("output")} for n, comp in system.components.items()}
         self.tolerance, self.max_iterations = float(tolerance), int(max_iterations)
         self.units = self._stepping_units([list(g) for g in iterate])
         self.iterations = 0
@@ -76,8 +77,8 @@ class Master:
         return {var: self.values[src] for var, src in self._inputs_of[name]}
 
     def _read(self, name):
-        for var, value in self.system.components[name].get_outputs().items():
-            self.values[(name, var)] = value
+        keys = self._keys[name]
+        self.values.update({keys[var]: value for var, value in self.system.components[name].get_outputs().items()})
 
     def _refresh_feedthrough(self, members=None):
         for name in self.system.feedthrough_order:
@@ -115,8 +116,10 @@ class Master:
     def _check_finite(self):
         # one cheap sum bounds every magnitude and catches NaN and inf; only when it
         # exceeds the limit are the values searched (the sum may, while no value does)
-        total = float(np.max(sum(map(abs, self.values.values()))))
-        if math.isfinite(total) and total <= self.divergence_limit:
+        total = sum(map(abs, self.values.values()))
+        if self.system.batch_shape:
+            total = np.max(total)
+        if total <= self.divergence_limit:  # False for NaN
             return
         for key, value in self.values.items():
             bad = not np.all(np.isfinite(value))
@@ -225,9 +228,13 @@ class Master:
         report_every = max(1, n_steps // 1000) if progress else n_steps + 1
         for k in range(1, n_steps + 1):
             self.step()
-            recorder.add(k, self.time, self._samples(keys))
+            if keys:
+                recorder.add(k, self.time, self._samples(keys))
             if k % report_every == 0 or (progress and k == n_steps):
                 progress(k, n_steps)
+        if not keys:  # the rows' times
+            recorder.times[:, 1:] = self.t0 + np.minimum(np.arange(1, recorder.times.shape[1]) * recorder.every,
+                                                         n_steps) * self.h
 
     def _record_key(self, ref):
         comp, _, var = ref.partition(".")

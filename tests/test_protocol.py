@@ -95,8 +95,8 @@ def test_declarations_causality_start_and_units():
     assert g.variable("y").start is None and g.variable("y").depends_on == ("u",)
     assert g.variable("k").variability == "tunable" and g.variable("offset").variability == "fixed"
     assert inp("v", "V", "").start == 0.0  # inputs default to a zero start value
-    # parameters and inputs start at their declared start values, as arrays
-    assert isinstance(g.params["k"], np.ndarray) and float(g.params["k"]) == 2.0
+    # parameters and inputs start at their declared start values, as float64 NumPy scalars
+    assert isinstance(g.params["k"], np.float64) and float(g.params["k"]) == 2.0
     assert float(g.inputs["u"]) == 1.5
 
 
