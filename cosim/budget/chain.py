@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import pandas as pd
 
 from ..errors import ConfigError
+from ..recording import DEFAULT_MAX_ROWS
 from ..scenario import Scenario
 
 PARK = "park:"
@@ -84,19 +85,30 @@ def run_budget(scenario: Scenario, phases, park_step_s: float = 1.0, record=(), 
 
     keep = electrical_side(scenario)
     states, t0, rows, pieces = None, 0.0, [], []
+    rows_per_phase = max(100, DEFAULT_MAX_ROWS // len(phases))  # the whole budget: ~1e5 rows
     for k, phase in enumerate(phases):
         sc = scenario.with_profile(phase.ref) if phase.kind == "drive" else \
             parked(scenario, keep, phase.duration_s, park_step_s)
+        if scenario.record_interval_s is None:
+            steps = round(sc.duration_s / sc.macro_step_s)
+            sc = dataclasses.replace(sc, record_interval_s=sc.macro_step_s * math.ceil(steps / rows_per_phase))
         with progress(f"phase {k}: {phase.ref}") if progress else contextlib.nullcontext() as report:
             result = run(sc, record=record or None, t0=t0, states=states, progress=report)
         states = result.final_states(keep)
         series = result.series
         rows.append({"phase": k, "kind": phase.kind, "profile": phase.ref, "start_s": t0,
                      "duration_s": sc.duration_s, "macro_step_s": sc.macro_step_s,
-                     "wall_time_s": result.wall_time_s, **_scalars(result.metrics)})
+                     "wall_time_s": result.wall_time_s, **_scalars(result.metrics),
+                     **_minima(result.recording.statistics)})
         pieces.append(series if not pieces else series.iloc[1:])
         t0 += sc.duration_s
     return pd.DataFrame(rows), pd.concat(pieces)
+
+
+def _minima(stats):
+    """The storage voltage's minimum over every step of a phase [V] (rows are sampled)."""
+    column = next((c for c in stats.index if c.endswith("storage.voltage_V")), None)
+    return {"storage_min_voltage_V": float(stats.loc[column, "min"])} if column else {}
 
 
 def _scalars(metrics):

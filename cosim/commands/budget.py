@@ -52,7 +52,8 @@ def budget_verdict(table, series) -> dict:
                        tpms_frames_sent=int(last["tpms_frames_sent"]))
     if voltage:
         verdict.update(storage_voltage_start_V=float(series[voltage].iloc[0]),
-                       storage_voltage_min_V=float(series[voltage].min()),
+                       storage_voltage_min_V=float(table["storage_min_voltage_V"].min()
+                                                   if "storage_min_voltage_V" in table else series[voltage].min()),
                        storage_voltage_end_V=float(series[voltage].iloc[-1]))
     return verdict
 
