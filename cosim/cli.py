@@ -32,6 +32,9 @@ def main(argv=None) -> int:
     except CosimError as exc:
         print(f"tpms-cosim: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("tpms-cosim: interrupted; no output written", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

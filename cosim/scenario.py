@@ -124,6 +124,8 @@ def load(ref: str | None) -> Scenario:
             raise ConfigError(f"no scenario file or built-in scenario named {name!r}")
         return parse(res.read_text(), str(res))
     path = Path(ref)
+    if path.is_dir():
+        raise ConfigError(f"{ref}: is a folder; expected a scenario file (.toml)")
     if not path.is_file():
         raise ConfigError(f"{ref}: scenario file not found")
     try:

@@ -88,5 +88,6 @@ def run_report(result) -> str:
 
 
 def page(title, parts) -> str:
-    return (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
+    return (f"<!DOCTYPE html><html><head><meta charset='utf-8'><meta name='generator' content='cosim'>"
+            f"<title>{html.escape(title)}</title>"
             f"<style>{STYLE}</style></head><body>{''.join(parts)}</body></html>")

@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 
 from .. import scenario as scenarios
-from .common import add_engine_options, progress_bar, write_atomically, with_engine_options
+from .common import add_engine_options, check_output_folder, progress_bar, write_atomically, with_engine_options
 
 
 def register(sub):
@@ -27,10 +27,11 @@ def command(args) -> int:
     scenario = scenarios.load(args.scenario)
     scenario = with_engine_options(scenario, args)
     phases = parse_phases(args.profile, args.repeat)
+    out = args.out or Path("results") / f"{scenario.name}_budget"
+    check_output_folder(out)
     table, series = run_budget(scenario, phases, park_step_s=args.park_step,
                                progress=lambda label: progress_bar(label, "step"))
     verdict = budget_verdict(table, series)
-    out = args.out or Path("results") / f"{scenario.name}_budget"
     write_atomically(out, lambda folder: _write(folder, table, series, verdict))
     print(table[[c for c in ("phase", "kind", "profile", "duration_s", "harvested_electrical_J",
                              "tpms_frames_due", "tpms_frames_sent", "tpms_brownout_s",

@@ -10,13 +10,12 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import ConfigError
+from .common import check_output_file, write_file_atomically
 
 KMH = 3.6  # km/h per m/s
 COLUMN_OPTIONS = ("time_column", "lat_column", "lon_column", "speed_column", "speed_unit")
@@ -40,6 +39,8 @@ def command(args) -> int:
     from ..components.wheel.drive_loop import design, simulate
     from ..profiles import load_profile
 
+    if args.plot:
+        check_output_file(args.plot, "--plot")
     options = {k: getattr(args, k) for k in COLUMN_OPTIONS if getattr(args, k) is not None}
     profile = load_profile(args.profile, fmt=args.format, **options, **parse_clean(args.clean))
     loop = design()
@@ -118,13 +119,8 @@ def write_plot(profile, response, path: Path):
            title=f"{Path(profile.source).name}" + (f" ({above} raw samples above the axis)" if above else ""))
     ax.legend(loc="upper right")
     fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix or ".png", dir=path.parent)
-    os.close(handle)
     try:
-        fig.savefig(tmp)
-        os.replace(tmp, path)
+        write_file_atomically(path, lambda tmp: fig.savefig(tmp, format="png", metadata={"Software": "cosim"}),
+                              "--plot")
     finally:
         plt.close(fig)
-        if os.path.exists(tmp):
-            os.remove(tmp)

@@ -3,6 +3,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from .common import check_output_file, write_file_atomically
+
 
 def register(sub):
     cmd = sub.add_parser("report", help="compare finished runs or sweep folders in one HTML report")
@@ -14,10 +16,8 @@ def register(sub):
 def command(args) -> int:
     from ..budget.compare import comparison_report
 
+    check_output_file(args.out)
     text = comparison_report(args.folders)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = args.out.with_name(args.out.name + ".part")
-    tmp.write_text(text)
-    tmp.replace(args.out)
+    write_file_atomically(args.out, lambda tmp: tmp.write_text(text))
     print(f"comparison of {len(args.folders)} folder(s) written to {args.out}")
     return 0

@@ -10,7 +10,7 @@ from pathlib import Path
 from .. import scenario as scenarios
 from ..errors import ConfigError
 from ..master import ALGORITHMS
-from .common import add_engine_options, parse_set, progress_bar, write_atomically, with_engine_options
+from .common import add_engine_options, check_output_folder, parse_set, progress_bar, write_atomically, with_engine_options
 
 
 def register(sub):
@@ -45,11 +45,12 @@ def _command(args, stack) -> int:
         scenario = as_fmus(scenario, args.as_fmu, stack)
     if args.step is not None and not args.step > 0:
         raise ConfigError(f"--step must be > 0 s, got {args.step}")
+    out = args.out or Path("results") / scenario.name
+    check_output_folder(out)  # before hours of simulation, not after
     with progress_bar(f"{scenario.name}", "step") as progress:
         result = run(scenario, parse_set(args.set), args.step, args.algorithm, progress=progress)
     if result.engine_note:
         print(f"note: {result.engine_note}", file=sys.stderr)
-    out = args.out or Path("results") / scenario.name
     write_atomically(out, lambda folder: write_outputs(result, folder))
     print(budget_table(result))
     print(f"results written to {out}")

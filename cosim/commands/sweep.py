@@ -7,7 +7,7 @@ from pathlib import Path
 
 from .. import scenario as scenarios
 from ..errors import ConfigError
-from .common import add_engine_options, parse_set, write_atomically, with_engine_options
+from .common import add_engine_options, check_output_folder, parse_set, write_atomically, with_engine_options
 
 
 def register(sub):
@@ -40,11 +40,12 @@ def command(args) -> int:
     if args.step is not None and not args.step > 0:
         raise ConfigError(f"--step must be > 0 s, got {args.step}")
     scenario.build({**fixed, **{k: v[0] for k, v in vary.items()}})  # names checked before any worker starts
+    out = args.out or Path("results") / f"sweep_{scenario.name}"
+    check_output_folder(out)
     table = sweep.run_sweep(scenario, vary, fixed, args.jobs, args.scheduler, args.step, batch=args.batch)
     metric = args.metric or sweep.default_metric(table)
     if metric is not None and metric not in table:
         raise ConfigError(f"--metric {metric}: not a column of the sweep; columns: {', '.join(table.columns)}")
-    out = args.out or Path("results") / f"sweep_{scenario.name}"
 
     def write(folder):
         table.to_csv(folder / "sweep.csv", index=False)
