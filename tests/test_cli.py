@@ -84,8 +84,8 @@ def default_run(tmp_path_factory):
 
 def test_outputs_and_no_leftovers(default_run):
     folder, out = default_run
-    assert sorted(p.name for p in out.iterdir()) == ["report.html", "summary.json", "timeseries.csv",
-                                                     "transducer_and_voltage.png"]
+    assert sorted(p.name for p in out.iterdir()) == [".cosim-results.json", "report.html", "summary.json",
+                                                     "timeseries.csv", "transducer_and_voltage.png"]
     assert sorted(p.name for p in folder.iterdir()) == ["out", "short.toml"]  # no temporary folder left
 
 
@@ -166,10 +166,13 @@ def test_step_and_algorithm_options(tmp_path):
     np.testing.assert_allclose(np.diff(series.index.to_numpy()), 5e-4, rtol=1e-9)
 
 
-def test_existing_output_folder_is_replaced(tmp_path):
+def test_existing_results_folder_is_replaced_a_users_folder_is_not(tmp_path):
     out = tmp_path / "out"
     out.mkdir()
     (out / "stale.txt").write_text("old")
+    assert run_cli(short_scenario(tmp_path, duration="0.01"), "--out", out) == 2  # not cosim's: kept
+    assert (out / "stale.txt").read_text() == "old"
+    (out / ".cosim-results.json").write_text('{"files": ["stale.txt"]}')  # as if an earlier run wrote it
     assert run_cli(short_scenario(tmp_path, duration="0.01"), "--out", out) == 0
     assert not (out / "stale.txt").exists() and (out / "summary.json").is_file()
 
