@@ -11,3 +11,7 @@ class ConfigError(CosimError):
 
 class SimulationError(CosimError):
     """A run that cannot continue: NaN, divergence, a failed FMU step (exit 3)."""
+
+
+class InaccurateError(SimulationError):
+    """A run's own checks (energy residual) say its results cannot be trusted."""

@@ -35,6 +35,13 @@ class RunResult:
     engine_note: str = ""       # why a run asked for "auto" fell back to the Python master
     recording: Recording | None = None  # envelopes and full-rate statistics of the series
 
+    @property
+    def accuracy(self):
+        """The run's own accuracy check (:mod:`cosim.accuracy`)."""
+        from .accuracy import assess
+
+        return assess(self.balance, self.macro_step_s)
+
     def final_states(self, names) -> dict:
         """Snapshots of the named components at the end of the run."""
         if self.variant is not None:
@@ -49,7 +56,7 @@ class RunResult:
             "simulated_time_s": float(self.series.index[-1]), "steps": self.steps,
             "wall_time_s": self.wall_time_s,
             "energy_J": {f"{c}.E_{k}_{m}_J": float(e) for c, k, m, e in terms.itertuples(index=False)},
-            "energy_balance": self.balance.as_dict(), "metrics": self.metrics,
+            "energy_balance": self.balance.as_dict(), "accuracy": self.accuracy.as_dict(), "metrics": self.metrics,
             "ledger": self.ledger.to_dict(orient="records"),
         }
 

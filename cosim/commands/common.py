@@ -39,6 +39,27 @@ def add_engine_options(parser):
                         help="time between recorded rows [s] (default: at most ~100 000 rows per run)")
 
 
+def add_accuracy_option(parser):
+    parser.add_argument("--accept-inaccurate", action="store_true",
+                        help="write results even when the run's energy residual exceeds 5 %% (exit 0)")
+
+
+def check_accuracy(results, args, what: str = "run"):
+    """Say loudly on stderr when a run's own checks find it inaccurate; raise (exit 3)
+    above the failure threshold unless ``--accept-inaccurate``."""
+    from ..errors import InaccurateError
+
+    accepted = getattr(args, "accept_inaccurate", False)
+    for result in results:
+        accuracy = result.accuracy
+        if accuracy.status == "fail" and not accepted:
+            raise InaccurateError(f"{what} is INACCURATE, results not written: {accuracy.messages[0]} "
+                                  f"(or --accept-inaccurate to write them anyway)")
+        for message in accuracy.messages:
+            print(f"tpms-cosim: WARNING: {what} {'is INACCURATE' if accuracy.status == 'fail' else ''}: {message}",
+                  file=sys.stderr)
+
+
 def with_engine_options(scenario, args):
     """The scenario with the command line's ``--engine`` and ``--record-interval``."""
     import dataclasses

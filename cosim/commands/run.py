@@ -10,7 +10,7 @@ from pathlib import Path
 from .. import scenario as scenarios
 from ..errors import ConfigError
 from ..master import ALGORITHMS
-from .common import add_engine_options, check_output_folder, parse_set, progress_bar, write_atomically, with_engine_options
+from .common import add_accuracy_option, add_engine_options, check_accuracy, check_output_folder, parse_set, progress_bar, write_atomically, with_engine_options
 
 
 def register(sub):
@@ -25,6 +25,7 @@ def register(sub):
     run.add_argument("--as-fmu", metavar="NAME,...|all",
                      help="run these components (or all) as FMI 3.0 FMUs built from the same classes")
     add_engine_options(run)
+    add_accuracy_option(run)
     run.set_defaults(func=command)
 
 
@@ -51,6 +52,7 @@ def _command(args, stack) -> int:
         result = run(scenario, parse_set(args.set), args.step, args.algorithm, progress=progress)
     if result.engine_note:
         print(f"note: {result.engine_note}", file=sys.stderr)
+    check_accuracy([result], args)
     write_atomically(out, lambda folder: write_outputs(result, folder))
     print(budget_table(result))
     print(f"results written to {out}")
