@@ -111,14 +111,15 @@ def reference_rectifier(name, block, v0, amplitude):
 
 
 def reference_storage(block):
+    v0 = float(block.state_value("v"))
     if isinstance(block, ThinFilmCell):
         p = floats(block)
         return {"capacitance_F": p["buffer_capacitance_F"], "esr_ohm": p["buffer_esr_ohm"],
-                "leakage_conductance_S": p["buffer_leakage_conductance_S"], "initial_voltage_V": float(block.state["v"]),
+                "leakage_conductance_S": p["buffer_leakage_conductance_S"], "initial_voltage_V": v0,
                 "cell": (lambda soc: float(block.ocv(soc)), p["capacity_Ah"] * 3600, p["internal_resistance_ohm"],
                          p["initial_state_of_charge"])}
     return {"capacitance_F": float(block.capacitance()), "esr_ohm": float(block.esr()),
-            "leakage_conductance_S": float(block.leakage_conductance()), "initial_voltage_V": float(block.state["v"])}
+            "leakage_conductance_S": float(block.leakage_conductance()), "initial_voltage_V": v0}
 
 
 def electrical_case(rect_name, storage_name):

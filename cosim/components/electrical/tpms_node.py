@@ -128,12 +128,12 @@ def _advance(p, x, u, t, h):
                     busy += overlap
         # frames: the active one, then the slots due in this step
         ok = v_src - r_src * p[I_TX] >= p[V_BO]
-        x[FRAME_OK] = float(x[FRAME_OK] > 0 and ok)
+        x[FRAME_OK] = 1.0 if x[FRAME_OK] > 0 and ok else 0.0
         q_transmit, busy = _frame_bursts(p, x, t0, t1, q_transmit, busy)
         while x[NEXT_SLOT] < t1:
             if speed >= p[V_TX]:
                 x[FRAMES_DUE] += 1
-                x[FRAME_START], x[FRAME_OK] = x[NEXT_SLOT], float(ok)
+                x[FRAME_START], x[FRAME_OK] = x[NEXT_SLOT], 1.0 if ok else 0.0
                 q_transmit, busy = _frame_bursts(p, x, t0, t1, q_transmit, busy)
             x[NEXT_SLOT] += _frame_interval(p)
         q_sleep = p[I_SLEEP] * max(h - busy, 0.0)
