@@ -41,6 +41,13 @@ def source_of(*modules) -> str:
     return "\n".join(Path(m.__file__).read_text() for m in modules)
 
 
+def package_source() -> str:
+    """The text of every module of cosim's components and kernels (a key for what calls into them)."""
+    root = Path(__file__).parent
+    files = sorted((root / "components").rglob("*.py")) + [root / "kernel.py"]
+    return "\n".join(p.read_text() for p in files)
+
+
 def generated_module(name: str, source: str):
     """Import the module ``name`` whose text is ``source``, writing its file in the
     cache folder first if it is not there (atomically: a concurrent process

@@ -174,8 +174,10 @@ class Layout:
 def load_loop(layout: Layout, units, algorithm):
     """The compiled loop module of this system structure (from the cache if there)."""
     source, modules = generate(layout, units, algorithm)
+    # numba's cache of the loop only checks the loop's own file: the key carries every
+    # file a kernel may call into (the kernels' modules and the whole component tree)
     kernel_sources = cache.source_of(*(sys.modules[m] for m in sorted(modules)), sys.modules[__name__],
-                                     sys.modules["cosim.recording"])
+                                     sys.modules["cosim.recording"]) + cache.package_source()
     return cache.generated_module("cosim_loop_" + cache.key(source, kernel_sources), source)
 
 
