@@ -199,10 +199,10 @@ class Master:
         n_steps = int(round(duration_s / self.h))
         if not math.isclose(n_steps * self.h, duration_s, rel_tol=1e-9, abs_tol=1e-12):
             raise ConfigError(f"duration {duration_s} s is not a multiple of the macro step {self.h} s")
-        self.check_horizon(t0 + duration_s)
         self.initialize(t0)
         if states:
             self.restore(states)
+        self.check_blocks(t0 + duration_s)
         if on_start:
             on_start(self)
         recorder = Recorder(record, n_steps, max(1, int(record_every)), self.n_variants, self.h)
@@ -214,11 +214,14 @@ class Master:
         series = [r.series for r in self.recordings]
         return series if self.system.batch_shape else series[0]
 
-    def check_horizon(self, t_end: float):
-        """Ask every block that has a limited horizon (a replayed profile) whether it reaches ``t_end``."""
+    def check_blocks(self, t_end: float):
+        """Before stepping, ask the blocks that have limits: a horizon (a replayed profile
+        must reach ``t_end``), a step (a sampled controller needs whole periods per step)."""
         for comp in self.system.components.values():
             if hasattr(comp, "check_horizon"):
                 comp.check_horizon(t_end)
+            if hasattr(comp, "check_step"):
+                comp.check_step(self.h)
 
     @property
     def n_variants(self) -> int:

@@ -153,6 +153,7 @@ class ProfileDrive(KernelBlock):
     def __init__(self, name, parameters=None, batch_shape=()):
         self.kinematics: Kinematics | None = None
         self._p_key = None
+        self._horizon = None  # a run's end asked before initialisation (check_horizon)
         super().__init__(name, parameters, batch_shape)
 
     @property
@@ -167,6 +168,9 @@ class ProfileDrive(KernelBlock):
 
     def initialize(self, t0=0.0):
         self.kinematics = self.compute_kinematics()  # before p is built from it
+        horizon, self._horizon = self._horizon, None
+        if horizon is not None:  # asked before initialisation: the start is known now
+            self.check_horizon(horizon, t0_s=float(t0))
         super().initialize(t0)
 
     def compute_kinematics(self) -> Kinematics:
@@ -197,11 +201,13 @@ class ProfileDrive(KernelBlock):
 
     def check_horizon(self, t_end_s: float, t0_s: float | None = None):
         """Raise ConfigError if a run to ``t_end_s`` [s] goes beyond the profile's end.  The
-        profile starts at ``t0_s`` or, when not given, when the block was initialised (if it
-        was not yet, only the profile itself is checked: its start is not known)."""
+        profile starts at ``t0_s`` or, when not given, when the block was initialised; asked
+        before initialisation, the profile is read now and the end is checked by
+        :meth:`initialize`, which knows the start."""
         kin = self.kinematics or self.compute_kinematics()
         if t0_s is None:
             if "x" not in self.state:
+                self._horizon = float(t_end_s)
                 return
             t0_s = float(np.min(self.state["x"][..., START]))
         if t_end_s - t0_s > kin.end_s * (1 + 1e-12) + 1e-9:
