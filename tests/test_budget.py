@@ -1,6 +1,7 @@
 """The energy budget: ledger against recomputation from the series, closure on
 every shipped scenario, Sankey flows, HTML reports rendered in Chromium."""
 import json
+import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -83,7 +84,9 @@ def test_power_vs_speed_bins_are_exact_means():
 
 def chromium_text(html_file: Path, tmp_path) -> str:
     browser = shutil.which("chromium") or shutil.which("chromium-browser")
-    assert browser, "Chromium is needed to render the report (.ci/run installs Debian's chromium)"
+    if not browser:  # CI must render it: .ci/run installs Debian's chromium and sets the variable
+        assert not os.environ.get("COSIM_REQUIRE_CHROMIUM"), "COSIM_REQUIRE_CHROMIUM is set but chromium is missing"
+        pytest.skip("Chromium is not installed (apt-get install chromium); .ci/run installs it")
     flags = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
              "--disable-background-networking", "--disable-component-update", "--disable-sync",
              f"--user-data-dir={tmp_path / 'chromium-profile'}", "--dump-dom", html_file.as_uri()]
