@@ -54,6 +54,9 @@ class Variable:
 
     ``depends_on`` lists, for an output, the inputs it depends on *directly*
     (within the same instant); outputs computed only from state leave it empty.
+    ``limit``, for an output, is the magnitude beyond which its value means the run
+    diverged (None: the master's global ``divergence_limit``; ``math.inf``: the value
+    may be infinite, e.g. an open circuit's resistance, but never NaN).
     """
 
     name: str
@@ -63,6 +66,7 @@ class Variable:
     description: str = ""
     variability: str = "continuous"
     depends_on: tuple[str, ...] = field(default=())
+    limit: float | None = None
 
     def __post_init__(self):
         if self.causality not in CAUSALITIES:
@@ -79,9 +83,9 @@ def inp(name, unit, description, start=0.0):
     return Variable(name, "input", unit, start, description)
 
 
-def out(name, unit, description, depends_on=()):
-    """Declare a continuous output and the inputs it depends on directly."""
-    return Variable(name, "output", unit, None, description, depends_on=tuple(depends_on))
+def out(name, unit, description, depends_on=(), limit=None):
+    """Declare a continuous output, the inputs it depends on directly and its divergence limit."""
+    return Variable(name, "output", unit, None, description, depends_on=tuple(depends_on), limit=limit)
 
 
 def energy(kind, mechanism, description):

@@ -65,10 +65,11 @@ class CompiledMaster(Master):
         sample_index = self.layout.sample_index(keys)
         batched = bool(self.system.batch_shape)
         status = np.zeros((self.n_variants, 4))
+        limits = np.array([self.limits[key] for key in self.layout.outputs])
         chunk = max(1, -(-n_steps // CHUNKS))
         for k0 in range(0, n_steps, chunk):
             k1 = min(n_steps, k0 + chunk)
-            args = (*arrays, self.t0, self.h, k0, k1, n_steps, self.divergence_limit, self.tolerance,
+            args = (*arrays, self.t0, self.h, k0, k1, n_steps, limits, self.tolerance,
                     self.max_iterations, sample_index, recorder.every, recorder.rows, recorder.low, recorder.high,
                     recorder.times, recorder.row, recorder.stats, status)
             (module.run_batch if batched else module.run_one)(*args)
@@ -96,11 +97,8 @@ class CompiledMaster(Master):
             group = self.units[index]
             raise SimulationError(f"iterate group {list(group)} did not converge in {self.max_iterations} "
                                   f"iterations at t = {self.t0 + (step - 1) * self.h:.6g} s")
-        comp, var = self.layout.outputs[index]
-        value = self.values[(comp, var)]
-        bad = not np.all(np.isfinite(value))
-        what = "is not finite" if bad else f"diverged beyond {self.divergence_limit:g}"
-        raise SimulationError(f"{comp}.{var} {what} at t = {t:.6g} s (value {value})")
+        self._check_finite()  # names the variable, from the values handed back
+        raise AssertionError(f"the compiled loop stopped at t = {t:.6g} s on a value the master accepts")
 
 
 class Layout:
@@ -281,7 +279,7 @@ def generate(layout: Layout, units, algorithm) -> tuple[str, set]:
     step += refresh()
     n_y = len(layout.outputs)
     step += [f"for j in range({n_y}):",
-             "    if not abs(Y[j]) <= limit:",
+             "    if not abs(Y[j]) <= limit[j]:",
              f"        status[0] = {STATUS_NOT_FINITE}", "        status[1] = k + 1", "        status[2] = j",
              "        status[3] += iterations", "        return row",
              "for j in range(n_rec):",

@@ -37,13 +37,16 @@ class Master:
     """Steps a :class:`System` with a fixed macro step ``h`` [s]."""
 
     def __init__(self, system: System, step_s: float, algorithm: str = "gauss-seidel",
-                 divergence_limit: float = 1e9, iterate=(), tolerance: float = 1e-9, max_iterations: int = 50):
+                 divergence_limit: float = 1e9, iterate=(), tolerance: float = 1e-9, max_iterations: int = 50,
+                 limits=None):
         if algorithm not in ALGORITHMS:
             raise ConfigError(f"algorithm {algorithm!r} not in {ALGORITHMS}")
         if not step_s > 0:
             raise ConfigError(f"macro step must be > 0 s, got {step_s}")
         self.system, self.h, self.algorithm = system, float(step_s), algorithm
         self.divergence_limit = divergence_limit
+        self.limits = self._limits(limits or {})
+        self._smallest_limit = min(self.limits.values(), default=divergence_limit)
         self.values: dict[tuple[str, str], np.ndarray] = {}
         self.time = self.t0 = 0.0
         self.steps = 0
@@ -53,6 +56,23 @@ class Master:
         self.tolerance, self.max_iterations = float(tolerance), int(max_iterations)
         self.units = self._stepping_units([list(g) for g in iterate])
         self.iterations = 0
+
+    def _limits(self, overrides) -> dict:
+        """Per output (comp, var): its divergence limit; ``overrides`` ({'comp.var': limit},
+        a scenario's [limits]) win over the declarations, which win over the global one."""
+        limits = {}
+        for name, comp in self.system.components.items():
+            for var in comp.names("output"):
+                declared = getattr(comp.variable(var), "limit", None)
+                limits[(name, var)] = self.divergence_limit if declared is None else float(declared)
+        for ref, value in overrides.items():
+            comp, _, var = ref.partition(".")
+            if self.system.variable(comp, var).causality != "output":
+                raise ConfigError(f"[limits] {ref}: a limit applies to an output")
+            if not (isinstance(value, (int, float)) and value > 0):
+                raise ConfigError(f"[limits] {ref}: must be a number > 0 (inf allowed), got {value!r}")
+            limits[(comp, var)] = float(value)
+        return limits
 
     def _stepping_units(self, groups):
         """The stepping order with each iterated group as one unit, at its first member."""
@@ -115,16 +135,17 @@ class Master:
 
     def _check_finite(self):
         # one cheap sum bounds every magnitude and catches NaN and inf; only when it
-        # exceeds the limit are the values searched (the sum may, while no value does)
+        # exceeds the smallest limit are the values searched (the sum may, while no value does)
         total = sum(map(abs, self.values.values()))
         if self.system.batch_shape:
             total = np.max(total)
-        if total <= self.divergence_limit:  # False for NaN
+        if total <= self._smallest_limit:  # False for NaN
             return
         for key, value in self.values.items():
-            bad = not np.all(np.isfinite(value))
-            if bad or np.any(np.abs(value) > self.divergence_limit):
-                what = "is not finite" if bad else f"diverged beyond {self.divergence_limit:g}"
+            limit = self.limits[key]
+            if not np.all(np.abs(value) <= limit):
+                finite = np.all(np.isfinite(value)) or (limit == math.inf and not np.any(np.isnan(value)))
+                what = f"diverged beyond {limit:g}" if finite else "is not finite"
                 raise SimulationError(f"{'.'.join(key)} {what} at t = {self.time:.6g} s (value {value})")
 
     # -- life cycle ----------------------------------------------------------------

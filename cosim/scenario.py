@@ -34,7 +34,7 @@ from .system import System
 DEFAULT_SCENARIO = "thesis_transient"
 SCENARIO_KEYS = {"name", "description", "duration_s", "macro_step_s", "algorithm", "connections", "record",
                  "record_interval_s", "engine"}
-COUPLING_KEYS = {"iterate", "tolerance", "max_iterations"}
+COUPLING_KEYS = {"iterate", "tolerance", "max_iterations", "divergence_limit", "limits"}
 COMPONENT_KEYS = {"type", "parameter_set", "parameters"}
 ANALYSIS_KEYS = {"start_s", "end_s"}
 

@@ -111,3 +111,16 @@ def test_generated_loop_is_straight_line_index_copies():
     source, modules = generate(master.layout, master.units, "gauss-seidel")
     assert "U[0] = Y[2]" in source and "U[1] = Y[3]" in source  # g.y -> i.u, s.y -> g.u
     assert "kernel_blocks" in modules
+
+
+@pytest.mark.parametrize("cls", [Master, CompiledMaster])
+def test_per_variable_limits(cls):
+    """A scenario's [coupling] limits override the global one, per output; inf admits inf, not NaN."""
+    tight = cls(System({"e": KExp("e", {"r": 100.0})}, []), 0.01, limits={"e.y": 1e3})
+    with pytest.raises(SimulationError, match=r"e.y diverged beyond 1000 at t = 0.07 s"):
+        tight.run(1.0)
+    unbounded = cls(System({"e": KExp("e", {"r": 1e5})}, []), 0.01, limits={"e.y": math.inf})
+    unbounded.run(0.05)  # exp(1e5 t) overflows to inf at t = 0.01: allowed for this output
+    assert unbounded.values[("e", "y")] == math.inf
+    with pytest.raises(SimulationError, match="e.y is not finite"):
+        cls(System({"e": KExp("e", {"r": 1e5, "c": -0.0})}, []), 0.01, limits={"e.y": math.inf}).run(0.05)
