@@ -93,11 +93,10 @@ class ActiveRectifier(BridgeRectifier):
     def element(self):
         """The switch, or below the minimum supply the body diode (every variant of a
         batch in the same mode)."""
-        p = {k: self.p[..., i] for i, k in enumerate(("on", "off", "threshold", "i_q", "v_min", "i_b", "n_b",
-                                                      "emission"))}
+        p = [self.p[..., k] for k in range(BODY_EMISSION + 1)]
         active = self.active()
         if np.all(active):
-            return Switch(p["on"], p["off"], p["threshold"])
+            return Switch(p[R_ON], p[R_OFF], p[V_ON])
         if not np.any(active):
-            return Diode(p["i_b"], p["emission"], p["on"], 1 / p["off"])
+            return Diode(p[I_B], p[BODY_EMISSION], p[R_ON], 1 / p[R_OFF])
         raise ValueError(f"{self.name}: the variants are in different modes; take element() per variant")

@@ -133,7 +133,7 @@ def _point(p, x, u):
     v_store = 0.5 * (b + math.sqrt(b * b + 4 * r_dc * p_out))
     if not v_store >= floor:
         v_store = v_s + r_dc * (p_out / floor - i_q)
-    i_charge = p_out / (v_store if v_store >= floor else floor)
+    i_charge = p_out / (v_store if not v_store < floor else floor)
     return v_reg, current, emf - r_s * current, tangent, p_in, v_store, i_charge, i_q
 
 
@@ -199,6 +199,7 @@ def efficiency(power_W, input_V):
 
 class HarvestingPMIC(KernelBlock):
     """Boost charger with cold start, FOCV MPPT and storage thresholds (see module docstring)."""
+
     parameter_sets = {
         "supercap": {"source": "BQ25570 DS thresholds; V_ov 5.0 V for a 5.5 V supercap (EST)", "overvoltage_V": 5.0},
         "cell": {"source": "BQ25570 DS thresholds; V_ov 4.2 V for a Li thin-film cell (EST)", "overvoltage_V": 4.2},
@@ -226,16 +227,15 @@ class HarvestingPMIC(KernelBlock):
         energy("loss", "conversion", "boost (and cold-start) conversion loss"),
         energy("loss", "quiescent", "quiescent supply I_q*V"),
     )
+    kernel = Kernel(_outputs, _advance)
+    state_names = ("running", "period_start", "v_oc", "v_oc_max", "load_on", "E_terminal", "E_dc", "E_frontend",
+                   "E_conversion", "E_quiescent", "time")
 
     def validate_parameters(self):
         self.require_positive("coldstart_voltage_V", "mppt_period_s", "mppt_sample_s", "front_on_resistance_ohm",
                               "open_resistance_ohm", "floor_voltage_V")
         self.require_non_negative("coldstart_power_W", "coldstart_efficiency", "quiescent_current_A",
                                   "min_input_voltage_V", "mppt_ratio", "undervoltage_hysteresis_V")
-
-    kernel = Kernel(_outputs, _advance)
-    state_names = ("running", "period_start", "v_oc", "v_oc_max", "load_on", "E_terminal", "E_dc", "E_frontend",
-                   "E_conversion", "E_quiescent", "time")
 
     def kernel_initial_state(self):
         return [np.nan, 0.0, 0.0, 0.0, np.nan, 0.0, 0.0, 0.0, 0.0, 0.0, self.time]
