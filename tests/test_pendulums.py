@@ -162,7 +162,7 @@ def simulate(p, inputs, h, n):
         given = inputs(p.time) if callable(inputs) else inputs
         p.set_inputs({key: np.asarray(v, dtype=float) for key, v in given.items()})
         p.do_step(p.time, h)
-        history.append(p.state["y"][:2 * k].copy())
+        history.append(p.state["x"][:2 * k].copy())
     return np.array(history)[:, :k], np.array(history)[:, k:]
 
 
@@ -326,7 +326,7 @@ def test_ledger_closes_with_damped_joints_gear_and_torque(cls):
 
 
 def test_stiff_damping_matches_an_independent_solution():
-    """c = 0.5 N m s/rad on the point mass (c / (m r^2) = 1.25e5 1/s): LSODA takes over from RK4."""
+    """c = 0.5 N m s/rad on the point mass (c / (m r^2) = 1.25e5 1/s): Radau IIA takes over from RK4."""
     m, r, big_r, c, g = 0.01, 0.02, 0.1905, 0.5, 9.81
     wheel_speed, accel = -30.0, -4.0
     p = block(SimplePendulum, damping_Nms_per_rad=c, alpha0_rad=HANG)

@@ -51,7 +51,7 @@ def run_pendulum(p, inputs, h, n):
     p.set_inputs({k: np.asarray(v, dtype=float) for k, v in inputs.items()})
     for _ in range(n):
         p.do_step(p.time, h)
-        history.append(p.state["y"][:2].copy())
+        history.append(p.state["x"][:2].copy())
     return np.array(history)
 
 

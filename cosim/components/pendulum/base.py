@@ -27,7 +27,11 @@ Integration: classical RK4 on ``ceil(h / max_substep_s)`` equal sub-steps.
 When the viscous damping makes that unstable (sub-step * trace(M^-1 C) > 2,
 RK4's real-axis limit being 2.79; C = B diag(c) B^T plus n^2 d on the
 transducer joint) -- the thesis' c = 0.01-0.5 N m s/rad on point masses --
-the step is integrated with scipy's stiff-switching LSODA instead.
+the sub-steps are integrated with the L-stable 3-stage Radau IIA (order 5,
+simplified Newton on the small system) instead, the ledger integrals as its
+quadratures.  Both are compiled: the equations are printed from the sympy
+derivation into a numba module in the cache folder (:mod:`.codegen`), which
+a new process imports without deriving (nor importing sympy).
 
 Ledger (rim frame, see :mod:`.derive`): ``E_in_drive_J`` is the work gravity
 and the rim's motion do on the pendulum's relative motion, ``E_loss_damping_J``
@@ -38,16 +42,29 @@ kinetic energy.
 from __future__ import annotations
 
 import dataclasses
-import math
+import importlib
 from typing import ClassVar
 
 import numpy as np
-import sympy.physics.mechanics as me
-from scipy.integrate import solve_ivp
 
-from ...block import Block, energy, inp, out, param
-from ...errors import SimulationError
-from .derive import Derivation, derive
+from ...block import energy, inp, out, param
+from ...kernel import Kernel, KernelBlock
+from . import codegen
+
+
+class _LazyModule:
+    """A module imported on first attribute access: the design files describe their
+    bodies with sympy.physics.mechanics, which is only imported when a derivation runs."""
+
+    def __init__(self, name):
+        self._name = name
+
+    def __getattr__(self, attr):
+        return getattr(importlib.import_module(self._name), attr)
+
+
+me = _LazyModule("sympy.physics.mechanics")
+sp = _LazyModule("sympy")
 
 KINEMATIC_VARIABLES = (
     inp("wheel_angle_rad", "rad", "rim angle theta"),
@@ -82,7 +99,7 @@ TRANSDUCER_DAMPING = param("damping_Nms_per_rad", 0.0, "N.m.s/rad",
                            "viscous damping c1 of the transducer joint", "tunable")
 SECOND_DAMPING = param("second_damping_Nms_per_rad", 1e-4, "N.m.s/rad",
                        "viscous damping c2 of the second joint (thesis ch. 2.3: 1e-4)", "tunable")
-RK4_STABLE_RATE_STEP = 2.0  # damping rate x sub-step above which RK4 hands over to LSODA
+RK4_STABLE_RATE_STEP = codegen.STIFF_RATE_STEP  # damping rate x sub-step above which Radau IIA takes over
 
 
 def coordinate_variables(initial_angles_rad: dict[str, float]):
@@ -127,28 +144,23 @@ def relative_links(rim, q):
     return [rim, link1, link1.orientnew("link2", "Axis", (q[1], rim.z))]
 
 
-def solve_small(rows, force):
-    """q'' from M q'' = F for one or two coordinates (scalars or arrays)."""
-    if len(force) == 1:
-        return [force[0] / rows[0][0]]
-    if len(force) == 2:
-        (a, b), (c, d) = rows
-        det = a * d - b * c
-        return [(d * force[0] - b * force[1]) / det, (a * force[1] - c * force[0]) / det]
-    return list(np.linalg.solve(np.moveaxis(np.array(rows, dtype=float), (0, 1), (-2, -1)),
-                                np.moveaxis(np.array(force), 0, -1)).T)
-
-
-class RimPendulum(Block):
+class RimPendulum(KernelBlock):
     """Base of the pendulum designs: a mechanism on the rim, driven by its motion."""
 
     coordinates: ClassVar[tuple[str, ...]]
-    symbols: ClassVar[dict[str, str]]  # sympy symbol -> parameter or input name
+    symbols: ClassVar[dict[str, str]]  # sympy symbol -> parameter, derived value or input name
     torque_names: ClassVar[tuple[str, ...]]  # one per joint, transducer joint first
     damping_parameters: ClassVar[tuple[str, ...]] = ("damping_Nms_per_rad",)  # one per joint
     positive_parameters: ClassVar[tuple[str, ...]] = ()
     metric_variables = ("joint_angle_rad", "wheel_angle_rad")
     _derivations: ClassVar[dict] = {}
+    _modules: ClassVar[dict] = {}
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        if hasattr(cls, "coordinates"):
+            c = cls.coordinates
+            cls.state_names = (*c, *(f"{n}_rate" for n in c), "E_in_drive", "E_loss_damping", "E_port_shaft")
 
     # -- to implement per design -------------------------------------------
     @staticmethod
@@ -159,127 +171,64 @@ class RimPendulum(Block):
     def torque_forcelist(rim, q, tq):
         raise NotImplementedError
 
-    # -- machinery -------------------------------------------------------------
+    # -- equations -----------------------------------------------------------------
     @classmethod
-    def model(cls) -> Derivation:
+    def model(cls):
+        """The sympy derivation (:class:`.derive.Derivation`), derived on first use: the
+        blocks step the generated module (:meth:`compiled`), this is for inspection."""
         if cls not in RimPendulum._derivations:
+            from .derive import derive
             RimPendulum._derivations[cls] = derive(cls.coordinates, tuple(cls.symbols), cls.torque_names,
                                                    cls.bodies, cls.torque_forcelist)
         return RimPendulum._derivations[cls]
 
+    @classmethod
+    def compiled(cls):
+        """The generated module of the class (:mod:`.codegen`): ``model``, ``outputs``, ``advance``, ..."""
+        if cls not in RimPendulum._modules:
+            RimPendulum._modules[cls] = codegen.kernel_module(cls)
+        return RimPendulum._modules[cls]
+
+    @classmethod
+    def kernel_for(cls) -> Kernel:
+        module = cls.compiled()
+        return Kernel(module.outputs, module.advance)
+
+    def evaluate_model(self, q, qd, kinematics, torques=None, symbol_values=None):
+        """(M, F, drive_power, kinetic) of a single (unbatched) pendulum at the coordinates,
+        speeds, kinematics (theta, theta', theta'', a_x, a_y) and joint torques given."""
+        values = self._symbol_values(float) if symbol_values is None else symbol_values
+        torques = [0.0] * len(self.torque_names) if torques is None else torques
+        n = len(self.coordinates)
+        v = self.compiled().model(*map(float, q), *map(float, qd), *map(float, kinematics),
+                                  *map(float, values), *map(float, torques))
+        return np.array(v[:n * n]).reshape(n, n), np.array(v[n * n:n * n + n]), v[-2], v[-1]
+
+    # -- set-up ----------------------------------------------------------------------
     def validate_parameters(self):
         self.require_positive("max_substep_s", "gear_ratio", *self.positive_parameters)
         self.require_non_negative(*self.damping_parameters)
-
-    def initialize(self, t0=0.0):
-        conv = np.asarray if self.batch_shape else float
-        self._eval = self.model().batch if self.batch_shape else self.model().scalar
-        self._c = [conv(self.params[n]) for n in self.damping_parameters]
-        self._gear = conv(self.params["gear_ratio"])
-        self._derived = self.derived_parameters()
-        b = self.model().joint_map
-        self._rate_terms = None if np.array_equal(b, np.eye(len(b))) else \
-            [[(k, row[j]) for k, row in enumerate(b) if row[j]] for j in range(len(self.torque_names))]
-        super().initialize(t0)
 
     def derived_parameters(self) -> dict:
         """Values of symbols computed from the parameters (name -> value), fixed after initialisation."""
         return {}
 
-    def _symbol_values(self, conv):
-        sources = (self.params, self._derived, self.inputs)
-        return [conv(next(s[n] for s in sources if n in s)) for n in self.symbols.values()]
+    def kernel_parameters(self):
+        derived = self.derived_parameters()
+        return [*super().kernel_parameters(), *[derived[n] for n in codegen.layout(type(self))["derived"]]]
 
-    def initial_state(self):
+    def kernel_initial_state(self):
         q0 = [self.params[f"{c}0_rad"] for c in self.coordinates]
         qd0 = [self.params[f"{c}_rate0_rad_s"] for c in self.coordinates]
-        return {"y": np.array([*q0, *qd0, 0.0, 0.0, 0.0], dtype=float)
-                if not self.batch_shape else np.stack(np.broadcast_arrays(*q0, *qd0, *[0 * q0[0]] * 3))}
+        return [*q0, *qd0, 0.0, 0.0, 0.0]
 
-    def _joint_rates(self, qd):
-        if self._rate_terms is None:  # relative coordinates: the joint speeds are the q'
-            return qd
-        return [sum(b * qd[k] for k, b in terms) for terms in self._rate_terms]
-
-    def _rhs(self, y, s, kin, shaft):
-        n = len(self.coordinates)
-        q, qd = y[:n], y[n:2 * n]
-        theta0, theta_d0, theta_dd, ax, ay = kin
-        kinematics = (theta0 + theta_d0 * s + 0.5 * theta_dd * s * s, theta_d0 + theta_dd * s, theta_dd, ax, ay)
-        torque0, damping, speed0, symbols = shaft
-        shaft_speed = self._gear * qd[0]
-        tau = torque0 + damping * (shaft_speed - speed0)
-        rates = self._joint_rates(qd)
-        torques = [-c * w for c, w in zip(self._c, rates)]
-        torques[0] = torques[0] - self._gear * tau
-        *rows, force, drive, _ = self._eval(*q, *qd, *kinematics, *symbols, *torques)
-        loss = sum([c * w * w for c, w in zip(self._c, rates)])
-        return [*qd, *solve_small(rows, force), drive, loss, -tau * shaft_speed]
-
-    def _damping_rate(self, y, kin, shaft):
-        """Largest bound trace(M^-1 C) [1/s] of the viscous damping rates over the batch."""
-        n, b = len(self.coordinates), self.model().joint_map
-        rows = self._eval(*y[:2 * n], *kin, *shaft[3], *[0 * y[0]] * len(self.torque_names))[:n]
-        c = [sum(b[i][j] * cj * b[k][j] for j, cj in enumerate(self._c)) for i in range(n) for k in range(n)]
-        c[0] = c[0] + shaft[1] * self._gear ** 2
-        return float(np.max(sum(solve_small(rows, c[k::n])[k] for k in range(n))))
-
-    def _rk4(self, y, h, n_sub, kin, shaft):
-        dt = h / n_sub
-        for k in range(n_sub):
-            s = k * dt
-            k1 = self._rhs(y, s, kin, shaft)
-            k2 = self._rhs([a + 0.5 * dt * b for a, b in zip(y, k1)], s + 0.5 * dt, kin, shaft)
-            k3 = self._rhs([a + 0.5 * dt * b for a, b in zip(y, k2)], s + 0.5 * dt, kin, shaft)
-            k4 = self._rhs([a + dt * b for a, b in zip(y, k3)], s + dt, kin, shaft)
-            y = [a + dt / 6 * (b1 + 2 * b2 + 2 * b3 + b4) for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4)]
-        return y
-
-    def _lsoda(self, y, h, kin, shaft):
-        shape = np.shape(y[0])
-
-        def fun(s, flat):
-            return np.ravel(np.array(self._rhs(list(flat.reshape(len(y), *shape)), s, kin, shaft), dtype=float))
-
-        sol = solve_ivp(fun, (0.0, h), np.ravel(np.array(y, dtype=float)), method="LSODA", rtol=1e-6, atol=1e-12)
-        if not sol.success:
-            raise SimulationError(f"{self.name}: stiff integration failed at t = {self.time:.6g} s: {sol.message}")
-        return list(sol.y[:, -1].reshape(len(y), *shape))
-
-    def advance(self, t, h):
-        scalar = not self.batch_shape
-        conv = float if scalar else np.asarray
-        kin = [conv(self.inputs[v.name]) for v in KINEMATIC_VARIABLES]
-        y = [conv(v) for v in self.state["y"]]
-        n = len(self.coordinates)
-        shaft = (conv(self.inputs["shaft_torque_Nm"]), conv(self.inputs["shaft_damping_Nms_per_rad"]),
-                 self._gear * y[n], self._symbol_values(conv))
-        n_sub = max(1, math.ceil(h / float(np.max(self.params["max_substep_s"])) - 1e-9))
-        if self._damping_rate(y, kin, shaft) * h / n_sub > RK4_STABLE_RATE_STEP:
-            y = self._lsoda(y, h, kin, shaft)
-        else:
-            y = self._rk4(y, h, n_sub, kin, shaft)
-        self.state["y"] = np.array(y, dtype=float) if scalar else np.stack(y)
+    def _symbol_values(self, conv):
+        sources = (self.params, self.derived_parameters(), self.inputs)
+        return [conv(next(s[n] for s in sources if n in s)) for n in self.symbols.values()]
 
     def kinetic_energy(self):
         """Kinetic energy relative to the rim [J] (rotor included)."""
-        n = len(self.coordinates)
-        conv = np.asarray if self.batch_shape else float
-        y = [conv(v) for v in self.state["y"][:2 * n]]
-        kin = [conv(self.inputs[v.name]) for v in KINEMATIC_VARIABLES]
-        zeros = [0 * y[0]] * len(self.torque_names)
-        return self._eval(*y, *kin, *self._symbol_values(conv), *zeros)[-1]
-
-    def outputs(self):
-        n = len(self.coordinates)
-        y = self.state["y"]
-        extra = {}
-        for k, c in enumerate(self.coordinates[1:], start=1):
-            extra.update({f"{c}_rad": y[k], f"{c}_rate_rad_s": y[n + k]})
-        return {"shaft_speed_rad_s": self._gear * y[n], "shaft_angle_rad": self._gear * y[0],
-                "joint_speed_rad_s": y[n], "joint_angle_rad": y[0], **extra,
-                "E_in_drive_J": y[2 * n], "E_loss_damping_J": y[2 * n + 1], "E_port_shaft_J": y[2 * n + 2],
-                "E_stored_kinetic_J": np.asarray(self.kinetic_energy(), dtype=float)}
+        return self.outputs()["E_stored_kinetic_J"]
 
 
 class ChainPendulum(RimPendulum):

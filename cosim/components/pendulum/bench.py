@@ -27,10 +27,8 @@ the first.  Equations: Lagrange's, from :mod:`.derive` (sympy.physics.mechanics)
 """
 from __future__ import annotations
 
-import sympy.physics.mechanics as me
-
 from ...block import param
-from .base import (COMMON_PARAMETERS, COMMON_SYMBOLS, KINEMATIC_VARIABLES, LEDGER_VARIABLES, SECOND_DAMPING,
+from .base import (me, COMMON_PARAMETERS, COMMON_SYMBOLS, KINEMATIC_VARIABLES, LEDGER_VARIABLES, SECOND_DAMPING,
                    SHAFT_VARIABLES, TRANSDUCER_DAMPING, ChainPendulum, RimPendulum, coordinate_variables,
                    joint_torque_pairs, relative_links, shaft_rotor, with_defaults)
 from .rigid_rott import planar_body

@@ -22,16 +22,14 @@ determinant (m r^2/4)^2 sin(beta)^2: singular at beta = 0, the start and the
 stretched steady state.  The elbow carries a small mass m_B
 (``elbow_mass_kg``, default 1 % of m); as m_B -> 0 the results converge
 (tests/test_pendulums.py shows the RMS joint speed of the thesis transient
-does not move with m_B), the stiff elbow mode being integrated by LSODA
-(:mod:`.base`).  The generator rotor, when connected, regularises it too.
+does not move with m_B), the stiff elbow mode being integrated by the
+L-stable Radau IIA (:mod:`.base`).  The generator rotor, when connected, regularises it too.
 Defaults: thesis Table 2.1 (r = 0.02 m, m = 0.01 kg, R = 0.1905 m), c2 = 1e-4.
 """
 from __future__ import annotations
 
-import sympy.physics.mechanics as me
-
 from ...block import param
-from .base import (COMMON_PARAMETERS, COMMON_SYMBOLS, KINEMATIC_VARIABLES, LEDGER_VARIABLES, SECOND_DAMPING,
+from .base import (me, COMMON_PARAMETERS, COMMON_SYMBOLS, KINEMATIC_VARIABLES, LEDGER_VARIABLES, SECOND_DAMPING,
                    SHAFT_VARIABLES, TRANSDUCER_DAMPING, ChainPendulum, coordinate_variables, relative_links, shaft_rotor)
 
 class DoublePendulum(ChainPendulum):

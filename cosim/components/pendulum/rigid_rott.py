@@ -29,11 +29,10 @@ is the generator's, added by the generator block when one is connected).
 from __future__ import annotations
 
 import numpy as np
-import sympy.physics.mechanics as me
 from scipy.optimize import fsolve
 
 from ...block import param
-from .base import (COMMON_PARAMETERS, COMMON_SYMBOLS, KINEMATIC_VARIABLES, LEDGER_VARIABLES, SHAFT_VARIABLES,
+from .base import (me, COMMON_PARAMETERS, COMMON_SYMBOLS, KINEMATIC_VARIABLES, LEDGER_VARIABLES, SHAFT_VARIABLES,
                    TRANSDUCER_DAMPING, ChainPendulum, RimPendulum, coordinate_variables, shaft_rotor, with_defaults)
 
 GRAM_MM2 = 1e-9  # kg m2 per g mm2
@@ -99,16 +98,17 @@ class RigidRottPendulum(ChainPendulum):
 
 
 def _relative_forcing(pendulum: RimPendulum, speed_rad_s: float, gravity: bool):
-    """q -> (M(q), F(q, q' = 0)) at constant wheel speed [rad/s], wheel angle 0."""
+    """q -> (M(q), F(q, q' = 0)) at constant wheel speed [rad/s], wheel angle 0
+    (the generated, compiled equations of the design)."""
     values = pendulum._symbol_values(float)
     if not gravity:
         values[list(pendulum.symbols).index("g")] = 0.0
-    n, j = len(pendulum.coordinates), len(pendulum.torque_names)
+    n = len(pendulum.coordinates)
 
     def evaluate(q):
-        *rows, force, _, _ = pendulum.model().scalar(*q, *[0.0] * n, 0.0, speed_rad_s, 0.0, 0.0, 0.0,
-                                                      *values, *[0.0] * j)
-        return np.array(rows, dtype=float), np.array(force, dtype=float)
+        mass, force, _, _ = pendulum.evaluate_model(q, [0.0] * n, (0.0, speed_rad_s, 0.0, 0.0, 0.0),
+                                                    symbol_values=values)
+        return mass, force
     return evaluate
 
 

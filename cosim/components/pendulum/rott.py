@@ -33,10 +33,8 @@ from __future__ import annotations
 
 import math
 
-import sympy.physics.mechanics as me
-
 from ...block import param
-from .base import (COMMON_PARAMETERS, COMMON_SYMBOLS, KINEMATIC_VARIABLES, LEDGER_VARIABLES, SECOND_DAMPING,
+from .base import (me, COMMON_PARAMETERS, COMMON_SYMBOLS, KINEMATIC_VARIABLES, LEDGER_VARIABLES, SECOND_DAMPING,
                    SHAFT_VARIABLES, TRANSDUCER_DAMPING, ChainPendulum, coordinate_variables, relative_links, shaft_rotor)
 
 ARM_M = 0.01  # r1 = r/2 with r = 0.02 m (thesis Table 2.1)

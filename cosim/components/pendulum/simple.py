@@ -22,10 +22,8 @@ Defaults: thesis Table 2.1 (r = 0.02 m, m = 0.01 kg, R = 0.1905 m).
 """
 from __future__ import annotations
 
-import sympy.physics.mechanics as me
-
 from ...block import param
-from .base import (COMMON_PARAMETERS, COMMON_SYMBOLS, KINEMATIC_VARIABLES, LEDGER_VARIABLES, SHAFT_VARIABLES,
+from .base import (me, COMMON_PARAMETERS, COMMON_SYMBOLS, KINEMATIC_VARIABLES, LEDGER_VARIABLES, SHAFT_VARIABLES,
                    TRANSDUCER_DAMPING, RimPendulum, coordinate_variables, joint_torque_pairs, shaft_rotor)
 
 

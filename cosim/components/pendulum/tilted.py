@@ -26,11 +26,8 @@ design angle is not printed in the thesis excerpt: alpha = pi/4 (EST).
 """
 from __future__ import annotations
 
-import sympy as sp
-import sympy.physics.mechanics as me
-
 from ...block import param
-from .base import (COMMON_PARAMETERS, COMMON_SYMBOLS, KINEMATIC_VARIABLES, LEDGER_VARIABLES, SHAFT_VARIABLES,
+from .base import (me, sp, COMMON_PARAMETERS, COMMON_SYMBOLS, KINEMATIC_VARIABLES, LEDGER_VARIABLES, SHAFT_VARIABLES,
                    TRANSDUCER_DAMPING, RimPendulum, coordinate_variables, shaft_rotor)
 
 

@@ -1,0 +1,384 @@
+"""The compiled kernel of a pendulum design, generated from its sympy derivation.
+
+:func:`kernel_module` returns, per design class, a module in the cache folder
+(:mod:`cosim.cache`) holding ``@njit(cache=True)`` functions:
+
+``model(*q, *qd, theta, theta_d, theta_dd, ax, ay, *symbols, *torques)``
+    -> (*mass matrix rows, *forcing, drive_power, kinetic): the expressions of
+    :mod:`.derive` printed by sympy's Python code printer after ``sympy.cse``
+    (the same common subexpressions and operations the lambdified model had)
+``rhs``, ``outputs(p, x, u, y)``, ``advance(p, x, u, t, h)``
+    the block's kernel (:mod:`cosim.kernel`), doing what :mod:`.base` describes:
+    RK4 on ``ceil(h / max_substep_s)`` sub-steps, or, when the viscous damping
+    makes that unstable, the 3-stage Radau IIA (order 5, L-stable) on the same
+    sub-steps with a simplified Newton iteration (finite-difference Jacobian,
+    dense LU from :mod:`.runtime`), each step checked by step doubling and
+    redone smaller where a fast transient is not resolved (``STIFF_TOL``).
+
+The module's name carries a key of the class's qualified name, the sympy
+version and the text of the files its equations depend on (the class's
+modules and this folder), so a new process imports it without deriving -- and
+without importing sympy -- and an edited design gets a new module.
+
+Kernel layout: ``p`` = the declared parameters, then the derived values
+(:meth:`RimPendulum.derived_parameters`) of the symbols that are neither
+parameters nor inputs, in ``symbols`` order; ``x`` = (*q, *q', E_drive,
+E_loss, E_port); ``u``, ``y`` in declaration order.
+"""
+from __future__ import annotations
+
+import inspect
+import sys
+from importlib import metadata
+from pathlib import Path
+
+from ...cache import cache_dir, generated_module, key
+
+HERE = Path(__file__).resolve().parent
+STIFF_RATE_STEP = 2.0  # damping rate x sub-step above which RK4 hands over to Radau IIA
+NEWTON_TOL = 1e-12     # Newton increment, relative to 1 + |y| per state, at which a stage solve stops
+MAX_NEWTON = 12
+STIFF_TOL = 1e-10    # step-doubling tolerance of the stiff path (states and ledger increments)
+
+
+def dependency_files(cls) -> list[Path]:
+    """The files the generated module of ``cls`` depends on: the modules of its
+    classes (outside cosim.block/kernel) and every file of this folder."""
+    files = {p.resolve() for p in HERE.glob("*.py")}
+    for base in cls.__mro__:
+        if base.__module__ in ("builtins", "cosim.block", "cosim.kernel"):
+            continue
+        try:
+            files.add(Path(inspect.getfile(base)).resolve())
+        except (TypeError, OSError):
+            pass
+    return sorted(files)
+
+
+def module_name(cls) -> str:
+    texts = [f.read_text() for f in dependency_files(cls)]
+    digest = key(f"{cls.__module__}.{cls.__qualname__}", metadata.version("sympy"), *texts)
+    return f"cosim_pendulum_{cls.__name__}_{digest}"
+
+
+def kernel_module(cls):
+    """The generated module of the design ``cls`` (derived and written only if not cached)."""
+    name = module_name(cls)
+    if name in sys.modules:
+        return sys.modules[name]
+    path = cache_dir() / f"{name}.py"
+    source = path.read_text() if path.is_file() else module_source(cls)
+    return generated_module(name, source)
+
+
+# -- the layout of p, u, x, y ----------------------------------------------------------
+def layout(cls) -> dict:
+    """Indices of the kernel vectors of ``cls`` (no sympy)."""
+    params = [v.name for v in cls.variables if v.causality == "parameter"]
+    inputs = [v.name for v in cls.variables if v.causality == "input"]
+    outputs = [v.name for v in cls.variables if v.causality == "output"]
+    derived = [n for n in cls.symbols.values() if n not in params and n not in inputs]
+    p_index = {n: i for i, n in enumerate([*params, *dict.fromkeys(derived)])}
+    return {"p": p_index, "u": {n: i for i, n in enumerate(inputs)}, "y": outputs,
+            "derived": list(dict.fromkeys(derived))}
+
+
+def _symbol_source(lay, name):
+    return f"p[{lay['p'][name]}]" if name in lay["p"] else f"u[{lay['u'][name]}]"
+
+
+# -- source ----------------------------------------------------------------------------
+def model_source(derivation) -> str:
+    """``def model(...)``: the flat expressions after cse, printed as Python."""
+    import sympy as sp
+    from sympy.printing.pycode import PythonCodePrinter
+
+    printer = PythonCodePrinter({"fully_qualified_modules": True, "inline": True,
+                                 "allow_unknown_functions": False})
+    cses, exprs = sp.cse(derivation.flat(), list=False)
+    lines = [f"def model({', '.join(s.name for s in derivation.arguments)}):"]
+    lines += [f"    {printer.doprint(s)} = {printer.doprint(e)}" for s, e in cses]
+    lines.append("    return (" + ", ".join(printer.doprint(e) for e in exprs) + ",)")
+    return "@njit(cache=True)\n" + "\n".join(lines) + "\n"
+
+
+def module_source(cls) -> str:
+    derivation = cls.model()
+    lay = layout(cls)
+    n, nj = len(cls.coordinates), len(cls.torque_names)
+    b = derivation.joint_map
+    pi, ui = lay["p"], lay["u"]
+    gear, substep = pi["gear_ratio"], pi["max_substep_s"]
+    damping = [pi[c] for c in cls.damping_parameters]
+    kin = [ui[v] for v in ("wheel_angle_rad", "wheel_speed_rad_s", "wheel_accel_rad_s2",
+                           "hub_accel_x_m_s2", "hub_accel_y_m_s2")]
+    tau_i, d_i = ui["shaft_torque_Nm"], ui["shaft_damping_Nms_per_rad"]
+    symbols = ", ".join(_symbol_source(lay, name) for name in cls.symbols.values())
+    ys = [f"y{i}" for i in range(2 * n)]
+    q, qd = ys[:n], ys[n:]
+    identity = all(b[i][j] == (1.0 if i == j else 0.0) for i in range(n) for j in range(nj))
+
+    def rates(speeds):
+        """The joints' relative speeds w_j = (B^T q')_j as expressions of ``speeds``."""
+        if identity:
+            return list(speeds)
+        return [" + ".join(f"{b[k][j]!r} * {speeds[k]}" for k in range(n) if b[k][j]) or "0.0"
+                for j in range(nj)]
+
+    def solve(rows, force):
+        if n == 1:
+            return [f"{force[0]} / {rows[0]}"]
+        if n == 2:
+            a, bb, c, d = rows
+            return [f"({d} * {force[0]} - {bb} * {force[1]}) / det", f"({a} * {force[1]} - {c} * {force[0]}) / det"]
+        raise NotImplementedError("the generated kernel solves one or two coordinates")
+
+    rows = [f"m{i}{j}" for i in range(n) for j in range(n)]
+    force = [f"f{i}" for i in range(n)]
+    det = ["    det = m00 * m11 - m01 * m10"] if n == 2 else []
+    w = rates(qd)
+    rhs = [
+        "@njit(cache=True)",
+        f"def rhs(p, u, k, {', '.join(ys)}, s):",
+        '    """d/dt of (*q, *qd, E_drive, E_loss, E_port) at s into the step; k = (gear, theta0, theta_d0,',
+        '    theta_dd, ax, ay, tau0, d, shaft speed at the start)."""',
+        "    gear = k[0]",
+        "    theta = k[1] + k[2] * s + 0.5 * k[3] * s * s",
+        "    theta_d = k[2] + k[3] * s",
+        f"    shaft_speed = gear * {qd[0]}",
+        "    tau = k[6] + k[7] * (shaft_speed - k[8])",
+        *[f"    w{j} = {w[j]}" for j in range(nj)],
+        *[f"    t{j} = -p[{damping[j]}] * w{j}" for j in range(nj)],
+        "    t0 = t0 - gear * tau",
+        f"    {', '.join(rows)}, {', '.join(force)}, drive, _ = model({', '.join(ys)}, theta, theta_d, k[3], k[4], k[5], "
+        f"{symbols}, {', '.join(f't{j}' for j in range(nj))})",
+        *det,
+        *[f"    a{i} = {e}" for i, e in enumerate(solve(rows, force))],
+        "    loss = " + " + ".join(f"p[{damping[j]}] * w{j} * w{j}" for j in range(nj)),
+        f"    return ({', '.join(qd)}, {', '.join(f'a{i}' for i in range(n))}, drive, loss, -tau * shaft_speed)",
+    ]
+
+    # trace(M^-1 C), C = B diag(c) B^T + n^2 d e0 e0^T, at the start of the step
+    cmat = {}
+    for i in range(n):
+        for k in range(n):
+            terms = [f"{b[i][j] * b[k][j]!r} * p[{damping[j]}]" for j in range(nj) if b[i][j] * b[k][j]]
+            cmat[i, k] = " + ".join(terms) or "0.0"
+    if n == 1:
+        trace = "c00 / m00"
+    else:
+        trace = "((m11 * c00 - m01 * c10) + (m00 * c11 - m10 * c01)) / det"
+    rate = [
+        "@njit(cache=True)",
+        "def damping_rate(p, x, u, gear, d):",
+        '    """trace(M^-1 C) [1/s]: the viscous damping rates (joints and the transducer\'s d)."""',
+        f"    {', '.join(rows)}, {', '.join(force)}, _, _ = model({', '.join(f'x[{i}]' for i in range(2 * n))}, "
+        f"{', '.join(f'u[{i}]' for i in kin)}, {symbols}, {', '.join('0.0' for _ in range(nj))})",
+        *[f"    c{i}{k} = {cmat[i, k]}" for i in range(n) for k in range(n)],
+        "    c00 = c00 + d * gear * gear",
+        *det,
+        f"    return {trace}",
+    ]
+
+    ny = 2 * n
+    step = [
+        "@njit(cache=True)",
+        "def advance(p, x, u, t, h):",
+        f"    gear = p[{gear}]",
+        f"    k = (gear, {', '.join(f'u[{i}]' for i in kin)}, u[{tau_i}], u[{d_i}], gear * x[{n}])",
+        f"    n_sub = max(1, math.ceil(h / p[{substep}] - 1e-9))",
+        f"    if damping_rate(p, x, u, gear, u[{d_i}]) * h / n_sub > {STIFF_RATE_STEP!r}:",
+        "        advance_stiff(p, u, k, x, h, n_sub)",
+        "        return",
+        "    dt = h / n_sub",
+        *[f"    y{i} = x[{i}]" for i in range(ny + 3)],
+        "    for j in range(n_sub):",
+        "        s = j * dt",
+    ]
+    all_y = [f"y{i}" for i in range(ny + 3)]
+    for stage, (scale, shift, prev) in enumerate([(None, "s", None), ("0.5 * dt", "s + 0.5 * dt", "k1"),
+                                                  ("0.5 * dt", "s + 0.5 * dt", "k2"), ("dt", "s + dt", "k3")], 1):
+        args = ys if prev is None else [f"{y} + {scale} * {prev}_{i}" for i, y in enumerate(ys)]
+        step.append(f"        {', '.join(f'k{stage}_{i}' for i in range(ny + 3))} = rhs(p, u, k, {', '.join(args)}, {shift})")
+    step += [f"        {y} = {y} + dt / 6 * (k1_{i} + 2 * k2_{i} + 2 * k3_{i} + k4_{i})" for i, y in enumerate(all_y)]
+    step += [f"    x[{i}] = y{i}" for i in range(ny + 3)]
+
+    out_expr = {"shaft_speed_rad_s": f"gear * x[{n}]", "shaft_angle_rad": "gear * x[0]",
+                "joint_speed_rad_s": f"x[{n}]", "joint_angle_rad": "x[0]",
+                "E_in_drive_J": f"x[{ny}]", "E_loss_damping_J": f"x[{ny + 1}]", "E_port_shaft_J": f"x[{ny + 2}]",
+                "E_stored_kinetic_J": "kinetic"}
+    for i, c in enumerate(cls.coordinates[1:], start=1):
+        out_expr |= {f"{c}_rad": f"x[{i}]", f"{c}_rate_rad_s": f"x[{n + i}]"}
+    missing = [name for name in lay["y"] if name not in out_expr]
+    if missing:
+        raise NotImplementedError(f"{cls.__name__}: no kernel expression for the outputs {missing}")
+    outputs = [
+        "@njit(cache=True)",
+        "def outputs(p, x, u, y):",
+        f"    gear = p[{gear}]",
+        f"    kinetic = model({', '.join(f'x[{i}]' for i in range(ny))}, {', '.join(f'u[{i}]' for i in kin)}, "
+        f"{symbols}, {', '.join('0.0' for _ in range(nj))})[-1]",
+        *[f"    y[{j}] = {out_expr[name]}  # {name}" for j, name in enumerate(lay["y"])],
+    ]
+    rhs_into = [
+        "@njit(cache=True)",
+        "def rhs_into(p, u, k, y, s, out):",
+        f"    r = rhs(p, u, k, {', '.join(f'y[{i}]' for i in range(ny))}, s)",
+        *[f"    out[{i}] = r[{i}]" for i in range(ny + 3)],
+    ]
+    header = f'''"""Generated by cosim.components.pendulum.codegen for {cls.__module__}.{cls.__qualname__}: do not edit.
+
+Equations: {cls.__module__} (sympy.physics.mechanics, cosim.components.pendulum.derive).
+p: {", ".join(lay["p"])}
+u: {", ".join(lay["u"])}
+x: {", ".join([*cls.coordinates, *(c + "_rate" for c in cls.coordinates), "E_drive", "E_loss", "E_port"])}
+y: {", ".join(lay["y"])}
+"""
+import math
+
+import numpy as np
+from numba import njit
+
+from cosim.components.pendulum.runtime import RADAU_A, RADAU_B, RADAU_C, lu_factor, lu_solve
+
+NQ = {n}
+NY = {ny}
+NE = {ny + 3}
+JOINT_MAP = {tuple(tuple(r) for r in b)!r}
+A = np.array(RADAU_A)
+B = np.array(RADAU_B)
+C = np.array(RADAU_C)
+NEWTON_TOL = {NEWTON_TOL!r}
+MAX_NEWTON = {MAX_NEWTON}
+STIFF_TOL = {STIFF_TOL!r}
+'''
+    return "\n\n\n".join([header, model_source(derivation), "\n".join(rhs), "\n".join(rate), "\n".join(step),
+                        "\n".join(outputs), "\n".join(rhs_into), STIFF_TEMPLATE])
+
+
+STIFF_TEMPLATE = '''@njit(cache=True)
+def jacobian(p, u, k, y, s, f0, ft, yt, jac):
+    \"\"\"Forward-difference Jacobian of the state part of rhs at (y, s).\"\"\"
+    rhs_into(p, u, k, y, s, f0)
+    for j in range(NY):
+        for i in range(NY):
+            yt[i] = y[i]
+        delta = 1.5e-8 * max(1.0, abs(y[j]))
+        yt[j] = y[j] + delta
+        rhs_into(p, u, k, yt, s, ft)
+        for i in range(NY):
+            jac[i, j] = (ft[i] - f0[i]) / delta
+
+
+@njit(cache=True)
+def radau_step(p, u, k, y, s, dt, jac, out, ft, yt, big, piv, z, dz, fz):
+    \"\"\"One Radau IIA step from y (NE entries: NY states and the three ledger integrals) over
+    [s, s + dt] into out, Jacobian jac; False if the simplified Newton iteration does not converge.\"\"\"
+    for a in range(3):  # I - dt (A x J)
+        for c in range(3):
+            factor = dt * A[a, c]
+            for i in range(NY):
+                for j in range(NY):
+                    big[a * NY + i, c * NY + j] = -factor * jac[i, j]
+        for i in range(NY):
+            big[a * NY + i, a * NY + i] += 1.0
+    lu_factor(big, piv)
+    for i in range(3 * NY):
+        z[i] = 0.0
+    previous = 0.0
+    converged = False
+    for iteration in range(MAX_NEWTON):
+        for a in range(3):
+            for i in range(NY):
+                yt[i] = y[i] + z[a * NY + i]
+            rhs_into(p, u, k, yt, s + C[a] * dt, ft)
+            for i in range(NE):
+                fz[a, i] = ft[i]
+        for a in range(3):
+            for i in range(NY):
+                acc = -z[a * NY + i]
+                for c in range(3):
+                    acc += dt * A[a, c] * fz[c, i]
+                dz[a * NY + i] = acc
+        lu_solve(big, piv, dz)
+        norm = 0.0
+        for a in range(3):
+            for i in range(NY):
+                z[a * NY + i] += dz[a * NY + i]
+                norm = max(norm, abs(dz[a * NY + i]) / (1.0 + abs(y[i])))
+        if not math.isfinite(norm):
+            return False
+        if norm <= NEWTON_TOL:
+            converged = True
+            break
+        if iteration >= 2 and norm > 0.5 * previous:
+            return False
+        previous = norm
+    if not converged:
+        return False
+    for a in range(3):  # the stage derivatives at the converged stages, for the ledger
+        for i in range(NY):
+            yt[i] = y[i] + z[a * NY + i]
+        rhs_into(p, u, k, yt, s + C[a] * dt, ft)
+        for i in range(NE):
+            fz[a, i] = ft[i]
+    for i in range(NY):
+        out[i] = y[i] + z[2 * NY + i]
+    for i in range(NY, NE):
+        out[i] = y[i] + dt * (B[0] * fz[0, i] + B[1] * fz[1, i] + B[2] * fz[2, i])
+    return True
+
+
+@njit(cache=True)
+def advance_stiff(p, u, k, x, h, n_sub):
+    \"\"\"Radau IIA over [0, h] in steps of at most h / n_sub, each checked by step doubling (one
+    step against two half steps, the latter kept): a step whose states differ by more than
+    STIFF_TOL (1 + |y|) or whose ledger increments differ by more than STIFF_TOL times their
+    sum is redone smaller, so unresolved fast transients (the start from rest, an input jump)
+    are resolved in the ledger too.  NaN states if a step below 2^-30 h fails.\"\"\"
+    f0 = np.empty(NE)
+    ft = np.empty(NE)
+    yt = np.empty(NY)
+    jac = np.empty((NY, NY))
+    big = np.empty((3 * NY, 3 * NY))
+    piv = np.empty(3 * NY, dtype=np.int64)
+    z = np.empty(3 * NY)
+    dz = np.empty(3 * NY)
+    fz = np.empty((3, NE))
+    whole = np.empty(NE)
+    half = np.empty(NE)
+    two = np.empty(NE)
+    dt_max = h / n_sub
+    dt = dt_max
+    s = 0.0
+    while h - s > 1e-12 * dt_max:
+        dt = min(dt, h - s)
+        jacobian(p, u, k, x, s, f0, ft, yt, jac)
+        ok = radau_step(p, u, k, x, s, dt, jac, whole, ft, yt, big, piv, z, dz, fz)
+        ok = ok and radau_step(p, u, k, x, s, 0.5 * dt, jac, half, ft, yt, big, piv, z, dz, fz)
+        if ok:
+            jacobian(p, u, k, half, s + 0.5 * dt, f0, ft, yt, jac)
+            ok = radau_step(p, u, k, half, s + 0.5 * dt, 0.5 * dt, jac, two, ft, yt, big, piv, z, dz, fz)
+        err = math.inf
+        if ok:
+            err = 0.0
+            for i in range(NY):
+                err = max(err, abs(two[i] - whole[i]) / (1.0 + abs(two[i])))
+            scale = 1e-300
+            for i in range(NY, NE):  # the energy moved in this step, and the rounding of the sums
+                scale += abs(two[i] - x[i]) + 1e-4 * abs(x[i])
+            for i in range(NY, NE):
+                err = max(err, abs(two[i] - whole[i]) / scale)
+            err /= STIFF_TOL
+        if err <= 1.0:
+            for i in range(NE):
+                x[i] = two[i]
+            s += dt
+            dt = min(dt_max, dt * min(4.0, 0.9 * max(err, 1e-12) ** (-1.0 / 6.0)))
+        elif dt > h * 2.0 ** -30:
+            dt *= max(0.1, min(0.5, 0.9 * err ** (-1.0 / 6.0))) if ok else 0.25
+        else:
+            for i in range(NE):
+                x[i] = math.nan
+            return
+'''
