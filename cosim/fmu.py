@@ -124,7 +124,8 @@ class FMUBlock:
             else:
                 start = float(v._python_type(v.start))
             unit = v.unit or (v.declaredType.unit if v.declaredType is not None else None) or "1"
-            self._vars[n] = Variable(n, v.causality, unit, start, v.description or "", variability, depends_on)
+            self._vars[n] = Variable(n, v.causality, unit, start, v.description or "", variability, depends_on,
+                                     self._declared_limit(n))
 
         self._strings = {v.name: v for v in md.modelVariables
                          if v.causality == "parameter" and v.type == "String" and not v.dimensions}
@@ -141,6 +142,11 @@ class FMUBlock:
         self._callbacks = None
 
     # -- declarations ----------------------------------------------------
+
+    def _declared_limit(self, name):
+        """The divergence limit the FMU's cosim block class declares for ``name`` (None for others)."""
+        declared = {v.name: v for v in getattr(self._block_class, "variables", ())}.get(name)
+        return getattr(declared, "limit", None)
     def variable(self, name: str) -> Variable:
         try:
             return self._vars[name]

@@ -200,9 +200,9 @@ def _user_error_cases(tmp_path):
         "unknown parameter": ([short, "--set", "load.resistence_ohm=1"],
                               r"component 'load' has no parameter 'resistence_ohm'; valid: resistance_ohm"),
         "non-numeric": ([short, "--set", "load.resistance_ohm=abc"], r"value 'abc' is not a number"),
-        "not finite": ([short, "--set", "load.resistance_ohm=nan"], r"value 'nan' is not a finite number"),
+        "not finite": ([short, "--set", "load.resistance_ohm=nan"], r"value 'nan' is not a number"),
         "no component": ([short, "--set", "resistance_ohm=5"], r"expected COMPONENT\.PARAM=VALUE"),
-        "negative resistance": ([short, "--set", "load.resistance_ohm=-5"], r"load\.resistance_ohm must be > 0"),
+        "negative resistance": ([short, "--set", "load.resistance_ohm=-5"], r"load\.resistance_ohm must be >= 0"),
         "bad step": ([short, "--step", "0"], r"--step must be > 0 s"),
         "step not dividing": ([short, "--step", "0.03"], r"duration 0\.2 s is not a multiple of the macro step 0\.03 s"),
     }

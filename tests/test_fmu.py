@@ -348,7 +348,7 @@ def test_failed_step_is_simulation_error(fmus, v):
 def test_bad_parameter_fails_initialize(fmus, v):
     fb = load_fmu(fmus["load", v], "load")
     fb.set_parameters({"resistance_ohm": -1.0})
-    with pytest.raises(ConfigError, match="must be > 0"):
+    with pytest.raises(ConfigError, match="must be >= 0"):
         fb.initialize(0.0)
 
 

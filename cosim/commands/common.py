@@ -24,8 +24,9 @@ def parse_set(items) -> dict[str, float]:
             number = float(value)
         except ValueError:
             raise ConfigError(f"--set {item!r}: value {value!r} is not a number") from None
-        if not math.isfinite(number):
-            raise ConfigError(f"--set {item!r}: value {value!r} is not a finite number")
+        if math.isnan(number):
+            raise ConfigError(f"--set {item!r}: value {value!r} is not a number (inf is allowed where it means "
+                              f"something, e.g. an open circuit)")
         out[key.strip()] = number
     return out
 

@@ -77,7 +77,7 @@ def _outputs(p, x, u, y):
     y[1] = p[KE] * p[KT] / (p[RG] + r_th) + slope           # shaft_damping_Nms_per_rad
     y[2] = p[J]                                             # shaft_inertia_kgm2
     y[3] = x[I]                                             # terminal_current_A
-    y[4] = v_th + r_th * x[I]                               # terminal_voltage_V
+    y[4] = v_th + r_th * x[I] if r_th < math.inf else p[KE] * w - p[RG] * x[I]  # terminal_voltage_V (open: EMF)
     y[5] = p[KE] * w                                        # emf_V
     y[6] = p[RG]                                            # source_resistance_ohm
     y[7], y[8], y[9], y[10], y[11] = x[E_SHAFT], x[E_TERMINAL], x[E_COPPER], x[E_FRICTION], x[E_CONVERSION]
@@ -98,7 +98,7 @@ def _advance(p, x, u, t, h):
     i_sq = i_inf ** 2 * h + 2 * i_inf * di * tau * one_minus_d + di ** 2 * tau / 2 * one_minus_d2  # [A^2 s]
     friction = _friction(p, w)
     x[E_SHAFT] += (p[KT] * charge + friction * h) * w
-    x[E_TERMINAL] -= v_th * charge + r_th * i_sq
+    x[E_TERMINAL] -= v_th * charge + (r_th * i_sq if r_th < math.inf else 0.0)  # an open circuit takes none
     x[E_COPPER] += p[RG] * i_sq
     x[E_FRICTION] += friction * w * h
     x[E_CONVERSION] += (p[KT] - p[KE]) * w * charge
