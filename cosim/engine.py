@@ -23,7 +23,6 @@ sequential in time.
 from __future__ import annotations
 
 import sys
-import time as wallclock
 
 import numpy as np
 
@@ -34,7 +33,8 @@ from .master import Master
 from .recording import Recorder
 
 STATUS_OK, STATUS_NOT_FINITE, STATUS_NO_CONVERGENCE = 0, 1, 2
-CHUNKS = 200  # loop calls per run: progress reports and Ctrl-C between them
+CHUNK_STEPS = 200_000  # steps per call of the loop (~0.1 s): Ctrl-C and progress reports between calls;
+# a call costs ~20 us of argument checks, so calls are few
 
 
 def unsupported_components(system) -> list[str]:
@@ -66,7 +66,7 @@ class CompiledMaster(Master):
         batched = bool(self.system.batch_shape)
         status = np.zeros((self.n_variants, 4))
         limits = np.array([self.limits[key] for key in self.layout.outputs])
-        chunk = max(1, -(-n_steps // CHUNKS))
+        chunk = CHUNK_STEPS
         for k0 in range(0, n_steps, chunk):
             k1 = min(n_steps, k0 + chunk)
             args = (*arrays, self.t0, self.h, k0, k1, n_steps, limits, self.tolerance,
@@ -332,10 +332,3 @@ def run_batch({signature}):
 def compiled_master(system, step_s, algorithm="gauss-seidel", **options) -> CompiledMaster:
     """A :class:`CompiledMaster` for ``system`` (ValueError if a component has no kernel)."""
     return CompiledMaster(system, step_s, algorithm, **options)
-
-
-def compile_time_s(master: CompiledMaster) -> float:
-    """Seconds to generate, compile (or load from the disk cache) the master's loop."""
-    start = wallclock.perf_counter()
-    master.loop()
-    return wallclock.perf_counter() - start

@@ -51,7 +51,7 @@ def start_recording(sample, t, rows, low, high, times, stats):
     times[0] = t
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # inlined into the compiled loops: a call costs more than the work
 def record_step(sample, k, n_steps, every, h, t, rows, low, high, times, row, stats):
     """Take step ``k``'s values (1-based, at time ``t``); returns the next row's index."""
     fresh = (k - 1) % every == 0  # the first step of this row's interval
