@@ -10,6 +10,7 @@ deleting it only costs the next run its compile time.
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib.util
 import os
@@ -36,16 +37,21 @@ def key(*parts) -> str:
     return digest.hexdigest()[:16]
 
 
+@functools.lru_cache(maxsize=None)
+def _file_text(path: str) -> str:
+    return Path(path).read_text()
+
+
 def source_of(*modules) -> str:
     """The text of the modules' files: part of a key, so that an edited kernel recompiles."""
-    return "\n".join(Path(m.__file__).read_text() for m in modules)
+    return "\n".join(_file_text(m.__file__) for m in modules)
 
 
 def package_source() -> str:
     """The text of every module of cosim's components and kernels (a key for what calls into them)."""
     root = Path(__file__).parent
     files = sorted((root / "components").rglob("*.py")) + [root / "kernel.py"]
-    return "\n".join(p.read_text() for p in files)
+    return "\n".join(_file_text(str(p)) for p in files)
 
 
 def generated_module(name: str, source: str):

@@ -30,7 +30,7 @@ from . import cache
 from .errors import SimulationError
 from .kernel import KernelBlock
 from .master import Master
-from .recording import Recorder
+from .recording import RECORD_STEP, Recorder
 
 STATUS_OK, STATUS_NOT_FINITE, STATUS_NO_CONVERGENCE = 0, 1, 2
 CHUNK_STEPS = 200_000  # steps per call of the loop (~0.1 s): Ctrl-C and progress reports between calls;
@@ -59,20 +59,26 @@ class CompiledMaster(Master):
             self._loop = load_loop(self.layout, self.units, self.algorithm)
         return self._loop
 
-    def _run_steps(self, n_steps, keys, recorder, progress):
+    def prepare(self):
+        """Generate or load the loop, and compile it (or load it from numba's cache) with a
+        call of zero steps, so that a run's wall time is the stepping alone."""
+        self._call(self.layout.pack(self), 0, 0, 0, [], Recorder([], 0, 1, self.n_variants, self.h),
+                   np.zeros((self.n_variants, 4)))
+
+    def _call(self, arrays, k0, k1, n_steps, keys, recorder, status):
         module = self.loop()
-        arrays = self.layout.pack(self)
-        sample_index = self.layout.sample_index(keys)
-        batched = bool(self.system.batch_shape)
-        status = np.zeros((self.n_variants, 4))
         limits = np.array([self.limits[key] for key in self.layout.outputs])
-        chunk = CHUNK_STEPS
-        for k0 in range(0, n_steps, chunk):
-            k1 = min(n_steps, k0 + chunk)
-            args = (*arrays, self.t0, self.h, k0, k1, n_steps, limits, self.tolerance,
-                    self.max_iterations, sample_index, recorder.every, recorder.rows, recorder.low, recorder.high,
-                    recorder.times, recorder.row, recorder.stats, status)
-            (module.run_batch if batched else module.run_one)(*args)
+        args = (*arrays, self.t0, self.h, k0, k1, n_steps, limits, self.tolerance, self.max_iterations,
+                self.layout.sample_index(keys), recorder.every, recorder.rows, recorder.low, recorder.high,
+                recorder.times, recorder.row, recorder.stats, status)
+        (module.run_batch if self.system.batch_shape else module.run_one)(*args)
+
+    def _run_steps(self, n_steps, keys, recorder, progress):
+        arrays = self.layout.pack(self)
+        status = np.zeros((self.n_variants, 4))
+        for k0 in range(0, n_steps, CHUNK_STEPS):
+            k1 = min(n_steps, k0 + CHUNK_STEPS)
+            self._call(arrays, k0, k1, n_steps, keys, recorder, status)
             if status[:, 0].any():
                 self._finish(arrays, status, k1)
                 self._raise(status)
@@ -285,7 +291,7 @@ def generate(layout: Layout, units, algorithm) -> tuple[str, set]:
              "for j in range(n_rec):",
              "    i = sample_index[j]",
              "    sample[j] = Y[i] if i >= 0 else U[-1 - i]",
-             "row = record_step(sample, k + 1, n_steps, every, h, t, rows, low, high, times, row, stats)"]
+             "k_done = k + 1", *RECORD_STEP.splitlines()]
     setup = [line for n in layout.names for line in views(n)]
     body = "\n".join("        " + line for line in step)
     signature = ("P, X, U, Y, t0, h, k0, k1, n_steps, limit, tolerance, max_iterations, sample_index, every, "
@@ -294,7 +300,6 @@ def generate(layout: Layout, units, algorithm) -> tuple[str, set]:
 (components {", ".join(layout.names)}; {algorithm}).  Do not edit: regenerated on change."""
 import numpy as np
 from numba import njit, prange
-from cosim.recording import record_step
 {chr(10).join(imports)}
 
 

@@ -224,6 +224,7 @@ class Master:
         if states:
             self.restore(states)
         self.check_blocks(t0 + duration_s)
+        self.prepare()
         if on_start:
             on_start(self)
         recorder = Recorder(record, n_steps, max(1, int(record_every)), self.n_variants, self.h)
@@ -243,6 +244,9 @@ class Master:
                 comp.check_horizon(t_end)
             if hasattr(comp, "check_step"):
                 comp.check_step(self.h)
+
+    def prepare(self):
+        """Get ready to step (the compiled engine loads its loop here, outside the timed run)."""
 
     @property
     def n_variants(self) -> int:
