@@ -1,0 +1,70 @@
+"""The compiled engine equals the Python master on every shipped scenario: every output of
+every component, every ledger term, the metrics (the same kernels, the same stepping)."""
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim import scenario
+from cosim.run import run, run_batch
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIOS = sorted(p.stem for p in (ROOT / "scenarios").glob("*.toml"))
+TOLERANCE = 1e-9  # relative to each column's largest magnitude
+
+
+def short(name, seconds=0.3):
+    sc = scenario.load(str(ROOT / "scenarios" / f"{name}.toml"))
+    return dataclasses.replace(sc, duration_s=seconds)
+
+
+def every_output(sc):
+    system = sc.build()
+    return [f"{n}.{v}" for n, c in system.components.items() for v in c.names("output")]
+
+
+def assert_same(python, compiled):
+    a, b = python.series, compiled.series
+    assert list(a.columns) == list(b.columns) and np.array_equal(a.index, b.index)
+    scale = np.maximum(np.abs(a.to_numpy()).max(axis=0), 1e-300)
+    worst = (np.abs(a.to_numpy() - b.to_numpy()).max(axis=0) / scale).max()
+    assert worst <= TOLERANCE, worst
+    ta, tb = python.balance.terms.energy_J.to_numpy(), compiled.balance.terms.energy_J.to_numpy()
+    np.testing.assert_allclose(tb, ta, rtol=TOLERANCE, atol=TOLERANCE * np.abs(ta).max())
+    for key, value in python.metrics.items():
+        if isinstance(value, float):
+            assert compiled.metrics[key] == pytest.approx(value, rel=TOLERANCE, abs=1e-300), key
+        else:
+            assert compiled.metrics[key] == value, key
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_compiled_equals_python_on_every_shipped_scenario(name):
+    sc = short(name)
+    python = run(sc, record=every_output(sc), engine="python")
+    compiled = run(sc, record=every_output(sc), engine="auto")
+    if compiled.engine == "python":  # a user's Python block: the fallback says why
+        assert "has no compiled kernel" in compiled.engine_note and "load" in compiled.engine_note
+        return
+    assert compiled.engine == "compiled" and python.engine == "python"
+    assert_same(python, compiled)
+
+
+def test_compiled_batch_equals_python_batch():
+    sc = short("chain_active_supercap_tpms")
+    variants = [{"storage.initial_voltage_V": v, "pendulum.mass_kg": m} for v, m in ((2.0, 0.01), (2.5, 0.02),
+                                                                                     (3.0, 0.04))]
+    python = run_batch(sc, variants, record=every_output(sc), engine="python")
+    compiled = run_batch(sc, variants, record=every_output(sc), engine="compiled")
+    for p, c in zip(python, compiled):
+        assert_same(p, c)
+
+
+def test_forcing_the_compiled_engine_on_a_python_block_is_an_error():
+    from cosim.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="--engine compiled: load has no compiled kernel"):
+        run(short("chain_active_supercap_user"), engine="compiled")
