@@ -23,7 +23,6 @@ import argparse
 import dataclasses
 import json
 import os
-import resource
 import subprocess
 import sys
 import tempfile
@@ -141,19 +140,21 @@ def dask_sweep(report, seconds):
 
 
 def simulated_day(report, repeats):
+    """``tpms-cosim budget`` in a process of its own, its peak RSS read by a parent that ran nothing else."""
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [sys.executable, "-m", "cosim", "budget", str(ROOT / "scenarios" / "wltc_budget.toml"),
                "--profile", "wltc_class3b", "--profile", "park:1800", "--repeat", str(repeats),
                "--out", str(Path(tmp) / "day")]
-        start = time.perf_counter()
-        subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
-        wall = time.perf_counter() - start
+        parent = ("import resource, subprocess, sys, time; t = time.perf_counter(); "
+                  f"subprocess.run({cmd!r}, check=True, stdout=subprocess.DEVNULL); "
+                  "print(time.perf_counter() - t, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024)")
+        wall, peak_mb = map(float, subprocess.check_output([sys.executable, "-c", parent]).split())
         verdict = json.loads((Path(tmp) / "day" / "budget.json").read_text())
-    peak_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
     report(f"budget: {repeats} x (WLTC + 30 min parked) = {verdict['simulated_time_s'] / 3600:g} h", {
-        "wall_s": wall, "peak_rss_MB (largest child so far)": peak_mb, "target": "<= 500 MB",
-        "node_alive": verdict.get("node_alive"), "frames": [verdict.get("tpms_frames_sent"),
-                                                            verdict.get("tpms_frames_due")]})
+        "wall_s": wall, "peak_rss_MB": peak_mb, "target": "<= 500 MB",
+        "node_alive": verdict.get("node_alive"),
+        "frames_sent / due": f"{verdict.get('tpms_frames_sent')} / {verdict.get('tpms_frames_due')}",
+        "storage_voltage_min_V": verdict.get("storage_voltage_min_V")})
 
 
 def python_master(report):

@@ -199,18 +199,25 @@ def bridge_point(element, emf, source_ohm, dc_source_V, dc_resistance_ohm):
 
 
 @njit(cache=True)
+def port_outputs(voltage, tangent, current, dc_current, dc_voltage, e_terminal, e_dc, y):
+    """y[0:8] (:data:`RECTIFIER_PORTS`) of a converter at the terminal operating point
+    (``voltage`` [V], its tangent dv/di [Ohm], ``current`` [A]) and the DC side."""
+    y[0] = voltage - tangent * current   # terminal_source_voltage_V
+    y[1] = tangent                       # terminal_resistance_ohm
+    y[2] = voltage                       # terminal_voltage_V
+    y[3] = current                       # terminal_current_A
+    y[4] = dc_current                    # dc_current_A
+    y[5] = dc_voltage                    # dc_voltage_V
+    y[6] = e_terminal                    # E_port_terminal_J
+    y[7] = e_dc                          # E_port_dc_J
+
+
+@njit(cache=True)
 def rectifier_outputs(element, i_q, x, u, y):
     """The ports (y[0:6]) and the ledger (y[6:9]) of a rectifier with ``element`` drawing
     ``i_q`` [A] from the storage; u = (e, R_s, v_dc, R_dc), x as :class:`BridgeRectifier`."""
     current, v, tangent, i_dc, v_dc = bridge_point(element, u[0], u[1], u[2] - u[3] * i_q, u[3])
-    y[0] = v - tangent * current    # terminal_source_voltage_V
-    y[1] = tangent                  # terminal_resistance_ohm
-    y[2] = v                        # terminal_voltage_V
-    y[3] = current                  # terminal_current_A
-    y[4] = i_dc - i_q               # dc_current_A
-    y[5] = v_dc                     # dc_voltage_V
-    y[6] = x[0]                     # E_port_terminal_J
-    y[7] = x[1]                     # E_port_dc_J
+    port_outputs(v, tangent, current, i_dc - i_q, v_dc, x[0], x[1], y)
     y[8] = x[2]                     # E_loss_<elements>_J
 
 

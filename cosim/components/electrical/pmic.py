@@ -51,7 +51,7 @@ from numba import njit
 
 from ...block import energy, out, param
 from ...kernel import Kernel, KernelBlock
-from .bridge import RECTIFIER_PORTS, SWITCH, bridge_point
+from .bridge import RECTIFIER_PORTS, SWITCH, bridge_point, port_outputs
 
 EFFICIENCY_LOG10_W = np.array([-6.0, -5.0, -4.0, -3.0])
 EFFICIENCY = np.array([0.30, 0.50, 0.75, 0.85])
@@ -140,14 +140,7 @@ def _point(p, x, u):
 @njit(cache=True)
 def _outputs(p, x, u, y):
     v_reg, current, voltage, tangent, p_in, v_store, i_charge, i_q = _point(p, x, u)
-    y[0] = voltage - tangent * current   # terminal_source_voltage_V
-    y[1] = tangent                       # terminal_resistance_ohm
-    y[2] = voltage                       # terminal_voltage_V
-    y[3] = current                       # terminal_current_A
-    y[4] = i_charge - i_q                # dc_current_A
-    y[5] = v_store                       # dc_voltage_V
-    y[6] = x[E_TERMINAL]                 # E_port_terminal_J
-    y[7] = x[E_DC]                       # E_port_dc_J
+    port_outputs(voltage, tangent, current, i_charge - i_q, v_store, x[E_TERMINAL], x[E_DC], y)
     y[8] = v_reg                         # input_regulation_V
     y[9] = 1.0 if _flags(p, x, u[2])[1] else 0.0   # load_enable
     y[10] = x[E_FRONTEND]

@@ -41,12 +41,11 @@ from numba import njit
 
 from ...block import out, param
 from ...kernel import Kernel, KernelBlock
-from . import RIM_KINEMATICS
+from . import KMH, RIM_KINEMATICS, rim_outputs
 from ...errors import ConfigError
 from ...metrics import rms
 from .drive_loop import DriverSpec, Vehicle, design, simulate
 
-KMH = 1 / 3.6  # m/s per km/h
 
 VEHICLE_PARAMETERS = (
     param("mass_kg", 1300.0, "kg", "vehicle mass with driver (compact car, EST)"),
@@ -113,16 +112,10 @@ def _outputs(p, x, u, y):
     row = TABLE + ROW_LEN * k
     x0, c0, c1, c2, c3 = p[row], p[row + 1], p[row + 2], p[row + 3], p[row + 4]
     vr, dvr, f, df = p[row + 5], p[row + 6], p[row + 7], p[row + 8]
-    r0 = p[R0]
     v = c0 + s * (c1 + s * (c2 + s * c3))
     a = (c1 + s * (2 * c2 + 3 * s * c3)) / h
     dist = x0 + h * s * (c0 + s * (c1 / 2 + s * (c2 / 3 + s * c3 / 4)))
-    y[0] = p[THETA0] - dist / r0       # wheel_angle_rad
-    y[1] = -v / r0                     # wheel_speed_rad_s
-    y[2] = -a / r0                     # wheel_accel_rad_s2
-    y[3], y[4] = v, 0.0                # hub velocity x, y
-    y[5], y[6] = a, 0.0                # hub acceleration x, y
-    y[7] = v / KMH                     # vehicle_speed_kmh
+    rim_outputs(p[THETA0], p[R0], dist, v, a, y)
     y[8] = (vr + s * dvr) / KMH        # reference_speed_kmh
     y[9] = dist                        # distance_m
     y[10] = f + s * df                 # drive_force_N

@@ -21,9 +21,7 @@ from numba import njit
 
 from ...block import param
 from ...kernel import Kernel, KernelBlock
-from . import RIM_KINEMATICS
-
-KMH = 1 / 3.6  # m/s per km/h
+from . import KMH, RIM_KINEMATICS, rim_outputs
 V0, K, R0, THETA0 = range(4)
 
 
@@ -38,13 +36,7 @@ def kinematics(p, t):
 @njit(cache=True)
 def _outputs(p, x, u, y):
     distance, v, a = kinematics(p, x[0])
-    r0 = p[R0]
-    y[0] = p[THETA0] - distance / r0   # wheel_angle_rad
-    y[1] = -v / r0                     # wheel_speed_rad_s
-    y[2] = -a / r0                     # wheel_accel_rad_s2
-    y[3], y[4] = v, 0.0                # hub velocity x, y
-    y[5], y[6] = a, 0.0                # hub acceleration x, y
-    y[7] = v / KMH                     # vehicle_speed_kmh
+    rim_outputs(p[THETA0], p[R0], distance, v, a, y)
 
 
 @njit(cache=True)
