@@ -67,6 +67,8 @@ class Variable:
     variability: str = "continuous"
     depends_on: tuple[str, ...] = field(default=())
     limit: float | None = None
+    optional: bool = False
+    """For an input: it may stay unconnected in a scenario (it then keeps its start value)."""
 
     def __post_init__(self):
         if self.causality not in CAUSALITIES:
@@ -78,9 +80,10 @@ def param(name, start, unit, description, variability="fixed"):
     return Variable(name, "parameter", unit, start, description, variability)
 
 
-def inp(name, unit, description, start=0.0):
-    """Declare a continuous input with a start value."""
-    return Variable(name, "input", unit, start, description)
+def inp(name, unit, description, start=0.0, optional=False):
+    """Declare a continuous input with a start value; an ``optional`` one may stay unconnected
+    in a scenario (any other must be connected or set as a constant there)."""
+    return Variable(name, "input", unit, start, description, optional=optional)
 
 
 def out(name, unit, description, depends_on=(), limit=None):

@@ -171,12 +171,13 @@ class Master:
     def restore(self, states: dict):
         """Set the named components' snapshots (from another run) and make the
         outputs consistent again; inputs this system leaves unconnected go back to
-        their start values (a parked node no longer sees the last vehicle speed)."""
+        their constants or start values (a parked node no longer sees the last vehicle speed)."""
         for name, snapshot in states.items():
             comp = self.system.components[name]
             comp.set_state(snapshot)
-            comp.set_inputs({v: np.asarray(comp.variable(v).start, dtype=float) for v in comp.names("input")
-                             if (name, v) not in self.system.source_of})
+            constants = getattr(comp, "constant_inputs", {})
+            comp.set_inputs({v: np.asarray(constants.get(v, comp.variable(v).start), dtype=float)
+                             for v in comp.names("input") if (name, v) not in self.system.source_of})
         for name in self.system.stepping_order:
             self._read(name)
         self._refresh_feedthrough()

@@ -28,6 +28,8 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from .errors import ConfigError
 from .system import System
 
@@ -35,7 +37,7 @@ DEFAULT_SCENARIO = "thesis_transient"
 SCENARIO_KEYS = {"name", "description", "duration_s", "macro_step_s", "algorithm", "connections", "record",
                  "record_interval_s", "engine"}
 COUPLING_KEYS = {"iterate", "tolerance", "max_iterations", "divergence_limit", "limits"}
-COMPONENT_KEYS = {"type", "parameter_set", "parameters"}
+COMPONENT_KEYS = {"type", "parameter_set", "parameters", "inputs"}
 ANALYSIS_KEYS = {"start_s", "end_s"}
 
 
@@ -54,6 +56,7 @@ class Scenario:
     coupling: dict = field(default_factory=dict)  # Master options: iterate, tolerance, max_iterations
     record_interval_s: float | None = None  # time between recorded rows [s]; None: at most ~1e5 rows
     engine: str = "auto"        # "auto" | "compiled" | "python" (cosim.run.make_master)
+    require_connected: bool = True  # every input connected, optional or a constant (SSP: False)
 
     def build(self, overrides: dict[str, float] | None = None, batch_shape: tuple[int, ...] = ()) -> System:
         """Instantiate the components (with overrides ``{'comp.param': value}``) and wire
@@ -68,7 +71,8 @@ class Scenario:
             per_comp.setdefault(comp, {})[par] = value
         blocks = {name: make_component(name, spec, per_comp.get(name, {}), self.base_dir, batch_shape)
                   for name, spec in self.components.items()}
-        return System(blocks, self.connections)
+        constants = {(name, var) for name, spec in self.components.items() for var in spec.get("inputs", {})}
+        return System(blocks, self.connections, constants, require_connected=self.require_connected)
 
     @property
     def base_dir(self) -> Path:
@@ -205,6 +209,18 @@ def make_component(name: str, spec: dict, overrides: dict, base_dir: Path, batch
     values.update(spec.get("parameters", {}))
     values.update(overrides)
     block.set_parameters(values)
+    constants = spec.get("inputs", {})
+    if not isinstance(constants, dict):
+        raise ConfigError(f"[components.{name}] inputs must be a table of input = value")
+    for var, value in constants.items():
+        if block.variable(var).causality != "input":
+            kind = block.variable(var).causality
+            raise ConfigError(f"[components.{name}] inputs: {var} is {'an' if kind == 'output' else 'a'} {kind}, "
+                              f"not an input")
+        if not isinstance(value, (int, float)) or isinstance(value, bool):
+            raise ConfigError(f"[components.{name}] inputs: {var} must be a number, got {value!r}")
+    block.set_inputs({var: np.asarray(float(v)) if batch_shape else np.float64(v) for var, v in constants.items()})
+    block.constant_inputs = {var: float(v) for var, v in constants.items()}
     return block
 
 

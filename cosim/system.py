@@ -53,9 +53,14 @@ def expand_connection(text: str, components) -> list[Connection]:
 
 
 class System:
-    """Components (blocks or FMUs, by name) and validated connections."""
+    """Components (blocks or FMUs, by name) and validated connections.
 
-    def __init__(self, components: dict, connections):
+    With ``require_connected`` (what a scenario file builds), every input must be
+    connected, declared optional, or named in ``constants`` (``{(comp, var)}``: set by
+    the scenario); a system built from Python leaves unconnected inputs at their start values.
+    """
+
+    def __init__(self, components: dict, connections, constants=(), require_connected: bool = False):
         self.components = dict(components)
         shapes = {tuple(getattr(c, "batch_shape", ())) for c in self.components.values()}
         if len(shapes) > 1:
@@ -69,7 +74,8 @@ class System:
         self.source_of: dict[tuple[str, str], tuple[str, str]] = {}
         for c in conns:
             self._check(c)
-        self._check_unconnected_inputs()
+        self.constants = set(constants)
+        self._check_unconnected_inputs(require_connected)
         self.feedthrough_order = self._feedthrough_order()
         self.stepping_order = self._gauss_seidel_order()
         self.bonds = self._bonds()
@@ -96,11 +102,17 @@ class System:
                               f"(from {'.'.join(self.source_of[c.dst])} and {'.'.join(c.src)})")
         self.source_of[c.dst] = c.src
 
-    def _check_unconnected_inputs(self):
+    def _check_unconnected_inputs(self, require_connected: bool):
         for name, comp in self.components.items():
             for var in comp.names("input"):
-                if (name, var) not in self.source_of and comp.variable(var).start is None:
+                if (name, var) in self.source_of or (name, var) in self.constants:
+                    continue
+                declared = comp.variable(var)
+                if declared.start is None:
                     raise ConfigError(f"input {name}.{var} is not connected and has no start value")
+                if require_connected and not getattr(declared, "optional", False):
+                    raise ConfigError(f"input {name}.{var} ({declared.description}) is not connected: connect it, "
+                                      f"or set it in the scenario: [components.{name}] inputs = {{ {var} = VALUE }}")
 
     # -- graphs ------------------------------------------------------------------
     def _feedthrough_order(self) -> list[str]:

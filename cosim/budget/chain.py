@@ -22,6 +22,7 @@ import pandas as pd
 from ..errors import ConfigError
 from ..recording import DEFAULT_MAX_ROWS
 from ..scenario import Scenario
+from ..system import System
 
 PARK = "park:"
 
@@ -71,10 +72,26 @@ def parked(scenario: Scenario, keep, duration_s: float, step_s: float) -> Scenar
     steps = max(1, round(duration_s / step_s))
     groups = [[n for n in g if n in keep] for g in scenario.coupling.get("iterate", [])]
     coupling = {**scenario.coupling, "iterate": [g for g in groups if len(g) > 1]}
+    connections = [c for c in scenario.connections if ends(c) <= set(keep)]
     return dataclasses.replace(
-        scenario, components={n: s for n, s in scenario.components.items() if n in keep},
-        connections=[c for c in scenario.connections if ends(c) <= set(keep)],
+        scenario, components=_standing_inputs(scenario, keep, connections), connections=connections,
         duration_s=steps * step_s, macro_step_s=step_s, coupling=coupling)
+
+
+def _standing_inputs(scenario: Scenario, keep, connections) -> dict:
+    """The kept components' tables, with the inputs that lose their source (the generator's
+    EMF, the wheel's speed) set to their start values: nothing turns while parked."""
+    full = scenario.build()
+    wired = {c.dst for c in System(full.components, connections).connections}
+    tables = {}
+    for name in keep:
+        comp, spec = full.components[name], dict(scenario.components[name])
+        lost = {var: float(comp.variable(var).start) for var in comp.names("input")
+                if (name, var) in full.source_of and (name, var) not in wired}
+        if lost:
+            spec["inputs"] = {**lost, **spec.get("inputs", {})}
+        tables[name] = spec
+    return tables
 
 
 def run_budget(scenario: Scenario, phases, park_step_s: float = 1.0, record=(), progress=None):

@@ -278,7 +278,8 @@ class _Reader:
                         components={n: {"type": str(c["path"]), "parameters": c["parameters"]}
                                     for n, c in components.items()},
                         connections=connections, source=str(self.base / SSD_NAME),
-                        record=master.get("record", []), coupling=coupling)
+                        record=master.get("record", []), coupling=coupling,
+                        require_connected=False)  # SSP: an unconnected input keeps its start value
 
     def _components(self) -> dict:
         elements = self.system.find(_q("ssd:Elements"))

@@ -45,7 +45,8 @@ class Resistor(KernelBlock):
     variables = (
         param("resistance_ohm", 59.0, "Ohm", "load resistance (thesis bench optimum, 59 ohm)", "tunable"),
         inp("terminal_current_A", "A", "current flowing into the load"),
-        inp("terminal_voltage_V", "V", "the source's terminal voltage (the voltage of an open circuit)"),
+        inp("terminal_voltage_V", "V", "the source's terminal voltage (the voltage of an open circuit)",
+            optional=True),
         out("voltage_V", "V", "voltage across the load", ("terminal_current_A", "terminal_voltage_V")),
         out("terminal_source_voltage_V", "V", "Thevenin voltage v_th (0 for a resistor)"),
         out("terminal_resistance_ohm", "Ohm", "Thevenin resistance R_th = dv/di = R (inf: open circuit)",

@@ -188,7 +188,7 @@ class TPMSNode(KernelBlock):
         inp("supply_source_voltage_V", "V", "storage Thevenin voltage v_src (v = v_src - R_src*i)"),
         inp("supply_resistance_ohm", "Ohm", "storage Thevenin resistance R_src"),
         inp("vehicle_speed_kmh", "km/h", "vehicle speed (0: parked)"),
-        inp("supply_enable", "1", "load switch from a PMIC: 1 closed (default), 0 open", start=1.0),
+        inp("supply_enable", "1", "load switch from a PMIC: 1 closed (default), 0 open", start=1.0, optional=True),
         out("supply_current_A", "A", "mean current drawn over the last step"),
         out("frames_due", "1", "frame slots due so far"),
         out("frames_sent", "1", "frames sent completely so far"),
