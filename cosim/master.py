@@ -56,6 +56,7 @@ class Master:
         self.tolerance, self.max_iterations = float(tolerance), int(max_iterations)
         self.units = self._stepping_units([list(g) for g in iterate])
         self.iterations = 0
+        self._active = "the master"
 
     def _limits(self, overrides) -> dict:
         """Per output (comp, var): its divergence limit; ``overrides`` ({'comp.var': limit},
@@ -97,6 +98,7 @@ class Master:
         return {var: self.values[src] for var, src in self._inputs_of[name]}
 
     def _read(self, name):
+        self._active = name  # named if a block's NumPy raises a floating-point error
         keys = self._keys[name]
         self.values.update({keys[var]: value for var, value in self.system.components[name].get_outputs().items()})
 
@@ -107,6 +109,7 @@ class Master:
                 self._read(name)
 
     def _advance(self, name, t, h):
+        self._active = name
         inputs = self._gather(name)
         self.system.components[name].set_inputs(inputs)
         self.system.components[name].do_step(t, h)
@@ -193,6 +196,7 @@ class Master:
                 self._step_group(group, t, h)
             for name, values in inputs.items():
                 comps[name].set_inputs(values)
+                self._active = name
                 comps[name].do_step(t, h)
             for name in inputs:
                 self._read(name)
@@ -221,18 +225,25 @@ class Master:
         n_steps = int(round(duration_s / self.h))
         if not math.isclose(n_steps * self.h, duration_s, rel_tol=1e-9, abs_tol=1e-12):
             raise ConfigError(f"duration {duration_s} s is not a multiple of the macro step {self.h} s")
-        self.initialize(t0)
-        if states:
-            self.restore(states)
-        self.check_blocks(t0 + duration_s)
-        self.prepare()
-        if on_start:
-            on_start(self)
-        recorder = Recorder(record, n_steps, max(1, int(record_every)), self.n_variants, self.h)
-        recorder.start(self.time, self._samples(keys))
-        start = wallclock.perf_counter()
-        self._run_steps(n_steps, keys, recorder, progress)
-        self.wall_time_s = wallclock.perf_counter() - start
+        # a NumPy floating-point problem in a Python block (overflow, 0/0) is an error naming it,
+        # not a warning on stderr beside garbage (compiled kernels give inf / NaN: the finite check)
+        with np.errstate(over="raise", divide="raise", invalid="raise"):
+            try:
+                self.initialize(t0)
+                if states:
+                    self.restore(states)
+                self.check_blocks(t0 + duration_s)
+                self.prepare()
+                if on_start:
+                    on_start(self)
+                recorder = Recorder(record, n_steps, max(1, int(record_every)), self.n_variants, self.h)
+                recorder.start(self.time, self._samples(keys))
+                start = wallclock.perf_counter()
+                self._run_steps(n_steps, keys, recorder, progress)
+                self.wall_time_s = wallclock.perf_counter() - start
+            except FloatingPointError as exc:
+                raise SimulationError(f"{self._active}: floating-point error ({exc}) in the step from "
+                                      f"t = {self.time:.6g} s") from None
         self.recordings = recorder.recordings()
         series = [r.series for r in self.recordings]
         return series if self.system.batch_shape else series[0]

@@ -125,3 +125,21 @@ def test_per_variable_limits(cls):
     assert unbounded.values[("e", "y")] == math.inf
     with pytest.raises(SimulationError, match="e.y is not finite"):
         cls(System({"e": KExp("e", {"r": 1e5, "c": -0.0})}, []), 0.01, limits={"e.y": math.inf}).run(0.05)
+
+
+def test_a_numpy_floating_point_error_in_a_python_block_names_it():
+    from cosim.block import Block, out
+
+    class Overflowing(Block):
+        variables = (out("y", "1", "exp(1000 t)"),)
+
+        def outputs(self):
+            return {"y": np.exp(np.float64(1000.0) * self.time)}
+
+        def advance(self, t, h):
+            pass
+
+    master = Master(System({"hot": Overflowing("hot")}, []), 0.5, limits={"hot.y": math.inf})
+    with pytest.raises(SimulationError, match=r"hot: floating-point error \(overflow encountered in exp\) "
+                                              r"in the step from t = 0.5 s"):
+        master.run(2.0)
