@@ -57,13 +57,28 @@ def _img(uri, alt) -> str:
     return f'<p><img alt="{html.escape(alt)}" src="{uri}" style="max-width:100%"></p>'
 
 
+def _accuracy(accuracy) -> list[str]:
+    """The run's own accuracy check, loud when it found a problem."""
+    relative = accuracy["relative_residual"]
+    figure = "n/a (no energy moved)" if relative is None else f"{relative:+.2e}"
+    verdict = {"ok": "the energy ledger closes", "warn": "WARNING: the energy ledger does not close well",
+               "fail": "INACCURATE: the energy ledger does not close"}[accuracy["status"]]
+    style = "" if accuracy["status"] == "ok" else ' style="color:#b00020;font-weight:bold"'
+    rows = [f"<h2>Accuracy</h2><p{style}>{html.escape(verdict)}: relative residual {figure} "
+            f"(warn above {accuracy['warn_above']:.1%}, fail above {accuracy['fail_above']:.0%}).</p>"]
+    rows += [f"<p{style}>{html.escape(m)}</p>" for m in accuracy["messages"]]
+    return rows
+
+
 def run_report(result) -> str:
     """The HTML text of one run's report."""
     s, table = result.summary(), result.ledger
     bal = s["energy_balance"]
     parts = [f"<h1>{html.escape(s['scenario'])}</h1><p>{html.escape(s['description'])}</p>",
              f"<p>{s['simulated_time_s']:g} s simulated in {s['steps']} macro steps of {s['macro_step_s']:g} s "
-             f"({html.escape(s['algorithm'])}), wall time {s['wall_time_s']:.2f} s.</p>",
+             f"({html.escape(s['algorithm'])}, {html.escape(s['engine'])} engine), wall time "
+             f"{s['wall_time_s']:.2f} s.</p>",
+             *_accuracy(s["accuracy"]),
              "<h2>Energy budget</h2>",
              _img(figure_png(lambda fig: plot_sankey(table, fig.add_subplot(111)), (10, 6)), "Sankey diagram"),
              _table([(k, v) for k, v in bal.items() if not isinstance(v, dict)], ["quantity", "value"], ["value"]),
