@@ -65,15 +65,17 @@ I, E_SHAFT, E_TERMINAL, E_COPPER, E_FRICTION, E_CONVERSION = range(6)
 
 @njit(cache=True)
 def _friction(p, w):
-    """Coulomb (smoothed) plus viscous friction torque [N m] at shaft speed w [rad/s]."""
-    return p[TC] * math.tanh(w / p[WS]) + p[B] * w
+    """Coulomb (smoothed) plus viscous friction torque [N m] at shaft speed w [rad/s], and its
+    slope d(torque)/dw [N m s/rad] (sech^2 = 1 - tanh^2: one transcendental)."""
+    smooth = math.tanh(w / p[WS])
+    return p[TC] * smooth + p[B] * w, p[TC] / p[WS] * (1.0 - smooth * smooth) + p[B]
 
 
 @njit(cache=True)
 def _outputs(p, x, u, y):
     w, v_th, r_th = u[0], u[1], u[2]
-    slope = p[TC] / p[WS] / math.cosh(w / p[WS]) ** 2 + p[B]
-    y[0] = p[KT] * x[I] + _friction(p, w)                   # shaft_torque_Nm
+    friction, slope = _friction(p, w)
+    y[0] = p[KT] * x[I] + friction                          # shaft_torque_Nm
     y[1] = p[KE] * p[KT] / (p[RG] + r_th) + slope           # shaft_damping_Nms_per_rad
     y[2] = p[J]                                             # shaft_inertia_kgm2
     y[3] = x[I]                                             # terminal_current_A
@@ -96,7 +98,7 @@ def _advance(p, x, u, t, h):
     di = x[I] - i_inf
     charge = i_inf * h + di * tau * one_minus_d                                                  # [C]
     i_sq = i_inf ** 2 * h + 2 * i_inf * di * tau * one_minus_d + di ** 2 * tau / 2 * one_minus_d2  # [A^2 s]
-    friction = _friction(p, w)
+    friction = _friction(p, w)[0]
     x[E_SHAFT] += (p[KT] * charge + friction * h) * w
     x[E_TERMINAL] -= v_th * charge + (r_th * i_sq if r_th < math.inf else 0.0)  # an open circuit takes none
     x[E_COPPER] += p[RG] * i_sq
