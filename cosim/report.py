@@ -38,23 +38,24 @@ def write_outputs(result, folder: Path):
     (folder / "summary.json").write_text(json.dumps(result.summary(), indent=2))
     every = -(-len(result.series) // MAX_CSV_ROWS)
     result.series.iloc[::every].to_csv(folder / "timeseries.csv")
-    plot_run(result.series, folder / "transducer_and_voltage.png")
+    plot_run(result, folder / "transducer_and_voltage.png")
     (folder / "report.html").write_text(run_report(result))
 
 
-def plot_run(series, path: Path):
-    """Transducer joint speed and generator terminal voltage against time."""
+def plot_run(result, path: Path):
+    """Transducer joint speed and generator terminal voltage against time, with their envelopes."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     from .budget.figures import plot_series
 
+    series, recording = result.series, result.recording
     columns = [c for c in ("pendulum.shaft_speed_rad_s", "generator.terminal_voltage_V") if c in series]
     if not columns:
         return
     fig = plt.figure(figsize=(8, 2.6 * len(columns)))
-    plot_series(series, columns, fig)
+    plot_series(series, columns, fig, recording.minimum, recording.maximum)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -7,18 +7,26 @@ import numpy as np
 MAX_POINTS = 20_000
 
 
-def plot_series(series, columns, fig):
-    """One panel per recorded variable, sharing the time axis [s]; long runs are
-    drawn as the min-max envelope of blocks of samples so no swing is lost."""
+def plot_series(series, columns, fig, low=None, high=None):
+    """One panel per recorded variable, sharing the time axis [s].  ``low`` / ``high`` are
+    the recording's envelopes (the minimum and maximum over each row's interval,
+    :class:`cosim.recording.Recording`); beyond MAX_POINTS rows, blocks of rows are merged
+    into their min-max envelope, so that no swing is lost.  The envelope is drawn as a
+    band edged by its two bounds, so a smooth signal (a band of zero width) stays a line."""
     axes = fig.subplots(len(columns), 1, sharex=True, squeeze=False)[:, 0]
+    low = series if low is None else low
+    high = series if high is None else high
     block = -(-len(series) // MAX_POINTS)
-    groups = series[columns].groupby(np.arange(len(series)) // block)
-    low, high, times = groups.min(), groups.max(), series.index.to_numpy()[::block]
+    groups = np.arange(len(series)) // block
+    low, high = low[columns].groupby(groups).min(), high[columns].groupby(groups).max()
+    times = series.index.to_numpy()[::block]
     for ax, col in zip(axes, columns):
-        if block > 1:
-            ax.fill_between(times, low[col], high[col], lw=0.3)
+        if block > 1 or not low[col].equals(high[col]):
+            ax.fill_between(times, low[col], high[col], color="C0", alpha=0.35, lw=0)
+            ax.plot(times, low[col], color="C0", lw=0.5)
+            ax.plot(times, high[col], color="C0", lw=0.5)
         else:
-            ax.plot(series.index, series[col], lw=0.6)
+            ax.plot(series.index, series[col], color="C0", lw=0.7)
         ax.set_ylabel(col.replace(".", ".\n", 1), fontsize=8)
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("time [s]")

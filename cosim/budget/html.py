@@ -89,7 +89,8 @@ def run_report(result) -> str:
     columns = list(result.series.columns)
     if columns:
         parts += ["<h2>Time series</h2>",
-                  _img(figure_png(lambda fig: plot_series(result.series, columns, fig), (9, 1.6 * len(columns))),
+                  _img(figure_png(lambda fig: plot_series(result.series, columns, fig, result.recording.minimum,
+                                                          result.recording.maximum), (9, 1.6 * len(columns))),
                        "time series")]
     if harvested_power_vs_speed(result.series) is not None:
         parts += ["<h2>Harvested power vs. wheel speed</h2>",
