@@ -224,7 +224,9 @@ class Master:
         keys = [self._record_key(r) for r in record]
         n_steps = int(round(duration_s / self.h))
         if not math.isclose(n_steps * self.h, duration_s, rel_tol=1e-9, abs_tol=1e-12):
-            raise ConfigError(f"duration {duration_s} s is not a multiple of the macro step {self.h} s")
+            n = max(1, n_steps)
+            raise ConfigError(f"duration {duration_s:g} s is not a multiple of the macro step {self.h:g} s: "
+                              f"e.g. --duration {n * self.h:g} or --step {duration_s / n:.6g}")
         # a NumPy floating-point problem in a Python block (overflow, 0/0) is an error naming it,
         # not a warning on stderr beside garbage (compiled kernels give inf / NaN: the finite check)
         with np.errstate(over="raise", divide="raise", invalid="raise"):

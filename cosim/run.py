@@ -71,7 +71,7 @@ def run(scenario: Scenario, overrides=None, step_s=None, algorithm=None, record=
     component has a kernel (:mod:`cosim.kernel`) and the Python master otherwise;
     ``"compiled"`` or ``"python"`` force one."""
     return _simulate(scenario, scenario.build(overrides), step_s, algorithm, record, t0, states, progress,
-                     engine)[0]
+                     engine, overrides)[0]
 
 
 def make_master(system, step_s: float, algorithm: str, coupling: dict, engine: str = "auto"):
@@ -103,11 +103,11 @@ def run_batch(scenario: Scenario, variants: list[dict], step_s=None, algorithm=N
         raise ConfigError("run_batch: every variant must override the same parameters, in the same order")
     overrides = {k: np.array([float(v[k]) for v in variants]) for k in keys}
     return _simulate(scenario, scenario.build(overrides, batch_shape=(len(variants),)), step_s, algorithm, record,
-                     engine=engine)
+                     engine=engine, overrides=overrides)
 
 
 def _simulate(scenario, system, step_s, algorithm, record, t0=0.0, states=None, progress=None,
-              engine=None) -> list[RunResult]:
+              engine=None, overrides=None) -> list[RunResult]:
     """Run the system; one RunResult per variant (one for an unbatched system)."""
     h = step_s or scenario.macro_step_s
     master, note = make_master(system, h, algorithm or scenario.algorithm, scenario.coupling,
@@ -119,11 +119,11 @@ def _simulate(scenario, system, step_s, algorithm, record, t0=0.0, states=None, 
                on_start=lambda m: start.extend(ledger.snapshots(m)), t0=t0, states=states, progress=progress)
     ends = ledger.snapshots(master)
     variants = [None] if not system.batch_shape else range(len(ends))
-    return [_result(scenario, master, recording, start_k, end_k, k, note)
+    return [_result(scenario, master, recording, start_k, end_k, k, note, overrides)
             for recording, start_k, end_k, k in zip(master.recordings, start, ends, variants)]
 
 
-def _result(scenario, master, recording, start, end, variant, note="") -> RunResult:
+def _result(scenario, master, recording, start, end, variant, note="", overrides=None) -> RunResult:
     """The ledger, balance and metrics of one (variant of a) finished run."""
     system, series = master.system, recording.series
     balance = ledger.balance(system, start, end)
@@ -134,21 +134,26 @@ def _result(scenario, master, recording, start, end, variant, note="") -> RunRes
     figures.update(autonomy_metrics(table, figures, series, system.stepping_order, scenario.duration_s))
     engine = "compiled" if type(master) is not Master else "python"
     return RunResult(scenario, master.algorithm, master.h, series, balance, figures, master.steps, master.wall_time_s,
-                     table, parameter_rows(scenario, system, variant), system, variant, engine, note, recording)
+                     table, parameter_rows(scenario, system, variant, overrides), system, variant, engine, note,
+                     recording)
 
 
-def parameter_rows(scenario: Scenario, system, variant: int | None = None) -> list[tuple]:
+def parameter_rows(scenario: Scenario, system, variant: int | None = None, overrides=None) -> list[tuple]:
     """Every parameter's value with its unit and description (of the ``variant``-th
-    variant of a batched system); a named parameter set's source is given for the
-    parameters it set."""
-    rows = []
+    variant of a batched system) and where the value came from, the last word winning:
+    an override (``--set``, a sweep or batch variant), the scenario file, a named
+    parameter set (with its source), else the block's default."""
+    rows, overridden = [], set(overrides or {})
     for name, comp in system.components.items():
         spec = scenario.components.get(name, {})
         chosen = comp.parameter_sets.get(spec.get("parameter_set"), {}) if hasattr(comp, "parameter_sets") else {}
 
         def provenance(par):
-            source = f"; set {spec['parameter_set']!r}: {chosen['source']}" if par in chosen else ""
-            return source + ("; scenario value" if par in spec.get("parameters", {}) else "")
+            if f"{name}.{par}" in overridden:
+                return "; override (--set, sweep or batch variant)"
+            if par in spec.get("parameters", {}):
+                return "; scenario value"
+            return f"; set {spec['parameter_set']!r}: {chosen['source']}" if par in chosen else ""
 
         for par in comp.names("parameter"):
             var = comp.variable(par)

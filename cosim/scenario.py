@@ -114,9 +114,11 @@ class Scenario:
         steps = math.floor(end_s / self.macro_step_s + 1e-9)
         if steps < 1:
             raise ConfigError(f"profile {ref}: {end_s:g} s is shorter than the macro step {self.macro_step_s:g} s")
+        label = Path(ref).stem if Path(ref).suffix else ref
         return dataclasses.replace(self, components={**self.components, "wheel": wheel},
-                                   duration_s=steps * self.macro_step_s,
-                                   description=f"{self.description} [profile: {ref}]".strip())
+                                   duration_s=steps * self.macro_step_s, name=f"{self.name}_{label}",
+                                   description=f"driving profile {ref} through the drive loop, in place of "
+                                               f"{self.name}'s wheel (the rest as in: {self.description})")
 
 
 def load(ref: str | None) -> Scenario:

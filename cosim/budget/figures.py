@@ -53,12 +53,18 @@ def harvested_power_vs_speed(series, n_bins=20):
 
 
 def plot_power_vs_speed(series, ax):
+    """The harvest by wheel speed: the energy [mJ] the generator delivered while |wheel speed|
+    was in each bin (mean power x time in the bin).  A transient run's harvest comes from its
+    speed changes, so this says where the energy came from, not a steady-state P(speed)."""
     binned = harvested_power_vs_speed(series)
     if binned is None:
         return False
     centres, mean_power, share = binned
-    ax.bar(centres, mean_power * 1e6, width=0.9 * (centres[1] - centres[0]) if len(centres) > 1 else 1.0)
+    duration = float(series.index[-1] - series.index[0])
+    width = 0.9 * (centres[1] - centres[0]) if len(centres) > 1 else 1.0
+    ax.bar(centres, mean_power * share * duration * 1e3, width=width)
     ax.set_xlabel("|wheel speed| [rad/s]")
-    ax.set_ylabel("mean harvested power [uW]")
+    ax.set_ylabel("harvested energy [mJ]")
+    ax.set_title("energy harvested while the wheel turned at each speed", fontsize=9)
     ax.grid(alpha=0.3)
     return True

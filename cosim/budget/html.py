@@ -57,6 +57,23 @@ def _img(uri, alt) -> str:
     return f'<p><img alt="{html.escape(alt)}" src="{uri}" style="max-width:100%"></p>'
 
 
+BALANCE_LABELS = {
+    "input_J": "energy in (work of the drive on the harvester)",
+    "sources_J": "energy drawn on (input + storage released)",
+    "losses_J": "losses",
+    "stored_change_J": "change of the stored energy",
+    "delivered_J": "delivered to the end load",
+    "residual_J": "residual = in - losses - stored - delivered",
+    "coupling_J": "of which: coupling error at the bonds",
+    "unexplained_J": "of which: the blocks' integration error",
+}
+
+
+def _balance_rows(balance: dict) -> list[tuple]:
+    """The energy balance in mJ with words for its terms (the ledger table's unit)."""
+    return [(label, balance[key] * 1e3) for key, label in BALANCE_LABELS.items() if key in balance]
+
+
 def _accuracy(accuracy) -> list[str]:
     """The run's own accuracy check, loud when it found a problem."""
     relative = accuracy["relative_residual"]
@@ -81,7 +98,7 @@ def run_report(result) -> str:
              *_accuracy(s["accuracy"]),
              "<h2>Energy budget</h2>",
              _img(figure_png(lambda fig: plot_sankey(table, fig.add_subplot(111)), (10, 6)), "Sankey diagram"),
-             _table([(k, v) for k, v in bal.items() if not isinstance(v, dict)], ["quantity", "value"], ["value"]),
+             _table(_balance_rows(bal), ["quantity", "energy [mJ]"], ["energy [mJ]"]),
              _table([(c, k, m, e * 1e3, sh) for c, k, m, e, sh in table.itertuples(index=False)],
                     ["component", "kind", "mechanism", "energy [mJ]", "share of input"],
                     ["energy [mJ]", "share of input"]),
@@ -93,9 +110,10 @@ def run_report(result) -> str:
                                                           result.recording.maximum), (9, 1.6 * len(columns))),
                        "time series")]
     if harvested_power_vs_speed(result.series) is not None:
-        parts += ["<h2>Harvested power vs. wheel speed</h2>",
+        parts += ["<h2>Harvest by wheel speed</h2><p>The energy delivered while the wheel turned at each speed "
+                  "(not a steady-state characteristic: a transient run harvests from its speed changes).</p>",
                   _img(figure_png(lambda f: plot_power_vs_speed(result.series, f.add_subplot(111)), (7, 3.5)),
-                       "harvested power vs wheel speed")]
+                       "harvested energy by wheel speed")]
     parts += ["<h2>Parameters</h2>",
               _table(result.parameters, ["component", "parameter", "value", "unit", "description / source"],
                      ["value"]),

@@ -21,7 +21,7 @@ def ledger_table(balance, order) -> pd.DataFrame:
     terms = terms.sort_values(["rank"], kind="stable").drop(columns="rank")
     coupling = pd.DataFrame({"component": balance.coupling.bond, "kind": "coupling", "mechanism": "interface",
                              "energy_J": balance.coupling.energy_J})
-    residual = pd.DataFrame([{"component": "", "kind": "residual", "mechanism": "integration",
+    residual = pd.DataFrame([{"component": "(all blocks)", "kind": "residual", "mechanism": "integration",
                               "energy_J": balance.residual_J - balance.coupling_J}])
     table = pd.concat([terms, coupling, residual], ignore_index=True)
     table["share"] = table.energy_J / balance.input_J if balance.input_J else float("nan")

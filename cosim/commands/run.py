@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import sys
 import tempfile
 from pathlib import Path
@@ -19,6 +20,7 @@ def register(sub):
     run.add_argument("--out", type=Path, help="output folder (default ./results/<scenario>)")
     run.add_argument("--set", action="append", metavar="COMPONENT.PARAM=VALUE", help="override a parameter")
     run.add_argument("--step", type=float, metavar="SECONDS", help="macro step [s]")
+    run.add_argument("--duration", type=float, metavar="SECONDS", help="simulated time [s] (default: the scenario's)")
     run.add_argument("--algorithm", choices=ALGORITHMS, help="coupling algorithm")
     run.add_argument("--profile", metavar="FILE_OR_CYCLE",
                      help="drive the scenario's wheel along a GPS trace or standard cycle (duration: the profile's)")
@@ -46,6 +48,10 @@ def _command(args, stack) -> int:
         scenario = as_fmus(scenario, args.as_fmu, stack)
     if args.step is not None and not args.step > 0:
         raise ConfigError(f"--step must be > 0 s, got {args.step}")
+    if args.duration is not None:
+        if not 0 < args.duration < float("inf"):
+            raise ConfigError(f"--duration must be a finite number > 0 s, got {args.duration}")
+        scenario = dataclasses.replace(scenario, duration_s=args.duration)
     out = args.out or Path("results") / scenario.name
     check_output_folder(out)  # before hours of simulation, not after
     with progress_bar(f"{scenario.name}", "step") as progress:
