@@ -167,7 +167,10 @@ class Block:
                     raise ConfigError(f"{self.name}.{key} is text ({self.text_parameters[key]}), got {value!r}")
                 self.text[key] = value
             elif key in self.params:
-                self.params[key] = self._array(value)
+                try:
+                    self.params[key] = self._array(value)
+                except (TypeError, ValueError):
+                    raise ConfigError(f"{self.name}.{key} must be a number, got {value!r}") from None
             else:
                 raise ConfigError(f"component {self.name!r} has no parameter {key!r}; "
                                   f"valid: {', '.join(sorted([*self.params, *self.text]))}")

@@ -124,8 +124,9 @@ class FMUBlock:
             else:
                 start = float(v._python_type(v.start))
             unit = v.unit or (v.declaredType.unit if v.declaredType is not None else None) or "1"
+            declared = self._declared(n)
             self._vars[n] = Variable(n, v.causality, unit, start, v.description or "", variability, depends_on,
-                                     self._declared_limit(n))
+                                     getattr(declared, "limit", None), getattr(declared, "optional", False))
 
         self._strings = {v.name: v for v in md.modelVariables
                          if v.causality == "parameter" and v.type == "String" and not v.dimensions}
@@ -143,10 +144,10 @@ class FMUBlock:
 
     # -- declarations ----------------------------------------------------
 
-    def _declared_limit(self, name):
-        """The divergence limit the FMU's cosim block class declares for ``name`` (None for others)."""
-        declared = {v.name: v for v in getattr(self._block_class, "variables", ())}.get(name)
-        return getattr(declared, "limit", None)
+    def _declared(self, name):
+        """The declaration of ``name`` in the FMU's cosim block class (its divergence limit, whether
+        an input is optional), None for an FMU of another origin."""
+        return {v.name: v for v in getattr(self._block_class, "variables", ())}.get(name)
     def variable(self, name: str) -> Variable:
         try:
             return self._vars[name]

@@ -100,17 +100,18 @@ class Scenario:
             components[name] = {**spec, "type": str(path)}
         return dataclasses.replace(self, components=components)
 
-    def with_profile(self, ref: str) -> "Scenario":
+    def with_profile(self, ref: str, options: str = "") -> "Scenario":
         """A copy whose component ``wheel`` replays the driving profile ``ref`` (a trace
         file or a standard cycle name) through the drive loop, keeping the wheel
         parameters a profile wheel has; duration_s becomes the profile's duration
-        rounded down to the macro step."""
+        rounded down to the macro step.  ``options`` says how to read it (the profile
+        wheel's ``profile_options``: CSV columns, speed unit, format, cleaning)."""
         from .components.wheel.profile import profile_wheel
 
         if "wheel" not in self.components:
             raise ConfigError(f"{self.source}: --profile replaces the component named 'wheel'; "
                               f"components: {', '.join(self.components)}")
-        wheel, end_s = profile_wheel(ref, self.components["wheel"])
+        wheel, end_s = profile_wheel(ref, self.components["wheel"], options)
         steps = math.floor(end_s / self.macro_step_s + 1e-9)
         if steps < 1:
             raise ConfigError(f"profile {ref}: {end_s:g} s is shorter than the macro step {self.macro_step_s:g} s")

@@ -10,17 +10,33 @@ points together as one NumPy batch (:func:`cosim.run.run_batch`): for a
 scalar-heavy chain a batch of 256 costs about what 5 single runs do.  Each run gives one row: the varied
 values, every scalar metric, the energy balance [J], the run's status and
 wall time [s].  A failed run is a row with its error, never the sweep's end.
+
+Rows are kept as they finish (:class:`PartialRows`): each finished task's rows
+are appended, flushed and fsynced, by the client alone, to a JSON-lines file
+next to the output folder (``<out>.partial.jsonl``), one line per grid point
+with its index in the grid.  A killed sweep keeps every finished row there, and
+resuming it runs only the grid points that have no row yet.  A task whose
+worker dies is run again by Dask on another worker (a task has no side effect:
+its rows are written by the client, once per grid point), so a lost worker
+neither loses rows nor duplicates them.
 """
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import itertools
+import json
 import math
+import os
+import re
 import time
+from collections import Counter
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from .errors import ConfigError
+from .errors import ConfigError, SimulationError
 
 BALANCE_KEYS = ("input_J", "losses_J", "stored_change_J", "delivered_J", "residual_J", "relative_residual",
                 "coupling_J")
@@ -32,12 +48,12 @@ def parse_values(key: str, text: str) -> list[float]:
     try:
         if ":" in text:
             start, stop, count = text.split(":")
-            if int(count) < 1 or int(count) != float(count):
+            if float(count) < 1 or int(float(count)) != float(count):
                 raise ValueError
-            values = list(np.linspace(float(start), float(stop), int(count)))
+            values = list(np.linspace(float(start), float(stop), int(float(count))))
         else:
             values = [float(v) for v in text.split(",")]
-    except ValueError:
+    except (ValueError, OverflowError):
         raise ConfigError(f"--vary {key}={text}: expected V1,V2,... or START:STOP:N (N a whole number >= 1)") from None
     if not all(math.isfinite(v) for v in values):
         raise ConfigError(f"--vary {key}={text}: values must be finite numbers")
@@ -91,8 +107,14 @@ def run_chunk(scenario, points: list[dict], fixed: dict | None = None, step_s=No
     rows = []
     for point, result in zip(points, results):
         balance = result.balance.as_dict()
+        accuracy = getattr(result, "accuracy", None)
+        status, error = "ok", ""
+        if accuracy is not None and accuracy.status == "fail":  # its numbers are kept, never counted as ok
+            status, error = "inaccurate", f"InaccurateError: {accuracy.messages[0] if accuracy.messages else ''}"
         rows.append({**point, **{k: v for k, v in result.metrics.items() if isinstance(v, (int, float, str))},
-                     **{k: balance[k] for k in BALANCE_KEYS}, "status": "ok", "error": "", "wall_time_s": wall})
+                     **{k: balance[k] for k in BALANCE_KEYS},
+                     **({"accuracy": accuracy.status} if accuracy is not None else {}),
+                     "status": status, "error": error, "wall_time_s": wall})
     return rows
 
 
@@ -117,26 +139,170 @@ def _closing(close, cluster):
 
 
 def run_sweep(scenario, vary: dict, fixed: dict | None = None, jobs: int = 2, scheduler: str | None = None,
-              step_s=None, progress: bool = True, batch: int = 1) -> pd.DataFrame:
+              step_s=None, progress: bool = True, batch: int = 1, partial: "PartialRows | None" = None
+              ) -> pd.DataFrame:
     """Run the grid of ``vary`` on Dask, ``batch`` points per task stepped together
-    (one NumPy batch); rows in grid order."""
+    (one NumPy batch); rows in grid order.  With ``partial`` every finished task's
+    rows are appended to it at once, and the grid points it already holds are
+    not run again (a resumed sweep).  A task that Dask gives up on (its workers
+    kept dying) raises :class:`SimulationError` once every other task is done:
+    its points are missing, the others kept in ``partial``."""
     from dask.distributed import as_completed
     from tqdm import tqdm
 
     if batch < 1:
         raise ConfigError(f"--batch must be >= 1, got {batch}")
     points = grid(vary)
-    chunks = [points[i:i + batch] for i in range(0, len(points), batch)]
-    dask_client = client(jobs, scheduler)
-    try:
-        futures = [dask_client.submit(run_chunk, scenario, chunk, fixed, step_s, pure=False) for chunk in chunks]
-        index = {f.key: i for i, f in enumerate(futures)}
-        rows = [None] * len(chunks)
-        for future in tqdm(as_completed(futures), total=len(futures), disable=not progress, unit="task"):
-            rows[index[future.key]] = future.result()
-    finally:
-        dask_client.close()
-    return pd.DataFrame([row for chunk in rows for row in chunk])
+    done = partial.rows if partial is not None else {}
+    todo = [i for i in range(len(points)) if i not in done]
+    chunks = [todo[i:i + batch] for i in range(0, len(todo), batch)]
+    rows = dict(done)
+    lost = []
+    if chunks:
+        dask_client = client(jobs, scheduler)
+        try:
+            futures = [dask_client.submit(run_chunk, scenario, [points[i] for i in chunk], fixed, step_s, pure=False)
+                       for chunk in chunks]
+            index = {f.key: chunk for f, chunk in zip(futures, chunks)}
+            for future in tqdm(as_completed(futures), total=len(futures), disable=not progress, unit="task"):
+                chunk = index[future.key]
+                try:
+                    finished = future.result()
+                except Exception as exc:  # Dask gave up on the task (e.g. KilledWorker): its points are missing
+                    lost.append((chunk, f"{type(exc).__name__}: {exc}"))
+                    continue
+                fresh = {i: row for i, row in zip(chunk, finished) if i not in rows}
+                rows.update(fresh)
+                if partial is not None:
+                    partial.append(fresh)
+        finally:
+            dask_client.close()
+    if lost:
+        count = sum(len(chunk) for chunk, _ in lost)
+        kept = f"; the {len(rows)} finished rows are kept in {partial.path}, --resume runs the missing points" \
+            if partial is not None else ""
+        raise SimulationError(f"{count} of {len(points)} sweep points were lost ({lost[0][1]}){kept}")
+    return pd.DataFrame([rows[i] for i in range(len(points))])
+
+
+def failure_reasons(table: pd.DataFrame) -> list[tuple[int, str]]:
+    """The failed rows' errors grouped by reason (numbers aside), most frequent first:
+    ``[(count, first error of that reason), ...]``."""
+    failed = table[table["status"] != "ok"]["error"].fillna("").astype(str)
+    groups, first = Counter(), {}
+    for error in failed:
+        reason = re.sub(r"(?<![\w.])[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?", "#", error)
+        groups[reason] += 1
+        first.setdefault(reason, error or "(no error message)")
+    return [(count, first[reason]) for reason, count in groups.most_common()]
+
+
+PARTIAL_FORMAT = "cosim-sweep-partial/1"
+
+
+def partial_path(out: Path) -> Path:
+    """Where the rows of the sweep writing ``out`` are kept until it is complete."""
+    out = Path(out)
+    if out.name in ("", "..", "."):
+        out = out.resolve()
+    return out.with_name(f"{out.name}.partial.jsonl")
+
+
+def sweep_fingerprint(scenario, vary: dict, fixed: dict | None, step_s) -> dict:
+    """What a partial file must have been written for, to be resumed: the grid,
+    the fixed overrides, the step and the scenario's content (not where it was read from)."""
+    content = {k: v for k, v in dataclasses.asdict(scenario).items() if k != "source"}
+    digest = hashlib.sha256(json.dumps(content, sort_keys=True, default=str).encode()).hexdigest()[:16]
+    return {"scenario": scenario.name, "scenario_sha256": digest, "vary": vary, "fixed": fixed or {},
+            "step_s": step_s}
+
+
+class PartialRows:
+    """The finished rows of a sweep in a JSON-lines file: a header line (the sweep's
+    fingerprint), then one line per grid point ``{"point": i, "row": {...}}``,
+    appended, flushed and fsynced as tasks finish.  A line cut short by a kill is
+    dropped on resume (that point runs again); a point is never written twice."""
+
+    def __init__(self, path: Path, fingerprint: dict, rows: dict[int, dict] | None = None):
+        self.path, self.fingerprint, self.rows = Path(path), fingerprint, dict(rows or {})
+        self._handle = None
+
+    @classmethod
+    def start(cls, path: Path, fingerprint: dict, resume: bool, option: str = "--resume") -> "PartialRows":
+        """The partial rows at ``path``: none for a new sweep (the file must not exist:
+        cosim never writes over a file, and an earlier sweep's rows are kept until
+        resumed or removed), those of an earlier run of the same sweep with ``resume``."""
+        path = Path(path)
+        if not (path.exists() or path.is_symlink()):
+            return cls(path, fingerprint)
+        header, rows, _ = cls._read(path)
+        if header is None:
+            raise ConfigError(f"{path}: exists and is not a partial sweep of cosim's; move it away, "
+                              f"cosim never writes over other files")
+        if not resume:
+            raise ConfigError(f"{path}: holds {len(rows)} finished rows of an earlier sweep; add --resume to run "
+                              f"only the missing points, or remove the file to start again")
+        if header.get("sweep") != json.loads(json.dumps(fingerprint)):
+            raise ConfigError(f"{option}: {path} was written by another sweep (scenario, --vary, --set or --step "
+                              f"differ); remove it to start again")
+        return cls(path, fingerprint, rows)
+
+    @staticmethod
+    def _read(path: Path):
+        """(header or None if not ours, {point: row}, byte length of the complete lines)."""
+        try:
+            data = path.read_bytes() if path.is_file() and not path.is_symlink() else b""
+        except OSError as exc:
+            raise ConfigError(f"{path}: cannot read ({exc.strerror or exc})") from None
+        lines, good, rows, header = data.split(b"\n"), 0, {}, None
+        for number, line in enumerate(lines[:-1]):  # the last piece has no newline: cut short, or empty
+            try:
+                record = json.loads(line)
+            except ValueError:
+                break
+            if number == 0:
+                if not isinstance(record, dict) or record.get("format") != PARTIAL_FORMAT:
+                    return None, {}, 0
+                header = record
+            elif isinstance(record, dict) and isinstance(record.get("point"), int) and isinstance(record.get("row"), dict):
+                rows.setdefault(record["point"], record["row"])
+            else:
+                break
+            good += len(line) + 1
+        return header, rows, good
+
+    def append(self, rows: dict[int, dict]):
+        """Append the rows of grid points not yet written, durably."""
+        fresh = {i: row for i, row in rows.items() if i not in self.rows}
+        if self._handle is None:
+            self._open()
+        for i, row in fresh.items():
+            self._handle.write(json.dumps({"point": i, "row": row}) + "\n")
+            self.rows[i] = row
+        self._handle.flush()
+        os.fsync(self._handle.fileno())
+
+    def _open(self):
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        if self.path.exists():
+            _, _, good = self._read(self.path)
+            self._handle = open(self.path, "r+", encoding="utf-8")
+            self._handle.truncate(good)  # a line cut short by a kill
+            self._handle.seek(good)
+        else:
+            self._handle = open(self.path, "x", encoding="utf-8")
+            self._handle.write(json.dumps({"format": PARTIAL_FORMAT, "sweep": self.fingerprint}) + "\n")
+
+    def close(self):
+        if self._handle is not None:
+            self._handle.close()
+            self._handle = None
+
+    def remove(self):
+        """The sweep is complete and written: its partial rows are no longer needed."""
+        self.close()
+        if self.path.is_file():
+            self.path.unlink()
 
 
 def plot(table: pd.DataFrame, key: str, metric: str, path):

@@ -13,6 +13,7 @@ import pytest
 from cosim import scenario
 from cosim.budget.figures import harvested_power_vs_speed
 from cosim.budget.sankey import sankey_flows
+from conftest import short_toml
 from cosim.cli import main
 from cosim.run import run
 
@@ -96,8 +97,7 @@ def chromium_text(html_file: Path, tmp_path) -> str:
 
 
 def test_run_report_renders_in_headless_chromium(tmp_path):
-    source = (ROOT / "scenarios" / "thesis_transient.toml").read_text().replace("duration_s = 20.0", "duration_s = 0.5")
-    (tmp_path / "short.toml").write_text(source)
+    short_toml(tmp_path / "short.toml", 0.5, ROOT / "scenarios" / "thesis_transient.toml")
     assert main(["run", str(tmp_path / "short.toml"), "--out", str(tmp_path / "run")]) == 0
     report = tmp_path / "run" / "report.html"
     dom = chromium_text(report, tmp_path)
@@ -111,8 +111,7 @@ def test_run_report_renders_in_headless_chromium(tmp_path):
 
 
 def test_comparison_report_lists_every_run(tmp_path):
-    source = (ROOT / "scenarios" / "thesis_transient.toml").read_text().replace("duration_s = 20.0", "duration_s = 0.3")
-    (tmp_path / "short.toml").write_text(source)
+    short_toml(tmp_path / "short.toml", 0.3, ROOT / "scenarios" / "thesis_transient.toml")
     outs = []
     for r in ("59", "200"):
         out = tmp_path / f"load{r}"

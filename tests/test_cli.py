@@ -1,7 +1,6 @@
 """The command line: outputs of a short run, option handling, exit codes."""
 from __future__ import annotations
 
-import importlib.resources
 import json
 import math
 import re
@@ -12,9 +11,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from conftest import DEFAULT_TOML as DEFAULT
+from conftest import short_toml
 from cosim.cli import main
-
-DEFAULT = (importlib.resources.files("cosim.scenarios") / "thesis_transient.toml").read_text()
 
 BLOWUP_PY = '''
 import numpy as np
@@ -45,19 +44,10 @@ type = "blowup.py:BlowUp"
 
 
 def short_scenario(folder, duration="0.2", **replace):
-    text = DEFAULT.replace("duration_s = 20.0", f"duration_s = {duration}")
-    assert text != DEFAULT
-    for old, new in replace.items():
-        assert old in text
-        text = text.replace(old, new)
-    path = folder / "short.toml"
-    path.write_text(text)
-    return path
+    return short_toml(folder / "short.toml", duration, **replace)
 
 
-@pytest.fixture(autouse=True)
-def in_tmp(tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)  # a default ./results folder would land here
+pytestmark = pytest.mark.usefixtures("in_tmp")  # a default ./results folder would land in the test's tmp folder
 
 
 def run_cli(*args):
@@ -186,9 +176,9 @@ def _user_error_cases(tmp_path):
     no_head = tmp_path / "nohead.toml"
     no_head.write_text(DEFAULT.replace("[scenario]", "[scenaria]"))
     negative = tmp_path / "negative.toml"
-    negative.write_text(DEFAULT.replace("duration_s = 20.0", "duration_s = -1.0"))
+    short_toml(negative, "-1.0")
     infinite = tmp_path / "infinite.toml"
-    infinite.write_text(DEFAULT.replace("duration_s = 20.0", "duration_s = inf"))
+    short_toml(infinite, "inf")
     return {
         "missing file": ([tmp_path / "nope.toml"], r"nope\.toml: scenario file not found"),
         "unknown built-in": (["no_such_scenario"], r"no scenario file or built-in scenario named 'no_such_scenario'"),
@@ -271,7 +261,7 @@ def test_user_error_exits_2_as_a_subprocess(tmp_path):
 def test_progress_bar_only_on_a_terminal(tmp_path, capsys, monkeypatch):
     """A long run shows a tqdm bar on stderr when stderr is a terminal; logs get none."""
     scenario = tmp_path / "short.toml"
-    scenario.write_text(DEFAULT.replace("duration_s = 20.0", "duration_s = 0.2"))
+    short_toml(scenario, 0.2)
     assert main(["run", str(scenario), "--out", str(tmp_path / "a")]) == 0
     assert capsys.readouterr().err == ""
     monkeypatch.setattr(sys.stderr, "isatty", lambda: True)

@@ -9,6 +9,7 @@ import pytest
 from cosim import scenario
 from cosim.cli import main
 from cosim.errors import ConfigError
+from conftest import with_duration
 
 DEFAULT = (importlib.resources.files("cosim.scenarios") / "thesis_transient.toml").read_text()
 
@@ -26,7 +27,7 @@ def test_dropping_load_to_generator_is_an_error_not_a_short_circuit():
 
 def test_the_message_says_how_to_set_a_constant(tmp_path, capsys):
     path = tmp_path / "open.toml"
-    path.write_text(DEFAULT.replace('  "load -> generator",\n', "").replace("duration_s = 20.0", "duration_s = 0.01"))
+    path.write_text(with_duration(DEFAULT.replace('  "load -> generator",\n', ""), 0.01))
     assert main(["run", str(path), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1

@@ -284,10 +284,10 @@ def test_profile_is_a_text_parameter(tmp_path):
     from cosim.fmu import FMUBlock
 
     fmu = FMUBlock(build_fmu(ProfileDrive, tmp_path), "w")
-    assert fmu.text == {"profile": ""} and "cycle" in fmu.text_parameters["profile"]
+    assert fmu.text == {"profile": "", "profile_options": ""} and "cycle" in fmu.text_parameters["profile"]
     fmu.set_parameters({"profile": "us06"})
     fmu.initialize(0.0)
-    assert fmu.text == {"profile": "us06"}
+    assert fmu.text == {"profile": "us06", "profile_options": ""}
     with pytest.raises(ConfigError, match="fixed parameter"):
         fmu.set_parameters({"profile": "wltc_class3b"})
     fmu.terminate()

@@ -2,7 +2,6 @@
 with fmpy.simulate_fmu like their blocks, and an all-FMU run equals the in-process run."""
 from __future__ import annotations
 
-import importlib.resources
 from pathlib import Path
 
 import fmpy
@@ -11,6 +10,7 @@ import pandas as pd
 import pytest
 from fmpy.validation import validate_fmu
 
+from conftest import short_toml
 from cosim import scenario
 from cosim.cli import main
 from cosim.export.fmu import COMPONENTS
@@ -20,7 +20,6 @@ from cosim.run import run
 VERSIONS = (3, 2)
 H = 1e-3
 N_STEPS = 60
-DEFAULT = (importlib.resources.files("cosim.scenarios") / "thesis_transient.toml").read_text()
 
 
 @pytest.fixture(scope="session")
@@ -132,7 +131,7 @@ def test_fmu_alone_matches_block(exported, name, v):
 def test_all_fmu_run_equals_in_process(tmp_path):
     """``run --as-fmu all`` and the in-process run of the default chain (0.3 s) agree to 1e-9."""
     scenario = tmp_path / "short.toml"
-    scenario.write_text(DEFAULT.replace("duration_s = 20.0", "duration_s = 0.3"))
+    short_toml(scenario, 0.3)
     assert main(["run", str(scenario), "--out", str(tmp_path / "blocks")]) == 0
     assert main(["run", str(scenario), "--as-fmu", "all", "--out", str(tmp_path / "fmus")]) == 0
     blocks = pd.read_csv(tmp_path / "blocks" / "timeseries.csv", index_col=0)
@@ -150,7 +149,7 @@ def test_all_fmu_run_equals_in_process(tmp_path):
 
 def test_as_fmu_some_and_errors(tmp_path, capsys):
     scenario = tmp_path / "short.toml"
-    scenario.write_text(DEFAULT.replace("duration_s = 20.0", "duration_s = 0.05"))
+    short_toml(scenario, 0.05)
     assert main(["run", str(scenario), "--as-fmu", "generator,load", "--out", str(tmp_path / "mixed")]) == 0
     assert main(["run", str(scenario), "--out", str(tmp_path / "blocks")]) == 0
     mixed = pd.read_csv(tmp_path / "mixed" / "timeseries.csv", index_col=0)

@@ -16,9 +16,8 @@ import pytest
 fmpy = pytest.importorskip("fmpy")
 from fmpy.validation import validate_fmu  # noqa: E402
 
-from cosim.block import Block, inp, out  # noqa: E402
 from cosim.errors import ConfigError, SimulationError  # noqa: E402
-from cosim.export.fmu import COMPONENTS, build_fmu, si_unit  # noqa: E402
+from cosim.export.fmu import COMPONENTS, si_unit  # noqa: E402
 from cosim.fmu import FMUBlock, load_fmu  # noqa: E402
 
 VERSIONS = (3, 2)
@@ -26,27 +25,7 @@ H = 1e-3
 N_STEPS = 200
 
 
-class ExplodingBlock(Block):
-    """Test block whose step fails once its input exceeds 1."""
-
-    variables = (inp("u", "1", "trigger"), out("y", "1", "echo of u", ("u",)))
-
-    def outputs(self):
-        return {"y": self.inputs["u"] + 0.0}
-
-    def advance(self, t, h):
-        if self.inputs["u"] > 1:
-            raise SimulationError(f"u = {float(self.inputs['u'])} > 1")
-
-
-@pytest.fixture(scope="session")
-def fmus(tmp_path_factory):
-    """Every FMU the tests use, built once: {(key, fmi_version): path}."""
-    root = tmp_path_factory.mktemp("fmus")
-    blocks = {"generator": COMPONENTS["generator"], "load": COMPONENTS["load"],
-              "wheel": COMPONENTS["wheel"], "exploding": ExplodingBlock}
-    return {(key, v): build_fmu(cls, root / f"fmi{v}", fmi_version=v)
-            for key, cls in blocks.items() for v in VERSIONS}
+# ExplodingBlock (tests/fmu_blocks.py) and the session's FMUs: the fixture ``fmus`` of conftest.py
 
 
 # -- input sequences (a varying shaft speed and voltage / current) ------------
@@ -153,7 +132,7 @@ def test_exported_fmu_names_its_block_class(fmus, v, tmp_path):
     without it (another tool's FMU, or a class outside cosim) there are none."""
     from cosim.components.electrical.capacitor import Capacitor
 
-    path = build_fmu(Capacitor, tmp_path, fmi_version=v)
+    path = fmus["capacitor", v]  # built once per session (conftest.py)
     annotated = FMUBlock(path, "storage")
     assert annotated.metric_variables == ("voltage_V",)
     series = pd.DataFrame({"voltage_V": [0.5, 1.25]}, index=[0.0, 1.0])

@@ -22,7 +22,6 @@ at t + h are consistent (docs/coupling.md).  Hence:
 from __future__ import annotations
 
 import dataclasses
-import importlib.resources
 import time
 from pathlib import Path
 
@@ -34,11 +33,11 @@ from libcosimpy.CosimExecution import CosimExecution
 from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
 from libcosimpy.CosimObserver import CosimObserver
 
+from conftest import short_toml
 from cosim import scenario as scenarios
 from cosim.export.ssp import open_ssp, write_ssp
 from cosim.master import Master
 
-DEFAULT = (importlib.resources.files("cosim.scenarios") / "thesis_transient.toml").read_text()
 ELECTRICAL = Path(__file__).resolve().parents[1] / "scenarios" / "chain_active_supercap_tpms.toml"
 DURATION = 0.2
 H = 1e-3
@@ -89,7 +88,7 @@ def largest_relative_difference(a: pd.DataFrame, b: pd.DataFrame) -> pd.Series:
 def chain_ssp(folder, generator_parameters=None):
     """The default chain (DURATION s) as an FMI 2.0 SSP, optionally with other generator parameters."""
     source = folder / "short.toml"
-    source.write_text(DEFAULT.replace("duration_s = 20.0", f"duration_s = {DURATION}"))
+    short_toml(source, DURATION)
     scenario = scenarios.load(str(source))
     if generator_parameters:
         scenario.components["generator"]["parameters"] = generator_parameters

@@ -11,13 +11,14 @@ import pytest
 
 from cosim.cli import main
 from cosim.commands.common import MANIFEST
+from conftest import with_duration
 
 DEFAULT = (importlib.resources.files("cosim.scenarios") / "thesis_transient.toml").read_text()
 
 
 def tiny_scenario(folder: Path) -> Path:
     path = folder / "tiny.toml"
-    path.write_text(DEFAULT.replace("duration_s = 20.0", "duration_s = 0.05"))
+    path.write_text(with_duration(DEFAULT, 0.05))
     return path
 
 

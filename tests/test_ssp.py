@@ -3,8 +3,6 @@ the SSD follows the normative SSP 1.0 schemas, an SSP runs like its scenario, an
 written by hand (another tool's style) runs too, and broken archives are one-line errors."""
 from __future__ import annotations
 
-import importlib.resources
-import re
 import shutil
 import zipfile
 from pathlib import Path
@@ -17,20 +15,20 @@ import pytest
 import xmlschema
 from pyssp_standard.standard import ModelicaStandard  # ships the normative SSP 1.0 XSDs
 
+from conftest import short_toml
 from cosim import scenario as scenarios
 from cosim.cli import main
 from cosim.errors import ConfigError
 from cosim.export.ssp import NS, load_ssp, open_ssp
 from cosim.run import run
 
-DEFAULT = (importlib.resources.files("cosim.scenarios") / "thesis_transient.toml").read_text()
 DURATION = 0.2
 
 
 @pytest.fixture(scope="session")
 def short_scenario(tmp_path_factory):
     path = tmp_path_factory.mktemp("scenario") / "short.toml"
-    path.write_text(DEFAULT.replace("duration_s = 20.0", f"duration_s = {DURATION}"))
+    short_toml(path, DURATION)
     return path
 
 
@@ -113,7 +111,7 @@ def test_text_parameters_and_the_electrical_chain_round_trip(tmp_path):
     follows the schemas and the archive runs like the scenario, metrics included."""
     source = Path(__file__).resolve().parents[1] / "scenarios" / "wltc_budget_pmic.toml"
     short = tmp_path / "short.toml"
-    short.write_text(re.sub(r"(?m)^duration_s = .*$", f"duration_s = {DURATION}", source.read_text()))
+    short_toml(short, DURATION, source)
     out = tmp_path / "wltc.ssp"
     assert main(["export-ssp", str(short), "--out", str(out)]) == 0
     ssd = zipfile.ZipFile(out).read("SystemStructure.ssd").decode()

@@ -94,17 +94,18 @@ def _standing_inputs(scenario: Scenario, keep, connections) -> dict:
     return tables
 
 
-def run_budget(scenario: Scenario, phases, park_step_s: float = 1.0, record=(), progress=None):
+def run_budget(scenario: Scenario, phases, park_step_s: float = 1.0, record=(), progress=None, options: str = ""):
     """Run the phases in sequence; returns (phase table, concatenated series).
     ``progress(label)``, if given, is a context manager yielding each phase's
-    ``progress(done, total)`` callback (see :func:`cosim.run.run`)."""
+    ``progress(done, total)`` callback (see :func:`cosim.run.run`); ``options``: how the
+    drives' traces are read (``profile_options`` of the profile wheel)."""
     from ..run import run
 
     keep = electrical_side(scenario)
     states, t0, rows, pieces = None, 0.0, [], []
     rows_per_phase = max(100, DEFAULT_MAX_ROWS // len(phases))  # the whole budget: ~1e5 rows
     for k, phase in enumerate(phases):
-        sc = scenario.with_profile(phase.ref) if phase.kind == "drive" else \
+        sc = scenario.with_profile(phase.ref, options) if phase.kind == "drive" else \
             parked(scenario, keep, phase.duration_s, park_step_s)
         if scenario.record_interval_s is None:
             steps = round(sc.duration_s / sc.macro_step_s)

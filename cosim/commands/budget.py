@@ -6,7 +6,8 @@ import json
 from pathlib import Path
 
 from .. import scenario as scenarios
-from .common import add_engine_options, check_output_folder, progress_bar, write_atomically, with_engine_options
+from .common import (add_engine_options, add_profile_reader_options, check_output_folder, profile_options,
+                     progress_bar, with_engine_options, write_atomically)
 
 
 def register(sub):
@@ -18,6 +19,7 @@ def register(sub):
     cmd.add_argument("--park-step", type=float, default=1.0, metavar="SECONDS", help="macro step while parked [s]")
     cmd.add_argument("--out", type=Path, help="output folder (default ./results/<scenario>_budget)")
     add_engine_options(cmd)
+    add_profile_reader_options(cmd)
     cmd.set_defaults(func=command)
 
 
@@ -29,7 +31,7 @@ def command(args) -> int:
     phases = parse_phases(args.profile, args.repeat)
     out = args.out or Path("results") / f"{scenario.name}_budget"
     check_output_folder(out)
-    table, series = run_budget(scenario, phases, park_step_s=args.park_step,
+    table, series = run_budget(scenario, phases, park_step_s=args.park_step, options=profile_options(args),
                                progress=lambda label: progress_bar(label, "step"))
     verdict = budget_verdict(table, series)
     write_atomically(out, lambda folder: _write(folder, table, series, verdict))

@@ -40,6 +40,38 @@ def add_engine_options(parser):
                         help="time between recorded rows [s] (default: at most ~100 000 rows per run)")
 
 
+READER_OPTIONS = ("time_column", "lat_column", "lon_column", "speed_column", "speed_unit")
+
+
+def add_profile_reader_options(parser):
+    """How ``--profile`` is read: the CSV reader's columns and unit, the format, cleaning thresholds."""
+    parser.add_argument("--format", choices=("gpx", "nmea", "csv", "json"), help="trace format (default: sniffed)")
+    for option in READER_OPTIONS:
+        parser.add_argument("--" + option.replace("_", "-"), help=f"CSV trace: {option.replace('_', ' ')}")
+    parser.add_argument("--clean", action="append", metavar="PARAM=VALUE",
+                        help="cleaning threshold of the trace (cosim.profiles.clean.CleanParams field; "
+                             "smooth_hz=none: no smoothing)")
+
+
+def profile_options(args) -> str:
+    """The reader options given on the command line as the profile wheel's ``profile_options`` text
+    (checked now: a bad one is named before anything runs)."""
+    from ..profiles import parse_options
+
+    items = [f"{k}={getattr(args, k)}" for k in READER_OPTIONS if getattr(args, k, None) is not None]
+    items += [f"format={args.format}"] if getattr(args, "format", None) else []
+    for item in getattr(args, "clean", None) or []:
+        if ";" in item:
+            raise ConfigError(f"--clean {item!r}: one PARAM=VALUE per --clean")
+        items.append(item)
+    text = "; ".join(items)
+    try:
+        parse_options(text)
+    except ConfigError as exc:
+        raise ConfigError(f"--clean / reader option: {exc}") from None
+    return text
+
+
 def add_accuracy_option(parser):
     parser.add_argument("--accept-inaccurate", action="store_true",
                         help="write results even when the run's energy residual exceeds 5 %% (exit 0)")

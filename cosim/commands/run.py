@@ -11,7 +11,9 @@ from pathlib import Path
 from .. import scenario as scenarios
 from ..errors import ConfigError
 from ..master import ALGORITHMS
-from .common import add_accuracy_option, add_engine_options, check_accuracy, check_output_folder, parse_set, progress_bar, write_atomically, with_engine_options
+from .common import (add_accuracy_option, add_engine_options, add_profile_reader_options, check_accuracy,
+                     check_output_folder, parse_set, profile_options, progress_bar, with_engine_options,
+                     write_atomically)
 
 
 def register(sub):
@@ -27,6 +29,7 @@ def register(sub):
     run.add_argument("--as-fmu", metavar="NAME,...|all",
                      help="run these components (or all) as FMI 3.0 FMUs built from the same classes")
     add_engine_options(run)
+    add_profile_reader_options(run)
     add_accuracy_option(run)
     run.set_defaults(func=command)
 
@@ -43,7 +46,7 @@ def _command(args, stack) -> int:
     scenario = load_scenario(args.scenario, stack)
     scenario = with_engine_options(scenario, args)
     if args.profile:
-        scenario = scenario.with_profile(args.profile)
+        scenario = scenario.with_profile(args.profile, profile_options(args))
     if args.as_fmu:
         scenario = as_fmus(scenario, args.as_fmu, stack)
     if args.step is not None and not args.step > 0:

@@ -1,12 +1,20 @@
 """``tpms-cosim sweep SCENARIO --vary KEY=V1,V2,... [--vary KEY=START:STOP:N ...] [--set C.P=V ...]
-[--out DIR] [--jobs N] [--batch N] [--scheduler ADDRESS] [--metric NAME] [--step S]``."""
+[--out DIR] [--jobs N] [--batch N] [--scheduler ADDRESS] [--metric NAME] [--step S] [--resume]``.
+
+Rows are kept as they finish in ``OUT.partial.jsonl`` next to the output folder
+(:class:`cosim.sweep.PartialRows`); a killed sweep keeps them and ``--resume``
+runs only the missing points.  Exit 3 when every point failed: ``sweep.csv``
+holds the rows with their errors (no plot), stderr counts the reasons.
+"""
 from __future__ import annotations
 
 import os
+import re
+import sys
 from pathlib import Path
 
 from .. import scenario as scenarios
-from ..errors import ConfigError
+from ..errors import ConfigError, SimulationError
 from .common import add_engine_options, check_output_folder, parse_set, write_atomically, with_engine_options
 
 
@@ -25,6 +33,9 @@ def register(sub):
     sweep.add_argument("--scheduler", metavar="ADDRESS", help="use the Dask scheduler at ADDRESS instead")
     sweep.add_argument("--metric", help="metric plotted against a single varied key")
     sweep.add_argument("--step", type=float, metavar="SECONDS", help="macro step [s]")
+    sweep.add_argument("--resume", action="store_true",
+                       help="complete a sweep that was stopped: run only the grid points without a row in "
+                            "OUT.partial.jsonl (kept next to the output folder while a sweep runs)")
     add_engine_options(sweep)
     sweep.set_defaults(func=command)
 
@@ -37,24 +48,80 @@ def command(args) -> int:
     vary, fixed = sweep.parse_vary(args.vary), parse_set(args.set)
     if args.jobs < 1:
         raise ConfigError(f"--jobs must be >= 1, got {args.jobs}")
+    if args.batch < 1:
+        raise ConfigError(f"--batch must be >= 1, got {args.batch}")
     if args.step is not None and not args.step > 0:
         raise ConfigError(f"--step must be > 0 s, got {args.step}")
-    scenario.build({**fixed, **{k: v[0] for k, v in vary.items()}})  # names checked before any worker starts
+    check_names(scenario, vary, fixed)  # names checked before any worker starts
     out = args.out or Path("results") / f"sweep_{scenario.name}"
     check_output_folder(out)
-    table = sweep.run_sweep(scenario, vary, fixed, args.jobs, args.scheduler, args.step, batch=args.batch)
+    partial = sweep.PartialRows.start(sweep.partial_path(out), sweep.sweep_fingerprint(scenario, vary, fixed, args.step),
+                                      args.resume)
+    if partial.rows:
+        print(f"note: resuming {partial.path}: {len(partial.rows)} of {len(sweep.grid(vary))} points done",
+              file=sys.stderr)
+    try:
+        table = sweep.run_sweep(scenario, vary, fixed, args.jobs, args.scheduler, args.step, batch=args.batch,
+                                partial=partial, progress=sys.stderr.isatty())  # a bar on a terminal, not in logs
+    except KeyboardInterrupt:
+        partial.close()
+        kept = (f"{len(partial.rows)} finished rows kept in {partial.path}, --resume runs the rest"
+                if partial.rows else "no point had finished")
+        print(f"tpms-cosim: interrupted; {kept}", file=sys.stderr)
+        return 130
+    finally:
+        partial.close()
     metric = args.metric or sweep.default_metric(table)
     if metric is not None and metric not in table:
         raise ConfigError(f"--metric {metric}: not a column of the sweep; columns: {', '.join(table.columns)}")
+    failed = int((table["status"] != "ok").sum())
+    everything_failed = failed == len(table)
 
     def write(folder):
         table.to_csv(folder / "sweep.csv", index=False)
-        if len(vary) == 1 and metric is not None:
+        if len(vary) == 1 and metric is not None and not everything_failed:
             sweep.plot(table, next(iter(vary)), metric, folder / f"{metric}_vs_{next(iter(vary))}.png")
 
     write_atomically(out, write)
-    failed = int((table["status"] != "ok").sum())
+    partial.remove()
+    reasons = sweep.failure_reasons(table)
+    if everything_failed:
+        print(f"tpms-cosim: simulation failed: all {len(table)} sweep points failed; their rows and errors are in "
+              f"{out / 'sweep.csv'}; reasons:", file=sys.stderr)
+        for count, reason in reasons:
+            print(f"tpms-cosim:   {count} point(s): {reason}", file=sys.stderr)
+        return 3
     print(table.drop(columns=["error"]).to_string(index=False, float_format=lambda v: f"{v:.4g}"))
     print(f"{len(table)} runs, {failed} failed, {table['wall_time_s'].sum():.1f} s of run time; "
           f"results written to {out}")
+    if failed:
+        print(f"tpms-cosim: WARNING: {failed} of {len(table)} sweep points failed; reasons:", file=sys.stderr)
+        for count, reason in reasons:
+            print(f"tpms-cosim:   {count} point(s): {reason}", file=sys.stderr)
     return 0
+
+
+def check_names(scenario, vary, fixed):
+    """Before any worker starts: every key names a component and one of its parameters,
+    each message naming the option it came from (``--vary`` or ``--set``), and the
+    ``--set`` values build.  The varied values are not checked here: a point that
+    cannot run is a failed row of the sweep, not the sweep's end."""
+    for option, keys in (("--set", fixed), ("--vary", vary)):
+        for key in keys:
+            comp = key.partition(".")[0]
+            if comp not in scenario.components:
+                raise ConfigError(f"{option} {key}: unknown component {comp!r}; "
+                                  f"components: {', '.join(scenario.components)}")
+    try:
+        system = scenario.build(fixed)
+    except ConfigError as exc:
+        unknown = re.search(r"component '([^']+)' has no parameter '([^']+)'", str(exc))
+        if unknown and f"{unknown[1]}.{unknown[2]}" in fixed:
+            raise ConfigError(f"--set {unknown[1]}.{unknown[2]}: {exc}") from None
+        raise
+    for key in vary:
+        comp, _, par = key.partition(".")
+        block = system.components[comp]
+        names = sorted({*block.names("parameter"), *(getattr(block, "text_parameters", None) or {})})
+        if par not in names:
+            raise ConfigError(f"--vary {key}: component {comp!r} has no parameter {par!r}; valid: {', '.join(names)}")

@@ -24,6 +24,32 @@ CSV_OPTIONS = ("time_column", "lat_column", "lon_column", "speed_column", "speed
 CLEAN_OPTIONS = tuple(f.name for f in dataclasses.fields(CleanParams))
 
 
+def parse_options(text: str) -> dict:
+    """``'speed_column=v; speed_unit=kmh; smooth_hz=none; format=csv'`` -> the keyword
+    arguments of :func:`load_profile` (``format`` becomes ``fmt``; cleaning thresholds are
+    numbers, ``none`` where the field allows it).  The text form is what a scenario file
+    and an FMU carry (a String parameter of the profile wheel)."""
+    types = {f.name: f.type for f in dataclasses.fields(CleanParams)}
+    out = {}
+    for item in filter(None, (part.strip() for part in (text or "").split(";"))):
+        key, eq, value = (x.strip() for x in item.partition("="))
+        if not eq or key not in (*CSV_OPTIONS, *types, "format"):
+            raise ConfigError(f"profile option {item!r}: expected KEY=VALUE with KEY one of "
+                              f"{', '.join((*CSV_OPTIONS, 'format', *types))}")
+        if key in CSV_OPTIONS:
+            out[key] = value
+        elif key == "format":
+            out["fmt"] = value
+        elif value.lower() == "none" and "None" in str(types[key]):
+            out[key] = None
+        else:
+            try:
+                out[key] = int(value) if str(types[key]) == "int" else float(value)
+            except ValueError:
+                raise ConfigError(f"profile option {item!r}: {value!r} is not a number") from None
+    return out
+
+
 def cycle_names() -> list[str]:
     return cycles.names()
 
@@ -69,4 +95,5 @@ def sniff(text: str) -> str:
     return "csv"
 
 
-__all__ = ["CleanParams", "Profile", "RawTrace", "clean", "cycle_names", "load_profile", "read_trace", "sniff"]
+__all__ = ["CleanParams", "Profile", "RawTrace", "clean", "cycle_names", "load_profile", "parse_options", "read_trace",
+           "sniff"]

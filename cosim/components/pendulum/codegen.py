@@ -7,6 +7,8 @@
     -> (*mass matrix rows, *forcing, drive_power, kinetic): the expressions of
     :mod:`.derive` printed by sympy's Python code printer after ``sympy.cse``
     (the same common subexpressions and operations the lambdified model had)
+``kinetic_energy(*q, *qd, *symbols)``
+    T_rel alone (cse of that expression), for ``outputs``
 ``rhs``, ``outputs(p, x, u, y)``, ``advance(p, x, u, t, h)``
     the block's kernel (:mod:`cosim.kernel`), doing what :mod:`.base` describes:
     RK4 on ``ceil(h / max_substep_s)`` sub-steps, or, when the viscous damping
@@ -14,6 +16,14 @@
     sub-steps with a simplified Newton iteration (finite-difference Jacobian,
     dense LU from :mod:`.runtime`), each step checked by step doubling and
     redone smaller where a fast transient is not resolved (``STIFF_TOL``).
+
+The RK4 path of ``advance`` is written out stage by stage (:class:`StageCode`): the model
+as a polynomial in what changes within a step (sines and cosines of the coordinates and of
+theta, the speeds, theta', the joint torques) whose coefficients are computed once per call;
+the first stage's mass matrix also serves the stiffness check; sin/cos of the stage angles are
+turned from those at the start of the call (:func:`.runtime.turn`, to rounding), stages 2 and 3
+share theta; sums are printed as balanced trees (the stages are latency bound).  The stiff path
+and :meth:`RimPendulum.evaluate_model` use ``model``.  Same equations, rounding-level differences.
 
 The module's name carries a key of the class's qualified name, the sympy
 version and the text of the files its equations depend on (the class's
@@ -88,18 +98,148 @@ def _symbol_source(lay, name):
 
 
 # -- source ----------------------------------------------------------------------------
+def _printer():
+    from sympy.printing.pycode import PythonCodePrinter
+
+    return PythonCodePrinter({"fully_qualified_modules": True, "inline": True, "allow_unknown_functions": False})
+
+
+def _balanced_printer():
+    """A printer writing sums as balanced trees ((a + b) + (c + d)): the RK4 stages follow one
+    another, so a stage's time is the depth of its sums more than their number of terms."""
+    from sympy.printing.pycode import PythonCodePrinter
+
+    class Balanced(PythonCodePrinter):
+        def _print_Add(self, expr, order=None):
+            terms = [self._print(t) for t in self._as_ordered_terms(expr, order=None)]
+
+            def tree(items):
+                if len(items) == 1:
+                    return items[0]
+                half = len(items) // 2
+                return f"({tree(items[:half])} + {tree(items[half:])})"
+            return tree(terms)
+
+    return Balanced({"fully_qualified_modules": True, "inline": True, "allow_unknown_functions": False})
+
+
 def model_source(derivation) -> str:
     """``def model(...)``: the flat expressions after cse, printed as Python."""
     import sympy as sp
-    from sympy.printing.pycode import PythonCodePrinter
 
-    printer = PythonCodePrinter({"fully_qualified_modules": True, "inline": True,
-                                 "allow_unknown_functions": False})
+    printer = _printer()
     cses, exprs = sp.cse(derivation.flat(), list=False)
     lines = [f"def model({', '.join(s.name for s in derivation.arguments)}):"]
     lines += [f"    {printer.doprint(s)} = {printer.doprint(e)}" for s, e in cses]
     lines.append("    return (" + ", ".join(printer.doprint(e) for e in exprs) + ",)")
     return "@njit(cache=True)\n" + "\n".join(lines) + "\n"
+
+
+def kinetic_source(derivation) -> str:
+    """``def kinetic_energy(*q, *qd, *symbols)``: T_rel alone, after cse."""
+    import sympy as sp
+
+    printer = _printer()
+    n = len(derivation.coordinates)
+    args = [*derivation.arguments[:2 * n], *derivation.arguments[2 * n + 5:2 * n + 5 + len(derivation.parameters)]]
+    cses, (expr,) = sp.cse([derivation.expressions["kinetic"]], symbols=sp.numbered_symbols("v"))
+    lines = [f"def kinetic_energy({', '.join(s.name for s in args)}):"]
+    lines += [f"    {printer.doprint(s)} = {printer.doprint(e)}" for s, e in cses]
+    lines.append(f"    return {printer.doprint(expr)}")
+    return "@njit(cache=True)\n" + "\n".join(lines) + "\n"
+
+
+class StageCode:
+    """The mass matrix, forcing and drive power split for a fixed-step integrator: the model is a
+    polynomial in the quantities that change within a step (sines and cosines of the coordinates
+    and of theta, the speeds, theta', the joint torques) with coefficients that do not (parameters,
+    theta'', a_x, a_y).  ``constants`` are those coefficients (computed once per step), ``stage``
+    the polynomial after cse (once per stage); sin(theta), cos(theta) are inputs of a stage, so
+    stages at the same time share them."""
+
+    def __init__(self, derivation):
+        import sympy as sp
+
+        self.sp = sp
+        n = len(derivation.coordinates)
+        args = derivation.arguments
+        self.q, self.qd = args[:n], args[n:2 * n]
+        theta, self.theta_d = args[2 * n], args[2 * n + 1]
+        self.fixed_inputs = args[2 * n + 2:2 * n + 5]
+        self.symbols = args[2 * n + 5:2 * n + 5 + len(derivation.parameters)]
+        self.torques = args[2 * n + 5 + len(derivation.parameters):]
+        self.sin_theta, self.cos_theta = sp.Symbol("sin_theta__"), sp.Symbol("cos_theta__")
+        self.sin_q = [sp.Symbol(f"sin_q{i}__") for i in range(n)]
+        self.cos_q = [sp.Symbol(f"cos_q{i}__") for i in range(n)]
+        trig = {sp.sin(theta): self.sin_theta, sp.cos(theta): self.cos_theta}
+        trig |= {f(q): v for q, sq, cq in zip(self.q, self.sin_q, self.cos_q) for f, v in ((sp.sin, sq), (sp.cos, cq))}
+        const = set(self.fixed_inputs) | set(self.symbols)
+        # drive power = q'^T F(T = 0) + 1/2 q'^T M' q' (as :mod:`.derive` defines it), from the pieces
+        mass = derivation.expressions["mass_matrix"]
+        free = derivation.expressions["forcing"].subs({s: 0 for s in self.torques})
+        mass_dot = sum((mass.diff(qs) * qds for qs, qds in zip(self.q, self.qd)), sp.zeros(n, n))
+        exprs = [sp.expand(sp.sympify(e)).subs(trig) for e in
+                 [*mass, *free, (sp.Matrix(self.qd).T * mass_dot * sp.Matrix(self.qd))[0] / 2]]
+        if any(theta in e.free_symbols for e in exprs):
+            raise NotImplementedError("theta enters the model other than through sin(theta), cos(theta)")
+        coefficients = {}  # constant expression -> symbol
+
+        def coefficient(c):
+            if c.is_Number or c.is_Symbol:
+                return c
+            if c not in coefficients:
+                coefficients[c] = sp.Symbol(f"K{len(coefficients)}")
+            return coefficients[c]
+
+        polys = []
+        for e in exprs:
+            e = sp.expand(e)
+            trig = sorted((a for a in e.atoms(sp.sin, sp.cos) if not a.free_symbols <= const), key=sp.default_sort_key)
+            dummies = [sp.Dummy() for _ in trig]
+            rest = e.xreplace(dict(zip(trig, dummies)))
+            others = sorted(rest.free_symbols - const - set(dummies), key=sp.default_sort_key)
+            gens = [*trig, *others]
+            if not gens:
+                polys.append(coefficient(e))
+                continue
+            terms = sp.Poly(e, *gens).as_dict(native=False)
+            polys.append(sp.Add(*[coefficient(c) * sp.Mul(*[g ** k for g, k in zip(gens, monomial)])
+                                  for monomial, c in sorted(terms.items())]))
+        self.constants = list(coefficients.items())  # (expression, symbol)
+        self.joint_map = derivation.joint_map
+        self.cses, self.exprs = sp.cse(polys, symbols=sp.numbered_symbols("e"), list=False)
+
+    def constant_lines(self, indent, names):
+        """Lines defining the coefficients K*, with ``names`` mapping the constant symbols to source."""
+        sp, printer = self.sp, _printer()
+        rename = {s: sp.Symbol(names[s.name]) for s in (*self.fixed_inputs, *self.symbols)}
+        exprs = [e.xreplace(rename) for e, _ in self.constants]
+        cses, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("c"), list=False)
+        lines = [f"{indent}{printer.doprint(s)} = {printer.doprint(e)}" for s, e in cses]
+        lines += [f"{indent}{printer.doprint(s)} = {printer.doprint(e)}" for (_, s), e in zip(self.constants, reduced)]
+        return lines
+
+    def stage_lines(self, indent, tag, q, qd, sin_q, cos_q, sin_theta, cos_theta, theta_d, torques, names):
+        """Lines computing the stage's outputs (named ``tag + m00, ... f0, ..., drive``) from the
+        source names of the inputs (``sin_q``, ``cos_q``: of the coordinates' sines and cosines);
+        ``names`` maps the constant symbols to source names."""
+        sp, printer = self.sp, _balanced_printer()
+        rename = {s: sp.Symbol(names[s.name]) for s in (*self.fixed_inputs, *self.symbols)}
+        rename |= {s: sp.Symbol(v) for s, v in zip((*self.q, *self.qd, *self.torques), (*q, *qd, *torques))}
+        rename |= {self.sin_theta: sp.Symbol(sin_theta), self.cos_theta: sp.Symbol(cos_theta),
+                   self.theta_d: sp.Symbol(theta_d)}
+        rename |= {s: sp.Symbol(v) for s, v in zip((*self.sin_q, *self.cos_q), (*sin_q, *cos_q))}
+        rename |= {s: sp.Symbol(f"{tag}{s.name}") for s, _ in self.cses}
+        lines = [f"{indent}{tag}{s.name} = {printer.doprint(e.xreplace(rename))}" for s, e in self.cses]
+        n = len(self.q)
+        outs = [f"{tag}m{i}{j}" for i in range(n) for j in range(n)] + [f"{tag}F{i}" for i in range(n)] + [f"{tag}mdot"]
+        lines += [f"{indent}{o} = {printer.doprint(e.xreplace(rename))}" for o, e in zip(outs, self.exprs)]
+        for i in range(n):  # F = F(T = 0) + B T
+            terms = "".join(f" + {torques[j]}" if b == 1.0 else f" - {torques[j]}" if b == -1.0 else f" + {b!r} * {torques[j]}"
+                            for j, b in enumerate(self.joint_map[i]) if b)
+            lines.append(f"{indent}{tag}f{i} = {tag}F{i}{terms}")
+        lines.append(f"{indent}{tag}drive = {' + '.join(f'{qd[i]} * {tag}F{i}' for i in range(n))} + {tag}mdot")
+        return lines
 
 
 def module_source(cls) -> str:
@@ -165,42 +305,104 @@ def module_source(cls) -> str:
             terms = [f"{b[i][j] * b[k][j]!r} * p[{damping[j]}]" for j in range(nj) if b[i][j] * b[k][j]]
             cmat[i, k] = " + ".join(terms) or "0.0"
     if n == 1:
-        trace = "c00 / m00"
+        trace = "(c00) / m00"
     else:
         trace = "((m11 * c00 - m01 * c10) + (m00 * c11 - m10 * c01)) / det"
-    rate = [
-        "@njit(cache=True)",
-        "def damping_rate(p, x, u, gear, d):",
-        '    """trace(M^-1 C) [1/s]: the viscous damping rates (joints and the transducer\'s d)."""',
-        f"    {', '.join(rows)}, {', '.join(force)}, _, _ = model({', '.join(f'x[{i}]' for i in range(2 * n))}, "
-        f"{', '.join(f'u[{i}]' for i in kin)}, {symbols}, {', '.join('0.0' for _ in range(nj))})",
-        *[f"    c{i}{k} = {cmat[i, k]}" for i in range(n) for k in range(n)],
-        "    c00 = c00 + d * gear * gear",
-        *det,
-        f"    return {trace}",
-    ]
 
+    # the RK4 loop: every stage written out, the step's constants computed once
+    code = StageCode(derivation)
+    names = {name: f"s_{name}" for name in (*(str(s) for s in code.fixed_inputs), *cls.symbols)}
     ny = 2 * n
+
+    def stage(tag, yq, yqd, sin_theta, cos_theta, theta_d, indent="        ", first=False):
+        """Lines of one RK4 stage at the states yq, yqd: its derivatives ``tag_0 .. tag_{ny + 2}``
+        (the sines and cosines of the coordinates turned from those at the start, unless ``first``)."""
+        return [indent + line[8:] for line in _stage(tag, yq, yqd, sin_theta, cos_theta, theta_d, first)]
+
+    def _stage(tag, yq, yqd, sin_theta, cos_theta, theta_d, first):
+        wr = rates(yqd)
+        if first:
+            sq, cq, lines = [f"sq{i}_0" for i in range(n)], [f"cq{i}_0" for i in range(n)], []
+        else:
+            sq, cq = [f"{tag}sq{i}" for i in range(n)], [f"{tag}cq{i}" for i in range(n)]
+            lines = [f"        {sq[i]}, {cq[i]} = turn(sq{i}_0, cq{i}_0, {yq[i]}, {yq[i]} - x{i}_0)" for i in range(n)]
+        lines += [f"        {tag}shaft = gear * {yqd[0]}",
+                 f"        {tag}tau = tau0 + d_shaft * ({tag}shaft - shaft0)",
+                 *[f"        {tag}w{j} = {wr[j]}" for j in range(nj)],
+                 *[f"        {tag}t{j} = -damp{j} * {tag}w{j}" for j in range(nj)],
+                 f"        {tag}t0 = {tag}t0 - gear * {tag}tau"]
+        lines += code.stage_lines("        ", tag, yq, yqd, sq, cq, sin_theta, cos_theta, theta_d,
+                                  [f"{tag}t{j}" for j in range(nj)], names)
+        r = [f"{tag}m{i}{j}" for i in range(n) for j in range(n)]
+        f = [f"{tag}f{i}" for i in range(n)]
+        if n == 2:
+            lines.append(f"        {tag}det = {r[0]} * {r[3]} - {r[1]} * {r[2]}")
+            acc = [f"({r[3]} * {f[0]} - {r[1]} * {f[1]}) / {tag}det", f"({r[0]} * {f[1]} - {r[2]} * {f[0]}) / {tag}det"]
+        else:
+            acc = [f"{f[0]} / {r[0]}"]
+        loss = " + ".join(f"damp{j} * {tag}w{j} * {tag}w{j}" for j in range(nj))
+        derivs = [*yqd, *acc, f"{tag}drive", loss, f"-{tag}tau * {tag}shaft"]
+        lines += [f"        {tag}{i} = {e}" for i, e in enumerate(derivs)]
+        return lines
+
+    def staged(tag, prev, scale):
+        """A stage from y + scale * prev (y itself without prev), as (lines, q names, qd names)."""
+        if prev is None:
+            return [], ys[:n], ys[n:ny]
+        lines = [f"        {tag}y{i} = y{i} + {scale} * {prev}{i}" for i in range(ny)]
+        return lines, [f"{tag}y{i}" for i in range(n)], [f"{tag}y{i}" for i in range(n, ny)]
+
+    def theta_at(time, suffix):
+        return [f"        theta{suffix} = theta0 + theta_d0 * {time} + 0.5 * s_theta_dd * {time} * {time}",
+                f"        sin{suffix}, cos{suffix} = turn(sin_0, cos_0, theta{suffix}, theta{suffix} - theta0)",
+                f"        theta_d{suffix} = theta_d0 + s_theta_dd * {time}"]
+
+    _, q1, qd1 = staged("k1_", None, None)
     step = [
         "@njit(cache=True)",
         "def advance(p, x, u, t, h):",
         f"    gear = p[{gear}]",
-        f"    k = (gear, {', '.join(f'u[{i}]' for i in kin)}, u[{tau_i}], u[{d_i}], gear * x[{n}])",
+        f"    theta0 = u[{kin[0]}]",
+        f"    theta_d0 = u[{kin[1]}]",
+        *[f"    {names[str(sym)]} = u[{i}]" for sym, i in zip(code.fixed_inputs, kin[2:])],
+        *[f"    {names[sym]} = {_symbol_source(lay, name)}" for sym, name in cls.symbols.items()],
+    ]
+    step += [f"    damp{j} = p[{damping[j]}]" for j in range(nj)]
+    step += [f"    tau0 = u[{tau_i}]", f"    d_shaft = u[{d_i}]", f"    shaft0 = gear * x[{n}]"]
+    step += code.constant_lines("    ", names)
+    step += [
         f"    n_sub = max(1, math.ceil(h / p[{substep}] - 1e-9))",
-        f"    if damping_rate(p, x, u, gear, u[{d_i}]) * h / n_sub > {STIFF_RATE_STEP!r}:",
-        "        advance_stiff(p, u, k, x, h, n_sub)",
-        "        return",
         "    dt = h / n_sub",
         *[f"    y{i} = x[{i}]" for i in range(ny + 3)],
+        "    sin_0 = math.sin(theta0)",
+        "    cos_0 = math.cos(theta0)",
+        *[f"    x{i}_0 = x[{i}]" for i in range(n)],
+        *[f"    sq{i}_0 = math.sin(x{i}_0)" for i in range(n)],
+        *[f"    cq{i}_0 = math.cos(x{i}_0)" for i in range(n)],
+        *stage("k1_", q1, qd1, "sin_0", "cos_0", "theta_d0", "    ", True),  # also for the stiffness check
+        *[f"    c{i}{k} = {cmat[i, k]}" for i in range(n) for k in range(n)],
+        "    c00 = c00 + d_shaft * gear * gear",
+        *[f"    {v} = k1_{v}" for v in rows],
+        *(["    det = m00 * m11 - m01 * m10"] if n == 2 else []),
+        f"    if {trace} * h / n_sub > {STIFF_RATE_STEP!r}:",
+        f"        k = (gear, {', '.join(f'u[{i}]' for i in kin)}, u[{tau_i}], u[{d_i}], gear * x[{n}])",
+        "        advance_stiff(p, u, k, x, h, n_sub)",
+        "        return",
+        "    sin_s, cos_s, theta_d_s = sin_0, cos_0, theta_d0",
         "    for j in range(n_sub):",
         "        s = j * dt",
+        "        if j > 0:",
+        *stage("k1_", q1, qd1, "sin_s", "cos_s", "theta_d_s", "            "),
+        *theta_at("(s + 0.5 * dt)", "_h"),
     ]
-    all_y = [f"y{i}" for i in range(ny + 3)]
-    for stage, (scale, shift, prev) in enumerate([(None, "s", None), ("0.5 * dt", "s + 0.5 * dt", "k1"),
-                                                  ("0.5 * dt", "s + 0.5 * dt", "k2"), ("dt", "s + dt", "k3")], 1):
-        args = ys if prev is None else [f"{y} + {scale} * {prev}_{i}" for i, y in enumerate(ys)]
-        step.append(f"        {', '.join(f'k{stage}_{i}' for i in range(ny + 3))} = rhs(p, u, k, {', '.join(args)}, {shift})")
-    step += [f"        {y} = {y} + dt / 6 * (k1_{i} + 2 * k2_{i} + 2 * k3_{i} + k4_{i})" for i, y in enumerate(all_y)]
+    for tag, prev, scale, suffix in (("k2_", "k1_", "0.5 * dt", "_h"), ("k3_", "k2_", "0.5 * dt", "_h"),
+                                     ("k4_", "k3_", "dt", "_1")):
+        if tag == "k4_":
+            step += theta_at("(s + dt)", "_1")
+        lines, qn, qdn = staged(tag, prev, scale)
+        step += lines + stage(tag, qn, qdn, f"sin{suffix}", f"cos{suffix}", f"theta_d{suffix}")
+    step += [f"        {y} = {y} + dt / 6 * (k1_{i} + 2 * k2_{i} + 2 * k3_{i} + k4_{i})" for i, y in enumerate(f"y{i}" for i in range(ny + 3))]
+    step += ["        sin_s = sin_1", "        cos_s = cos_1", "        theta_d_s = theta_d_1"]
     step += [f"    x[{i}] = y{i}" for i in range(ny + 3)]
 
     out_expr = {"shaft_speed_rad_s": f"gear * x[{n}]", "shaft_angle_rad": "gear * x[0]",
@@ -216,8 +418,7 @@ def module_source(cls) -> str:
         "@njit(cache=True)",
         "def outputs(p, x, u, y):",
         f"    gear = p[{gear}]",
-        f"    kinetic = model({', '.join(f'x[{i}]' for i in range(ny))}, {', '.join(f'u[{i}]' for i in kin)}, "
-        f"{symbols}, {', '.join('0.0' for _ in range(nj))})[-1]",
+        f"    kinetic = kinetic_energy({', '.join(f'x[{i}]' for i in range(ny))}, {symbols})",
         *[f"    y[{j}] = {out_expr[name]}  # {name}" for j, name in enumerate(lay["y"])],
     ]
     rhs_into = [
@@ -239,7 +440,7 @@ import math
 import numpy as np
 from numba import njit
 
-from cosim.components.pendulum.runtime import RADAU_A, RADAU_B, RADAU_C, lu_factor, lu_solve
+from cosim.components.pendulum.runtime import RADAU_A, RADAU_B, RADAU_C, lu_factor, lu_solve, turn
 
 NQ = {n}
 NY = {ny}
@@ -252,7 +453,7 @@ NEWTON_TOL = {NEWTON_TOL!r}
 MAX_NEWTON = {MAX_NEWTON}
 STIFF_TOL = {STIFF_TOL!r}
 '''
-    return "\n\n\n".join([header, model_source(derivation), "\n".join(rhs), "\n".join(rate), "\n".join(step),
+    return "\n\n\n".join([header, model_source(derivation), kinetic_source(derivation), "\n".join(rhs), "\n".join(step),
                         "\n".join(outputs), "\n".join(rhs_into), STIFF_TEMPLATE])
 
 

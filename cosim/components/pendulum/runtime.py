@@ -4,7 +4,9 @@ The generated module of a design holds its equations, the RK4 loop and the
 stiff Radau IIA step; the pieces that do not depend on the design live here:
 the Radau IIA (3 stages, order 5, L-stable; Hairer & Wanner, *Solving ODEs II*,
 ch. IV.5) coefficients and a small dense LU solve with partial pivoting for
-its simplified Newton iteration.
+its simplified Newton iteration; and :func:`turn`, the sine and cosine of an
+angle near one whose sine and cosine are known (the RK4 stages' angles near
+the step's start), to rounding, without calling sin and cos.
 """
 from __future__ import annotations
 
@@ -63,3 +65,25 @@ def lu_solve(a, piv, b):
         for j in range(i + 1, n):
             acc -= a[i, j] * b[j]
         b[i] = acc / a[i, i]
+
+
+# Taylor coefficients of sin(d) - d (d^3 .. d^13) and cos(d) - 1 (d^2 .. d^14): for |d| <= TURN_MAX the
+# first omitted terms are below 1e-20 relative, far below the rounding of the sums
+S3, S5, S7, S9, S11, S13 = (-1.0 / 6.0, 1.0 / 120.0, -1.0 / 5040.0, 1.0 / 362880.0, -1.0 / 39916800.0,
+                            1.0 / 6227020800.0)
+C2, C4, C6, C8, C10, C12, C14 = (-0.5, 1.0 / 24.0, -1.0 / 720.0, 1.0 / 40320.0, -1.0 / 3628800.0,
+                                 1.0 / 479001600.0, -1.0 / 87178291200.0)
+TURN_MAX = 0.25
+
+
+@njit(cache=True)
+def turn(s0, c0, angle, delta):
+    """(sin(angle), cos(angle)) from s0 = sin(angle - delta), c0 = cos(angle - delta) by the
+    addition theorem with the Taylor series of sin(delta), cos(delta) - 1 (|delta| <= TURN_MAX;
+    sin and cos of ``angle`` beyond)."""
+    if not abs(delta) <= TURN_MAX:
+        return math.sin(angle), math.cos(angle)
+    d2 = delta * delta
+    sd = delta + delta * d2 * (S3 + d2 * (S5 + d2 * (S7 + d2 * (S9 + d2 * (S11 + d2 * S13)))))
+    cm = d2 * (C2 + d2 * (C4 + d2 * (C6 + d2 * (C8 + d2 * (C10 + d2 * (C12 + d2 * C14))))))
+    return s0 + (s0 * cm + c0 * sd), c0 + (c0 * cm - s0 * sd)

@@ -139,7 +139,9 @@ class ProfileDrive(KernelBlock):
         out("drive_force_N", "N", "traction (> 0) or braking (< 0) force at the wheels"),
     )
     metric_variables = ("vehicle_speed_kmh", "reference_speed_kmh", "distance_m")
-    text_parameters = {"profile": "GPS trace file or standard cycle name the wheel replays"}
+    text_parameters = {"profile": "GPS trace file or standard cycle name the wheel replays",
+                       "profile_options": "how to read and clean it: 'KEY=VALUE; ...' with the CSV reader's "
+                                          "time/lat/lon/speed_column, speed_unit, format, cleaning thresholds"}
     kernel = Kernel(_outputs, _advance)
     state_names = ("t", "start_s")
 
@@ -173,7 +175,7 @@ class ProfileDrive(KernelBlock):
         vehicle = Vehicle(**{p.name: values[p.name] for p in VEHICLE_PARAMETERS})
         driver = DriverSpec(**{p.name: bool(values[p.name]) if p.name in BOOLEAN_PARAMETERS else values[p.name]
                                for p in DRIVER_PARAMETERS})
-        return _kinematics(*_profile_key(self.profile), vehicle, driver)
+        return _kinematics(*_profile_key(self.profile), self.text["profile_options"], vehicle, driver)
 
     def kernel_initial_state(self):
         return [self.time, self.time]  # the profile starts when the block does
@@ -230,10 +232,10 @@ def _profile_key(ref: str) -> tuple[str, int]:
 
 
 @functools.lru_cache(maxsize=8)
-def _kinematics(ref: str, _mtime_ns: int, vehicle: Vehicle, driver: DriverSpec) -> Kinematics:
-    from ...profiles import load_profile
+def _kinematics(ref: str, _mtime_ns: int, options: str, vehicle: Vehicle, driver: DriverSpec) -> Kinematics:
+    from ...profiles import load_profile, parse_options
 
-    profile = load_profile(ref)
+    profile = load_profile(ref, **parse_options(options))
     response = simulate(design(vehicle, driver), profile.time_s, profile.speed_m_s)
     return Kinematics(driver.loop_step_s, float(response.time_s[-1] - response.time_s[0]),
                       hermite_table(response, driver.loop_step_s))
@@ -250,14 +252,16 @@ def hermite_table(response, h: float) -> np.ndarray:
     return np.column_stack([x, c0, c1, c2, c3, vr[:-1], np.diff(vr), force[:-1], np.diff(force)])
 
 
-def profile_wheel(ref: str, old: dict | None = None) -> tuple[dict, float]:
-    """Scenario table of a profile wheel replaying ``ref`` (keeping the parameters of
-    ``old`` that a profile wheel has) and the profile's end time [s]."""
+def profile_wheel(ref: str, old: dict | None = None, options: str = "") -> tuple[dict, float]:
+    """Scenario table of a profile wheel replaying ``ref`` read with ``options`` (the
+    ``profile_options`` text), keeping the parameters of ``old`` that a profile wheel
+    has, and the profile's end time [s]."""
     path = Path(ref)
     profile = str(path.resolve()) if path.is_file() else ref
     names = {v.name for v in ProfileDrive.variables if v.causality == "parameter"}
     kept = {k: v for k, v in ((old or {}).get("parameters") or {}).items() if k in names}
-    spec = {"type": "wheel.profile:ProfileDrive", "parameters": {**kept, "profile": profile}}
+    spec = {"type": "wheel.profile:ProfileDrive",
+            "parameters": {**kept, "profile": profile, **({"profile_options": options} if options else {})}}
     wheel = ProfileDrive("wheel", spec["parameters"])
     return spec, wheel.compute_kinematics().end_s
 
