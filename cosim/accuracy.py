@@ -9,6 +9,12 @@ is zero or negative, relative to the largest energy term):
 * up to :data:`FAIL_RELATIVE_RESIDUAL` (5 %): ``warn`` -- the run says so loudly;
 * above: ``fail`` -- the command line exits 3 without results unless the user
   accepts inaccurate results explicitly (``--accept-inaccurate``).
+
+Step adequacy: a block that integrates oscillations explicitly reports how many of
+its integration steps fit in its fastest period over the run (``Block.step_check``,
+the pendulum's radial mode at the run's top wheel speed); fewer than
+:data:`MIN_STEPS_PER_PERIOD` is a warning that names the block and the remedy.  (The
+generator's RL circuit and the electrical blocks are integrated exactly: no limit.)
 """
 from __future__ import annotations
 
@@ -17,6 +23,7 @@ from dataclasses import dataclass, field
 
 WARN_RELATIVE_RESIDUAL = 5e-3
 FAIL_RELATIVE_RESIDUAL = 5e-2
+MIN_STEPS_PER_PERIOD = 20
 
 
 @dataclass
@@ -24,14 +31,30 @@ class Accuracy:
     relative_residual: float | None  # residual / energy drawn on; None when nothing moved
     status: str                      # "ok" | "warn" | "fail"
     messages: list[str] = field(default_factory=list)
+    step_checks: list[dict] = field(default_factory=list)  # per block: period, step, steps per period
 
     def as_dict(self) -> dict:
         return {"relative_residual": self.relative_residual, "status": self.status, "messages": self.messages,
-                "warn_above": WARN_RELATIVE_RESIDUAL, "fail_above": FAIL_RELATIVE_RESIDUAL}
+                "warn_above": WARN_RELATIVE_RESIDUAL, "fail_above": FAIL_RELATIVE_RESIDUAL,
+                "step_checks": self.step_checks, "min_steps_per_period": MIN_STEPS_PER_PERIOD}
 
 
-def assess(balance, step_s: float) -> Accuracy:
-    """The accuracy of a finished run from its energy balance."""
+def assess(balance, step_s: float, step_checks=()) -> Accuracy:
+    """The accuracy of a finished run from its energy balance and its blocks' step checks."""
+    accuracy = _residual(balance, step_s)
+    accuracy.step_checks = list(step_checks)
+    for check in step_checks:
+        if check["steps_per_period"] < MIN_STEPS_PER_PERIOD:
+            accuracy.messages.append(
+                f"{check['component']}: its {check['what']} has a period of {check['period_s'] * 1e3:.3g} ms, "
+                f"only {check['steps_per_period']:.3g} integration steps of {check['integration_step_s'] * 1e3:.3g} ms "
+                f"(below {MIN_STEPS_PER_PERIOD}): the motion is not resolved; try {check['remedy']}")
+            if accuracy.status == "ok":
+                accuracy.status = "warn"
+    return accuracy
+
+
+def _residual(balance, step_s: float) -> Accuracy:
     relative = balance.relative_residual
     if relative is None:
         largest = float(balance.terms["energy_J"].abs().max()) if len(balance.terms) else 0.0

@@ -71,7 +71,11 @@ class CompiledMaster(Master):
         args = (*arrays, self.t0, self.h, k0, k1, n_steps, limits, self.tolerance, self.max_iterations,
                 self.layout.sample_index(keys), recorder.every, recorder.rows, recorder.low, recorder.high,
                 recorder.times, recorder.row, recorder.stats, status)
-        (module.run_batch if self.system.batch_shape else module.run_one)(*args)
+        try:
+            (module.run_batch if self.system.batch_shape else module.run_one)(*args)
+        except ZeroDivisionError:  # numba's Python error model: a kernel divided by zero
+            raise SimulationError(f"a component's kernel divided by zero between t = {self.t0 + k0 * self.h:.6g} s "
+                                  f"and {self.t0 + k1 * self.h:.6g} s (--engine python names it)") from None
 
     def _run_steps(self, n_steps, keys, recorder, progress):
         arrays = self.layout.pack(self)

@@ -243,8 +243,8 @@ class Master:
                 start = wallclock.perf_counter()
                 self._run_steps(n_steps, keys, recorder, progress)
                 self.wall_time_s = wallclock.perf_counter() - start
-            except FloatingPointError as exc:
-                raise SimulationError(f"{self._active}: floating-point error ({exc}) in the step from "
+            except (FloatingPointError, ZeroDivisionError) as exc:
+                raise SimulationError(f"{self._active}: {type(exc).__name__} ({exc}) in the step from "
                                       f"t = {self.time:.6g} s") from None
         self.recordings = recorder.recordings()
         series = [r.series for r in self.recordings]

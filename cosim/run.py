@@ -1,6 +1,7 @@
 """One run of a scenario (or a batch of variants): build, simulate, balance the ledger, compute metrics."""
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,13 +35,14 @@ class RunResult:
     engine: str = "python"      # "compiled" (cosim.engine) or "python" (cosim.master)
     engine_note: str = ""       # why a run asked for "auto" fell back to the Python master
     recording: Recording | None = None  # envelopes and full-rate statistics of the series
+    step_checks: list = dataclasses.field(default_factory=list)  # the blocks' step adequacy (cosim.accuracy)
 
     @property
     def accuracy(self):
         """The run's own accuracy check (:mod:`cosim.accuracy`)."""
         from .accuracy import assess
 
-        return assess(self.balance, self.macro_step_s)
+        return assess(self.balance, self.macro_step_s, self.step_checks)
 
     def final_states(self, names) -> dict:
         """Snapshots of the named components at the end of the run."""
@@ -112,7 +114,8 @@ def _simulate(scenario, system, step_s, algorithm, record, t0=0.0, states=None, 
     h = step_s or scenario.macro_step_s
     master, note = make_master(system, h, algorithm or scenario.algorithm, scenario.coupling,
                                engine or scenario.engine)
-    record = list(record or dict.fromkeys(metrics.default_record(system) + scenario.record))
+    # the metrics need the default columns: a caller's record adds to them
+    record = list(dict.fromkeys(metrics.default_record(system) + scenario.record + list(record or [])))
     every = steps_per_row(round(scenario.duration_s / h), h, scenario.record_interval_s)
     start = []
     master.run(scenario.duration_s, record=record, record_every=every,
@@ -135,7 +138,20 @@ def _result(scenario, master, recording, start, end, variant, note="", overrides
     engine = "compiled" if type(master) is not Master else "python"
     return RunResult(scenario, master.algorithm, master.h, series, balance, figures, master.steps, master.wall_time_s,
                      table, parameter_rows(scenario, system, variant, overrides), system, variant, engine, note,
-                     recording)
+                     recording, step_checks(system, recording.statistics, master.h))
+
+
+def step_checks(system, statistics, step_s: float) -> list[dict]:
+    """The blocks' own step-adequacy figures (``step_check``) from the run's statistics."""
+    checks = []
+    for name, comp in system.components.items():
+        if hasattr(comp, "step_check"):
+            prefix = f"{name}."
+            own = statistics[[i.startswith(prefix) for i in statistics.index]]
+            check = comp.step_check(own.rename(index=lambda i: i[len(prefix):]), step_s)
+            if check:
+                checks.append(check)
+    return checks
 
 
 def parameter_rows(scenario: Scenario, system, variant: int | None = None, overrides=None) -> list[tuple]:

@@ -140,6 +140,6 @@ def test_a_numpy_floating_point_error_in_a_python_block_names_it():
             pass
 
     master = Master(System({"hot": Overflowing("hot")}, []), 0.5, limits={"hot.y": math.inf})
-    with pytest.raises(SimulationError, match=r"hot: floating-point error \(overflow encountered in exp\) "
+    with pytest.raises(SimulationError, match=r"hot: FloatingPointError \(overflow encountered in exp\) "
                                               r"in the step from t = 0.5 s"):
         master.run(2.0)

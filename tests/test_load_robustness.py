@@ -4,8 +4,9 @@ same circuit within 1 % on the harvested electrical energy.
 
 * direct resistive loads on the thesis transient (3 s, pendulum + generator +
   resistor; reference: tests/monolithic.py with tolerances scaled to the load):
-  short circuit (a 1 uOhm resistor), 1, 59, 200, 1e4, 1e6 ohm and open circuit
-  (a 1 GOhm resistor: no current a volt-metre would notice);
+  a 1 uOhm resistor, 1, 59, 200, 1e4, 1e6 ohm and a 1 GOhm resistor; and the
+  exact short (0 Ohm) and open (inf) circuits, at 1 ms and 20 ms, against their
+  closed forms (no current / no voltage) and the 1 uOhm / 1 GOhm limits;
 * each rectifier (passive BAT54 bridge, active bridge, PMIC) with each storage
   (1 mF capacitor from 0 V, 0.22 F supercapacitor at 2.5 V, thin-film cell at
   SoC 0.5) and a TPMS node in alert mode, the generator driven at a prescribed
@@ -160,3 +161,49 @@ if __name__ == "__main__":
             print(f"| {rect} | {store} | {co['harvested_J']:.5e} | {ref['harvested_J']:.5e} | "
                   f"{(co['harvested_J'] - ref['harvested_J']) / ref['harvested_J']:+.2e} | {co['to_storage_J']:.5e} | "
                   f"{ref['to_storage_J']:.5e} | {(co['to_storage_J'] - ref['to_storage_J']) / ref['to_storage_J']:+.2e} |")
+
+
+# -- exact short and open circuits ----------------------------------------------------------------
+
+@pytest.mark.parametrize("step_s", [STEP_S, 0.02])
+def test_exact_short_circuit_is_stable_and_takes_the_copper_loss(step_s):
+    """R = 0: no energy reaches the load, the armature dissipates what the shaft gives (at any step)."""
+    sc = scenario.load("thesis_transient")
+    sc.duration_s = RESISTIVE_S
+    shorted = run(sc, overrides={"load.resistance_ohm": 0.0}, step_s=step_s, record=["load.voltage_V"])
+    assert shorted.series["load.voltage_V"].abs().max() == 0.0
+    assert shorted.metrics["harvested_electrical_J"] == 0.0
+    # stable at any step; accurate at the default one (20 ms leaves a 1.3 % coupling error)
+    assert abs(shorted.balance.relative_residual) < (5e-3 if step_s == STEP_S else 5e-2)
+    if step_s == STEP_S:  # the limit of a vanishing resistor
+        tiny = run(sc, overrides={"load.resistance_ohm": 1e-6}, step_s=step_s)
+        copper = {r: float(x.balance.terms.set_index("mechanism").loc["copper", "energy_J"]) for r, x in
+                  (("short", shorted), ("tiny", tiny))}
+        assert copper["short"] == pytest.approx(copper["tiny"], rel=1e-6)
+
+
+@pytest.mark.parametrize("step_s", [STEP_S, 0.02])
+def test_exact_open_circuit_carries_no_current_and_shows_the_emf(step_s):
+    """R = inf ("open"): i = 0 exactly, the terminals show the EMF kE w, nothing is harvested."""
+    sc = scenario.load("thesis_transient")
+    sc.duration_s = RESISTIVE_S
+    opened = run(sc, overrides={"load.resistance_ohm": np.inf}, step_s=step_s,
+                 record=["generator.emf_V", "load.voltage_V"])
+    s = opened.series
+    assert s["generator.terminal_current_A"].abs().max() == 0.0
+    np.testing.assert_array_equal(s["generator.terminal_voltage_V"], s["generator.emf_V"])
+    np.testing.assert_array_equal(s["load.voltage_V"], s["generator.emf_V"])
+    assert opened.metrics["harvested_electrical_J"] == 0.0 and s["generator.emf_V"].abs().max() > 0.05
+    # stable at any step; accurate at the default one (20 ms: the held friction torque's 2 % bond error)
+    assert abs(opened.balance.relative_residual) < (5e-3 if step_s == STEP_S else 5e-2)
+    if step_s == STEP_S:  # the limit of a huge resistor
+        huge = run(sc, overrides={"load.resistance_ohm": 1e9}, step_s=step_s)
+        assert opened.metrics["transducer_speed_rms_rad_s"] == pytest.approx(
+            huge.metrics["transducer_speed_rms_rad_s"], rel=1e-6)
+
+
+def test_open_and_short_by_name_in_a_scenario():
+    from cosim.components.electrical.resistor import Resistor
+
+    assert float(Resistor("r", {"resistance_ohm": "open"}).params["resistance_ohm"]) == np.inf
+    assert float(Resistor("r", {"resistance_ohm": "short"}).params["resistance_ohm"]) == 0.0

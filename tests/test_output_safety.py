@@ -92,3 +92,17 @@ def test_single_file_outputs_never_overwrite_a_users_file(user_tree, capsys):
 def test_a_folder_as_scenario_is_named_as_such(user_tree, capsys):
     assert main(["run", "mydata"]) == 2
     assert "is a folder; expected a scenario file" in capsys.readouterr().err
+
+
+def test_ctrl_c_prints_one_line_and_exits_130(user_tree, capsys, monkeypatch):
+    import cosim.run
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cosim.run, "run", interrupted)
+    before = tree_hashes(user_tree)
+    assert main(["run", "tiny.toml", "--out", "res"]) == 130
+    err = capsys.readouterr().err.strip()
+    assert err == "tpms-cosim: interrupted; no output written"
+    assert tree_hashes(user_tree) == before

@@ -89,8 +89,8 @@ def check_accuracy(results, args, what: str = "run"):
             raise InaccurateError(f"{what} is INACCURATE, results not written: {accuracy.messages[0]} "
                                   f"(or --accept-inaccurate to write them anyway)")
         for message in accuracy.messages:
-            print(f"tpms-cosim: WARNING: {what} {'is INACCURATE' if accuracy.status == 'fail' else ''}: {message}",
-                  file=sys.stderr)
+            state = " is INACCURATE (accepted)" if accuracy.status == "fail" else ""
+            print(f"tpms-cosim: WARNING: {what}{state}: {message}", file=sys.stderr)
 
 
 def with_engine_options(scenario, args):

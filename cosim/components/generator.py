@@ -90,6 +90,12 @@ def _outputs(p, x, u, y):
 def _advance(p, x, u, t, h):
     """Exact exponential solution of the mesh over the step, with exact charge and i^2 integrals."""
     w, v_th, r_th = u[0], u[1], u[2]
+    friction = _friction(p, w)[0]
+    x[E_FRICTION] += friction * w * h
+    if r_th == math.inf:  # an open circuit: no current (tau = 0), nothing crosses the terminals
+        x[E_SHAFT] += friction * h * w
+        x[I] = 0.0
+        return
     r_total = p[RG] + r_th
     tau = p[L] / r_total
     i_inf = (p[KE] * w - v_th) / r_total
@@ -98,11 +104,9 @@ def _advance(p, x, u, t, h):
     di = x[I] - i_inf
     charge = i_inf * h + di * tau * one_minus_d                                                  # [C]
     i_sq = i_inf ** 2 * h + 2 * i_inf * di * tau * one_minus_d + di ** 2 * tau / 2 * one_minus_d2  # [A^2 s]
-    friction = _friction(p, w)[0]
     x[E_SHAFT] += (p[KT] * charge + friction * h) * w
-    x[E_TERMINAL] -= v_th * charge + (r_th * i_sq if r_th < math.inf else 0.0)  # an open circuit takes none
+    x[E_TERMINAL] -= v_th * charge + r_th * i_sq
     x[E_COPPER] += p[RG] * i_sq
-    x[E_FRICTION] += friction * w * h
     x[E_CONVERSION] += (p[KT] - p[KE]) * w * charge
     x[I] = i_inf + di * math.exp(-h / tau)
 

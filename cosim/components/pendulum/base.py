@@ -152,7 +152,7 @@ class RimPendulum(KernelBlock):
     torque_names: ClassVar[tuple[str, ...]]  # one per joint, transducer joint first
     damping_parameters: ClassVar[tuple[str, ...]] = ("damping_Nms_per_rad",)  # one per joint
     positive_parameters: ClassVar[tuple[str, ...]] = ()
-    metric_variables = ("joint_angle_rad", "wheel_angle_rad")
+    metric_variables = ("joint_angle_rad", "wheel_angle_rad", "wheel_speed_rad_s")
     _derivations: ClassVar[dict] = {}
     _modules: ClassVar[dict] = {}
 
@@ -225,6 +225,35 @@ class RimPendulum(KernelBlock):
     def _symbol_values(self, conv):
         sources = (self.params, self.derived_parameters(), self.inputs)
         return [conv(next(s[n] for s in sources if n in s)) for n in self.symbols.values()]
+
+    def fastest_mode_rad_s(self, wheel_speed_rad_s: float) -> float:
+        """The fastest small-oscillation frequency [rad/s] about the radial position (q = 0)
+        with the rim turning at ``wheel_speed_rad_s`` and its axis pointing down: the square
+        root of the largest eigenvalue of M^-1 K, K = -dF/dq by central differences, with the
+        block's present inputs (the generator rotor's inertia on the shaft matters: it slows
+        the double pendulum's elbow mode ~3x).  The centrifugal field stiffens every mode,
+        ~ theta' sqrt(R / r) for a simple pendulum."""
+        n = len(self.coordinates)
+        q0, qd, kinematics = np.zeros(n), np.zeros(n), (-np.pi / 2, wheel_speed_rad_s, 0.0, 0.0, 0.0)
+        mass, stiffness, dq = self.evaluate_model(q0, qd, kinematics)[0], np.empty((n, n)), 1e-6
+        for j in range(n):
+            step = np.eye(n)[j] * dq
+            stiffness[:, j] = -(self.evaluate_model(q0 + step, qd, kinematics)[1]
+                                - self.evaluate_model(q0 - step, qd, kinematics)[1]) / (2 * dq)
+        return float(np.sqrt(np.max(np.abs(np.linalg.eigvals(np.linalg.solve(mass, stiffness))))))
+
+    def step_check(self, statistics, macro_step_s: float) -> dict | None:
+        """How finely the run resolved the fastest mode: the mode at the run's largest wheel
+        speed (``statistics``: this block's recorded columns, :class:`cosim.recording.Recording`)
+        against the RK4 sub-step.  None for a batch (each variant has its own)."""
+        if self.batch_shape or "wheel_speed_rad_s" not in statistics.index:
+            return None
+        speed = float(statistics.loc["wheel_speed_rad_s", ["min", "max"]].abs().max())
+        period = 2 * np.pi / self.fastest_mode_rad_s(speed)
+        sub_step = macro_step_s / max(1, int(np.ceil(macro_step_s / float(self.params["max_substep_s"]) - 1e-9)))
+        return {"component": self.name, "what": f"fastest mode at {speed:.4g} rad/s wheel speed",
+                "period_s": period, "integration_step_s": sub_step, "steps_per_period": period / sub_step,
+                "remedy": f"--set {self.name}.max_substep_s={period / 20:.2g}"}
 
     def kinetic_energy(self):
         """Kinetic energy relative to the rim [J] (rotor included)."""
