@@ -40,7 +40,8 @@ from .errors import ConfigError, SimulationError
 
 BALANCE_KEYS = ("input_J", "losses_J", "stored_change_J", "delivered_J", "residual_J", "relative_residual",
                 "coupling_J")
-PLOT_METRICS = ("generator_terminal_voltage_pp_V", "transducer_speed_rms_rad_s")
+PLOT_METRICS = ("mean_harvested_power_W", "generator_terminal_voltage_pp_V", "transducer_speed_rms_rad_s")
+"""The metric a one-key sweep plots by default: the harvest first (what a designer sweeps for)."""
 
 
 def parse_values(key: str, text: str) -> list[float]:
