@@ -35,18 +35,23 @@ def plot_sankey(table, ax, unit_scale=1e3, unit="mJ"):
     straight on to the right, the other outflows alternately up and down."""
     labels, flows = sankey_flows(table)
     total = max(sum(f for f in flows if f > 0), 1e-300)
-    orientations, side = [], 1
+    orientations, lengths, side, stagger = [], [], 1, {1: 0, -1: 0}
     for label, flow in zip(labels, flows):
         if flow > 0 or "delivered" in label:
             orientations.append(0)
-        else:
+            lengths.append(0.6)
+        else:  # alternately up and down; neighbours on one side at staggered lengths, so labels part
             orientations.append(side)
+            lengths.append(0.45 + 0.55 * (stagger[side] % 2))
+            stagger[side] += 1
             side = -side
-    sankey = Sankey(ax=ax, scale=1.0 / total, unit=None, gap=0.5, offset=0.3, margin=0.6)
+    sankey = Sankey(ax=ax, scale=1.0 / total, unit=None, gap=0.6, offset=0.45, margin=0.9)
     sankey.add(flows=flows, labels=[f"{lab}\n{abs(f) * unit_scale:.3g} {unit}" for lab, f in zip(labels, flows)],
-               orientations=orientations, pathlengths=[0.6] * len(flows), trunklength=2.0,
+               orientations=orientations, pathlengths=lengths, trunklength=2.0,
                facecolor="#8fb8de", edgecolor="#3a6b96")
     for text in sankey.finish()[0].texts:
         text.set_fontsize(9)
+        text.set_bbox({"facecolor": "white", "alpha": 0.85, "edgecolor": "none", "pad": 1.5})  # readable over arrows
     ax.set_aspect("equal", adjustable="box")
+    ax.axis("off")
     ax.axis("off")
