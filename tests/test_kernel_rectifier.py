@@ -12,8 +12,8 @@ from scipy.special import wrightomega
 
 from cosim.block import energy, inp, out, param
 from cosim.components.electrical.active_rectifier import ActiveRectifier
-from cosim.components.electrical.bridge import (DIODE, Switch, bridge_point, operating_point, solve_exp_linear,
-                                                wright_omega)
+from cosim.components.electrical.bridge import (DIODE, SWITCH, Switch, _newton_point, bridge_point,
+                                                junction_limit, operating_point, solve_exp_linear, wright_omega)
 from cosim.components.electrical.pmic import COLD, OPEN, REGULATED, HarvestingPMIC
 from cosim.components.electrical.schottky_bridge import SchottkyBridge
 from cosim.components.generator import DCGenerator
@@ -76,6 +76,38 @@ def test_bridge_kernel_is_the_python_operating_point_and_a_nan_is_an_error():
     assert all(math.isnan(v) for v in bridge_point((DIODE, 2e-8, 0.026, 1.0, 1e-8), math.nan, 60.5, 2.0, 0.1))
     with pytest.raises(SimulationError, match="no operating point"):
         operating_point(element, math.nan, 60.5, 2.0, 0.1)
+
+
+ELEMENTS = {"BAT54": (DIODE, 2.2177e-8, 1.0283 * 8.617333262e-5 * 298.15, 1.1544, 1.9112e-8),
+            "body diode": (DIODE, 1e-10, 1.3 * 8.617333262e-5 * 298.15, 1.0, 1e-7),
+            "switch": (SWITCH, 1.0, 1e7, 5e-3, 0.0), "front end": (SWITCH, 1.0, 1e7, 0.0, 0.0)}
+
+
+@pytest.mark.parametrize("name", ELEMENTS)
+def test_closed_form_point_is_the_newton_point(name):
+    """Below the reverse element's knee the point is in closed form: it equals Newton's
+    method on D(r) to rounding (currents relative to |i_ac| + |i_dc|, voltages likewise)."""
+    element = ELEMENTS[name]
+    rng = np.random.default_rng(7)
+    n = 4000
+    emf = np.concatenate([rng.uniform(-8, 8, n), rng.normal(0, 0.5, n), rng.uniform(-1e-3, 1e-3, 200), [0.0]])
+    v_dc = rng.uniform(0.0, 5.5, len(emf))
+    r_s, r_dc = rng.uniform(5, 100, len(emf)), rng.uniform(0, 1, len(emf))
+    fast = np.array([bridge_point(element, *a) for a in zip(emf, r_s, v_dc, r_dc)])
+    newton = np.array([_newton_point(element, *a) for a in zip(emf, r_s, v_dc, r_dc)])
+    assert np.all(np.isfinite(fast))
+    currents = np.abs(newton[:, 0]) + np.abs(newton[:, 3]) + 1e-300
+    voltages = np.abs(newton[:, 1]) + np.abs(newton[:, 4]) + 1e-300
+    assert np.max(np.abs(fast[:, [0, 3]] - newton[:, [0, 3]]).max(axis=1) / currents) < 1e-13
+    assert np.max(np.abs(fast[:, [1, 4]] - newton[:, [1, 4]]).max(axis=1) / voltages) < 1e-13
+    assert np.max(np.abs(fast[:, 2] - newton[:, 2]) / np.abs(newton[:, 2])) < 1e-13
+
+
+def test_junction_limit_keeps_the_exponential_below_rounding():
+    _, i_s, a, series, g = ELEMENTS["BAT54"]
+    t_lin = junction_limit(ELEMENTS["BAT54"])
+    assert math.exp(t_lin) <= 1e-16 and i_s * math.exp(t_lin) / a <= 1e-16 * g
+    assert junction_limit(ELEMENTS["switch"]) == 0.0
 
 
 @pytest.mark.parametrize("name", RECTIFIERS)

@@ -21,7 +21,8 @@ V_on = 5 mV comparator offset, I_q = 1 uA for four comparators, V_min = 0.5 V,
 body diode I_b = 1e-10 A with n_b = 1.3 (about 0.55 V at 1 mA).
 
 Kernel layout: p = the seven parameters in declaration order, then the body
-diode's n_b*kT/q [V] at 25 degC; x as :class:`.bridge.BridgeRectifier`;
+diode's n_b*kT/q [V] at 25 degC and its linear limit t_lin
+(:func:`.bridge.junction_limit`); x as :class:`.bridge.BridgeRectifier`;
 u = (e, R_s, v_dc, R_dc); y = the outputs in declaration order.
 """
 from __future__ import annotations
@@ -31,33 +32,43 @@ from numba import njit
 
 from ...block import energy, param
 from ...kernel import Kernel
-from .bridge import (DIODE, RECTIFIER_PORTS, SWITCH, BridgeRectifier, Diode, Switch, emission_voltage,
-                     rectifier_advance, rectifier_outputs)
+from .bridge import (DIODE, RECTIFIER_PORTS, SWITCH, BridgeRectifier, Diode, Switch, _elementwise,
+                     emission_voltage, junction_limit, rectifier_advance, rectifier_outputs, rectifier_point)
 
 BODY_DIODE_TEMPERATURE_C = 25.0
-R_ON, R_OFF, V_ON, I_Q, V_MIN, I_B, N_B, BODY_EMISSION = range(8)
+R_ON, R_OFF, V_ON, I_Q, V_MIN, I_B, N_B, BODY_EMISSION, BODY_LIMIT = range(9)
+
+
+@njit(cache=True)
+def _switch(p):
+    return (SWITCH, p[R_ON], p[R_OFF], p[V_ON], 0.0)
+
+
+@njit(cache=True)
+def _body_diode(p):
+    return (DIODE, p[I_B], p[BODY_EMISSION], p[R_ON], 1 / p[R_OFF])
 
 
 @njit(cache=True)
 def _mode(p, u):
-    """(element, quiescent current [A]): the switches when the storage's Thevenin voltage
-    reaches V_min, else the body diodes (no quiescent draw)."""
+    """(element, its junction limit, quiescent current [A]): the switches when the storage's
+    Thevenin voltage reaches V_min, else the body diodes (no quiescent draw)."""
     if u[2] >= p[V_MIN]:
-        return (SWITCH, p[R_ON], p[R_OFF], p[V_ON], 0.0), p[I_Q]
-    return (DIODE, p[I_B], p[BODY_EMISSION], p[R_ON], 1 / p[R_OFF]), 0.0
+        return _switch(p), 0.0, p[I_Q]
+    return _body_diode(p), p[BODY_LIMIT], 0.0
 
 
 @njit(cache=True)
 def _outputs(p, x, u, y):
-    element, i_q = _mode(p, u)
-    rectifier_outputs(element, i_q, x, u, y)
+    element, t_lin, i_q = _mode(p, u)
+    rectifier_outputs(rectifier_point(element, t_lin, i_q, u[0], u[1], u[2], u[3]), i_q, x, y)
     y[9] = x[3]    # E_loss_quiescent_J
 
 
 @njit(cache=True)
 def _advance(p, x, u, t, h):
-    element, i_q = _mode(p, u)
-    rectifier_advance(element, i_q, x, u, h)
+    element, t_lin, i_q = _mode(p, u)
+    rectifier_advance(rectifier_point(element, t_lin, i_q, u[0], u[1], u[2], u[3]), i_q, x, h)
 
 
 class ActiveRectifier(BridgeRectifier):
@@ -83,8 +94,11 @@ class ActiveRectifier(BridgeRectifier):
         self.require_non_negative("threshold_V", "quiescent_current_A", "min_supply_V")
 
     def kernel_parameters(self):
-        return [*super().kernel_parameters(),
-                emission_voltage(self.params["body_ideality"], BODY_DIODE_TEMPERATURE_C)]
+        values = super().kernel_parameters()
+        emission = emission_voltage(self.params["body_ideality"], BODY_DIODE_TEMPERATURE_C)
+        limit = _elementwise(lambda i_b, a, r_on, r_off: (junction_limit((DIODE, i_b, a, r_on, 1 / r_off)),),
+                             values[I_B], emission, values[R_ON], values[R_OFF])[0]
+        return [*values, emission, limit]
 
     def active(self):
         """True where the storage can supply the comparators [bool array]."""

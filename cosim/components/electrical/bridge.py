@@ -24,7 +24,18 @@ reverse one I_r = I(r) at its voltage r <= 0, and the two loops give::
     2*u(I_f) + (R_s + R_dc)*I_f = E - v_dc - (R_dc - R_s)*I_r       (I_f explicit in r)
     D(r) = 2*r + v_dc + E + (R_dc - R_s)*I_f + (R_dc + R_s)*I_r = 0,  D'(r) >= 2
 
-so one unknown r, found by Newton's method safeguarded by the bracket
+so one unknown r.  Below its knee the reverse element is a line,
+I(r) = alpha + beta*r (a switch below V_on: alpha = 0, beta = 1/R_off; a diode
+whose junction has v_j/a < t_lin: alpha = -I_s/k, beta = G/k, k = 1 + R_s*G,
+where exp(v_j/a) adds less than 1e-16 to its current and conductance,
+:func:`junction_limit`).  Then D(r) = 0 gives I_r = gamma - delta*I_f with
+m = 1 + beta*(R_dc + R_s)/2, gamma = (alpha - beta*(v_dc + E)/2)/m,
+delta = beta*(R_dc - R_s)/(2m), and the forward loop is one element in series
+with (R_s + R_dc)/2 - (R_dc - R_s)*delta/2 at (E - v_dc - (R_dc - R_s)*gamma)/2:
+I_f in closed form (one Wright omega for a conducting diode, none for a linear
+one).  That is the point if the resulting r is below the knee (the usual case:
+v_dc + E above ~2.2 V for a BAT54, always for the switches); else r is found by
+Newton's method from the r of I_r = 0, safeguarded by the bracket
 [r0, r0 - D(r0)/2] (D' >= 2 bounds the root's distance): it converges for every
 input (after 100 iterations without convergence the point is NaN).  Then
 i_ac = sign(e)*(I_f - I_r), v = e - R_s*i_ac, i_dc = I_f + I_r, and the tangent
@@ -49,8 +60,8 @@ An element is a 5-tuple of floats for the compiled functions:
 :func:`bridge_point` returns the operating point as
 ``(i_ac, v, R_th, i_dc, V_dc)``; :class:`BridgeRectifier` keeps
 x = (E_terminal, E_dc, E_loss, E_quiescent) [J], and its subclasses'
-kernels evaluate the point in both ``outputs`` and ``advance`` (a few
-microseconds; no memo).
+kernels evaluate the point (:func:`rectifier_point`, with the element's t_lin
+from p) in both ``outputs`` and ``advance`` (~0.1 us; no memo).
 """
 from __future__ import annotations
 
@@ -70,6 +81,8 @@ MAX_ITERATIONS = 100
 TOLERANCE_V = 1e-13  # Newton step [V] (relative to 1 + |r|) at which the point is converged
 DIODE, SWITCH = 0.0, 1.0  # element kinds (first entry of an element tuple)
 _EPSILON = 2.220446049250313e-16
+LINEAR_SHARE = 1e-16  # a diode is taken as linear where exp(v_j/a) adds less than this (relative)
+LOG_LINEAR_SHARE = math.log(LINEAR_SHARE)
 
 
 def emission_voltage(ideality, temperature_C):
@@ -151,6 +164,32 @@ def diode_voltage(element, current):
 
 
 @njit(cache=True)
+def junction_limit(element):
+    """t_lin of a diode's tuple: where v_j/a < t_lin the junction's exponential adds less than
+    LINEAR_SHARE to the element's current and to its conductance (0 for a switch)."""
+    if element[0] == SWITCH:
+        return 0.0
+    i_s, a, g = element[1], element[2], element[4]
+    share = math.log(a * g / i_s)
+    return LOG_LINEAR_SHARE + (share if share < 0.0 else 0.0)
+
+
+@njit(cache=True)
+def element_current_limited(element, t_lin, u, extra_ohm):
+    """:func:`element_current`, without the Wright omega where the diode is linear (see
+    :func:`junction_limit`): I = (G*c/k - I_s), du/dI = R_s + 1/G with k = 1 + R*G,
+    c = u + R*I_s, R = R_s + ``extra_ohm``."""
+    if element[0] == DIODE:
+        i_s, a, series, g = element[1], element[2], element[3], element[4]
+        r = series + extra_ohm
+        k = 1 + r * g
+        c = u + r * i_s
+        if c < k * a * t_lin:
+            return g * (c / k) - i_s, series + 1 / g
+    return element_current(element, u, extra_ohm)
+
+
+@njit(cache=True)
 def _residual(element, r, big_e, v_dc, half_loop, r_diff, r_sum):
     """D(r), D'(r) and (I_r, z_r, I_f, z_f) at the reverse element's voltage r."""
     i_r, z_r = element_current(element, r, 0.0)
@@ -165,7 +204,79 @@ def bridge_point(element, emf, source_ohm, dc_source_V, dc_resistance_ohm):
     """The bridge of four ``element`` between a source (emf [V], R_s [Ohm]) and a storage
     V_dc = dc_source_V + dc_resistance_ohm*i_dc: (i_ac [A], v [V], R_th [Ohm], i_dc [A],
     V_dc [V]), NaN if Newton's method did not converge (see the module docstring)."""
-    r_s, v_dc, r_dc = source_ohm, dc_source_V, dc_resistance_ohm
+    return bridge_point_limited(element, junction_limit(element), emf, source_ohm, dc_source_V, dc_resistance_ohm)
+
+
+@njit(cache=True)
+def bridge_point_limited(element, t_lin, emf, source_ohm, dc_source_V, dc_resistance_ohm):
+    """:func:`bridge_point` with the element's :func:`junction_limit` ``t_lin`` given.
+
+    Below its knee (a switch's V_on, a diode's t_lin) the reverse element is a line
+    I_r = alpha + beta*r, so with D(r) = 0, I_r = gamma - delta*I_f, and the forward
+    element alone in series with half_loop - r_diff*delta/2 at 0.5*(E - v_dc - r_diff*gamma)
+    gives I_f in closed form (one Wright omega); if the reverse element's voltage r ends up
+    past the knee, Newton's method on D(r) as above."""
+    if element[0] == SWITCH:
+        return _switch_point(element, emf, source_ohm, dc_source_V, dc_resistance_ohm)
+    return _diode_point(element, t_lin, emf, source_ohm, dc_source_V, dc_resistance_ohm)
+
+
+@njit(cache=True)
+def _switch_point(element, emf, r_s, v_dc, r_dc):
+    on, off, threshold = element[1], element[2], element[3]
+    big_e = abs(emf)
+    half_loop, r_diff, r_sum = 0.5 * (r_s + r_dc), r_dc - r_s, r_dc + r_s
+    beta = 1 / off
+    m = 1 / (1 + 0.5 * beta * r_sum)
+    gamma = -0.5 * beta * (v_dc + big_e) * m           # I_r = gamma - delta*I_f
+    delta = 0.5 * beta * r_diff * m
+    u = 0.5 * (big_e - v_dc - r_diff * gamma)
+    extra = half_loop - 0.5 * r_diff * delta
+    knee = threshold * beta
+    if u > threshold + extra * knee:
+        i_f, z_f = knee + (u - threshold - extra * knee) / (on + extra), on
+    else:
+        i_f, z_f = u / (off + extra), off
+    i_r = gamma - delta * i_f
+    r = -0.5 * (v_dc + big_e + r_diff * i_f + r_sum * i_r)
+    if r <= threshold:
+        return _bridge_result(emf, r_s, r_dc, v_dc, i_f, z_f, i_r, off)
+    return _newton_point(element, emf, r_s, v_dc, r_dc)
+
+
+@njit(cache=True)
+def _diode_point(element, t_lin, emf, r_s, v_dc, r_dc):
+    i_s, a, series, g = element[1], element[2], element[3], element[4]
+    big_e = abs(emf)
+    half_loop, r_diff, r_sum = 0.5 * (r_s + r_dc), r_dc - r_s, r_dc + r_s
+    k = 1 + series * g
+    alpha, beta = -i_s / k, g / k
+    m = 1 / (1 + 0.5 * beta * r_sum)
+    gamma = (alpha - 0.5 * beta * (v_dc + big_e)) * m   # I_r = gamma - delta*I_f
+    delta = 0.5 * beta * r_diff * m
+    i_f, z_f = element_current_limited(element, t_lin, 0.5 * (big_e - v_dc - r_diff * gamma),
+                                       half_loop - 0.5 * r_diff * delta)
+    i_r = gamma - delta * i_f
+    r = -0.5 * (v_dc + big_e + r_diff * i_f + r_sum * i_r)
+    if r <= k * a * t_lin - series * i_s:
+        return _bridge_result(emf, r_s, r_dc, v_dc, i_f, z_f, i_r, series + 1 / g)
+    return _newton_point(element, emf, r_s, v_dc, r_dc)
+
+
+@njit(cache=True)
+def _bridge_result(emf, r_s, r_dc, v_dc, i_f, z_f, i_r, z_r):
+    """(i_ac, v, R_th, i_dc, V_dc) from the elements' currents and du/dI."""
+    sign = 1.0 if emf > 0 else (-1.0 if emf < 0 else 0.0)
+    current = sign * (i_f - i_r)
+    y_r = 1 / z_r
+    tangent = z_f + (z_f + r_dc) * (1 - z_f * y_r) / (1 + y_r * (z_f + 2 * r_dc))
+    i_dc = i_f + i_r
+    return current, emf - r_s * current, tangent, i_dc, v_dc + r_dc * i_dc
+
+
+@njit(cache=True)
+def _newton_point(element, emf, r_s, v_dc, r_dc):
+    """The operating point by Newton's method on D(r), from I_r = 0 (see the module docstring)."""
     big_e = abs(emf)
     half_loop, r_diff, r_sum = 0.5 * (r_s + r_dc), r_dc - r_s, r_dc + r_s
     i_f0 = element_current(element, 0.5 * (big_e - v_dc), half_loop)[0]
@@ -175,12 +286,10 @@ def bridge_point(element, emf, source_ohm, dc_source_V, dc_resistance_ohm):
         lo, hi = r - g / 2, r
     else:
         lo, hi = r, r - g / 2
-    converged = False
     for _ in range(MAX_ITERATIONS):
         step = g / slope
         if abs(step) <= TOLERANCE_V * (1 + abs(r)):
-            converged = True
-            break
+            return _bridge_result(emf, r_s, r_dc, v_dc, i_f, z_f, i_r, z_r)
         newton = r - step
         r = newton if (newton > lo) and (newton < hi) else 0.5 * (lo + hi)
         g, slope, i_r, z_r, i_f, z_f = _residual(element, r, big_e, v_dc, half_loop, r_diff, r_sum)
@@ -188,14 +297,7 @@ def bridge_point(element, emf, source_ohm, dc_source_V, dc_resistance_ohm):
             lo = r
         if g > 0:
             hi = r
-    if not converged:
-        return math.nan, math.nan, math.nan, math.nan, math.nan
-    sign = 1.0 if emf > 0 else (-1.0 if emf < 0 else 0.0)
-    current = sign * (i_f - i_r)
-    y_r = 1 / z_r
-    tangent = z_f + (z_f + r_dc) * (1 - z_f * y_r) / (1 + y_r * (z_f + 2 * r_dc))
-    i_dc = i_f + i_r
-    return current, emf - r_s * current, tangent, i_dc, v_dc + r_dc * i_dc
+    return math.nan, math.nan, math.nan, math.nan, math.nan
 
 
 @njit(cache=True)
@@ -213,18 +315,29 @@ def port_outputs(voltage, tangent, current, dc_current, dc_voltage, e_terminal, 
 
 
 @njit(cache=True)
-def rectifier_outputs(element, i_q, x, u, y):
-    """The ports (y[0:6]) and the ledger (y[6:9]) of a rectifier with ``element`` drawing
-    ``i_q`` [A] from the storage; u = (e, R_s, v_dc, R_dc), x as :class:`BridgeRectifier`."""
-    current, v, tangent, i_dc, v_dc = bridge_point(element, u[0], u[1], u[2] - u[3] * i_q, u[3])
+def rectifier_point(element, t_lin, i_q, emf, source_ohm, dc_source_V, dc_resistance_ohm):
+    """The bridge's operating point (as :func:`bridge_point`) for a rectifier with ``element``
+    (its :func:`junction_limit` ``t_lin``) drawing ``i_q`` [A] from the storage, at the inputs
+    u = (e, R_s, v_dc, R_dc).  The kernels call this once and hand the point to :func:`rectifier_outputs`
+    or :func:`rectifier_advance` (a call per mode and array-passing wrappers cost more than
+    the closed-form point itself)."""
+    return bridge_point_limited(element, t_lin, emf, source_ohm, dc_source_V - dc_resistance_ohm * i_q,
+                                dc_resistance_ohm)
+
+
+@njit(cache=True)
+def rectifier_outputs(point, i_q, x, y):
+    """The ports (y[0:6]) and the ledger (y[6:9]) of a rectifier at its ``point``
+    (:func:`rectifier_point`), x as :class:`BridgeRectifier`."""
+    current, v, tangent, i_dc, v_dc = point
     port_outputs(v, tangent, current, i_dc - i_q, v_dc, x[0], x[1], y)
     y[8] = x[2]                     # E_loss_<elements>_J
 
 
 @njit(cache=True)
-def rectifier_advance(element, i_q, x, u, h):
+def rectifier_advance(point, i_q, x, h):
     """Integrate the ledger at the operating point of the held inputs over the step h [s]."""
-    current, v, tangent, i_dc, v_dc = bridge_point(element, u[0], u[1], u[2] - u[3] * i_q, u[3])
+    current, v, tangent, i_dc, v_dc = point
     x[0] = x[0] + v * current * h
     x[1] = x[1] - v_dc * (i_dc - i_q) * h
     x[2] = x[2] + (v * current - v_dc * i_dc) * h

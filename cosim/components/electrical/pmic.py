@@ -51,7 +51,7 @@ from numba import njit
 
 from ...block import energy, out, param
 from ...kernel import Kernel, KernelBlock
-from .bridge import RECTIFIER_PORTS, SWITCH, bridge_point, port_outputs
+from .bridge import RECTIFIER_PORTS, SWITCH, bridge_point_limited, port_outputs
 
 EFFICIENCY_LOG10_W = np.array([-6.0, -5.0, -4.0, -3.0])
 EFFICIENCY = np.array([0.30, 0.50, 0.75, 0.85])
@@ -120,7 +120,8 @@ def _point(p, x, u):
     if mode == OPEN:
         current, tangent, p_in = emf / (r_s + p[R_OPEN]), p[R_OPEN], 0.0
     else:
-        current, _, tangent, i_in, v_in = bridge_point((SWITCH, p[R_FRONT], p[R_OPEN], 0.0, 0.0), emf, r_s, v_reg, 0.0)
+        current, _, tangent, i_in, v_in = bridge_point_limited((SWITCH, p[R_FRONT], p[R_OPEN], 0.0, 0.0), 0.0, emf, r_s,
+                                                             v_reg, 0.0)
         p_in = v_in * i_in
     if mode == COLD:
         eta = p[ETA_CS] if p_in >= p[P_CS] else 0.0

@@ -18,7 +18,8 @@ doubling of I_s and G every 10 K is an estimate (EST, DS: leakage "rising
 steeply at 85-125 degC").
 
 Kernel layout: p = the six parameters in declaration order, then the diode
-at the temperature (I_s(T), n*kT/q, R_s, G(T)); x as :class:`.bridge.BridgeRectifier`;
+at the temperature (I_s(T), n*kT/q, R_s, G(T)) and its linear limit t_lin
+(:func:`.bridge.junction_limit`); x as :class:`.bridge.BridgeRectifier`;
 u = (e, R_s, v_dc, R_dc); y = the outputs in declaration order.
 """
 from __future__ import annotations
@@ -29,10 +30,11 @@ from numba import njit
 from ...block import energy, param
 from ...errors import ConfigError
 from ...kernel import Kernel
-from .bridge import (DIODE, RECTIFIER_PORTS, BridgeRectifier, Diode, emission_voltage, rectifier_advance,
-                     rectifier_outputs)
+from .bridge import (DIODE, RECTIFIER_PORTS, BridgeRectifier, Diode, _elementwise, emission_voltage,
+                     junction_limit, rectifier_advance, rectifier_outputs, rectifier_point)
 
 N_PARAMETERS = 6  # the diode's tuple follows the declared parameters in p
+T_LIN = N_PARAMETERS + 4  # then its junction_limit
 
 
 @njit(cache=True)
@@ -42,12 +44,12 @@ def _diode(p):
 
 @njit(cache=True)
 def _outputs(p, x, u, y):
-    rectifier_outputs(_diode(p), 0.0, x, u, y)
+    rectifier_outputs(rectifier_point(_diode(p), p[T_LIN], 0.0, u[0], u[1], u[2], u[3]), 0.0, x, y)
 
 
 @njit(cache=True)
 def _advance(p, x, u, t, h):
-    rectifier_advance(_diode(p), 0.0, x, u, h)
+    rectifier_advance(rectifier_point(_diode(p), p[T_LIN], 0.0, u[0], u[1], u[2], u[3]), 0.0, x, h)
 
 BAT54 = {"saturation_current_A": 2.2177e-8, "ideality": 1.0283, "series_resistance_ohm": 1.1544,
          "reverse_current_A": 0.5e-6, "reverse_voltage_V": 25.0}
@@ -84,8 +86,10 @@ class SchottkyBridge(BridgeRectifier):
         p = {k: np.asarray(v, dtype=float)[()] for k, v in self.params.items()}
         scale = 2.0 ** ((p["temperature_C"] - 25.0) / 10.0)
         shunt = (p["reverse_current_A"] - p["saturation_current_A"]) / p["reverse_voltage_V"]
-        return [*super().kernel_parameters(), p["saturation_current_A"] * scale,
-                emission_voltage(p["ideality"], p["temperature_C"]), p["series_resistance_ohm"], shunt * scale]
+        diode = [p["saturation_current_A"] * scale, emission_voltage(p["ideality"], p["temperature_C"]),
+                 p["series_resistance_ohm"], shunt * scale]
+        limit = _elementwise(lambda *d: (junction_limit((DIODE, *d)),), *diode)[0]
+        return [*super().kernel_parameters(), *diode, limit]
 
     def element(self):
         """The diode at the present temperature (fields are arrays for a batch)."""
