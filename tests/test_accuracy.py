@@ -64,3 +64,19 @@ def test_the_default_run_is_accurate_and_its_check_is_the_closed_form(tmp_path, 
         expected = math.sqrt(m * r * (big_r * speed ** 2 + g) / (m * r * r + 1.18e-7))
         assert block.fastest_mode_rad_s(speed) == pytest.approx(expected, rel=1e-6)
     assert isinstance(block, SimplePendulum)
+
+
+def test_a_budget_with_an_inaccurate_phase_fails_unless_accepted(tmp_path, capsys):
+    text = open(DEFAULT).read().replace('algorithm = "gauss-seidel"', 'algorithm = "jacobi"')
+    text = text.replace("macro_step_s = 1e-3", "macro_step_s = 1e-2")
+    text = text.replace("damping_Nms_per_rad = 0.0 }", "damping_Nms_per_rad = 0.0, max_substep_s = 0.01 }")
+    assert "jacobi" in text and "1e-2" in text and "max_substep_s = 0.01" in text  # residual -10.7 % over US06
+    (tmp_path / "coarse.toml").write_text(text)
+    args = ["budget", str(tmp_path / "coarse.toml"), "--profile", "us06", "--out", str(tmp_path / "b")]
+    assert main(args) == 3
+    err = capsys.readouterr().err.strip()
+    assert "budget phase 0 (us06) is INACCURATE" in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "b").exists()
+    assert main([*args, "--accept-inaccurate"]) == 0
+    assert "WARNING: budget phase 0 (us06)" in capsys.readouterr().err
+    assert (tmp_path / "b" / "phases.csv").read_text().count("fail") == 1

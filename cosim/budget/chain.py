@@ -117,10 +117,16 @@ def run_budget(scenario: Scenario, phases, park_step_s: float = 1.0, record=(), 
         rows.append({"phase": k, "kind": phase.kind, "profile": phase.ref, "start_s": t0,
                      "duration_s": sc.duration_s, "macro_step_s": sc.macro_step_s,
                      "wall_time_s": result.wall_time_s, **_scalars(result.metrics),
-                     **_minima(result.recording.statistics)})
+                     **_minima(result.recording.statistics), **_accuracy(result.accuracy)})
         pieces.append(series if not pieces else series.iloc[1:])
         t0 += sc.duration_s
     return pd.DataFrame(rows), pd.concat(pieces)
+
+
+def _accuracy(accuracy):
+    """A phase's own accuracy check (:mod:`cosim.accuracy`) as table columns."""
+    return {"accuracy": accuracy.status, "relative_residual": accuracy.relative_residual,
+            "accuracy_message": " ".join(accuracy.messages)}
 
 
 def _minima(stats):

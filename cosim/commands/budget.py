@@ -3,11 +3,12 @@ the node stay alive across a sequence of drives and parking times?"""
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 from .. import scenario as scenarios
-from .common import (add_engine_options, add_profile_reader_options, check_output_folder, profile_options,
-                     progress_bar, with_engine_options, write_atomically)
+from .common import (add_accuracy_option, add_engine_options, add_profile_reader_options, check_output_folder,
+                     profile_options, progress_bar, with_engine_options, write_atomically)
 
 
 def register(sub):
@@ -19,6 +20,7 @@ def register(sub):
     cmd.add_argument("--park-step", type=float, default=1.0, metavar="SECONDS", help="macro step while parked [s]")
     cmd.add_argument("--out", type=Path, help="output folder (default ./results/<scenario>_budget)")
     add_engine_options(cmd)
+    add_accuracy_option(cmd)
     add_profile_reader_options(cmd)
     cmd.set_defaults(func=command)
 
@@ -33,6 +35,7 @@ def command(args) -> int:
     check_output_folder(out)
     table, series = run_budget(scenario, phases, park_step_s=args.park_step, options=profile_options(args),
                                progress=lambda label: progress_bar(label, "step"))
+    check_phases(table, args)
     verdict = budget_verdict(table, series)
     write_atomically(out, lambda folder: _write(folder, table, series, verdict))
     print(table[[c for c in ("phase", "kind", "profile", "duration_s", "harvested_electrical_J",
@@ -41,6 +44,20 @@ def command(args) -> int:
     print(json.dumps(verdict, indent=1))
     print(f"results written to {out}")
     return 0
+
+
+def check_phases(table, args):
+    """Each phase's accuracy check: warnings on stderr; a failed phase fails the budget
+    (exit 3, nothing written) unless ``--accept-inaccurate``."""
+    from ..errors import InaccurateError
+
+    for row in table.itertuples(index=False):
+        if row.accuracy == "fail" and not args.accept_inaccurate:
+            raise InaccurateError(f"budget phase {row.phase} ({row.profile}) is INACCURATE, results not written: "
+                                  f"{row.accuracy_message} (or --accept-inaccurate to write them anyway)")
+        if row.accuracy != "ok":
+            print(f"tpms-cosim: WARNING: budget phase {row.phase} ({row.profile}): {row.accuracy_message}",
+                  file=sys.stderr)
 
 
 def budget_verdict(table, series) -> dict:
