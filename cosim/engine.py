@@ -32,7 +32,7 @@ from .kernel import KernelBlock
 from .master import Master
 from .recording import RECORD_STEP, Recorder
 
-STATUS_OK, STATUS_NOT_FINITE, STATUS_NO_CONVERGENCE = 0, 1, 2
+STATUS_NOT_FINITE, STATUS_NO_CONVERGENCE = 1, 2  # a variant's status[0]; 0: it ran through
 CHUNK_STEPS = 200_000  # steps per call of the loop (~0.1 s): Ctrl-C and progress reports between calls;
 # a call costs ~20 us of argument checks, so calls are few
 

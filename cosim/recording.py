@@ -15,6 +15,7 @@ The default interval keeps a run at about :data:`DEFAULT_MAX_ROWS` rows.
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -90,11 +91,14 @@ def _record_step_module():
     return cache.generated_module("cosim_record_step_" + cache.key(source), source)
 
 
+@functools.cache
+def _compiled_record_step():
+    return _record_step_module().record_step  # generated and compiled on first use
+
+
 def record_step(sample, k_done, n_steps, every, h, t, rows, low, high, times, row, stats):
     """Take step ``k_done``'s values (1-based, at time ``t``); returns the next row's index."""
-    global record_step
-    record_step = _record_step_module().record_step  # compiled on first use, then called directly
-    return record_step(sample, k_done, n_steps, every, h, t, rows, low, high, times, row, stats)
+    return _compiled_record_step()(sample, k_done, n_steps, every, h, t, rows, low, high, times, row, stats)
 
 
 class Recorder:

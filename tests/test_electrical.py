@@ -12,7 +12,7 @@ from scipy.optimize import fsolve
 
 from cosim import scenario
 from cosim.components.electrical.active_rectifier import ActiveRectifier
-from cosim.components.electrical.bridge import Diode, Switch, operating_point
+from cosim.components.electrical.bridge import Switch, operating_point
 from cosim.components.electrical.capacitor import Capacitor, linear_step
 from cosim.components.electrical.pmic import COLD, OPEN, REGULATED, HarvestingPMIC, efficiency
 from cosim.components.electrical.schottky_bridge import SchottkyBridge

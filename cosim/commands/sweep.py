@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 from .. import scenario as scenarios
-from ..errors import ConfigError, SimulationError
+from ..errors import ConfigError
 from .common import add_engine_options, check_output_folder, parse_set, write_atomically, with_engine_options
 
 

@@ -255,7 +255,7 @@ def module_source(cls) -> str:
     tau_i, d_i = ui["shaft_torque_Nm"], ui["shaft_damping_Nms_per_rad"]
     symbols = ", ".join(_symbol_source(lay, name) for name in cls.symbols.values())
     ys = [f"y{i}" for i in range(2 * n)]
-    q, qd = ys[:n], ys[n:]
+    qd = ys[n:]
     identity = all(b[i][j] == (1.0 if i == j else 0.0) for i in range(n) for j in range(nj))
 
     def rates(speeds):
