@@ -6,6 +6,7 @@ as N single runs (:func:`cosim.run.run`) and once as one NumPy batch
 the wall times, the per-variant cost and the ratio single / batched, and the
 largest difference of the harvested energy between the two (round-off).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -32,16 +33,22 @@ def main():
     default.duration_s = args.seconds
     run(default)  # warm: the sympy derivation and imports are not timed
     print(f"default scenario, {args.seconds:g} s simulated, macro step {default.macro_step_s:g} s")
-    print(f"{'N':>5} {'single runs [s]':>16} {'batch [s]':>10} {'per variant [s]':>16} {'single / batch':>15} "
-          f"{'max rel. diff':>14}")
+    print(
+        f"{'N':>5} {'single runs [s]':>16} {'batch [s]':>10} {'per variant [s]':>16} {'single / batch':>15} "
+        f"{'max rel. diff':>14}"
+    )
     for n in map(int, args.sizes.split(",")):
         variants = [{"load.resistance_ohm": r} for r in np.geomspace(1.0, 1e4, n)]
         batch, batch_wall = timed(run_batch, default, variants)
         singles, single_wall = timed(lambda: [run(default, v) for v in variants])
-        gap = max(abs(b.metrics["harvested_electrical_J"] / s.metrics["harvested_electrical_J"] - 1)
-                  for b, s in zip(batch, singles))
-        print(f"{n:5d} {single_wall:16.2f} {batch_wall:10.2f} {batch_wall / n:16.4f} {single_wall / batch_wall:15.1f} "
-              f"{gap:14.1e}")
+        gap = max(
+            abs(b.metrics["harvested_electrical_J"] / s.metrics["harvested_electrical_J"] - 1)
+            for b, s in zip(batch, singles)
+        )
+        print(
+            f"{n:5d} {single_wall:16.2f} {batch_wall:10.2f} {batch_wall / n:16.4f} {single_wall / batch_wall:15.1f} "
+            f"{gap:14.1e}"
+        )
 
 
 if __name__ == "__main__":

@@ -11,6 +11,7 @@ Prints, measured in one run on this machine:
    the co-simulation: the practical speed limit of this chain;
 and the ratios between them.  Item 5 needs numba (``pip install -e '.[bench]'``).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -36,7 +37,12 @@ from cosim.system import System  # noqa: E402
 class Trivial(Block):
     """Passes its inputs through: measures the master, not the physics."""
 
-    variables = (inp("a", "1", "in"), inp("b", "1", "in"), out("x", "1", "out"), out("y", "1", "out"))
+    variables = (
+        inp("a", "1", "in"),
+        inp("b", "1", "in"),
+        out("x", "1", "out"),
+        out("y", "1", "out"),
+    )
 
     def outputs(self):
         return {"x": self.inputs["a"], "y": self.inputs["b"]}
@@ -48,8 +54,9 @@ class Trivial(Block):
 def master_overhead_per_step(n_steps=20000):
     names = ["wheel", "pendulum", "generator", "load"]
     blocks = {n: Trivial(n) for n in names}
-    conns = [f"{a}.x -> {b}.a" for a, b in zip(names, names[1:])] + \
-            [f"{b}.y -> {a}.b" for a, b in zip(names, names[1:])]
+    conns = [f"{a}.x -> {b}.a" for a, b in zip(names, names[1:])] + [
+        f"{b}.y -> {a}.b" for a, b in zip(names, names[1:])
+    ]
     master = Master(System(blocks, conns), 1e-3)
     master.run(n_steps * 1e-3)
     return master.wall_time_s / n_steps
@@ -70,10 +77,12 @@ def compiled_loop(params, duration, reference, target_error, cosim_step):
     """[(step, wall [s], error [J])] of the numba-compiled loop at the largest step of
     16, 8, 4, 2, 1 ms as accurate as the co-simulation, and at the co-simulation's
     step (compilation not timed)."""
+    import monolithic
     import numba
 
-    import monolithic
-    monolithic._chain_rhs = numba.njit(monolithic._chain_rhs)  # numba resolves the loop's globals when compiling
+    monolithic._chain_rhs = numba.njit(
+        monolithic._chain_rhs
+    )  # numba resolves the loop's globals when compiling
     loop = numba.njit(fixed_step_chain)
     constants = chain_constants(params)
     loop(constants, 0.01, 1e-3)  # compile
@@ -83,7 +92,9 @@ def compiled_loop(params, duration, reference, target_error, cosim_step):
         energy = loop(constants, duration, h)
         return h, time.perf_counter() - start, abs(energy - reference)
 
-    accurate = next((r for r in map(timed, (16e-3, 8e-3, 4e-3, 2e-3, 1e-3)) if r[2] <= target_error), None)
+    accurate = next(
+        (r for r in map(timed, (16e-3, 8e-3, 4e-3, 2e-3, 1e-3)) if r[2] <= target_error), None
+    )
     if accurate is None:
         raise RuntimeError("no step reached the co-simulation's accuracy")
     return [accurate, timed(cosim_step)]
@@ -91,7 +102,9 @@ def compiled_loop(params, duration, reference, target_error, cosim_step):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--fmu-seconds", type=float, default=2.0, help="simulated time of the all-FMU run [s]")
+    parser.add_argument(
+        "--fmu-seconds", type=float, default=2.0, help="simulated time of the all-FMU run [s]"
+    )
     args = parser.parse_args()
     default = scenario.load(None)
     params = scenario_params(default.build())
@@ -101,7 +114,9 @@ def main():
     _, reference = thesis_chain(params, default.duration_s)
     cosim_error = abs(cosim_run.metrics["harvested_electrical_J"] - reference)
     overhead = master_overhead_per_step()
-    rtol, mono_wall, mono_error = monolithic_at_equal_accuracy(params, default.duration_s, reference, cosim_error)
+    rtol, mono_wall, mono_error = monolithic_at_equal_accuracy(
+        params, default.duration_s, reference, cosim_error
+    )
 
     short = scenario.parse(Path(default.source).read_text(), default.source)
     short.duration_s = args.fmu_seconds
@@ -109,36 +124,66 @@ def main():
     with tempfile.TemporaryDirectory() as tmp:
         fmu_scenario = short.with_fmus("all", Path(tmp))
         fmu_run = run(fmu_scenario)
-    fmu_gap = abs(fmu_run.metrics["harvested_electrical_J"] / run(short).metrics["harvested_electrical_J"] - 1)
+    fmu_gap = abs(
+        fmu_run.metrics["harvested_electrical_J"] / run(short).metrics["harvested_electrical_J"] - 1
+    )
 
     steps_per_run = cosim_run.steps
-    print(f"default scenario: {default.duration_s:g} s simulated, macro step {cosim_run.macro_step_s:g} s")
-    print(f"  co-simulation          {cosim_run.wall_time_s:8.3f} s wall = {per_sim_s:.4f} s per simulated s "
-          f"({cosim_run.wall_time_s / steps_per_run * 1e6:.1f} us per macro step)")
-    print(f"  harvested_electrical_J {cosim_run.metrics['harvested_electrical_J']:.6e} J, "
-          f"reference {reference:.6e} J, error {cosim_error / reference:.2e} relative")
-    print(f"  master overhead        {overhead * 1e6:8.1f} us per macro step with trivial blocks "
-          f"= {overhead * steps_per_run / cosim_run.wall_time_s:.1%} of the default run")
-    print(f"  monolithic scipy       {mono_wall:8.3f} s wall at rtol {rtol:.0e} "
-          f"(error {mono_error / reference:.2e} relative)")
-    print(f"  all components as FMUs {fmu_run.wall_time_s:8.3f} s wall for {short.duration_s:g} s simulated "
-          f"vs {in_process_short:.3f} s in-process (harvested energy differs by {fmu_gap:.1e})")
+    print(
+        f"default scenario: {default.duration_s:g} s simulated, macro step {cosim_run.macro_step_s:g} s"
+    )
+    print(
+        f"  co-simulation          {cosim_run.wall_time_s:8.3f} s wall = {per_sim_s:.4f} s per simulated s "
+        f"({cosim_run.wall_time_s / steps_per_run * 1e6:.1f} us per macro step)"
+    )
+    print(
+        f"  harvested_electrical_J {cosim_run.metrics['harvested_electrical_J']:.6e} J, "
+        f"reference {reference:.6e} J, error {cosim_error / reference:.2e} relative"
+    )
+    print(
+        f"  master overhead        {overhead * 1e6:8.1f} us per macro step with trivial blocks "
+        f"= {overhead * steps_per_run / cosim_run.wall_time_s:.1%} of the default run"
+    )
+    print(
+        f"  monolithic scipy       {mono_wall:8.3f} s wall at rtol {rtol:.0e} "
+        f"(error {mono_error / reference:.2e} relative)"
+    )
+    print(
+        f"  all components as FMUs {fmu_run.wall_time_s:8.3f} s wall for {short.duration_s:g} s simulated "
+        f"vs {in_process_short:.3f} s in-process (harvested energy differs by {fmu_gap:.1e})"
+    )
     try:
-        compiled = compiled_loop(params, default.duration_s, reference, cosim_error, cosim_run.macro_step_s)
+        compiled = compiled_loop(
+            params, default.duration_s, reference, cosim_error, cosim_run.macro_step_s
+        )
     except ImportError:
         compiled = None
-        print("  compiled loop          skipped: numba is not installed (pip install -e '.[bench]')")
+        print(
+            "  compiled loop          skipped: numba is not installed (pip install -e '.[bench]')"
+        )
     else:
         for c_step, c_wall, c_error in compiled:
-            print(f"  compiled loop (numba)  {c_wall:8.4f} s wall, RK4 at {c_step * 1e3:g} ms "
-                  f"(error {c_error / reference:.2e} relative)")
+            print(
+                f"  compiled loop (numba)  {c_wall:8.4f} s wall, RK4 at {c_step * 1e3:g} ms "
+                f"(error {c_error / reference:.2e} relative)"
+            )
     print("ratios (measured in this run):")
-    print(f"  co-simulation / monolithic at equal accuracy   {cosim_run.wall_time_s / mono_wall:8.2f}")
-    print(f"  all-FMU / in-process co-simulation             {fmu_run.wall_time_s / in_process_short:8.2f}")
-    print(f"  master overhead / co-simulation step           {overhead * steps_per_run / cosim_run.wall_time_s:8.3f}")
+    print(
+        f"  co-simulation / monolithic at equal accuracy   {cosim_run.wall_time_s / mono_wall:8.2f}"
+    )
+    print(
+        f"  all-FMU / in-process co-simulation             {fmu_run.wall_time_s / in_process_short:8.2f}"
+    )
+    print(
+        f"  master overhead / co-simulation step           {overhead * steps_per_run / cosim_run.wall_time_s:8.3f}"
+    )
     if compiled:
-        print(f"  co-simulation / compiled loop, equal accuracy  {cosim_run.wall_time_s / compiled[0][1]:8.0f}")
-        print(f"  co-simulation / compiled loop, equal step      {cosim_run.wall_time_s / compiled[1][1]:8.0f}")
+        print(
+            f"  co-simulation / compiled loop, equal accuracy  {cosim_run.wall_time_s / compiled[0][1]:8.0f}"
+        )
+        print(
+            f"  co-simulation / compiled loop, equal step      {cosim_run.wall_time_s / compiled[1][1]:8.0f}"
+        )
 
 
 if __name__ == "__main__":

@@ -17,6 +17,7 @@ compiled-engine issue:
 
 ``--quick`` shortens items 2, 4, 5 and 6 (fewer seconds simulated) for a smoke run.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -46,9 +47,8 @@ def shortened(sc, seconds):
 
 
 def default_scenario(report):
-    import numba
-
     import monolithic
+    import numba
     from monolithic import chain_constants, fixed_step_chain, scenario_params
 
     default = scenario.load(None)
@@ -63,16 +63,20 @@ def default_scenario(report):
     start = time.perf_counter()
     loop(constants, default.duration_s, default.macro_step_s)
     hand = time.perf_counter() - start
-    report("default scenario (20 s at 1 ms)", {
-        "compiled_wall_s": compiled.wall_time_s,
-        "real_time_ratio": default.duration_s / compiled.wall_time_s,
-        "target": ">= 2000x real time (<= 10 ms)",
-        "python_master_wall_per_simulated_s": python_per_s,
-        "compiled_vs_python_speedup": python_per_s * default.duration_s / compiled.wall_time_s,
-        "hand_written_numba_loop_wall_s": hand,
-        "compiled / hand-written": compiled.wall_time_s / hand, "target_ratio": "<= 3",
-        "harvested_J_compiled": compiled.metrics["harvested_electrical_J"],
-    })
+    report(
+        "default scenario (20 s at 1 ms)",
+        {
+            "compiled_wall_s": compiled.wall_time_s,
+            "real_time_ratio": default.duration_s / compiled.wall_time_s,
+            "target": ">= 2000x real time (<= 10 ms)",
+            "python_master_wall_per_simulated_s": python_per_s,
+            "compiled_vs_python_speedup": python_per_s * default.duration_s / compiled.wall_time_s,
+            "hand_written_numba_loop_wall_s": hand,
+            "compiled / hand-written": compiled.wall_time_s / hand,
+            "target_ratio": "<= 3",
+            "harvested_J_compiled": compiled.metrics["harvested_electrical_J"],
+        },
+    )
 
 
 def wltc(report, seconds):
@@ -82,31 +86,49 @@ def wltc(report, seconds):
         result = run(sc, engine="compiled")
         m, stats = result.metrics, result.recording.statistics
         voltage = result.series["storage.voltage_V"]
-        report(f"{name} ({sc.duration_s:g} s at {sc.macro_step_s:g} s)", {
-            "wall_s": result.wall_time_s, "real_time_ratio": sc.duration_s / result.wall_time_s,
-            "target": ">= 1000x real time (<= 1.8 s for 1800 s)",
-            "frames_sent": m.get("tpms_frames_sent"), "frames_due": m.get("tpms_frames_due"),
-            "storage_voltage_start_V": float(voltage.iloc[0]),
-            "storage_voltage_min_V": float(stats.loc["storage.voltage_V", "min"]),
-            "storage_voltage_end_V": float(voltage.iloc[-1]),
-            "relative_residual": result.balance.relative_residual,
-            "rows_recorded": len(result.series),
-        })
+        report(
+            f"{name} ({sc.duration_s:g} s at {sc.macro_step_s:g} s)",
+            {
+                "wall_s": result.wall_time_s,
+                "real_time_ratio": sc.duration_s / result.wall_time_s,
+                "target": ">= 1000x real time (<= 1.8 s for 1800 s)",
+                "frames_sent": m.get("tpms_frames_sent"),
+                "frames_due": m.get("tpms_frames_due"),
+                "storage_voltage_start_V": float(voltage.iloc[0]),
+                "storage_voltage_min_V": float(stats.loc["storage.voltage_V", "min"]),
+                "storage_voltage_end_V": float(voltage.iloc[-1]),
+                "relative_residual": result.balance.relative_residual,
+                "rows_recorded": len(result.series),
+            },
+        )
 
 
 def compile_times(report):
-    code = ("import time; t = time.perf_counter(); from cosim import scenario; from cosim.run import run; "
-            "import dataclasses; sc = scenario.load('{path}'); "
-            "r = run(dataclasses.replace(sc, duration_s=0.01), engine='compiled'); "
-            "print(time.perf_counter() - t)")
+    code = (
+        "import time; t = time.perf_counter(); from cosim import scenario; from cosim.run import run; "
+        "import dataclasses; sc = scenario.load('{path}'); "
+        "r = run(dataclasses.replace(sc, duration_s=0.01), engine='compiled'); "
+        "print(time.perf_counter() - t)"
+    )
     for name in ("thesis_transient", "wltc_budget"):
         path = ROOT / "scenarios" / f"{name}.toml"
         with tempfile.TemporaryDirectory() as tmp:
             env = {**os.environ, "COSIM_CACHE_DIR": tmp, "NUMBA_CACHE_DIR": tmp}
-            cold = float(subprocess.check_output([sys.executable, "-c", code.format(path=path)], env=env))
-            warm = float(subprocess.check_output([sys.executable, "-c", code.format(path=path)], env=env))
-        report(f"compile, new process ({name}: import, build, compile or load, 10 steps)", {
-            "cold_cache_s": cold, "target_cold": "<= 30 s", "warm_cache_s": warm, "target_warm": "<= 2 s"})
+            cold = float(
+                subprocess.check_output([sys.executable, "-c", code.format(path=path)], env=env)
+            )
+            warm = float(
+                subprocess.check_output([sys.executable, "-c", code.format(path=path)], env=env)
+            )
+        report(
+            f"compile, new process ({name}: import, build, compile or load, 10 steps)",
+            {
+                "cold_cache_s": cold,
+                "target_cold": "<= 30 s",
+                "warm_cache_s": warm,
+                "target_warm": "<= 2 s",
+            },
+        )
 
 
 def batches(report, seconds, n=16):
@@ -117,9 +139,15 @@ def batches(report, seconds, n=16):
     results = run_batch(sc, variants, engine="compiled")
     wall = time.perf_counter() - start
     cycles = n * sc.duration_s / 1800.0
-    report(f"batch of {n} variants of wltc_budget ({sc.duration_s:g} s each, {os.cpu_count()} cores)", {
-        "wall_s": wall, "variant_cycles_per_hour": cycles / wall * 3600, "target": ">= 10000 per hour",
-        "frames_sent": [r.metrics.get("tpms_frames_sent") for r in results]})
+    report(
+        f"batch of {n} variants of wltc_budget ({sc.duration_s:g} s each, {os.cpu_count()} cores)",
+        {
+            "wall_s": wall,
+            "variant_cycles_per_hour": cycles / wall * 3600,
+            "target": ">= 10000 per hour",
+            "frames_sent": [r.metrics.get("tpms_frames_sent") for r in results],
+        },
+    )
 
 
 def dask_sweep(report, seconds):
@@ -134,40 +162,74 @@ def dask_sweep(report, seconds):
         table = run_sweep(sc, vary, jobs=jobs, progress=False)
         walls[jobs] = time.perf_counter() - start
         failed = int((table["status"] != "ok").sum())
-    report(f"Dask sweep, 16 points of wltc_budget ({sc.duration_s:g} s each)", {
-        "wall_1_worker_s": walls[1], "wall_2_workers_s": walls[2], "speedup": walls[1] / walls[2],
-        "target": ">= 1.8", "failed_points": failed})
+    report(
+        f"Dask sweep, 16 points of wltc_budget ({sc.duration_s:g} s each)",
+        {
+            "wall_1_worker_s": walls[1],
+            "wall_2_workers_s": walls[2],
+            "speedup": walls[1] / walls[2],
+            "target": ">= 1.8",
+            "failed_points": failed,
+        },
+    )
 
 
 def simulated_day(report, repeats):
     """``tpms-cosim budget`` in a process of its own, its peak RSS read by a parent that ran nothing else."""
     with tempfile.TemporaryDirectory() as tmp:
-        cmd = [sys.executable, "-m", "cosim", "budget", str(ROOT / "scenarios" / "wltc_budget.toml"),
-               "--profile", "wltc_class3b", "--profile", "park:1800", "--repeat", str(repeats),
-               "--out", str(Path(tmp) / "day")]
-        parent = ("import resource, subprocess, sys, time; t = time.perf_counter(); "
-                  f"subprocess.run({cmd!r}, check=True, stdout=subprocess.DEVNULL); "
-                  "print(time.perf_counter() - t, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024)")
+        cmd = [
+            sys.executable,
+            "-m",
+            "cosim",
+            "budget",
+            str(ROOT / "scenarios" / "wltc_budget.toml"),
+            "--profile",
+            "wltc_class3b",
+            "--profile",
+            "park:1800",
+            "--repeat",
+            str(repeats),
+            "--out",
+            str(Path(tmp) / "day"),
+        ]
+        parent = (
+            "import resource, subprocess, sys, time; t = time.perf_counter(); "
+            f"subprocess.run({cmd!r}, check=True, stdout=subprocess.DEVNULL); "
+            "print(time.perf_counter() - t, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024)"
+        )
         wall, peak_mb = map(float, subprocess.check_output([sys.executable, "-c", parent]).split())
         verdict = json.loads((Path(tmp) / "day" / "budget.json").read_text())
-    report(f"budget: {repeats} x (WLTC + 30 min parked) = {verdict['simulated_time_s'] / 3600:g} h", {
-        "wall_s": wall, "peak_rss_MB": peak_mb, "target": "<= 500 MB",
-        "node_alive": verdict.get("node_alive"),
-        "frames_sent / due": f"{verdict.get('tpms_frames_sent')} / {verdict.get('tpms_frames_due')}",
-        "storage_voltage_min_V": verdict.get("storage_voltage_min_V")})
+    report(
+        f"budget: {repeats} x (WLTC + 30 min parked) = {verdict['simulated_time_s'] / 3600:g} h",
+        {
+            "wall_s": wall,
+            "peak_rss_MB": peak_mb,
+            "target": "<= 500 MB",
+            "node_alive": verdict.get("node_alive"),
+            "frames_sent / due": f"{verdict.get('tpms_frames_sent')} / {verdict.get('tpms_frames_due')}",
+            "storage_voltage_min_V": verdict.get("storage_voltage_min_V"),
+        },
+    )
 
 
 def python_master(report):
     from bench_default import master_overhead_per_step
 
-    report("Python master, trivial blocks", {"us_per_step": master_overhead_per_step() * 1e6,
-                                             "target": "<= 8 us (FMPy's own loop: 6-8 us)"})
+    report(
+        "Python master, trivial blocks",
+        {
+            "us_per_step": master_overhead_per_step() * 1e6,
+            "target": "<= 8 us (FMPy's own loop: 6-8 us)",
+        },
+    )
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="shorter runs, for a smoke test")
-    parser.add_argument("--only", help="comma-separated items: default,wltc,compile,batch,dask,day,python")
+    parser.add_argument(
+        "--only", help="comma-separated items: default,wltc,compile,batch,dask,day,python"
+    )
     args = parser.parse_args()
     seconds = 60.0 if args.quick else None
 
@@ -178,11 +240,16 @@ def main():
             print(f"  {key:45s} {text}")
         sys.stdout.flush()
 
-    items = {"default": lambda: default_scenario(report), "wltc": lambda: wltc(report, seconds),
-             "compile": lambda: compile_times(report), "batch": lambda: batches(report, seconds),
-             "dask": lambda: dask_sweep(report, seconds),
-             "day": lambda: simulated_day(report, 2 if args.quick else 24), "python": lambda: python_master(report)}
-    for name in (args.only.split(",") if args.only else items):
+    items = {
+        "default": lambda: default_scenario(report),
+        "wltc": lambda: wltc(report, seconds),
+        "compile": lambda: compile_times(report),
+        "batch": lambda: batches(report, seconds),
+        "dask": lambda: dask_sweep(report, seconds),
+        "day": lambda: simulated_day(report, 2 if args.quick else 24),
+        "python": lambda: python_master(report),
+    }
+    for name in args.only.split(",") if args.only else items:
         items[name]()
 
 

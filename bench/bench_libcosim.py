@@ -9,6 +9,7 @@ the outputs computed from state alone and of those with direct feedthrough (whic
 libcosim reports with the inputs of the step before; see tests/test_libcosim.py),
 the variable where it is largest, and both wall times (loading + simulating).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -32,13 +33,21 @@ def bench(ref, seconds, folder: Path):
         scenario = dataclasses.replace(scenario, duration_s=seconds)
     ssp = write_ssp(scenario, folder / f"{scenario.name}.ssp", fmi_version=2)
     theirs, libcosim_wall = run_libcosim(ssp, scenario.macro_step_s, scenario.duration_s)
-    ours, cosim_wall, deps = run_jacobi(ssp, scenario.macro_step_s, scenario.duration_s, theirs.columns)
-    print(f"{scenario.name}: {scenario.duration_s:g} s simulated, macro step {scenario.macro_step_s:g} s, "
-          f"{len(theirs)} steps, FMI 2.0 FMUs from one SSP")
+    ours, cosim_wall, deps = run_jacobi(
+        ssp, scenario.macro_step_s, scenario.duration_s, theirs.columns
+    )
+    print(
+        f"{scenario.name}: {scenario.duration_s:g} s simulated, macro step {scenario.macro_step_s:g} s, "
+        f"{len(theirs)} steps, FMI 2.0 FMUs from one SSP"
+    )
     if scenario.coupling.get("iterate"):
-        print("  note: its [coupling] iterate groups are not used on either side (libcosim does not iterate)")
-    for label, columns in (("state-only outputs", [c for c in theirs.columns if not deps[c]]),
-                           ("feedthrough outputs", [c for c in theirs.columns if deps[c]])):
+        print(
+            "  note: its [coupling] iterate groups are not used on either side (libcosim does not iterate)"
+        )
+    for label, columns in (
+        ("state-only outputs", [c for c in theirs.columns if not deps[c]]),
+        ("feedthrough outputs", [c for c in theirs.columns if deps[c]]),
+    ):
         if columns:
             gap = largest_relative_difference(theirs[columns], ours)
             print(f"  largest relative difference, {label:20s} {gap.max():.3e} ({gap.idxmax()})")
@@ -49,9 +58,16 @@ def bench(ref, seconds, folder: Path):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("scenarios", nargs="*", default=[None], metavar="SCENARIO",
-                        help="scenario files or built-in names (default: the built-in default)")
-    parser.add_argument("--seconds", type=float, help="simulated time (default: each scenario's duration)")
+    parser.add_argument(
+        "scenarios",
+        nargs="*",
+        default=[None],
+        metavar="SCENARIO",
+        help="scenario files or built-in names (default: the built-in default)",
+    )
+    parser.add_argument(
+        "--seconds", type=float, help="simulated time (default: each scenario's duration)"
+    )
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         for ref in args.scenarios:

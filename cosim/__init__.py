@@ -1,2 +1,3 @@
 """cosim: co-simulation of pendulum energy harvesters for battery-free TPMS."""
+
 __version__ = "0.1.0"

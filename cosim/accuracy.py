@@ -16,6 +16,7 @@ the pendulum's radial mode at the run's top wheel speed); fewer than
 :data:`MIN_STEPS_PER_PERIOD` is a warning that names the block and the remedy.  (The
 generator's RL circuit and the electrical blocks are integrated exactly: no limit.)
 """
+
 from __future__ import annotations
 
 import math
@@ -29,14 +30,22 @@ MIN_STEPS_PER_PERIOD = 20
 @dataclass
 class Accuracy:
     relative_residual: float | None  # residual / energy drawn on; None when nothing moved
-    status: str                      # "ok" | "warn" | "fail"
+    status: str  # "ok" | "warn" | "fail"
     messages: list[str] = field(default_factory=list)
-    step_checks: list[dict] = field(default_factory=list)  # per block: period, step, steps per period
+    step_checks: list[dict] = field(
+        default_factory=list
+    )  # per block: period, step, steps per period
 
     def as_dict(self) -> dict:
-        return {"relative_residual": self.relative_residual, "status": self.status, "messages": self.messages,
-                "warn_above": WARN_RELATIVE_RESIDUAL, "fail_above": FAIL_RELATIVE_RESIDUAL,
-                "step_checks": self.step_checks, "min_steps_per_period": MIN_STEPS_PER_PERIOD}
+        return {
+            "relative_residual": self.relative_residual,
+            "status": self.status,
+            "messages": self.messages,
+            "warn_above": WARN_RELATIVE_RESIDUAL,
+            "fail_above": FAIL_RELATIVE_RESIDUAL,
+            "step_checks": self.step_checks,
+            "min_steps_per_period": MIN_STEPS_PER_PERIOD,
+        }
 
 
 def assess(balance, step_s: float, step_checks=()) -> Accuracy:
@@ -48,7 +57,8 @@ def assess(balance, step_s: float, step_checks=()) -> Accuracy:
             accuracy.messages.append(
                 f"{check['component']}: its {check['what']} has a period of {check['period_s'] * 1e3:.3g} ms, "
                 f"only {check['steps_per_period']:.3g} integration steps of {check['integration_step_s'] * 1e3:.3g} ms "
-                f"(below {MIN_STEPS_PER_PERIOD}): the motion is not resolved; try {check['remedy']}")
+                f"(below {MIN_STEPS_PER_PERIOD}): the motion is not resolved; try {check['remedy']}"
+            )
             if accuracy.status == "ok":
                 accuracy.status = "warn"
     return accuracy
@@ -68,7 +78,12 @@ def _residual(balance, step_s: float) -> Accuracy:
         return Accuracy(relative, "ok")
     status = "warn" if size <= FAIL_RELATIVE_RESIDUAL else "fail"
     limit = WARN_RELATIVE_RESIDUAL if status == "warn" else FAIL_RELATIVE_RESIDUAL
-    return Accuracy(relative, status, [
-        f"energy residual {relative:+.2%} of the energy drawn on (above {limit:.1%}): the step "
-        f"{step_s:g} s is too coarse or the coupling too weak for this case; try --step {step_s / 4:g}"
-        + (" or --algorithm gauss-seidel with iterate groups" if status == "fail" else "")])
+    return Accuracy(
+        relative,
+        status,
+        [
+            f"energy residual {relative:+.2%} of the energy drawn on (above {limit:.1%}): the step "
+            f"{step_s:g} s is too coarse or the coupling too weak for this case; try --step {step_s / 4:g}"
+            + (" or --algorithm gauss-seidel with iterate groups" if status == "fail" else "")
+        ],
+    )

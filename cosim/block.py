@@ -34,11 +34,13 @@ Each block reports cumulative energy terms as ordinary output variables named
 
 A power port ``P`` is the set of the block's variables named ``P_*``.
 """
+
 from __future__ import annotations
 
 import copy
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import ClassVar, Mapping
+from typing import ClassVar
 
 import numpy as np
 
@@ -72,7 +74,9 @@ class Variable:
 
     def __post_init__(self):
         if self.causality not in CAUSALITIES:
-            raise ValueError(f"variable {self.name!r}: causality {self.causality!r} not in {CAUSALITIES}")
+            raise ValueError(
+                f"variable {self.name!r}: causality {self.causality!r} not in {CAUSALITIES}"
+            )
 
 
 def param(name, start, unit, description, variability="fixed"):
@@ -88,7 +92,9 @@ def inp(name, unit, description, start=0.0, optional=False):
 
 def out(name, unit, description, depends_on=(), limit=None):
     """Declare a continuous output, the inputs it depends on directly and its divergence limit."""
-    return Variable(name, "output", unit, None, description, depends_on=tuple(depends_on), limit=limit)
+    return Variable(
+        name, "output", unit, None, description, depends_on=tuple(depends_on), limit=limit
+    )
 
 
 def energy(kind, mechanism, description):
@@ -109,7 +115,9 @@ def parse_ledger_name(name: str) -> tuple[str, str] | None:
 def _copied(values: Mapping) -> dict:
     """A deep copy of a dict of values; arrays by ``ndarray.copy`` (4x faster than
     ``copy.deepcopy``, and coupling groups snapshot their members every step)."""
-    return {k: v.copy() if isinstance(v, np.ndarray) else copy.deepcopy(v) for k, v in values.items()}
+    return {
+        k: v.copy() if isinstance(v, np.ndarray) else copy.deepcopy(v) for k, v in values.items()
+    }
 
 
 class Block:
@@ -129,13 +137,21 @@ class Block:
     """Parameters that are text, not numbers (name -> description), e.g. a file
     name; :meth:`set_parameters` keeps them in ``self.text`` (FMU: String)."""
 
-    def __init__(self, name: str, parameters: Mapping[str, float] | None = None,
-                 batch_shape: tuple[int, ...] = ()):
+    def __init__(
+        self,
+        name: str,
+        parameters: Mapping[str, float] | None = None,
+        batch_shape: tuple[int, ...] = (),
+    ):
         self.name = name
         self.batch_shape = tuple(batch_shape)
         self._vars = {v.name: v for v in self.variables}
-        self.params = {v.name: self._array(v.start) for v in self.variables if v.causality == "parameter"}
-        self.inputs = {v.name: self._array(v.start) for v in self.variables if v.causality == "input"}
+        self.params = {
+            v.name: self._array(v.start) for v in self.variables if v.causality == "parameter"
+        }
+        self.inputs = {
+            v.name: self._array(v.start) for v in self.variables if v.causality == "input"
+        }
         self.text = {name: "" for name in self.text_parameters}
         self.state: dict[str, np.ndarray] = {}
         self.time = 0.0
@@ -146,8 +162,10 @@ class Block:
         try:
             return self._vars[name]
         except KeyError:
-            raise ConfigError(f"component {self.name!r} has no variable {name!r}; "
-                              f"valid: {', '.join(sorted(self._vars))}") from None
+            raise ConfigError(
+                f"component {self.name!r} has no variable {name!r}; "
+                f"valid: {', '.join(sorted(self._vars))}"
+            ) from None
 
     def names(self, causality: str) -> list[str]:
         return [v.name for v in self._vars.values() if v.causality == causality]
@@ -164,16 +182,22 @@ class Block:
         for key, value in values.items():
             if key in self.text:
                 if not isinstance(value, str):
-                    raise ConfigError(f"{self.name}.{key} is text ({self.text_parameters[key]}), got {value!r}")
+                    raise ConfigError(
+                        f"{self.name}.{key} is text ({self.text_parameters[key]}), got {value!r}"
+                    )
                 self.text[key] = value
             elif key in self.params:
                 try:
                     self.params[key] = self._array(value)
                 except (TypeError, ValueError):
-                    raise ConfigError(f"{self.name}.{key} must be a number, got {value!r}") from None
+                    raise ConfigError(
+                        f"{self.name}.{key} must be a number, got {value!r}"
+                    ) from None
             else:
-                raise ConfigError(f"component {self.name!r} has no parameter {key!r}; "
-                                  f"valid: {', '.join(sorted([*self.params, *self.text]))}")
+                raise ConfigError(
+                    f"component {self.name!r} has no parameter {key!r}; "
+                    f"valid: {', '.join(sorted([*self.params, *self.text]))}"
+                )
 
     def set_inputs(self, values: Mapping[str, np.ndarray]):
         for key, value in values.items():
@@ -204,7 +228,12 @@ class Block:
 
     def set_state(self, snapshot):
         time, state, inputs, params = snapshot
-        self.time, self.state, self.inputs, self.params = time, _copied(state), _copied(inputs), _copied(params)
+        self.time, self.state, self.inputs, self.params = (
+            time,
+            _copied(state),
+            _copied(inputs),
+            _copied(params),
+        )
 
     # -- to implement ------------------------------------------------------
     @staticmethod
@@ -243,7 +272,7 @@ class Block:
         vector state per variant, shape (k, *batch_shape)) is kept, others are broadcast."""
         array = np.asarray(value, dtype=float)
         batch = self.batch_shape
-        if batch and array.shape[array.ndim - len(batch):] == batch:
+        if batch and array.shape[array.ndim - len(batch) :] == batch:
             return array.copy()
         return self._array(array)
 
@@ -252,7 +281,9 @@ class Block:
         (a parameter the block's set-up, not its stepping, depends on)."""
         values = np.unique(self.params[name])
         if len(values) != 1:
-            raise ConfigError(f"{self.name}.{name}: takes one value for the whole batch, got {values}")
+            raise ConfigError(
+                f"{self.name}.{name}: takes one value for the whole batch, got {values}"
+            )
         return float(values[0])
 
     def require_positive(self, *names):

@@ -8,6 +8,7 @@ library versions), so a stale file is never reused: a changed input gives a
 new name.  The folder is ``$COSIM_CACHE_DIR`` or ``~/.cache/cosim``;
 deleting it only costs the next run its compile time.
 """
+
 from __future__ import annotations
 
 import functools
@@ -37,7 +38,7 @@ def key(*parts) -> str:
     return digest.hexdigest()[:16]
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _file_text(path: str) -> str:
     return Path(path).read_text()
 

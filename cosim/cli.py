@@ -5,6 +5,7 @@ simulation that cannot continue (NaN, divergence, failed FMU step) exits 3.
 Results are written to a temporary folder that replaces the output folder only
 when complete, so a failed run never leaves partial output.
 """
+
 from __future__ import annotations
 
 import argparse

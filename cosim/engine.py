@@ -20,6 +20,7 @@ kernel module, so a new process loads it compiled from numba's disk cache.
 A batch runs its variants in parallel (``numba.prange``), each variant's loop
 sequential in time.
 """
+
 from __future__ import annotations
 
 import sys
@@ -33,7 +34,9 @@ from .master import Master
 from .recording import RECORD_STEP, Recorder
 
 STATUS_NOT_FINITE, STATUS_NO_CONVERGENCE = 1, 2  # a variant's status[0]; 0: it ran through
-CHUNK_STEPS = 200_000  # steps per call of the loop (~0.1 s): Ctrl-C and progress reports between calls;
+CHUNK_STEPS = (
+    200_000  # steps per call of the loop (~0.1 s): Ctrl-C and progress reports between calls;
+)
 # a call costs ~20 us of argument checks, so calls are few
 
 
@@ -62,20 +65,46 @@ class CompiledMaster(Master):
     def prepare(self):
         """Generate or load the loop, and compile it (or load it from numba's cache) with a
         call of zero steps, so that a run's wall time is the stepping alone."""
-        self._call(self.layout.pack(self), 0, 0, 0, [], Recorder([], 0, 1, self.n_variants, self.h),
-                   np.zeros((self.n_variants, 4)))
+        self._call(
+            self.layout.pack(self),
+            0,
+            0,
+            0,
+            [],
+            Recorder([], 0, 1, self.n_variants, self.h),
+            np.zeros((self.n_variants, 4)),
+        )
 
     def _call(self, arrays, k0, k1, n_steps, keys, recorder, status):
         module = self.loop()
         limits = np.array([self.limits[key] for key in self.layout.outputs])
-        args = (*arrays, self.t0, self.h, k0, k1, n_steps, limits, self.tolerance, self.max_iterations,
-                self.layout.sample_index(keys), recorder.every, recorder.rows, recorder.low, recorder.high,
-                recorder.times, recorder.row, recorder.stats, status)
+        args = (
+            *arrays,
+            self.t0,
+            self.h,
+            k0,
+            k1,
+            n_steps,
+            limits,
+            self.tolerance,
+            self.max_iterations,
+            self.layout.sample_index(keys),
+            recorder.every,
+            recorder.rows,
+            recorder.low,
+            recorder.high,
+            recorder.times,
+            recorder.row,
+            recorder.stats,
+            status,
+        )
         try:
             (module.run_batch if self.system.batch_shape else module.run_one)(*args)
         except ZeroDivisionError:  # numba's Python error model: a kernel divided by zero
-            raise SimulationError(f"a component's kernel divided by zero between t = {self.t0 + k0 * self.h:.6g} s "
-                                  f"and {self.t0 + k1 * self.h:.6g} s (--engine python names it)") from None
+            raise SimulationError(
+                f"a component's kernel divided by zero between t = {self.t0 + k0 * self.h:.6g} s "
+                f"and {self.t0 + k1 * self.h:.6g} s (--engine python names it)"
+            ) from None
 
     def _run_steps(self, n_steps, keys, recorder, progress):
         arrays = self.layout.pack(self)
@@ -105,10 +134,14 @@ class CompiledMaster(Master):
         t = self.t0 + step * self.h
         if code == STATUS_NO_CONVERGENCE:
             group = self.units[index]
-            raise SimulationError(f"iterate group {list(group)} did not converge in {self.max_iterations} "
-                                  f"iterations at t = {self.t0 + (step - 1) * self.h:.6g} s")
+            raise SimulationError(
+                f"iterate group {list(group)} did not converge in {self.max_iterations} "
+                f"iterations at t = {self.t0 + (step - 1) * self.h:.6g} s"
+            )
         self._check_finite()  # names the variable, from the values handed back
-        raise AssertionError(f"the compiled loop stopped at t = {t:.6g} s on a value the master accepts")
+        raise AssertionError(
+            f"the compiled loop stopped at t = {t:.6g} s on a value the master accepts"
+        )
 
 
 class Layout:
@@ -142,10 +175,16 @@ class Layout:
         comps, n = self.system.components, master.n_variants
         arrays = []
         for part in (lambda c: c.p, lambda c: c.x, lambda c: c.input_vector()):
-            blocks = [np.asarray(part(comps[name]), dtype=float).reshape(n, -1) for name in self.names]
+            blocks = [
+                np.asarray(part(comps[name]), dtype=float).reshape(n, -1) for name in self.names
+            ]
             arrays.append(np.ascontiguousarray(np.concatenate(blocks, axis=1)))
-        values = [np.broadcast_to(np.asarray(master.values[key], dtype=float), master.system.batch_shape).reshape(n)
-                  for key in self.outputs]
+        values = [
+            np.broadcast_to(
+                np.asarray(master.values[key], dtype=float), master.system.batch_shape
+            ).reshape(n)
+            for key in self.outputs
+        ]
         arrays.append(np.ascontiguousarray(np.stack(values, axis=1)))
         return arrays if master.system.batch_shape else [a[0] for a in arrays]
 
@@ -184,8 +223,14 @@ def load_loop(layout: Layout, units, algorithm):
     source, modules = generate(layout, units, algorithm)
     # numba's cache of the loop only checks the loop's own file: the key carries every
     # file a kernel may call into (the kernels' modules and the whole component tree)
-    kernel_sources = cache.source_of(*(sys.modules[m] for m in sorted(modules)), sys.modules[__name__],
-                                     sys.modules["cosim.recording"]) + cache.package_source()
+    kernel_sources = (
+        cache.source_of(
+            *(sys.modules[m] for m in sorted(modules)),
+            sys.modules[__name__],
+            sys.modules["cosim.recording"],
+        )
+        + cache.package_source()
+    )
     return cache.generated_module("cosim_loop_" + cache.key(source, kernel_sources), source)
 
 
@@ -210,29 +255,52 @@ def generate(layout: Layout, units, algorithm) -> tuple[str, set]:
             module, fname = _kernel_ref(function)
             modules.add(module)
             imports.append(f"from {module} import {fname} as k{b}_{role}")
-    inputs_of = {n: [(layout.u_index[c.dst], layout.y_index[c.src]) for c in system.connections if c.dst[0] == n]
-                 for n in layout.names}
+    inputs_of = {
+        n: [
+            (layout.u_index[c.dst], layout.y_index[c.src])
+            for c in system.connections
+            if c.dst[0] == n
+        ]
+        for n in layout.names
+    }
     feedthrough = system.feedthrough_order
 
     def views(n):
         b = index[n]
-        (pa, pb), (xa, xb), (ua, ub), (ya, yb) = p_range[n], x_range[n], layout.u_range[n], layout.y_range[n]
-        return [f"p{b} = P[{pa}:{pb}]", f"x{b} = X[{xa}:{xb}]", f"u{b} = U[{ua}:{ub}]", f"y{b} = Y[{ya}:{yb}]"]
+        (pa, pb), (xa, xb), (ua, ub), (ya, yb) = (
+            p_range[n],
+            x_range[n],
+            layout.u_range[n],
+            layout.y_range[n],
+        )
+        return [
+            f"p{b} = P[{pa}:{pb}]",
+            f"x{b} = X[{xa}:{xb}]",
+            f"u{b} = U[{ua}:{ub}]",
+            f"y{b} = Y[{ya}:{yb}]",
+        ]
 
     # outputs are a pure function of (p, x, u): a block whose state has not moved and whose
     # inputs kept their values (bit for bit, the sign of zero included) since its last
     # outputs call is not evaluated again (fresh<b>); the values are the ones it would give
     def copy_input(n, u, y):
-        return [f"v = Y[{y}]",
-                f"if v != U[{u}] or (v == 0.0 and math.copysign(1.0, v) != math.copysign(1.0, U[{u}])):",
-                f"    U[{u}] = v", f"    fresh{index[n]} = False"]
+        return [
+            f"v = Y[{y}]",
+            f"if v != U[{u}] or (v == 0.0 and math.copysign(1.0, v) != math.copysign(1.0, U[{u}])):",
+            f"    U[{u}] = v",
+            f"    fresh{index[n]} = False",
+        ]
 
     def gather(n):
         return [line for u, y in inputs_of[n] for line in copy_input(n, u, y)]
 
     def read(n):
         b = index[n]
-        return [f"if not fresh{b}:", f"    k{b}_out(p{b}, x{b}, u{b}, y{b})", f"    fresh{b} = True"]
+        return [
+            f"if not fresh{b}:",
+            f"    k{b}_out(p{b}, x{b}, u{b}, y{b})",
+            f"    fresh{b} = True",
+        ]
 
     def advance(n):
         b = index[n]
@@ -267,8 +335,14 @@ def generate(layout: Layout, units, algorithm) -> tuple[str, set]:
         body += [f"X[{a}:{b}] = {var}" for (a, b), var in saved]
         body += [f"fresh{index[n]} = False" for n in group]
         lines += ["    " + line for line in body]
-        lines += ["if not converged:", f"    status[0] = {STATUS_NO_CONVERGENCE}", "    status[1] = k + 1",
-                  f"    status[2] = {units.index(group)}", "    status[3] += iterations", "    return row"]
+        lines += [
+            "if not converged:",
+            f"    status[0] = {STATUS_NO_CONVERGENCE}",
+            "    status[1] = k + 1",
+            f"    status[2] = {units.index(group)}",
+            "    status[3] += iterations",
+            "    return row",
+        ]
         return lines, used, saved
 
     step, allocations = [], []
@@ -293,22 +367,34 @@ def generate(layout: Layout, units, algorithm) -> tuple[str, set]:
             step += read(n)
     else:
         for unit in units:
-            step += (gather(unit) + advance(unit) + read(unit)) if isinstance(unit, str) else group_lines(unit)
+            step += (
+                (gather(unit) + advance(unit) + read(unit))
+                if isinstance(unit, str)
+                else group_lines(unit)
+            )
     step += ["t = t0 + (k + 1) * h"]
     step += refresh()
     n_y = len(layout.outputs)
-    step += [f"for j in range({n_y}):",
-             "    if not abs(Y[j]) <= limit[j]:",
-             f"        status[0] = {STATUS_NOT_FINITE}", "        status[1] = k + 1", "        status[2] = j",
-             "        status[3] += iterations", "        return row",
-             "for j in range(n_rec):",
-             "    i = sample_index[j]",
-             "    sample[j] = Y[i] if i >= 0 else U[-1 - i]",
-             "k_done = k + 1", *RECORD_STEP.splitlines()]
+    step += [
+        f"for j in range({n_y}):",
+        "    if not abs(Y[j]) <= limit[j]:",
+        f"        status[0] = {STATUS_NOT_FINITE}",
+        "        status[1] = k + 1",
+        "        status[2] = j",
+        "        status[3] += iterations",
+        "        return row",
+        "for j in range(n_rec):",
+        "    i = sample_index[j]",
+        "    sample[j] = Y[i] if i >= 0 else U[-1 - i]",
+        "k_done = k + 1",
+        *RECORD_STEP.splitlines(),
+    ]
     setup = [line for n in layout.names for line in views(n)]
     body = "\n".join("        " + line for line in step)
-    signature = ("P, X, U, Y, t0, h, k0, k1, n_steps, limit, tolerance, max_iterations, sample_index, every, "
-                 "rows, low, high, times, row, stats, status")
+    signature = (
+        "P, X, U, Y, t0, h, k0, k1, n_steps, limit, tolerance, max_iterations, sample_index, every, "
+        "rows, low, high, times, row, stats, status"
+    )
     source = f'''"""Generated by cosim.engine: the compiled step loop of one system structure
 (components {", ".join(layout.names)}; {algorithm}).  Do not edit: regenerated on change."""
 import math

@@ -25,6 +25,7 @@ uses: ``names``, ``variable``, ``output_dependencies``, ``ledger_names``,
 * A failed FMI call raises :class:`~cosim.errors.SimulationError` naming the
   FMU and the time, with the FMU's last log messages.
 """
+
 from __future__ import annotations
 
 import importlib
@@ -32,9 +33,9 @@ import shutil
 import weakref
 import zipfile
 from collections import deque
+from collections.abc import Mapping
 from ctypes import byref
 from pathlib import Path
-from typing import Mapping
 
 import numpy as np
 
@@ -48,16 +49,27 @@ _FLOAT_TYPES = {"Real", "Float64", "Float32"}
 # FMPy accessor suffix per FMI type (get<suffix> / set<suffix>)
 _ACCESSORS = {
     2: {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean"},
-    3: {"Float64": "Float64", "Float32": "Float32", "Int8": "Int8", "UInt8": "UInt8", "Int16": "Int16",
-        "UInt16": "UInt16", "Int32": "Int32", "UInt32": "UInt32", "Int64": "Int64", "UInt64": "UInt64",
-        "Enumeration": "Int64", "Boolean": "Boolean"},
+    3: {
+        "Float64": "Float64",
+        "Float32": "Float32",
+        "Int8": "Int8",
+        "UInt8": "UInt8",
+        "Int16": "Int16",
+        "UInt16": "UInt16",
+        "Int32": "Int32",
+        "UInt32": "UInt32",
+        "Int64": "Int64",
+        "UInt64": "UInt64",
+        "Enumeration": "Int64",
+        "Boolean": "Boolean",
+    },
 }
 
 
 class _Snapshot:
     """An FMU state taken by :meth:`FMUBlock.get_state`; freed when garbage-collected."""
 
-    def __init__(self, owner: "FMUBlock", handle, time: float):
+    def __init__(self, owner: FMUBlock, handle, time: float):
         self.owner, self.handle, self.time = owner, handle, time
         self.generation = owner._generation
 
@@ -84,7 +96,9 @@ class FMUBlock:
         if not self.path.exists():
             raise ConfigError(f"FMU file {str(self.path)!r} does not exist")
         if tuple(batch_shape):
-            raise ConfigError(f"FMU {self.path.name}: an FMU instance is scalar, batch_shape must be ()")
+            raise ConfigError(
+                f"FMU {self.path.name}: an FMU instance is scalar, batch_shape must be ()"
+            )
         try:
             md = read_model_description(str(self.path))
         except Exception as exc:
@@ -94,18 +108,28 @@ class FMUBlock:
         self.model_description = md
         self._block_class = _annotated_block_class(self.path, md.fmiMajorVersion)
         self.metric_variables = getattr(self._block_class, "metric_variables", ())
-        self.parameter_sets: Mapping[str, Mapping[str, float]] = getattr(self._block_class, "parameter_sets", {})
+        self.parameter_sets: Mapping[str, Mapping[str, float]] = getattr(
+            self._block_class, "parameter_sets", {}
+        )
         self.fmi_version = md.fmiMajorVersion
         if self.fmi_version not in (2, 3):
-            raise ConfigError(f"FMU {self.path.name}: FMI {md.fmiVersion} is not supported (2.0 or 3.0)")
+            raise ConfigError(
+                f"FMU {self.path.name}: FMI {md.fmiVersion} is not supported (2.0 or 3.0)"
+            )
         self.name = name or md.modelName
         self.batch_shape = ()
-        self.time = float(md.defaultExperiment.startTime) if md.defaultExperiment and \
-            md.defaultExperiment.startTime is not None else 0.0
+        self.time = (
+            float(md.defaultExperiment.startTime)
+            if md.defaultExperiment and md.defaultExperiment.startTime is not None
+            else 0.0
+        )
 
         accessors = _ACCESSORS[self.fmi_version]
-        self._mv = {v.name: v for v in md.modelVariables
-                    if v.causality in CAUSALITIES and v.type in accessors and not v.dimensions}
+        self._mv = {
+            v.name: v
+            for v in md.modelVariables
+            if v.causality in CAUSALITIES and v.type in accessors and not v.dimensions
+        }
         inputs = [n for n, v in self._mv.items() if v.causality == "input"]
         deps = {u.variable.name: u.dependencies for u in md.outputs}
         self._vars: dict[str, Variable] = {}
@@ -114,8 +138,15 @@ class FMUBlock:
             if v.causality == "output":
                 listed = deps.get(n)
                 # no dependency information: the output depends on all inputs (FMI 2.0 / 3.0 ModelStructure)
-                depends_on = tuple(inputs) if listed is None else \
-                    tuple(d.name for d in listed if d.name in self._mv and self._mv[d.name].causality == "input")
+                depends_on = (
+                    tuple(inputs)
+                    if listed is None
+                    else tuple(
+                        d.name
+                        for d in listed
+                        if d.name in self._mv and self._mv[d.name].causality == "input"
+                    )
+                )
             variability = v.variability or ("continuous" if v.type in _FLOAT_TYPES else "discrete")
             if v.start is None:
                 start = None
@@ -125,11 +156,23 @@ class FMUBlock:
                 start = float(v._python_type(v.start))
             unit = v.unit or (v.declaredType.unit if v.declaredType is not None else None) or "1"
             declared = self._declared(n)
-            self._vars[n] = Variable(n, v.causality, unit, start, v.description or "", variability, depends_on,
-                                     getattr(declared, "limit", None), getattr(declared, "optional", False))
+            self._vars[n] = Variable(
+                n,
+                v.causality,
+                unit,
+                start,
+                v.description or "",
+                variability,
+                depends_on,
+                getattr(declared, "limit", None),
+                getattr(declared, "optional", False),
+            )
 
-        self._strings = {v.name: v for v in md.modelVariables
-                         if v.causality == "parameter" and v.type == "String" and not v.dimensions}
+        self._strings = {
+            v.name: v
+            for v in md.modelVariables
+            if v.causality == "parameter" and v.type == "String" and not v.dimensions
+        }
         self.text_parameters = {n: v.description or "" for n, v in self._strings.items()}
         self.text = {n: v.start or "" for n, v in self._strings.items()}  # as Block.text
 
@@ -148,12 +191,15 @@ class FMUBlock:
         """The declaration of ``name`` in the FMU's cosim block class (its divergence limit, whether
         an input is optional), None for an FMU of another origin."""
         return {v.name: v for v in getattr(self._block_class, "variables", ())}.get(name)
+
     def variable(self, name: str) -> Variable:
         try:
             return self._vars[name]
         except KeyError:
-            raise ConfigError(f"FMU {self.name!r} ({self.path.name}) has no variable {name!r}; "
-                              f"valid: {', '.join(sorted(self._vars))}") from None
+            raise ConfigError(
+                f"FMU {self.name!r} ({self.path.name}) has no variable {name!r}; "
+                f"valid: {', '.join(sorted(self._vars))}"
+            ) from None
 
     def names(self, causality: str) -> list[str]:
         if causality not in CAUSALITIES:
@@ -179,14 +225,18 @@ class FMUBlock:
     def _check(self, name: str, causality: str) -> Variable:
         var = self.variable(name)
         if var.causality != causality:
-            raise ConfigError(f"{self.name}.{name} is not an {causality} (it is a {var.causality}); "
-                              f"valid: {', '.join(sorted(self.names(causality)))}")
+            raise ConfigError(
+                f"{self.name}.{name} is not an {causality} (it is a {var.causality}); "
+                f"valid: {', '.join(sorted(self.names(causality)))}"
+            )
         return var
 
     def _scalar(self, name, value) -> float:
         array = np.asarray(value, dtype=float)
         if array.size != 1:
-            raise ConfigError(f"{self.name}.{name}: an FMU takes scalar values, got shape {array.shape}")
+            raise ConfigError(
+                f"{self.name}.{name}: an FMU takes scalar values, got shape {array.shape}"
+            )
         return float(array.reshape(()))
 
     def set_parameters(self, values: Mapping[str, float | str]):
@@ -197,8 +247,10 @@ class FMUBlock:
                 continue
             var = self._check(key, "parameter")
             if self._fmu is not None and var.variability != "tunable":
-                raise ConfigError(f"{self.name}.{key} is a {var.variability} parameter: "
-                                  "it can only be set before initialize()")
+                raise ConfigError(
+                    f"{self.name}.{key} is a {var.variability} parameter: "
+                    "it can only be set before initialize()"
+                )
             checked[key] = self._scalar(key, value)
         self._params.update(checked)
         if self._fmu is not None:
@@ -206,20 +258,28 @@ class FMUBlock:
 
     def _set_text(self, key: str, value):
         if not isinstance(value, str):
-            raise ConfigError(f"{self.name}.{key} is text ({self.text_parameters[key]}), got {value!r}")
+            raise ConfigError(
+                f"{self.name}.{key} is text ({self.text_parameters[key]}), got {value!r}"
+            )
         if self._fmu is not None and self._strings[key].variability != "tunable":
-            raise ConfigError(f"{self.name}.{key} is a {self._strings[key].variability} parameter: "
-                              "it can only be set before initialize()")
+            raise ConfigError(
+                f"{self.name}.{key} is a {self._strings[key].variability} parameter: "
+                "it can only be set before initialize()"
+            )
         self.text[key] = value
         if self._fmu is not None:
             self._write_text([key], "set parameters")
 
     def _write_text(self, names, what: str):
         try:
-            self._fmu.setString([self._strings[n].valueReference for n in names], [self.text[n] for n in names])
+            self._fmu.setString(
+                [self._strings[n].valueReference for n in names], [self.text[n] for n in names]
+            )
         except Exception as exc:
-            raise SimulationError(f"FMU {self.name!r}: {what} ({', '.join(names)}) failed at t={self.time}: "
-                                  f"{exc}{self._log_text()}") from exc
+            raise SimulationError(
+                f"FMU {self.name!r}: {what} ({', '.join(names)}) failed at t={self.time}: "
+                f"{exc}{self._log_text()}"
+            ) from exc
 
     def set_inputs(self, values: Mapping[str, np.ndarray]):
         checked = {}
@@ -250,11 +310,17 @@ class FMUBlock:
         self._unzipdir = extract(str(self.path))
         cls = FMU3Slave if self.fmi_version == 3 else FMU2Slave
         try:
-            fmu = cls(guid=md.guid, unzipDirectory=self._unzipdir, instanceName=self.name,
-                      modelIdentifier=md.coSimulation.modelIdentifier)
+            fmu = cls(
+                guid=md.guid,
+                unzipDirectory=self._unzipdir,
+                instanceName=self.name,
+                modelIdentifier=md.coSimulation.modelIdentifier,
+            )
         except Exception as exc:
             self._cleanup()
-            raise ConfigError(f"FMU {self.name!r} ({self.path.name}): cannot load its binary: {exc}") from exc
+            raise ConfigError(
+                f"FMU {self.name!r} ({self.path.name}): cannot load its binary: {exc}"
+            ) from exc
         self._log.clear()
         try:
             if self.fmi_version == 3:
@@ -267,8 +333,10 @@ class FMUBlock:
             except Exception:
                 pass
             self._cleanup()
-            raise ConfigError(f"FMU {self.name!r} ({self.path.name}) cannot be instantiated: "
-                              f"{exc}{self._log_text()}") from exc
+            raise ConfigError(
+                f"FMU {self.name!r} ({self.path.name}) cannot be instantiated: "
+                f"{exc}{self._log_text()}"
+            ) from exc
         self._fmu = fmu
         self._generation += 1
         try:
@@ -284,8 +352,10 @@ class FMUBlock:
             fmu.exitInitializationMode()
         except Exception as exc:
             self._release(terminate=False)  # after an error FMI allows only fmiFreeInstance
-            raise ConfigError(f"FMU {self.name!r} ({self.path.name}) failed to initialize at t={self.time}: "
-                              f"{exc}{self._log_text()}") from exc
+            raise ConfigError(
+                f"FMU {self.name!r} ({self.path.name}) failed to initialize at t={self.time}: "
+                f"{exc}{self._log_text()}"
+            ) from exc
 
     def do_step(self, t: float, h: float):
         """Advance from ``t`` to ``t + h`` with the inputs held."""
@@ -298,8 +368,10 @@ class FMUBlock:
             else:
                 fmu.doStep(t, h, noSetFMUStatePriorToCurrentPoint=False)
         except Exception as exc:
-            raise SimulationError(f"FMU {self.name!r} ({self.path.name}): doStep failed at t={t} "
-                                  f"(h={h}): {exc}{self._log_text()}") from exc
+            raise SimulationError(
+                f"FMU {self.name!r} ({self.path.name}): doStep failed at t={t} "
+                f"(h={h}): {exc}{self._log_text()}"
+            ) from exc
         self.time = t + h
 
     def get_state(self):
@@ -309,8 +381,9 @@ class FMUBlock:
         try:
             handle = fmu.getFMUState()
         except Exception as exc:
-            raise SimulationError(f"FMU {self.name!r}: getFMUState failed at t={self.time}: "
-                                  f"{exc}{self._log_text()}") from exc
+            raise SimulationError(
+                f"FMU {self.name!r}: getFMUState failed at t={self.time}: {exc}{self._log_text()}"
+            ) from exc
         snapshot = _Snapshot(self, handle, self.time)
         snapshot.inputs = dict(self._inputs)
         snapshot.params = dict(self._params)
@@ -320,15 +393,23 @@ class FMUBlock:
     def set_state(self, snapshot):
         fmu = self._require("set_state")
         self._require_rollback()
-        if not isinstance(snapshot, _Snapshot) or snapshot.owner is not self \
-                or snapshot.generation != self._generation or snapshot.handle is None:
-            raise SimulationError(f"FMU {self.name!r}: set_state needs a snapshot taken by get_state() "
-                                  "of this instance since its last initialize()")
+        if (
+            not isinstance(snapshot, _Snapshot)
+            or snapshot.owner is not self
+            or snapshot.generation != self._generation
+            or snapshot.handle is None
+        ):
+            raise SimulationError(
+                f"FMU {self.name!r}: set_state needs a snapshot taken by get_state() "
+                "of this instance since its last initialize()"
+            )
         try:
             fmu.setFMUState(snapshot.handle)
         except Exception as exc:
-            raise SimulationError(f"FMU {self.name!r}: setFMUState to t={snapshot.time} failed: "
-                                  f"{exc}{self._log_text()}") from exc
+            raise SimulationError(
+                f"FMU {self.name!r}: setFMUState to t={snapshot.time} failed: "
+                f"{exc}{self._log_text()}"
+            ) from exc
         self.time = snapshot.time
         self._inputs, self._params = dict(snapshot.inputs), dict(snapshot.params)
 
@@ -341,7 +422,7 @@ class FMUBlock:
             for snapshot in list(self._snapshots):
                 snapshot.free()  # while the instance is alive
             fmu, self._fmu = self._fmu, None
-            for call in ((fmu.terminate, fmu.freeInstance) if terminate else (fmu.freeInstance,)):
+            for call in (fmu.terminate, fmu.freeInstance) if terminate else (fmu.freeInstance,):
                 try:
                     call()
                 except Exception:  # e.g. fmiTerminate refused after a failed step; free it anyway
@@ -365,8 +446,10 @@ class FMUBlock:
 
     def _require_rollback(self):
         if not self.model_description.coSimulation.canGetAndSetFMUstate:
-            raise SimulationError(f"FMU {self.name!r} ({self.path.name}) can't roll back: it does not "
-                                  "declare canGetAndSetFMUState, so get_state/set_state are unavailable")
+            raise SimulationError(
+                f"FMU {self.name!r} ({self.path.name}) can't roll back: it does not "
+                "declare canGetAndSetFMUState, so get_state/set_state are unavailable"
+            )
 
     def _grouped(self, names):
         groups: dict[str, list[str]] = {}
@@ -379,12 +462,20 @@ class FMUBlock:
         try:
             for accessor, names in self._grouped(values).items():
                 vrs = [self._mv[n].valueReference for n in names]
-                data = [values[n] if accessor.startswith("Float") or accessor == "Real"
-                        else bool(values[n]) if accessor == "Boolean" else int(round(values[n])) for n in names]
+                data = [
+                    values[n]
+                    if accessor.startswith("Float") or accessor == "Real"
+                    else bool(values[n])
+                    if accessor == "Boolean"
+                    else int(round(values[n]))
+                    for n in names
+                ]
                 getattr(fmu, "set" + accessor)(vrs, data)
         except Exception as exc:
-            raise SimulationError(f"FMU {self.name!r}: {what} ({', '.join(values)}) failed at t={self.time}: "
-                                  f"{exc}{self._log_text()}") from exc
+            raise SimulationError(
+                f"FMU {self.name!r}: {what} ({', '.join(values)}) failed at t={self.time}: "
+                f"{exc}{self._log_text()}"
+            ) from exc
 
     def _read(self, names) -> list[float]:
         fmu = self._require("get_outputs")
@@ -394,8 +485,10 @@ class FMUBlock:
                 vrs = [self._mv[n].valueReference for n in group]
                 values.update(zip(group, map(float, getattr(fmu, "get" + accessor)(vrs))))
         except Exception as exc:
-            raise SimulationError(f"FMU {self.name!r}: reading outputs failed at t={self.time}: "
-                                  f"{exc}{self._log_text()}") from exc
+            raise SimulationError(
+                f"FMU {self.name!r}: reading outputs failed at t={self.time}: "
+                f"{exc}{self._log_text()}"
+            ) from exc
         return [values[n] for n in names]
 
     def _log_message_3(self, env, status, category, message):
@@ -406,8 +499,12 @@ class FMUBlock:
 
     def _callbacks_2(self):
         from fmpy.fmi1 import calloc, free
-        from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+        from fmpy.fmi2 import (
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+            fmi2CallbackLoggerTYPE,
+        )
         from fmpy.logging import addLoggerProxy
 
         callbacks = fmi2CallbackFunctions()
@@ -447,10 +544,15 @@ def _annotated_block_class(path: Path, fmi_version: int):
                 root = ElementTree.fromstring(archive.read("modelDescription.xml"))
     except (OSError, KeyError, zipfile.BadZipFile, ElementTree.ParseError):
         return None
-    where = f"Annotations/Annotation[@type='{ANNOTATION_TOOL}']/Block" if fmi_version == 3 else \
-        f"VendorAnnotations/Tool[@name='{ANNOTATION_TOOL}']/Block"
+    where = (
+        f"Annotations/Annotation[@type='{ANNOTATION_TOOL}']/Block"
+        if fmi_version == 3
+        else f"VendorAnnotations/Tool[@name='{ANNOTATION_TOOL}']/Block"
+    )
     element = root.find(where)
-    module_name, _, class_name = (element.get("class", "") if element is not None else "").partition(":")
+    module_name, _, class_name = (
+        element.get("class", "") if element is not None else ""
+    ).partition(":")
     if not borrows_from(module_name):
         return None
     try:

@@ -28,9 +28,11 @@ A batched block (``batch_shape=(n,)``) holds ``p``, ``x`` as ``(n, len)``
 arrays; the Python side runs the kernel per variant, the compiled engine runs
 the variants in parallel (``numba.prange``).
 """
+
 from __future__ import annotations
 
-from typing import Callable, ClassVar, NamedTuple
+from collections.abc import Callable
+from typing import ClassVar, NamedTuple
 
 import numpy as np
 
@@ -131,6 +133,10 @@ class KernelBlock(Block):
             return np.concatenate(parts) if parts else np.empty(0)
         n = int(np.prod(self.batch_shape))
         parts = [np.asarray(v, dtype=float) for v in values]
-        parts = [v.reshape(n, -1) if v.ndim == 2 and v.shape[0] == n and v.shape != self.batch_shape
-                 else np.broadcast_to(v, self.batch_shape).reshape(n, 1) for v in parts]
+        parts = [
+            v.reshape(n, -1)
+            if v.ndim == 2 and v.shape[0] == n and v.shape != self.batch_shape
+            else np.broadcast_to(v, self.batch_shape).reshape(n, 1)
+            for v in parts
+        ]
         return np.ascontiguousarray(np.concatenate(parts, axis=1)) if parts else np.empty((n, 0))

@@ -12,6 +12,7 @@ that: the blocks' own integration error.  The relative residual divides by
 the energy the run drew on (input plus energy released from storage), so a
 parked run living on its supercapacitor is judged on what it used.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -24,8 +25,8 @@ from .block import parse_ledger_name
 
 @dataclass
 class Balance:
-    terms: pd.DataFrame          # columns: component, kind, mechanism, energy_J
-    coupling: pd.DataFrame       # columns: bond, energy_J
+    terms: pd.DataFrame  # columns: component, kind, mechanism, energy_J
+    coupling: pd.DataFrame  # columns: bond, energy_J
     input_J: float
     losses_J: float
     stored_J: float
@@ -50,11 +51,18 @@ class Balance:
         return self.residual_J / self.sources_J if self.sources_J > 0 else None
 
     def as_dict(self) -> dict:
-        return {"input_J": self.input_J, "sources_J": self.sources_J, "losses_J": self.losses_J, "stored_change_J": self.stored_J,
-                "delivered_J": self.delivered_J, "residual_J": self.residual_J,
-                "relative_residual": self.relative_residual, "coupling_J": self.coupling_J,
-                "unexplained_J": self.residual_J - self.coupling_J,
-                "coupling_by_bond_J": dict(zip(self.coupling["bond"], self.coupling["energy_J"]))}
+        return {
+            "input_J": self.input_J,
+            "sources_J": self.sources_J,
+            "losses_J": self.losses_J,
+            "stored_change_J": self.stored_J,
+            "delivered_J": self.delivered_J,
+            "residual_J": self.residual_J,
+            "relative_residual": self.relative_residual,
+            "coupling_J": self.coupling_J,
+            "unexplained_J": self.residual_J - self.coupling_J,
+            "coupling_by_bond_J": dict(zip(self.coupling["bond"], self.coupling["energy_J"])),
+        }
 
 
 def snapshot(master, variant: int | None = None) -> dict[tuple[str, str], float]:
@@ -79,11 +87,25 @@ def balance(system, start: dict, end: dict) -> Balance:
     rows = [(comp, *parse_ledger_name(var), value) for (comp, var), value in change.items()]
     terms = pd.DataFrame(rows, columns=["component", "kind", "mechanism", "energy_J"])
     coupling = pd.DataFrame(
-        [(f"{a}.{pa} <-> {b}.{pb}", -(change[(a, f"E_port_{pa}_J")] + change[(b, f"E_port_{pb}_J")]))
-         for (a, pa), (b, pb) in system.bonds], columns=["bond", "energy_J"])
+        [
+            (
+                f"{a}.{pa} <-> {b}.{pb}",
+                -(change[(a, f"E_port_{pa}_J")] + change[(b, f"E_port_{pb}_J")]),
+            )
+            for (a, pa), (b, pb) in system.bonds
+        ],
+        columns=["bond", "energy_J"],
+    )
 
     def total(kind):
         return float(terms.loc[terms.kind == kind, "energy_J"].sum())
 
-    return Balance(terms, coupling, total("in"), total("loss"), total("stored"), total("delivered"),
-                   float(coupling["energy_J"].sum()))
+    return Balance(
+        terms,
+        coupling,
+        total("in"),
+        total("loss"),
+        total("stored"),
+        total("delivered"),
+        float(coupling["energy_J"].sum()),
+    )

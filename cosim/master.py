@@ -18,6 +18,7 @@ they produced (relative ``tolerance``), i.e. the coupling is solved
 implicitly at the end of the step.  See docs/coupling.md.  A non-finite value or one beyond ``divergence_limit`` stops the run
 with a :class:`~cosim.errors.SimulationError` naming the variable and time.
 """
+
 from __future__ import annotations
 
 import math
@@ -36,9 +37,17 @@ ALGORITHMS = ("jacobi", "gauss-seidel")
 class Master:
     """Steps a :class:`System` with a fixed macro step ``h`` [s]."""
 
-    def __init__(self, system: System, step_s: float, algorithm: str = "gauss-seidel",
-                 divergence_limit: float = 1e9, iterate=(), tolerance: float = 1e-9, max_iterations: int = 50,
-                 limits=None):
+    def __init__(
+        self,
+        system: System,
+        step_s: float,
+        algorithm: str = "gauss-seidel",
+        divergence_limit: float = 1e9,
+        iterate=(),
+        tolerance: float = 1e-9,
+        max_iterations: int = 50,
+        limits=None,
+    ):
         if algorithm not in ALGORITHMS:
             raise ConfigError(f"algorithm {algorithm!r} not in {ALGORITHMS}")
         if not step_s > 0:
@@ -50,9 +59,13 @@ class Master:
         self.values: dict[tuple[str, str], np.ndarray] = {}
         self.time = self.t0 = 0.0
         self.steps = 0
-        self._inputs_of = {n: [(c.dst[1], c.src) for c in system.connections if c.dst[0] == n]
-                           for n in system.components}
-        self._keys = {n: {v: (n, v) for v in comp.names("output")} for n, comp in system.components.items()}
+        self._inputs_of = {
+            n: [(c.dst[1], c.src) for c in system.connections if c.dst[0] == n]
+            for n in system.components
+        }
+        self._keys = {
+            n: {v: (n, v) for v in comp.names("output")} for n, comp in system.components.items()
+        }
         self.tolerance, self.max_iterations = float(tolerance), int(max_iterations)
         self.units = self._stepping_units([list(g) for g in iterate])
         self.iterations = 0
@@ -71,7 +84,9 @@ class Master:
             if self.system.variable(comp, var).causality != "output":
                 raise ConfigError(f"[limits] {ref}: a limit applies to an output")
             if not (isinstance(value, (int, float)) and value > 0):
-                raise ConfigError(f"[limits] {ref}: must be a number > 0 (inf allowed), got {value!r}")
+                raise ConfigError(
+                    f"[limits] {ref}: must be a number > 0 (inf allowed), got {value!r}"
+                )
             limits[(comp, var)] = float(value)
         return limits
 
@@ -81,8 +96,10 @@ class Master:
         for group in groups:
             for name in group:
                 if name not in self.system.components:
-                    raise ConfigError(f"iterate group {group}: unknown component {name!r}; "
-                                      f"components: {', '.join(self.system.components)}")
+                    raise ConfigError(
+                        f"iterate group {group}: unknown component {name!r}; "
+                        f"components: {', '.join(self.system.components)}"
+                    )
                 if name in seen:
                     raise ConfigError(f"component {name!r} is in two iterate groups")
                 seen[name] = group
@@ -100,7 +117,9 @@ class Master:
     def _read(self, name):
         self._active = name  # named if a block's NumPy raises a floating-point error
         keys = self._keys[name]
-        self.values.update({keys[var]: value for var, value in self.system.components[name].get_outputs().items()})
+        self.values.update(
+            {keys[var]: value for var, value in self.system.components[name].get_outputs().items()}
+        )
 
     def _refresh_feedthrough(self, members=None):
         for name in self.system.feedthrough_order:
@@ -119,7 +138,9 @@ class Master:
     def _step_group(self, group, t, h):
         """Repeat the group's step with rollback until its coupling is consistent."""
         comps = self.system.components
-        self._refresh_feedthrough(group)  # start from outputs consistent with the fresh inputs from upstream
+        self._refresh_feedthrough(
+            group
+        )  # start from outputs consistent with the fresh inputs from upstream
         saved = {n: comps[n].get_state() for n in group}
         for k in range(1, self.max_iterations + 1):
             used = {n: self._advance(n, t, h) for n in group}
@@ -129,12 +150,16 @@ class Master:
                 return
             for n in group:
                 comps[n].set_state(saved[n])
-        raise SimulationError(f"iterate group {list(group)} did not converge in {self.max_iterations} "
-                              f"iterations at t = {t:.6g} s")
+        raise SimulationError(
+            f"iterate group {list(group)} did not converge in {self.max_iterations} "
+            f"iterations at t = {t:.6g} s"
+        )
 
     def _agree(self, used, now):
-        return all(np.all(np.abs(used[k] - now[k]) <= self.tolerance * (np.abs(now[k]) + 1e-30))
-                   for k in used)
+        return all(
+            np.all(np.abs(used[k] - now[k]) <= self.tolerance * (np.abs(now[k]) + 1e-30))
+            for k in used
+        )
 
     def _check_finite(self):
         # one cheap sum bounds every magnitude and catches NaN and inf; only when it
@@ -147,9 +172,13 @@ class Master:
         for key, value in self.values.items():
             limit = self.limits[key]
             if not np.all(np.abs(value) <= limit):
-                finite = np.all(np.isfinite(value)) or (limit == math.inf and not np.any(np.isnan(value)))
+                finite = np.all(np.isfinite(value)) or (
+                    limit == math.inf and not np.any(np.isnan(value))
+                )
                 what = f"diverged beyond {limit:g}" if finite else "is not finite"
-                raise SimulationError(f"{'.'.join(key)} {what} at t = {self.time:.6g} s (value {value})")
+                raise SimulationError(
+                    f"{'.'.join(key)} {what} at t = {self.time:.6g} s (value {value})"
+                )
 
     # -- life cycle ----------------------------------------------------------------
     def initialize(self, t0: float = 0.0):
@@ -163,8 +192,9 @@ class Master:
         # be connected) cannot answer before its inputs are set: the refresh reads it
         for name in order:
             comp = comps[name]
-            if name not in self.system.feedthrough_order or \
-                    all(comp.variable(v).start is not None for v in comp.names("input")):
+            if name not in self.system.feedthrough_order or all(
+                comp.variable(v).start is not None for v in comp.names("input")
+            ):
                 self._read(name)
         self._refresh_feedthrough()
         for name in order:
@@ -179,8 +209,13 @@ class Master:
             comp = self.system.components[name]
             comp.set_state(snapshot)
             constants = getattr(comp, "constant_inputs", {})
-            comp.set_inputs({v: np.asarray(constants.get(v, comp.variable(v).start), dtype=float)
-                             for v in comp.names("input") if (name, v) not in self.system.source_of})
+            comp.set_inputs(
+                {
+                    v: np.asarray(constants.get(v, comp.variable(v).start), dtype=float)
+                    for v in comp.names("input")
+                    if (name, v) not in self.system.source_of
+                }
+            )
         for name in self.system.stepping_order:
             self._read(name)
         self._refresh_feedthrough()
@@ -211,8 +246,16 @@ class Master:
         self._refresh_feedthrough()
         self._check_finite()
 
-    def run(self, duration_s: float, record=(), record_every: int = 1, on_start=None,
-            t0: float = 0.0, states=None, progress=None) -> pd.DataFrame:
+    def run(
+        self,
+        duration_s: float,
+        record=(),
+        record_every: int = 1,
+        on_start=None,
+        t0: float = 0.0,
+        states=None,
+        progress=None,
+    ) -> pd.DataFrame:
         """Initialise at ``t0``, step ``duration_s`` and return the recorded variables
         (``'component.variable'``, outputs or inputs) as a DataFrame indexed by time [s]
         (a batched system: a list of them, one per variant, in flattened batch order),
@@ -225,8 +268,10 @@ class Master:
         n_steps = int(round(duration_s / self.h))
         if not math.isclose(n_steps * self.h, duration_s, rel_tol=1e-9, abs_tol=1e-12):
             n = max(1, n_steps)
-            raise ConfigError(f"duration {duration_s:g} s is not a multiple of the macro step {self.h:g} s: "
-                              f"e.g. --duration {n * self.h:g} or --step {duration_s / n:.6g}")
+            raise ConfigError(
+                f"duration {duration_s:g} s is not a multiple of the macro step {self.h:g} s: "
+                f"e.g. --duration {n * self.h:g} or --step {duration_s / n:.6g}"
+            )
         # a NumPy floating-point problem in a Python block (overflow, 0/0) is an error naming it,
         # not a warning on stderr beside garbage (compiled kernels give inf / NaN: the finite check)
         with np.errstate(over="raise", divide="raise", invalid="raise"):
@@ -238,14 +283,18 @@ class Master:
                 self.prepare()
                 if on_start:
                     on_start(self)
-                recorder = Recorder(record, n_steps, max(1, int(record_every)), self.n_variants, self.h)
+                recorder = Recorder(
+                    record, n_steps, max(1, int(record_every)), self.n_variants, self.h
+                )
                 recorder.start(self.time, self._samples(keys))
                 start = wallclock.perf_counter()
                 self._run_steps(n_steps, keys, recorder, progress)
                 self.wall_time_s = wallclock.perf_counter() - start
             except (FloatingPointError, ZeroDivisionError) as exc:
-                raise SimulationError(f"{self._active}: {type(exc).__name__} ({exc}) in the step from "
-                                      f"t = {self.time:.6g} s") from None
+                raise SimulationError(
+                    f"{self._active}: {type(exc).__name__} ({exc}) in the step from "
+                    f"t = {self.time:.6g} s"
+                ) from None
         self.recordings = recorder.recordings()
         series = [r.series for r in self.recordings]
         return series if self.system.batch_shape else series[0]
@@ -275,8 +324,11 @@ class Master:
             if k % report_every == 0 or (progress and k == n_steps):
                 progress(k, n_steps)
         if not keys:  # the rows' times
-            recorder.times[:, 1:] = self.t0 + np.minimum(np.arange(1, recorder.times.shape[1]) * recorder.every,
-                                                         n_steps) * self.h
+            recorder.times[:, 1:] = (
+                self.t0
+                + np.minimum(np.arange(1, recorder.times.shape[1]) * recorder.every, n_steps)
+                * self.h
+            )
 
     def _record_key(self, ref):
         comp, _, var = ref.partition(".")
@@ -290,12 +342,25 @@ class Master:
         # a connected input is sampled from its source: the value it takes at this
         # time, not the one held over the previous step
         comps, source_of = self.system.components, self.system.source_of
-        values = [self.values[(c, v)] if kind == "output"
-                  else self.values[source_of[(c, v)]] if (c, v) in source_of
-                  else comps[c].inputs[v]
-                  for c, v, kind in keys]
+        values = [
+            self.values[(c, v)]
+            if kind == "output"
+            else self.values[source_of[(c, v)]]
+            if (c, v) in source_of
+            else comps[c].inputs[v]
+            for c, v, kind in keys
+        ]
         if not self.system.batch_shape:
             return np.array([values], dtype=float)
         n = self.n_variants
-        return np.stack([np.broadcast_to(np.asarray(v, dtype=float), self.system.batch_shape).reshape(n)
-                         for v in values], axis=1) if values else np.empty((n, 0))
+        return (
+            np.stack(
+                [
+                    np.broadcast_to(np.asarray(v, dtype=float), self.system.batch_shape).reshape(n)
+                    for v in values
+                ],
+                axis=1,
+            )
+            if values
+            else np.empty((n, 0))
+        )

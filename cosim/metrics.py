@@ -4,6 +4,7 @@ The transducer is the component named ``pendulum`` (its joint speed relative
 to the rim) and the generator the component named ``generator``; the
 harvested energy is what left the generator's terminals, -E_port_terminal_J.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -20,10 +21,17 @@ def default_record(system) -> list[str]:
     """The variables a harvester run records, among those the system has: the
     chain's (above) and each component's ``metric_variables``."""
     wanted = [(comp, var) for comp, names in RECORDED.items() for var in names]
-    wanted += [(name, var) for name, comp in system.components.items()
-               for var in getattr(comp, "metric_variables", ())]
-    present = {(name, v) for name, comp in system.components.items()
-               for c in ("input", "output") for v in comp.names(c)}
+    wanted += [
+        (name, var)
+        for name, comp in system.components.items()
+        for var in getattr(comp, "metric_variables", ())
+    ]
+    present = {
+        (name, v)
+        for name, comp in system.components.items()
+        for c in ("input", "output")
+        for v in comp.names(c)
+    }
     return [f"{comp}.{var}" for comp, var in dict.fromkeys(wanted) if (comp, var) in present]
 
 
@@ -34,7 +42,7 @@ def component_metrics(system, series: pd.DataFrame) -> dict:
         if hasattr(comp, "metrics"):
             prefix = f"{name}."
             own = series[[c for c in series.columns if c.startswith(prefix)]]
-            out.update(comp.metrics(own.rename(columns=lambda c: c[len(prefix):])))
+            out.update(comp.metrics(own.rename(columns=lambda c: c[len(prefix) :])))
     return out
 
 
@@ -51,9 +59,15 @@ def statistics(series: pd.DataFrame) -> pd.DataFrame:
     t = series.index.to_numpy(dtype=float)
     y = series.to_numpy(dtype=float)
     span = t[-1] - t[0]
-    return pd.DataFrame({"mean": np.trapezoid(y, t, axis=0) / span,
-                         "rms": np.sqrt(np.trapezoid(y * y, t, axis=0) / span),
-                         "min": y.min(axis=0), "max": y.max(axis=0)}, index=series.columns)
+    return pd.DataFrame(
+        {
+            "mean": np.trapezoid(y, t, axis=0) / span,
+            "rms": np.sqrt(np.trapezoid(y * y, t, axis=0) / span),
+            "min": y.min(axis=0),
+            "max": y.max(axis=0),
+        },
+        index=series.columns,
+    )
 
 
 def harvester_metrics(stats: pd.DataFrame, energy_terms: dict, duration_s: float) -> dict:

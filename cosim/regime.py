@@ -18,6 +18,7 @@ disk (SR).  The generator's terminal voltage peak-to-peak and RMS
 (``generator_terminal_voltage_pp_V``, ``_rms_V``) are taken over the same
 window.  The thesis explains the switch by R W^2 ~ g; nothing here uses it.
 """
+
 from __future__ import annotations
 
 import math
@@ -36,7 +37,9 @@ def classify(joint_angle_rad: np.ndarray, wheel_angle_rad: np.ndarray) -> dict:
     alpha, theta = np.asarray(joint_angle_rad, float), np.asarray(wheel_angle_rad, float)
     absolute = theta + alpha
     relative, hanging = np.ptp(alpha), np.ptp(absolute)
-    regime = "SR" if relative < min(TURN, hanging) else "SV" if hanging < min(TURN, relative) else "AP"
+    regime = (
+        "SR" if relative < min(TURN, hanging) else "SV" if hanging < min(TURN, relative) else "AP"
+    )
     slip = -(alpha[-1] - alpha[0]) / (theta[-1] - theta[0]) if theta[-1] != theta[0] else math.nan
     return {"pendulum_regime": regime, "pendulum_slip_ratio": float(slip)}
 
@@ -45,7 +48,9 @@ def window_metrics(series: pd.DataFrame, analysis: dict) -> dict:
     """Regime and generator voltage over the analysis window; {} without a window."""
     if not analysis:
         return {}
-    window = series.loc[analysis.get("start_s", series.index[0]):analysis.get("end_s", series.index[-1])]
+    window = series.loc[
+        analysis.get("start_s", series.index[0]) : analysis.get("end_s", series.index[-1])
+    ]
     if len(window) < 2:
         return {}
     found = metrics.harvester_metrics(metrics.statistics(window), {}, 0.0)

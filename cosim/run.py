@@ -1,4 +1,5 @@
 """One run of a scenario (or a batch of variants): build, simulate, balance the ledger, compute metrics."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -27,15 +28,17 @@ class RunResult:
     balance: ledger.Balance
     metrics: dict
     steps: int
-    wall_time_s: float          # of the whole run (a batch: of all its variants)
-    ledger: pd.DataFrame        # the balance along the chain (cosim.budget.table)
-    parameters: list            # (component, parameter, value, unit, description / source)
-    system: object = None       # the simulated System, in its final state
+    wall_time_s: float  # of the whole run (a batch: of all its variants)
+    ledger: pd.DataFrame  # the balance along the chain (cosim.budget.table)
+    parameters: list  # (component, parameter, value, unit, description / source)
+    system: object = None  # the simulated System, in its final state
     variant: int | None = None  # the result's index in a batch (run_batch), else None
-    engine: str = "python"      # "compiled" (cosim.engine) or "python" (cosim.master)
-    engine_note: str = ""       # why a run asked for "auto" fell back to the Python master
+    engine: str = "python"  # "compiled" (cosim.engine) or "python" (cosim.master)
+    engine_note: str = ""  # why a run asked for "auto" fell back to the Python master
     recording: Recording | None = None  # envelopes and full-rate statistics of the series
-    step_checks: list = dataclasses.field(default_factory=list)  # the blocks' step adequacy (cosim.accuracy)
+    step_checks: list = dataclasses.field(
+        default_factory=list
+    )  # the blocks' step adequacy (cosim.accuracy)
 
     @property
     def accuracy(self):
@@ -53,18 +56,35 @@ class RunResult:
     def summary(self) -> dict:
         terms = self.balance.terms
         return {
-            "scenario": self.scenario.name, "description": self.scenario.description,
-            "algorithm": self.algorithm, "macro_step_s": self.macro_step_s, "engine": self.engine,
-            "simulated_time_s": float(self.series.index[-1]), "steps": self.steps,
+            "scenario": self.scenario.name,
+            "description": self.scenario.description,
+            "algorithm": self.algorithm,
+            "macro_step_s": self.macro_step_s,
+            "engine": self.engine,
+            "simulated_time_s": float(self.series.index[-1]),
+            "steps": self.steps,
             "wall_time_s": self.wall_time_s,
-            "energy_J": {f"{c}.E_{k}_{m}_J": float(e) for c, k, m, e in terms.itertuples(index=False)},
-            "energy_balance": self.balance.as_dict(), "accuracy": self.accuracy.as_dict(), "metrics": self.metrics,
+            "energy_J": {
+                f"{c}.E_{k}_{m}_J": float(e) for c, k, m, e in terms.itertuples(index=False)
+            },
+            "energy_balance": self.balance.as_dict(),
+            "accuracy": self.accuracy.as_dict(),
+            "metrics": self.metrics,
             "ledger": self.ledger.to_dict(orient="records"),
         }
 
 
-def run(scenario: Scenario, overrides=None, step_s=None, algorithm=None, record=None,
-        t0: float = 0.0, states=None, progress=None, engine: str | None = None) -> RunResult:
+def run(
+    scenario: Scenario,
+    overrides=None,
+    step_s=None,
+    algorithm=None,
+    record=None,
+    t0: float = 0.0,
+    states=None,
+    progress=None,
+    engine: str | None = None,
+) -> RunResult:
     """Simulate ``scenario`` (optionally with parameter overrides, another macro
     step or algorithm) and return its series, ledger balance and metrics.
     ``t0`` and ``states`` continue components from an earlier run (see
@@ -72,8 +92,18 @@ def run(scenario: Scenario, overrides=None, step_s=None, algorithm=None, record=
     ``engine`` (default: the scenario's, ``"auto"``): ``"auto"`` runs the compiled loop when every
     component has a kernel (:mod:`cosim.kernel`) and the Python master otherwise;
     ``"compiled"`` or ``"python"`` force one."""
-    return _simulate(scenario, scenario.build(overrides), step_s, algorithm, record, t0, states, progress,
-                     engine, overrides)[0]
+    return _simulate(
+        scenario,
+        scenario.build(overrides),
+        step_s,
+        algorithm,
+        record,
+        t0,
+        states,
+        progress,
+        engine,
+        overrides,
+    )[0]
 
 
 def make_master(system, step_s: float, algorithm: str, coupling: dict, engine: str = "auto"):
@@ -84,16 +114,24 @@ def make_master(system, step_s: float, algorithm: str, coupling: dict, engine: s
         raise ConfigError(f"--engine {engine!r}: expected one of {', '.join(ENGINES)}")
     missing = unsupported_components(system) if engine != "python" else []
     if engine == "compiled" and missing:
-        raise ConfigError(f"--engine compiled: {', '.join(missing)} has no compiled kernel "
-                          f"(an FMU or a Python block); use --engine python or auto")
+        raise ConfigError(
+            f"--engine compiled: {', '.join(missing)} has no compiled kernel "
+            f"(an FMU or a Python block); use --engine python or auto"
+        )
     if engine == "python" or missing:
         note = f"Python master: {', '.join(missing)} has no compiled kernel" if missing else ""
         return Master(system, step_s, algorithm, **coupling), note
     return compiled_master(system, step_s, algorithm, **coupling), ""
 
 
-def run_batch(scenario: Scenario, variants: list[dict], step_s=None, algorithm=None, record=None,
-              engine: str | None = None) -> list[RunResult]:
+def run_batch(
+    scenario: Scenario,
+    variants: list[dict],
+    step_s=None,
+    algorithm=None,
+    record=None,
+    engine: str | None = None,
+) -> list[RunResult]:
     """Simulate the variants ``[{'comp.param': value, ...}, ...]`` (all with the same
     keys) at once: every component steps them as one batch (NumPy arrays), which
     costs little more than one run, and each variant gets its own RunResult,
@@ -102,28 +140,59 @@ def run_batch(scenario: Scenario, variants: list[dict], step_s=None, algorithm=N
         raise ConfigError("run_batch needs at least one variant")
     keys = list(variants[0])
     if any(list(v) != keys for v in variants):
-        raise ConfigError("run_batch: every variant must override the same parameters, in the same order")
+        raise ConfigError(
+            "run_batch: every variant must override the same parameters, in the same order"
+        )
     overrides = {k: np.array([float(v[k]) for v in variants]) for k in keys}
-    return _simulate(scenario, scenario.build(overrides, batch_shape=(len(variants),)), step_s, algorithm, record,
-                     engine=engine, overrides=overrides)
+    return _simulate(
+        scenario,
+        scenario.build(overrides, batch_shape=(len(variants),)),
+        step_s,
+        algorithm,
+        record,
+        engine=engine,
+        overrides=overrides,
+    )
 
 
-def _simulate(scenario, system, step_s, algorithm, record, t0=0.0, states=None, progress=None,
-              engine=None, overrides=None) -> list[RunResult]:
+def _simulate(
+    scenario,
+    system,
+    step_s,
+    algorithm,
+    record,
+    t0=0.0,
+    states=None,
+    progress=None,
+    engine=None,
+    overrides=None,
+) -> list[RunResult]:
     """Run the system; one RunResult per variant (one for an unbatched system)."""
     h = step_s or scenario.macro_step_s
-    master, note = make_master(system, h, algorithm or scenario.algorithm, scenario.coupling,
-                               engine or scenario.engine)
+    master, note = make_master(
+        system, h, algorithm or scenario.algorithm, scenario.coupling, engine or scenario.engine
+    )
     # the metrics need the default columns: a caller's record adds to them
-    record = list(dict.fromkeys(metrics.default_record(system) + scenario.record + list(record or [])))
+    record = list(
+        dict.fromkeys(metrics.default_record(system) + scenario.record + list(record or []))
+    )
     every = steps_per_row(round(scenario.duration_s / h), h, scenario.record_interval_s)
     start = []
-    master.run(scenario.duration_s, record=record, record_every=every,
-               on_start=lambda m: start.extend(ledger.snapshots(m)), t0=t0, states=states, progress=progress)
+    master.run(
+        scenario.duration_s,
+        record=record,
+        record_every=every,
+        on_start=lambda m: start.extend(ledger.snapshots(m)),
+        t0=t0,
+        states=states,
+        progress=progress,
+    )
     ends = ledger.snapshots(master)
     variants = [None] if not system.batch_shape else range(len(ends))
-    return [_result(scenario, master, recording, start_k, end_k, k, note, overrides)
-            for recording, start_k, end_k, k in zip(master.recordings, start, ends, variants)]
+    return [
+        _result(scenario, master, recording, start_k, end_k, k, note, overrides)
+        for recording, start_k, end_k, k in zip(master.recordings, start, ends, variants)
+    ]
 
 
 def _result(scenario, master, recording, start, end, variant, note="", overrides=None) -> RunResult:
@@ -131,14 +200,34 @@ def _result(scenario, master, recording, start, end, variant, note="", overrides
     system, series = master.system, recording.series
     balance = ledger.balance(system, start, end)
     energy = {f"{c}.{v}": e - start.get((c, v), 0.0) for (c, v), e in end.items()}
-    figures = {**metrics.harvester_metrics(recording.statistics, energy, scenario.duration_s),
-               **metrics.component_metrics(system, series), **regime.window_metrics(series, scenario.analysis)}
+    figures = {
+        **metrics.harvester_metrics(recording.statistics, energy, scenario.duration_s),
+        **metrics.component_metrics(system, series),
+        **regime.window_metrics(series, scenario.analysis),
+    }
     table = ledger_table(balance, system.stepping_order)
-    figures.update(autonomy_metrics(table, figures, series, system.stepping_order, scenario.duration_s))
+    figures.update(
+        autonomy_metrics(table, figures, series, system.stepping_order, scenario.duration_s)
+    )
     engine = "compiled" if type(master) is not Master else "python"
-    return RunResult(scenario, master.algorithm, master.h, series, balance, figures, master.steps, master.wall_time_s,
-                     table, parameter_rows(scenario, system, variant, overrides), system, variant, engine, note,
-                     recording, step_checks(system, recording.statistics, master.h))
+    return RunResult(
+        scenario,
+        master.algorithm,
+        master.h,
+        series,
+        balance,
+        figures,
+        master.steps,
+        master.wall_time_s,
+        table,
+        parameter_rows(scenario, system, variant, overrides),
+        system,
+        variant,
+        engine,
+        note,
+        recording,
+        step_checks(system, recording.statistics, master.h),
+    )
 
 
 def step_checks(system, statistics, step_s: float) -> list[dict]:
@@ -148,13 +237,15 @@ def step_checks(system, statistics, step_s: float) -> list[dict]:
         if hasattr(comp, "step_check"):
             prefix = f"{name}."
             own = statistics[[i.startswith(prefix) for i in statistics.index]]
-            check = comp.step_check(own.rename(index=lambda i: i[len(prefix):]), step_s)
+            check = comp.step_check(own.rename(index=lambda i: i[len(prefix) :]), step_s)
             if check:
                 checks.append(check)
     return checks
 
 
-def parameter_rows(scenario: Scenario, system, variant: int | None = None, overrides=None) -> list[tuple]:
+def parameter_rows(
+    scenario: Scenario, system, variant: int | None = None, overrides=None
+) -> list[tuple]:
     """Every parameter's value with its unit and description (of the ``variant``-th
     variant of a batched system) and where the value came from, the last word winning:
     an override (``--set``, a sweep or batch variant), the scenario file, a named
@@ -162,7 +253,11 @@ def parameter_rows(scenario: Scenario, system, variant: int | None = None, overr
     rows, overridden = [], set(overrides or {})
     for name, comp in system.components.items():
         spec = scenario.components.get(name, {})
-        chosen = comp.parameter_sets.get(spec.get("parameter_set"), {}) if hasattr(comp, "parameter_sets") else {}
+        chosen = (
+            comp.parameter_sets.get(spec.get("parameter_set"), {})
+            if hasattr(comp, "parameter_sets")
+            else {}
+        )
 
         def provenance(par):
             if f"{name}.{par}" in overridden:
@@ -176,6 +271,8 @@ def parameter_rows(scenario: Scenario, system, variant: int | None = None, overr
             value = np.asarray(comp.params[par], dtype=float)
             value = value if variant is None or value.ndim == 0 else value.reshape(-1)[variant]
             rows.append((name, par, float(value), var.unit, var.description + provenance(par)))
-        rows += [(name, par, comp.text[par], "", description + provenance(par))
-                 for par, description in comp.text_parameters.items()]
+        rows += [
+            (name, par, comp.text[par], "", description + provenance(par))
+            for par, description in comp.text_parameters.items()
+        ]
     return rows

@@ -20,6 +20,7 @@ worker dies is run again by Dask on another worker (a task has no side effect:
 its rows are written by the client, once per grid point), so a lost worker
 neither loses rows nor duplicates them.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -38,9 +39,20 @@ import pandas as pd
 
 from .errors import ConfigError, SimulationError
 
-BALANCE_KEYS = ("input_J", "losses_J", "stored_change_J", "delivered_J", "residual_J", "relative_residual",
-                "coupling_J")
-PLOT_METRICS = ("mean_harvested_power_W", "generator_terminal_voltage_pp_V", "transducer_speed_rms_rad_s")
+BALANCE_KEYS = (
+    "input_J",
+    "losses_J",
+    "stored_change_J",
+    "delivered_J",
+    "residual_J",
+    "relative_residual",
+    "coupling_J",
+)
+PLOT_METRICS = (
+    "mean_harvested_power_W",
+    "generator_terminal_voltage_pp_V",
+    "transducer_speed_rms_rad_s",
+)
 """The metric a one-key sweep plots by default: the harvest first (what a designer sweeps for)."""
 
 
@@ -55,7 +67,9 @@ def parse_values(key: str, text: str) -> list[float]:
         else:
             values = [float(v) for v in text.split(",")]
     except (ValueError, OverflowError):
-        raise ConfigError(f"--vary {key}={text}: expected V1,V2,... or START:STOP:N (N a whole number >= 1)") from None
+        raise ConfigError(
+            f"--vary {key}={text}: expected V1,V2,... or START:STOP:N (N a whole number >= 1)"
+        ) from None
     if not all(math.isfinite(v) for v in values):
         raise ConfigError(f"--vary {key}={text}: values must be finite numbers")
     return [float(v) for v in values]
@@ -102,20 +116,38 @@ def run_chunk(scenario, points: list[dict], fixed: dict | None = None, step_s=No
     except Exception as exc:  # a failed run is reported in its row
         if len(points) > 1:
             return [row for point in points for row in run_chunk(scenario, [point], fixed, step_s)]
-        return [{**points[0], "status": "failed", "error": f"{type(exc).__name__}: {exc}",
-                 "wall_time_s": time.perf_counter() - start}]
+        return [
+            {
+                **points[0],
+                "status": "failed",
+                "error": f"{type(exc).__name__}: {exc}",
+                "wall_time_s": time.perf_counter() - start,
+            }
+        ]
     wall = (time.perf_counter() - start) / len(points)
     rows = []
     for point, result in zip(points, results):
         balance = result.balance.as_dict()
         accuracy = getattr(result, "accuracy", None)
         status, error = "ok", ""
-        if accuracy is not None and accuracy.status == "fail":  # its numbers are kept, never counted as ok
-            status, error = "inaccurate", f"InaccurateError: {accuracy.messages[0] if accuracy.messages else ''}"
-        rows.append({**point, **{k: v for k, v in result.metrics.items() if isinstance(v, (int, float, str))},
-                     **{k: balance[k] for k in BALANCE_KEYS},
-                     **({"accuracy": accuracy.status} if accuracy is not None else {}),
-                     "status": status, "error": error, "wall_time_s": wall})
+        if (
+            accuracy is not None and accuracy.status == "fail"
+        ):  # its numbers are kept, never counted as ok
+            status, error = (
+                "inaccurate",
+                f"InaccurateError: {accuracy.messages[0] if accuracy.messages else ''}",
+            )
+        rows.append(
+            {
+                **point,
+                **{k: v for k, v in result.metrics.items() if isinstance(v, (int, float, str))},
+                **{k: balance[k] for k in BALANCE_KEYS},
+                **({"accuracy": accuracy.status} if accuracy is not None else {}),
+                "status": status,
+                "error": error,
+                "wall_time_s": wall,
+            }
+        )
     return rows
 
 
@@ -126,7 +158,9 @@ def client(jobs: int, scheduler: str | None):
 
     if scheduler:
         return Client(scheduler)
-    cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True, dashboard_address=":0")
+    cluster = LocalCluster(
+        n_workers=jobs, threads_per_worker=1, processes=True, dashboard_address=":0"
+    )
     dask_client = Client(cluster)
     dask_client.close = _closing(dask_client.close, cluster)
     return dask_client
@@ -136,12 +170,21 @@ def _closing(close, cluster):
     def close_both(*args, **kwargs):
         close(*args, **kwargs)
         cluster.close()
+
     return close_both
 
 
-def run_sweep(scenario, vary: dict, fixed: dict | None = None, jobs: int = 2, scheduler: str | None = None,
-              step_s=None, progress: bool = True, batch: int = 1, partial: "PartialRows | None" = None
-              ) -> pd.DataFrame:
+def run_sweep(
+    scenario,
+    vary: dict,
+    fixed: dict | None = None,
+    jobs: int = 2,
+    scheduler: str | None = None,
+    step_s=None,
+    progress: bool = True,
+    batch: int = 1,
+    partial: PartialRows | None = None,
+) -> pd.DataFrame:
     """Run the grid of ``vary`` on Dask, ``batch`` points per task stepped together
     (one NumPy batch); rows in grid order.  With ``partial`` every finished task's
     rows are appended to it at once, and the grid points it already holds are
@@ -156,20 +199,28 @@ def run_sweep(scenario, vary: dict, fixed: dict | None = None, jobs: int = 2, sc
     points = grid(vary)
     done = partial.rows if partial is not None else {}
     todo = [i for i in range(len(points)) if i not in done]
-    chunks = [todo[i:i + batch] for i in range(0, len(todo), batch)]
+    chunks = [todo[i : i + batch] for i in range(0, len(todo), batch)]
     rows = dict(done)
     lost = []
     if chunks:
         dask_client = client(jobs, scheduler)
         try:
-            futures = [dask_client.submit(run_chunk, scenario, [points[i] for i in chunk], fixed, step_s, pure=False)
-                       for chunk in chunks]
+            futures = [
+                dask_client.submit(
+                    run_chunk, scenario, [points[i] for i in chunk], fixed, step_s, pure=False
+                )
+                for chunk in chunks
+            ]
             index = {f.key: chunk for f, chunk in zip(futures, chunks)}
-            for future in tqdm(as_completed(futures), total=len(futures), disable=not progress, unit="task"):
+            for future in tqdm(
+                as_completed(futures), total=len(futures), disable=not progress, unit="task"
+            ):
                 chunk = index[future.key]
                 try:
                     finished = future.result()
-                except Exception as exc:  # Dask gave up on the task (e.g. KilledWorker): its points are missing
+                except (
+                    Exception
+                ) as exc:  # Dask gave up on the task (e.g. KilledWorker): its points are missing
                     lost.append((chunk, f"{type(exc).__name__}: {exc}"))
                     continue
                 fresh = {i: row for i, row in zip(chunk, finished) if i not in rows}
@@ -180,9 +231,14 @@ def run_sweep(scenario, vary: dict, fixed: dict | None = None, jobs: int = 2, sc
             dask_client.close()
     if lost:
         count = sum(len(chunk) for chunk, _ in lost)
-        kept = f"; the {len(rows)} finished rows are kept in {partial.path}, --resume runs the missing points" \
-            if partial is not None else ""
-        raise SimulationError(f"{count} of {len(points)} sweep points were lost ({lost[0][1]}){kept}")
+        kept = (
+            f"; the {len(rows)} finished rows are kept in {partial.path}, --resume runs the missing points"
+            if partial is not None
+            else ""
+        )
+        raise SimulationError(
+            f"{count} of {len(points)} sweep points were lost ({lost[0][1]}){kept}"
+        )
     return pd.DataFrame([rows[i] for i in range(len(points))])
 
 
@@ -213,9 +269,16 @@ def sweep_fingerprint(scenario, vary: dict, fixed: dict | None, step_s) -> dict:
     """What a partial file must have been written for, to be resumed: the grid,
     the fixed overrides, the step and the scenario's content (not where it was read from)."""
     content = {k: v for k, v in dataclasses.asdict(scenario).items() if k != "source"}
-    digest = hashlib.sha256(json.dumps(content, sort_keys=True, default=str).encode()).hexdigest()[:16]
-    return {"scenario": scenario.name, "scenario_sha256": digest, "vary": vary, "fixed": fixed or {},
-            "step_s": step_s}
+    digest = hashlib.sha256(json.dumps(content, sort_keys=True, default=str).encode()).hexdigest()[
+        :16
+    ]
+    return {
+        "scenario": scenario.name,
+        "scenario_sha256": digest,
+        "vary": vary,
+        "fixed": fixed or {},
+        "step_s": step_s,
+    }
 
 
 class PartialRows:
@@ -229,7 +292,9 @@ class PartialRows:
         self._handle = None
 
     @classmethod
-    def start(cls, path: Path, fingerprint: dict, resume: bool, option: str = "--resume") -> "PartialRows":
+    def start(
+        cls, path: Path, fingerprint: dict, resume: bool, option: str = "--resume"
+    ) -> PartialRows:
         """The partial rows at ``path``: none for a new sweep (the file must not exist:
         cosim never writes over a file, and an earlier sweep's rows are kept until
         resumed or removed), those of an earlier run of the same sweep with ``resume``."""
@@ -238,14 +303,20 @@ class PartialRows:
             return cls(path, fingerprint)
         header, rows, _ = cls._read(path)
         if header is None:
-            raise ConfigError(f"{path}: exists and is not a partial sweep of cosim's; move it away, "
-                              f"cosim never writes over other files")
+            raise ConfigError(
+                f"{path}: exists and is not a partial sweep of cosim's; move it away, "
+                f"cosim never writes over other files"
+            )
         if not resume:
-            raise ConfigError(f"{path}: holds {len(rows)} finished rows of an earlier sweep; add --resume to run "
-                              f"only the missing points, or remove the file to start again")
+            raise ConfigError(
+                f"{path}: holds {len(rows)} finished rows of an earlier sweep; add --resume to run "
+                f"only the missing points, or remove the file to start again"
+            )
         if header.get("sweep") != json.loads(json.dumps(fingerprint)):
-            raise ConfigError(f"{option}: {path} was written by another sweep (scenario, --vary, --set or --step "
-                              f"differ); remove it to start again")
+            raise ConfigError(
+                f"{option}: {path} was written by another sweep (scenario, --vary, --set or --step "
+                f"differ); remove it to start again"
+            )
         return cls(path, fingerprint, rows)
 
     @staticmethod
@@ -256,7 +327,9 @@ class PartialRows:
         except OSError as exc:
             raise ConfigError(f"{path}: cannot read ({exc.strerror or exc})") from None
         lines, good, rows, header = data.split(b"\n"), 0, {}, None
-        for number, line in enumerate(lines[:-1]):  # the last piece has no newline: cut short, or empty
+        for number, line in enumerate(
+            lines[:-1]
+        ):  # the last piece has no newline: cut short, or empty
             try:
                 record = json.loads(line)
             except ValueError:
@@ -265,7 +338,11 @@ class PartialRows:
                 if not isinstance(record, dict) or record.get("format") != PARTIAL_FORMAT:
                     return None, {}, 0
                 header = record
-            elif isinstance(record, dict) and isinstance(record.get("point"), int) and isinstance(record.get("row"), dict):
+            elif (
+                isinstance(record, dict)
+                and isinstance(record.get("point"), int)
+                and isinstance(record.get("row"), dict)
+            ):
                 rows.setdefault(record["point"], record["row"])
             else:
                 break
@@ -292,7 +369,9 @@ class PartialRows:
             self._handle.seek(good)
         else:
             self._handle = open(self.path, "x", encoding="utf-8")
-            self._handle.write(json.dumps({"format": PARTIAL_FORMAT, "sweep": self.fingerprint}) + "\n")
+            self._handle.write(
+                json.dumps({"format": PARTIAL_FORMAT, "sweep": self.fingerprint}) + "\n"
+            )
 
     def close(self):
         if self._handle is not None:
@@ -309,6 +388,7 @@ class PartialRows:
 def plot(table: pd.DataFrame, key: str, metric: str, path):
     """``metric`` against the varied ``key``; points coloured by ``pendulum_regime`` if present."""
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 

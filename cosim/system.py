@@ -5,6 +5,7 @@ needs: the Gauss-Seidel stepping order, the order in which direct-feedthrough
 outputs are refreshed, and the power bonds the ledger checks.  Every wiring
 mistake is a :class:`~cosim.errors.ConfigError` naming the culprit.
 """
+
 from __future__ import annotations
 
 from collections import defaultdict, deque
@@ -43,12 +44,18 @@ def expand_connection(text: str, components) -> list[Connection]:
         return [Connection(_split(left), _split(right))]
     for comp in (left, right):
         if comp not in components:
-            raise ConfigError(f"connection {text!r}: unknown component {comp!r}; "
-                              f"components: {', '.join(components)}")
+            raise ConfigError(
+                f"connection {text!r}: unknown component {comp!r}; "
+                f"components: {', '.join(components)}"
+            )
     inputs = set(components[right].names("input"))
-    pairs = [Connection((left, n), (right, n)) for n in components[left].names("output") if n in inputs]
+    pairs = [
+        Connection((left, n), (right, n)) for n in components[left].names("output") if n in inputs
+    ]
     if not pairs:
-        raise ConfigError(f"connection {text!r}: no output of {left!r} has the name of an input of {right!r}")
+        raise ConfigError(
+            f"connection {text!r}: no output of {left!r} has the name of an input of {right!r}"
+        )
     return pairs
 
 
@@ -60,12 +67,19 @@ class System:
     the scenario); a system built from Python leaves unconnected inputs at their start values.
     """
 
-    def __init__(self, components: dict, connections, constants=(), require_connected: bool = False):
+    def __init__(
+        self, components: dict, connections, constants=(), require_connected: bool = False
+    ):
         self.components = dict(components)
         shapes = {tuple(getattr(c, "batch_shape", ())) for c in self.components.values()}
         if len(shapes) > 1:
-            raise ConfigError("components step different batch shapes: " + ", ".join(
-                f"{n} {tuple(getattr(c, 'batch_shape', ()))}" for n, c in self.components.items()))
+            raise ConfigError(
+                "components step different batch shapes: "
+                + ", ".join(
+                    f"{n} {tuple(getattr(c, 'batch_shape', ()))}"
+                    for n, c in self.components.items()
+                )
+            )
         self.batch_shape: tuple[int, ...] = shapes.pop() if shapes else ()
         conns = []
         for c in connections:
@@ -84,22 +98,32 @@ class System:
     def variable(self, comp, var):
         """The declaration of ``comp.var``; ConfigError naming what is unknown."""
         if comp not in self.components:
-            raise ConfigError(f"unknown component {comp!r}; components: {', '.join(self.components)}")
+            raise ConfigError(
+                f"unknown component {comp!r}; components: {', '.join(self.components)}"
+            )
         return self.components[comp].variable(var)
 
     def _check(self, c: Connection):
         src, dst = self.variable(*c.src), self.variable(*c.dst)
         if src.causality != "output":
-            raise ConfigError(f"connection {c}: {'.'.join(c.src)} is a {src.causality}, not an output")
+            raise ConfigError(
+                f"connection {c}: {'.'.join(c.src)} is a {src.causality}, not an output"
+            )
         if dst.causality == "output":
-            raise ConfigError(f"connection {c} connects two outputs; the right side must be an input")
+            raise ConfigError(
+                f"connection {c} connects two outputs; the right side must be an input"
+            )
         if dst.causality != "input":
-            raise ConfigError(f"connection {c}: {'.'.join(c.dst)} is a {dst.causality}, not an input")
+            raise ConfigError(
+                f"connection {c}: {'.'.join(c.dst)} is a {dst.causality}, not an input"
+            )
         if src.unit != dst.unit:
             raise ConfigError(f"connection {c}: unit mismatch, {src.unit!r} -> {dst.unit!r}")
         if c.dst in self.source_of:
-            raise ConfigError(f"input {'.'.join(c.dst)} is connected twice "
-                              f"(from {'.'.join(self.source_of[c.dst])} and {'.'.join(c.src)})")
+            raise ConfigError(
+                f"input {'.'.join(c.dst)} is connected twice "
+                f"(from {'.'.join(self.source_of[c.dst])} and {'.'.join(c.src)})"
+            )
         self.source_of[c.dst] = c.src
 
     def _check_unconnected_inputs(self, require_connected: bool):
@@ -111,8 +135,10 @@ class System:
                 if declared.start is None:
                     raise ConfigError(f"input {name}.{var} is not connected and has no start value")
                 if require_connected and not getattr(declared, "optional", False):
-                    raise ConfigError(f"input {name}.{var} ({declared.description}) is not connected: connect it, "
-                                      f"or set it in the scenario: [components.{name}] inputs = {{ {var} = VALUE }}")
+                    raise ConfigError(
+                        f"input {name}.{var} ({declared.description}) is not connected: connect it, "
+                        f"or set it in the scenario: [components.{name}] inputs = {{ {var} = VALUE }}"
+                    )
 
     # -- graphs ------------------------------------------------------------------
     def _feedthrough_order(self) -> list[str]:
@@ -125,12 +151,21 @@ class System:
             for out_name, deps in comp.output_dependencies().items():
                 for d in deps:
                     graph[(name, d)].add((name, out_name))
-        order = _toposort(graph, on_cycle=lambda cycle: ConfigError(
-            "algebraic loop through direct dependencies: " + " -> ".join(".".join(v) for v in cycle)))
+        order = _toposort(
+            graph,
+            on_cycle=lambda cycle: ConfigError(
+                "algebraic loop through direct dependencies: "
+                + " -> ".join(".".join(v) for v in cycle)
+            ),
+        )
         seen, result = set(), []
         for comp, var in order:
             has_ft = any(self.components[comp].output_dependencies().values())
-            if has_ft and comp not in seen and self.components[comp].variable(var).causality == "output":
+            if (
+                has_ft
+                and comp not in seen
+                and self.components[comp].variable(var).causality == "output"
+            ):
                 seen.add(comp)
                 result.append(comp)
         return result
@@ -155,7 +190,11 @@ class System:
         order = []
         for gi in group_order:
             group = groups[gi]
-            fed = [n for n in names if n in group and any(a not in group and n in edges[a] for a in names)]
+            fed = [
+                n
+                for n in names
+                if n in group and any(a not in group and n in edges[a] for a in names)
+            ]
             seen = set()
             # one entry at a time: a loop fed at several members (a chain whose last block
             # also reads an outside signal) is stepped along the first entry's flow
@@ -197,7 +236,7 @@ def _toposort(graph, on_cycle):
             return
         if state.get(node) == "active":
             if on_cycle:
-                raise on_cycle(path[path.index(node):])  # path ends with node again
+                raise on_cycle(path[path.index(node) :])  # path ends with node again
             return
         state[node] = "active"
         for nxt in sorted(graph.get(node, ()), key=nodes.index):

@@ -9,6 +9,7 @@ for the bench its wheel, pendulum and generator are those of
 ``bench_constant_simple.toml`` at 70 rpm (the bench reports no vehicle speed:
 the node counts as parked).
 """
+
 from __future__ import annotations
 
 import copy
@@ -20,9 +21,11 @@ from cosim import scenario
 from cosim.run import run
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
-CHAINS = {"passive bridge (BAT54)": "chain_bridge_supercap_tpms.toml",
-          "active rectifier": "chain_active_supercap_tpms.toml",
-          "PMIC (BQ25570 class)": "chain_pmic_supercap_tpms.toml"}
+CHAINS = {
+    "passive bridge (BAT54)": "chain_bridge_supercap_tpms.toml",
+    "active rectifier": "chain_active_supercap_tpms.toml",
+    "PMIC (BQ25570 class)": "chain_pmic_supercap_tpms.toml",
+}
 
 
 def case(chain: str, drive: str, v0: float) -> scenario.Scenario:
@@ -44,23 +47,34 @@ def figures(args):
     result = run(case(chain, drive, v0))
     energy = result.summary()["energy_J"]
     charger = "pmic" if "pmic" in chain else "rectifier"
-    return {"harvested_J": result.metrics["harvested_electrical_J"],
-            "to_storage_J": energy["storage.E_port_dc_J"],
-            "charger_losses_J": sum(v for k, v in energy.items() if k.startswith(f"{charger}.E_loss_")),
-            "final_V": result.metrics["storage_final_voltage_V"], "wall_s": result.wall_time_s}
+    return {
+        "harvested_J": result.metrics["harvested_electrical_J"],
+        "to_storage_J": energy["storage.E_port_dc_J"],
+        "charger_losses_J": sum(v for k, v in energy.items() if k.startswith(f"{charger}.E_loss_")),
+        "final_V": result.metrics["storage_final_voltage_V"],
+        "wall_s": result.wall_time_s,
+    }
 
 
 def main(workers: int = 2):
-    cases = [(chain, drive, v0) for drive in ("thesis transient", "bench 70 rpm") for v0 in (0.0, 2.5)
-             for chain in CHAINS.values()]
+    cases = [
+        (chain, drive, v0)
+        for drive in ("thesis transient", "bench 70 rpm")
+        for v0 in (0.0, 2.5)
+        for chain in CHAINS.values()
+    ]
     with ProcessPoolExecutor(workers) as pool:
         rows = list(pool.map(figures, cases))
     names = {v: k for k, v in CHAINS.items()}
-    print("| drive | storage at t0 | charger | harvested [mJ] | to storage [mJ] | charger losses [mJ] | final V |")
+    print(
+        "| drive | storage at t0 | charger | harvested [mJ] | to storage [mJ] | charger losses [mJ] | final V |"
+    )
     print("|---|---|---|---|---|---|---|")
     for (chain, drive, v0), r in zip(cases, rows):
-        print(f"| {drive} | {v0:g} V | {names[chain]} | {r['harvested_J'] * 1e3:.4g} | {r['to_storage_J'] * 1e3:.4g} "
-              f"| {r['charger_losses_J'] * 1e3:.4g} | {r['final_V']:.4f} |")
+        print(
+            f"| {drive} | {v0:g} V | {names[chain]} | {r['harvested_J'] * 1e3:.4g} | {r['to_storage_J'] * 1e3:.4g} "
+            f"| {r['charger_losses_J'] * 1e3:.4g} | {r['final_V']:.4f} |"
+        )
 
 
 if __name__ == "__main__":

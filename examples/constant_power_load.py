@@ -13,6 +13,7 @@ nothing).  Decided from the pair at the step's start, the current is constant
 over the step, so the energy it books, v*i*h, is exact for that step.
 Defaults (EST): 20 uW, the order of a TPMS node's mean draw; 1.8 V drop-out.
 """
+
 import numpy as np
 
 from cosim.block import Block, energy, inp, out, param
@@ -35,11 +36,18 @@ class ConstantPowerLoad(Block):
         return {"i": 0.0, "E": 0.0}
 
     def outputs(self):
-        return {"supply_current_A": self.state["i"], "E_port_supply_J": self.state["E"],
-                "E_delivered_load_J": self.state["E"]}
+        return {
+            "supply_current_A": self.state["i"],
+            "E_port_supply_J": self.state["E"],
+            "E_delivered_load_J": self.state["E"],
+        }
 
     def advance(self, t, h):
-        p, v_src, r = self.params["power_W"], self.inputs["supply_source_voltage_V"], self.inputs["supply_resistance_ohm"]
+        p, v_src, r = (
+            self.params["power_W"],
+            self.inputs["supply_source_voltage_V"],
+            self.inputs["supply_resistance_ohm"],
+        )
         disc = v_src * v_src - 4 * r * p
         current = np.where(disc >= 0, 2 * p / (v_src + np.sqrt(np.maximum(disc, 0.0))), 0.0)
         current = np.where(v_src - r * current >= self.params["min_voltage_V"], current, 0.0)

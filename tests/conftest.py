@@ -7,6 +7,7 @@
 * :func:`tree_hashes`: every file under a folder with its hash, to show that nothing
   was left behind or altered.
 """
+
 import dataclasses
 import hashlib
 import importlib.resources
@@ -33,9 +34,12 @@ def with_duration(text: str, duration_s) -> str:
     assert head, "no [scenario] table"
     body = head[1]
     line = re.compile(r"(?m)^duration_s[ \t]*=.*$")
-    body = line.sub(f"duration_s = {literal}", body, count=1) if line.search(body) else \
-        f"duration_s = {literal}\n{body}"
-    result = text[:head.start(1)] + body + text[head.end(1):]
+    body = (
+        line.sub(f"duration_s = {literal}", body, count=1)
+        if line.search(body)
+        else f"duration_s = {literal}\n{body}"
+    )
+    result = text[: head.start(1)] + body + text[head.end(1) :]
     got = tomllib.loads(result)["scenario"]["duration_s"]
     expected = tomllib.loads(f"x = {literal}")["x"]
     assert got == expected or (got != got and expected != expected), (got, expected)
@@ -46,7 +50,13 @@ def short_toml(path, duration_s=0.2, source=None, **replace) -> Path:
     """Write the scenario ``source`` (the default scenario if None; a path or a text) to
     ``path`` (a file, or a folder: ``short.toml`` in it) with ``duration_s`` set; each
     ``old=new`` of ``replace`` must occur in the text and is replaced."""
-    text = DEFAULT_TOML if source is None else Path(source).read_text() if isinstance(source, Path) else source
+    text = (
+        DEFAULT_TOML
+        if source is None
+        else Path(source).read_text()
+        if isinstance(source, Path)
+        else source
+    )
     text = with_duration(text, duration_s)
     for old, new in replace.items():
         assert old in text, old
@@ -69,8 +79,12 @@ def shortened(ref, duration_s: float):
 
 def tree_hashes(folder: Path) -> dict:
     """``{relative path: sha256 (or 'dir')}`` of everything under ``folder``."""
-    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest() if p.is_file() else "dir"
-            for p in sorted(Path(folder).rglob("*"))}
+    return {
+        str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+        if p.is_file()
+        else "dir"
+        for p in sorted(Path(folder).rglob("*"))
+    }
 
 
 @pytest.fixture()
@@ -90,7 +104,15 @@ def fmus(tmp_path_factory):
     from cosim.export.fmu import COMPONENTS, build_fmu
 
     root = tmp_path_factory.mktemp("fmus")
-    blocks = {"generator": COMPONENTS["generator"], "load": COMPONENTS["load"], "wheel": COMPONENTS["wheel"],
-              "exploding": ExplodingBlock, "capacitor": Capacitor}
-    return {(key, v): build_fmu(cls, root / f"fmi{v}", fmi_version=v)
-            for key, cls in blocks.items() for v in FMI_VERSIONS}
+    blocks = {
+        "generator": COMPONENTS["generator"],
+        "load": COMPONENTS["load"],
+        "wheel": COMPONENTS["wheel"],
+        "exploding": ExplodingBlock,
+        "capacitor": Capacitor,
+    }
+    return {
+        (key, v): build_fmu(cls, root / f"fmi{v}", fmi_version=v)
+        for key, cls in blocks.items()
+        for v in FMI_VERSIONS
+    }

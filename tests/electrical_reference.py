@@ -16,6 +16,7 @@ with v = u(x) - u(y) the bridge's AC voltage (x, y the forward and reverse
 elements' internal voltages).  Also the prescribed drive as a block
 (:class:`PrescribedDrive`), to run the same circuit co-simulated.
 """
+
 from __future__ import annotations
 
 import math
@@ -49,13 +50,19 @@ class PrescribedDrive(Block):
     def outputs(self):
         p = self.params
         w = p["amplitude_rad_s"] * np.sin(2 * np.pi * p["frequency_Hz"] * self.time)
-        return {"shaft_speed_rad_s": w, "vehicle_speed_kmh": p["vehicle_speed_kmh"] + 0 * w,
-                "E_in_drive_J": self.state["E"], "E_port_shaft_J": -self.state["E"]}
+        return {
+            "shaft_speed_rad_s": w,
+            "vehicle_speed_kmh": p["vehicle_speed_kmh"] + 0 * w,
+            "E_in_drive_J": self.state["E"],
+            "E_port_shaft_J": -self.state["E"],
+        }
 
     def advance(self, t, h):
         p = self.params
         k = 2 * np.pi * p["frequency_Hz"]
-        angle = p["amplitude_rad_s"] / k * (np.cos(k * t) - np.cos(k * (t + h)))   # integral of w [rad]
+        angle = (
+            p["amplitude_rad_s"] / k * (np.cos(k * t) - np.cos(k * (t + h)))
+        )  # integral of w [rad]
         self.state["E"] = self.state["E"] + self.inputs["shaft_torque_Nm"] * angle
 
 
@@ -64,21 +71,26 @@ class PrescribedDrive(Block):
 # voltage.  The diode's z is its junction voltage (everything explicit, no Lambert W needed);
 # the switch's z is its terminal voltage.
 
+
 def diode(i_s, n_vt, r_s, g):
     """Shockley junction at z = V_j, leakage shunt G across it, series R_s."""
+
     def element(z):
         e = math.exp(z / n_vt)
         current, slope = i_s * (e - 1) + g * z, i_s * e / n_vt + g
         return current, slope, z + r_s * current, 1 + r_s * slope
+
     return element
 
 
 def switch(r_on, r_off, v_on):
     """Piecewise-linear ideal-diode switch at its terminal voltage z."""
+
     def element(z):
         if z > v_on:
             return v_on / r_off + (z - v_on) / r_on, 1 / r_on, z, 1.0
         return z / r_off, 1 / r_off, z, 1.0
+
     return element
 
 
@@ -127,13 +139,20 @@ class Bridge:
 
 # -- node schedule ------------------------------------------------------------------------------
 
+
 def node_pulses(p, duration):
     """[(start, end, current)] of a driving TPMS node's measurements and RF bursts (alert mode
     or not, vehicle above the transmit speed), and its sleep current."""
     pulses = []
     t = p["measurement_phase_s"]
     while t < duration:
-        pulses.append((t, t + p["measurement_duration_s"], p["measurement_charge_C"] / p["measurement_duration_s"]))
+        pulses.append(
+            (
+                t,
+                t + p["measurement_duration_s"],
+                p["measurement_charge_C"] / p["measurement_duration_s"],
+            )
+        )
         t += p["measurement_interval_driving_s"]
     interval = p["alert_interval_s"] if p["alert_mode"] else p["frame_interval_s"]
     t = p["frame_phase_s"]
@@ -153,6 +172,7 @@ def load_current(pulses, sleep, t):
 
 # -- the chain ----------------------------------------------------------------------------------
 
+
 def chain(drive, generator, rectifier, storage, duration, node=None, rtol=1e-8):
     """Integrate the circuit; returns the harvested energy (out of the generator's
     terminals), the energy into the storage and the storage's final voltage.
@@ -163,7 +183,11 @@ def chain(drive, generator, rectifier, storage, duration, node=None, rtol=1e-8):
     ``node``: TPMS node parameters (driving, powered throughout).  A rectifier's
     discrete decisions (``indicators``: mode m is on while its indicator >= 0) are
     frozen between the roots of the indicators, which end each integration segment."""
-    ke, r_g, ind = generator["emf_constant_Vs_per_rad"], generator["resistance_ohm"], generator["inductance_H"]
+    ke, r_g, ind = (
+        generator["emf_constant_Vs_per_rad"],
+        generator["resistance_ohm"],
+        generator["inductance_H"],
+    )
     w_amp, f = drive["amplitude_rad_s"], drive["frequency_Hz"]
     c, esr, g_leak = storage["capacitance_F"], storage["esr_ohm"], storage["leakage_conductance_S"]
     cell = storage.get("cell")
@@ -184,8 +208,14 @@ def chain(drive, generator, rectifier, storage, duration, node=None, rtol=1e-8):
         return [(e - r_g * i - v_ac) / ind, dv, i_cell, v_ac * i, v_p * i_dc]
 
     y = [0.0, storage["initial_voltage_V"], cell[1] * cell[3] if cell else 0.0, 0.0, 0.0]
-    edges = sorted({0.0, duration, *(t for p_ in pulses for t in p_[:2] if 0 < t < duration),
-                    *rectifier.edges(duration)})
+    edges = sorted(
+        {
+            0.0,
+            duration,
+            *(t for p_ in pulses for t in p_[:2] if 0 < t < duration),
+            *rectifier.edges(duration),
+        }
+    )
     for t0, t1 in zip(edges[:-1], edges[1:]):
         y = _segment(rhs, rectifier, inputs, t0, t1, y, rtol)
     return {"harvested_J": float(y[3]), "to_storage_J": float(y[4]), "voltage_V": float(y[1])}
@@ -197,8 +227,16 @@ def _segment(rhs, rectifier, inputs, t0, t1, y, rtol):
     mode = {n: v >= 0 for n, v in rectifier.indicators(t0, *inputs(t0, y)).items()}
     while True:
         events = [_event(rectifier, inputs, n, mode[n]) for n in names]
-        sol = solve_ivp(rhs, (t0, t1), y, method=METHOD, rtol=rtol, args=(mode,), events=events or None,
-                        atol=[1e-13, 1e-11, 1e-13, 1e-15, 1e-15])
+        sol = solve_ivp(
+            rhs,
+            (t0, t1),
+            y,
+            method=METHOD,
+            rtol=rtol,
+            args=(mode,),
+            events=events or None,
+            atol=[1e-13, 1e-11, 1e-13, 1e-15, 1e-15],
+        )
         if not sol.success:
             raise RuntimeError(sol.message)
         y = sol.y[:, -1]
@@ -212,13 +250,16 @@ def _segment(rhs, rectifier, inputs, t0, t1, y, rtol):
 
 def _event(rectifier, inputs, name, on):
     """The root of indicator ``name`` that ends the decision ``on`` (falling if on, rising if off)."""
+
     def crossing(t, y, mode):
         return rectifier.indicators(t, *inputs(t, y))[name]
+
     crossing.terminal, crossing.direction = True, -1 if on else 1
     return crossing
 
 
 # -- PMIC (main mode from t = 0, or cold start throughout: the tests stay in one) ---------------
+
 
 class PMIC:
     """The PMIC's front-end bridge into its regulated input, boost efficiency, output to the storage.
@@ -255,13 +296,21 @@ class PMIC:
         # else one switch pair on: |i| = (|v| - v_reg)/(2 r_on) + (|v| + v_reg)/(2 r_off)
         v_ac = i * r_off
         if abs(v_ac) > v_reg:
-            v_ac = math.copysign((abs(i) + v_reg / (2 * r_on) - v_reg / (2 * r_off)) / (1 / (2 * r_on) + 1 / (2 * r_off)), i)
+            v_ac = math.copysign(
+                (abs(i) + v_reg / (2 * r_on) - v_reg / (2 * r_off))
+                / (1 / (2 * r_on) + 1 / (2 * r_off)),
+                i,
+            )
         front = self.front
         return v_ac, v_reg * (front((v_ac - v_reg) / 2)[0] + front(-(v_ac + v_reg) / 2)[0])
 
     def indicators(self, t, e, i, v_c, esr, i_load):
         full = {"full": v_c - esr * i_load - self.p["overvoltage_V"]}
-        return full if self.p["running"] else {**full, "started": self.input_power(t, i)[1] - self.p["coldstart_power_W"]}
+        return (
+            full
+            if self.p["running"]
+            else {**full, "started": self.input_power(t, i)[1] - self.p["coldstart_power_W"]}
+        )
 
     def solve(self, t, e, i, v_c, esr, i_load, mode):
         p = self.p

@@ -1,4 +1,5 @@
 """Test-only kernel blocks (cosim.kernel): small systems with exact discrete results."""
+
 from __future__ import annotations
 
 import math
@@ -44,8 +45,12 @@ def _integrator_adv(p, x, u, t, h):
 class KIntegrator(KernelBlock):
     """x' = u with u held: x(t + h) = x(t) + h u exactly; y = x (no feedthrough)."""
 
-    variables = (param("x0", 0.0, "1", "initial value"), inp("u", "1", "rate"), out("y", "1", "x"),
-                 energy("stored", "x", "x^2/2"))
+    variables = (
+        param("x0", 0.0, "1", "initial value"),
+        inp("u", "1", "rate"),
+        out("y", "1", "x"),
+        energy("stored", "x", "x^2/2"),
+    )
     kernel = Kernel(_integrator_out, _integrator_adv)
     state_names = ("x",)
 
@@ -86,8 +91,12 @@ def _sampled_adv(p, x, u, t, h):
 class KSampledGain(KernelBlock):
     """y = -a u(t - h): the held input times -a, no direct feedthrough."""
 
-    variables = (param("a", 1.0, "1", "gain"), param("y0", 0.0, "1", "initial output"),
-                 inp("u", "1", "input"), out("y", "1", "-a u(t - h)"))
+    variables = (
+        param("a", 1.0, "1", "gain"),
+        param("y0", 0.0, "1", "initial output"),
+        inp("u", "1", "input"),
+        out("y", "1", "-a u(t - h)"),
+    )
     kernel = Kernel(_sampled_out, _sampled_adv)
     state_names = ("y",)
 

@@ -1,5 +1,6 @@
 """The accuracy guard: a run whose own checks say it is inaccurate says so, and exit 0 means
 the numbers can be trusted (the cases of the trustworthy-runs issue)."""
+
 from __future__ import annotations
 
 import json
@@ -22,38 +23,73 @@ def cli(capsys, tmp_path, *args):
 
 def test_a_diverging_coarse_run_fails_instead_of_reporting_kilojoules(tmp_path, capsys):
     """--step 0.02 with 20 ms pendulum sub-steps at 400 km/h: it reported 6.8 kJ and exit 0."""
-    code, err = cli(capsys, tmp_path, "--duration", "3", "--step", "0.02", "--set", "pendulum.max_substep_s=0.02",
-                    "--set", "wheel.cruise_speed_kmh=400", "--set", "wheel.accel_rate_per_s=5")
-    assert code == 3 and "INACCURATE, results not written" in err and len(err.strip().splitlines()) == 1
+    code, err = cli(
+        capsys,
+        tmp_path,
+        "--duration",
+        "3",
+        "--step",
+        "0.02",
+        "--set",
+        "pendulum.max_substep_s=0.02",
+        "--set",
+        "wheel.cruise_speed_kmh=400",
+        "--set",
+        "wheel.accel_rate_per_s=5",
+    )
+    assert (
+        code == 3
+        and "INACCURATE, results not written" in err
+        and len(err.strip().splitlines()) == 1
+    )
     assert not (tmp_path / "out").exists()
 
 
 def test_a_weak_jacobi_coupling_fails_and_can_be_accepted(tmp_path, capsys):
-    args = ("--duration", "5", "--algorithm", "jacobi", "--step", "0.01", "--set", "wheel.cruise_speed_kmh=150")
+    args = (
+        "--duration",
+        "5",
+        "--algorithm",
+        "jacobi",
+        "--step",
+        "0.01",
+        "--set",
+        "wheel.cruise_speed_kmh=150",
+    )
     code, err = cli(capsys, tmp_path, *args)
     assert code == 3 and "energy residual" in err
     code, err = cli(capsys, tmp_path, *args, "--accept-inaccurate")
     assert code == 0 and "WARNING" in err and "INACCURATE (accepted)" in err
     accuracy = json.loads((tmp_path / "out" / "summary.json").read_text())["accuracy"]
-    assert accuracy["status"] == "fail" and abs(accuracy["relative_residual"]) > FAIL_RELATIVE_RESIDUAL
+    assert (
+        accuracy["status"] == "fail" and abs(accuracy["relative_residual"]) > FAIL_RELATIVE_RESIDUAL
+    )
 
 
 def test_an_unresolved_radial_mode_warns_naming_the_pendulum_and_the_remedy(tmp_path, capsys):
     """400 km/h at the default 1 ms step (0.5 ms sub-steps): the radial mode's period is ~6 ms."""
     code, err = cli(capsys, tmp_path, "--duration", "8", "--set", "wheel.cruise_speed_kmh=400")
     assert code == 0
-    assert "WARNING" in err and "pendulum: its fastest mode" in err and "--set pendulum.max_substep_s=" in err
+    assert (
+        "WARNING" in err
+        and "pendulum: its fastest mode" in err
+        and "--set pendulum.max_substep_s=" in err
+    )
     accuracy = json.loads((tmp_path / "out" / "summary.json").read_text())["accuracy"]
     check = accuracy["step_checks"][0]
     assert accuracy["status"] == "warn" and check["steps_per_period"] < MIN_STEPS_PER_PERIOD
-    assert abs(accuracy["relative_residual"]) < WARN_RELATIVE_RESIDUAL  # the ledger alone would not have told
+    assert (
+        abs(accuracy["relative_residual"]) < WARN_RELATIVE_RESIDUAL
+    )  # the ledger alone would not have told
 
 
 def test_the_default_run_is_accurate_and_its_check_is_the_closed_form(tmp_path, capsys):
     code, err = cli(capsys, tmp_path)
     assert code == 0 and "WARNING" not in err
     accuracy = json.loads((tmp_path / "out" / "summary.json").read_text())["accuracy"]
-    assert accuracy["status"] == "ok" and abs(accuracy["relative_residual"]) < WARN_RELATIVE_RESIDUAL
+    assert (
+        accuracy["status"] == "ok" and abs(accuracy["relative_residual"]) < WARN_RELATIVE_RESIDUAL
+    )
     # simple pendulum with its rotor J at wheel speed W, rim axis down: (m r^2 + J) w^2 = m r (R W^2 + g)
     block = scenario.load(DEFAULT).build().components["pendulum"]
     block.set_inputs({"shaft_inertia_kgm2": 1.18e-7})
@@ -61,7 +97,7 @@ def test_the_default_run_is_accurate_and_its_check_is_the_closed_form(tmp_path, 
     p = {k: float(v) for k, v in block.params.items()}
     for speed in (0.0, 43.8, 350.0):
         m, r, big_r, g = p["mass_kg"], p["length_m"], p["pivot_radius_m"], p["gravity_m_s2"]
-        expected = math.sqrt(m * r * (big_r * speed ** 2 + g) / (m * r * r + 1.18e-7))
+        expected = math.sqrt(m * r * (big_r * speed**2 + g) / (m * r * r + 1.18e-7))
         assert block.fastest_mode_rad_s(speed) == pytest.approx(expected, rel=1e-6)
     assert isinstance(block, SimplePendulum)
 
@@ -69,10 +105,21 @@ def test_the_default_run_is_accurate_and_its_check_is_the_closed_form(tmp_path, 
 def test_a_budget_with_an_inaccurate_phase_fails_unless_accepted(tmp_path, capsys):
     text = open(DEFAULT).read().replace('algorithm = "gauss-seidel"', 'algorithm = "jacobi"')
     text = text.replace("macro_step_s = 1e-3", "macro_step_s = 1e-2")
-    text = text.replace("damping_Nms_per_rad = 0.0 }", "damping_Nms_per_rad = 0.0, max_substep_s = 0.01 }")
-    assert "jacobi" in text and "1e-2" in text and "max_substep_s = 0.01" in text  # residual -10.7 % over US06
+    text = text.replace(
+        "damping_Nms_per_rad = 0.0 }", "damping_Nms_per_rad = 0.0, max_substep_s = 0.01 }"
+    )
+    assert (
+        "jacobi" in text and "1e-2" in text and "max_substep_s = 0.01" in text
+    )  # residual -10.7 % over US06
     (tmp_path / "coarse.toml").write_text(text)
-    args = ["budget", str(tmp_path / "coarse.toml"), "--profile", "us06", "--out", str(tmp_path / "b")]
+    args = [
+        "budget",
+        str(tmp_path / "coarse.toml"),
+        "--profile",
+        "us06",
+        "--out",
+        str(tmp_path / "b"),
+    ]
     assert main(args) == 3
     err = capsys.readouterr().err.strip()
     assert "budget phase 0 (us06) is INACCURATE" in err and len(err.splitlines()) == 1

@@ -7,6 +7,7 @@ and returns ``(argv, expected part of the message)``.  The CLI runs in-process
 (:func:`cosim.cli.main`); a handful of cases also run as a subprocess, to see the real
 stderr and exit code.
 """
+
 from __future__ import annotations
 
 import json
@@ -16,8 +17,8 @@ import zipfile
 from pathlib import Path
 
 import pytest
-
 from conftest import DEFAULT_TOML, short_toml, tree_hashes
+
 from cosim.cli import main
 
 CASES = {}
@@ -27,9 +28,11 @@ def case(group, expected=None, *, xfail=None):
     """Register ``function(folder) -> argv`` (or ``(argv, expected)``) as the case
     ``group/function-name``; ``xfail``: the reason a known defect outside this file
     makes it fail (strict: the case must start passing once fixed)."""
+
     def register(function):
         CASES[f"{group}/{function.__name__}"] = (function, expected, xfail)
         return function
+
     return register
 
 
@@ -49,6 +52,7 @@ OUT = ["--out", "out"]
 
 
 # -- scenario files -------------------------------------------------------------------------
+
 
 @case("scenario", "not valid TOML")
 def bad_toml(d):
@@ -72,8 +76,13 @@ def unknown_scenario_key(d):
 
 @case("scenario", "unknown key(s) in [components.load]: paramters")
 def unknown_component_key(d):
-    return [*RUN, scenario(d, **{"parameters = { resistance_ohm = 59.0 }": "paramters = { resistance_ohm = 59.0 }"}),
-            *OUT]
+    return [
+        *RUN,
+        scenario(
+            d, **{"parameters = { resistance_ohm = 59.0 }": "paramters = { resistance_ohm = 59.0 }"}
+        ),
+        *OUT,
+    ]
 
 
 @case("scenario", "duration_s must be a finite number > 0")
@@ -98,8 +107,13 @@ def unknown_algorithm(d):
 
 @case("scenario", "turbo")
 def unknown_engine(d):
-    return [*RUN, scenario(d, **{'algorithm = "gauss-seidel"': 'algorithm = "gauss-seidel"\nengine = "turbo"'}),
-            *OUT]
+    return [
+        *RUN,
+        scenario(
+            d, **{'algorithm = "gauss-seidel"': 'algorithm = "gauss-seidel"\nengine = "turbo"'}
+        ),
+        *OUT,
+    ]
 
 
 @case("scenario", "needs a 'type'")
@@ -114,7 +128,11 @@ def unknown_component_module(d):
 
 @case("scenario", "has no class 'NoSuchClass'")
 def unknown_component_class(d):
-    return [*RUN, scenario(d, **{"electrical.resistor:Resistor": "electrical.resistor:NoSuchClass"}), *OUT]
+    return [
+        *RUN,
+        scenario(d, **{"electrical.resistor:Resistor": "electrical.resistor:NoSuchClass"}),
+        *OUT,
+    ]
 
 
 @case("scenario", "must look like 'module:Class'")
@@ -145,7 +163,11 @@ def unknown_parameter(d):
 
 @case("scenario", "load.resistance_ohm must be a number")
 def parameter_of_wrong_type(d):
-    return [*RUN, scenario(d, **{"{ resistance_ohm = 59.0 }": '{ resistance_ohm = "fifty" }'}), *OUT]
+    return [
+        *RUN,
+        scenario(d, **{"{ resistance_ohm = 59.0 }": '{ resistance_ohm = "fifty" }'}),
+        *OUT,
+    ]
 
 
 @case("scenario", "pendulum.mass_kg must be > 0")
@@ -160,31 +182,58 @@ def connection_without_arrow(d):
 
 @case("scenario", "unknown component 'nosuch'")
 def connection_to_unknown_component(d):
-    return [*RUN, scenario(d, **{'"load -> generator",': '"load -> generator", "load -> nosuch",'}), *OUT]
+    return [
+        *RUN,
+        scenario(d, **{'"load -> generator",': '"load -> generator", "load -> nosuch",'}),
+        *OUT,
+    ]
 
 
 @case("scenario", "nosuch_V")
 def connection_of_unknown_variable(d):
-    return [*RUN, scenario(d, **{'"load -> generator",': '"load -> generator", "generator.nosuch_V -> load.x",'}),
-            *OUT]
+    return [
+        *RUN,
+        scenario(
+            d, **{'"load -> generator",': '"load -> generator", "generator.nosuch_V -> load.x",'}
+        ),
+        *OUT,
+    ]
 
 
 @case("scenario", "unit mismatch")
 def connection_unit_mismatch(d):
-    return [*RUN, scenario(d, **{'"generator -> load",': '"generator.shaft_torque_Nm -> load.terminal_voltage_V",'
-                                                        ' "generator.terminal_current_A -> load.terminal_current_A",'}),
-            *OUT]
+    return [
+        *RUN,
+        scenario(
+            d,
+            **{
+                '"generator -> load",': '"generator.shaft_torque_Nm -> load.terminal_voltage_V",'
+                ' "generator.terminal_current_A -> load.terminal_current_A",'
+            },
+        ),
+        *OUT,
+    ]
 
 
 @case("scenario", "connected twice")
 def duplicate_connection(d):
-    return [*RUN, scenario(d, **{'"generator -> load",': '"generator -> load", "generator -> load",'}), *OUT]
+    return [
+        *RUN,
+        scenario(d, **{'"generator -> load",': '"generator -> load", "generator -> load",'}),
+        *OUT,
+    ]
 
 
 @case("scenario", "connects two outputs")
 def output_to_output(d):
-    return [*RUN, scenario(d, **{'"load -> generator",': '"load -> generator", '
-                                                        '"generator.emf_V -> load.voltage_V",'}), *OUT]
+    return [
+        *RUN,
+        scenario(
+            d,
+            **{'"load -> generator",': '"load -> generator", "generator.emf_V -> load.voltage_V",'},
+        ),
+        *OUT,
+    ]
 
 
 @case("scenario", "not connected")
@@ -194,8 +243,17 @@ def dropped_connection(d):
 
 @case("scenario", "[analysis] start_s must be below end_s")
 def analysis_window_reversed(d):
-    return [*RUN, scenario(d, **{"[components.wheel]": "[analysis]\nstart_s = 0.04\nend_s = 0.01\n\n"
-                                                     "[components.wheel]"}), *OUT]
+    return [
+        *RUN,
+        scenario(
+            d,
+            **{
+                "[components.wheel]": "[analysis]\nstart_s = 0.04\nend_s = 0.01\n\n"
+                "[components.wheel]"
+            },
+        ),
+        *OUT,
+    ]
 
 
 @case("scenario", "is a folder; expected a scenario file")
@@ -207,7 +265,11 @@ def scenario_is_a_folder(d):
 
 @case("scenario", "cannot read scenario")
 def scenario_not_utf8(d):
-    return [*RUN, text_file(d, "latin.toml", DEFAULT_TOML.replace("Thesis", "Th\xe8se").encode("latin-1")), *OUT]
+    return [
+        *RUN,
+        text_file(d, "latin.toml", DEFAULT_TOML.replace("Thesis", "Th\xe8se").encode("latin-1")),
+        *OUT,
+    ]
 
 
 @case("scenario", "scenario file not found")
@@ -216,6 +278,7 @@ def scenario_missing(d):
 
 
 # -- --set and numeric options -----------------------------------------------------------------
+
 
 @case("--set", "--set nocomp.x: unknown component 'nocomp'")
 def set_unknown_component(d):
@@ -273,6 +336,7 @@ def as_fmu_unknown_component(d):
 
 
 # -- traces and profiles -------------------------------------------------------------------------
+
 
 @case("trace", "no such trace file and no standard cycle")
 def trace_missing(d):
@@ -346,6 +410,7 @@ def budget_park_not_a_number(d):
 
 # -- --out ---------------------------------------------------------------------------------------
 
+
 def users_folder(d):
     (d / "mydata").mkdir()
     (d / "mydata" / "measurements.csv").write_text("t,v\n0,1\n")
@@ -375,7 +440,9 @@ def out_under_a_file(d):
 @case("--out", "not a cosim results folder")
 def out_folder_a_user_added_to(d):
     (d / "res").mkdir()
-    (d / "res" / ".cosim-results.json").write_text('{"written_by": "cosim", "files": ["summary.json"]}')
+    (d / "res" / ".cosim-results.json").write_text(
+        '{"written_by": "cosim", "files": ["summary.json"]}'
+    )
     (d / "res" / "summary.json").write_text("{}")
     (d / "res" / "my_analysis.py").write_text("print('mine')")
     return [*RUN, scenario(d), "--out", "res"]
@@ -383,12 +450,28 @@ def out_folder_a_user_added_to(d):
 
 @case("--out", "not a cosim results folder")
 def sweep_out_foreign_folder(d):
-    return ["sweep", scenario(d), "--vary", "load.resistance_ohm=10,20", "--jobs", "1", "--out", users_folder(d)]
+    return [
+        "sweep",
+        scenario(d),
+        "--vary",
+        "load.resistance_ohm=10,20",
+        "--jobs",
+        "1",
+        "--out",
+        users_folder(d),
+    ]
 
 
 @case("--out", "exists and is not a folder")
 def budget_out_is_a_file(d):
-    return ["budget", scenario(d), "--profile", "park:1", "--out", text_file(d, "notes.txt", "mine")]
+    return [
+        "budget",
+        scenario(d),
+        "--profile",
+        "park:1",
+        "--out",
+        text_file(d, "notes.txt", "mine"),
+    ]
 
 
 @case("--out", "not written by cosim")
@@ -409,8 +492,17 @@ def export_ssp_wrong_suffix(d):
 
 # -- sweep specifications --------------------------------------------------------------------------
 
+
 def sweep(d, *vary, extra=()):
-    return ["sweep", scenario(d), *[a for v in vary for a in ("--vary", v)], "--jobs", "1", *extra, *OUT]
+    return [
+        "sweep",
+        scenario(d),
+        *[a for v in vary for a in ("--vary", v)],
+        "--jobs",
+        "1",
+        *extra,
+        *OUT,
+    ]
 
 
 @case("sweep", "expected COMPONENT.PARAM=VALUES")
@@ -496,19 +588,26 @@ def sweep_partial_path_is_a_users_file(d):
 
 @case("sweep", "written by another sweep")
 def sweep_resume_of_another_sweep(d):
-    header = {"format": "cosim-sweep-partial/1", "sweep": {"scenario": "other", "vary": {}, "fixed": {}}}
+    header = {
+        "format": "cosim-sweep-partial/1",
+        "sweep": {"scenario": "other", "vary": {}, "fixed": {}},
+    }
     text_file(d, "out.partial.jsonl", json.dumps(header) + "\n")
     return sweep(d, "load.resistance_ohm=1,2", extra=("--resume",))
 
 
 @case("sweep", "add --resume")
 def sweep_partial_exists_without_resume(d):
-    header = {"format": "cosim-sweep-partial/1", "sweep": {"scenario": "other", "vary": {}, "fixed": {}}}
+    header = {
+        "format": "cosim-sweep-partial/1",
+        "sweep": {"scenario": "other", "vary": {}, "fixed": {}},
+    }
     text_file(d, "out.partial.jsonl", json.dumps(header) + "\n")
     return sweep(d, "load.resistance_ohm=1,2")
 
 
 # -- FMUs --------------------------------------------------------------------------------------------
+
 
 @case("fmu", "cannot read the modelDescription")
 def fmu_not_a_zip(d):
@@ -542,6 +641,7 @@ def export_fmu_unknown_component(d):
 
 # -- report ---------------------------------------------------------------------------------------------
 
+
 def summary_folder(d, name, content):
     (d / name).mkdir()
     (d / name / "summary.json").write_text(content)
@@ -550,8 +650,18 @@ def summary_folder(d, name, content):
 
 @case("report", "expected key 'metrics'")
 def report_summary_without_metrics(d):
-    return ["report", summary_folder(d, "run", json.dumps({"scenario": "x", "energy_balance": {
-        "input_J": 1.0, "relative_residual": 0.0}})), "--out", "cmp.html"]
+    return [
+        "report",
+        summary_folder(
+            d,
+            "run",
+            json.dumps(
+                {"scenario": "x", "energy_balance": {"input_J": 1.0, "relative_residual": 0.0}}
+            ),
+        ),
+        "--out",
+        "cmp.html",
+    ]
 
 
 @case("report", "not valid JSON")
@@ -566,8 +676,14 @@ def report_summary_a_list(d):
 
 @case("report", "expected energy_balance.input_J")
 def report_summary_without_input(d):
-    return ["report", summary_folder(d, "run", json.dumps({"scenario": "x", "energy_balance": {},
-                                                           "metrics": {}})), "--out", "cmp.html"]
+    return [
+        "report",
+        summary_folder(
+            d, "run", json.dumps({"scenario": "x", "energy_balance": {}, "metrics": {}})
+        ),
+        "--out",
+        "cmp.html",
+    ]
 
 
 @case("report", "neither a run folder (summary.json) nor a sweep folder (sweep.csv)")
@@ -597,6 +713,7 @@ def report_sweep_empty_csv(d):
 
 # -- the corpus ------------------------------------------------------------------------------------------
 
+
 def _params():
     for name, (function, expected, xfail) in CASES.items():
         marks = [pytest.mark.xfail(strict=True, reason=xfail)] if xfail else []
@@ -605,7 +722,15 @@ def _params():
 
 def test_the_corpus_is_large_enough():
     groups = {name.partition("/")[0] for name in CASES}
-    assert len(CASES) >= 40 and groups == {"scenario", "--set", "trace", "--out", "sweep", "fmu", "report"}
+    assert len(CASES) >= 40 and groups == {
+        "scenario",
+        "--set",
+        "trace",
+        "--out",
+        "sweep",
+        "fmu",
+        "report",
+    }
 
 
 @pytest.mark.parametrize("name", list(_params()))
@@ -624,8 +749,15 @@ def test_bad_input_is_one_line_exit_2_and_touches_nothing(name, in_tmp, capsys):
     assert tree_hashes(in_tmp) == before  # nothing left behind, nothing altered
 
 
-SUBPROCESS = ["scenario/bad_toml", "--set/set_nan", "trace/gpx_garbage", "--out/out_current_folder",
-              "sweep/vary_unknown_component", "fmu/fmu_not_a_zip", "report/report_summary_without_metrics"]
+SUBPROCESS = [
+    "scenario/bad_toml",
+    "--set/set_nan",
+    "trace/gpx_garbage",
+    "--out/out_current_folder",
+    "sweep/vary_unknown_component",
+    "fmu/fmu_not_a_zip",
+    "report/report_summary_without_metrics",
+]
 
 
 @pytest.mark.parametrize("name", SUBPROCESS)
@@ -633,8 +765,15 @@ def test_bad_input_as_a_subprocess(name, in_tmp):
     function, expected, _ = CASES[name]
     argv = [str(a) for a in function(in_tmp)]
     before = tree_hashes(in_tmp)
-    proc = subprocess.run([sys.executable, "-m", "cosim", *argv], cwd=in_tmp, capture_output=True, text=True,
-                          timeout=300)
+    proc = subprocess.run(
+        [sys.executable, "-m", "cosim", *argv],
+        cwd=in_tmp,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert proc.returncode == 2, proc.stderr
-    assert "Traceback" not in proc.stderr and proc.stderr.count("\n") == 1 and expected in proc.stderr, proc.stderr
+    assert (
+        "Traceback" not in proc.stderr and proc.stderr.count("\n") == 1 and expected in proc.stderr
+    ), proc.stderr
     assert tree_hashes(in_tmp) == before

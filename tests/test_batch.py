@@ -1,5 +1,6 @@
 """Batched runs (cosim.run.run_batch): N variants stepped as one NumPy batch give,
 variant by variant, what N single runs give; the sweep's --batch uses them."""
+
 from pathlib import Path
 
 import numpy as np
@@ -29,15 +30,26 @@ def assert_same_result(batched, single, rtol):
     scale = single.series.abs().max().replace(0.0, 1.0)
     assert ((batched.series - single.series).abs().max() <= rtol * scale).all()
     energy = single.ledger["energy_J"]
-    np.testing.assert_allclose(batched.ledger["energy_J"], energy, rtol=0, atol=rtol * energy.abs().max())
-    assert batched.balance.relative_residual == pytest.approx(single.balance.relative_residual, abs=1e-9)
+    np.testing.assert_allclose(
+        batched.ledger["energy_J"], energy, rtol=0, atol=rtol * energy.abs().max()
+    )
+    assert batched.balance.relative_residual == pytest.approx(
+        single.balance.relative_residual, abs=1e-9
+    )
 
 
-@pytest.mark.parametrize("name,key,values", [
-    ("thesis_transient", "load.resistance_ohm", [1.0, 59.0, 1e4]),               # generator + resistor
-    ("chain_active_supercap_tpms", "storage.initial_voltage_V", [0.0, 2.5]),     # iterate group, node
-    ("bench_constant_double", "wheel.speed_rpm", [45.0, 120.0]),                 # bench command per variant
-])
+@pytest.mark.parametrize(
+    "name,key,values",
+    [
+        ("thesis_transient", "load.resistance_ohm", [1.0, 59.0, 1e4]),  # generator + resistor
+        (
+            "chain_active_supercap_tpms",
+            "storage.initial_voltage_V",
+            [0.0, 2.5],
+        ),  # iterate group, node
+        ("bench_constant_double", "wheel.speed_rpm", [45.0, 120.0]),  # bench command per variant
+    ],
+)
 def test_each_variant_of_a_batch_is_its_single_run(name, key, values):
     sc = shortened(name, 0.5)
     batch = run_batch(sc, [{key: v} for v in values])
@@ -45,8 +57,12 @@ def test_each_variant_of_a_batch_is_its_single_run(name, key, values):
     for value, batched in zip(values, batch):
         single = run(sc, {key: value})
         assert_same_result(batched, single, rtol=1e-12)
-        assert dict(((c, p), v) for c, p, v, *_ in batched.parameters)[tuple(key.split("."))] == value
-    assert len({b.metrics["harvested_electrical_J"] for b in batch}) == len(values)  # the variants differ
+        assert (
+            dict(((c, p), v) for c, p, v, *_ in batched.parameters)[tuple(key.split("."))] == value
+        )
+    assert len({b.metrics["harvested_electrical_J"] for b in batch}) == len(
+        values
+    )  # the variants differ
 
 
 def test_batch_errors():
@@ -56,7 +72,9 @@ def test_batch_errors():
     with pytest.raises(ConfigError, match="at least one"):
         run_batch(sc, [])
     with pytest.raises(ConfigError, match="no states of its own"):
-        run_batch(sc, [{"load.resistance_ohm": 1.0}, {"load.resistance_ohm": 2.0}])[0].final_states(["load"])
+        run_batch(sc, [{"load.resistance_ohm": 1.0}, {"load.resistance_ohm": 2.0}])[0].final_states(
+            ["load"]
+        )
     wltc = shortened("wltc_budget", 0.01)
     with pytest.raises(ConfigError, match="one value for the whole batch"):
         run_batch(wltc, [{"wheel.mass_kg": 1000.0}, {"wheel.mass_kg": 1500.0}])
@@ -67,8 +85,16 @@ def test_batched_sweep_equals_the_single_runs_and_isolates_failures():
     vary = {"load.resistance_ohm": [10.0, -1.0, 59.0, 200.0, 1e3]}
     table = sweep.run_sweep(sc, vary, jobs=1, progress=False, batch=2)
     assert list(table["load.resistance_ohm"]) == vary["load.resistance_ohm"]
-    assert list(table["status"]) == ["ok", "failed", "ok", "ok", "ok"]  # the bad point's batch was rerun alone
+    assert list(table["status"]) == [
+        "ok",
+        "failed",
+        "ok",
+        "ok",
+        "ok",
+    ]  # the bad point's batch was rerun alone
     assert "resistance_ohm" in table.loc[1, "error"]
     for i in (0, 2, 3, 4):
         alone = sweep.run_one(sc, {"load.resistance_ohm": vary["load.resistance_ohm"][i]})
-        assert table.loc[i, "harvested_electrical_J"] == pytest.approx(alone["harvested_electrical_J"], rel=1e-12)
+        assert table.loc[i, "harvested_electrical_J"] == pytest.approx(
+            alone["harvested_electrical_J"], rel=1e-12
+        )

@@ -1,4 +1,5 @@
 """The test bench: speed loop design, bench drive, regime classification."""
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -25,10 +26,16 @@ def test_speed_loop_margins_and_bandwidth_match_the_hand_computation():
     loop = speed_loop.design(J, B, LAG, WC)
     crossover = brentq(lambda w: abs(open_loop(w)) - 1, 1, 1e3)
     assert loop.crossover_rad_s == pytest.approx(crossover, rel=1e-4)
-    assert loop.phase_margin_deg == pytest.approx(180 + np.degrees(np.angle(open_loop(crossover))), abs=0.05)
+    assert loop.phase_margin_deg == pytest.approx(
+        180 + np.degrees(np.angle(open_loop(crossover))), abs=0.05
+    )
     assert loop.gain_margin == np.inf  # the phase never reaches -180 deg
-    bandwidth = brentq(lambda w: abs(open_loop(w) / (1 + open_loop(w))) - 1 / np.sqrt(2), crossover, 1e3)
-    assert loop.bandwidth_rad_s == pytest.approx(bandwidth, rel=5e-3)  # control.bandwidth is grid-limited
+    bandwidth = brentq(
+        lambda w: abs(open_loop(w) / (1 + open_loop(w))) - 1 / np.sqrt(2), crossover, 1e3
+    )
+    assert loop.bandwidth_rad_s == pytest.approx(
+        bandwidth, rel=5e-3
+    )  # control.bandwidth is grid-limited
 
 
 def continuous_loop(command, t_end):
@@ -40,12 +47,22 @@ def continuous_loop(command, t_end):
         error = command(t) - w
         return [w, (tau - B * w) / J, (kp * error + ki * integral - tau) / LAG, error]
 
-    return solve_ivp(rhs, (0, t_end), [0, 0, 0, 0], rtol=1e-9, atol=1e-12, dense_output=True, max_step=1e-2)
+    return solve_ivp(
+        rhs, (0, t_end), [0, 0, 0, 0], rtol=1e-9, atol=1e-12, dense_output=True, max_step=1e-2
+    )
 
 
 def drive(**params):
-    d = BenchDrive("wheel", {"disk_inertia_kgm2": J, "friction_Nms_per_rad": B, "drive_lag_s": LAG,
-                             "crossover_rad_s": WC, **params})
+    d = BenchDrive(
+        "wheel",
+        {
+            "disk_inertia_kgm2": J,
+            "friction_Nms_per_rad": B,
+            "drive_lag_s": LAG,
+            "crossover_rad_s": WC,
+            **params,
+        },
+    )
     d.initialize(0.0)
     return d
 
@@ -64,13 +81,19 @@ def test_discrete_loop_follows_the_continuous_design_on_the_half_sine():
     reference = continuous_loop(d.command, 5.0)
     peak = 418 * RPM
     assert np.max(np.abs(out["wheel_speed_rad_s"] - reference.sol(out["t"])[1])) < 2e-3 * peak
-    assert out["speed_command_rpm"].iloc[-1] == 0 and abs(out["wheel_speed_rad_s"].iloc[-1]) < 1e-6 * peak
+    assert (
+        out["speed_command_rpm"].iloc[-1] == 0
+        and abs(out["wheel_speed_rad_s"].iloc[-1]) < 1e-6 * peak
+    )
 
 
 def test_bench_drive_outputs_are_consistent_kinematics():
     d = drive(speed_rpm=100.0, initial_angle_rad=1.0)
     out = run_drive(d, 1e-3, 3000)
-    t, theta, w, acc = (out[c].to_numpy() for c in ("t", "wheel_angle_rad", "wheel_speed_rad_s", "wheel_accel_rad_s2"))
+    t, theta, w, acc = (
+        out[c].to_numpy()
+        for c in ("t", "wheel_angle_rad", "wheel_speed_rad_s", "wheel_accel_rad_s2")
+    )
     assert theta[-1] - 1.0 == pytest.approx(np.trapezoid(np.r_[0, w], np.r_[0, t]), rel=1e-4)
     assert np.gradient(w, t)[100:-1] == pytest.approx(acc[100:-1], abs=0.05)
     assert w[-1] == pytest.approx(100 * RPM, rel=1e-6)  # integral action: no steady-state error
@@ -91,7 +114,9 @@ def synthetic(kind, turns=4, n=4000):
         return -theta - np.pi / 2 + wobble, theta
     if kind == "SR":
         return wobble, theta
-    return np.where(theta < np.pi * turns, -theta, -np.pi * turns) + wobble, theta  # hangs, then turns with it
+    return np.where(
+        theta < np.pi * turns, -theta, -np.pi * turns
+    ) + wobble, theta  # hangs, then turns with it
 
 
 @pytest.mark.parametrize("kind, slip", [("SV", 1.0), ("SR", 0.0), ("AP", 0.5)])
@@ -113,13 +138,18 @@ def test_simulated_bench_regimes(bench_simple, rpm, expected):
     result = run(bench_simple, {"wheel.speed_rpm": rpm})
     assert result.metrics["pendulum_regime"] == expected
     window = result.series.loc[1.5:, "generator.terminal_voltage_V"]
-    assert result.metrics["generator_terminal_voltage_pp_V"] == pytest.approx(window.max() - window.min())
+    assert result.metrics["generator_terminal_voltage_pp_V"] == pytest.approx(
+        window.max() - window.min()
+    )
 
 
 def test_analysis_table_is_validated(tmp_path):
     text = open("scenarios/bench_constant_simple.toml").read()
-    for bad, message in (("start_s = 6.0\nstop_s = 2.0", "unknown key"), ("start_s = -1.0", "start_s"),
-                         ("start_s = 6.0\nend_s = 3.0", "below end_s")):
+    for bad, message in (
+        ("start_s = 6.0\nstop_s = 2.0", "unknown key"),
+        ("start_s = -1.0", "start_s"),
+        ("start_s = 6.0\nend_s = 3.0", "below end_s"),
+    ):
         path = tmp_path / "s.toml"
         path.write_text(text.replace("start_s = 6.0", bad))
         with pytest.raises(ConfigError, match=message):

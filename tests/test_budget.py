@@ -1,5 +1,6 @@
 """The energy budget: ledger against recomputation from the series, closure on
 every shipped scenario, Sankey flows, HTML reports rendered in Chromium."""
+
 import json
 import os
 import shutil
@@ -9,11 +10,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import short_toml
 
 from cosim import scenario
 from cosim.budget.figures import harvested_power_vs_speed
 from cosim.budget.sankey import sankey_flows
-from conftest import short_toml
 from cosim.cli import main
 from cosim.run import run
 
@@ -31,8 +32,13 @@ def shortened(path, duration=CLOSE_WITHIN_S):
 
 @pytest.fixture(scope="module")
 def default_run():
-    record = ["generator.terminal_current_A", "generator.shaft_torque_Nm", "generator.shaft_speed_rad_s",
-              "load.voltage_V", "pendulum.shaft_speed_rad_s"]
+    record = [
+        "generator.terminal_current_A",
+        "generator.shaft_torque_Nm",
+        "generator.shaft_speed_rad_s",
+        "load.voltage_V",
+        "pendulum.shaft_speed_rad_s",
+    ]
     return run(shortened(ROOT / "scenarios" / "thesis_transient.toml"), record=record)
 
 
@@ -42,21 +48,31 @@ def integral(series, values):
 
 def term(result, component, kind, mechanism):
     t = result.ledger
-    return float(t[(t.component == component) & (t.kind == kind) & (t.mechanism == mechanism)].energy_J.iloc[0])
+    return float(
+        t[(t.component == component) & (t.kind == kind) & (t.mechanism == mechanism)].energy_J.iloc[
+            0
+        ]
+    )
 
 
 def test_ledger_terms_match_recomputation_from_the_series(default_run):
     s, gen = default_run.series, default_run.scenario.build().components["generator"]
     p = {k: float(v) for k, v in gen.params.items()}
     i, w = s["generator.terminal_current_A"], s["generator.shaft_speed_rad_s"]
-    copper = integral(s, p["resistance_ohm"] * i ** 2)
-    friction = integral(s, (p["friction_torque_Nm"] * np.tanh(w / p["friction_smoothing_rad_s"])
-                            + p["viscous_friction_Nms_per_rad"] * w) * w)
+    copper = integral(s, p["resistance_ohm"] * i**2)
+    friction = integral(
+        s,
+        (
+            p["friction_torque_Nm"] * np.tanh(w / p["friction_smoothing_rad_s"])
+            + p["viscous_friction_Nms_per_rad"] * w
+        )
+        * w,
+    )
     delivered = integral(s, s["load.voltage_V"] * i)
     assert term(default_run, "generator", "loss", "copper") == pytest.approx(copper, rel=0.01)
     assert term(default_run, "generator", "loss", "friction") == pytest.approx(friction, rel=0.01)
     assert term(default_run, "load", "delivered", "load") == pytest.approx(delivered, rel=0.01)
-    inertia = 0.01 * 0.02 ** 2 + p["rotor_inertia_kgm2"]
+    inertia = 0.01 * 0.02**2 + p["rotor_inertia_kgm2"]
     kinetic = 0.5 * inertia * s["pendulum.shaft_speed_rad_s"].iloc[-1] ** 2
     assert term(default_run, "pendulum", "stored", "kinetic") == pytest.approx(kinetic, rel=1e-9)
 
@@ -76,8 +92,13 @@ def test_sankey_flows_balance(default_run):
 def test_power_vs_speed_bins_are_exact_means():
     speed = np.repeat([1.0, 2.0, 3.0], 4)
     power = np.repeat([2.0, 5.0, 7.0], 4) + np.tile([-1.0, 1.0, -0.5, 0.5], 3)
-    series = pd.DataFrame({"generator.terminal_voltage_V": power, "generator.terminal_current_A": 1.0,
-                           "wheel.wheel_speed_rad_s": -speed})
+    series = pd.DataFrame(
+        {
+            "generator.terminal_voltage_V": power,
+            "generator.terminal_current_A": 1.0,
+            "wheel.wheel_speed_rad_s": -speed,
+        }
+    )
     centres, mean, share = harvested_power_vs_speed(series, n_bins=3)
     np.testing.assert_allclose(mean, [2.0, 5.0, 7.0])
     np.testing.assert_allclose(share, [1 / 3] * 3)
@@ -86,11 +107,23 @@ def test_power_vs_speed_bins_are_exact_means():
 def chromium_text(html_file: Path, tmp_path) -> str:
     browser = shutil.which("chromium") or shutil.which("chromium-browser")
     if not browser:  # CI must render it: .ci/run installs Debian's chromium and sets the variable
-        assert not os.environ.get("COSIM_REQUIRE_CHROMIUM"), "COSIM_REQUIRE_CHROMIUM is set but chromium is missing"
+        assert not os.environ.get("COSIM_REQUIRE_CHROMIUM"), (
+            "COSIM_REQUIRE_CHROMIUM is set but chromium is missing"
+        )
         pytest.skip("Chromium is not installed (apt-get install chromium); .ci/run installs it")
-    flags = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-             "--disable-background-networking", "--disable-component-update", "--disable-sync",
-             f"--user-data-dir={tmp_path / 'chromium-profile'}", "--dump-dom", html_file.as_uri()]
+    flags = [
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        f"--user-data-dir={tmp_path / 'chromium-profile'}",
+        "--dump-dom",
+        html_file.as_uri(),
+    ]
     done = subprocess.run([browser, *flags], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr[-2000:]
     return done.stdout
@@ -102,8 +135,15 @@ def test_run_report_renders_in_headless_chromium(tmp_path):
     report = tmp_path / "run" / "report.html"
     dom = chromium_text(report, tmp_path)
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
-    for text in ("Energy budget", "Metrics", "Parameters", "Versions", "harvested_electrical_J",
-                 "Portescap 16N78 Athlonix datasheet", f"{summary['metrics']['harvested_electrical_J']:.6g}"):
+    for text in (
+        "Energy budget",
+        "Metrics",
+        "Parameters",
+        "Versions",
+        "harvested_electrical_J",
+        "Portescap 16N78 Athlonix datasheet",
+        f"{summary['metrics']['harvested_electrical_J']:.6g}",
+    ):
         assert text in dom, text
     raw = report.read_text()
     assert raw.count("<img") >= 3 and raw.count('src="data:image/png;base64,') == raw.count("<img")
@@ -115,12 +155,26 @@ def test_comparison_report_lists_every_run(tmp_path):
     outs = []
     for r in ("59", "200"):
         out = tmp_path / f"load{r}"
-        assert main(["run", str(tmp_path / "short.toml"), "--set", f"load.resistance_ohm={r}", "--out", str(out)]) == 0
+        assert (
+            main(
+                [
+                    "run",
+                    str(tmp_path / "short.toml"),
+                    "--set",
+                    f"load.resistance_ohm={r}",
+                    "--out",
+                    str(out),
+                ]
+            )
+            == 0
+        )
         outs.append(out)
     assert main(["report", *map(str, outs), "--out", str(tmp_path / "cmp.html")]) == 0
     dom = chromium_text(tmp_path / "cmp.html", tmp_path)
     for out in outs:
-        harvested = json.loads((out / "summary.json").read_text())["metrics"]["harvested_electrical_J"]
+        harvested = json.loads((out / "summary.json").read_text())["metrics"][
+            "harvested_electrical_J"
+        ]
         assert out.name in dom and f"{harvested:.6g}" in dom
 
 
@@ -132,14 +186,21 @@ def test_report_of_a_folder_without_results_is_a_user_error(tmp_path, capsys):
 def test_autonomy_figures_from_a_known_ledger():
     from cosim.budget.autonomy import autonomy_metrics
 
-    rows = [("pendulum", "in", "drive", 10.0), ("generator", "loss", "copper", 2.0),
-            ("storage", "loss", "leakage", 0.5), ("storage", "stored", "electric", -1.5),
-            ("node", "delivered", "sleep", 1.0), ("node", "delivered", "transmit", 3.0)]
+    rows = [
+        ("pendulum", "in", "drive", 10.0),
+        ("generator", "loss", "copper", 2.0),
+        ("storage", "loss", "leakage", 0.5),
+        ("storage", "stored", "electric", -1.5),
+        ("node", "delivered", "sleep", 1.0),
+        ("node", "delivered", "transmit", 3.0),
+    ]
     table = pd.DataFrame(rows, columns=["component", "kind", "mechanism", "energy_J"])
     t = np.linspace(0.0, 100.0, 101)
     series = pd.DataFrame({"wheel.vehicle_speed_kmh": 36.0}, index=pd.Index(t))  # 10 m/s: 1 km
     metrics = {"tpms_frames_due": 4, "tpms_frames_sent": 3, "harvested_electrical_J": 5.0}
-    out = autonomy_metrics(table, metrics, series, ["wheel", "pendulum", "generator", "storage", "node"], 100.0)
+    out = autonomy_metrics(
+        table, metrics, series, ["wheel", "pendulum", "generator", "storage", "node"], 100.0
+    )
     assert out["distance_km"] == pytest.approx(1.0)
     assert out["tpms_frames_sent_fraction"] == 0.75
     assert out["node_energy_J"] == 4.0 and out["energy_surplus_J"] == -1.5
@@ -147,17 +208,28 @@ def test_autonomy_figures_from_a_known_ledger():
     assert out["energy_surplus_per_hour_J"] == pytest.approx(-54.0)
     assert out["break_even_storage_input_power_W"] == pytest.approx(0.045)
     assert out["mean_storage_input_power_W"] == pytest.approx(0.03)
-    no_node = autonomy_metrics(table, {"harvested_electrical_J": 5.0}, series, ["wheel", "generator", "load"], 100.0)
-    assert no_node == {"distance_km": pytest.approx(1.0), "harvested_energy_per_km_J": pytest.approx(5.0)}
+    no_node = autonomy_metrics(
+        table, {"harvested_electrical_J": 5.0}, series, ["wheel", "generator", "load"], 100.0
+    )
+    assert no_node == {
+        "distance_km": pytest.approx(1.0),
+        "harvested_energy_per_km_J": pytest.approx(5.0),
+    }
 
 
 def test_relative_residual_is_taken_on_the_energy_drawn():
     from cosim.ledger import Balance
 
-    terms = pd.DataFrame([("storage", "stored", "electric", -2.0), ("node", "delivered", "sleep", 1.9),
-                          ("pendulum", "stored", "kinetic", 0.5), ("pendulum", "in", "drive", 0.6)],
-                         columns=["component", "kind", "mechanism", "energy_J"])
+    terms = pd.DataFrame(
+        [
+            ("storage", "stored", "electric", -2.0),
+            ("node", "delivered", "sleep", 1.9),
+            ("pendulum", "stored", "kinetic", 0.5),
+            ("pendulum", "in", "drive", 0.6),
+        ],
+        columns=["component", "kind", "mechanism", "energy_J"],
+    )
     balance = Balance(terms, pd.DataFrame(columns=["bond", "energy_J"]), 0.6, 0.0, -1.5, 1.9, 0.0)
-    assert balance.sources_J == pytest.approx(2.6)        # 0.6 J in + 2 J out of the supercapacitor
+    assert balance.sources_J == pytest.approx(2.6)  # 0.6 J in + 2 J out of the supercapacitor
     assert balance.residual_J == pytest.approx(0.2)
     assert balance.relative_residual == pytest.approx(0.2 / 2.6)

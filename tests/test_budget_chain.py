@@ -1,4 +1,5 @@
 """tpms-cosim budget: drives and parking in sequence, the electrical side carried over."""
+
 import json
 
 import numpy as np
@@ -19,16 +20,22 @@ def sequence(tmp_path_factory):
     profile.write_text("time_s,speed_kmh\n0,0\n2,40\n5,40\n6,0\n")
     sc = scenario.load(CHAIN)
     sc.components["node"]["parameters"] = {"frame_phase_s": 3.0, "frame_interval_s": 46.0}
-    table, series = run_budget(sc, parse_phases([str(profile), "park:40"], repeat=2), park_step_s=0.5)
+    table, series = run_budget(
+        sc, parse_phases([str(profile), "park:40"], repeat=2), park_step_s=0.5
+    )
     return table, series, profile, folder
 
 
 def test_phases_follow_each_other(sequence):
     table, series, _, _ = sequence
     assert list(table.kind) == ["drive", "park", "drive", "park"]
-    np.testing.assert_allclose(table.start_s, np.concatenate([[0.0], np.cumsum(table.duration_s)[:-1]]))
+    np.testing.assert_allclose(
+        table.start_s, np.concatenate([[0.0], np.cumsum(table.duration_s)[:-1]])
+    )
     assert list(table.macro_step_s) == [1e-3, 0.5, 1e-3, 0.5]
-    assert series.index.is_monotonic_increasing and series.index[-1] == pytest.approx(table.duration_s.sum())
+    assert series.index.is_monotonic_increasing and series.index[-1] == pytest.approx(
+        table.duration_s.sum()
+    )
 
 
 def test_storage_and_node_carry_over(sequence):
@@ -36,9 +43,12 @@ def test_storage_and_node_carry_over(sequence):
     voltage = series["storage.voltage_V"]
     for k in range(1, len(table)):  # each phase starts where the previous one ended
         at_boundary = voltage.loc[table.start_s[k]]
-        assert float(np.asarray(at_boundary).ravel()[-1]) == pytest.approx(table.storage_final_voltage_V[k - 1],
-                                                                          rel=1e-12)
-    assert voltage.iloc[-1] < voltage.iloc[0]   # the node lives on the storage: no harvest at 40 km/h here
+        assert float(np.asarray(at_boundary).ravel()[-1]) == pytest.approx(
+            table.storage_final_voltage_V[k - 1], rel=1e-12
+        )
+    assert (
+        voltage.iloc[-1] < voltage.iloc[0]
+    )  # the node lives on the storage: no harvest at 40 km/h here
     # frame slots at 3 s (driving), 49 s (driving again) and 95 s (parked): due only
     # while driving above 25 km/h; the counters carry over
     assert list(table.tpms_frames_due) == [1, 1, 2, 2]
@@ -47,7 +57,10 @@ def test_storage_and_node_carry_over(sequence):
 def test_cli_writes_the_verdict(sequence, capsys):
     _, _, profile, folder = sequence
     out = folder / "cli"
-    assert main(["budget", CHAIN, "--profile", str(profile), "--profile", "park:5", "--out", str(out)]) == 0
+    assert (
+        main(["budget", CHAIN, "--profile", str(profile), "--profile", "park:5", "--out", str(out)])
+        == 0
+    )
     verdict = json.loads((out / "budget.json").read_text())
     assert verdict["phases"] == 2 and verdict["node_alive"] is True
     assert verdict["storage_voltage_end_V"] < verdict["storage_voltage_start_V"]

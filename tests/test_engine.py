@@ -1,21 +1,24 @@
 """The compiled engine (cosim.engine) against exact discrete results and the Python master."""
+
 from __future__ import annotations
 
 import math
 
 import numpy as np
 import pytest
+from kernel_blocks import KExp, KGain, KIntegrator, KSampledGain, KSine
 
 from cosim.engine import CompiledMaster, generate
 from cosim.errors import SimulationError
 from cosim.master import Master
 from cosim.system import System
-from kernel_blocks import KExp, KGain, KIntegrator, KSampledGain, KSine
 
 
 def feedback_system(a=2.0, x0=1.5, batch_shape=()):
-    blocks = {"plant": KIntegrator("plant", {"x0": x0}, batch_shape),
-              "ctrl": KSampledGain("ctrl", {"a": a, "y0": -a * x0}, batch_shape)}
+    blocks = {
+        "plant": KIntegrator("plant", {"x0": x0}, batch_shape),
+        "ctrl": KSampledGain("ctrl", {"a": a, "y0": -a * x0}, batch_shape),
+    }
     return System(blocks, ["plant.y -> ctrl.u", "ctrl.y -> plant.u"])
 
 
@@ -46,8 +49,12 @@ def test_compiled_iterate_group_is_backward_euler_like_the_master(algorithm):
     a, h, x0, n = 2.0, 0.1, 1.5, 30
     results = []
     for cls in (Master, CompiledMaster):
-        master = cls(feedback_system(a, x0), h, algorithm, iterate=[["plant", "ctrl"]], tolerance=1e-13)
-        results.append((master.run(n * h, record=["plant.y"])["plant.y"].to_numpy(), master.iterations))
+        master = cls(
+            feedback_system(a, x0), h, algorithm, iterate=[["plant", "ctrl"]], tolerance=1e-13
+        )
+        results.append(
+            (master.run(n * h, record=["plant.y"])["plant.y"].to_numpy(), master.iterations)
+        )
     (xp, ip), (xc, ic) = results
     np.testing.assert_allclose(xc[1:], x0 / (1 + a * h) ** np.arange(1, n + 1), rtol=1e-11)
     np.testing.assert_array_equal(xp, xc)
@@ -56,7 +63,9 @@ def test_compiled_iterate_group_is_backward_euler_like_the_master(algorithm):
 
 def test_compiled_group_that_cannot_converge_is_an_error():
     master = CompiledMaster(feedback_system(a=30.0, x0=1.0), 0.1, iterate=[["plant", "ctrl"]])
-    with pytest.raises(SimulationError, match=r"iterate group \['plant', 'ctrl'\] did not converge .* t = 0 s"):
+    with pytest.raises(
+        SimulationError, match=r"iterate group \['plant', 'ctrl'\] did not converge .* t = 0 s"
+    ):
         master.run(1.0)
 
 
@@ -80,13 +89,17 @@ def test_compiled_nan_is_an_error():
 
 def test_compiled_batch_runs_each_variant_as_its_single_run():
     gains = np.array([0.5, 1.0, 2.0, 4.0])
-    batch = CompiledMaster(feedback_system(batch_shape=(4,)), 0.1, iterate=[["plant", "ctrl"]], tolerance=1e-13)
+    batch = CompiledMaster(
+        feedback_system(batch_shape=(4,)), 0.1, iterate=[["plant", "ctrl"]], tolerance=1e-13
+    )
     batch.system.components["ctrl"].set_parameters({"a": gains})
     batch.system.components["ctrl"].set_parameters({"y0": -gains * 1.5})
     series = batch.run(2.0, record=["plant.y"])
     for k, a in enumerate(gains):
         single = Master(feedback_system(a=a), 0.1, iterate=[["plant", "ctrl"]], tolerance=1e-13)
-        np.testing.assert_array_equal(series[k].to_numpy(), single.run(2.0, record=["plant.y"]).to_numpy())
+        np.testing.assert_array_equal(
+            series[k].to_numpy(), single.run(2.0, record=["plant.y"]).to_numpy()
+        )
 
 
 def test_recording_interval_keeps_envelopes_and_full_rate_statistics():
@@ -99,7 +112,9 @@ def test_recording_interval_keeps_envelopes_and_full_rate_statistics():
     assert rec.maximum["s.y"].max() == pytest.approx(1.0, abs=1e-6)
     t = np.arange(n + 1) * h
     y = np.sin(t)
-    assert rec.statistics.loc["s.y", "rms"] == pytest.approx(np.sqrt(np.trapezoid(y * y, t) / t[-1]), rel=1e-12)
+    assert rec.statistics.loc["s.y", "rms"] == pytest.approx(
+        np.sqrt(np.trapezoid(y * y, t) / t[-1]), rel=1e-12
+    )
     interval = slice(11, 21)  # row 2 covers steps 11..20
     assert rec.minimum["s.y"].iloc[2] == pytest.approx(y[interval].min(), rel=1e-14)
     assert rec.maximum["s.y"].iloc[2] == pytest.approx(y[interval].max(), rel=1e-14)
@@ -124,7 +139,9 @@ def test_per_variable_limits(cls):
     unbounded.run(0.05)  # exp(1e5 t) overflows to inf at t = 0.01: allowed for this output
     assert unbounded.values[("e", "y")] == math.inf
     with pytest.raises(SimulationError, match="e.y is not finite"):
-        cls(System({"e": KExp("e", {"r": 1e5, "c": -0.0})}, []), 0.01, limits={"e.y": math.inf}).run(0.05)
+        cls(
+            System({"e": KExp("e", {"r": 1e5, "c": -0.0})}, []), 0.01, limits={"e.y": math.inf}
+        ).run(0.05)
 
 
 def test_a_numpy_floating_point_error_in_a_python_block_names_it():
@@ -140,6 +157,9 @@ def test_a_numpy_floating_point_error_in_a_python_block_names_it():
             pass
 
     master = Master(System({"hot": Overflowing("hot")}, []), 0.5, limits={"hot.y": math.inf})
-    with pytest.raises(SimulationError, match=r"hot: FloatingPointError \(overflow encountered in exp\) "
-                                              r"in the step from t = 0.5 s"):
+    with pytest.raises(
+        SimulationError,
+        match=r"hot: FloatingPointError \(overflow encountered in exp\) "
+        r"in the step from t = 0.5 s",
+    ):
         master.run(2.0)

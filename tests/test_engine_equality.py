@@ -1,5 +1,6 @@
 """The compiled engine equals the Python master on every shipped scenario: every output of
 every component, every ledger term, the metrics (the same kernels, the same stepping)."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -55,8 +56,10 @@ def test_compiled_equals_python_on_every_shipped_scenario(name):
 
 def test_compiled_batch_equals_python_batch():
     sc = short("chain_active_supercap_tpms")
-    variants = [{"storage.initial_voltage_V": v, "pendulum.mass_kg": m} for v, m in ((2.0, 0.01), (2.5, 0.02),
-                                                                                     (3.0, 0.04))]
+    variants = [
+        {"storage.initial_voltage_V": v, "pendulum.mass_kg": m}
+        for v, m in ((2.0, 0.01), (2.5, 0.02), (3.0, 0.04))
+    ]
     python = run_batch(sc, variants, record=every_output(sc), engine="python")
     compiled = run_batch(sc, variants, record=every_output(sc), engine="compiled")
     for p, c in zip(python, compiled):

@@ -1,5 +1,6 @@
 """``tpms-cosim export-fmu`` and ``run --as-fmu``: exported FMUs validate, run alone
 with fmpy.simulate_fmu like their blocks, and an all-FMU run equals the in-process run."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -8,9 +9,9 @@ import fmpy
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import short_toml
 from fmpy.validation import validate_fmu
 
-from conftest import short_toml
 from cosim import scenario
 from cosim.cli import main
 from cosim.export.fmu import COMPONENTS
@@ -28,7 +29,11 @@ def exported(tmp_path_factory):
     out = tmp_path_factory.mktemp("export")
     assert main(["export-fmu", "--all", "--out", str(out)]) == 0
     assert main(["export-fmu", "--all", "--fmi", "2", "--out", str(out)]) == 0
-    return {(name, v): out / f"fmi{v}" / f"{cls.__name__}.fmu" for name, cls in COMPONENTS.items() for v in VERSIONS}
+    return {
+        (name, v): out / f"fmi{v}" / f"{cls.__name__}.fmu"
+        for name, cls in COMPONENTS.items()
+        for v in VERSIONS
+    }
 
 
 @pytest.mark.parametrize("v", VERSIONS)
@@ -52,8 +57,18 @@ def test_export_errors_are_one_line(capsys, tmp_path):
 def test_export_block_types_as_a_scenario_spells_them(capsys, tmp_path, monkeypatch):
     """A shipped block by its type, and a user's block from its file, become valid FMUs."""
     monkeypatch.chdir(Path(__file__).resolve().parents[1])
-    assert main(["export-fmu", "electrical.pmic:HarvestingPMIC", "examples/constant_power_load.py:ConstantPowerLoad",
-                 "--out", str(tmp_path)]) == 0
+    assert (
+        main(
+            [
+                "export-fmu",
+                "electrical.pmic:HarvestingPMIC",
+                "examples/constant_power_load.py:ConstantPowerLoad",
+                "--out",
+                str(tmp_path),
+            ]
+        )
+        == 0
+    )
     for cls in ("HarvestingPMIC", "ConstantPowerLoad"):
         assert validate_fmu(str(tmp_path / "fmi3" / f"{cls}.fmu")) == [], cls
     capsys.readouterr()
@@ -77,7 +92,9 @@ def signal(name: str, i: int, t):
     if "resistance" in name:
         return 59 + 10 * np.cos(2 * np.pi * t)
     if "current" in name:
-        return 0.01 * (i + 1) * np.sin(2 * np.pi * 7 * t) + 0.002  # two currents of a store must differ
+        return (
+            0.01 * (i + 1) * np.sin(2 * np.pi * 7 * t) + 0.002
+        )  # two currents of a store must differ
     if name == "wheel_angle_rad":
         return -20 * t * t
     return 0.3 * (i + 1) * np.sin(2 * np.pi * (i + 1) * t)
@@ -118,12 +135,21 @@ def test_fmu_alone_matches_block(exported, name, v):
         for i, n in enumerate(inputs):
             signals[n] = signal(n, i, times)
     outputs = cls(name).names("output")
-    result = fmpy.simulate_fmu(str(exported[name, v]), stop_time=times[-1], step_size=H, output_interval=H,
-                               input=signals, output=outputs, start_values=START.get(name, {}))
+    result = fmpy.simulate_fmu(
+        str(exported[name, v]),
+        stop_time=times[-1],
+        step_size=H,
+        output_interval=H,
+        input=signals,
+        output=outputs,
+        start_values=START.get(name, {}),
+    )
     np.testing.assert_allclose(result["time"], times, rtol=0, atol=1e-12)
     reference = block_reference(cls, times, START.get(name, {}))
     for n in outputs:
-        np.testing.assert_allclose(result[n], reference[n], rtol=1e-9, atol=1e-300, err_msg=f"{name}.{n}")
+        np.testing.assert_allclose(
+            result[n], reference[n], rtol=1e-9, atol=1e-300, err_msg=f"{name}.{n}"
+        )
     assert any(np.ptp(result[n]) > 0 for n in outputs)  # the run did something
 
 
@@ -137,11 +163,17 @@ def test_all_fmu_run_equals_in_process(tmp_path):
     blocks = pd.read_csv(tmp_path / "blocks" / "timeseries.csv", index_col=0)
     fmus = pd.read_csv(tmp_path / "fmus" / "timeseries.csv", index_col=0)
     common = [c for c in fmus.columns if c in blocks.columns]
-    assert {"pendulum.shaft_speed_rad_s", "generator.terminal_current_A", "wheel.wheel_speed_rad_s"} <= set(common)
+    assert {
+        "pendulum.shaft_speed_rad_s",
+        "generator.terminal_current_A",
+        "wheel.wheel_speed_rad_s",
+    } <= set(common)
     for c in common:
         scale = np.max(np.abs(blocks[c]))
         assert np.max(np.abs(fmus[c] - blocks[c])) <= 1e-9 * scale, c
-    summary = [pd.read_json(tmp_path / k / "summary.json", typ="series") for k in ("blocks", "fmus")]
+    summary = [
+        pd.read_json(tmp_path / k / "summary.json", typ="series") for k in ("blocks", "fmus")
+    ]
     energy = [pd.Series(s["energy_J"]) for s in summary]
     assert len(energy[1]) == len(energy[0]) > 5
     np.testing.assert_allclose(energy[1][energy[0].index], energy[0], rtol=1e-9, atol=1e-300)
@@ -150,19 +182,27 @@ def test_all_fmu_run_equals_in_process(tmp_path):
 def test_as_fmu_some_and_errors(tmp_path, capsys):
     scenario = tmp_path / "short.toml"
     short_toml(scenario, 0.05)
-    assert main(["run", str(scenario), "--as-fmu", "generator,load", "--out", str(tmp_path / "mixed")]) == 0
+    assert (
+        main(["run", str(scenario), "--as-fmu", "generator,load", "--out", str(tmp_path / "mixed")])
+        == 0
+    )
     assert main(["run", str(scenario), "--out", str(tmp_path / "blocks")]) == 0
     mixed = pd.read_csv(tmp_path / "mixed" / "timeseries.csv", index_col=0)
     blocks = pd.read_csv(tmp_path / "blocks" / "timeseries.csv", index_col=0)
     pd.testing.assert_frame_equal(mixed, blocks[mixed.columns], rtol=1e-9)
     capsys.readouterr()
-    assert main(["run", str(scenario), "--as-fmu", "generator,nope", "--out", str(tmp_path / "bad")]) == 2
+    assert (
+        main(["run", str(scenario), "--as-fmu", "generator,nope", "--out", str(tmp_path / "bad")])
+        == 2
+    )
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "unknown component(s) nope" in err
     assert not (tmp_path / "bad").exists()
 
 
-@pytest.mark.parametrize("name", ["chain_pmic_supercap_tpms", "chain_active_supercap_user", "wltc_budget"])
+@pytest.mark.parametrize(
+    "name", ["chain_pmic_supercap_tpms", "chain_active_supercap_user", "wltc_budget"]
+)
 def test_all_fmu_chain_runs_and_reports_like_the_blocks(tmp_path, name):
     """Every component of the electrical chains as an FMU: a user's block from its file,
     the profile wheel with its text parameter (String) and the storage and TPMS node, whose
@@ -173,7 +213,9 @@ def test_all_fmu_chain_runs_and_reports_like_the_blocks(tmp_path, name):
     assert all(isinstance(c, FMUBlock) for c in fmus.system.components.values())
     assert fmus.metrics.keys() == blocks.metrics.keys() and len(blocks.metrics) >= 8
     for key, value in blocks.metrics.items():
-        assert fmus.metrics[key] == (value if value is None else pytest.approx(value, rel=1e-9, abs=1e-300)), key
+        assert fmus.metrics[key] == (
+            value if value is None else pytest.approx(value, rel=1e-9, abs=1e-300)
+        ), key
     assert list(fmus.series.columns) == list(blocks.series.columns)
     scale = blocks.series.abs().max().replace(0.0, 1.0)
     assert ((fmus.series - blocks.series).abs().max() <= 1e-9 * scale).all()

@@ -1,4 +1,5 @@
 """FMU export (cosim.export.fmu) and FMU import (cosim.fmu.FMUBlock), FMI 3.0 and 2.0."""
+
 from __future__ import annotations
 
 import json
@@ -32,13 +33,13 @@ N_STEPS = 200
 def waveform(name, i, t):
     """A smooth test signal for the input ``name`` (the i-th input of its block)."""
     if "speed" in name:
-        return 150 * np.sin(2 * np.pi * 5 * t) + 20          # rad/s
+        return 150 * np.sin(2 * np.pi * 5 * t) + 20  # rad/s
     if "voltage" in name:
-        return 0.5 * np.sin(2 * np.pi * 3 * t)               # V
+        return 0.5 * np.sin(2 * np.pi * 3 * t)  # V
     if "resistance" in name:
-        return 59 + 10 * np.cos(2 * np.pi * t)               # Ohm
+        return 59 + 10 * np.cos(2 * np.pi * t)  # Ohm
     if "current" in name:
-        return 0.01 * np.sin(2 * np.pi * 7 * t) + 0.002      # A
+        return 0.01 * np.sin(2 * np.pi * 7 * t) + 0.002  # A
     return 0.1 * (i + 1) * np.sin(2 * np.pi * (i + 1) * t)
 
 
@@ -82,7 +83,9 @@ def assert_rows_equal(fmu_rows, block_rows):
         assert a.keys() == b.keys()
         for name in a:
             assert a[name].shape == ()
-            np.testing.assert_allclose(a[name], b[name], rtol=1e-12, atol=0, err_msg=f"{name} at row {k}")
+            np.testing.assert_allclose(
+                a[name], b[name], rtol=1e-12, atol=0, err_msg=f"{name} at row {k}"
+            )
 
 
 # -- modelDescription ----------------------------------------------------------
@@ -99,13 +102,18 @@ def test_variables_match_block(fmus, key, v):
     for causality in ("parameter", "input", "output"):
         assert fb.names(causality) == block.names(causality)
     for name in block.names("parameter") + block.names("input") + block.names("output"):
-        assert fb.variable(name) == block.variable(name)  # causality, variability, unit, start, description, deps
+        assert fb.variable(name) == block.variable(
+            name
+        )  # causality, variability, unit, start, description, deps
     assert fb.output_dependencies() == block.output_dependencies()
     assert fb.ledger_names() == block.ledger_names() and fb.ledger_names()
     md = fmpy.read_model_description(str(fmus[key, v]))
     assert {u.name for u in md.unitDefinitions} >= {var.unit for var in block.variables} - {"1"}
     assert md.coSimulation.canGetAndSetFMUstate
-    assert (float(md.defaultExperiment.startTime), float(md.defaultExperiment.stepSize)) == (0.0, 1e-3)
+    assert (float(md.defaultExperiment.startTime), float(md.defaultExperiment.stepSize)) == (
+        0.0,
+        1e-3,
+    )
 
 
 def test_units_are_si():
@@ -122,7 +130,10 @@ def _rewritten(source, target, edit):
     with zipfile.ZipFile(source) as zin, zipfile.ZipFile(target, "w") as zout:
         for item in zin.infolist():
             data = zin.read(item)
-            zout.writestr(item, edit(data.decode()).encode() if item.filename == "modelDescription.xml" else data)
+            zout.writestr(
+                item,
+                edit(data.decode()).encode() if item.filename == "modelDescription.xml" else data,
+            )
     return target
 
 
@@ -137,8 +148,11 @@ def test_exported_fmu_names_its_block_class(fmus, v, tmp_path):
     assert annotated.metric_variables == ("voltage_V",)
     series = pd.DataFrame({"voltage_V": [0.5, 1.25]}, index=[0.0, 1.0])
     assert annotated.metrics(series) == {"storage_final_voltage_V": 1.25}
-    outsider = _rewritten(path, tmp_path / "outsider.fmu",
-                          lambda text: text.replace(f'class="{Capacitor.__module__}:', 'class="os:'))
+    outsider = _rewritten(
+        path,
+        tmp_path / "outsider.fmu",
+        lambda text: text.replace(f'class="{Capacitor.__module__}:', 'class="os:'),
+    )
     for path in (fmus["exploding", v], outsider):  # ExplodingBlock lives in tests, not cosim
         fb = FMUBlock(path, "x")
         assert fb.metric_variables == () and fb.metrics(series) == {}
@@ -196,7 +210,9 @@ def test_parameters_take_effect(fmus, key, v):
 def test_tunable_parameter_after_initialize(fmus, v):
     fb, block = pair(fmus, "load", v)
     retune = {"resistance_ohm": 20.0}
-    assert_rows_equal(run(fb, load_inputs, n=50, retune=retune), run(block, load_inputs, n=50, retune=retune))
+    assert_rows_equal(
+        run(fb, load_inputs, n=50, retune=retune), run(block, load_inputs, n=50, retune=retune)
+    )
     assert float(fb.get_outputs(["terminal_resistance_ohm"])["terminal_resistance_ohm"]) == 20.0
     fgen = load_fmu(fmus["generator", v], "gen")
     fgen.initialize(0.0)
@@ -273,7 +289,9 @@ def test_two_instances_are_independent(fmus, v):
                 x.set_inputs(load_inputs(k * H))
                 x.do_step(k * H, H)
             assert_rows_equal([fb.get_outputs()], [ref.get_outputs()])
-    assert float(a.get_outputs()["E_delivered_load_J"]) != float(b.get_outputs()["E_delivered_load_J"])
+    assert float(a.get_outputs()["E_delivered_load_J"]) != float(
+        b.get_outputs()["E_delivered_load_J"]
+    )
     a.terminate()
     b.terminate()
 
@@ -335,7 +353,8 @@ def test_bad_parameter_fails_initialize(fmus, v):
 def test_wheel_fmu_alone_matches_closed_form(fmus, tmp_path):
     """fmpy.simulate_fmu in a fresh Python where only the FMU's bundled cosim is importable."""
     script = tmp_path / "simulate.py"
-    script.write_text(textwrap.dedent("""
+    script.write_text(
+        textwrap.dedent("""
         import json, sys
         import fmpy
         out = {}
@@ -347,11 +366,18 @@ def test_wheel_fmu_alone_matches_closed_form(fmus, tmp_path):
         out["cosim"] = sys.modules["cosim"].__file__
         out["modules"] = sorted(m for m in sys.modules if m.startswith("cosim."))
         print(json.dumps(out))
-    """))
+    """)
+    )
     paths = [str(fmus["wheel", v]) for v in VERSIONS]
     env = {k: x for k, x in os.environ.items() if k != "PYTHONPATH"}
-    proc = subprocess.run([sys.executable, str(script), *paths], cwd=tmp_path, env=env,
-                          capture_output=True, text=True, timeout=60)
+    proc = subprocess.run(
+        [sys.executable, str(script), *paths],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert proc.returncode == 0, proc.stderr
     result = json.loads(proc.stdout.strip().splitlines()[-1])
     assert "resources" in result["cosim"]  # the bundled copy, not the project's
@@ -363,5 +389,6 @@ def test_wheel_fmu_alone_matches_closed_form(fmus, tmp_path):
         assert t[-1] == pytest.approx(2.0) and len(t) == 201
         x0 = v0 / k * (np.exp(-k * t) + k * t - 1)
         np.testing.assert_allclose(result[path]["wheel_angle_rad"], -x0 / r0, rtol=1e-9, atol=1e-12)
-        np.testing.assert_allclose(result[path]["vehicle_speed_kmh"], 60.0 * (1 - np.exp(-k * t)),
-                                   rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(
+            result[path]["vehicle_speed_kmh"], 60.0 * (1 - np.exp(-k * t)), rtol=1e-9, atol=1e-12
+        )

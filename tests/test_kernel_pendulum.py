@@ -1,5 +1,6 @@
 """The pendulums' generated kernels: the stiff Radau IIA path against tight scipy
 solutions, its energy ledger, batches, the disk cache (no sympy in a warm process)."""
+
 import os
 import subprocess
 import sys
@@ -22,34 +23,48 @@ SPEED0, ACCEL = -30.0, -4.0  # wheel speed [rad/s] and acceleration [rad/s2]
 
 
 def wheel(t):
-    return {"wheel_angle_rad": SPEED0 * t + 0.5 * ACCEL * t * t, "wheel_speed_rad_s": SPEED0 + ACCEL * t,
-            "wheel_accel_rad_s2": ACCEL}
+    return {
+        "wheel_angle_rad": SPEED0 * t + 0.5 * ACCEL * t * t,
+        "wheel_speed_rad_s": SPEED0 + ACCEL * t,
+        "wheel_accel_rad_s2": ACCEL,
+    }
 
 
 def simple_reference(c, t_end, shaft_torque=0.0):
     """The simple pendulum with its ledger (drive, loss, port) written by hand, Radau rtol 1e-10."""
+
     def rhs(t, y):
         th, thd = SPEED0 * t + 0.5 * ACCEL * t * t, SPEED0 + ACCEL * t
         a, ad = y[:2]
-        drive_force = (-M * R_ROD * BIG_R * (thd ** 2 * np.sin(a) + ACCEL * np.cos(a)) - M * R_ROD ** 2 * ACCEL
-                       - M * R_ROD * G * np.cos(th + a))
-        add = (drive_force - c * ad - shaft_torque) / (M * R_ROD ** 2)
+        drive_force = (
+            -M * R_ROD * BIG_R * (thd**2 * np.sin(a) + ACCEL * np.cos(a))
+            - M * R_ROD**2 * ACCEL
+            - M * R_ROD * G * np.cos(th + a)
+        )
+        add = (drive_force - c * ad - shaft_torque) / (M * R_ROD**2)
         return [ad, add, drive_force * ad, c * ad * ad, -shaft_torque * ad]
-    return solve_ivp(rhs, (0, t_end), [HANG, 0.0, 0.0, 0.0, 0.0], method="Radau", rtol=1e-10, atol=1e-13).y[:, -1]
+
+    return solve_ivp(
+        rhs, (0, t_end), [HANG, 0.0, 0.0, 0.0, 0.0], method="Radau", rtol=1e-10, atol=1e-13
+    ).y[:, -1]
 
 
 def run_block(p, h, n, extra=None):
     for _ in range(n):
-        p.set_inputs({k: np.asarray(v, dtype=float) for k, v in {**wheel(p.time), **(extra or {})}.items()})
+        p.set_inputs(
+            {k: np.asarray(v, dtype=float) for k, v in {**wheel(p.time), **(extra or {})}.items()}
+        )
         p.do_step(p.time, h)
     return p
 
 
 @pytest.mark.parametrize("c, substep", [(0.01, 2e-3), (0.5, 5e-4)])
 def test_stiff_radau_matches_a_tight_scipy_solution_and_the_ledger_closes(c, substep):
-    rate_step = c / (M * R_ROD ** 2) * substep
+    rate_step = c / (M * R_ROD**2) * substep
     assert rate_step > codegen.STIFF_RATE_STEP  # the Radau IIA path, not RK4
-    p = SimplePendulum("pendulum", {"damping_Nms_per_rad": c, "alpha0_rad": HANG, "max_substep_s": substep})
+    p = SimplePendulum(
+        "pendulum", {"damping_Nms_per_rad": c, "alpha0_rad": HANG, "max_substep_s": substep}
+    )
     p.initialize(0.0)
     run_block(p, 1e-2, 100, {"shaft_torque_Nm": 1e-4})
     ref = simple_reference(c, 1.0, shaft_torque=1e-4)
@@ -60,7 +75,8 @@ def test_stiff_radau_matches_a_tight_scipy_solution_and_the_ledger_closes(c, sub
         assert got == pytest.approx(want, rel=1e-7)
     out = p.get_outputs()
     assert out["E_in_drive_J"] + out["E_port_shaft_J"] == pytest.approx(
-        out["E_stored_kinetic_J"] + out["E_loss_damping_J"], rel=1e-9)
+        out["E_stored_kinetic_J"] + out["E_loss_damping_J"], rel=1e-9
+    )
 
 
 def test_stiff_path_ledger_closes_for_a_double_pendulum_with_gear_and_shaft_damping():
@@ -72,7 +88,8 @@ def test_stiff_path_ledger_closes_for_a_double_pendulum_with_gear_and_shaft_damp
     out = p.get_outputs()
     assert out["E_loss_damping_J"] > 0 and out["E_port_shaft_J"] < 0
     assert out["E_in_drive_J"] + out["E_port_shaft_J"] == pytest.approx(
-        out["E_stored_kinetic_J"] + out["E_loss_damping_J"], rel=1e-8)
+        out["E_stored_kinetic_J"] + out["E_loss_damping_J"], rel=1e-8
+    )
 
 
 def test_stiff_double_pendulum_converges_with_the_sub_step():
@@ -103,8 +120,15 @@ def test_each_variant_of_a_batch_is_the_single_block(cls):
 def test_kernel_layout_and_generated_module():
     p = DoublePendulum("pendulum")
     p.initialize(0.0)
-    assert p.state_names == ("alpha", "beta", "alpha_rate", "beta_rate", "E_in_drive", "E_loss_damping",
-                             "E_port_shaft")
+    assert p.state_names == (
+        "alpha",
+        "beta",
+        "alpha_rate",
+        "beta_rate",
+        "E_in_drive",
+        "E_loss_damping",
+        "E_port_shaft",
+    )
     assert len(p.p) == len(p.names("parameter"))
     module = DoublePendulum.compiled()
     assert Path(module.__file__).parent == cache_dir()
@@ -116,11 +140,15 @@ def test_kernel_layout_and_generated_module():
 
 def test_a_warm_process_neither_derives_nor_imports_sympy():
     DoublePendulum.compiled()  # the cache is warm now
-    code = ("import sys\n"
-            "from cosim.components.pendulum.double import DoublePendulum\n"
-            "p = DoublePendulum('p'); p.initialize(0.0); p.do_step(0.0, 1e-3); p.get_outputs()\n"
-            "assert 'sympy.physics.mechanics' not in sys.modules\n"
-            "assert not any(m == 'sympy' or m.startswith('sympy.') for m in sys.modules), 'sympy imported'\n")
+    code = (
+        "import sys\n"
+        "from cosim.components.pendulum.double import DoublePendulum\n"
+        "p = DoublePendulum('p'); p.initialize(0.0); p.do_step(0.0, 1e-3); p.get_outputs()\n"
+        "assert 'sympy.physics.mechanics' not in sys.modules\n"
+        "assert not any(m == 'sympy' or m.startswith('sympy.') for m in sys.modules), 'sympy imported'\n"
+    )
     env = {**os.environ, "COSIM_CACHE_DIR": str(cache_dir())}
-    done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True)
+    done = subprocess.run(
+        [sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True
+    )
     assert done.returncode == 0, done.stderr

@@ -1,6 +1,7 @@
 """The storages (capacitor, supercapacitor, thin-film cell) and the TPMS node as kernel
 blocks: their layout, their Python helpers on the kernels' equations, batches, snapshots,
 the node's event logic and the compiled engine against the Python master."""
+
 from __future__ import annotations
 
 import math
@@ -20,12 +21,25 @@ from cosim.kernel import Kernel, KernelBlock
 from cosim.master import Master
 from cosim.system import System
 
-STORAGES = {"capacitor": (Capacitor, {"capacitance_F": 1e-3, "esr_ohm": 2.0, "leakage_conductance_S": 1e-5}),
-            "supercap": (Supercapacitor, {"capacitance_F": 0.01, "esr_ohm": 75.0, "temperature_C": -20.0,
-                                          "initial_voltage_V": 2.5}),
-            "cell": (ThinFilmCell, {"initial_state_of_charge": 0.9995, "capacity_Ah": 1e-7})}
-NODE = {"alert_mode": 1.0, "frame_phase_s": 0.5, "measurement_phase_s": 0.2, "alert_interval_s": 0.7,
-        "measurement_interval_driving_s": 0.33, "measurement_interval_parked_s": 1.1}
+STORAGES = {
+    "capacitor": (
+        Capacitor,
+        {"capacitance_F": 1e-3, "esr_ohm": 2.0, "leakage_conductance_S": 1e-5},
+    ),
+    "supercap": (
+        Supercapacitor,
+        {"capacitance_F": 0.01, "esr_ohm": 75.0, "temperature_C": -20.0, "initial_voltage_V": 2.5},
+    ),
+    "cell": (ThinFilmCell, {"initial_state_of_charge": 0.9995, "capacity_Ah": 1e-7}),
+}
+NODE = {
+    "alert_mode": 1.0,
+    "frame_phase_s": 0.5,
+    "measurement_phase_s": 0.2,
+    "alert_interval_s": 0.7,
+    "measurement_interval_driving_s": 0.33,
+    "measurement_interval_parked_s": 1.1,
+}
 
 
 def block(cls, params=None, batch_shape=()):
@@ -43,12 +57,13 @@ def step(b, inputs, h, n=1):
 
 # -- a kernel charger, so that a whole storage + node system runs in the compiled engine ---------
 
+
 @njit(cache=True)
 def _charger_outputs(p, x, u, y):
     t = x[0]
-    y[0] = x[1]                                                              # dc_current_A
+    y[0] = x[1]  # dc_current_A
     y[1] = 60.0 * abs(math.sin(2 * math.pi * 0.05 * t)) if t > 0.3 else 0.5  # vehicle_speed_kmh
-    y[2] = 0.0 if 3.1 < t < 3.6 else 1.0                                     # supply_enable
+    y[2] = 0.0 if 3.1 < t < 3.6 else 1.0  # supply_enable
 
 
 @njit(cache=True)
@@ -61,11 +76,16 @@ def _charger_advance(p, x, u, t, h):
 class Charger(KernelBlock):
     """i_dc = max(0, (A |sin(2 pi f t)| - v_th)/(R + R_th)), with speed and load-switch schedules."""
 
-    variables = (param("amplitude_V", 4.0, "V", "A"), param("frequency_Hz", 2.5, "Hz", "f"),
-                 param("resistance_ohm", 50.0, "Ohm", "R"),
-                 inp("dc_source_voltage_V", "V", "v_th"), inp("dc_resistance_ohm", "Ohm", "R_th"),
-                 out("dc_current_A", "A", "i_dc"), out("vehicle_speed_kmh", "km/h", "speed"),
-                 out("supply_enable", "1", "load switch"))
+    variables = (
+        param("amplitude_V", 4.0, "V", "A"),
+        param("frequency_Hz", 2.5, "Hz", "f"),
+        param("resistance_ohm", 50.0, "Ohm", "R"),
+        inp("dc_source_voltage_V", "V", "v_th"),
+        inp("dc_resistance_ohm", "Ohm", "R_th"),
+        out("dc_current_A", "A", "i_dc"),
+        out("vehicle_speed_kmh", "km/h", "speed"),
+        out("supply_enable", "1", "load switch"),
+    )
     kernel = Kernel(_charger_outputs, _charger_advance)
     state_names = ("t", "i")
 
@@ -75,12 +95,20 @@ class Charger(KernelBlock):
 
 def chain(storage, batch_shape=(), node=NODE, charger=None):
     cls, params = STORAGES[storage]
-    comps = {"charger": Charger("charger", charger or {}, batch_shape), "storage": cls("storage", params, batch_shape),
-             "node": TPMSNode("node", node, batch_shape)}
-    conns = ["charger.dc_current_A -> storage.dc_current_A",
-             "storage.dc_source_voltage_V -> charger.dc_source_voltage_V",
-             "storage.dc_resistance_ohm -> charger.dc_resistance_ohm", "storage -> node", "node -> storage",
-             "charger.vehicle_speed_kmh -> node.vehicle_speed_kmh", "charger.supply_enable -> node.supply_enable"]
+    comps = {
+        "charger": Charger("charger", charger or {}, batch_shape),
+        "storage": cls("storage", params, batch_shape),
+        "node": TPMSNode("node", node, batch_shape),
+    }
+    conns = [
+        "charger.dc_current_A -> storage.dc_current_A",
+        "storage.dc_source_voltage_V -> charger.dc_source_voltage_V",
+        "storage.dc_resistance_ohm -> charger.dc_resistance_ohm",
+        "storage -> node",
+        "node -> storage",
+        "charger.vehicle_speed_kmh -> node.vehicle_speed_kmh",
+        "charger.supply_enable -> node.supply_enable",
+    ]
     return System(comps, conns)
 
 
@@ -89,6 +117,7 @@ def recorded(system):
 
 
 # -- layout ------------------------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("cls", [Capacitor, Supercapacitor, ThinFilmCell, TPMSNode])
 def test_kernel_layout_matches_the_declarations(cls):
@@ -101,11 +130,15 @@ def test_kernel_layout_matches_the_declarations(cls):
 
 def test_storage_port_outputs_come_first_in_every_storage():
     for cls in (Capacitor, Supercapacitor, ThinFilmCell):
-        assert cls("s").names("output")[:capacitor.N_PORT_OUTPUTS] == Capacitor("c").names("output")[:9]
+        assert (
+            cls("s").names("output")[: capacitor.N_PORT_OUTPUTS]
+            == Capacitor("c").names("output")[:9]
+        )
         assert cls.state_names[:7] == capacitor.STORAGE_STATE
 
 
 # -- the Python helpers are the kernels' equations ---------------------------------------------------
+
 
 @pytest.mark.parametrize("temperature", [-60.0, -40.0, 0.0, 25.0, 60.0, 85.0, 125.0])
 def test_supercapacitor_parts_are_the_ones_the_kernel_integrates_with(temperature):
@@ -113,14 +146,20 @@ def test_supercapacitor_parts_are_the_ones_the_kernel_integrates_with(temperatur
     cold = min(max((25.0 - temperature) / 65.0, 0.0), 1.0)
     assert sc.capacitance() == pytest.approx(0.22 * (1 - 0.3 * cold), rel=1e-15)
     assert sc.esr() == pytest.approx(0.1 * (1 + 4 * cold), rel=1e-15)
-    assert sc.leakage_conductance() == pytest.approx(2e-6 * 10 ** ((temperature - 25) / 60) / 5.5, rel=1e-14)
-    assert (sc.capacitance(), sc.esr(), sc.leakage_conductance()) == temperature_parts(0.22, 0.1, 2e-6, 5.5,
-                                                                                        temperature)
+    assert sc.leakage_conductance() == pytest.approx(
+        2e-6 * 10 ** ((temperature - 25) / 60) / 5.5, rel=1e-14
+    )
+    assert (sc.capacitance(), sc.esr(), sc.leakage_conductance()) == temperature_parts(
+        0.22, 0.1, 2e-6, 5.5, temperature
+    )
     # the kernel uses them: the supply port's resistance and the stored energy
     o = sc.get_outputs()
     assert o["supply_resistance_ohm"] == sc.esr()
-    sc.set_parameters({"temperature_C": 85.0})           # a changed parameter reaches the kernel
-    assert sc.get_outputs()["supply_resistance_ohm"] == block(Supercapacitor, {"temperature_C": 85.0}).esr()
+    sc.set_parameters({"temperature_C": 85.0})  # a changed parameter reaches the kernel
+    assert (
+        sc.get_outputs()["supply_resistance_ohm"]
+        == block(Supercapacitor, {"temperature_C": 85.0}).esr()
+    )
 
 
 def test_batched_helpers_give_one_value_per_variant():
@@ -128,14 +167,19 @@ def test_batched_helpers_give_one_value_per_variant():
     sc = block(Supercapacitor, {"temperature_C": temps}, (3,))
     for k, t in enumerate(temps):
         one = block(Supercapacitor, {"temperature_C": t})
-        assert sc.capacitance()[k] == one.capacitance() and sc.leakage_conductance()[k] == one.leakage_conductance()
+        assert (
+            sc.capacitance()[k] == one.capacitance()
+            and sc.leakage_conductance()[k] == one.leakage_conductance()
+        )
     cell = block(ThinFilmCell, {"charge_voltage_V": np.array([4.1, 4.2, 4.3])}, (3,))
     np.testing.assert_array_equal(cell.ocv(1.0), [4.1, 4.2, 4.3])
 
 
 def test_cell_ocv_is_numpy_interp():
     cell = block(ThinFilmCell)
-    socs = np.concatenate([np.linspace(-0.3, 1.3, 1601), OCV_SOC, np.nextafter(OCV_SOC, 2), [-1e-300, 1e-300]])
+    socs = np.concatenate(
+        [np.linspace(-0.3, 1.3, 1601), OCV_SOC, np.nextafter(OCV_SOC, 2), [-1e-300, 1e-300]]
+    )
     expected = 3.0 + (4.1 - 3.0) * np.interp(socs, OCV_SOC, OCV_SHAPE)
     np.testing.assert_array_equal(cell.ocv(socs), expected)
     assert cell.ocv(0.37) == 3.0 + (4.1 - 3.0) * np.interp(0.37, OCV_SOC, OCV_SHAPE)
@@ -144,7 +188,9 @@ def test_cell_ocv_is_numpy_interp():
 def _trapezoids(cell, soc):
     """The cell energy by NumPy (the pre-kernel implementation)."""
     knots = cell.ocv(OCV_SOC)
-    cumulative = np.concatenate([[0.0], np.cumsum(0.5 * (knots[1:] + knots[:-1]) * np.diff(OCV_SOC))])
+    cumulative = np.concatenate(
+        [[0.0], np.cumsum(0.5 * (knots[1:] + knots[:-1]) * np.diff(OCV_SOC))]
+    )
     inside = np.clip(soc, 0.0, 1.0)
     k = np.clip(np.searchsorted(OCV_SOC, inside, side="right") - 1, 0, len(OCV_SOC) - 2)
     partial = cumulative[k] + 0.5 * (knots[k] + cell.ocv(inside)) * (inside - OCV_SOC[k])
@@ -155,10 +201,14 @@ def _trapezoids(cell, soc):
 def test_cell_energy_is_the_integral_of_the_ocv_also_beyond_its_range():
     cell = block(ThinFilmCell)
     socs = np.concatenate([np.linspace(-0.5, 1.5, 2001), OCV_SOC])
-    np.testing.assert_allclose(cell.cell_energy(socs), _trapezoids(cell, socs), rtol=1e-15, atol=1e-18)
+    np.testing.assert_allclose(
+        cell.cell_energy(socs), _trapezoids(cell, socs), rtol=1e-15, atol=1e-18
+    )
     # continuous at the knots, slope OCV beyond the ends
     for s in OCV_SOC:
-        assert cell.cell_energy(np.nextafter(s, -1)) == pytest.approx(cell.cell_energy(s), rel=1e-12, abs=1e-15)
+        assert cell.cell_energy(np.nextafter(s, -1)) == pytest.approx(
+            cell.cell_energy(s), rel=1e-12, abs=1e-15
+        )
     q = cell.capacity_C()
     assert cell.cell_energy(1.1) - cell.cell_energy(1.0) == pytest.approx(0.1 * q * 4.1, rel=1e-12)
     assert cell.cell_energy(-0.1) == pytest.approx(-0.1 * q * 3.0, rel=1e-12)
@@ -169,16 +219,24 @@ def test_linear_step_series_and_closed_form_agree_at_the_switch():
     below, above = np.nextafter(capacitor.SERIES_BELOW, 0), np.nextafter(capacitor.SERIES_BELOW, 1)
     for f in (capacitor.phi2, capacitor.psi):
         assert f(below) == pytest.approx(f(above), rel=1e-12)
-    assert capacitor.phi1(0.0) == 1 and capacitor.phi2(0.0) == 0.5 and capacitor.psi(0.0) == pytest.approx(1 / 3)
+    assert (
+        capacitor.phi1(0.0) == 1
+        and capacitor.phi2(0.0) == 0.5
+        and capacitor.psi(0.0) == pytest.approx(1 / 3)
+    )
 
 
 # -- batches, snapshots ------------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("storage", STORAGES)
 def test_batched_storage_equals_its_scalar_variants(storage):
     cls, params = STORAGES[storage]
-    key, values = {"capacitor": ("esr_ohm", [0.0, 2.0, 40.0]), "supercap": ("temperature_C", [-40.0, 25.0, 85.0]),
-                   "cell": ("initial_state_of_charge", [0.0, 0.5, 1.0])}[storage]
+    key, values = {
+        "capacitor": ("esr_ohm", [0.0, 2.0, 40.0]),
+        "supercap": ("temperature_C", [-40.0, 25.0, 85.0]),
+        "cell": ("initial_state_of_charge", [0.0, 0.5, 1.0]),
+    }[storage]
     inputs = {"dc_current_A": [1e-3, 2e-3, 0.0], "supply_current_A": [0.0, 5e-3, 9e-3]}
     batch = block(cls, {**params, key: np.array(values)}, (3,))
     out_b = step(batch, inputs, 1e-3, 50)
@@ -192,21 +250,30 @@ def test_batched_storage_equals_its_scalar_variants(storage):
 def test_batched_node_mixes_powered_weak_and_browned_out_variants():
     v, r = np.array([2.5, 2.5, 1.8]), np.array([0.0, 75.0, 0.0])
     batch = block(TPMSNode, {**NODE, "bursts_per_frame": np.array([3.0, 2.0, 3.0])}, (3,))
-    inputs = {"supply_source_voltage_V": v, "supply_resistance_ohm": r, "vehicle_speed_kmh": [50.0, 50.0, 0.0]}
+    inputs = {
+        "supply_source_voltage_V": v,
+        "supply_resistance_ohm": r,
+        "vehicle_speed_kmh": [50.0, 50.0, 0.0],
+    }
     out_b = step(batch, inputs, 1e-3, 3000)
     for k in range(3):
         one = block(TPMSNode, {**NODE, "bursts_per_frame": [3.0, 2.0, 3.0][k]})
         out_1 = step(one, {n: np.asarray(x)[k] for n, x in inputs.items()}, 1e-3, 3000)
         for name in out_1:
             assert out_b[name][k] == out_1[name], name
-    assert list(out_b["frames_sent"]) == [4, 0, 0] and out_b["brownout_time_s"][2] == pytest.approx(3.0)
+    assert list(out_b["frames_sent"]) == [4, 0, 0] and out_b["brownout_time_s"][2] == pytest.approx(
+        3.0
+    )
 
 
 @pytest.mark.parametrize("cls", [ThinFilmCell, TPMSNode])
 def test_a_snapshot_rolls_the_block_back(cls):
     b = block(cls, NODE if cls is TPMSNode else {})
-    inputs = ({"supply_source_voltage_V": 2.5, "vehicle_speed_kmh": 50.0} if cls is TPMSNode
-              else {"dc_current_A": 1e-3, "supply_current_A": 9e-3})
+    inputs = (
+        {"supply_source_voltage_V": 2.5, "vehicle_speed_kmh": 50.0}
+        if cls is TPMSNode
+        else {"dc_current_A": 1e-3, "supply_current_A": 9e-3}
+    )
     step(b, inputs, 1e-3, 600)
     snapshot = b.get_state()
     first = step(b, inputs, 1e-3, 10)
@@ -216,15 +283,16 @@ def test_a_snapshot_rolls_the_block_back(cls):
 
 # -- the node's event logic ------------------------------------------------------------------------
 
+
 def test_node_decides_on_the_supply_it_saw_at_the_last_step_end():
     """v_prev/r_prev: the first step uses the inputs; later steps the previous step's inputs."""
     node = block(TPMSNode, NODE)
     supply = {"supply_resistance_ohm": 0.0, "vehicle_speed_kmh": 50.0}
     step(node, {**supply, "supply_source_voltage_V": 2.5}, 1e-3)
     assert node.get_outputs()["brownout_time_s"] == 0
-    step(node, {**supply, "supply_source_voltage_V": 1.5}, 1e-3)        # decided on 2.5 V: powered
+    step(node, {**supply, "supply_source_voltage_V": 1.5}, 1e-3)  # decided on 2.5 V: powered
     assert node.get_outputs()["brownout_time_s"] == 0 and node.get_outputs()["supply_current_A"] > 0
-    o = step(node, {**supply, "supply_source_voltage_V": 1.5}, 1e-3)    # now on 1.5 V: browned out
+    o = step(node, {**supply, "supply_source_voltage_V": 1.5}, 1e-3)  # now on 1.5 V: browned out
     assert o["brownout_time_s"] == pytest.approx(1e-3) and o["supply_current_A"] == 0
     assert node.state_value("v_prev") == 1.5 and math.isnan(block(TPMSNode).state_value("v_prev"))
 
@@ -235,7 +303,11 @@ def test_several_events_inside_one_step_are_drawn_for_their_true_durations(h):
     charge per state is a closed form (each pulse counted once, clipped to the run)."""
     duration = round(6.0 / h) * h
     node = block(TPMSNode, NODE)
-    inputs = {"supply_source_voltage_V": 3.0, "supply_resistance_ohm": 0.0, "vehicle_speed_kmh": 50.0}
+    inputs = {
+        "supply_source_voltage_V": 3.0,
+        "supply_resistance_ohm": 0.0,
+        "vehicle_speed_kmh": 50.0,
+    }
     step(node, inputs, h, round(duration / h))
     o = node.get_outputs()
     meas = np.arange(0.2, duration, 0.33)
@@ -254,12 +326,23 @@ def test_several_events_inside_one_step_are_drawn_for_their_true_durations(h):
 
 def test_load_switch_open_skips_the_schedule_and_counts_the_frames_due():
     node = block(TPMSNode, NODE)
-    o = step(node, {"supply_source_voltage_V": 3.0, "vehicle_speed_kmh": 50.0, "supply_enable": 0.0}, 0.01, 300)
-    assert (o["frames_due"], o["frames_sent"], o["measurements"], o["supply_current_A"]) == (4, 0, 0, 0)
+    o = step(
+        node,
+        {"supply_source_voltage_V": 3.0, "vehicle_speed_kmh": 50.0, "supply_enable": 0.0},
+        0.01,
+        300,
+    )
+    assert (o["frames_due"], o["frames_sent"], o["measurements"], o["supply_current_A"]) == (
+        4,
+        0,
+        0,
+        0,
+    )
     assert o["brownout_time_s"] == pytest.approx(3.0)
 
 
 # -- the compiled engine -----------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("storage", STORAGES)
 def test_compiled_engine_equals_the_python_master(storage):
@@ -285,6 +368,10 @@ def test_compiled_batch_equals_the_python_batch():
 
 def test_kernel_modules_are_the_blocks_own():
     """The engine imports each kernel by module and name."""
-    for module, cls in ((capacitor, Capacitor), (supercapacitor, Supercapacitor), (thin_film_cell, ThinFilmCell),
-                        (tpms_node, TPMSNode)):
+    for module, cls in (
+        (capacitor, Capacitor),
+        (supercapacitor, Supercapacitor),
+        (thin_film_cell, ThinFilmCell),
+        (tpms_node, TPMSNode),
+    ):
         assert cls.kernel.outputs is module._outputs and cls.kernel.advance is module._advance

@@ -1,5 +1,6 @@
 """Kernel form of the bench and profile wheel drives: layouts, the kernels against
 independent evaluations of the same equations, batches, rollback and the horizon check."""
+
 from __future__ import annotations
 
 import math
@@ -12,8 +13,8 @@ from cosim.components.wheel.bench import RPM, BenchDrive
 from cosim.components.wheel.profile import ProfileDrive
 from cosim.errors import ConfigError
 
-
 # -- bench -----------------------------------------------------------------------------------
+
 
 def bench_drive(**params):
     d = BenchDrive("wheel", params)
@@ -26,9 +27,9 @@ def test_bench_kernel_layout():
     n = bench.N_LOOP
     assert len(d.p) == 8 + 1 + n * n + n + 3 * n and d.p[bench.ORDER] == n
     loop = speed_loop.discrete_loop(speed_loop.design(), 1e-3)
-    np.testing.assert_array_equal(d.p[bench.A0:bench.B0].reshape(n, n), loop.A)
-    np.testing.assert_array_equal(d.p[bench.B0:bench.C0], loop.B[:, 0])
-    np.testing.assert_array_equal(d.p[bench.C0:].reshape(3, n), loop.C)
+    np.testing.assert_array_equal(d.p[bench.A0 : bench.B0].reshape(n, n), loop.A)
+    np.testing.assert_array_equal(d.p[bench.B0 : bench.C0], loop.B[:, 0])
+    np.testing.assert_array_equal(d.p[bench.C0 :].reshape(3, n), loop.C)
     assert d.state_names == ("t", "theta", "w", "tau", "controller")
     np.testing.assert_array_equal(d.x, [0.0, 0.5, 0.0, 0.0, 0.0])
 
@@ -43,7 +44,9 @@ def test_bench_kernel_steps_the_discrete_closed_loop(h):
         d.do_step(k * h, h)
         for j in range(int(round(h / 1e-3))):
             t = k * h + j * 1e-3
-            z = loop.A @ z + loop.B[:, 0] * (418 * RPM * math.sin(math.pi * t / 0.8) if t < 0.8 else 0.0)
+            z = loop.A @ z + loop.B[:, 0] * (
+                418 * RPM * math.sin(math.pi * t / 0.8) if t < 0.8 else 0.0
+            )
         y = d.get_outputs()
         theta, w, acc = loop.C @ z
         assert y["wheel_angle_rad"] == pytest.approx(theta, rel=1e-12, abs=1e-14)
@@ -102,6 +105,7 @@ def test_bench_state_rolls_back():
 
 # -- profile ---------------------------------------------------------------------------------
 
+
 def profile_wheel(ref="us06", **params):
     block = ProfileDrive("wheel", {"profile": ref, **params})
     block.initialize(0.0)
@@ -113,9 +117,12 @@ def test_profile_kernel_layout():
     kin = block.kinematics
     n = profile.N_PARAMETERS
     assert n == len(block.names("parameter"))
-    assert (block.p[profile.STEP], block.p[profile.END], block.p[profile.ROWS]) == \
-        (kin.step_s, kin.end_s, len(kin.table))
-    np.testing.assert_array_equal(block.p[profile.TABLE:].reshape(-1, profile.ROW_LEN), kin.table)
+    assert (block.p[profile.STEP], block.p[profile.END], block.p[profile.ROWS]) == (
+        kin.step_s,
+        kin.end_s,
+        len(kin.table),
+    )
+    np.testing.assert_array_equal(block.p[profile.TABLE :].reshape(-1, profile.ROW_LEN), kin.table)
     assert block.state_names == ("t", "start_s") and list(block.x) == [0.0, 0.0]
 
 
@@ -138,7 +145,9 @@ def test_profile_kernel_evaluates_the_hermite_table():
         assert out["hub_accel_x_m_s2"] == pytest.approx(a, rel=1e-9, abs=1e-9)
         assert out["distance_m"] == pytest.approx(x, rel=1e-12)
         assert out["wheel_angle_rad"] == pytest.approx(0.4 - x / 0.3, rel=1e-12)
-        assert out["reference_speed_kmh"] == pytest.approx((vr + s * dvr) * 3.6, rel=1e-12, abs=1e-12)
+        assert out["reference_speed_kmh"] == pytest.approx(
+            (vr + s * dvr) * 3.6, rel=1e-12, abs=1e-12
+        )
         assert out["drive_force_N"] == pytest.approx(f + s * df, rel=1e-12, abs=1e-9)
 
 
@@ -148,7 +157,7 @@ def test_profile_kernel_holds_past_the_end():
     y_end, y_past = np.empty(11), np.empty(11)
     block.kernel.outputs(block.p, np.array([end, 0.0]), np.empty(0), y_end)
     x = np.array([end, 0.0])
-    block.kernel.advance(block.p, x, np.empty(0), end, 5.0)     # no exception in the kernel
+    block.kernel.advance(block.p, x, np.empty(0), end, 5.0)  # no exception in the kernel
     block.kernel.outputs(block.p, x, np.empty(0), y_past)
     assert x[0] == end + 5.0 and np.all(np.isfinite(y_past))
     np.testing.assert_allclose(y_past, y_end, rtol=1e-12, atol=1e-12)
@@ -156,18 +165,18 @@ def test_profile_kernel_holds_past_the_end():
 
 def test_profile_check_horizon():
     block = ProfileDrive("wheel", {"profile": "us06"})
-    block.check_horizon(660.0)               # not initialised: checked when the start is known
+    block.check_horizon(660.0)  # not initialised: checked when the start is known
     with pytest.raises(ConfigError, match="ends at 600"):
         block.initialize(50.0)
     block.check_horizon(650.0)
-    block.initialize(50.0)                   # the profile starts when the block does: fits
+    block.initialize(50.0)  # the profile starts when the block does: fits
     block.check_horizon(650.0)
     with pytest.raises(ConfigError, match="ends at 600"):
         block.check_horizon(650.01)
     block.check_horizon(600.0, t0_s=0.0)
     with pytest.raises(ConfigError, match="ends at 600"):
         block.check_horizon(700.0, t0_s=99.0)
-    block.initialize(100.0)                  # nothing pending: a check is used once
+    block.initialize(100.0)  # nothing pending: a check is used once
     block.check_horizon(700.0)
 
 
@@ -199,7 +208,9 @@ def test_profile_set_state_keeps_p_and_a_parameter_change_rebuilds_it():
 
 
 def test_profile_batch_matches_the_single_block():
-    batch = ProfileDrive("w", {"profile": "us06", "rolling_radius_m": np.array([0.3, 0.3])}, batch_shape=(2,))
+    batch = ProfileDrive(
+        "w", {"profile": "us06", "rolling_radius_m": np.array([0.3, 0.3])}, batch_shape=(2,)
+    )
     batch.initialize(0.0)
     single = profile_wheel(rolling_radius_m=0.3)
     assert batch.p.shape == (2, len(single.p))

@@ -19,6 +19,7 @@ at t + h are consistent (docs/coupling.md).  Hence:
   node), whose rectifier places its tangent with the generator's emf of the step
   before (its ``[coupling] iterate`` group is not used: libcosim does not iterate).
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -28,12 +29,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import short_toml
 from libcosimpy.CosimEnums import CosimVariableCausality, CosimVariableType
 from libcosimpy.CosimExecution import CosimExecution
 from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
 from libcosimpy.CosimObserver import CosimObserver
 
-from conftest import short_toml
 from cosim import scenario as scenarios
 from cosim.export.ssp import open_ssp, write_ssp
 from cosim.master import Master
@@ -53,9 +54,12 @@ def run_libcosim(ssp, step_s: float, duration_s: float) -> tuple[pd.DataFrame, f
     execution = CosimExecution.from_ssp_file(str(ssp), step_size=round(step_s * NS))
     observer = CosimObserver.create_time_series(buffer_size=n_steps + 1)
     execution.add_observer(observer)
-    outputs = {f"{info.name.decode()}.{v.name.decode()}": (info.index, v.reference)
-               for info in execution.slave_infos() for v in execution.slave_variables(info.index)
-               if CosimVariableCausality(v.causality) == CosimVariableCausality.OUTPUT}
+    outputs = {
+        f"{info.name.decode()}.{v.name.decode()}": (info.index, v.reference)
+        for info in execution.slave_infos()
+        for v in execution.slave_variables(info.index)
+        if CosimVariableCausality(v.causality) == CosimVariableCausality.OUTPUT
+    }
     for index, reference in outputs.values():
         observer.start_time_series(index, reference, CosimVariableType.REAL)
     if not execution.simulate_until(round(n_steps * step_s * NS)):
@@ -63,7 +67,9 @@ def run_libcosim(ssp, step_s: float, duration_s: float) -> tuple[pd.DataFrame, f
     wall = time.perf_counter() - start
     columns, times = {}, None
     for name, (index, reference) in outputs.items():  # from step 1: libcosimpy drops step-0 samples
-        times, _, values = observer.time_series_real_samples(index, reference, from_step=1, sample_count=n_steps)
+        times, _, values = observer.time_series_real_samples(
+            index, reference, from_step=1, sample_count=n_steps
+        )
         columns[name] = values
     return pd.DataFrame(columns, index=pd.Index(np.array(times) / NS, name="time_s")), wall
 
@@ -75,14 +81,21 @@ def run_jacobi(ssp, step_s: float, duration_s: float, record) -> tuple[pd.DataFr
     with open_ssp(ssp) as scenario:
         system = scenario.build()
         series = Master(system, step_s, "jacobi").run(duration_s, record=list(record))
-        deps = {f"{n}.{o}": d for n, c in system.components.items() for o, d in c.output_dependencies().items()}
+        deps = {
+            f"{n}.{o}": d
+            for n, c in system.components.items()
+            for o, d in c.output_dependencies().items()
+        }
     return series.iloc[1:], time.perf_counter() - start, deps
 
 
 def largest_relative_difference(a: pd.DataFrame, b: pd.DataFrame) -> pd.Series:
     """Per column: max |a - b| over the run relative to max |b| (0 where b is identically 0)."""
     scale = b.abs().max().replace(0.0, 1.0)
-    return pd.Series(np.abs(a.to_numpy() - b[a.columns].to_numpy()).max(axis=0), index=a.columns) / scale[a.columns]
+    return (
+        pd.Series(np.abs(a.to_numpy() - b[a.columns].to_numpy()).max(axis=0), index=a.columns)
+        / scale[a.columns]
+    )
 
 
 def chain_ssp(folder, generator_parameters=None):
@@ -108,8 +121,10 @@ def electrical_ssp(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def frictionless_ssp(tmp_path_factory):
-    return chain_ssp(tmp_path_factory.mktemp("frictionless"),
-                     {"friction_torque_Nm": 0.0, "viscous_friction_Nms_per_rad": 0.0})
+    return chain_ssp(
+        tmp_path_factory.mktemp("frictionless"),
+        {"friction_torque_Nm": 0.0, "viscous_friction_Nms_per_rad": 0.0},
+    )
 
 
 def compare(ssp, step_s):
@@ -129,8 +144,10 @@ def test_same_coupling_same_trajectories(frictionless_ssp):
     # an output fed through from an input that changes is libcosim's one step late
     for name in ("generator.emf_V", "load.voltage_V"):
         assert name in feedthrough
-        late = largest_relative_difference(theirs[[name]].iloc[1:].reset_index(drop=True),
-                                           ours[[name]].iloc[:-1].reset_index(drop=True))
+        late = largest_relative_difference(
+            theirs[[name]].iloc[1:].reset_index(drop=True),
+            ours[[name]].iloc[:-1].reset_index(drop=True),
+        )
         assert late.max() < 1e-12 < largest_relative_difference(theirs[[name]], ours)[name]
 
 

@@ -14,6 +14,7 @@ same circuit within 1 % on the harvested electrical energy.
 
 ``python tests/test_load_robustness.py`` prints the figures.
 """
+
 from __future__ import annotations
 
 import sys
@@ -43,11 +44,21 @@ from cosim.system import System  # noqa: E402
 STEP_S = 1e-3
 RESISTIVE_S = 3.0
 ELECTRICAL_S = 1.0
-LOADS_OHM = {"short (1 uOhm)": 1e-6, "1 ohm": 1.0, "59 ohm": 59.0, "200 ohm": 200.0, "10 kohm": 1e4,
-             "1 Mohm": 1e6, "open (1 GOhm)": 1e9}
+LOADS_OHM = {
+    "short (1 uOhm)": 1e-6,
+    "1 ohm": 1.0,
+    "59 ohm": 59.0,
+    "200 ohm": 200.0,
+    "10 kohm": 1e4,
+    "1 Mohm": 1e6,
+    "open (1 GOhm)": 1e9,
+}
 RECTIFIERS = {"bridge": SchottkyBridge, "active": ActiveRectifier, "pmic": HarvestingPMIC}
-STORAGES = {"capacitor": (Capacitor, {}), "supercap": (Supercapacitor, {"initial_voltage_V": 2.5}),
-            "cell": (ThinFilmCell, {})}
+STORAGES = {
+    "capacitor": (Capacitor, {}),
+    "supercap": (Supercapacitor, {"initial_voltage_V": 2.5}),
+    "cell": (ThinFilmCell, {}),
+}
 # speed amplitudes [rad/s]: emf peaks of 2 V (empty capacitor; PMIC), 4.4 V (2.5 V supercap), 5.8 V (cell)
 AMPLITUDE = {"capacitor": 72.0, "supercap": 160.0, "cell": 210.0}
 NODE = {"alert_mode": 1.0, "frame_phase_s": 0.5, "measurement_phase_s": 0.2}
@@ -58,6 +69,7 @@ def floats(block):
 
 
 # -- resistive loads ------------------------------------------------------------------------------
+
 
 def resistive_case(load_ohm):
     """(co-simulated, reference) harvested energy [J] of the thesis transient into ``load_ohm``."""
@@ -80,18 +92,36 @@ def test_resistive_load_matches_the_reference(load):
 
 # -- rectifier x storage -----------------------------------------------------------------------
 
+
 def cosimulate(rectifier, storage, amplitude):
-    comps = {"drive": PrescribedDrive("drive", {"amplitude_rad_s": amplitude}), "generator": DCGenerator("generator"),
-             "rectifier": rectifier, "storage": storage, "node": TPMSNode("node", NODE)}
-    conns = ["drive -> generator", "generator -> drive", "generator -> rectifier", "rectifier -> generator",
-             "rectifier -> storage", "storage -> rectifier", "storage -> node", "node -> storage", "drive -> node"]
+    comps = {
+        "drive": PrescribedDrive("drive", {"amplitude_rad_s": amplitude}),
+        "generator": DCGenerator("generator"),
+        "rectifier": rectifier,
+        "storage": storage,
+        "node": TPMSNode("node", NODE),
+    }
+    conns = [
+        "drive -> generator",
+        "generator -> drive",
+        "generator -> rectifier",
+        "rectifier -> generator",
+        "rectifier -> storage",
+        "storage -> rectifier",
+        "storage -> node",
+        "node -> storage",
+        "drive -> node",
+    ]
     if isinstance(rectifier, HarvestingPMIC):
         conns.append("rectifier.load_enable -> node.supply_enable")
     master = Master(System(comps, conns), STEP_S, iterate=[["generator", "rectifier"]])
     master.run(ELECTRICAL_S)
     v = master.values
-    return {"harvested_J": -float(v[("generator", "E_port_terminal_J")]),
-            "to_storage_J": float(v[("storage", "E_port_dc_J")]), "voltage_V": float(v[("storage", "voltage_V")])}
+    return {
+        "harvested_J": -float(v[("generator", "E_port_terminal_J")]),
+        "to_storage_J": float(v[("storage", "E_port_dc_J")]),
+        "voltage_V": float(v[("storage", "voltage_V")]),
+    }
 
 
 def reference_rectifier(name, block, v0, amplitude):
@@ -99,28 +129,61 @@ def reference_rectifier(name, block, v0, amplitude):
     p = floats(block)
     if name == "bridge":
         el = block.element()
-        return Bridge(diode(float(el.saturation_A), float(el.emission_V), float(el.series_ohm), float(el.shunt_S)))
+        return Bridge(
+            diode(
+                float(el.saturation_A),
+                float(el.emission_V),
+                float(el.series_ohm),
+                float(el.shunt_S),
+            )
+        )
     if name == "active":
-        body = diode(p["body_saturation_current_A"], float(emission_voltage(p["body_ideality"], 25.0)),
-                     p["on_resistance_ohm"], 1 / p["off_resistance_ohm"])
-        return Bridge(switch(p["on_resistance_ohm"], p["off_resistance_ohm"], p["threshold_V"]),
-                      (p["min_supply_V"], body, p["quiescent_current_A"]))
-    v_oc = floats(DCGenerator("g"))["emf_constant_Vs_per_rad"] * amplitude    # the sine's peak, sampled at t = 0.1 s
-    return PMIC({**p, "running": v0 >= p["chgen_voltage_V"], "v_oc": v_oc,
-                 "efficiency": lambda power, volts: float(efficiency(power, volts))},
-                switch(p["front_on_resistance_ohm"], p["open_resistance_ohm"], 0.0))
+        body = diode(
+            p["body_saturation_current_A"],
+            float(emission_voltage(p["body_ideality"], 25.0)),
+            p["on_resistance_ohm"],
+            1 / p["off_resistance_ohm"],
+        )
+        return Bridge(
+            switch(p["on_resistance_ohm"], p["off_resistance_ohm"], p["threshold_V"]),
+            (p["min_supply_V"], body, p["quiescent_current_A"]),
+        )
+    v_oc = (
+        floats(DCGenerator("g"))["emf_constant_Vs_per_rad"] * amplitude
+    )  # the sine's peak, sampled at t = 0.1 s
+    return PMIC(
+        {
+            **p,
+            "running": v0 >= p["chgen_voltage_V"],
+            "v_oc": v_oc,
+            "efficiency": lambda power, volts: float(efficiency(power, volts)),
+        },
+        switch(p["front_on_resistance_ohm"], p["open_resistance_ohm"], 0.0),
+    )
 
 
 def reference_storage(block):
     v0 = float(block.state_value("v"))
     if isinstance(block, ThinFilmCell):
         p = floats(block)
-        return {"capacitance_F": p["buffer_capacitance_F"], "esr_ohm": p["buffer_esr_ohm"],
-                "leakage_conductance_S": p["buffer_leakage_conductance_S"], "initial_voltage_V": v0,
-                "cell": (lambda soc: float(block.ocv(soc)), p["capacity_Ah"] * 3600, p["internal_resistance_ohm"],
-                         p["initial_state_of_charge"])}
-    return {"capacitance_F": float(block.capacitance()), "esr_ohm": float(block.esr()),
-            "leakage_conductance_S": float(block.leakage_conductance()), "initial_voltage_V": v0}
+        return {
+            "capacitance_F": p["buffer_capacitance_F"],
+            "esr_ohm": p["buffer_esr_ohm"],
+            "leakage_conductance_S": p["buffer_leakage_conductance_S"],
+            "initial_voltage_V": v0,
+            "cell": (
+                lambda soc: float(block.ocv(soc)),
+                p["capacity_Ah"] * 3600,
+                p["internal_resistance_ohm"],
+                p["initial_state_of_charge"],
+            ),
+        }
+    return {
+        "capacitance_F": float(block.capacitance()),
+        "esr_ohm": float(block.esr()),
+        "leakage_conductance_S": float(block.leakage_conductance()),
+        "initial_voltage_V": v0,
+    }
 
 
 def electrical_case(rect_name, storage_name):
@@ -132,10 +195,17 @@ def electrical_case(rect_name, storage_name):
     rect.initialize()
     store.initialize()
     storage = reference_storage(store)
-    node = floats(TPMSNode("n", NODE)) if storage["initial_voltage_V"] >= 1.9 else None   # else browned out
-    ref = chain({"amplitude_rad_s": amplitude, "frequency_Hz": 2.5}, floats(DCGenerator("g")),
-                reference_rectifier(rect_name, rect, storage["initial_voltage_V"], amplitude), storage,
-                ELECTRICAL_S, node=node)
+    node = (
+        floats(TPMSNode("n", NODE)) if storage["initial_voltage_V"] >= 1.9 else None
+    )  # else browned out
+    ref = chain(
+        {"amplitude_rad_s": amplitude, "frequency_Hz": 2.5},
+        floats(DCGenerator("g")),
+        reference_rectifier(rect_name, rect, storage["initial_voltage_V"], amplitude),
+        storage,
+        ELECTRICAL_S,
+        node=node,
+    )
     return co, ref
 
 
@@ -153,32 +223,41 @@ if __name__ == "__main__":
     for name, ohm in LOADS_OHM.items():
         h, r = resistive_case(ohm)
         print(f"| {name} | {h:.5e} | {r:.5e} | {(h - r) / r:+.2e} |")
-    print("\n| rectifier | storage | harvested [J] | reference [J] | error | to storage [J] | reference [J] | error |")
+    print(
+        "\n| rectifier | storage | harvested [J] | reference [J] | error | to storage [J] | reference [J] | error |"
+    )
     print("|---|---|---|---|---|---|---|---|")
     for rect in RECTIFIERS:
         for store in STORAGES:
             co, ref = electrical_case(rect, store)
-            print(f"| {rect} | {store} | {co['harvested_J']:.5e} | {ref['harvested_J']:.5e} | "
-                  f"{(co['harvested_J'] - ref['harvested_J']) / ref['harvested_J']:+.2e} | {co['to_storage_J']:.5e} | "
-                  f"{ref['to_storage_J']:.5e} | {(co['to_storage_J'] - ref['to_storage_J']) / ref['to_storage_J']:+.2e} |")
+            print(
+                f"| {rect} | {store} | {co['harvested_J']:.5e} | {ref['harvested_J']:.5e} | "
+                f"{(co['harvested_J'] - ref['harvested_J']) / ref['harvested_J']:+.2e} | {co['to_storage_J']:.5e} | "
+                f"{ref['to_storage_J']:.5e} | {(co['to_storage_J'] - ref['to_storage_J']) / ref['to_storage_J']:+.2e} |"
+            )
 
 
 # -- exact short and open circuits ----------------------------------------------------------------
+
 
 @pytest.mark.parametrize("step_s", [STEP_S, 0.02])
 def test_exact_short_circuit_is_stable_and_takes_the_copper_loss(step_s):
     """R = 0: no energy reaches the load, the armature dissipates what the shaft gives (at any step)."""
     sc = scenario.load("thesis_transient")
     sc.duration_s = RESISTIVE_S
-    shorted = run(sc, overrides={"load.resistance_ohm": 0.0}, step_s=step_s, record=["load.voltage_V"])
+    shorted = run(
+        sc, overrides={"load.resistance_ohm": 0.0}, step_s=step_s, record=["load.voltage_V"]
+    )
     assert shorted.series["load.voltage_V"].abs().max() == 0.0
     assert shorted.metrics["harvested_electrical_J"] == 0.0
     # stable at any step; accurate at the default one (20 ms leaves a 1.3 % coupling error)
     assert abs(shorted.balance.relative_residual) < (5e-3 if step_s == STEP_S else 5e-2)
     if step_s == STEP_S:  # the limit of a vanishing resistor
         tiny = run(sc, overrides={"load.resistance_ohm": 1e-6}, step_s=step_s)
-        copper = {r: float(x.balance.terms.set_index("mechanism").loc["copper", "energy_J"]) for r, x in
-                  (("short", shorted), ("tiny", tiny))}
+        copper = {
+            r: float(x.balance.terms.set_index("mechanism").loc["copper", "energy_J"])
+            for r, x in (("short", shorted), ("tiny", tiny))
+        }
         assert copper["short"] == pytest.approx(copper["tiny"], rel=1e-6)
 
 
@@ -187,19 +266,26 @@ def test_exact_open_circuit_carries_no_current_and_shows_the_emf(step_s):
     """R = inf ("open"): i = 0 exactly, the terminals show the EMF kE w, nothing is harvested."""
     sc = scenario.load("thesis_transient")
     sc.duration_s = RESISTIVE_S
-    opened = run(sc, overrides={"load.resistance_ohm": np.inf}, step_s=step_s,
-                 record=["generator.emf_V", "load.voltage_V"])
+    opened = run(
+        sc,
+        overrides={"load.resistance_ohm": np.inf},
+        step_s=step_s,
+        record=["generator.emf_V", "load.voltage_V"],
+    )
     s = opened.series
     assert s["generator.terminal_current_A"].abs().max() == 0.0
     np.testing.assert_array_equal(s["generator.terminal_voltage_V"], s["generator.emf_V"])
     np.testing.assert_array_equal(s["load.voltage_V"], s["generator.emf_V"])
-    assert opened.metrics["harvested_electrical_J"] == 0.0 and s["generator.emf_V"].abs().max() > 0.05
+    assert (
+        opened.metrics["harvested_electrical_J"] == 0.0 and s["generator.emf_V"].abs().max() > 0.05
+    )
     # stable at any step; accurate at the default one (20 ms: the held friction torque's 2 % bond error)
     assert abs(opened.balance.relative_residual) < (5e-3 if step_s == STEP_S else 5e-2)
     if step_s == STEP_S:  # the limit of a huge resistor
         huge = run(sc, overrides={"load.resistance_ohm": 1e9}, step_s=step_s)
         assert opened.metrics["transducer_speed_rms_rad_s"] == pytest.approx(
-            huge.metrics["transducer_speed_rms_rad_s"], rel=1e-6)
+            huge.metrics["transducer_speed_rms_rad_s"], rel=1e-6
+        )
 
 
 def test_open_and_short_by_name_in_a_scenario():

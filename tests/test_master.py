@@ -1,4 +1,5 @@
 """System wiring and the fixed-step master, against exact discrete results."""
+
 from __future__ import annotations
 
 import itertools
@@ -14,8 +15,8 @@ from cosim.master import Master
 from cosim.run import run
 from cosim.system import Connection, System
 
-
 # -- test-only blocks -----------------------------------------------------------------
+
 
 class Sine(Block):
     """y = sin(t), a closed form of the block's own time."""
@@ -62,15 +63,23 @@ class Gain(Block):
 class NoStartGain(Gain):
     """A gain whose input has no start value: it must be connected."""
 
-    variables = (param("k", 1.0, "1", "gain"), inp("u", "1", "input", start=None), out("y", "1", "k u", ("u",)))
+    variables = (
+        param("k", 1.0, "1", "gain"),
+        inp("u", "1", "input", start=None),
+        out("y", "1", "k u", ("u",)),
+    )
 
 
 class SampledGain(Block):
     """y = -a u, but sampled: the output is the input held over the last step
     times -a, so it has no direct feedthrough (a controller with one step of latency)."""
 
-    variables = (param("a", 1.0, "1", "gain"), param("y0", 0.0, "1", "initial output"),
-                 inp("u", "1", "input"), out("y", "1", "-a u(t - h)"))
+    variables = (
+        param("a", 1.0, "1", "gain"),
+        param("y0", 0.0, "1", "initial output"),
+        inp("u", "1", "input"),
+        out("y", "1", "-a u(t - h)"),
+    )
 
     def initial_state(self):
         return {"y": self.params["y0"]}
@@ -113,7 +122,12 @@ class Multi(Block):
 
 
 class Sink(Block):
-    variables = (inp("x", "1", ""), inp("y", "1", ""), inp("w", "1", "", start=5.0), out("s", "1", "", ("x", "y", "w")))
+    variables = (
+        inp("x", "1", ""),
+        inp("y", "1", ""),
+        inp("w", "1", "", start=5.0),
+        out("s", "1", "", ("x", "y", "w")),
+    )
 
     def outputs(self):
         return {"s": self.inputs["x"] + 10 * self.inputs["y"] + 100 * self.inputs["w"]}
@@ -152,6 +166,7 @@ def sine_chain(*extra):
 
 # -- Jacobi vs Gauss-Seidel: exact discrete sequences ---------------------------------
 
+
 @pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
 def test_source_integrator_chain_exact(algorithm):
     h, n = 0.05, 60
@@ -170,7 +185,9 @@ def test_source_integrator_chain_exact(algorithm):
 
 def test_progress_is_reported_about_a_thousand_times_up_to_the_last_step():
     calls = []
-    Master(System(sine_chain(), ["src.y -> int.u"]), 1e-3).run(2.5, progress=lambda k, n: calls.append((k, n)))
+    Master(System(sine_chain(), ["src.y -> int.u"]), 1e-3).run(
+        2.5, progress=lambda k, n: calls.append((k, n))
+    )
     done = [k for k, _ in calls]
     assert {n for _, n in calls} == {2500} and done[-1] == 2500 and done == sorted(set(done))
     assert 900 <= len(calls) <= 1300
@@ -184,23 +201,34 @@ def test_split_linear_decay_amplification_factors(first):
     Jacobi: x_{n+1} = x_n - a h x_{n-1} (ctrl sees x one step late), whose
     amplification factors are the roots of l^2 - l + a h = 0."""
     a, h, x0, n = 2.0, 0.1, 1.5, 30
-    blocks = {"plant": Integrator("plant", {"x0": x0}), "ctrl": SampledGain("ctrl", {"a": a, "y0": -a * x0})}
+    blocks = {
+        "plant": Integrator("plant", {"x0": x0}),
+        "ctrl": SampledGain("ctrl", {"a": a, "y0": -a * x0}),
+    }
     if first == "ctrl":
         blocks = dict(reversed(list(blocks.items())))
     conns = ["plant.y -> ctrl.u", "ctrl.y -> plant.u"]
     k = np.arange(n + 1)
 
-    gs = Master(System(blocks, conns), h, "gauss-seidel").run(n * h, record=["plant.y"])["plant.y"].to_numpy()
+    gs = (
+        Master(System(blocks, conns), h, "gauss-seidel")
+        .run(n * h, record=["plant.y"])["plant.y"]
+        .to_numpy()
+    )
     np.testing.assert_allclose(gs, x0 * (1 - a * h) ** k, rtol=1e-12)
 
-    jac = Master(System(blocks, conns), h, "jacobi").run(n * h, record=["plant.y"])["plant.y"].to_numpy()
+    jac = (
+        Master(System(blocks, conns), h, "jacobi")
+        .run(n * h, record=["plant.y"])["plant.y"]
+        .to_numpy()
+    )
     disc = math.sqrt(1 - 4 * a * h)
     l1, l2 = (1 + disc) / 2, (1 - disc) / 2
-    x1 = (1 - a * h) * x0                      # first step: ctrl's initial output is -a x0
+    x1 = (1 - a * h) * x0  # first step: ctrl's initial output is -a x0
     c1 = (x1 - l2 * x0) / (l1 - l2)
     c2 = x0 - c1
-    np.testing.assert_allclose(jac, c1 * l1 ** k + c2 * l2 ** k, rtol=1e-10)
-    assert not np.allclose(jac, gs)             # the two schemes really differ
+    np.testing.assert_allclose(jac, c1 * l1**k + c2 * l2**k, rtol=1e-10)
+    assert not np.allclose(jac, gs)  # the two schemes really differ
 
 
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
@@ -208,28 +236,48 @@ def test_iterated_group_solves_the_coupling_implicitly(algorithm):
     """Iterating plant + ctrl with rollback until consistent makes x' = -a x
     backward Euler: x_{n+1} = x_n / (1 + a h)."""
     a, h, x0, n = 2.0, 0.1, 1.5, 30
-    blocks = {"plant": Integrator("plant", {"x0": x0}), "ctrl": SampledGain("ctrl", {"a": a, "y0": -a * x0})}
-    master = Master(System(blocks, ["plant.y -> ctrl.u", "ctrl.y -> plant.u"]), h, algorithm,
-                    iterate=[["plant", "ctrl"]], tolerance=1e-13)
+    blocks = {
+        "plant": Integrator("plant", {"x0": x0}),
+        "ctrl": SampledGain("ctrl", {"a": a, "y0": -a * x0}),
+    }
+    master = Master(
+        System(blocks, ["plant.y -> ctrl.u", "ctrl.y -> plant.u"]),
+        h,
+        algorithm,
+        iterate=[["plant", "ctrl"]],
+        tolerance=1e-13,
+    )
     x = master.run(n * h, record=["plant.y"])["plant.y"].to_numpy()
     np.testing.assert_allclose(x[1:], x0 / (1 + a * h) ** np.arange(1, n + 1), rtol=1e-11)
     assert master.iterations > 10 * n  # contraction 0.2 per pass: it really iterated
 
 
 def test_iterated_group_that_cannot_converge_is_an_error():
-    blocks = {"plant": Integrator("plant", {"x0": 1.0}), "ctrl": SampledGain("ctrl", {"a": 30.0, "y0": -30.0})}
-    master = Master(System(blocks, ["plant.y -> ctrl.u", "ctrl.y -> plant.u"]), 0.1, iterate=[["plant", "ctrl"]])
-    with pytest.raises(SimulationError, match=r"iterate group \['plant', 'ctrl'\] did not converge"):
+    blocks = {
+        "plant": Integrator("plant", {"x0": 1.0}),
+        "ctrl": SampledGain("ctrl", {"a": 30.0, "y0": -30.0}),
+    }
+    master = Master(
+        System(blocks, ["plant.y -> ctrl.u", "ctrl.y -> plant.u"]), 0.1, iterate=[["plant", "ctrl"]]
+    )
+    with pytest.raises(
+        SimulationError, match=r"iterate group \['plant', 'ctrl'\] did not converge"
+    ):
         master.run(1.0)
 
 
 def test_iterate_group_with_unknown_component():
     blocks = {"plant": Integrator("plant"), "ctrl": SampledGain("ctrl")}
     with pytest.raises(ConfigError, match="unknown component 'nope'"):
-        Master(System(blocks, ["plant.y -> ctrl.u", "ctrl.y -> plant.u"]), 0.1, iterate=[["plant", "nope"]])
+        Master(
+            System(blocks, ["plant.y -> ctrl.u", "ctrl.y -> plant.u"]),
+            0.1,
+            iterate=[["plant", "nope"]],
+        )
 
 
 # -- Gauss-Seidel order ---------------------------------------------------------------
+
 
 def test_gauss_seidel_order_upstream_first_whatever_the_declaration_order():
     log = []
@@ -249,12 +297,16 @@ def test_gauss_seidel_order_upstream_first_whatever_the_declaration_order():
         # each integrator already saw its upstream's fresh value: after one GS step
         # a = h sin(h), b = h a, c = h b
         h = 0.1
-        assert float(master.values[("c", "y")]) == pytest.approx(h ** 3 * math.sin(h), rel=1e-14)
+        assert float(master.values[("c", "y")]) == pytest.approx(h**3 * math.sin(h), rel=1e-14)
 
 
 def test_gauss_seidel_order_inside_a_loop_starts_where_the_loop_is_fed():
-    blocks = {"ctrl": SampledGain("ctrl"), "plant": Integrator("plant"), "src": Sine("src"),
-              "sum": Sink("sum")}
+    blocks = {
+        "ctrl": SampledGain("ctrl"),
+        "plant": Integrator("plant"),
+        "src": Sine("src"),
+        "sum": Sink("sum"),
+    }
     conns = ["src.y -> sum.x", "ctrl.y -> sum.y", "sum.s -> plant.u", "plant.y -> ctrl.u"]
     # the loop sum -> plant -> ctrl -> sum is entered from src at sum
     assert System(blocks, conns).stepping_order == ["src", "sum", "plant", "ctrl"]
@@ -262,16 +314,21 @@ def test_gauss_seidel_order_inside_a_loop_starts_where_the_loop_is_fed():
 
 # -- direct feedthrough ---------------------------------------------------------------
 
+
 @pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
 def test_feedthrough_outputs_and_recorded_inputs_are_consistent(algorithm):
     h, n, k = 0.1, 20, -3.0
     system = System(sine_chain(Gain("gain", {"k": k})), ["src.y -> gain.u", "gain.y -> int.u"])
     assert system.feedthrough_order == ["gain"]
-    df = Master(system, h, algorithm).run(n * h, record=["src.y", "gain.u", "gain.y", "int.u", "int.y"])
+    df = Master(system, h, algorithm).run(
+        n * h, record=["src.y", "gain.u", "gain.y", "int.u", "int.y"]
+    )
     t = np.arange(n + 1) * h
-    np.testing.assert_allclose(df["gain.y"], k * np.sin(t), atol=1e-15)   # output at t sees its input at t
-    np.testing.assert_array_equal(df["gain.u"], df["src.y"])              # recorded inputs are the values at t,
-    np.testing.assert_array_equal(df["int.u"], df["gain.y"])              # not those held over the last step
+    np.testing.assert_allclose(
+        df["gain.y"], k * np.sin(t), atol=1e-15
+    )  # output at t sees its input at t
+    np.testing.assert_array_equal(df["gain.u"], df["src.y"])  # recorded inputs are the values at t,
+    np.testing.assert_array_equal(df["int.u"], df["gain.y"])  # not those held over the last step
     kk = np.arange(n + 1)
     upto = np.sin(kk * h / 2) * np.sin((kk + 1) * h / 2) / math.sin(h / 2)
     expected = k * h * (upto - np.sin(kk * h) if algorithm == "jacobi" else upto)
@@ -297,8 +354,8 @@ def test_algebraic_loop_names_the_variables_of_the_loop():
     with pytest.raises(ConfigError, match="algebraic loop") as err:
         System(blocks, ["g1.y -> g2.u", "g2.y -> g1.u", "src.y -> int.u"])
     cycle = str(err.value).split(": ", 1)[1].split(" -> ")
-    assert cycle[0] == cycle[-1]                            # a closed path ...
-    assert len(cycle) == 5                                  # ... of the four variables, each once
+    assert cycle[0] == cycle[-1]  # a closed path ...
+    assert len(cycle) == 5  # ... of the four variables, each once
     assert set(cycle) == {"g1.u", "g1.y", "g2.u", "g2.y"}
 
 
@@ -309,17 +366,24 @@ def test_loop_through_a_block_without_feedthrough_is_not_algebraic():
 
 # -- wiring errors ----------------------------------------------------------------------
 
-@pytest.mark.parametrize("conns, message", [
-    (["nope.y -> int.u"], r"unknown component 'nope'; components: src, int"),
-    (["src.nope -> int.u"], r"component 'src' has no variable 'nope'; valid: y"),
-    (["src.y -> int.nope"], r"component 'int' has no variable 'nope'; valid: u, x0, y"),
-    (["src.y -> int.y"], r"connection src\.y -> int\.y connects two outputs"),
-    (["int.u -> int.u"], r"int\.u is a input, not an output"),
-    (["src.y -> int.x0"], r"int\.x0 is a parameter, not an input"),
-    (["src.y -> int.u", "src.y -> int.u"], r"input int\.u is connected twice \(from src\.y and src\.y\)"),
-    (["src.y"], r"must look like 'a\.x -> b\.y' or 'a -> b'"),
-    (["src.y -> int"], r"connection end 'int' must look like 'component\.variable'"),
-])
+
+@pytest.mark.parametrize(
+    "conns, message",
+    [
+        (["nope.y -> int.u"], r"unknown component 'nope'; components: src, int"),
+        (["src.nope -> int.u"], r"component 'src' has no variable 'nope'; valid: y"),
+        (["src.y -> int.nope"], r"component 'int' has no variable 'nope'; valid: u, x0, y"),
+        (["src.y -> int.y"], r"connection src\.y -> int\.y connects two outputs"),
+        (["int.u -> int.u"], r"int\.u is a input, not an output"),
+        (["src.y -> int.x0"], r"int\.x0 is a parameter, not an input"),
+        (
+            ["src.y -> int.u", "src.y -> int.u"],
+            r"input int\.u is connected twice \(from src\.y and src\.y\)",
+        ),
+        (["src.y"], r"must look like 'a\.x -> b\.y' or 'a -> b'"),
+        (["src.y -> int"], r"connection end 'int' must look like 'component\.variable'"),
+    ],
+)
 def test_wiring_errors_name_the_culprit(conns, message):
     with pytest.raises(ConfigError, match=message):
         System(sine_chain(), conns)
@@ -327,7 +391,9 @@ def test_wiring_errors_name_the_culprit(conns, message):
 
 def test_input_connected_twice_from_different_sources():
     blocks = sine_chain(Sine("src2"))
-    with pytest.raises(ConfigError, match=r"input int\.u is connected twice \(from src\.y and src2\.y\)"):
+    with pytest.raises(
+        ConfigError, match=r"input int\.u is connected twice \(from src\.y and src2\.y\)"
+    ):
         System(blocks, ["src.y -> int.u", Connection(("src2", "y"), ("int", "u"))])
 
 
@@ -345,12 +411,16 @@ def test_unit_mismatch():
 
 # -- a -> b expansion -------------------------------------------------------------------
 
+
 def test_same_name_expansion():
     system = System({"m": Multi("m"), "s": Sink("s")}, ["m -> s"])
-    assert system.connections == [Connection(("m", "x"), ("s", "x")), Connection(("m", "y"), ("s", "y"))]
+    assert system.connections == [
+        Connection(("m", "x"), ("s", "x")),
+        Connection(("m", "y"), ("s", "y")),
+    ]
     master = Master(system, 1.0)
     master.initialize()
-    assert float(master.values[("s", "s")]) == 1 + 10 * 2 + 100 * 5   # w keeps its start value
+    assert float(master.values[("s", "s")]) == 1 + 10 * 2 + 100 * 5  # w keeps its start value
 
 
 def test_expansion_errors():
@@ -362,8 +432,11 @@ def test_expansion_errors():
 
 # -- run-time errors --------------------------------------------------------------------
 
+
 def test_nan_output_names_variable_and_time():
-    system = System({"bad": NaNAfter("bad", {"t_bad": 0.3}), "int": Integrator("int")}, ["bad.y -> int.u"])
+    system = System(
+        {"bad": NaNAfter("bad", {"t_bad": 0.3}), "int": Integrator("int")}, ["bad.y -> int.u"]
+    )
     with pytest.raises(SimulationError, match=r"^bad\.y is not finite at t = 0\.3 s"):
         Master(system, 0.1).run(1.0)
 
@@ -389,7 +462,9 @@ def test_master_argument_errors():
         Master(system, 0.1, "euler")
     with pytest.raises(ConfigError, match="macro step must be > 0 s"):
         Master(system, 0.0)
-    with pytest.raises(ConfigError, match=r"duration 1\.05 s is not a multiple of the macro step 0\.1 s"):
+    with pytest.raises(
+        ConfigError, match=r"duration 1\.05 s is not a multiple of the macro step 0\.1 s"
+    ):
         Master(system, 0.1).run(1.05)
     with pytest.raises(ConfigError, match=r"cannot record parameter int\.x0"):
         Master(system, 0.1).run(1.0, record=["int.x0"])
@@ -401,32 +476,45 @@ def test_master_argument_errors():
 
 # -- recording ----------------------------------------------------------------------------
 
+
 def test_recording_times_and_columns():
     h, n = 0.1, 25
     master = Master(System(sine_chain(), ["src.y -> int.u"]), h)
     df = master.run(n * h, record=["src.y", "int.u"], record_every=4)
-    steps = [0, 4, 8, 12, 16, 20, 24, 25]          # every 4th step and the last one
+    steps = [0, 4, 8, 12, 16, 20, 24, 25]  # every 4th step and the last one
     assert df.index.name == "time_s" and list(df.columns) == ["src.y", "int.u"]
-    np.testing.assert_array_equal(df.index.to_numpy(), np.array(steps) * h)  # k h, no summed round-off
-    np.testing.assert_allclose(df["src.y"].to_numpy(), np.sin(np.array(steps) * h), rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(
+        df.index.to_numpy(), np.array(steps) * h
+    )  # k h, no summed round-off
+    np.testing.assert_allclose(
+        df["src.y"].to_numpy(), np.sin(np.array(steps) * h), rtol=0, atol=1e-15
+    )
     assert master.steps == n and master.time == n * h
 
 
 # -- the ledger -----------------------------------------------------------------------------
 
+
 class Pusher(Block):
     """Drives a port 'shaft' at constant speed against a torque input; its
     cumulative port energy starts at an offset (e.g. a block resumed from a saved state)."""
 
-    variables = (inp("shaft_torque_Nm", "N.m", ""), out("shaft_speed_rad_s", "rad/s", ""),
-                 energy("port", "shaft", ""), energy("in", "motor", ""))
+    variables = (
+        inp("shaft_torque_Nm", "N.m", ""),
+        out("shaft_speed_rad_s", "rad/s", ""),
+        energy("port", "shaft", ""),
+        energy("in", "motor", ""),
+    )
 
     def initial_state(self):
         return {"E": 7.0, "W": 3.0}
 
     def outputs(self):
-        return {"shaft_speed_rad_s": np.asarray(2.0), "E_port_shaft_J": self.state["E"],
-                "E_in_motor_J": self.state["W"]}
+        return {
+            "shaft_speed_rad_s": np.asarray(2.0),
+            "E_port_shaft_J": self.state["E"],
+            "E_in_motor_J": self.state["W"],
+        }
 
     def advance(self, t, h):
         work = 2.0 * self.inputs["shaft_torque_Nm"] * h
@@ -437,22 +525,31 @@ class Pusher(Block):
 class Brake(Block):
     """Dissipates what enters its 'shaft' port: torque = c * speed."""
 
-    variables = (inp("shaft_speed_rad_s", "rad/s", ""), out("shaft_torque_Nm", "N.m", "", ("shaft_speed_rad_s",)),
-                 energy("port", "shaft", ""), energy("loss", "brake", ""))
+    variables = (
+        inp("shaft_speed_rad_s", "rad/s", ""),
+        out("shaft_torque_Nm", "N.m", "", ("shaft_speed_rad_s",)),
+        energy("port", "shaft", ""),
+        energy("loss", "brake", ""),
+    )
 
     def initial_state(self):
         return {"E": 0.0}
 
     def outputs(self):
-        return {"shaft_torque_Nm": 0.5 * self.inputs["shaft_speed_rad_s"], "E_port_shaft_J": self.state["E"],
-                "E_loss_brake_J": self.state["E"]}
+        return {
+            "shaft_torque_Nm": 0.5 * self.inputs["shaft_speed_rad_s"],
+            "E_port_shaft_J": self.state["E"],
+            "E_loss_brake_J": self.state["E"],
+        }
 
     def advance(self, t, h):
         self.state["E"] = self.state["E"] + 0.5 * self.inputs["shaft_speed_rad_s"] ** 2 * h
 
 
 def test_ledger_balance_from_changes_over_the_run():
-    system = System({"motor": Pusher("motor"), "brake": Brake("brake")}, ["motor -> brake", "brake -> motor"])
+    system = System(
+        {"motor": Pusher("motor"), "brake": Brake("brake")}, ["motor -> brake", "brake -> motor"]
+    )
     assert system.bonds == [(("brake", "shaft"), ("motor", "shaft"))]
     master = Master(system, 0.1)
     start = {}
@@ -469,6 +566,7 @@ def test_ledger_balance_from_changes_over_the_run():
 
 # -- the real harvester chain -----------------------------------------------------------------
 
+
 @pytest.fixture(scope="module")
 def thesis():
     sc = scenario.load("thesis_transient")
@@ -482,14 +580,24 @@ def test_thesis_chain_wiring(thesis):
     system = thesis.build()
     assert system.stepping_order == ["wheel", "pendulum", "generator", "load"]
     assert system.feedthrough_order == ["load", "generator"]
-    assert system.bonds == [(("generator", "shaft"), ("pendulum", "shaft")),
-                            (("generator", "terminal"), ("load", "terminal"))]
+    assert system.bonds == [
+        (("generator", "shaft"), ("pendulum", "shaft")),
+        (("generator", "terminal"), ("load", "terminal")),
+    ]
 
 
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
 def test_thesis_chain_energy_balance_closes(thesis, algorithm):
-    result = run(thesis, algorithm=algorithm, record=["pendulum.shaft_torque_Nm", "generator.shaft_torque_Nm",
-                                                       "generator.terminal_voltage_V", "generator.terminal_current_A"])
+    result = run(
+        thesis,
+        algorithm=algorithm,
+        record=[
+            "pendulum.shaft_torque_Nm",
+            "generator.shaft_torque_Nm",
+            "generator.terminal_voltage_V",
+            "generator.terminal_current_A",
+        ],
+    )
     assert result.algorithm == algorithm and result.steps == 1000
     assert result.series.index[-1] == 1.0
     b = result.balance.as_dict()
@@ -501,5 +609,9 @@ def test_thesis_chain_energy_balance_closes(thesis, algorithm):
     # the torque the pendulum receives is the generator's torque at the same time
     np.testing.assert_array_equal(s["pendulum.shaft_torque_Nm"], s["generator.shaft_torque_Nm"])
     # the load's Ohm's law, seen from the generator's terminals
-    np.testing.assert_allclose(s["generator.terminal_voltage_V"], 59.0 * s["generator.terminal_current_A"],
-                               rtol=1e-12, atol=0)
+    np.testing.assert_allclose(
+        s["generator.terminal_voltage_V"],
+        59.0 * s["generator.terminal_current_A"],
+        rtol=1e-12,
+        atol=0,
+    )

@@ -2,6 +2,7 @@
 is balanced, the generator matches its closed form, and the closed full chain agrees
 with the independent scipy reference and with the co-simulation, which converges to
 it at first order in the macro step."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -28,13 +29,17 @@ def session():
 
 def simulate(session, model, **kwargs):
     result = session.load(str(PACKAGE), model=f"TPMSHarvester.{model}").simulate(
-        t=(0.0, DURATION), dt=1e-3, config=CONFIG, **kwargs)
+        t=(0.0, DURATION), dt=1e-3, config=CONFIG, **kwargs
+    )
     return np.asarray(result.time), result
 
 
 def test_package_is_valid_and_every_model_balanced(session):
     assert [d.message for d in rm.validate(str(PACKAGE)) if d.level == "error"] == []
-    for name in [f"Components.{c}" for c in COMPONENTS] + ["Systems.ThesisTransient", "Systems.GeneratorStep"]:
+    for name in [f"Components.{c}" for c in COMPONENTS] + [
+        "Systems.ThesisTransient",
+        "Systems.GeneratorStep",
+    ]:
         structure = session.load(str(PACKAGE), model=f"TPMSHarvester.{name}").structure()
         assert structure.is_balanced and structure.n_equations == structure.n_unknowns, name
 
@@ -46,9 +51,15 @@ def test_generator_step_matches_closed_form(session):
     r_total = gen["resistance_ohm"] + 59.0
     tau = gen["inductance_H"] / r_total
     i_inf = gen["emf_constant_Vs_per_rad"] * 100.0 / r_total
-    np.testing.assert_allclose(np.asarray(result["generator.i"]), i_inf * -np.expm1(-t / tau), rtol=1e-6, atol=1e-9)
-    energy = 59.0 * i_inf ** 2 * (t - 2 * tau * -np.expm1(-t / tau) + tau / 2 * -np.expm1(-2 * t / tau))
-    np.testing.assert_allclose(np.asarray(result["load.E_delivered"]), energy, rtol=1e-6, atol=1e-12)
+    np.testing.assert_allclose(
+        np.asarray(result["generator.i"]), i_inf * -np.expm1(-t / tau), rtol=1e-6, atol=1e-9
+    )
+    energy = (
+        59.0 * i_inf**2 * (t - 2 * tau * -np.expm1(-t / tau) + tau / 2 * -np.expm1(-2 * t / tau))
+    )
+    np.testing.assert_allclose(
+        np.asarray(result["load.E_delivered"]), energy, rtol=1e-6, atol=1e-12
+    )
 
 
 @pytest.fixture(scope="module")
@@ -76,8 +87,12 @@ def test_cosimulation_converges_to_the_modelica_model(chain):
     for step in (1e-3, 5e-4):
         result = run(default_short(), step_s=step)
         angle = result.series["pendulum.shaft_angle_rad"]
-        errors.append((np.max(np.abs(angle.to_numpy() - np.interp(angle.index, t, alpha))),
-                       abs(result.metrics["harvested_electrical_J"] / harvested[-1] - 1)))
+        errors.append(
+            (
+                np.max(np.abs(angle.to_numpy() - np.interp(angle.index, t, alpha))),
+                abs(result.metrics["harvested_electrical_J"] / harvested[-1] - 1),
+            )
+        )
     (angle_error, energy_error), (angle_half, energy_half) = errors
     assert angle_error < 0.05 and energy_error < 3e-3
     assert 1.6 < angle_error / angle_half < 2.5 and 1.6 < energy_error / energy_half < 2.5, errors

@@ -1,5 +1,6 @@
 """Output safety: cosim never deletes or overwrites what it did not write, and says so
 before simulating (exit 2, one line, nothing altered: checked with file hashes)."""
+
 from __future__ import annotations
 
 import hashlib
@@ -8,10 +9,10 @@ import os
 from pathlib import Path
 
 import pytest
+from conftest import with_duration
 
 from cosim.cli import main
 from cosim.commands.common import MANIFEST
-from conftest import with_duration
 
 DEFAULT = (importlib.resources.files("cosim.scenarios") / "thesis_transient.toml").read_text()
 
@@ -23,8 +24,12 @@ def tiny_scenario(folder: Path) -> Path:
 
 
 def tree_hashes(folder: Path) -> dict:
-    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest() if p.is_file() else "dir"
-            for p in sorted(folder.rglob("*"))}
+    return {
+        str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+        if p.is_file()
+        else "dir"
+        for p in sorted(folder.rglob("*"))
+    }
 
 
 @pytest.fixture()
@@ -46,16 +51,24 @@ def refused(capsys, argv, root: Path, expected: str):
     assert tree_hashes(root) == before
 
 
-@pytest.mark.parametrize("out, expected", [
-    ("mydata", "not a cosim results folder"),            # a user's folder is never replaced
-    (".", "not a cosim results folder"),                 # nor the current folder
-    ("notes.txt", "exists and is not a folder"),         # nor a file
-    ("notes.txt/sub", "is not a folder"),                # a path under a file
-])
+@pytest.mark.parametrize(
+    "out, expected",
+    [
+        ("mydata", "not a cosim results folder"),  # a user's folder is never replaced
+        (".", "not a cosim results folder"),  # nor the current folder
+        ("notes.txt", "exists and is not a folder"),  # nor a file
+        ("notes.txt/sub", "is not a folder"),  # a path under a file
+    ],
+)
 @pytest.mark.parametrize("command", ["run", "budget", "sweep"])
-def test_a_folder_cosim_did_not_write_is_refused_before_simulating(user_tree, capsys, out, expected, command):
-    extra = {"run": [], "budget": ["--profile", "park:1"],
-             "sweep": ["--vary", "load.resistance_ohm=10,20", "--jobs", "1"]}[command]
+def test_a_folder_cosim_did_not_write_is_refused_before_simulating(
+    user_tree, capsys, out, expected, command
+):
+    extra = {
+        "run": [],
+        "budget": ["--profile", "park:1"],
+        "sweep": ["--vary", "load.resistance_ohm=10,20", "--jobs", "1"],
+    }[command]
     refused(capsys, [command, "tiny.toml", *extra, "--out", out], user_tree, expected)
 
 
@@ -84,7 +97,12 @@ def test_a_read_only_parent_is_refused_before_simulating(user_tree, capsys):
 
 def test_single_file_outputs_never_overwrite_a_users_file(user_tree, capsys):
     refused(capsys, ["report", "mydata", "--out", "notes.txt"], user_tree, "not written by cosim")
-    refused(capsys, ["profile", "wltc_class3b", "--plot", "notes.txt"], user_tree, "not written by cosim")
+    refused(
+        capsys,
+        ["profile", "wltc_class3b", "--plot", "notes.txt"],
+        user_tree,
+        "not written by cosim",
+    )
     assert main(["profile", "wltc_class3b", "--plot", "speed.png"]) == 0
     assert main(["profile", "wltc_class3b", "--plot", "speed.png"]) == 0  # its own file: replaced
 

@@ -1,4 +1,5 @@
 """Physics of the first components against closed forms and conservation laws."""
+
 import numpy as np
 import pytest
 
@@ -32,11 +33,14 @@ def test_wheel_outputs_are_consistent_derivatives():
         wheel.do_step(2.0 + (k - 1) * h, h)
         samples.append(wheel.get_outputs())
     th = [s["wheel_angle_rad"] for s in samples]
-    assert (th[2] - th[0]) / (2 * h) == pytest.approx(float(samples[1]["wheel_speed_rad_s"]), rel=1e-6)
+    assert (th[2] - th[0]) / (2 * h) == pytest.approx(
+        float(samples[1]["wheel_speed_rad_s"]), rel=1e-6
+    )
     v = [s["hub_velocity_x_m_s"] for s in samples]
     assert (v[2] - v[0]) / (2 * h) == pytest.approx(float(samples[1]["hub_accel_x_m_s2"]), rel=1e-6)
     assert float(samples[1]["wheel_speed_rad_s"]) == pytest.approx(
-        -float(samples[1]["hub_velocity_x_m_s"]) / 0.31725, rel=1e-12)
+        -float(samples[1]["hub_velocity_x_m_s"]) / 0.31725, rel=1e-12
+    )
 
 
 # -- pendulum --------------------------------------------------------------------------
@@ -63,17 +67,23 @@ def test_energy_is_conserved_with_the_wheel_at_rest(inertia):
     energy = 0.5 * (m * r * r + inertia) * hist[:, 1] ** 2 + m * g * r * np.sin(hist[:, 0])
     scale = m * g * r
     assert np.max(np.abs(energy - energy[0])) / scale < 1e-6
-    out = p.get_outputs()  # the ledger: drive work = change of kinetic energy (no damping, no torque)
-    kinetic0 = 0.5 * (m * r * r + inertia) * 3.0 ** 2
-    assert out["E_in_drive_J"] == pytest.approx(out["E_stored_kinetic_J"] - kinetic0, rel=1e-6, abs=1e-9 * scale)
+    out = (
+        p.get_outputs()
+    )  # the ledger: drive work = change of kinetic energy (no damping, no torque)
+    kinetic0 = 0.5 * (m * r * r + inertia) * 3.0**2
+    assert out["E_in_drive_J"] == pytest.approx(
+        out["E_stored_kinetic_J"] - kinetic0, rel=1e-6, abs=1e-9 * scale
+    )
 
 
 def test_jacobi_integral_is_conserved_at_constant_wheel_speed():
     m, r, big_r, omega = 0.01, 0.02, 0.1905, 40.0
     p = pendulum(alpha0_rad=2.0, gravity_m_s2=0.0)
     hist = run_pendulum(p, {"wheel_speed_rad_s": omega}, 2e-4, 5000)
-    jacobi = 0.5 * m * r * r * hist[:, 1] ** 2 - 0.5 * m * omega ** 2 * (big_r ** 2 + r ** 2 + 2 * big_r * r * np.cos(hist[:, 0]))
-    assert np.ptp(jacobi) / (m * omega ** 2 * big_r * r) < 1e-6
+    jacobi = 0.5 * m * r * r * hist[:, 1] ** 2 - 0.5 * m * omega**2 * (
+        big_r**2 + r**2 + 2 * big_r * r * np.cos(hist[:, 0])
+    )
+    assert np.ptp(jacobi) / (m * omega**2 * big_r * r) < 1e-6
 
 
 def period(angles, h):
@@ -86,20 +96,34 @@ def period(angles, h):
 def test_small_angle_frequency_is_sqrt_g_over_r():
     p = pendulum(alpha0_rad=-np.pi / 2 + 1e-3)
     hist = run_pendulum(p, {}, 2e-4, 10000)
-    assert 2 * np.pi / period(hist[:, 0] + np.pi / 2, 2e-4) == pytest.approx(np.sqrt(9.81 / 0.02), rel=1e-4)
+    assert 2 * np.pi / period(hist[:, 0] + np.pi / 2, 2e-4) == pytest.approx(
+        np.sqrt(9.81 / 0.02), rel=1e-4
+    )
 
 
 def test_radial_frequency_at_constant_wheel_speed():
     omega = 40.0
     p = pendulum(alpha0_rad=1e-3, gravity_m_s2=0.0)
     hist = run_pendulum(p, {"wheel_speed_rad_s": omega}, 2e-4, 5000)
-    assert 2 * np.pi / period(hist[:, 0], 2e-4) == pytest.approx(omega * np.sqrt(0.1905 / 0.02), rel=1e-4)
+    assert 2 * np.pi / period(hist[:, 0], 2e-4) == pytest.approx(
+        omega * np.sqrt(0.1905 / 0.02), rel=1e-4
+    )
 
 
 def test_pendulum_ledger_closes_with_damping_and_torque():
     p = pendulum(damping_Nms_per_rad=2e-5)
-    run_pendulum(p, {"wheel_speed_rad_s": -20.0, "wheel_accel_rad_s2": -5.0, "hub_accel_x_m_s2": 1.6,
-                     "shaft_torque_Nm": 1e-4, "shaft_damping_Nms_per_rad": 6e-6}, 1e-3, 2000)
+    run_pendulum(
+        p,
+        {
+            "wheel_speed_rad_s": -20.0,
+            "wheel_accel_rad_s2": -5.0,
+            "hub_accel_x_m_s2": 1.6,
+            "shaft_torque_Nm": 1e-4,
+            "shaft_damping_Nms_per_rad": 6e-6,
+        },
+        1e-3,
+        2000,
+    )
     out = p.get_outputs()
     lhs = out["E_in_drive_J"] + out["E_port_shaft_J"]
     rhs = out["E_stored_kinetic_J"] + out["E_loss_damping_J"]
@@ -140,8 +164,12 @@ def chain_generator_resistor(g, r_load, w, h, n):
     currents = []
     for _ in range(n):
         lo = load.get_outputs()
-        g.set_inputs({"terminal_source_voltage_V": lo["terminal_source_voltage_V"],
-                      "terminal_resistance_ohm": lo["terminal_resistance_ohm"]})
+        g.set_inputs(
+            {
+                "terminal_source_voltage_V": lo["terminal_source_voltage_V"],
+                "terminal_resistance_ohm": lo["terminal_resistance_ohm"],
+            }
+        )
         g.do_step(g.time, h)
         load.set_inputs({"terminal_current_A": g.get_outputs()["terminal_current_A"]})
         load.do_step(load.time, h)
@@ -167,19 +195,29 @@ def test_measured_set_reproduces_the_bench_characterisation():
         currents, load = chain_generator_resistor(g, 59.0, rpm * RPM, 1e-3, 50)
         voltage = float(load.get_outputs()["voltage_V"])
         assert voltage == pytest.approx(59.0 * currents[-1], rel=1e-12)
-        assert voltage / rpm == pytest.approx(1.576e-3, rel=1e-3)           # K_w, thesis ch. 3.2.3
+        assert voltage / rpm == pytest.approx(1.576e-3, rel=1e-3)  # K_w, thesis ch. 3.2.3
         # P(w) fit [mW]: the thesis' own K_w and P fit differ by 1.2 % (1.576e-3^2/59 = 4.21e-8 W/rpm^2)
-        assert voltage ** 2 / 59.0 * 1e3 == pytest.approx(4.16e-5 * rpm ** 2, rel=0.015)
+        assert voltage**2 / 59.0 * 1e3 == pytest.approx(4.16e-5 * rpm**2, rel=0.015)
 
 
 def test_generator_ledger_closes_to_rounding():
     g = generator()
     rng = np.random.default_rng(1)
     for w, v, rd in zip(rng.normal(0, 30, 300), rng.normal(0, 0.3, 300), rng.uniform(0, 100, 300)):
-        g.set_inputs({"shaft_speed_rad_s": np.asarray(w), "terminal_source_voltage_V": np.asarray(v),
-                      "terminal_resistance_ohm": np.asarray(rd)})
+        g.set_inputs(
+            {
+                "shaft_speed_rad_s": np.asarray(w),
+                "terminal_source_voltage_V": np.asarray(v),
+                "terminal_resistance_ohm": np.asarray(rd),
+            }
+        )
         g.do_step(g.time, 1e-3)
     o = g.get_outputs()
-    out_terms = -o["E_port_terminal_J"] + o["E_loss_copper_J"] + o["E_loss_friction_J"] \
-        + o["E_loss_conversion_J"] + o["E_stored_magnetic_J"]
+    out_terms = (
+        -o["E_port_terminal_J"]
+        + o["E_loss_copper_J"]
+        + o["E_loss_friction_J"]
+        + o["E_loss_conversion_J"]
+        + o["E_stored_magnetic_J"]
+    )
     assert float(o["E_port_shaft_J"]) == pytest.approx(float(out_terms), rel=1e-12)

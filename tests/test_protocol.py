@@ -1,4 +1,5 @@
 """The block protocol (cosim.block) with small test-only blocks and exact expectations."""
+
 from __future__ import annotations
 
 import math
@@ -86,6 +87,7 @@ class Leaky(Block):
 
 # -- declarations -----------------------------------------------------------------
 
+
 def test_declarations_causality_start_and_units():
     g = Gain("g")
     assert g.names("parameter") == ["k", "offset"]
@@ -110,11 +112,14 @@ def test_energy_declaration_and_bad_declarations():
 
 
 def test_unknown_variable_lists_valid_names():
-    with pytest.raises(ConfigError, match=r"component 'g' has no variable 'z'; valid: k, offset, u, y"):
+    with pytest.raises(
+        ConfigError, match=r"component 'g' has no variable 'z'; valid: k, offset, u, y"
+    ):
         Gain("g").variable("z")
 
 
 # -- parameters --------------------------------------------------------------------
+
 
 def test_parameters_override_defaults():
     g = Gain("g", {"k": 3.0})
@@ -125,7 +130,9 @@ def test_parameters_override_defaults():
 
 
 def test_unknown_parameter_is_config_error_listing_valid_names():
-    with pytest.raises(ConfigError, match=r"component 'g' has no parameter 'gain'; valid: k, offset$"):
+    with pytest.raises(
+        ConfigError, match=r"component 'g' has no parameter 'gain'; valid: k, offset$"
+    ):
         Gain("g", {"gain": 3.0})
     # an input is not a parameter either
     with pytest.raises(ConfigError, match="has no parameter 'u'"):
@@ -135,17 +142,18 @@ def test_unknown_parameter_is_config_error_listing_valid_names():
 def test_validate_parameters_runs_at_initialize():
     leaky = Leaky("leaky", {"a_per_s": -2.0})  # accepted when set ...
     with pytest.raises(ConfigError, match=r"leaky\.a_per_s must be > 0"):
-        leaky.initialize()                     # ... rejected when the block enters initialisation
+        leaky.initialize()  # ... rejected when the block enters initialisation
 
 
 # -- inputs and outputs ---------------------------------------------------------------
 
+
 def test_set_inputs_get_outputs_with_direct_feedthrough():
     g = Gain("g", {"k": -4.0, "offset": 0.5})
     g.initialize()
-    assert float(g.get_outputs()["y"]) == -4.0 * 1.5 + 0.5     # start value of u
+    assert float(g.get_outputs()["y"]) == -4.0 * 1.5 + 0.5  # start value of u
     g.set_inputs({"u": np.asarray(2.0)})
-    assert g.get_outputs() == {"y": -4.0 * 2.0 + 0.5}           # seen at once, no step needed
+    assert g.get_outputs() == {"y": -4.0 * 2.0 + 0.5}  # seen at once, no step needed
     assert list(g.get_outputs(["y"])) == ["y"]
 
 
@@ -178,6 +186,7 @@ def test_output_dependencies():
 
 # -- state rollback -------------------------------------------------------------------
 
+
 def test_get_set_state_rolls_a_step_back_exactly():
     integ = Leaky("l", {"a_per_s": 3.0, "x0": 2.0})
     integ.initialize()
@@ -198,7 +207,7 @@ def test_get_set_state_rolls_a_step_back_exactly():
 
     integ.set_state(snapshot)
     assert integ.time == t_before and float(integ.get_outputs()["x"]) == x_before
-    assert float(integ.inputs["u"]) == 2.0          # the inputs are part of the snapshot
+    assert float(integ.inputs["u"]) == 2.0  # the inputs are part of the snapshot
     integ.set_inputs({"u": np.asarray(7.0)})
     integ.do_step(t_before, 0.1)
     assert float(integ.get_outputs()["x"]) == first  # bit-for-bit the same step
@@ -212,19 +221,23 @@ def test_get_set_state_rolls_a_step_back_exactly():
 
 # -- ledger names ---------------------------------------------------------------------
 
-@pytest.mark.parametrize("name, expected", [
-    ("E_loss_copper_J", ("loss", "copper")),
-    ("E_port_terminal_J", ("port", "terminal")),
-    ("E_stored_kinetic_rotor_J", ("stored", "kinetic_rotor")),
-    ("E_in_drive_J", ("in", "drive")),
-    ("E_delivered_load_J", ("delivered", "load")),
-    ("E_heat_copper_J", None),       # unknown kind
-    ("E_loss_J", None),              # no mechanism
-    ("E_loss__J", None),             # empty mechanism
-    ("E_loss_copper", None),         # no _J suffix
-    ("loss_copper_J", None),         # no E_ prefix
-    ("terminal_voltage_V", None),
-])
+
+@pytest.mark.parametrize(
+    "name, expected",
+    [
+        ("E_loss_copper_J", ("loss", "copper")),
+        ("E_port_terminal_J", ("port", "terminal")),
+        ("E_stored_kinetic_rotor_J", ("stored", "kinetic_rotor")),
+        ("E_in_drive_J", ("in", "drive")),
+        ("E_delivered_load_J", ("delivered", "load")),
+        ("E_heat_copper_J", None),  # unknown kind
+        ("E_loss_J", None),  # no mechanism
+        ("E_loss__J", None),  # empty mechanism
+        ("E_loss_copper", None),  # no _J suffix
+        ("loss_copper_J", None),  # no E_ prefix
+        ("terminal_voltage_V", None),
+    ],
+)
 def test_parse_ledger_name(name, expected):
     assert parse_ledger_name(name) == expected
 
@@ -235,6 +248,7 @@ def test_ledger_names_of_a_block():
 
 
 # -- batches --------------------------------------------------------------------------
+
 
 def test_batch_block_matches_scalar_runs_and_closed_form():
     a, x0, u, h, n = np.array([0.5, 1.0, 4.0]), np.array([1.0, -2.0, 3.0]), 0.75, 0.05, 40

@@ -1,10 +1,11 @@
 """The co-simulation against the monolithic reference (tests/monolithic.py)."""
+
 import numpy as np
 import pytest
+from monolithic import chain_constants, fixed_step_chain, scenario_params, thesis_chain
 
 from cosim import scenario
 from cosim.run import run
-from monolithic import chain_constants, fixed_step_chain, scenario_params, thesis_chain
 
 
 @pytest.fixture(scope="module")
@@ -25,7 +26,9 @@ def test_cosimulation_converges_at_first_order(default):
     short.duration_s = 4.0
     _, reference = thesis_chain(scenario_params(short.build()), short.duration_s)
     steps = [4e-3, 2e-3, 1e-3]
-    errors = [abs(run(short, step_s=h).metrics["harvested_electrical_J"] - reference) for h in steps]
+    errors = [
+        abs(run(short, step_s=h).metrics["harvested_electrical_J"] - reference) for h in steps
+    ]
     orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
     assert np.all((orders > 0.8) & (orders < 1.4)), (errors, orders)
 

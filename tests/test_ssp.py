@@ -1,6 +1,7 @@
 """SSP 1.0 export and import (cosim.export.ssp, ``export-ssp``, ``run system.ssp``):
 the SSD follows the normative SSP 1.0 schemas, an SSP runs like its scenario, an SSD
 written by hand (another tool's style) runs too, and broken archives are one-line errors."""
+
 from __future__ import annotations
 
 import shutil
@@ -13,9 +14,9 @@ import numpy as np
 import pandas as pd
 import pytest
 import xmlschema
+from conftest import short_toml
 from pyssp_standard.standard import ModelicaStandard  # ships the normative SSP 1.0 XSDs
 
-from conftest import short_toml
 from cosim import scenario as scenarios
 from cosim.cli import main
 from cosim.errors import ConfigError
@@ -76,20 +77,37 @@ def test_ssd_content(ssp, short_scenario):
         md = fmpy.read_model_description(str(unpacked / comp.get("source")))
         assert md.fmiVersion == "2.0"
         kinds = {c.get("name"): c.get("kind") for c in comp.iter(q("ssd:Connector"))}
-        assert kinds == {v.name: v.causality for v in md.modelVariables
-                         if v.causality in ("parameter", "input", "output")}
+        assert kinds == {
+            v.name: v.causality
+            for v in md.modelVariables
+            if v.causality in ("parameter", "input", "output")
+        }
     # the generator's parameter set is expanded into values; the units are declared
-    values = {p.get("name"): p.find(q("ssv:Real")) for p in components["generator"].iter(q("ssv:Parameter"))}
-    datasheet = scenarios.resolve_class("generator:DCGenerator", short_scenario.parent).parameter_sets["datasheet"]
+    values = {
+        p.get("name"): p.find(q("ssv:Real"))
+        for p in components["generator"].iter(q("ssv:Parameter"))
+    }
+    datasheet = scenarios.resolve_class(
+        "generator:DCGenerator", short_scenario.parent
+    ).parameter_sets["datasheet"]
     assert float(values["resistance_ohm"].get("value")) == datasheet["resistance_ohm"]
     assert values["resistance_ohm"].get("unit") == "Ohm"
     ohm = [u for u in root.iter(q("ssc:Unit")) if u.get("name") == "Ohm"][0].find(q("ssc:BaseUnit"))
     assert {k: int(v) for k, v in ohm.attrib.items()} == {"kg": 1, "m": 2, "s": -3, "A": -2}
-    connections = {(c.get("startElement"), c.get("startConnector"), c.get("endElement"), c.get("endConnector"))
-                   for c in root.iter(q("ssd:Connection"))}
+    connections = {
+        (c.get("startElement"), c.get("startConnector"), c.get("endElement"), c.get("endConnector"))
+        for c in root.iter(q("ssd:Connection"))
+    }
     assert ("generator", "terminal_current_A", "load", "terminal_current_A") in connections
-    assert ("load", "terminal_resistance_ohm", "generator", "terminal_resistance_ohm") in connections
-    expanded = scenarios.load(str(short_scenario)).build().connections  # the 'a -> b' shorthand, expanded
+    assert (
+        "load",
+        "terminal_resistance_ohm",
+        "generator",
+        "terminal_resistance_ohm",
+    ) in connections
+    expanded = (
+        scenarios.load(str(short_scenario)).build().connections
+    )  # the 'a -> b' shorthand, expanded
     assert connections == {(*c.src, *c.dst) for c in expanded}
     step = root.find(f".//{q('osp:FixedStepAlgorithm')}")
     assert float(step.get("baseStepSize")) == 1e-3
@@ -98,11 +116,18 @@ def test_ssd_content(ssp, short_scenario):
 
 def test_ssp_round_trip_runs_like_the_scenario(ssp, in_process):
     with open_ssp(ssp[0]) as loaded:
-        assert (loaded.duration_s, loaded.macro_step_s, loaded.algorithm) == (DURATION, 1e-3, "gauss-seidel")
+        assert (loaded.duration_s, loaded.macro_step_s, loaded.algorithm) == (
+            DURATION,
+            1e-3,
+            "gauss-seidel",
+        )
         result = run(loaded)
     assert_same_run(result.series, in_process.series)
-    np.testing.assert_allclose(result.metrics["harvested_electrical_J"],
-                               in_process.metrics["harvested_electrical_J"], rtol=1e-9)
+    np.testing.assert_allclose(
+        result.metrics["harvested_electrical_J"],
+        in_process.metrics["harvested_electrical_J"],
+        rtol=1e-9,
+    )
 
 
 def test_text_parameters_and_the_electrical_chain_round_trip(tmp_path):
@@ -125,8 +150,11 @@ def test_text_parameters_and_the_electrical_chain_round_trip(tmp_path):
     assert_same_run(result.series, reference.series)
     assert result.metrics.keys() == reference.metrics.keys()
     assert result.metrics["tpms_frames_due"] == reference.metrics["tpms_frames_due"]
-    np.testing.assert_allclose(result.metrics["harvested_electrical_J"], reference.metrics["harvested_electrical_J"],
-                               rtol=1e-9)
+    np.testing.assert_allclose(
+        result.metrics["harvested_electrical_J"],
+        reference.metrics["harvested_electrical_J"],
+        rtol=1e-9,
+    )
 
 
 def assert_same_run(series, reference, rtol=1e-9):
@@ -138,7 +166,9 @@ def assert_same_run(series, reference, rtol=1e-9):
 
 def test_cli_runs_an_ssp(ssp, in_process, tmp_path):
     assert main(["run", str(ssp[0]), "--out", str(tmp_path / "out")]) == 0
-    assert_same_run(pd.read_csv(tmp_path / "out" / "timeseries.csv", index_col=0), in_process.series)
+    assert_same_run(
+        pd.read_csv(tmp_path / "out" / "timeseries.csv", index_col=0), in_process.series
+    )
 
 
 # -- an SSD in another tool's style -------------------------------------------------
@@ -180,15 +210,25 @@ def foreign_ssp(ssp, folder, stop=DURATION):
             value, unit = float(real.get("value")), real.get("unit")
             if unit == "km/h":
                 value, unit = value / 3.6, "m/s"
-            parameters.append(f'<v:Parameter name="{name}.{p.get("name")}"><v:Real value="{value!r}"'
-                              + (f' unit="{unit}"' if unit else "") + "/></v:Parameter>")
+            parameters.append(
+                f'<v:Parameter name="{name}.{p.get("name")}"><v:Real value="{value!r}"'
+                + (f' unit="{unit}"' if unit else "")
+                + "/></v:Parameter>"
+            )
         (stage / f"{name}.ssv").write_text(FOREIGN_SSV.format(parameters="".join(parameters)))
-        components.append(f'<Component name="{name}" source="my%20models/{name}.fmu"><ParameterBindings>'
-                          f'<ParameterBinding source="{name}.ssv" prefix="{name}."/></ParameterBindings></Component>')
+        components.append(
+            f'<Component name="{name}" source="my%20models/{name}.fmu"><ParameterBindings>'
+            f'<ParameterBinding source="{name}.ssv" prefix="{name}."/></ParameterBindings></Component>'
+        )
     for c in root.iter(q("ssd:Connection")):
-        connections.append("<Connection " + " ".join(f'{k}="{v}"' for k, v in c.attrib.items()) + "/>")
-    (stage / "SystemStructure.ssd").write_text(FOREIGN_SSD.format(
-        components="\n".join(components), connections="\n".join(connections), stop=stop))
+        connections.append(
+            "<Connection " + " ".join(f'{k}="{v}"' for k, v in c.attrib.items()) + "/>"
+        )
+    (stage / "SystemStructure.ssd").write_text(
+        FOREIGN_SSD.format(
+            components="\n".join(components), connections="\n".join(connections), stop=stop
+        )
+    )
     out = folder / "handmade.ssp"
     with zipfile.ZipFile(out, "w") as archive:
         for file in stage.rglob("*"):
@@ -198,8 +238,12 @@ def foreign_ssp(ssp, folder, stop=DURATION):
 
 def test_foreign_ssd_runs_like_the_scenario(ssp, in_process, tmp_path):
     with open_ssp(foreign_ssp(ssp, tmp_path)) as loaded:
-        assert loaded.name == "handmade" and loaded.macro_step_s == 1e-3  # the FMUs' DefaultExperiment
-        assert loaded.components["wheel"]["parameters"]["cruise_speed_kmh"] == pytest.approx(50.0, rel=1e-15)
+        assert (
+            loaded.name == "handmade" and loaded.macro_step_s == 1e-3
+        )  # the FMUs' DefaultExperiment
+        assert loaded.components["wheel"]["parameters"]["cruise_speed_kmh"] == pytest.approx(
+            50.0, rel=1e-15
+        )
         result = run(loaded)
     assert_same_run(result.series, in_process.series)
 
@@ -223,25 +267,52 @@ BROKEN = {
     "no SSD": (dict(drop=("SystemStructure.ssd",)), "no SystemStructure.ssd in the archive"),
     "bad XML": (dict(ssd_text="<ssd:System"), "SystemStructure.ssd: not well-formed XML"),
     "other root": (dict(ssd_text="<a/>"), "root element is 'a'"),
-    "unknown component": (dict(edit=lambda t: t.replace('endElement="load"', 'endElement="lod"', 1)),
-                          "unknown component 'lod'"),
-    "unknown connector": (dict(edit=lambda t: t.replace('endConnector="terminal_current_A"',
-                                                       'endConnector="i_A"', 1)), "no variable 'i_A'"),
-    "missing FMU": (dict(drop=("resources/load.fmu",)), "component 'load': source 'resources/load.fmu' is not in"),
-    "FMU outside": (dict(edit=lambda t: t.replace('source="resources/load.fmu"', 'source="file:///etc/load.fmu"')),
-                    "source 'file:///etc/load.fmu' points outside the archive"),
-    "unknown parameter": (dict(edit=lambda t: t.replace('name="resistance_ohm"', 'name="resistance"')),
-                          "has no variable 'resistance'"),
-    "bad value": (dict(edit=lambda t: t.replace('value="59.0"', 'value="fifty-nine"')),
-                  "parameter 'resistance_ohm': value 'fifty-nine' is not a number"),
-    "wrong unit": (dict(edit=lambda t: t.replace('value="59.0" unit="Ohm"', 'value="59.0" unit="V"')),
-                   "unit 'V' cannot be converted to the FMU's 'Ohm'"),
-    "transformation": (dict(edit=lambda t: t.replace(
-        'endConnector="terminal_current_A" />',
-        'endConnector="terminal_current_A"><ssc:LinearTransformation factor="2"/></ssd:Connection>', 1)),
-        "LinearTransformation is not supported"),
-    "no step": (dict(edit=lambda t: t.replace('baseStepSize', 'x').replace('stepSize="0.001"', '')),
-                None),  # falls back on the FMUs' DefaultExperiment: loads
+    "unknown component": (
+        dict(edit=lambda t: t.replace('endElement="load"', 'endElement="lod"', 1)),
+        "unknown component 'lod'",
+    ),
+    "unknown connector": (
+        dict(
+            edit=lambda t: t.replace('endConnector="terminal_current_A"', 'endConnector="i_A"', 1)
+        ),
+        "no variable 'i_A'",
+    ),
+    "missing FMU": (
+        dict(drop=("resources/load.fmu",)),
+        "component 'load': source 'resources/load.fmu' is not in",
+    ),
+    "FMU outside": (
+        dict(
+            edit=lambda t: t.replace('source="resources/load.fmu"', 'source="file:///etc/load.fmu"')
+        ),
+        "source 'file:///etc/load.fmu' points outside the archive",
+    ),
+    "unknown parameter": (
+        dict(edit=lambda t: t.replace('name="resistance_ohm"', 'name="resistance"')),
+        "has no variable 'resistance'",
+    ),
+    "bad value": (
+        dict(edit=lambda t: t.replace('value="59.0"', 'value="fifty-nine"')),
+        "parameter 'resistance_ohm': value 'fifty-nine' is not a number",
+    ),
+    "wrong unit": (
+        dict(edit=lambda t: t.replace('value="59.0" unit="Ohm"', 'value="59.0" unit="V"')),
+        "unit 'V' cannot be converted to the FMU's 'Ohm'",
+    ),
+    "transformation": (
+        dict(
+            edit=lambda t: t.replace(
+                'endConnector="terminal_current_A" />',
+                'endConnector="terminal_current_A"><ssc:LinearTransformation factor="2"/></ssd:Connection>',
+                1,
+            )
+        ),
+        "LinearTransformation is not supported",
+    ),
+    "no step": (
+        dict(edit=lambda t: t.replace("baseStepSize", "x").replace('stepSize="0.001"', "")),
+        None,
+    ),  # falls back on the FMUs' DefaultExperiment: loads
 }
 
 
@@ -262,10 +333,14 @@ def test_corrupt_fmu_and_cli_exit_code(ssp, tmp_path, capsys):
     broken = tmp_path / "corrupt.ssp"
     with zipfile.ZipFile(ssp[0]) as zin, zipfile.ZipFile(broken, "w") as zout:
         for item in zin.infolist():
-            zout.writestr(item, b"not a zip" if item.filename == "resources/generator.fmu" else zin.read(item))
+            zout.writestr(
+                item, b"not a zip" if item.filename == "resources/generator.fmu" else zin.read(item)
+            )
     assert main(["run", str(broken), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "component 'generator'" in err and "modelDescription" in err
+    assert (
+        len(err.splitlines()) == 1 and "component 'generator'" in err and "modelDescription" in err
+    )
     assert not (tmp_path / "out").exists()
     (tmp_path / "garbage.ssp").write_text("garbage")
     assert main(["run", str(tmp_path / "garbage.ssp")]) == 2
@@ -273,7 +348,9 @@ def test_corrupt_fmu_and_cli_exit_code(ssp, tmp_path, capsys):
 
 
 def test_export_ssp_errors_leave_no_file(tmp_path, capsys):
-    assert main(["export-ssp", str(tmp_path / "missing.toml"), "--out", str(tmp_path / "a.ssp")]) == 2
+    assert (
+        main(["export-ssp", str(tmp_path / "missing.toml"), "--out", str(tmp_path / "a.ssp")]) == 2
+    )
     assert main(["export-ssp", "thesis_transient", "--out", str(tmp_path / "a.zip")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 2 and "scenario file not found" in err[0] and "must end in .ssp" in err[1]

@@ -17,6 +17,7 @@ Without a node: ``harvested_energy_per_km_J`` (the harvest at the generator
 terminals over the distance driven).  The distance is the integral of the
 recorded ``wheel.vehicle_speed_kmh`` (trapezoidal).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -41,7 +42,7 @@ def autonomy_metrics(table, metrics: dict, series, order, duration_s: float) -> 
     out = {"distance_km": km} if km is not None else {}
     if "generator" not in order:
         return out
-    downstream = set(order[order.index("generator") + 1:])
+    downstream = set(order[order.index("generator") + 1 :])
     rows = table[table.component.isin(downstream)]
     if "tpms_frames_due" not in metrics:
         if "harvested_electrical_J" in metrics and km:
@@ -49,18 +50,23 @@ def autonomy_metrics(table, metrics: dict, series, order, duration_s: float) -> 
         return out
     node = rows[rows.kind == "delivered"]
     stored = float(rows[rows.kind == "stored"].energy_J.sum())
-    storage_losses = float(rows[(rows.kind == "loss") & rows.component.isin(set(rows[rows.kind == "stored"].component))]
-                           .energy_J.sum())
+    storage_losses = float(
+        rows[
+            (rows.kind == "loss") & rows.component.isin(set(rows[rows.kind == "stored"].component))
+        ].energy_J.sum()
+    )
     node_energy = float(node.energy_J.sum())
     break_even = (node_energy + storage_losses) / duration_s
     due = metrics["tpms_frames_due"]
-    out.update({
-        "tpms_frames_sent_fraction": _per(metrics["tpms_frames_sent"], due),
-        "node_energy_J": node_energy,
-        "energy_surplus_J": stored,
-        "energy_surplus_per_hour_J": stored / duration_s * SECONDS_PER_HOUR,
-        "energy_surplus_per_km_J": _per(stored, km),
-        "break_even_storage_input_power_W": break_even,
-        "mean_storage_input_power_W": break_even + stored / duration_s,
-    })
+    out.update(
+        {
+            "tpms_frames_sent_fraction": _per(metrics["tpms_frames_sent"], due),
+            "node_energy_J": node_energy,
+            "energy_surplus_J": stored,
+            "energy_surplus_per_hour_J": stored / duration_s * SECONDS_PER_HOUR,
+            "energy_surplus_per_km_J": _per(stored, km),
+            "break_even_storage_input_power_W": break_even,
+            "mean_storage_input_power_W": break_even + stored / duration_s,
+        }
+    )
     return out

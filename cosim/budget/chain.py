@@ -10,6 +10,7 @@ side is simulated, with the generator's outputs at their start values (no
 current, no EMF) and a longer macro step (``park_step_s``): nothing mechanical
 moves, and the node integrates its events exactly whatever the step.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -29,8 +30,8 @@ PARK = "park:"
 
 @dataclass
 class Phase:
-    kind: str          # "drive" or "park"
-    ref: str           # profile reference, or the parking duration as text
+    kind: str  # "drive" or "park"
+    ref: str  # profile reference, or the parking duration as text
     duration_s: float | None = None
 
 
@@ -41,7 +42,7 @@ def parse_phases(profiles, repeat: int = 1) -> list[Phase]:
     for ref in profiles:
         if ref.startswith(PARK):
             try:
-                seconds = float(ref[len(PARK):])
+                seconds = float(ref[len(PARK) :])
             except ValueError:
                 seconds = -1.0
             if not seconds > 0 or not math.isfinite(seconds):
@@ -57,14 +58,17 @@ def electrical_side(scenario: Scenario) -> list[str]:
     order = system.stepping_order
     if "generator" not in order:
         raise ConfigError(f"{scenario.source}: the budget needs a component named 'generator'")
-    side = order[order.index("generator") + 1:]
+    side = order[order.index("generator") + 1 :]
     if not side:
-        raise ConfigError(f"{scenario.source}: nothing downstream of the generator to carry between phases")
+        raise ConfigError(
+            f"{scenario.source}: nothing downstream of the generator to carry between phases"
+        )
     return side
 
 
 def parked(scenario: Scenario, keep, duration_s: float, step_s: float) -> Scenario:
     """The scenario reduced to the components ``keep``, for ``duration_s`` at ``step_s``."""
+
     def ends(text):
         left, _, right = text.partition("->")
         return {left.strip().split(".")[0], right.strip().split(".")[0]}
@@ -74,8 +78,13 @@ def parked(scenario: Scenario, keep, duration_s: float, step_s: float) -> Scenar
     coupling = {**scenario.coupling, "iterate": [g for g in groups if len(g) > 1]}
     connections = [c for c in scenario.connections if ends(c) <= set(keep)]
     return dataclasses.replace(
-        scenario, components=_standing_inputs(scenario, keep, connections), connections=connections,
-        duration_s=steps * step_s, macro_step_s=step_s, coupling=coupling)
+        scenario,
+        components=_standing_inputs(scenario, keep, connections),
+        connections=connections,
+        duration_s=steps * step_s,
+        macro_step_s=step_s,
+        coupling=coupling,
+    )
 
 
 def _standing_inputs(scenario: Scenario, keep, connections) -> dict:
@@ -86,15 +95,25 @@ def _standing_inputs(scenario: Scenario, keep, connections) -> dict:
     tables = {}
     for name in keep:
         comp, spec = full.components[name], dict(scenario.components[name])
-        lost = {var: float(comp.variable(var).start) for var in comp.names("input")
-                if (name, var) in full.source_of and (name, var) not in wired}
+        lost = {
+            var: float(comp.variable(var).start)
+            for var in comp.names("input")
+            if (name, var) in full.source_of and (name, var) not in wired
+        }
         if lost:
             spec["inputs"] = {**lost, **spec.get("inputs", {})}
         tables[name] = spec
     return tables
 
 
-def run_budget(scenario: Scenario, phases, park_step_s: float = 1.0, record=(), progress=None, options: str = ""):
+def run_budget(
+    scenario: Scenario,
+    phases,
+    park_step_s: float = 1.0,
+    record=(),
+    progress=None,
+    options: str = "",
+):
     """Run the phases in sequence; returns (phase table, concatenated series).
     ``progress(label)``, if given, is a context manager yielding each phase's
     ``progress(done, total)`` callback (see :func:`cosim.run.run`); ``options``: how the
@@ -105,19 +124,36 @@ def run_budget(scenario: Scenario, phases, park_step_s: float = 1.0, record=(), 
     states, t0, rows, pieces = None, 0.0, [], []
     rows_per_phase = max(100, DEFAULT_MAX_ROWS // len(phases))  # the whole budget: ~1e5 rows
     for k, phase in enumerate(phases):
-        sc = scenario.with_profile(phase.ref, options) if phase.kind == "drive" else \
-            parked(scenario, keep, phase.duration_s, park_step_s)
+        sc = (
+            scenario.with_profile(phase.ref, options)
+            if phase.kind == "drive"
+            else parked(scenario, keep, phase.duration_s, park_step_s)
+        )
         if scenario.record_interval_s is None:
             steps = round(sc.duration_s / sc.macro_step_s)
-            sc = dataclasses.replace(sc, record_interval_s=sc.macro_step_s * math.ceil(steps / rows_per_phase))
-        with progress(f"phase {k}: {phase.ref}") if progress else contextlib.nullcontext() as report:
+            sc = dataclasses.replace(
+                sc, record_interval_s=sc.macro_step_s * math.ceil(steps / rows_per_phase)
+            )
+        with (
+            progress(f"phase {k}: {phase.ref}") if progress else contextlib.nullcontext() as report
+        ):
             result = run(sc, record=record or None, t0=t0, states=states, progress=report)
         states = result.final_states(keep)
         series = result.series
-        rows.append({"phase": k, "kind": phase.kind, "profile": phase.ref, "start_s": t0,
-                     "duration_s": sc.duration_s, "macro_step_s": sc.macro_step_s,
-                     "wall_time_s": result.wall_time_s, **_scalars(result.metrics),
-                     **_minima(result.recording.statistics), **_accuracy(result.accuracy)})
+        rows.append(
+            {
+                "phase": k,
+                "kind": phase.kind,
+                "profile": phase.ref,
+                "start_s": t0,
+                "duration_s": sc.duration_s,
+                "macro_step_s": sc.macro_step_s,
+                "wall_time_s": result.wall_time_s,
+                **_scalars(result.metrics),
+                **_minima(result.recording.statistics),
+                **_accuracy(result.accuracy),
+            }
+        )
         pieces.append(series if not pieces else series.iloc[1:])
         t0 += sc.duration_s
     return pd.DataFrame(rows), pd.concat(pieces)
@@ -125,8 +161,11 @@ def run_budget(scenario: Scenario, phases, park_step_s: float = 1.0, record=(), 
 
 def _accuracy(accuracy):
     """A phase's own accuracy check (:mod:`cosim.accuracy`) as table columns."""
-    return {"accuracy": accuracy.status, "relative_residual": accuracy.relative_residual,
-            "accuracy_message": " ".join(accuracy.messages)}
+    return {
+        "accuracy": accuracy.status,
+        "relative_residual": accuracy.relative_residual,
+        "accuracy_message": " ".join(accuracy.messages),
+    }
 
 
 def _minima(stats):

@@ -1,5 +1,6 @@
 """Comparison report across finished runs (folders with ``summary.json``) or a
 sweep folder (``sweep.csv``)."""
+
 from __future__ import annotations
 
 import json
@@ -24,14 +25,19 @@ def load_runs(folders) -> tuple[list[dict], list[pd.DataFrame]]:
     runs, sweeps = [], []
     for folder in map(Path, folders):
         if not folder.is_dir():
-            raise ConfigError(f"{folder}: " + ("not a folder" if folder.exists() else "no such folder")
-                              + "; expected a run folder (summary.json) or a sweep folder (sweep.csv)")
+            raise ConfigError(
+                f"{folder}: "
+                + ("not a folder" if folder.exists() else "no such folder")
+                + "; expected a run folder (summary.json) or a sweep folder (sweep.csv)"
+            )
         if (folder / "summary.json").is_file():
             runs.append({"folder": str(folder), **read_summary(folder / "summary.json")})
         elif (folder / "sweep.csv").is_file():
             sweeps.append(read_sweep(folder / "sweep.csv"))
         else:
-            raise ConfigError(f"{folder}: neither a run folder (summary.json) nor a sweep folder (sweep.csv)")
+            raise ConfigError(
+                f"{folder}: neither a run folder (summary.json) nor a sweep folder (sweep.csv)"
+            )
     return runs, sweeps
 
 
@@ -42,23 +48,36 @@ def read_summary(path: Path) -> dict:
     except json.JSONDecodeError as exc:
         raise ConfigError(f"{path}: not valid JSON ({exc})") from None
     except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{path}: cannot read ({getattr(exc, 'strerror', None) or exc})") from None
+        raise ConfigError(
+            f"{path}: cannot read ({getattr(exc, 'strerror', None) or exc})"
+        ) from None
     if not isinstance(summary, dict):
-        raise ConfigError(f"{path}: expected a JSON object (a cosim run summary), got {type(summary).__name__}")
+        raise ConfigError(
+            f"{path}: expected a JSON object (a cosim run summary), got {type(summary).__name__}"
+        )
     for key, kind in SUMMARY_KEYS.items():
         if not isinstance(summary.get(key), kind):
             found = "missing" if key not in summary else f"a {type(summary[key]).__name__}"
-            raise ConfigError(f"{path}: not a cosim run summary: expected key {key!r} "
-                              f"({'an object' if kind is dict else 'a string'}), {found}")
+            raise ConfigError(
+                f"{path}: not a cosim run summary: expected key {key!r} "
+                f"({'an object' if kind is dict else 'a string'}), {found}"
+            )
     for key in BALANCE_KEYS:  # input_J a number; relative_residual a number or null (nothing moved)
         value = summary["energy_balance"].get(key, "missing")
-        if (value is not None or key == "input_J") and (isinstance(value, bool) or not isinstance(value, (int, float))):
-            raise ConfigError(f"{path}: not a cosim run summary: expected energy_balance.{key} (a number)")
+        if (value is not None or key == "input_J") and (
+            isinstance(value, bool) or not isinstance(value, (int, float))
+        ):
+            raise ConfigError(
+                f"{path}: not a cosim run summary: expected energy_balance.{key} (a number)"
+            )
     ledger = summary.get("ledger", [])
     if not isinstance(ledger, list) or not all(
-            isinstance(row, dict) and {"component", "kind", "share"} <= set(row) for row in ledger):
-        raise ConfigError(f"{path}: not a cosim run summary: expected 'ledger' as a list of rows with "
-                          f"component, kind and share")
+        isinstance(row, dict) and {"component", "kind", "share"} <= set(row) for row in ledger
+    ):
+        raise ConfigError(
+            f"{path}: not a cosim run summary: expected 'ledger' as a list of rows with "
+            f"component, kind and share"
+        )
     return summary
 
 
@@ -71,8 +90,10 @@ def read_sweep(path: Path) -> pd.DataFrame:
         raise ConfigError(f"{path}: not a readable CSV table ({detail})") from None
     missing = [c for c in SWEEP_COLUMNS if c not in table.columns]
     if missing:
-        raise ConfigError(f"{path}: not a cosim sweep table: expected columns {', '.join(SWEEP_COLUMNS)}; "
-                          f"missing {', '.join(missing)}")
+        raise ConfigError(
+            f"{path}: not a cosim sweep table: expected columns {', '.join(SWEEP_COLUMNS)}; "
+            f"missing {', '.join(missing)}"
+        )
     return table
 
 
@@ -87,7 +108,9 @@ def shares(run: dict) -> dict[str, float]:
 
 
 def plot_shares(runs, fig):
-    frame = pd.DataFrame([shares(r) for r in runs], index=[Path(r["folder"]).name for r in runs]).fillna(0.0)
+    frame = pd.DataFrame(
+        [shares(r) for r in runs], index=[Path(r["folder"]).name for r in runs]
+    ).fillna(0.0)
     ax = fig.add_subplot(111)
     frame.plot.barh(stacked=True, ax=ax, width=0.7)
     ax.set_xlabel("share of the input energy")
@@ -100,12 +123,25 @@ def comparison_report(folders) -> str:
     parts = ["<h1>Comparison of runs</h1>"]
     if runs:
         metric_names = sorted({k for r in runs for k in r["metrics"]})
-        rows = [(Path(r["folder"]).name, r["scenario"], r["energy_balance"]["input_J"] * 1e3,
-                 r["energy_balance"]["relative_residual"], *[r["metrics"].get(m, "") for m in metric_names])
-                for r in runs]
+        rows = [
+            (
+                Path(r["folder"]).name,
+                r["scenario"],
+                r["energy_balance"]["input_J"] * 1e3,
+                r["energy_balance"]["relative_residual"],
+                *[r["metrics"].get(m, "") for m in metric_names],
+            )
+            for r in runs
+        ]
         header = ["run", "scenario", "input [mJ]", "relative residual", *metric_names]
-        parts += [_table(rows, header, header[2:]), "<h2>Where the energy went</h2>",
-                  _img(figure_png(lambda fig: plot_shares(runs, fig), (10, 1.2 + 0.5 * len(runs))), "shares")]
+        parts += [
+            _table(rows, header, header[2:]),
+            "<h2>Where the energy went</h2>",
+            _img(
+                figure_png(lambda fig: plot_shares(runs, fig), (10, 1.2 + 0.5 * len(runs))),
+                "shares",
+            ),
+        ]
     for sweep in sweeps:
         parts += ["<h2>Sweep</h2>", sweep.to_html(index=False, float_format=lambda v: f"{v:.6g}")]
     parts += ["<h2>Versions</h2>", _table(sorted(versions().items()), ["package", "version"])]

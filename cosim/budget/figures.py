@@ -1,8 +1,8 @@
 """Figures of a run: time series per component, harvested power vs. wheel speed."""
+
 from __future__ import annotations
 
 import numpy as np
-
 
 MAX_POINTS = 20_000
 
@@ -38,7 +38,11 @@ def harvested_power_vs_speed(series, n_bins=20):
 
     Returns (bin centres, mean power, time share of each bin) or None when the
     run did not record the generator's terminal voltage and current and the wheel speed."""
-    need = ("generator.terminal_voltage_V", "generator.terminal_current_A", "wheel.wheel_speed_rad_s")
+    need = (
+        "generator.terminal_voltage_V",
+        "generator.terminal_current_A",
+        "wheel.wheel_speed_rad_s",
+    )
     if not all(c in series for c in need):
         return None
     power = (series[need[0]] * series[need[1]]).to_numpy()

@@ -1,4 +1,5 @@
 """Self-contained ``report.html`` of a run (figures embedded as base64 PNG)."""
+
 from __future__ import annotations
 
 import base64
@@ -78,11 +79,16 @@ def _accuracy(accuracy) -> list[str]:
     """The run's own accuracy check, loud when it found a problem."""
     relative = accuracy["relative_residual"]
     figure = "n/a (no energy moved)" if relative is None else f"{relative:+.2e}"
-    verdict = {"ok": "the energy ledger closes", "warn": "WARNING: the energy ledger does not close well",
-               "fail": "INACCURATE: the energy ledger does not close"}[accuracy["status"]]
+    verdict = {
+        "ok": "the energy ledger closes",
+        "warn": "WARNING: the energy ledger does not close well",
+        "fail": "INACCURATE: the energy ledger does not close",
+    }[accuracy["status"]]
     style = "" if accuracy["status"] == "ok" else ' style="color:#b00020;font-weight:bold"'
-    rows = [f"<h2>Accuracy</h2><p{style}>{html.escape(verdict)}: relative residual {figure} "
-            f"(warn above {accuracy['warn_above']:.1%}, fail above {accuracy['fail_above']:.0%}).</p>"]
+    rows = [
+        f"<h2>Accuracy</h2><p{style}>{html.escape(verdict)}: relative residual {figure} "
+        f"(warn above {accuracy['warn_above']:.1%}, fail above {accuracy['fail_above']:.0%}).</p>"
+    ]
     rows += [f"<p{style}>{html.escape(m)}</p>" for m in accuracy["messages"]]
     return rows
 
@@ -91,37 +97,71 @@ def run_report(result) -> str:
     """The HTML text of one run's report."""
     s, table = result.summary(), result.ledger
     bal = s["energy_balance"]
-    parts = [f"<h1>{html.escape(s['scenario'])}</h1><p>{html.escape(s['description'])}</p>",
-             f"<p>{s['simulated_time_s']:g} s simulated in {s['steps']} macro steps of {s['macro_step_s']:g} s "
-             f"({html.escape(s['algorithm'])}, {html.escape(s['engine'])} engine), wall time "
-             f"{s['wall_time_s']:.2f} s.</p>",
-             *_accuracy(s["accuracy"]),
-             "<h2>Energy budget</h2>",
-             _img(figure_png(lambda fig: plot_sankey(table, fig.add_subplot(111)), (10, 6)), "Sankey diagram"),
-             _table(_balance_rows(bal), ["quantity", "energy [mJ]"], ["energy [mJ]"]),
-             _table([(c, k, m, e * 1e3, sh) for c, k, m, e, sh in table.itertuples(index=False)],
-                    ["component", "kind", "mechanism", "energy [mJ]", "share of input"],
-                    ["energy [mJ]", "share of input"]),
-             "<h2>Metrics</h2>", _table(sorted(s["metrics"].items()), ["metric", "value"], ["value"])]
+    parts = [
+        f"<h1>{html.escape(s['scenario'])}</h1><p>{html.escape(s['description'])}</p>",
+        f"<p>{s['simulated_time_s']:g} s simulated in {s['steps']} macro steps of {s['macro_step_s']:g} s "
+        f"({html.escape(s['algorithm'])}, {html.escape(s['engine'])} engine), wall time "
+        f"{s['wall_time_s']:.2f} s.</p>",
+        *_accuracy(s["accuracy"]),
+        "<h2>Energy budget</h2>",
+        _img(
+            figure_png(lambda fig: plot_sankey(table, fig.add_subplot(111)), (10, 6)),
+            "Sankey diagram",
+        ),
+        _table(_balance_rows(bal), ["quantity", "energy [mJ]"], ["energy [mJ]"]),
+        _table(
+            [(c, k, m, e * 1e3, sh) for c, k, m, e, sh in table.itertuples(index=False)],
+            ["component", "kind", "mechanism", "energy [mJ]", "share of input"],
+            ["energy [mJ]", "share of input"],
+        ),
+        "<h2>Metrics</h2>",
+        _table(sorted(s["metrics"].items()), ["metric", "value"], ["value"]),
+    ]
     columns = list(result.series.columns)
     if columns:
-        parts += ["<h2>Time series</h2>",
-                  _img(figure_png(lambda fig: plot_series(result.series, columns, fig, result.recording.minimum,
-                                                          result.recording.maximum), (9, 1.6 * len(columns))),
-                       "time series")]
+        parts += [
+            "<h2>Time series</h2>",
+            _img(
+                figure_png(
+                    lambda fig: plot_series(
+                        result.series,
+                        columns,
+                        fig,
+                        result.recording.minimum,
+                        result.recording.maximum,
+                    ),
+                    (9, 1.6 * len(columns)),
+                ),
+                "time series",
+            ),
+        ]
     if harvested_power_vs_speed(result.series) is not None:
-        parts += ["<h2>Harvest by wheel speed</h2><p>The energy delivered while the wheel turned at each speed "
-                  "(not a steady-state characteristic: a transient run harvests from its speed changes).</p>",
-                  _img(figure_png(lambda f: plot_power_vs_speed(result.series, f.add_subplot(111)), (7, 3.5)),
-                       "harvested energy by wheel speed")]
-    parts += ["<h2>Parameters</h2>",
-              _table(result.parameters, ["component", "parameter", "value", "unit", "description / source"],
-                     ["value"]),
-              "<h2>Versions</h2>", _table(sorted(versions().items()), ["package", "version"])]
+        parts += [
+            "<h2>Harvest by wheel speed</h2><p>The energy delivered while the wheel turned at each speed "
+            "(not a steady-state characteristic: a transient run harvests from its speed changes).</p>",
+            _img(
+                figure_png(
+                    lambda f: plot_power_vs_speed(result.series, f.add_subplot(111)), (7, 3.5)
+                ),
+                "harvested energy by wheel speed",
+            ),
+        ]
+    parts += [
+        "<h2>Parameters</h2>",
+        _table(
+            result.parameters,
+            ["component", "parameter", "value", "unit", "description / source"],
+            ["value"],
+        ),
+        "<h2>Versions</h2>",
+        _table(sorted(versions().items()), ["package", "version"]),
+    ]
     return page(s["scenario"], parts)
 
 
 def page(title, parts) -> str:
-    return (f"<!DOCTYPE html><html><head><meta charset='utf-8'><meta name='generator' content='cosim'>"
-            f"<title>{html.escape(title)}</title>"
-            f"<style>{STYLE}</style></head><body>{''.join(parts)}</body></html>")
+    return (
+        f"<!DOCTYPE html><html><head><meta charset='utf-8'><meta name='generator' content='cosim'>"
+        f"<title>{html.escape(title)}</title>"
+        f"<style>{STYLE}</style></head><body>{''.join(parts)}</body></html>"
+    )

@@ -6,6 +6,7 @@ coupling error and the residual.  Flows below ``min_share`` of the input are
 gathered into "other" so the labels stay readable; negative terms (energy
 released from storage, coupling that created energy) enter as inflows.
 """
+
 from __future__ import annotations
 
 from matplotlib.sankey import Sankey
@@ -25,7 +26,7 @@ def sankey_flows(table, min_share=0.02):
         labels.append(f"{c}: {kind} {m}".replace(": delivered", ": delivered to").strip(": "))
         flows.append(-e)
     if other:
-        labels.append("other (< {:.0%} each)".format(min_share))
+        labels.append(f"other (< {min_share:.0%} each)")
         flows.append(-other)
     return labels, flows
 
@@ -46,12 +47,20 @@ def plot_sankey(table, ax, unit_scale=1e3, unit="mJ"):
             stagger[side] += 1
             side = -side
     sankey = Sankey(ax=ax, scale=1.0 / total, unit=None, gap=0.6, offset=0.45, margin=0.9)
-    sankey.add(flows=flows, labels=[f"{lab}\n{abs(f) * unit_scale:.3g} {unit}" for lab, f in zip(labels, flows)],
-               orientations=orientations, pathlengths=lengths, trunklength=2.0,
-               facecolor="#8fb8de", edgecolor="#3a6b96")
+    sankey.add(
+        flows=flows,
+        labels=[f"{lab}\n{abs(f) * unit_scale:.3g} {unit}" for lab, f in zip(labels, flows)],
+        orientations=orientations,
+        pathlengths=lengths,
+        trunklength=2.0,
+        facecolor="#8fb8de",
+        edgecolor="#3a6b96",
+    )
     for text in sankey.finish()[0].texts:
         text.set_fontsize(9)
-        text.set_bbox({"facecolor": "white", "alpha": 0.85, "edgecolor": "none", "pad": 1.5})  # readable over arrows
+        text.set_bbox(
+            {"facecolor": "white", "alpha": 0.85, "edgecolor": "none", "pad": 1.5}
+        )  # readable over arrows
     ax.set_aspect("equal", adjustable="box")
     ax.axis("off")
     ax.axis("off")

@@ -1,4 +1,5 @@
 """Subcommands of ``tpms-cosim``; each module has ``register(subparsers)``."""
+
 from . import budget, export, profile, report, run, sweep
 
 SUBCOMMANDS = [run, report, profile, export, sweep, budget]

@@ -1,5 +1,6 @@
 """``tpms-cosim budget SCENARIO --profile P1 --profile P2 ... [--repeat N]``: does
 the node stay alive across a sequence of drives and parking times?"""
+
 from __future__ import annotations
 
 import json
@@ -7,17 +8,40 @@ import sys
 from pathlib import Path
 
 from .. import scenario as scenarios
-from .common import (add_accuracy_option, add_engine_options, add_profile_reader_options, check_output_folder,
-                     profile_options, progress_bar, with_engine_options, write_atomically)
+from .common import (
+    add_accuracy_option,
+    add_engine_options,
+    add_profile_reader_options,
+    check_output_folder,
+    profile_options,
+    progress_bar,
+    with_engine_options,
+    write_atomically,
+)
 
 
 def register(sub):
-    cmd = sub.add_parser("budget", help="chain driving profiles and parking times and follow the storage")
-    cmd.add_argument("scenario", help="scenario TOML file or built-in name (with a wheel named 'wheel')")
-    cmd.add_argument("--profile", action="append", required=True, metavar="FILE|CYCLE|park:SECONDS",
-                     help="a driving profile, or park:SECONDS standing still; repeat the option to chain")
+    cmd = sub.add_parser(
+        "budget", help="chain driving profiles and parking times and follow the storage"
+    )
+    cmd.add_argument(
+        "scenario", help="scenario TOML file or built-in name (with a wheel named 'wheel')"
+    )
+    cmd.add_argument(
+        "--profile",
+        action="append",
+        required=True,
+        metavar="FILE|CYCLE|park:SECONDS",
+        help="a driving profile, or park:SECONDS standing still; repeat the option to chain",
+    )
     cmd.add_argument("--repeat", type=int, default=1, help="repeat the whole sequence N times")
-    cmd.add_argument("--park-step", type=float, default=1.0, metavar="SECONDS", help="macro step while parked [s]")
+    cmd.add_argument(
+        "--park-step",
+        type=float,
+        default=1.0,
+        metavar="SECONDS",
+        help="macro step while parked [s]",
+    )
     cmd.add_argument("--out", type=Path, help="output folder (default ./results/<scenario>_budget)")
     add_engine_options(cmd)
     add_accuracy_option(cmd)
@@ -33,14 +57,35 @@ def command(args) -> int:
     phases = parse_phases(args.profile, args.repeat)
     out = args.out or Path("results") / f"{scenario.name}_budget"
     check_output_folder(out)
-    table, series = run_budget(scenario, phases, park_step_s=args.park_step, options=profile_options(args),
-                               progress=lambda label: progress_bar(label, "step"))
+    table, series = run_budget(
+        scenario,
+        phases,
+        park_step_s=args.park_step,
+        options=profile_options(args),
+        progress=lambda label: progress_bar(label, "step"),
+    )
     check_phases(table, args)
     verdict = budget_verdict(table, series)
     write_atomically(out, lambda folder: _write(folder, table, series, verdict))
-    print(table[[c for c in ("phase", "kind", "profile", "duration_s", "harvested_electrical_J",
-                             "tpms_frames_due", "tpms_frames_sent", "tpms_brownout_s",
-                             "storage_final_voltage_V") if c in table]].to_string(index=False))
+    print(
+        table[
+            [
+                c
+                for c in (
+                    "phase",
+                    "kind",
+                    "profile",
+                    "duration_s",
+                    "harvested_electrical_J",
+                    "tpms_frames_due",
+                    "tpms_frames_sent",
+                    "tpms_brownout_s",
+                    "storage_final_voltage_V",
+                )
+                if c in table
+            ]
+        ].to_string(index=False)
+    )
     print(json.dumps(verdict, indent=1))
     print(f"results written to {out}")
     return 0
@@ -53,33 +98,51 @@ def check_phases(table, args):
 
     for row in table.itertuples(index=False):
         if row.accuracy == "fail" and not args.accept_inaccurate:
-            raise InaccurateError(f"budget phase {row.phase} ({row.profile}) is INACCURATE, results not written: "
-                                  f"{row.accuracy_message} (or --accept-inaccurate to write them anyway)")
+            raise InaccurateError(
+                f"budget phase {row.phase} ({row.profile}) is INACCURATE, results not written: "
+                f"{row.accuracy_message} (or --accept-inaccurate to write them anyway)"
+            )
         if row.accuracy != "ok":
-            print(f"tpms-cosim: WARNING: budget phase {row.phase} ({row.profile}): {row.accuracy_message}",
-                  file=sys.stderr)
+            print(
+                f"tpms-cosim: WARNING: budget phase {row.phase} ({row.profile}): {row.accuracy_message}",
+                file=sys.stderr,
+            )
 
 
 def budget_verdict(table, series) -> dict:
     """Alive across the sequence: no brown-out time accumulated in any phase."""
     last = table.iloc[-1]
     voltage = next((c for c in series.columns if c.endswith("storage.voltage_V")), None)
-    verdict = {"phases": len(table), "simulated_time_s": float(table.duration_s.sum()),
-               "harvested_electrical_J": float(table.get("harvested_electrical_J", 0.0 * table.duration_s).sum())}
+    verdict = {
+        "phases": len(table),
+        "simulated_time_s": float(table.duration_s.sum()),
+        "harvested_electrical_J": float(
+            table.get("harvested_electrical_J", 0.0 * table.duration_s).sum()
+        ),
+    }
     if "tpms_brownout_s" in table:
-        verdict.update(node_alive=bool(float(last["tpms_brownout_s"]) == 0.0),
-                       tpms_brownout_s=float(last["tpms_brownout_s"]), tpms_frames_due=int(last["tpms_frames_due"]),
-                       tpms_frames_sent=int(last["tpms_frames_sent"]))
+        verdict.update(
+            node_alive=bool(float(last["tpms_brownout_s"]) == 0.0),
+            tpms_brownout_s=float(last["tpms_brownout_s"]),
+            tpms_frames_due=int(last["tpms_frames_due"]),
+            tpms_frames_sent=int(last["tpms_frames_sent"]),
+        )
     if voltage:
-        verdict.update(storage_voltage_start_V=float(series[voltage].iloc[0]),
-                       storage_voltage_min_V=float(table["storage_min_voltage_V"].min()
-                                                   if "storage_min_voltage_V" in table else series[voltage].min()),
-                       storage_voltage_end_V=float(series[voltage].iloc[-1]))
+        verdict.update(
+            storage_voltage_start_V=float(series[voltage].iloc[0]),
+            storage_voltage_min_V=float(
+                table["storage_min_voltage_V"].min()
+                if "storage_min_voltage_V" in table
+                else series[voltage].min()
+            ),
+            storage_voltage_end_V=float(series[voltage].iloc[-1]),
+        )
     return verdict
 
 
 def _write(folder, table, series, verdict):
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 

@@ -1,4 +1,5 @@
 """Helpers shared by the subcommands."""
+
 from __future__ import annotations
 
 import contextlib
@@ -25,19 +26,28 @@ def parse_set(items) -> dict[str, float]:
         except ValueError:
             raise ConfigError(f"--set {item!r}: value {value!r} is not a number") from None
         if math.isnan(number):
-            raise ConfigError(f"--set {item!r}: value {value!r} is not a number (inf is allowed where it means "
-                              f"something, e.g. an open circuit)")
+            raise ConfigError(
+                f"--set {item!r}: value {value!r} is not a number (inf is allowed where it means "
+                f"something, e.g. an open circuit)"
+            )
         out[key.strip()] = number
     return out
 
 
 def add_engine_options(parser):
     """``--engine`` and ``--record-interval``, shared by the commands that simulate."""
-    parser.add_argument("--engine", choices=("auto", "compiled", "python"),
-                        help="compiled loop or Python master (default auto: compiled when every "
-                             "component has a kernel)")
-    parser.add_argument("--record-interval", type=float, metavar="SECONDS",
-                        help="time between recorded rows [s] (default: at most ~100 000 rows per run)")
+    parser.add_argument(
+        "--engine",
+        choices=("auto", "compiled", "python"),
+        help="compiled loop or Python master (default auto: compiled when every "
+        "component has a kernel)",
+    )
+    parser.add_argument(
+        "--record-interval",
+        type=float,
+        metavar="SECONDS",
+        help="time between recorded rows [s] (default: at most ~100 000 rows per run)",
+    )
 
 
 READER_OPTIONS = ("time_column", "lat_column", "lon_column", "speed_column", "speed_unit")
@@ -45,12 +55,20 @@ READER_OPTIONS = ("time_column", "lat_column", "lon_column", "speed_column", "sp
 
 def add_profile_reader_options(parser):
     """How ``--profile`` is read: the CSV reader's columns and unit, the format, cleaning thresholds."""
-    parser.add_argument("--format", choices=("gpx", "nmea", "csv", "json"), help="trace format (default: sniffed)")
+    parser.add_argument(
+        "--format", choices=("gpx", "nmea", "csv", "json"), help="trace format (default: sniffed)"
+    )
     for option in READER_OPTIONS:
-        parser.add_argument("--" + option.replace("_", "-"), help=f"CSV trace: {option.replace('_', ' ')}")
-    parser.add_argument("--clean", action="append", metavar="PARAM=VALUE",
-                        help="cleaning threshold of the trace (cosim.profiles.clean.CleanParams field; "
-                             "smooth_hz=none: no smoothing)")
+        parser.add_argument(
+            "--" + option.replace("_", "-"), help=f"CSV trace: {option.replace('_', ' ')}"
+        )
+    parser.add_argument(
+        "--clean",
+        action="append",
+        metavar="PARAM=VALUE",
+        help="cleaning threshold of the trace (cosim.profiles.clean.CleanParams field; "
+        "smooth_hz=none: no smoothing)",
+    )
 
 
 def profile_options(args) -> str:
@@ -58,7 +76,9 @@ def profile_options(args) -> str:
     (checked now: a bad one is named before anything runs)."""
     from ..profiles import parse_options
 
-    items = [f"{k}={getattr(args, k)}" for k in READER_OPTIONS if getattr(args, k, None) is not None]
+    items = [
+        f"{k}={getattr(args, k)}" for k in READER_OPTIONS if getattr(args, k, None) is not None
+    ]
     items += [f"format={args.format}"] if getattr(args, "format", None) else []
     for item in getattr(args, "clean", None) or []:
         if ";" in item:
@@ -73,8 +93,11 @@ def profile_options(args) -> str:
 
 
 def add_accuracy_option(parser):
-    parser.add_argument("--accept-inaccurate", action="store_true",
-                        help="write results even when the run's energy residual exceeds 5 %% (exit 0)")
+    parser.add_argument(
+        "--accept-inaccurate",
+        action="store_true",
+        help="write results even when the run's energy residual exceeds 5 %% (exit 0)",
+    )
 
 
 def check_accuracy(results, args, what: str = "run"):
@@ -86,8 +109,10 @@ def check_accuracy(results, args, what: str = "run"):
     for result in results:
         accuracy = result.accuracy
         if accuracy.status == "fail" and not accepted:
-            raise InaccurateError(f"{what} is INACCURATE, results not written: {accuracy.messages[0]} "
-                                  f"(or --accept-inaccurate to write them anyway)")
+            raise InaccurateError(
+                f"{what} is INACCURATE, results not written: {accuracy.messages[0]} "
+                f"(or --accept-inaccurate to write them anyway)"
+            )
         for message in accuracy.messages:
             state = " is INACCURATE (accepted)" if accuracy.status == "fail" else ""
             print(f"tpms-cosim: WARNING: {what}{state}: {message}", file=sys.stderr)
@@ -119,10 +144,14 @@ def check_output_folder(out: Path, option: str = "--out"):
     replace (anything but a folder cosim wrote, with nothing added since) or cannot write."""
     if out.exists() or out.is_symlink():
         if not out.is_dir() or out.is_symlink():
-            raise ConfigError(f"{option} {out}: exists and is not a folder; give a new folder for the results")
+            raise ConfigError(
+                f"{option} {out}: exists and is not a folder; give a new folder for the results"
+            )
         if not is_results_folder(out):
-            raise ConfigError(f"{option} {out}: the folder exists and is not a cosim results folder (no {MANIFEST}, "
-                              f"or files cosim did not write); give a new folder, cosim never replaces other files")
+            raise ConfigError(
+                f"{option} {out}: the folder exists and is not a cosim results folder (no {MANIFEST}, "
+                f"or files cosim did not write); give a new folder, cosim never replaces other files"
+            )
     _check_writable_parent(out, option)
 
 
@@ -133,8 +162,10 @@ def check_output_file(path: Path, option: str = "--out"):
             raise ConfigError(f"{option} {path}: exists and is not a regular file")
         with open(path, "rb") as handle:
             if FILE_MARKER not in handle.read(4096):
-                raise ConfigError(f"{option} {path}: the file exists and was not written by cosim; "
-                                  f"give a new file name, cosim never overwrites other files")
+                raise ConfigError(
+                    f"{option} {path}: the file exists and was not written by cosim; "
+                    f"give a new file name, cosim never overwrites other files"
+                )
     _check_writable_parent(path, option)
 
 
@@ -211,7 +242,9 @@ def progress_bar(label: str, unit: str):
     from tqdm import tqdm
 
     with tqdm(desc=label, unit=unit, unit_scale=True, mininterval=1.0, leave=False) as bar:
+
         def progress(done, total):
             bar.total = total
             bar.update(done - bar.n)
+
         yield progress

@@ -1,5 +1,6 @@
 """``tpms-cosim export-fmu NAME|TYPE|--all [--fmi 3|2] [--out DIR]`` and
 ``tpms-cosim export-ssp SCENARIO [--fmi 3|2] --out system.ssp``."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -9,19 +10,38 @@ from ..errors import ConfigError
 
 
 def register(sub):
-    fmu = sub.add_parser("export-fmu", help="build co-simulation FMUs of components (FMI 3.0 or 2.0)")
-    fmu.add_argument("names", nargs="*", metavar="NAME",
-                     help="component(s) of cosim.export.fmu.COMPONENTS, or block types as a scenario "
-                          "spells them ('electrical.pmic:HarvestingPMIC', 'my_load.py:MyLoad')")
-    fmu.add_argument("--all", action="store_true", help="every component of cosim.export.fmu.COMPONENTS")
+    fmu = sub.add_parser(
+        "export-fmu", help="build co-simulation FMUs of components (FMI 3.0 or 2.0)"
+    )
+    fmu.add_argument(
+        "names",
+        nargs="*",
+        metavar="NAME",
+        help="component(s) of cosim.export.fmu.COMPONENTS, or block types as a scenario "
+        "spells them ('electrical.pmic:HarvestingPMIC', 'my_load.py:MyLoad')",
+    )
+    fmu.add_argument(
+        "--all", action="store_true", help="every component of cosim.export.fmu.COMPONENTS"
+    )
     fmu.add_argument("--fmi", type=int, choices=(2, 3), default=3, help="FMI version (default 3)")
-    fmu.add_argument("--out", type=Path, default=Path("fmus/build"),
-                     help="output folder; the FMUs go to OUT/fmi<version>/<Class>.fmu (default fmus/build)")
+    fmu.add_argument(
+        "--out",
+        type=Path,
+        default=Path("fmus/build"),
+        help="output folder; the FMUs go to OUT/fmi<version>/<Class>.fmu (default fmus/build)",
+    )
     fmu.set_defaults(func=export_fmu)
-    ssp = sub.add_parser("export-ssp", help="write a scenario as an SSP 1.0 archive with its components as FMUs")
+    ssp = sub.add_parser(
+        "export-ssp", help="write a scenario as an SSP 1.0 archive with its components as FMUs"
+    )
     ssp.add_argument("scenario", help="scenario TOML file or built-in name")
-    ssp.add_argument("--fmi", type=int, choices=(2, 3), default=3,
-                     help="FMI version of the FMUs inside (default 3; libcosim needs 2)")
+    ssp.add_argument(
+        "--fmi",
+        type=int,
+        choices=(2, 3),
+        default=3,
+        help="FMI version of the FMUs inside (default 3; libcosim needs 2)",
+    )
     ssp.add_argument("--out", type=Path, required=True, help="the .ssp file to write")
     ssp.set_defaults(func=export_ssp)
 
@@ -36,7 +56,10 @@ def export_fmu(args) -> int:
         path = build_fmu(block_class, args.out / f"fmi{args.fmi}", fmi_version=args.fmi)
         found = validate_fmu(str(path))
         problems += len(found)
-        print(f"{name:12s} FMI {args.fmi}.0  {path}  " + ("valid" if not found else "INVALID: " + "; ".join(found)))
+        print(
+            f"{name:12s} FMI {args.fmi}.0  {path}  "
+            + ("valid" if not found else "INVALID: " + "; ".join(found))
+        )
     return 1 if problems else 0
 
 
@@ -44,16 +67,22 @@ def selected_components(names, everything: bool, components) -> dict:
     """The blocks asked for (name -> class): ``--all``, or known component names and
     block types (``module:Class`` as in a scenario, resolved from the current folder)."""
     if everything == bool(names):
-        raise ConfigError("export-fmu needs component names or --all (not both); "
-                          f"components: {', '.join(components)}")
+        raise ConfigError(
+            "export-fmu needs component names or --all (not both); "
+            f"components: {', '.join(components)}"
+        )
     unknown = [n for n in names if n not in components and ":" not in n]
     if unknown:
-        raise ConfigError(f"unknown component(s) {', '.join(unknown)}; valid: {', '.join(components)} "
-                          "or a block type such as 'electrical.pmic:HarvestingPMIC'")
+        raise ConfigError(
+            f"unknown component(s) {', '.join(unknown)}; valid: {', '.join(components)} "
+            "or a block type such as 'electrical.pmic:HarvestingPMIC'"
+        )
     if everything:
         return dict(components)
-    return {n: components[n] if n in components else scenarios.resolve_class(n, Path.cwd())
-            for n in dict.fromkeys(names)}
+    return {
+        n: components[n] if n in components else scenarios.resolve_class(n, Path.cwd())
+        for n in dict.fromkeys(names)
+    }
 
 
 def export_ssp(args) -> int:
@@ -63,6 +92,8 @@ def export_ssp(args) -> int:
         raise ConfigError(f"--out {args.out}: an SSP archive must end in .ssp")
     scenario = scenarios.load(args.scenario)
     write_ssp(scenario, args.out, fmi_version=args.fmi)
-    print(f"{args.out}: scenario {scenario.name!r}, {len(scenario.components)} components as FMI {args.fmi}.0 FMUs "
-          f"({', '.join(scenario.components)})")
+    print(
+        f"{args.out}: scenario {scenario.name!r}, {len(scenario.components)} components as FMI {args.fmi}.0 FMUs "
+        f"({', '.join(scenario.components)})"
+    )
     return 0

@@ -6,6 +6,7 @@ the default vehicle along it with the drive loop
 the trace's statistics and the loop's tracking error; ``--json`` prints them
 as one JSON object, ``--plot`` draws raw, cleaned and driven speed.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -24,14 +25,24 @@ STATISTICS = ("duration_s", "distance_km", "max_speed_kmh", "stops", "time_stopp
 
 def register(sub):
     cmd = sub.add_parser("profile", help="clean a GPS trace or standard cycle and report on it")
-    cmd.add_argument("profile", metavar="FILE_OR_CYCLE", help="trace file (GPX, NMEA, CSV, JSON) or cycle name")
+    cmd.add_argument(
+        "profile", metavar="FILE_OR_CYCLE", help="trace file (GPX, NMEA, CSV, JSON) or cycle name"
+    )
     cmd.add_argument("--json", action="store_true", help="print one JSON object")
-    cmd.add_argument("--plot", type=Path, metavar="IMAGE", help="plot raw vs cleaned speed to this file")
-    cmd.add_argument("--format", choices=("gpx", "nmea", "csv", "json"), help="trace format (default: sniffed)")
+    cmd.add_argument(
+        "--plot", type=Path, metavar="IMAGE", help="plot raw vs cleaned speed to this file"
+    )
+    cmd.add_argument(
+        "--format", choices=("gpx", "nmea", "csv", "json"), help="trace format (default: sniffed)"
+    )
     for option in COLUMN_OPTIONS:
         cmd.add_argument("--" + option.replace("_", "-"), help=f"CSV: {option.replace('_', ' ')}")
-    cmd.add_argument("--clean", action="append", metavar="PARAM=VALUE",
-                     help="cleaning threshold (cosim.profiles.clean.CleanParams field; smooth_hz=none: no smoothing)")
+    cmd.add_argument(
+        "--clean",
+        action="append",
+        metavar="PARAM=VALUE",
+        help="cleaning threshold (cosim.profiles.clean.CleanParams field; smooth_hz=none: no smoothing)",
+    )
     cmd.set_defaults(func=command)
 
 
@@ -64,7 +75,9 @@ def parse_clean(items) -> dict:
         key, eq, value = item.partition("=")
         key = key.strip()
         if not eq or key not in types:
-            raise ConfigError(f"--clean {item!r}: expected PARAM=VALUE with PARAM one of {', '.join(types)}")
+            raise ConfigError(
+                f"--clean {item!r}: expected PARAM=VALUE with PARAM one of {', '.join(types)}"
+            )
         if value.strip().lower() == "none" and "None" in types[key]:
             out[key] = None
             continue
@@ -78,34 +91,46 @@ def parse_clean(items) -> dict:
 def summarise(profile, loop, response) -> dict:
     """The report: statistics, cleaning counts, and the drive loop's tracking and design."""
     error_kmh = (response.speed_m_s - response.reference_m_s) * KMH
-    drive = {"speed_tracking_rms_kmh": response.tracking_rms_m_s() * KMH,
-             "max_tracking_error_kmh": float(np.max(np.abs(error_kmh))),
-             "max_accel_m_s2": float(response.accel_m_s2.max()),
-             "max_decel_m_s2": float(-response.accel_m_s2.min()), **loop.figures}
+    drive = {
+        "speed_tracking_rms_kmh": response.tracking_rms_m_s() * KMH,
+        "max_tracking_error_kmh": float(np.max(np.abs(error_kmh))),
+        "max_accel_m_s2": float(response.accel_m_s2.max()),
+        "max_decel_m_s2": float(-response.accel_m_s2.min()),
+        **loop.figures,
+    }
     return {**profile.report, "drive_loop": drive}
 
 
 def text_report(summary: dict) -> str:
-    lines = [f"{summary['source']} ({summary['kind']}, speed from {summary['speed_source']}"
-             + (f", starts {summary['start_utc']}" if summary.get("start_utc") else "") + ")",
-             f"  duration {summary['duration_s']:.0f} s, distance {summary['distance_km']:.3f} km, "
-             f"max speed {summary['max_speed_kmh']:.1f} km/h, {summary['stops']} stops, "
-             f"{summary['time_stopped_s']:.0f} s stopped", "  cleaning:"]
+    lines = [
+        f"{summary['source']} ({summary['kind']}, speed from {summary['speed_source']}"
+        + (f", starts {summary['start_utc']}" if summary.get("start_utc") else "")
+        + ")",
+        f"  duration {summary['duration_s']:.0f} s, distance {summary['distance_km']:.3f} km, "
+        f"max speed {summary['max_speed_kmh']:.1f} km/h, {summary['stops']} stops, "
+        f"{summary['time_stopped_s']:.0f} s stopped",
+        "  cleaning:",
+    ]
     lines += [f"    {rule:<24}{count:>8}" for rule, count in summary["cleaning"].items()]
     if any(summary["reader"].values()):
-        lines.append("  reader skipped: " + ", ".join(f"{k} {v}" for k, v in summary["reader"].items() if v))
+        lines.append(
+            "  reader skipped: " + ", ".join(f"{k} {v}" for k, v in summary["reader"].items() if v)
+        )
     drive = summary["drive_loop"]
-    lines += [f"  smoothing: {summary['smoothing']['filter']}, delay {summary['smoothing']['delay_s']:g} s",
-              f"  drive loop: tracking RMS {drive['speed_tracking_rms_kmh']:.3f} km/h, "
-              f"max {drive['max_tracking_error_kmh']:.2f} km/h; bandwidth {drive['bandwidth_rad_s']:.3f} rad/s, "
-              f"phase margin {drive['phase_margin_deg']:.1f} deg, discrete gain margin "
-              f"{drive['discrete_gain_margin_db']:.1f} dB"]
+    lines += [
+        f"  smoothing: {summary['smoothing']['filter']}, delay {summary['smoothing']['delay_s']:g} s",
+        f"  drive loop: tracking RMS {drive['speed_tracking_rms_kmh']:.3f} km/h, "
+        f"max {drive['max_tracking_error_kmh']:.2f} km/h; bandwidth {drive['bandwidth_rad_s']:.3f} rad/s, "
+        f"phase margin {drive['phase_margin_deg']:.1f} deg, discrete gain margin "
+        f"{drive['discrete_gain_margin_db']:.1f} dB",
+    ]
     return "\n".join(lines)
 
 
 def write_plot(profile, response, path: Path):
     """Raw, cleaned and driven speed [km/h] against time, written atomically."""
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
@@ -115,12 +140,20 @@ def write_plot(profile, response, path: Path):
     ax.plot(profile.time_s, profile.speed_m_s * KMH, lw=1.2, label="cleaned")
     ax.plot(response.time_s, response.speed_m_s * KMH, lw=0.8, ls="--", label="drive loop")
     above = int(np.sum(profile.raw_speed_m_s * KMH > top))
-    ax.set(xlabel="time [s]", ylabel="speed [km/h]", ylim=(0, top),
-           title=f"{Path(profile.source).name}" + (f" ({above} raw samples above the axis)" if above else ""))
+    ax.set(
+        xlabel="time [s]",
+        ylabel="speed [km/h]",
+        ylim=(0, top),
+        title=f"{Path(profile.source).name}"
+        + (f" ({above} raw samples above the axis)" if above else ""),
+    )
     ax.legend(loc="upper right")
     fig.tight_layout()
     try:
-        write_file_atomically(path, lambda tmp: fig.savefig(tmp, format="png", metadata={"Software": "cosim"}),
-                              "--plot")
+        write_file_atomically(
+            path,
+            lambda tmp: fig.savefig(tmp, format="png", metadata={"Software": "cosim"}),
+            "--plot",
+        )
     finally:
         plt.close(fig)

@@ -1,4 +1,5 @@
 """``tpms-cosim report DIR [DIR ...] [--out FILE]``: a comparison report of finished runs."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -8,8 +9,12 @@ from .common import check_output_file, write_file_atomically
 
 def register(sub):
     cmd = sub.add_parser("report", help="compare finished runs or sweep folders in one HTML report")
-    cmd.add_argument("folders", nargs="+", type=Path, help="run folders (summary.json) or sweep folders")
-    cmd.add_argument("--out", type=Path, default=Path("results/comparison.html"), help="HTML file to write")
+    cmd.add_argument(
+        "folders", nargs="+", type=Path, help="run folders (summary.json) or sweep folders"
+    )
+    cmd.add_argument(
+        "--out", type=Path, default=Path("results/comparison.html"), help="HTML file to write"
+    )
     cmd.set_defaults(func=command)
 
 

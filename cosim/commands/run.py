@@ -1,5 +1,6 @@
 """``tpms-cosim run [SCENARIO] [--out DIR] [--set C.P=V ...] [--step S] [--algorithm A] [--profile P]
 [--as-fmu NAME,...|all]``; SCENARIO may also be an SSP archive (``system.ssp``)."""
+
 from __future__ import annotations
 
 import contextlib
@@ -11,23 +12,45 @@ from pathlib import Path
 from .. import scenario as scenarios
 from ..errors import ConfigError
 from ..master import ALGORITHMS
-from .common import (add_accuracy_option, add_engine_options, add_profile_reader_options, check_accuracy,
-                     check_output_folder, parse_set, profile_options, progress_bar, with_engine_options,
-                     write_atomically)
+from .common import (
+    add_accuracy_option,
+    add_engine_options,
+    add_profile_reader_options,
+    check_accuracy,
+    check_output_folder,
+    parse_set,
+    profile_options,
+    progress_bar,
+    with_engine_options,
+    write_atomically,
+)
 
 
 def register(sub):
     run = sub.add_parser("run", help="run a scenario (default: the built-in thesis transient)")
     run.add_argument("scenario", nargs="?", help="scenario TOML file or built-in name")
     run.add_argument("--out", type=Path, help="output folder (default ./results/<scenario>)")
-    run.add_argument("--set", action="append", metavar="COMPONENT.PARAM=VALUE", help="override a parameter")
+    run.add_argument(
+        "--set", action="append", metavar="COMPONENT.PARAM=VALUE", help="override a parameter"
+    )
     run.add_argument("--step", type=float, metavar="SECONDS", help="macro step [s]")
-    run.add_argument("--duration", type=float, metavar="SECONDS", help="simulated time [s] (default: the scenario's)")
+    run.add_argument(
+        "--duration",
+        type=float,
+        metavar="SECONDS",
+        help="simulated time [s] (default: the scenario's)",
+    )
     run.add_argument("--algorithm", choices=ALGORITHMS, help="coupling algorithm")
-    run.add_argument("--profile", metavar="FILE_OR_CYCLE",
-                     help="drive the scenario's wheel along a GPS trace or standard cycle (duration: the profile's)")
-    run.add_argument("--as-fmu", metavar="NAME,...|all",
-                     help="run these components (or all) as FMI 3.0 FMUs built from the same classes")
+    run.add_argument(
+        "--profile",
+        metavar="FILE_OR_CYCLE",
+        help="drive the scenario's wheel along a GPS trace or standard cycle (duration: the profile's)",
+    )
+    run.add_argument(
+        "--as-fmu",
+        metavar="NAME,...|all",
+        help="run these components (or all) as FMI 3.0 FMUs built from the same classes",
+    )
     add_engine_options(run)
     add_profile_reader_options(run)
     add_accuracy_option(run)
@@ -35,7 +58,9 @@ def register(sub):
 
 
 def command(args) -> int:
-    with contextlib.ExitStack() as stack:  # the temporary folders of an SSP's and of --as-fmu's FMUs
+    with (
+        contextlib.ExitStack() as stack
+    ):  # the temporary folders of an SSP's and of --as-fmu's FMUs
         return _command(args, stack)
 
 
@@ -72,6 +97,7 @@ def load_scenario(ref, stack):
     """A scenario file or built-in name, or an SSP archive extracted into a temporary folder."""
     if ref is not None and ref.endswith(".ssp"):
         from ..export.ssp import open_ssp
+
         return stack.enter_context(open_ssp(ref))
     return scenarios.load(ref)
 
@@ -81,7 +107,9 @@ def as_fmus(scenario, spec: str, stack):
     names = "all" if spec.strip() == "all" else [n.strip() for n in spec.split(",") if n.strip()]
     unknown = [n for n in names if n not in scenario.components] if names != "all" else []
     if unknown or not names:
-        raise ConfigError(f"--as-fmu {spec!r}: unknown component(s) {', '.join(unknown) or '(none given)'}; "
-                          f"components: {', '.join(scenario.components)}")
+        raise ConfigError(
+            f"--as-fmu {spec!r}: unknown component(s) {', '.join(unknown) or '(none given)'}; "
+            f"components: {', '.join(scenario.components)}"
+        )
     folder = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="cosim_as_fmu_")))
     return scenario.with_fmus(names, folder)

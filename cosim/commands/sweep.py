@@ -6,6 +6,7 @@ Rows are kept as they finish in ``OUT.partial.jsonl`` next to the output folder
 runs only the missing points.  Exit 3 when every point failed: ``sweep.csv``
 holds the rows with their errors (no plot), stderr counts the reasons.
 """
+
 from __future__ import annotations
 
 import os
@@ -15,27 +16,56 @@ from pathlib import Path
 
 from .. import scenario as scenarios
 from ..errors import ConfigError
-from .common import add_engine_options, check_output_folder, parse_set, write_atomically, with_engine_options
+from .common import (
+    add_engine_options,
+    check_output_folder,
+    parse_set,
+    with_engine_options,
+    write_atomically,
+)
 
 
 def register(sub):
     sweep = sub.add_parser("sweep", help="run a scenario over a grid of parameters on Dask")
     sweep.add_argument("scenario", help="scenario TOML file or built-in name")
-    sweep.add_argument("--vary", action="append", required=True, metavar="COMPONENT.PARAM=V1,V2,...|START:STOP:N",
-                       help="a varied parameter (repeat for a cartesian product)")
-    sweep.add_argument("--set", action="append", metavar="COMPONENT.PARAM=VALUE", help="a fixed override")
-    sweep.add_argument("--out", type=Path, help="output folder (default ./results/sweep_<scenario>)")
-    sweep.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
-                       help="worker processes of the local Dask cluster (default: the cores)")
-    sweep.add_argument("--batch", type=int, default=1, metavar="N",
-                       help="points stepped together per task as one NumPy batch (default 1); "
-                            "large batches cost little more than one run")
-    sweep.add_argument("--scheduler", metavar="ADDRESS", help="use the Dask scheduler at ADDRESS instead")
+    sweep.add_argument(
+        "--vary",
+        action="append",
+        required=True,
+        metavar="COMPONENT.PARAM=V1,V2,...|START:STOP:N",
+        help="a varied parameter (repeat for a cartesian product)",
+    )
+    sweep.add_argument(
+        "--set", action="append", metavar="COMPONENT.PARAM=VALUE", help="a fixed override"
+    )
+    sweep.add_argument(
+        "--out", type=Path, help="output folder (default ./results/sweep_<scenario>)"
+    )
+    sweep.add_argument(
+        "--jobs",
+        type=int,
+        default=os.cpu_count() or 1,
+        help="worker processes of the local Dask cluster (default: the cores)",
+    )
+    sweep.add_argument(
+        "--batch",
+        type=int,
+        default=1,
+        metavar="N",
+        help="points stepped together per task as one NumPy batch (default 1); "
+        "large batches cost little more than one run",
+    )
+    sweep.add_argument(
+        "--scheduler", metavar="ADDRESS", help="use the Dask scheduler at ADDRESS instead"
+    )
     sweep.add_argument("--metric", help="metric plotted against a single varied key")
     sweep.add_argument("--step", type=float, metavar="SECONDS", help="macro step [s]")
-    sweep.add_argument("--resume", action="store_true",
-                       help="complete a sweep that was stopped: run only the grid points without a row in "
-                            "OUT.partial.jsonl (kept next to the output folder while a sweep runs)")
+    sweep.add_argument(
+        "--resume",
+        action="store_true",
+        help="complete a sweep that was stopped: run only the grid points without a row in "
+        "OUT.partial.jsonl (kept next to the output folder while a sweep runs)",
+    )
     add_engine_options(sweep)
     sweep.set_defaults(func=command)
 
@@ -55,47 +85,76 @@ def command(args) -> int:
     check_names(scenario, vary, fixed)  # names checked before any worker starts
     out = args.out or Path("results") / f"sweep_{scenario.name}"
     check_output_folder(out)
-    partial = sweep.PartialRows.start(sweep.partial_path(out), sweep.sweep_fingerprint(scenario, vary, fixed, args.step),
-                                      args.resume)
+    partial = sweep.PartialRows.start(
+        sweep.partial_path(out),
+        sweep.sweep_fingerprint(scenario, vary, fixed, args.step),
+        args.resume,
+    )
     if partial.rows:
-        print(f"note: resuming {partial.path}: {len(partial.rows)} of {len(sweep.grid(vary))} points done",
-              file=sys.stderr)
+        print(
+            f"note: resuming {partial.path}: {len(partial.rows)} of {len(sweep.grid(vary))} points done",
+            file=sys.stderr,
+        )
     try:
-        table = sweep.run_sweep(scenario, vary, fixed, args.jobs, args.scheduler, args.step, batch=args.batch,
-                                partial=partial, progress=sys.stderr.isatty())  # a bar on a terminal, not in logs
+        table = sweep.run_sweep(
+            scenario,
+            vary,
+            fixed,
+            args.jobs,
+            args.scheduler,
+            args.step,
+            batch=args.batch,
+            partial=partial,
+            progress=sys.stderr.isatty(),
+        )  # a bar on a terminal, not in logs
     except KeyboardInterrupt:
         partial.close()
-        kept = (f"{len(partial.rows)} finished rows kept in {partial.path}, --resume runs the rest"
-                if partial.rows else "no point had finished")
+        kept = (
+            f"{len(partial.rows)} finished rows kept in {partial.path}, --resume runs the rest"
+            if partial.rows
+            else "no point had finished"
+        )
         print(f"tpms-cosim: interrupted; {kept}", file=sys.stderr)
         return 130
     finally:
         partial.close()
     metric = args.metric or sweep.default_metric(table)
     if metric is not None and metric not in table:
-        raise ConfigError(f"--metric {metric}: not a column of the sweep; columns: {', '.join(table.columns)}")
+        raise ConfigError(
+            f"--metric {metric}: not a column of the sweep; columns: {', '.join(table.columns)}"
+        )
     failed = int((table["status"] != "ok").sum())
     everything_failed = failed == len(table)
 
     def write(folder):
         table.to_csv(folder / "sweep.csv", index=False)
         if len(vary) == 1 and metric is not None and not everything_failed:
-            sweep.plot(table, next(iter(vary)), metric, folder / f"{metric}_vs_{next(iter(vary))}.png")
+            sweep.plot(
+                table, next(iter(vary)), metric, folder / f"{metric}_vs_{next(iter(vary))}.png"
+            )
 
     write_atomically(out, write)
     partial.remove()
     reasons = sweep.failure_reasons(table)
     if everything_failed:
-        print(f"tpms-cosim: simulation failed: all {len(table)} sweep points failed; their rows and errors are in "
-              f"{out / 'sweep.csv'}; reasons:", file=sys.stderr)
+        print(
+            f"tpms-cosim: simulation failed: all {len(table)} sweep points failed; their rows and errors are in "
+            f"{out / 'sweep.csv'}; reasons:",
+            file=sys.stderr,
+        )
         for count, reason in reasons:
             print(f"tpms-cosim:   {count} point(s): {reason}", file=sys.stderr)
         return 3
     print(table.drop(columns=["error"]).to_string(index=False, float_format=lambda v: f"{v:.4g}"))
-    print(f"{len(table)} runs, {failed} failed, {table['wall_time_s'].sum():.1f} s of run time; "
-          f"results written to {out}")
+    print(
+        f"{len(table)} runs, {failed} failed, {table['wall_time_s'].sum():.1f} s of run time; "
+        f"results written to {out}"
+    )
     if failed:
-        print(f"tpms-cosim: WARNING: {failed} of {len(table)} sweep points failed; reasons:", file=sys.stderr)
+        print(
+            f"tpms-cosim: WARNING: {failed} of {len(table)} sweep points failed; reasons:",
+            file=sys.stderr,
+        )
         for count, reason in reasons:
             print(f"tpms-cosim:   {count} point(s): {reason}", file=sys.stderr)
     return 0
@@ -110,8 +169,10 @@ def check_names(scenario, vary, fixed):
         for key in keys:
             comp = key.partition(".")[0]
             if comp not in scenario.components:
-                raise ConfigError(f"{option} {key}: unknown component {comp!r}; "
-                                  f"components: {', '.join(scenario.components)}")
+                raise ConfigError(
+                    f"{option} {key}: unknown component {comp!r}; "
+                    f"components: {', '.join(scenario.components)}"
+                )
     try:
         system = scenario.build(fixed)
     except ConfigError as exc:
@@ -122,6 +183,10 @@ def check_names(scenario, vary, fixed):
     for key in vary:
         comp, _, par = key.partition(".")
         block = system.components[comp]
-        names = sorted({*block.names("parameter"), *(getattr(block, "text_parameters", None) or {})})
+        names = sorted(
+            {*block.names("parameter"), *(getattr(block, "text_parameters", None) or {})}
+        )
         if par not in names:
-            raise ConfigError(f"--vary {key}: component {comp!r} has no parameter {par!r}; valid: {', '.join(names)}")
+            raise ConfigError(
+                f"--vary {key}: component {comp!r} has no parameter {par!r}; valid: {', '.join(names)}"
+            )

@@ -32,6 +32,7 @@ torque over its step instead of holding it.  A nonlinear load (rectifier,
 PMIC) reads the generator's own pair (``emf_V``, ``source_resistance_ohm``)
 to place its tangent at the operating point it will reach.  See docs/coupling.md.
 """
+
 from __future__ import annotations
 
 import math
@@ -75,15 +76,23 @@ def _friction(p, w):
 def _outputs(p, x, u, y):
     w, v_th, r_th = u[0], u[1], u[2]
     friction, slope = _friction(p, w)
-    y[0] = p[KT] * x[I] + friction                          # shaft_torque_Nm
-    y[1] = p[KE] * p[KT] / (p[RG] + r_th) + slope           # shaft_damping_Nms_per_rad
-    y[2] = p[J]                                             # shaft_inertia_kgm2
-    y[3] = x[I]                                             # terminal_current_A
-    y[4] = v_th + r_th * x[I] if r_th < math.inf else p[KE] * w - p[RG] * x[I]  # terminal_voltage_V (open: EMF)
-    y[5] = p[KE] * w                                        # emf_V
-    y[6] = p[RG]                                            # source_resistance_ohm
-    y[7], y[8], y[9], y[10], y[11] = x[E_SHAFT], x[E_TERMINAL], x[E_COPPER], x[E_FRICTION], x[E_CONVERSION]
-    y[12] = 0.5 * p[L] * x[I] ** 2                          # E_stored_magnetic_J
+    y[0] = p[KT] * x[I] + friction  # shaft_torque_Nm
+    y[1] = p[KE] * p[KT] / (p[RG] + r_th) + slope  # shaft_damping_Nms_per_rad
+    y[2] = p[J]  # shaft_inertia_kgm2
+    y[3] = x[I]  # terminal_current_A
+    y[4] = (
+        v_th + r_th * x[I] if r_th < math.inf else p[KE] * w - p[RG] * x[I]
+    )  # terminal_voltage_V (open: EMF)
+    y[5] = p[KE] * w  # emf_V
+    y[6] = p[RG]  # source_resistance_ohm
+    y[7], y[8], y[9], y[10], y[11] = (
+        x[E_SHAFT],
+        x[E_TERMINAL],
+        x[E_COPPER],
+        x[E_FRICTION],
+        x[E_CONVERSION],
+    )
+    y[12] = 0.5 * p[L] * x[I] ** 2  # E_stored_magnetic_J
 
 
 @njit(cache=True)
@@ -102,8 +111,10 @@ def _advance(p, x, u, t, h):
     one_minus_d = -math.expm1(-h / tau)
     one_minus_d2 = -math.expm1(-2 * h / tau)
     di = x[I] - i_inf
-    charge = i_inf * h + di * tau * one_minus_d                                                  # [C]
-    i_sq = i_inf ** 2 * h + 2 * i_inf * di * tau * one_minus_d + di ** 2 * tau / 2 * one_minus_d2  # [A^2 s]
+    charge = i_inf * h + di * tau * one_minus_d  # [C]
+    i_sq = (
+        i_inf**2 * h + 2 * i_inf * di * tau * one_minus_d + di**2 * tau / 2 * one_minus_d2
+    )  # [A^2 s]
     x[E_SHAFT] += (p[KT] * charge + friction * h) * w
     x[E_TERMINAL] -= v_th * charge + r_th * i_sq
     x[E_COPPER] += p[RG] * i_sq
@@ -121,7 +132,7 @@ class DCGenerator(KernelBlock):
         },
         "measured": {
             "source": "thesis ch. 3.2.3 bench: R_G = 63.4 ohm, K_w = 1.576 mV/rpm at 59 ohm; "
-                      "kE from eq. 3.8, kT = kE (lossless conversion); L, J, friction from datasheet",
+            "kE from eq. 3.8, kT = kE (lossless conversion); L, J, friction from datasheet",
             **_DATASHEET,
             "emf_constant_Vs_per_rad": _MEASURED_KE,
             "torque_constant_Nm_per_A": _MEASURED_KE,
@@ -130,32 +141,80 @@ class DCGenerator(KernelBlock):
     }
 
     variables = (
-        param("emf_constant_Vs_per_rad", _DATASHEET["emf_constant_Vs_per_rad"], "V.s/rad", "back-EMF constant kE"),
-        param("torque_constant_Nm_per_A", _DATASHEET["torque_constant_Nm_per_A"], "N.m/A", "torque constant kT"),
+        param(
+            "emf_constant_Vs_per_rad",
+            _DATASHEET["emf_constant_Vs_per_rad"],
+            "V.s/rad",
+            "back-EMF constant kE",
+        ),
+        param(
+            "torque_constant_Nm_per_A",
+            _DATASHEET["torque_constant_Nm_per_A"],
+            "N.m/A",
+            "torque constant kT",
+        ),
         param("resistance_ohm", _DATASHEET["resistance_ohm"], "Ohm", "armature resistance R_G"),
         param("inductance_H", _DATASHEET["inductance_H"], "H", "armature inductance L"),
-        param("rotor_inertia_kgm2", _DATASHEET["rotor_inertia_kgm2"], "kg.m2",
-              "rotor inertia J (1.18 g cm2), handed to the driving shaft"),
-        param("friction_torque_Nm", _DATASHEET["friction_torque_Nm"], "N.m", "Coulomb friction T_c"),
-        param("viscous_friction_Nms_per_rad", _DATASHEET["viscous_friction_Nms_per_rad"], "N.m.s/rad",
-              "viscous friction b (fitted to the no-load current)"),
-        param("friction_smoothing_rad_s", 1.0, "rad/s", "speed w_s over which Coulomb friction is smoothed"),
+        param(
+            "rotor_inertia_kgm2",
+            _DATASHEET["rotor_inertia_kgm2"],
+            "kg.m2",
+            "rotor inertia J (1.18 g cm2), handed to the driving shaft",
+        ),
+        param(
+            "friction_torque_Nm", _DATASHEET["friction_torque_Nm"], "N.m", "Coulomb friction T_c"
+        ),
+        param(
+            "viscous_friction_Nms_per_rad",
+            _DATASHEET["viscous_friction_Nms_per_rad"],
+            "N.m.s/rad",
+            "viscous friction b (fitted to the no-load current)",
+        ),
+        param(
+            "friction_smoothing_rad_s",
+            1.0,
+            "rad/s",
+            "speed w_s over which Coulomb friction is smoothed",
+        ),
         param("initial_current_A", 0.0, "A", "armature current at t0"),
         inp("shaft_speed_rad_s", "rad/s", "shaft speed relative to the housing"),
         inp("terminal_source_voltage_V", "V", "load's Thevenin voltage v_th (v = v_th + R_th*i)"),
-        inp("terminal_resistance_ohm", "Ohm", "load's Thevenin resistance R_th = dv/di (interface Jacobian)"),
-        out("shaft_torque_Nm", "N.m", "torque the shaft exerts against its drive", ("shaft_speed_rad_s",)),
-        out("shaft_damping_Nms_per_rad", "N.m.s/rad", "d(torque)/d(speed), quasi-static (interface Jacobian)",
-            ("shaft_speed_rad_s", "terminal_resistance_ohm")),
+        inp(
+            "terminal_resistance_ohm",
+            "Ohm",
+            "load's Thevenin resistance R_th = dv/di (interface Jacobian)",
+        ),
+        out(
+            "shaft_torque_Nm",
+            "N.m",
+            "torque the shaft exerts against its drive",
+            ("shaft_speed_rad_s",),
+        ),
+        out(
+            "shaft_damping_Nms_per_rad",
+            "N.m.s/rad",
+            "d(torque)/d(speed), quasi-static (interface Jacobian)",
+            ("shaft_speed_rad_s", "terminal_resistance_ohm"),
+        ),
         out("shaft_inertia_kgm2", "kg.m2", "rotor inertia the driving shaft carries"),
         out("terminal_current_A", "A", "armature current out of the + terminal"),
-        out("terminal_voltage_V", "V", "terminal voltage v_th + R_th*i",
-            ("terminal_source_voltage_V", "terminal_resistance_ohm")),
+        out(
+            "terminal_voltage_V",
+            "V",
+            "terminal voltage v_th + R_th*i",
+            ("terminal_source_voltage_V", "terminal_resistance_ohm"),
+        ),
         out("emf_V", "V", "back-EMF kE*w", ("shaft_speed_rad_s",)),
-        out("source_resistance_ohm", "Ohm", "R_G: with emf_V the source's Thevenin pair seen by a "
-            "nonlinear load (interface Jacobian -dv/di)"),
+        out(
+            "source_resistance_ohm",
+            "Ohm",
+            "R_G: with emf_V the source's Thevenin pair seen by a "
+            "nonlinear load (interface Jacobian -dv/di)",
+        ),
         energy("port", "shaft", "mechanical work received at the shaft"),
-        energy("port", "terminal", "electrical energy received at the terminals (negative: delivered)"),
+        energy(
+            "port", "terminal", "electrical energy received at the terminals (negative: delivered)"
+        ),
         energy("loss", "copper", "armature copper loss R_G*i^2"),
         energy("loss", "friction", "Coulomb and viscous friction loss"),
         energy("loss", "conversion", "(kT - kE)*w*i: zero for a consistent parameter set"),
@@ -165,9 +224,13 @@ class DCGenerator(KernelBlock):
     state_names = ("i", "E_shaft", "E_terminal", "E_copper", "E_friction", "E_conversion")
 
     def validate_parameters(self):
-        self.require_positive("emf_constant_Vs_per_rad", "torque_constant_Nm_per_A", "resistance_ohm",
-                              "inductance_H", "friction_smoothing_rad_s")
+        self.require_positive(
+            "emf_constant_Vs_per_rad",
+            "torque_constant_Nm_per_A",
+            "resistance_ohm",
+            "inductance_H",
+            "friction_smoothing_rad_s",
+        )
 
     def kernel_initial_state(self):
         return [self.params["initial_current_A"], 0.0, 0.0, 0.0, 0.0, 0.0]
-

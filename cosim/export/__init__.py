@@ -4,6 +4,7 @@
 exports) is resolved lazily so that importing this package, as every FMU's
 slave does, imports no component.
 """
+
 from .fmu import DEFAULT_EXPERIMENT, BlockSlave, build_fmu, si_unit
 
 __all__ = ["COMPONENTS", "DEFAULT_EXPERIMENT", "BlockSlave", "build_fmu", "si_unit"]
@@ -12,5 +13,6 @@ __all__ = ["COMPONENTS", "DEFAULT_EXPERIMENT", "BlockSlave", "build_fmu", "si_un
 def __getattr__(name):
     if name == "COMPONENTS":
         from . import fmu
+
         return fmu.COMPONENTS
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

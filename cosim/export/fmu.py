@@ -42,6 +42,7 @@ Known limitation: pythonfmu3's ``fmi3EnterInitializationMode`` drops
 ``doStep(t, h)`` still advances from the master's ``t``, so only outputs read
 *before* the first step of a run started at t0 != 0 are affected.
 """
+
 from __future__ import annotations
 
 import copy
@@ -71,10 +72,26 @@ def _components() -> dict[str, type[Block]]:
     slave imports this module, and must import only its own block's dependencies.
     """
     from ..components import generator
-    from ..components.electrical import (active_rectifier, capacitor, pmic, resistor, schottky_bridge,
-                                         supercapacitor, thin_film_cell, tpms_node)
-    from ..components.pendulum import bench as bench_pendulum, double, rigid_rott, rott, simple, tilted
-    from ..components.wheel import bench as bench_wheel, profile, vehicle
+    from ..components.electrical import (
+        active_rectifier,
+        capacitor,
+        pmic,
+        resistor,
+        schottky_bridge,
+        supercapacitor,
+        thin_film_cell,
+        tpms_node,
+    )
+    from ..components.pendulum import bench as bench_pendulum
+    from ..components.pendulum import (
+        double,
+        rigid_rott,
+        rott,
+        simple,
+        tilted,
+    )
+    from ..components.wheel import bench as bench_wheel
+    from ..components.wheel import profile, vehicle
 
     return {
         "wheel": vehicle.AnalyticVehicleDrive,
@@ -121,16 +138,37 @@ def _u(factor=1.0, **exps):
 
 
 _UNIT_SYMBOLS = {
-    "kg": _u(kg=1), "g": _u(1e-3, kg=1), "m": _u(m=1), "s": _u(s=1), "A": _u(A=1),
-    "K": _u(K=1), "mol": _u(mol=1), "cd": _u(cd=1), "rad": _u(rad=1),
-    "N": _u(kg=1, m=1, s=-2), "J": _u(kg=1, m=2, s=-2), "W": _u(kg=1, m=2, s=-3),
-    "V": _u(kg=1, m=2, s=-3, A=-1), "Ohm": _u(kg=1, m=2, s=-3, A=-2),
-    "S": _u(kg=-1, m=-2, s=3, A=2), "H": _u(kg=1, m=2, s=-2, A=-2),
-    "F": _u(kg=-1, m=-2, s=4, A=2), "C": _u(s=1, A=1), "Wb": _u(kg=1, m=2, s=-2, A=-1),
-    "T": _u(kg=1, s=-2, A=-1), "Hz": _u(s=-1), "Pa": _u(kg=1, m=-1, s=-2),
-    "bar": _u(1e5, kg=1, m=-1, s=-2), "l": _u(1e-3, m=3), "L": _u(1e-3, m=3),
-    "min": _u(60.0, s=1), "h": _u(3600.0, s=1), "d": _u(86400.0, s=1),
-    "deg": _u(math.pi / 180, rad=1), "rev": _u(2 * math.pi, rad=1), "rpm": _u(2 * math.pi / 60, rad=1, s=-1),
+    "kg": _u(kg=1),
+    "g": _u(1e-3, kg=1),
+    "m": _u(m=1),
+    "s": _u(s=1),
+    "A": _u(A=1),
+    "K": _u(K=1),
+    "mol": _u(mol=1),
+    "cd": _u(cd=1),
+    "rad": _u(rad=1),
+    "N": _u(kg=1, m=1, s=-2),
+    "J": _u(kg=1, m=2, s=-2),
+    "W": _u(kg=1, m=2, s=-3),
+    "V": _u(kg=1, m=2, s=-3, A=-1),
+    "Ohm": _u(kg=1, m=2, s=-3, A=-2),
+    "S": _u(kg=-1, m=-2, s=3, A=2),
+    "H": _u(kg=1, m=2, s=-2, A=-2),
+    "F": _u(kg=-1, m=-2, s=4, A=2),
+    "C": _u(s=1, A=1),
+    "Wb": _u(kg=1, m=2, s=-2, A=-1),
+    "T": _u(kg=1, s=-2, A=-1),
+    "Hz": _u(s=-1),
+    "Pa": _u(kg=1, m=-1, s=-2),
+    "bar": _u(1e5, kg=1, m=-1, s=-2),
+    "l": _u(1e-3, m=3),
+    "L": _u(1e-3, m=3),
+    "min": _u(60.0, s=1),
+    "h": _u(3600.0, s=1),
+    "d": _u(86400.0, s=1),
+    "deg": _u(math.pi / 180, rad=1),
+    "rev": _u(2 * math.pi, rad=1),
+    "rpm": _u(2 * math.pi / 60, rad=1, s=-1),
 }
 _PREFIXES = {"p": 1e-12, "n": 1e-9, "u": 1e-6, "m": 1e-3, "c": 1e-2, "k": 1e3, "M": 1e6, "G": 1e9}
 _TERM = re.compile(r"^([A-Za-z]+)(-?\d+)?$")
@@ -208,7 +246,9 @@ class BlockSlave:
         self.block = cls(self.instance_name)
         self.modelName = type(self).__name__
         doc = (cls.__doc__ or "").strip().splitlines()
-        self.description = f"{doc[0] if doc else cls.__name__} ({cls.__module__}.{cls.__qualname__})"
+        self.description = (
+            f"{doc[0] if doc else cls.__name__} ({cls.__module__}.{cls.__qualname__})"
+        )
         self._t0 = float(self.experiment[0])
         self._initialized = False
         self._cache: dict[str, float] | None = None
@@ -217,33 +257,53 @@ class BlockSlave:
         else:
             from pythonfmu import DefaultExperiment
         start, stop, step = self.experiment
-        self.default_experiment = DefaultExperiment(start_time=start, stop_time=stop, step_size=step)
+        self.default_experiment = DefaultExperiment(
+            start_time=start, stop_time=stop, step_size=step
+        )
         self._register_block_variables()
 
     # -- variables -----------------------------------------------------------
     def _register_block_variables(self):
         if self.fmi_version == 3:
             from pythonfmu3 import Float64 as Real
-            from pythonfmu3.enums import Fmi3Causality as Causality, Fmi3Variability as Variability
+            from pythonfmu3.enums import Fmi3Causality as Causality
+            from pythonfmu3.enums import Fmi3Variability as Variability
             from pythonfmu3.unit import Unit
-            self.register_variable(Real("time", causality=Causality.independent,
-                                        variability=Variability.continuous,
-                                        description="simulation time", getter=lambda: float(self.block.time)))
+
+            self.register_variable(
+                Real(
+                    "time",
+                    causality=Causality.independent,
+                    variability=Variability.continuous,
+                    description="simulation time",
+                    getter=lambda: float(self.block.time),
+                )
+            )
             units = sorted({v.unit for v in self.block.variables if _fmi_unit(v.unit)})
             self.register_units([Unit(u, **self._unit_kwargs(u)) for u in units])
             from pythonfmu3 import String
         else:
             from pythonfmu import Real, String
-            from pythonfmu.enums import Fmi2Causality as Causality, Fmi2Variability as Variability
+            from pythonfmu.enums import Fmi2Causality as Causality
+            from pythonfmu.enums import Fmi2Variability as Variability
         for name, description in self.block.text_parameters.items():
-            self.register_variable(String(name, causality=Causality.parameter, variability=Variability.fixed,
-                                          description=description, start="",
-                                          getter=lambda n=name: self.block.text[n],
-                                          setter=lambda value, n=name: self._set_parameter(n, str(value))))
+            self.register_variable(
+                String(
+                    name,
+                    causality=Causality.parameter,
+                    variability=Variability.fixed,
+                    description=description,
+                    start="",
+                    getter=lambda n=name: self.block.text[n],
+                    setter=lambda value, n=name: self._set_parameter(n, str(value)),
+                )
+            )
         for var in self.block.variables:
-            kwargs: dict[str, Any] = dict(causality=Causality[var.causality],
-                                          variability=Variability[var.variability],
-                                          description=var.description)
+            kwargs: dict[str, Any] = dict(
+                causality=Causality[var.causality],
+                variability=Variability[var.variability],
+                description=var.description,
+            )
             if self.fmi_version == 3 and _fmi_unit(var.unit):
                 kwargs["unit"] = var.unit
             if var.causality == "parameter":
@@ -274,17 +334,23 @@ class BlockSlave:
 
     def _output(self, name):
         if self._cache is None:
-            if not self._initialized:  # initialization mode: outputs from the provisional initial state
+            if (
+                not self._initialized
+            ):  # initialization mode: outputs from the provisional initial state
                 self.block.initialize(self._t0)
             self._cache = {k: float(v) for k, v in self.block.get_outputs().items()}
         return self._cache[name]
 
     # -- life cycle --------------------------------------------------------------
-    def setup_experiment(self, start_time, *args, **kwargs):  # FMI 2.0 only (pythonfmu3 never calls it)
+    def setup_experiment(
+        self, start_time, *args, **kwargs
+    ):  # FMI 2.0 only (pythonfmu3 never calls it)
         self._t0 = float(start_time)
 
     def exit_initialization_mode(self):
-        self.block.initialize(self._t0)  # raises ConfigError for bad parameters -> fmiExitInit fails
+        self.block.initialize(
+            self._t0
+        )  # raises ConfigError for bad parameters -> fmiExitInit fails
         self._initialized = True
         self._cache = None
 
@@ -295,8 +361,10 @@ class BlockSlave:
             self.block.do_step(float(current_time), float(step_size))
         except Exception as exc:  # report, don't raise: a Python exception would kill the instance
             self._cache = None
-            return self._step_failed(f"{type(exc).__name__} in {self.block_class.__name__}.do_step"
-                                     f"(t={current_time!r}, h={step_size!r}): {exc}")
+            return self._step_failed(
+                f"{type(exc).__name__} in {self.block_class.__name__}.do_step"
+                f"(t={current_time!r}, h={step_size!r}): {exc}"
+            )
         self._cache = None
         return True
 
@@ -304,16 +372,22 @@ class BlockSlave:
         if self.fmi_version == 3:
             from pythonfmu3.enums import Fmi3Status
             from pythonfmu3.fmi3slave import Fmi3StepResult
+
             self.log(message, Fmi3Status.error)
             return Fmi3StepResult(status=Fmi3Status.error)
         from pythonfmu.enums import Fmi2Status
+
         self.log(message, Fmi2Status.error)
         return False  # pythonfmu 0.7 maps a false result to fmi2Discard
 
     # -- FMU state: the block's full internal state, not only the variables -------
     def _get_fmu_state(self):
-        return {"block": self.block.get_state(), "params": copy.deepcopy(self.block.params),
-                "initialized": self._initialized, "t0": self._t0}
+        return {
+            "block": self.block.get_state(),
+            "params": copy.deepcopy(self.block.params),
+            "initialized": self._initialized,
+            "t0": self._t0,
+        }
 
     def _set_fmu_state(self, state):
         self.block.set_state(state["block"])
@@ -335,7 +409,9 @@ def _annotate_block_class(root: Element, slave: BlockSlave):
     cls = slave.block_class
     block = Element("Block", {"class": f"{cls.__module__}:{cls.__qualname__}"})
     if slave.fmi_version == 3:  # fmi3ModelDescription: Annotations come last
-        SubElement(SubElement(root, "Annotations"), "Annotation", {"type": ANNOTATION_TOOL}).append(block)
+        SubElement(SubElement(root, "Annotations"), "Annotation", {"type": ANNOTATION_TOOL}).append(
+            block
+        )
         return
     vendor = Element("VendorAnnotations")  # fmi2ModelDescription: right before ModelVariables
     SubElement(vendor, "Tool", {"name": ANNOTATION_TOOL}).append(block)
@@ -423,12 +499,12 @@ class {name}(BlockSlave, {base}):
 # and leaks one reference, harmlessly); defining the method here also makes its
 # __globals__ keep the dict alive.  (findClass also never releases an MRO list, so
 # each instantiation leaks one re-evaluated copy of the class: small, not fixable here.)
-_FMI2_REFCOUNT_FIX = '''
+_FMI2_REFCOUNT_FIX = """
     def __init__(self, **kwargs):
         import ctypes
         ctypes.pythonapi.Py_IncRef(ctypes.py_object(globals()))  # see cosim.export.fmu._FMI2_REFCOUNT_FIX
         super().__init__(**kwargs)
-'''
+"""
 
 
 def _project_files(block_class: type[Block], stage: Path) -> list[Path]:
@@ -437,16 +513,25 @@ def _project_files(block_class: type[Block], stage: Path) -> list[Path]:
     tops = ["cosim"]
     top = block_class.__module__.split(".")[0]
     if top in ("__main__", "builtins"):
-        raise ConfigError(f"cannot export {block_class.__qualname__}: it is defined in {top}, "
-                          "not in an importable module")
+        raise ConfigError(
+            f"cannot export {block_class.__qualname__}: it is defined in {top}, "
+            "not in an importable module"
+        )
     if top not in tops:
         tops.append(top)
     files = []
     for name in tops:
-        module = sys.modules.get(name) or importlib.import_module(name)  # a user's file.py is only in sys.modules
-        if name == block_class.__module__ and getattr(module, block_class.__name__, None) is not block_class:
-            raise ConfigError(f"cannot export {block_class.__qualname__}: its module name {name!r} is taken by "
-                              f"{getattr(module, '__file__', 'a built-in module')}; rename its file")
+        module = sys.modules.get(name) or importlib.import_module(
+            name
+        )  # a user's file.py is only in sys.modules
+        if (
+            name == block_class.__module__
+            and getattr(module, block_class.__name__, None) is not block_class
+        ):
+            raise ConfigError(
+                f"cannot export {block_class.__qualname__}: its module name {name!r} is taken by "
+                f"{getattr(module, '__file__', 'a built-in module')}; rename its file"
+            )
         source = Path(module.__file__)
         if source.name == "__init__.py":
             shutil.copytree(source.parent, stage / name, ignore=ignore)
@@ -457,8 +542,14 @@ def _project_files(block_class: type[Block], stage: Path) -> list[Path]:
     return files
 
 
-def build_fmu(block_class: type[Block], out_dir, fmi_version: int = 3, name: str | None = None, *,
-              experiment: tuple[float, float, float] = DEFAULT_EXPERIMENT) -> Path:
+def build_fmu(
+    block_class: type[Block],
+    out_dir,
+    fmi_version: int = 3,
+    name: str | None = None,
+    *,
+    experiment: tuple[float, float, float] = DEFAULT_EXPERIMENT,
+) -> Path:
     """Build ``out_dir/<name>.fmu`` (co-simulation, FMI 3.0 or 2.0) from a Block subclass.
 
     ``name`` (default: the class name) is the modelName and modelIdentifier;
@@ -471,32 +562,55 @@ def build_fmu(block_class: type[Block], out_dir, fmi_version: int = 3, name: str
         raise ConfigError(f"fmi_version must be 2 or 3, got {fmi_version!r}")
     name = name or block_class.__name__
     if not name.isidentifier():
-        raise ConfigError(f"FMU name {name!r} must be a valid identifier (it is the modelIdentifier)")
+        raise ConfigError(
+            f"FMU name {name!r} must be a valid identifier (it is the modelIdentifier)"
+        )
     if "." in block_class.__qualname__:
-        raise ConfigError(f"cannot export {block_class.__qualname__}: nested classes are not importable")
+        raise ConfigError(
+            f"cannot export {block_class.__qualname__}: nested classes are not importable"
+        )
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     runtime, base = ("pythonfmu3", "Fmi3Slave") if fmi_version == 3 else ("pythonfmu", "Fmi2Slave")
     if fmi_version == 3:
         from pythonfmu3.builder import FmuBuilder
-        options = dict(needsExecutionTool=True, canBeInstantiatedOnlyOncePerProcess=False,
-                       canGetAndSetFMUState=True, canSerializeFMUState=False,
-                       canHandleVariableCommunicationStepSize=True)
+
+        options = dict(
+            needsExecutionTool=True,
+            canBeInstantiatedOnlyOncePerProcess=False,
+            canGetAndSetFMUState=True,
+            canSerializeFMUState=False,
+            canHandleVariableCommunicationStepSize=True,
+        )
     else:
         from pythonfmu.builder import FmuBuilder
-        options = dict(needsExecutionTool=True, canHandleVariableCommunicationStepSize=True,
-                       canInterpolateInputs=False, canBeInstantiatedOnlyOncePerProcess=False,
-                       canGetAndSetFMUstate=True, canSerializeFMUstate=False)
+
+        options = dict(
+            needsExecutionTool=True,
+            canHandleVariableCommunicationStepSize=True,
+            canInterpolateInputs=False,
+            canBeInstantiatedOnlyOncePerProcess=False,
+            canGetAndSetFMUstate=True,
+            canSerializeFMUstate=False,
+        )
     # the slave module's name must be unique per build: the executing Python caches it in
     # sys.modules, and two FMUs loaded in one process must not share it
     module_name = f"_cosim_fmu{fmi_version}_{name}_{uuid.uuid4().hex[:8]}"
     with tempfile.TemporaryDirectory(prefix="cosim_fmu_") as tmp:
         stage = Path(tmp)
         script = stage / f"{module_name}.py"
-        script.write_text(_SCRIPT.format(
-            fmi_version=fmi_version, module=block_class.__module__, qualname=block_class.__qualname__,
-            runtime=runtime, base=base, name=name, experiment=tuple(float(x) for x in experiment),
-            extra=_FMI2_REFCOUNT_FIX if fmi_version == 2 else ""))
+        script.write_text(
+            _SCRIPT.format(
+                fmi_version=fmi_version,
+                module=block_class.__module__,
+                qualname=block_class.__qualname__,
+                runtime=runtime,
+                base=base,
+                name=name,
+                experiment=tuple(float(x) for x in experiment),
+                extra=_FMI2_REFCOUNT_FIX if fmi_version == 2 else "",
+            )
+        )
         project_files = _project_files(block_class, stage)
         sys_path = list(sys.path)
         try:

@@ -27,6 +27,7 @@ connections to the system's own connectors, transformations, parameter
 mappings, non-FMU components) is a :class:`~cosim.errors.ConfigError` naming
 the archive and the element.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -50,7 +51,9 @@ NS = {
     "cosim": "urn:tpms-cosim:ssp-master",
 }
 for _prefix, _uri in NS.items():
-    ET.register_namespace(_prefix, _uri)  # libcosim reads the prefixes literally (ssd:, ssc:, ssv:, osp:)
+    ET.register_namespace(
+        _prefix, _uri
+    )  # libcosim reads the prefixes literally (ssd:, ssc:, ssv:, osp:)
 
 SSD_NAME = "SystemStructure.ssd"
 FMU_TYPE = "application/x-fmu-sharedlibrary"
@@ -94,22 +97,41 @@ def write_ssp(scenario: Scenario, out, fmi_version: int = 3) -> Path:
 
 
 def _ssd(scenario: Scenario, system: System, sources: dict) -> ET.Element:
-    root = ET.Element(_q("ssd:SystemStructureDescription"),
-                      {"version": "1.0", "name": scenario.name, "generationTool": "tpms-cosim"})
+    root = ET.Element(
+        _q("ssd:SystemStructureDescription"),
+        {"version": "1.0", "name": scenario.name, "generationTool": "tpms-cosim"},
+    )
     if scenario.description:
         root.set("description", scenario.description)
     sys_el = ET.SubElement(root, _q("ssd:System"), {"name": scenario.name})
     elements = ET.SubElement(sys_el, _q("ssd:Elements"))
     for name, block in system.components.items():
         spec = scenario.components[name]
-        values = {**parameter_set_values(block, name, spec.get("parameter_set")), **spec.get("parameters", {})}
+        values = {
+            **parameter_set_values(block, name, spec.get("parameter_set")),
+            **spec.get("parameters", {}),
+        }
         elements.append(_component(name, block, sources[name], values))
     connections = ET.SubElement(sys_el, _q("ssd:Connections"))
     for c in system.connections:
-        ET.SubElement(connections, _q("ssd:Connection"), {
-            "startElement": c.src[0], "startConnector": c.src[1], "endElement": c.dst[0], "endConnector": c.dst[1]})
-    units = sorted({block.variable(v).unit for block in system.components.values()
-                    for causality in ("parameter", "input", "output") for v in block.names(causality)})
+        ET.SubElement(
+            connections,
+            _q("ssd:Connection"),
+            {
+                "startElement": c.src[0],
+                "startConnector": c.src[1],
+                "endElement": c.dst[0],
+                "endConnector": c.dst[1],
+            },
+        )
+    units = sorted(
+        {
+            block.variable(v).unit
+            for block in system.components.values()
+            for causality in ("parameter", "input", "output")
+            for v in block.names(causality)
+        }
+    )
     unit_elements = [u for u in map(_unit, units) if u is not None]
     if unit_elements:
         ET.SubElement(root, _q("ssd:Units")).extend(unit_elements)
@@ -118,20 +140,28 @@ def _ssd(scenario: Scenario, system: System, sources: dict) -> ET.Element:
 
 
 def _component(name, block, source, parameters) -> ET.Element:
-    element = ET.Element(_q("ssd:Component"), {"name": name, "type": FMU_TYPE, "source": source,
-                                                "implementation": "CoSimulation"})
+    element = ET.Element(
+        _q("ssd:Component"),
+        {"name": name, "type": FMU_TYPE, "source": source, "implementation": "CoSimulation"},
+    )
     connectors = ET.SubElement(element, _q("ssd:Connectors"))
     for causality in ("parameter", "input", "output"):
         for var in map(block.variable, block.names(causality)):
-            connector = ET.SubElement(connectors, _q("ssd:Connector"), {"name": var.name, "kind": causality})
+            connector = ET.SubElement(
+                connectors, _q("ssd:Connector"), {"name": var.name, "kind": causality}
+            )
             if var.description:
                 connector.set("description", var.description)
             ET.SubElement(connector, _q("ssc:Real"), _unit_attribute(var.unit))
     for text in block.text_parameters:
-        ET.SubElement(ET.SubElement(connectors, _q("ssd:Connector"), {"name": text, "kind": "parameter"}),
-                      _q("ssc:String"))
+        ET.SubElement(
+            ET.SubElement(connectors, _q("ssd:Connector"), {"name": text, "kind": "parameter"}),
+            _q("ssc:String"),
+        )
     if parameters:
-        binding = ET.SubElement(ET.SubElement(element, _q("ssd:ParameterBindings")), _q("ssd:ParameterBinding"))
+        binding = ET.SubElement(
+            ET.SubElement(element, _q("ssd:ParameterBindings")), _q("ssd:ParameterBinding")
+        )
         values = ET.SubElement(binding, _q("ssd:ParameterValues"))
         pset = ET.SubElement(values, _q("ssv:ParameterSet"), {"version": "1.0", "name": name})
         params = ET.SubElement(pset, _q("ssv:Parameters"))
@@ -140,8 +170,11 @@ def _component(name, block, source, parameters) -> ET.Element:
             if key in block.text_parameters:
                 ET.SubElement(parameter, _q("ssv:String"), {"value": value})
             else:
-                ET.SubElement(parameter, _q("ssv:Real"), {"value": repr(float(value)),
-                                                          **_unit_attribute(block.variable(key).unit)})
+                ET.SubElement(
+                    parameter,
+                    _q("ssv:Real"),
+                    {"value": repr(float(value)), **_unit_attribute(block.variable(key).unit)},
+                )
     return element
 
 
@@ -167,14 +200,22 @@ def _unit(unit: str) -> ET.Element | None:
 
 
 def _experiment(scenario: Scenario) -> ET.Element:
-    experiment = ET.Element(_q("ssd:DefaultExperiment"), {"startTime": "0.0", "stopTime": repr(scenario.duration_s)})
+    experiment = ET.Element(
+        _q("ssd:DefaultExperiment"), {"startTime": "0.0", "stopTime": repr(scenario.duration_s)}
+    )
     annotations = ET.SubElement(experiment, _q("ssd:Annotations"))
     osp = ET.SubElement(annotations, _q("ssc:Annotation"), {"type": OSP_ANNOTATION})
-    ET.SubElement(ET.SubElement(osp, _q("osp:Algorithm")), _q("osp:FixedStepAlgorithm"),
-                  {"baseStepSize": repr(scenario.macro_step_s)})
+    ET.SubElement(
+        ET.SubElement(osp, _q("osp:Algorithm")),
+        _q("osp:FixedStepAlgorithm"),
+        {"baseStepSize": repr(scenario.macro_step_s)},
+    )
     own = ET.SubElement(annotations, _q("ssc:Annotation"), {"type": MASTER_ANNOTATION})
-    master = ET.SubElement(own, _q("cosim:Master"), {"algorithm": scenario.algorithm,
-                                                      "stepSize": repr(scenario.macro_step_s)})
+    master = ET.SubElement(
+        own,
+        _q("cosim:Master"),
+        {"algorithm": scenario.algorithm, "stepSize": repr(scenario.macro_step_s)},
+    )
     for key, attribute in (("tolerance", "tolerance"), ("max_iterations", "maxIterations")):
         if key in scenario.coupling:
             master.set(attribute, repr(scenario.coupling[key]))
@@ -213,7 +254,9 @@ def _extract(path: Path, folder: Path) -> Path:
             for member in archive.namelist():
                 parts = PurePosixPath(member).parts
                 if member.startswith("/") or ".." in parts:
-                    raise ConfigError(f"{path}: archive member {member!r} points outside the archive")
+                    raise ConfigError(
+                        f"{path}: archive member {member!r} points outside the archive"
+                    )
             archive.extractall(folder)
     except (zipfile.BadZipFile, OSError) as exc:
         raise ConfigError(f"{path}: not a readable SSP archive (zip): {exc}") from None
@@ -240,8 +283,10 @@ class _Reader:
         self.label = f"{archive}: {SSD_NAME}"
         self.root = _parse_xml(ssd_path, self.label)
         if self.root.tag != _q("ssd:SystemStructureDescription"):
-            raise ConfigError(f"{self.label}: root element is {self.root.tag!r}, expected "
-                              f"ssd:SystemStructureDescription in namespace {NS['ssd']}")
+            raise ConfigError(
+                f"{self.label}: root element is {self.root.tag!r}, expected "
+                f"ssd:SystemStructureDescription in namespace {NS['ssd']}"
+            )
         if not _VERSION.match(self.root.get("version", "")):
             raise ConfigError(f"{self.label}: version {self.root.get('version')!r} is not SSP 1.x")
         self.system = self._require(self.root, "ssd:System", "the SSD")
@@ -271,15 +316,25 @@ class _Reader:
         except ConfigError as exc:
             raise self.error(str(exc)) from None
         step, duration, master = self._experiment(blocks)
-        coupling = {k: v for k, v in master.items() if k in ("iterate", "tolerance", "max_iterations")}
-        return Scenario(name=self.root.get("name") or self.archive.stem,
-                        description=self.root.get("description", ""), duration_s=duration, macro_step_s=step,
-                        algorithm=master.get("algorithm", "gauss-seidel"),
-                        components={n: {"type": str(c["path"]), "parameters": c["parameters"]}
-                                    for n, c in components.items()},
-                        connections=connections, source=str(self.base / SSD_NAME),
-                        record=master.get("record", []), coupling=coupling,
-                        require_connected=False)  # SSP: an unconnected input keeps its start value
+        coupling = {
+            k: v for k, v in master.items() if k in ("iterate", "tolerance", "max_iterations")
+        }
+        return Scenario(
+            name=self.root.get("name") or self.archive.stem,
+            description=self.root.get("description", ""),
+            duration_s=duration,
+            macro_step_s=step,
+            algorithm=master.get("algorithm", "gauss-seidel"),
+            components={
+                n: {"type": str(c["path"]), "parameters": c["parameters"]}
+                for n, c in components.items()
+            },
+            connections=connections,
+            source=str(self.base / SSD_NAME),
+            record=master.get("record", []),
+            coupling=coupling,
+            require_connected=False,
+        )  # SSP: an unconnected input keeps its start value
 
     def _components(self) -> dict:
         elements = self.system.find(_q("ssd:Elements"))
@@ -287,16 +342,24 @@ class _Reader:
         for element in [] if elements is None else list(elements):
             local = element.tag.rpartition("}")[2]
             if element.tag != _q("ssd:Component"):
-                raise self.error(f"element ssd:{local} {element.get('name', '')!r} is not supported "
-                                 "(only ssd:Component FMUs, no nested systems or signal dictionaries)")
+                raise self.error(
+                    f"element ssd:{local} {element.get('name', '')!r} is not supported "
+                    "(only ssd:Component FMUs, no nested systems or signal dictionaries)"
+                )
             name = self._attribute(element, "name", "an ssd:Component")
             where = f"component {name!r}"
             if element.get("type", FMU_TYPE) != FMU_TYPE:
-                raise self.error(f"{where}: type {element.get('type')!r} is not an FMU ({FMU_TYPE})")
+                raise self.error(
+                    f"{where}: type {element.get('type')!r} is not an FMU ({FMU_TYPE})"
+                )
             if element.get("implementation", "any") == "ModelExchange":
-                raise self.error(f"{where}: implementation ModelExchange is not supported (co-simulation only)")
-            components[name] = {"path": self._source(self._attribute(element, "source", where), where),
-                                "values": self._parameter_values(element, where)}
+                raise self.error(
+                    f"{where}: implementation ModelExchange is not supported (co-simulation only)"
+                )
+            components[name] = {
+                "path": self._source(self._attribute(element, "source", where), where),
+                "values": self._parameter_values(element, where),
+            }
         if not components:
             raise self.error("the system has no components")
         return components
@@ -322,8 +385,12 @@ class _Reader:
             prefix = binding.get("prefix", "")
             for parameter in pset.iter(_q("ssv:Parameter")):
                 name = self._attribute(parameter, "name", f"{where}: an ssv:Parameter")
-                values.append((name[len(prefix):] if name.startswith(prefix) else name,
-                               *self._parameter_value(parameter, f"{where}: parameter {name!r}")))
+                values.append(
+                    (
+                        name[len(prefix) :] if name.startswith(prefix) else name,
+                        *self._parameter_value(parameter, f"{where}: parameter {name!r}"),
+                    )
+                )
         return values
 
     def _parameter_set(self, binding, where) -> ET.Element:
@@ -332,10 +399,14 @@ class _Reader:
             inline = binding.find(_q("ssd:ParameterValues"))
             pset = None if inline is None else inline.find(_q("ssv:ParameterSet"))
             if pset is None:
-                raise self.error(f"{where}: ssd:ParameterBinding has neither a source nor an inline ssv:ParameterSet")
+                raise self.error(
+                    f"{where}: ssd:ParameterBinding has neither a source nor an inline ssv:ParameterSet"
+                )
             return pset
         if binding.get("sourceBase", "SSD") != "SSD":
-            raise self.error(f"{where}: ssd:ParameterBinding sourceBase {binding.get('sourceBase')!r} is not supported")
+            raise self.error(
+                f"{where}: ssd:ParameterBinding sourceBase {binding.get('sourceBase')!r} is not supported"
+            )
         path = self._source(source, f"{where}: parameter binding")
         pset = _parse_xml(path, f"{self.archive}: {path.relative_to(self.base)}")
         if pset.tag != _q("ssv:ParameterSet"):
@@ -358,24 +429,34 @@ class _Reader:
                     return float(text), typed.get("unit")
                 except ValueError:
                     raise self.error(f"{where}: value {text!r} is not a number") from None
-        raise self.error(f"{where}: only Real, Integer, Boolean and String parameter values are supported")
+        raise self.error(
+            f"{where}: only Real, Integer, Boolean and String parameter values are supported"
+        )
 
     def _connections(self, components) -> list[str]:
         element = self.system.find(_q("ssd:Connections"))
         out = []
         for c in [] if element is None else element.findall(_q("ssd:Connection")):
-            ends = [c.get(k) for k in ("startElement", "startConnector", "endElement", "endConnector")]
+            ends = [
+                c.get(k) for k in ("startElement", "startConnector", "endElement", "endConnector")
+            ]
             text = f"{ends[0]}.{ends[1]} -> {ends[2]}.{ends[3]}"
             if None in (ends[1], ends[3]):
                 raise self.error("an ssd:Connection needs startConnector and endConnector")
             if ends[0] is None or ends[2] is None:
-                raise self.error(f"connection {text}: connections to the system's own connectors are not supported")
+                raise self.error(
+                    f"connection {text}: connections to the system's own connectors are not supported"
+                )
             for comp in (ends[0], ends[2]):
                 if comp not in components:
-                    raise self.error(f"connection {text}: unknown component {comp!r}; "
-                                     f"components: {', '.join(components)}")
+                    raise self.error(
+                        f"connection {text}: unknown component {comp!r}; "
+                        f"components: {', '.join(components)}"
+                    )
             if len(c) and c[0].tag.rpartition("}")[2].endswith("Transformation"):
-                raise self.error(f"connection {text}: {c[0].tag.rpartition('}')[2]} is not supported")
+                raise self.error(
+                    f"connection {text}: {c[0].tag.rpartition('}')[2]} is not supported"
+                )
             out.append(text)
         return out
 
@@ -387,9 +468,12 @@ class _Reader:
         for name, comp in components.items():
             try:
                 block = load_fmu(comp["path"], name)
-                comp["parameters"] = {key: value if key in block.text_parameters
-                                      else _convert(value, unit, block.variable(key).unit)
-                                      for key, value, unit in comp["values"]}
+                comp["parameters"] = {
+                    key: value
+                    if key in block.text_parameters
+                    else _convert(value, unit, block.variable(key).unit)
+                    for key, value, unit in comp["values"]
+                }
                 block.set_parameters(comp["parameters"])
             except ConfigError as exc:
                 raise self.error(f"component {name!r}: {exc}") from None
@@ -402,20 +486,36 @@ class _Reader:
         experiment = ET.Element("none") if experiment is None else experiment
         start = self._number(experiment, "startTime", 0.0)
         if start != 0.0:
-            raise self.error(f"DefaultExperiment startTime {start} is not supported (runs start at 0)")
+            raise self.error(
+                f"DefaultExperiment startTime {start} is not supported (runs start at 0)"
+            )
         master = self._master(experiment)
-        fmu_experiments = [b.model_description.defaultExperiment for b in blocks.values()
-                           if b.model_description.defaultExperiment is not None]
-        step = master.get("step") or self._osp_step(experiment) or \
-            min((float(e.stepSize) for e in fmu_experiments if e.stepSize is not None), default=None)
+        fmu_experiments = [
+            b.model_description.defaultExperiment
+            for b in blocks.values()
+            if b.model_description.defaultExperiment is not None
+        ]
+        step = (
+            master.get("step")
+            or self._osp_step(experiment)
+            or min(
+                (float(e.stepSize) for e in fmu_experiments if e.stepSize is not None), default=None
+            )
+        )
         stop = self._number(experiment, "stopTime", None)
         if stop is None:
-            stop = max((float(e.stopTime) for e in fmu_experiments if e.stopTime is not None), default=None)
+            stop = max(
+                (float(e.stopTime) for e in fmu_experiments if e.stopTime is not None), default=None
+            )
         if step is None or not step > 0:
-            raise self.error("no macro step: neither this package's annotation, an osp:FixedStepAlgorithm "
-                             "baseStepSize nor the FMUs' DefaultExperiment stepSize gives one")
+            raise self.error(
+                "no macro step: neither this package's annotation, an osp:FixedStepAlgorithm "
+                "baseStepSize nor the FMUs' DefaultExperiment stepSize gives one"
+            )
         if stop is None or not stop > 0:
-            raise self.error("no duration: DefaultExperiment stopTime is missing and no FMU gives one")
+            raise self.error(
+                "no duration: DefaultExperiment stopTime is missing and no FMU gives one"
+            )
         return step, stop, master
 
     def _number(self, element, name, default):
@@ -425,7 +525,9 @@ class _Reader:
         try:
             return float(text)
         except ValueError:
-            raise self.error(f"{element.tag.rpartition('}')[2]} {name} {text!r} is not a number") from None
+            raise self.error(
+                f"{element.tag.rpartition('}')[2]} {name} {text!r} is not a number"
+            ) from None
 
     def _annotation(self, experiment, kind):
         for annotation in experiment.iterfind(f"{_q('ssd:Annotations')}/{_q('ssc:Annotation')}"):
@@ -435,7 +537,11 @@ class _Reader:
 
     def _osp_step(self, experiment) -> float | None:
         osp = self._annotation(experiment, OSP_ANNOTATION)
-        fixed = None if osp is None else osp.find(f"{_q('osp:Algorithm')}/{_q('osp:FixedStepAlgorithm')}")
+        fixed = (
+            None
+            if osp is None
+            else osp.find(f"{_q('osp:Algorithm')}/{_q('osp:FixedStepAlgorithm')}")
+        )
         return None if fixed is None else self._number(fixed, "baseStepSize", None)
 
     def _master(self, experiment) -> dict:
@@ -443,12 +549,21 @@ class _Reader:
         master = None if own is None else own.find(_q("cosim:Master"))
         if master is None:
             return {}
-        settings = {"step": self._number(master, "stepSize", None),
-                    "algorithm": master.get("algorithm", "gauss-seidel"),
-                    "iterate": [[self._attribute(m, "name", "cosim:Iterate/cosim:Component")
-                                 for m in group.findall(_q("cosim:Component"))]
-                                for group in master.findall(_q("cosim:Iterate"))],
-                    "record": [self._attribute(r, "variable", "cosim:Record") for r in master.findall(_q("cosim:Record"))]}
+        settings = {
+            "step": self._number(master, "stepSize", None),
+            "algorithm": master.get("algorithm", "gauss-seidel"),
+            "iterate": [
+                [
+                    self._attribute(m, "name", "cosim:Iterate/cosim:Component")
+                    for m in group.findall(_q("cosim:Component"))
+                ]
+                for group in master.findall(_q("cosim:Iterate"))
+            ],
+            "record": [
+                self._attribute(r, "variable", "cosim:Record")
+                for r in master.findall(_q("cosim:Record"))
+            ],
+        }
         if master.get("tolerance") is not None:
             settings["tolerance"] = self._number(master, "tolerance", None)
         if master.get("maxIterations") is not None:

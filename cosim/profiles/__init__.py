@@ -9,6 +9,7 @@ of the shipped standard cycles by name (:func:`cycle_names`), then cleans it
 :class:`~.clean.CleanParams` field.  Standard cycles are exact definitions:
 they are not smoothed unless ``smooth_hz`` is given.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -34,8 +35,10 @@ def parse_options(text: str) -> dict:
     for item in filter(None, (part.strip() for part in (text or "").split(";"))):
         key, eq, value = (x.strip() for x in item.partition("="))
         if not eq or key not in (*CSV_OPTIONS, *types, "format"):
-            raise ConfigError(f"profile option {item!r}: expected KEY=VALUE with KEY one of "
-                              f"{', '.join((*CSV_OPTIONS, 'format', *types))}")
+            raise ConfigError(
+                f"profile option {item!r}: expected KEY=VALUE with KEY one of "
+                f"{', '.join((*CSV_OPTIONS, 'format', *types))}"
+            )
         if key in CSV_OPTIONS:
             out[key] = value
         elif key == "format":
@@ -58,8 +61,10 @@ def load_profile(ref, fmt: str | None = None, **overrides) -> Profile:
     """Read and clean a trace file or a standard cycle (module docstring)."""
     unknown = set(overrides) - set(CSV_OPTIONS) - set(CLEAN_OPTIONS)
     if unknown:
-        raise ConfigError(f"unknown profile option(s) {', '.join(sorted(unknown))}; "
-                          f"valid: {', '.join(CSV_OPTIONS + CLEAN_OPTIONS)}")
+        raise ConfigError(
+            f"unknown profile option(s) {', '.join(sorted(unknown))}; "
+            f"valid: {', '.join(CSV_OPTIONS + CLEAN_OPTIONS)}"
+        )
     cleaning = {k: v for k, v in overrides.items() if k in CLEAN_OPTIONS}
     trace = read_trace(ref, fmt, **{k: v for k, v in overrides.items() if k in CSV_OPTIONS})
     if trace.kind == "cycle":
@@ -71,14 +76,18 @@ def read_trace(ref, fmt: str | None = None, **csv_options) -> RawTrace:
     """The raw samples of a trace file or standard cycle."""
     path = Path(ref)
     if not path.is_file() and str(ref) not in cycles.names():
-        raise ConfigError(f"{ref}: no such trace file and no standard cycle of that name; "
-                          f"cycles: {', '.join(cycles.names())}")
+        raise ConfigError(
+            f"{ref}: no such trace file and no standard cycle of that name; "
+            f"cycles: {', '.join(cycles.names())}"
+        )
     text = read_text(path) if path.is_file() else None
     kind = "cycle" if text is None else fmt or sniff(text)
     if kind not in READERS and kind != "cycle":
         raise ConfigError(f"{ref}: unknown trace format {kind!r}; valid: {', '.join(READERS)}")
     if csv_options and kind != "csv":
-        raise ConfigError(f"{ref}: options {', '.join(csv_options)} apply to CSV files only, this is {kind}")
+        raise ConfigError(
+            f"{ref}: options {', '.join(csv_options)} apply to CSV files only, this is {kind}"
+        )
     return cycles.read(str(ref)) if kind == "cycle" else READERS[kind](path, text, **csv_options)
 
 
@@ -95,5 +104,14 @@ def sniff(text: str) -> str:
     return "csv"
 
 
-__all__ = ["CleanParams", "Profile", "RawTrace", "clean", "cycle_names", "load_profile", "parse_options", "read_trace",
-           "sniff"]
+__all__ = [
+    "CleanParams",
+    "Profile",
+    "RawTrace",
+    "clean",
+    "cycle_names",
+    "load_profile",
+    "parse_options",
+    "read_trace",
+    "sniff",
+]

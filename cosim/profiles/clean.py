@@ -52,6 +52,7 @@ trapezoidal rule, max speed, and stops: runs of samples below
 ``stop_speed_kmh``, each sample counting 1/f s, lasting at least
 ``min_stop_s`` (their number and total time).
 """
+
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
@@ -71,8 +72,8 @@ class CleanParams:
     """Thresholds of the cleaning rules (SI except where the name says km/h)."""
 
     resample_hz: float = 1.0
-    max_speed_kmh: float = 250.0        # above any road car's speed on a public road
-    max_accel_m_s2: float = 10.0        # ~1 g: tyre grip limit (friction coefficient ~1)
+    max_speed_kmh: float = 250.0  # above any road car's speed on a public road
+    max_accel_m_s2: float = 10.0  # ~1 g: tyre grip limit (friction coefficient ~1)
     gap_s: float = 3.0
     max_interp_gap_s: float = 60.0
     stop_ramp_s: float = 5.0
@@ -84,13 +85,25 @@ class CleanParams:
     max_recorded_mismatch: float = 0.2
 
     def __post_init__(self):
-        positive = ("resample_hz", "max_speed_kmh", "max_accel_m_s2", "gap_s", "max_interp_gap_s",
-                    "stop_speed_kmh", "min_stop_s", "max_recorded_mismatch")
+        positive = (
+            "resample_hz",
+            "max_speed_kmh",
+            "max_accel_m_s2",
+            "gap_s",
+            "max_interp_gap_s",
+            "stop_speed_kmh",
+            "min_stop_s",
+            "max_recorded_mismatch",
+        )
         for name in positive:
             if not getattr(self, name) > 0:
-                raise ConfigError(f"cleaning parameter {name} must be > 0, got {getattr(self, name)}")
+                raise ConfigError(
+                    f"cleaning parameter {name} must be > 0, got {getattr(self, name)}"
+                )
         if self.smooth_hz is not None and not 0 < self.smooth_hz < self.resample_hz / 2:
-            raise ConfigError(f"cleaning parameter smooth_hz must be in (0, resample_hz/2), got {self.smooth_hz}")
+            raise ConfigError(
+                f"cleaning parameter smooth_hz must be in (0, resample_hz/2), got {self.smooth_hz}"
+            )
 
 
 @dataclass
@@ -100,18 +113,32 @@ class Profile:
     source: str
     time_s: np.ndarray
     speed_m_s: np.ndarray
-    raw_time_s: np.ndarray          # speed samples before any rule but 1-3, for plots
+    raw_time_s: np.ndarray  # speed samples before any rule but 1-3, for plots
     raw_speed_m_s: np.ndarray
     report: dict = field(default_factory=dict)
 
 
 def clean(trace: RawTrace, params: CleanParams = CleanParams()) -> Profile:
     """Run the cleaning rules (module docstring) on ``trace``."""
-    counts = dict.fromkeys(("invalid_positions", "nan_removed", "out_of_order", "duplicates_merged",
-                            "stale_positions_merged", "jumps_rejected", "gaps_interpolated",
-                            "gaps_at_rest", "negative_clipped"), 0)
-    frame = trace.frame.pipe(drop_invalid_positions, counts).pipe(sort_by_time, counts) \
+    counts = dict.fromkeys(
+        (
+            "invalid_positions",
+            "nan_removed",
+            "out_of_order",
+            "duplicates_merged",
+            "stale_positions_merged",
+            "jumps_rejected",
+            "gaps_interpolated",
+            "gaps_at_rest",
+            "negative_clipped",
+        ),
+        0,
+    )
+    frame = (
+        trace.frame.pipe(drop_invalid_positions, counts)
+        .pipe(sort_by_time, counts)
         .pipe(merge_duplicates, counts)
+    )
     source = speed_source(frame, params)
     frame = drop_missing(frame, source, counts)
     _require_samples(trace, frame)
@@ -124,25 +151,45 @@ def clean(trace: RawTrace, params: CleanParams = CleanParams()) -> Profile:
         raw = frame[["time_s", "speed_m_s"]].reset_index(drop=True)
         uniform = recorded_speed(raw, params, counts, trace.source)
     uniform = uniform.pipe(smooth, params).pipe(clip_negative, counts)
-    report = {"source": trace.source, "kind": trace.kind, "speed_source": source,
-              "start_utc": _shifted_start(trace, offset_s), "raw_samples": len(trace.frame),
-              **statistics(uniform, params), "cleaning": counts, "reader": trace.counts,
-              "smoothing": _smoothing_note(params), "parameters": asdict(params)}
-    return Profile(trace.source, uniform["time_s"].to_numpy(), uniform["speed_m_s"].to_numpy(),
-                   raw["time_s"].to_numpy(), raw["speed_m_s"].to_numpy(), report)
+    report = {
+        "source": trace.source,
+        "kind": trace.kind,
+        "speed_source": source,
+        "start_utc": _shifted_start(trace, offset_s),
+        "raw_samples": len(trace.frame),
+        **statistics(uniform, params),
+        "cleaning": counts,
+        "reader": trace.counts,
+        "smoothing": _smoothing_note(params),
+        "parameters": asdict(params),
+    }
+    return Profile(
+        trace.source,
+        uniform["time_s"].to_numpy(),
+        uniform["speed_m_s"].to_numpy(),
+        raw["time_s"].to_numpy(),
+        raw["speed_m_s"].to_numpy(),
+        report,
+    )
 
 
-def recorded_speed(samples: pd.DataFrame, params: CleanParams, counts: dict, source: str) -> pd.DataFrame:
+def recorded_speed(
+    samples: pd.DataFrame, params: CleanParams, counts: dict, source: str
+) -> pd.DataFrame:
     """Rules 5-7 on recorded speed samples."""
     end_s = float(samples["time_s"].iloc[-1])
     accepted = samples[~jumps(samples, params)]
     counts["jumps_rejected"] += len(samples) - len(accepted)
     if len(accepted) < 2:
-        raise ConfigError(f"{source}: no usable speed: every speed sample is above "
-                          f"{params.max_speed_kmh} km/h or implies an impossible acceleration")
+        raise ConfigError(
+            f"{source}: no usable speed: every speed sample is above "
+            f"{params.max_speed_kmh} km/h or implies an impossible acceleration"
+        )
     accepted = rest_in_long_gaps(accepted, samples["time_s"], params, counts)
     grid = uniform_grid(end_s, params.resample_hz)
-    return pd.DataFrame({"time_s": grid, "speed_m_s": np.interp(grid, accepted["time_s"], accepted["speed_m_s"])})
+    return pd.DataFrame(
+        {"time_s": grid, "speed_m_s": np.interp(grid, accepted["time_s"], accepted["speed_m_s"])}
+    )
 
 
 def segments_speed(frame: pd.DataFrame, params: CleanParams, counts: dict) -> pd.DataFrame:
@@ -155,8 +202,10 @@ def segments_speed(frame: pd.DataFrame, params: CleanParams, counts: dict) -> pd
     rejected = jumps(pd.DataFrame({"time_s": mid, "speed_m_s": speed}), params)
     counts["jumps_rejected"] += int(rejected.sum())
     if rejected.all():
-        raise ConfigError(f"no usable speed: every segment is faster than {params.max_speed_kmh} km/h "
-                          f"or implies an impossible acceleration")
+        raise ConfigError(
+            f"no usable speed: every segment is faster than {params.max_speed_kmh} km/h "
+            f"or implies an impossible acceleration"
+        )
     speed[rejected] = np.interp(mid[rejected], mid[~rejected], speed[~rejected])
     gaps, long = durations > params.gap_s, durations > params.max_interp_gap_s
     counts["gaps_interpolated"] += int((gaps & ~long).sum())
@@ -172,9 +221,14 @@ def segments_speed(frame: pd.DataFrame, params: CleanParams, counts: dict) -> pd
 
 # -- rules 1-3 ------------------------------------------------------------------------
 
+
 def drop_invalid_positions(frame: pd.DataFrame, counts: dict) -> pd.DataFrame:
     lat, lon = frame["lat_deg"], frame["lon_deg"]
-    bad = lat.notna() & lon.notna() & ((lat.abs() > 90) | (lon.abs() > 180) | ((lat == 0) & (lon == 0)))
+    bad = (
+        lat.notna()
+        & lon.notna()
+        & ((lat.abs() > 90) | (lon.abs() > 180) | ((lat == 0) & (lon == 0)))
+    )
     counts["invalid_positions"] += int(bad.sum())
     speed = frame["speed_m_s"].where(np.isfinite(frame["speed_m_s"]))
     frame = frame.assign(lat_deg=lat.mask(bad), lon_deg=lon.mask(bad), speed_m_s=speed)
@@ -195,6 +249,7 @@ def merge_duplicates(frame: pd.DataFrame, counts: dict) -> pd.DataFrame:
 
 
 # -- rule 4: where the speed comes from --------------------------------------------------
+
 
 def speed_source(frame: pd.DataFrame, params: CleanParams) -> str:
     """``'recorded'`` or ``'positions'`` (rule 4)."""
@@ -220,7 +275,9 @@ def drop_missing(frame: pd.DataFrame, source: str, counts: dict) -> pd.DataFrame
 
 def _require_samples(trace: RawTrace, frame: pd.DataFrame):
     if len(frame) < 2 or frame["time_s"].iloc[-1] <= frame["time_s"].iloc[0]:
-        raise ConfigError(f"{trace.source}: fewer than 2 distinct timed samples with a speed or position")
+        raise ConfigError(
+            f"{trace.source}: fewer than 2 distinct timed samples with a speed or position"
+        )
 
 
 def _segment_lengths(frame: pd.DataFrame) -> np.ndarray:
@@ -231,7 +288,9 @@ def _segment_lengths(frame: pd.DataFrame) -> np.ndarray:
 def segment_speeds(frame: pd.DataFrame) -> pd.DataFrame:
     """Each segment's length over duration, at its midpoint: speed from positions, unfiltered."""
     t = frame["time_s"].to_numpy()
-    return pd.DataFrame({"time_s": (t[:-1] + t[1:]) / 2, "speed_m_s": _segment_lengths(frame) / np.diff(t)})
+    return pd.DataFrame(
+        {"time_s": (t[:-1] + t[1:]) / 2, "speed_m_s": _segment_lengths(frame) / np.diff(t)}
+    )
 
 
 def _merge_stale(t, length, max_accel):
@@ -239,13 +298,17 @@ def _merge_stale(t, length, max_accel):
     starts, ends, lengths, merged, i, n = [], [], [], 0, 0, len(length)
     while i < n:
         j = i
-        if length[i] == 0 and lengths and _impossible_stop(starts[-1], ends[-1], lengths[-1], t[i + 1], max_accel):
+        if (
+            length[i] == 0
+            and lengths
+            and _impossible_stop(starts[-1], ends[-1], lengths[-1], t[i + 1], max_accel)
+        ):
             while j < n - 1 and length[j] == 0:
                 j += 1
             merged += j - i
         starts.append(t[i])
         ends.append(t[j + 1])
-        lengths.append(float(length[i:j + 1].sum()))
+        lengths.append(float(length[i : j + 1].sum()))
         i = j + 1
     return np.array(starts), np.array(ends), np.array(lengths), merged
 
@@ -256,6 +319,7 @@ def _impossible_stop(start, end, length, next_end, max_accel) -> bool:
 
 
 # -- rules 5-9 ------------------------------------------------------------------------
+
 
 def jumps(samples: pd.DataFrame, params: CleanParams) -> np.ndarray:
     """Mask of the samples rule 5 rejects (sequential: each is compared with the last accepted)."""
@@ -272,8 +336,9 @@ def jumps(samples: pd.DataFrame, params: CleanParams) -> np.ndarray:
     return rejected
 
 
-def rest_in_long_gaps(samples: pd.DataFrame, sample_times: pd.Series, params: CleanParams,
-                      counts: dict) -> pd.DataFrame:
+def rest_in_long_gaps(
+    samples: pd.DataFrame, sample_times: pd.Series, params: CleanParams, counts: dict
+) -> pd.DataFrame:
     t = sample_times.to_numpy()
     steps = np.diff(t)
     gaps = steps > params.gap_s
@@ -296,9 +361,13 @@ def uniform_grid(end_s: float, rate_hz: float) -> np.ndarray:
 def smooth(uniform: pd.DataFrame, params: CleanParams) -> pd.DataFrame:
     if params.smooth_hz is None or len(uniform) < 3:
         return uniform
-    sos = scipy.signal.butter(params.smooth_order, params.smooth_hz, fs=params.resample_hz, output="sos")
+    sos = scipy.signal.butter(
+        params.smooth_order, params.smooth_hz, fs=params.resample_hz, output="sos"
+    )
     padlen = min(len(uniform) - 1, 3 * (2 * len(sos) + 1))
-    return uniform.assign(speed_m_s=scipy.signal.sosfiltfilt(sos, uniform["speed_m_s"].to_numpy(), padlen=padlen))
+    return uniform.assign(
+        speed_m_s=scipy.signal.sosfiltfilt(sos, uniform["speed_m_s"].to_numpy(), padlen=padlen)
+    )
 
 
 def clip_negative(uniform: pd.DataFrame, counts: dict) -> pd.DataFrame:
@@ -308,13 +377,18 @@ def clip_negative(uniform: pd.DataFrame, counts: dict) -> pd.DataFrame:
 
 # -- report ------------------------------------------------------------------------------
 
+
 def statistics(uniform: pd.DataFrame, params: CleanParams) -> dict:
     t, v = uniform["time_s"].to_numpy(), uniform["speed_m_s"].to_numpy()
     runs = stop_runs(v < params.stop_speed_kmh * KMH_M_S) / params.resample_hz
     stops = runs[runs >= params.min_stop_s]
-    return {"duration_s": float(t[-1] - t[0]), "distance_km": float(np.trapezoid(v, t)) / 1000.0,
-            "max_speed_kmh": float(v.max()) / KMH_M_S, "stops": int(len(stops)),
-            "time_stopped_s": float(stops.sum())}
+    return {
+        "duration_s": float(t[-1] - t[0]),
+        "distance_km": float(np.trapezoid(v, t)) / 1000.0,
+        "max_speed_kmh": float(v.max()) / KMH_M_S,
+        "stops": int(len(stops)),
+        "time_stopped_s": float(stops.sum()),
+    }
 
 
 def stop_runs(stopped: np.ndarray) -> np.ndarray:
@@ -326,8 +400,11 @@ def stop_runs(stopped: np.ndarray) -> np.ndarray:
 def _smoothing_note(params: CleanParams) -> dict:
     if params.smooth_hz is None:
         return {"filter": "none", "delay_s": 0.0}
-    return {"filter": f"Butterworth order {params.smooth_order}, forward-backward (zero phase)",
-            "cutoff_hz": params.smooth_hz, "delay_s": 0.0}
+    return {
+        "filter": f"Butterworth order {params.smooth_order}, forward-backward (zero phase)",
+        "cutoff_hz": params.smooth_hz,
+        "delay_s": 0.0,
+    }
 
 
 def _shifted_start(trace: RawTrace, offset_s: float) -> str | None:

@@ -16,6 +16,7 @@ Rules:
   moving samples; otherwise the unit is unknown and that is a ConfigError;
 * a file needs a time column and a speed column or latitude and longitude.
 """
+
 from __future__ import annotations
 
 import io
@@ -29,14 +30,35 @@ from ..errors import ConfigError
 from .trace import KMH_M_S, KNOT_M_S, MPH_M_S, RawTrace, geodesic_m, make_trace, seconds_since_start
 
 NAMES = {
-    "time": ("time", "timestamp", "datetime", "date_time", "utc", "gps_time", "t", "elapsed", "elapsed_time",
-             "seconds"),
+    "time": (
+        "time",
+        "timestamp",
+        "datetime",
+        "date_time",
+        "utc",
+        "gps_time",
+        "t",
+        "elapsed",
+        "elapsed_time",
+        "seconds",
+    ),
     "lat": ("lat", "latitude"),
     "lon": ("lon", "lng", "long", "longitude"),
     "speed": ("speed", "velocity", "spd", "v", "ground_speed", "gps_speed", "speed_over_ground"),
 }
-SPEED_UNITS = {"m_s": 1.0, "mps": 1.0, "ms": 1.0, "km_h": KMH_M_S, "kmh": KMH_M_S, "kph": KMH_M_S,
-               "mph": MPH_M_S, "kn": KNOT_M_S, "kt": KNOT_M_S, "kts": KNOT_M_S, "knots": KNOT_M_S}
+SPEED_UNITS = {
+    "m_s": 1.0,
+    "mps": 1.0,
+    "ms": 1.0,
+    "km_h": KMH_M_S,
+    "kmh": KMH_M_S,
+    "kph": KMH_M_S,
+    "mph": MPH_M_S,
+    "kn": KNOT_M_S,
+    "kt": KNOT_M_S,
+    "kts": KNOT_M_S,
+    "knots": KNOT_M_S,
+}
 TIME_UNITS = {"s": 1.0, "sec": 1.0, "ms": 1e-3, "min": 60.0, "h": 3600.0}
 DEGREE_SUFFIXES = {"deg": 1.0, "degrees": 1.0}
 MOVING_M_S = 2.0  # samples slower than this are left out of the unit inference
@@ -53,14 +75,21 @@ def find_column(columns, role: str, suffixes: dict) -> tuple[str | None, str | N
         for base in NAMES[role]:
             if name == base:
                 return column, None
-            rest = name[len(base) + 1:] if name.startswith(base + "_") else None
+            rest = name[len(base) + 1 :] if name.startswith(base + "_") else None
             if rest in suffixes:
                 return column, rest
     return None, None
 
 
-def read(path, text: str, time_column=None, lat_column=None, lon_column=None, speed_column=None,
-         speed_unit=None) -> RawTrace:
+def read(
+    path,
+    text: str,
+    time_column=None,
+    lat_column=None,
+    lon_column=None,
+    speed_column=None,
+    speed_unit=None,
+) -> RawTrace:
     frame = _frame(path, text)
     columns = list(frame.columns)
     time_col, time_unit = _pick(path, columns, "time", TIME_UNITS, time_column)
@@ -68,11 +97,15 @@ def read(path, text: str, time_column=None, lat_column=None, lon_column=None, sp
     lon_col, _ = _pick(path, columns, "lon", DEGREE_SUFFIXES, lon_column)
     speed_col, unit = _pick(path, columns, "speed", SPEED_UNITS, speed_column)
     if time_col is None:
-        raise ConfigError(f"{path}: no time column among {columns}; expected one named like "
-                          f"{', '.join(NAMES['time'])} (or give time_column)")
+        raise ConfigError(
+            f"{path}: no time column among {columns}; expected one named like "
+            f"{', '.join(NAMES['time'])} (or give time_column)"
+        )
     if speed_col is None and (lat_col is None or lon_col is None):
-        raise ConfigError(f"{path}: no speed column and no latitude/longitude columns among {columns} "
-                          f"(or give speed_column)")
+        raise ConfigError(
+            f"{path}: no speed column and no latitude/longitude columns among {columns} "
+            f"(or give speed_column)"
+        )
     time_s, start = _times(path, frame[time_col], time_unit)
     lat = _numbers(path, frame, lat_col, "latitude") if lat_col and lon_col else None
     lon = _numbers(path, frame, lon_col, "longitude") if lat_col and lon_col else None
@@ -99,7 +132,9 @@ def _pick(path, columns, role, suffixes, explicit):
     if explicit not in columns:
         raise ConfigError(f"{path}: no column {explicit!r} ({role}); columns: {columns}")
     name = normalise(explicit)
-    return explicit, next((u for u in sorted(suffixes, key=len, reverse=True) if name.endswith("_" + u)), None)
+    return explicit, next(
+        (u for u in sorted(suffixes, key=len, reverse=True) if name.endswith("_" + u)), None
+    )
 
 
 def _numbers(path, frame, column, role) -> np.ndarray:
@@ -116,18 +151,24 @@ def _times(path, column: pd.Series, unit):
         return values - np.nanmin(values), None
     stamps = pd.to_datetime(column, errors="coerce", utc=True, format="mixed")
     if stamps.notna().sum() < 2:
-        raise ConfigError(f"{path}: no usable time: column {column.name!r} holds neither numbers nor dates")
+        raise ConfigError(
+            f"{path}: no usable time: column {column.name!r} holds neither numbers nor dates"
+        )
     return seconds_since_start(stamps)
 
 
 def _speed_factor(path, column, unit, raw, time_s, lat, lon) -> float:
     if unit is not None:
         if normalise(unit) not in SPEED_UNITS:
-            raise ConfigError(f"{path}: unknown speed unit {unit!r}; valid: {', '.join(SPEED_UNITS)}")
+            raise ConfigError(
+                f"{path}: unknown speed unit {unit!r}; valid: {', '.join(SPEED_UNITS)}"
+            )
         return SPEED_UNITS[normalise(unit)]
     if lat is None:
-        raise ConfigError(f"{path}: unknown unit of speed column {column!r}: name it like speed_kmh, "
-                          f"speed_m_s, speed_mph, speed_kn, or give speed_unit")
+        raise ConfigError(
+            f"{path}: unknown unit of speed column {column!r}: name it like speed_kmh, "
+            f"speed_m_s, speed_mph, speed_kn, or give speed_unit"
+        )
     return _infer_factor(path, column, raw, time_s, lat, lon)
 
 
@@ -138,10 +179,17 @@ def _infer_factor(path, column, raw, time_s, lat, lon) -> float:
     with np.errstate(invalid="ignore", divide="ignore"):
         derived = geodesic_m(la[:-1], lo[:-1], la[1:], lo[1:]) / dt
     column_speed = (v[:-1] + v[1:]) / 2
-    moving = np.isfinite(derived) & np.isfinite(column_speed) & (dt > 0) & (derived > MOVING_M_S) & \
-        (column_speed > 0)
+    moving = (
+        np.isfinite(derived)
+        & np.isfinite(column_speed)
+        & (dt > 0)
+        & (derived > MOVING_M_S)
+        & (column_speed > 0)
+    )
     if moving.sum() < 3:
-        raise ConfigError(f"{path}: unknown unit of speed column {column!r} and too few moving samples "
-                          f"to infer it; give speed_unit")
+        raise ConfigError(
+            f"{path}: unknown unit of speed column {column!r} and too few moving samples "
+            f"to infer it; give speed_unit"
+        )
     ratio = np.median(derived[moving]) / np.median(column_speed[moving])
     return min(set(SPEED_UNITS.values()), key=lambda f: abs(math.log(f / ratio)))

@@ -5,6 +5,7 @@ Each file is CSV ``time_s,speed_kmh`` at 1 s, as documented with its source
 for FTP-75, UDDS, US06, HWFET, INRETS for Artemis CADC) in the SOURCES.md
 beside the files.  A cycle is selected by its file name without ``.csv``.
 """
+
 from __future__ import annotations
 
 import importlib.resources
@@ -33,5 +34,9 @@ def read(name: str) -> RawTrace:
     frame = pd.read_csv(io.StringIO(text))
     if list(frame.columns) != HEADER:
         raise ConfigError(f"cycle {name}: header {list(frame.columns)} is not {HEADER}")
-    return make_trace(f"cycle {name}", "cycle", frame["time_s"].to_numpy(float),
-                      speed=frame["speed_kmh"].to_numpy(float) * KMH_M_S)
+    return make_trace(
+        f"cycle {name}",
+        "cycle",
+        frame["time_s"].to_numpy(float),
+        speed=frame["speed_kmh"].to_numpy(float) * KMH_M_S,
+    )

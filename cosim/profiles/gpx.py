@@ -7,11 +7,12 @@ GPX 1.0 ``<speed>`` or, in GPX 1.1, from any extension element named
 ``speed`` (Garmin TrackPointExtension v2 and similar).  A file that is not
 well-formed GPX (for example truncated) is a ConfigError.
 """
+
 from __future__ import annotations
 
-import numpy as np
 import gpxpy
 import gpxpy.gpx
+import numpy as np
 
 from ..errors import ConfigError
 from .trace import RawTrace, make_trace, seconds_since_start, to_float
@@ -22,13 +23,21 @@ def read(path, text: str) -> RawTrace:
         gpx = gpxpy.parse(text)
     except gpxpy.gpx.GPXException as exc:
         raise ConfigError(f"{path}: not a well-formed GPX file (truncated?): {exc}") from None
-    points = [p for trk in gpx.tracks for seg in trk.segments for p in seg.points] \
-        or [p for route in gpx.routes for p in route.points]
+    points = [p for trk in gpx.tracks for seg in trk.segments for p in seg.points] or [
+        p for route in gpx.routes for p in route.points
+    ]
     if not points:
         raise ConfigError(f"{path}: GPX file without track or route points")
     time_s, start = seconds_since_start([p.time for p in points])
-    return make_trace(path, "gpx", time_s, [p.latitude for p in points], [p.longitude for p in points],
-                      [point_speed(p) for p in points], start)
+    return make_trace(
+        path,
+        "gpx",
+        time_s,
+        [p.latitude for p in points],
+        [p.longitude for p in points],
+        [point_speed(p) for p in points],
+        start,
+    )
 
 
 def point_speed(point) -> float:

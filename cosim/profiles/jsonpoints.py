@@ -13,6 +13,7 @@ none) or a number of seconds since 1970-01-01 UTC (milliseconds when above
 1e11); the speed (``speed``, m/s as in the W3C Geolocation API, or
 ``speed_m_s``, ``speed_kmh``, ``speed_mph``) is optional.
 """
+
 from __future__ import annotations
 
 import json
@@ -35,7 +36,9 @@ def read(path, text: str) -> RawTrace:
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise ConfigError(f"{path}: not valid JSON ({exc.msg} at line {exc.lineno}, column {exc.colno})") from None
+        raise ConfigError(
+            f"{path}: not valid JSON ({exc.msg} at line {exc.lineno}, column {exc.colno})"
+        ) from None
     points = [p for p in _points(path, data) if isinstance(p, dict)]
     if not points:
         raise ConfigError(f"{path}: no point objects in the JSON file")
@@ -49,8 +52,11 @@ def _points(path, data) -> list:
     if isinstance(data, list):
         return data
     if isinstance(data, dict) and data.get("type") == "FeatureCollection":
-        return [{**(f.get("properties") or {}), "geometry": f.get("geometry")}
-                for f in data.get("features", []) if isinstance(f, dict)]
+        return [
+            {**(f.get("properties") or {}), "geometry": f.get("geometry")}
+            for f in data.get("features", [])
+            if isinstance(f, dict)
+        ]
     if isinstance(data, dict):
         for key in ("points", "locations", "data"):
             if isinstance(data.get(key), list):
@@ -67,9 +73,15 @@ def _position(point: dict) -> tuple[float, float]:
     where = _first(point, POSITION_KEYS)
     if isinstance(where, str) and (match := WKT_POINT.match(where)):
         return float(match[1]), float(match[2])
-    if isinstance(where, dict) and isinstance(where.get("coordinates"), list) and len(where["coordinates"]) >= 2:
+    if (
+        isinstance(where, dict)
+        and isinstance(where.get("coordinates"), list)
+        and len(where["coordinates"]) >= 2
+    ):
         return to_float(where["coordinates"][0]), to_float(where["coordinates"][1])
-    return to_float(_first(point, ("lon", "lng", "longitude"))), to_float(_first(point, ("lat", "latitude")))
+    return to_float(_first(point, ("lon", "lng", "longitude"))), to_float(
+        _first(point, ("lat", "latitude"))
+    )
 
 
 def _speed(point: dict) -> float:
@@ -86,7 +98,11 @@ def _times(path, values):
         seconds = seconds.where(seconds < EPOCH_MS_ABOVE, seconds / 1000.0)
         stamps = pd.to_datetime(seconds, unit="s", utc=True)
     else:
-        stamps = pd.to_datetime(pd.Series(values, dtype=object), errors="coerce", utc=True, format="mixed")
+        stamps = pd.to_datetime(
+            pd.Series(values, dtype=object), errors="coerce", utc=True, format="mixed"
+        )
     if stamps.notna().sum() < 2:
-        raise ConfigError(f"{path}: no usable time: points lack a parseable time field ({', '.join(TIME_KEYS)})")
+        raise ConfigError(
+            f"{path}: no usable time: points lack a parseable time field ({', '.join(TIME_KEYS)})"
+        )
     return seconds_since_start(stamps)

@@ -14,6 +14,7 @@ Rules:
   that do not parse and those with a wrong checksum are skipped and counted;
   NUL bytes (receiver restarts) and mixed line endings are tolerated.
 """
+
 from __future__ import annotations
 
 import datetime as dt
@@ -41,9 +42,16 @@ def read(path, text: str) -> RawTrace:
         raise ConfigError(f"{path}: no usable time: no valid RMC or GGA fix in the NMEA log")
     time_s, start = seconds_since_start(_datetimes(epochs))
     rows = list(epochs.values())
-    return make_trace(path, "nmea", time_s, [r.get("lat", np.nan) for r in rows],
-                      [r.get("lon", np.nan) for r in rows], [r.get("speed", np.nan) for r in rows],
-                      start, counts)
+    return make_trace(
+        path,
+        "nmea",
+        time_s,
+        [r.get("lat", np.nan) for r in rows],
+        [r.get("lon", np.nan) for r in rows],
+        [r.get("speed", np.nan) for r in rows],
+        start,
+        counts,
+    )
 
 
 def _parse(line: str, counts: dict):
@@ -69,7 +77,10 @@ def _collect(message, epochs: dict, counts: dict):
             return
         speed = message.spd_over_grnd
         epochs.setdefault(message.timestamp, {}).update(
-            date=message.datestamp, speed=np.nan if speed is None else speed * KNOT_M_S, **_position(message))
+            date=message.datestamp,
+            speed=np.nan if speed is None else speed * KNOT_M_S,
+            **_position(message),
+        )
     elif kind == "GGA":
         if not message.is_valid or message.timestamp is None:
             counts["no_fix"] += 1
@@ -100,7 +111,12 @@ def _position(message) -> dict:
 
 
 def _seconds(time_of_day: dt.time) -> float:
-    return time_of_day.hour * 3600 + time_of_day.minute * 60 + time_of_day.second + time_of_day.microsecond / 1e6
+    return (
+        time_of_day.hour * 3600
+        + time_of_day.minute * 60
+        + time_of_day.second
+        + time_of_day.microsecond / 1e6
+    )
 
 
 def _datetimes(epochs: dict) -> list[dt.datetime]:
@@ -113,6 +129,8 @@ def _datetimes(epochs: dict) -> list[dt.datetime]:
             date = own
         elif last is not None and _seconds(time_of_day) < _seconds(last) - 43200:
             date += dt.timedelta(days=1)
-        out.append(dt.datetime.combine(date, time_of_day.replace(tzinfo=None), tzinfo=dt.timezone.utc))
+        out.append(
+            dt.datetime.combine(date, time_of_day.replace(tzinfo=None), tzinfo=dt.UTC)
+        )
         last = time_of_day
     return out

@@ -18,6 +18,7 @@ Rules shared by the readers:
 * distances between positions are geodesics on the WGS84 ellipsoid
   (Karney 2013, "Algorithms for geodesics", J. Geodesy 87, via geographiclib).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -32,9 +33,9 @@ from ..errors import ConfigError
 COLUMNS = ("time_s", "lat_deg", "lon_deg", "speed_m_s")
 SNIFF_BYTES = 65536
 MAX_CONTROL_FRACTION = 0.01
-KNOT_M_S = 1852.0 / 3600.0   # m/s per knot (international nautical mile)
-KMH_M_S = 1.0 / 3.6          # m/s per km/h
-MPH_M_S = 0.44704            # m/s per mile per hour (international mile)
+KNOT_M_S = 1852.0 / 3600.0  # m/s per knot (international nautical mile)
+KMH_M_S = 1.0 / 3.6  # m/s per km/h
+MPH_M_S = 0.44704  # m/s per mile per hour (international mile)
 
 
 @dataclass
@@ -42,9 +43,9 @@ class RawTrace:
     """Samples of one trace (columns :data:`COLUMNS`, SI) with where they came from."""
 
     source: str
-    kind: str                       # gpx | nmea | csv | json | cycle
+    kind: str  # gpx | nmea | csv | json | cycle
     frame: pd.DataFrame
-    start_utc: str | None = None    # ISO time of the earliest sample, if the file has absolute times
+    start_utc: str | None = None  # ISO time of the earliest sample, if the file has absolute times
     counts: dict = field(default_factory=dict)  # what the reader skipped, per reason
 
 
@@ -72,7 +73,9 @@ def seconds_since_start(times: pd.Series | pd.DatetimeIndex) -> tuple[np.ndarray
     return (times - start).dt.total_seconds().to_numpy(dtype=float), start.isoformat()
 
 
-def make_trace(source, kind, time_s, lat=None, lon=None, speed=None, start_utc=None, counts=None) -> RawTrace:
+def make_trace(
+    source, kind, time_s, lat=None, lon=None, speed=None, start_utc=None, counts=None
+) -> RawTrace:
     """Assemble and validate a :class:`RawTrace` (see the module rules)."""
     n = len(time_s)
     nan = np.full(n, np.nan)
@@ -90,11 +93,15 @@ def _validate(trace: RawTrace):
         raise ConfigError(f"{trace.source}: no usable time: fewer than 2 samples with a valid time")
     usable = timed["speed_m_s"].notna() | timed[["lat_deg", "lon_deg"]].notna().all(axis=1)
     if usable.sum() < 2:
-        raise ConfigError(f"{trace.source}: no usable speed or position: fewer than 2 timed samples have either")
+        raise ConfigError(
+            f"{trace.source}: no usable speed or position: fewer than 2 timed samples have either"
+        )
     steps = np.diff(timed["time_s"].to_numpy())
     backwards = int((steps < 0).sum())
     if backwards > (steps != 0).sum() / 2:
-        raise ConfigError(f"{trace.source}: time goes backwards in {backwards} of {len(steps)} steps")
+        raise ConfigError(
+            f"{trace.source}: time goes backwards in {backwards} of {len(steps)} steps"
+        )
 
 
 def to_float(text) -> float:

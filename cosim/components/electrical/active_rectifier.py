@@ -25,6 +25,7 @@ diode's n_b*kT/q [V] at 25 degC and its linear limit t_lin
 (:func:`.bridge.junction_limit`); x as :class:`.bridge.BridgeRectifier`;
 u = (e, R_s, v_dc, R_dc); y = the outputs in declaration order.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -32,8 +33,20 @@ from numba import njit
 
 from ...block import energy, param
 from ...kernel import Kernel
-from .bridge import (DIODE, RECTIFIER_PORTS, SWITCH, BridgeRectifier, Diode, Switch, _elementwise,
-                     emission_voltage, junction_limit, rectifier_advance, rectifier_outputs, rectifier_point)
+from .bridge import (
+    DIODE,
+    RECTIFIER_PORTS,
+    SWITCH,
+    BridgeRectifier,
+    Diode,
+    Switch,
+    _elementwise,
+    emission_voltage,
+    junction_limit,
+    rectifier_advance,
+    rectifier_outputs,
+    rectifier_point,
+)
 
 BODY_DIODE_TEMPERATURE_C = 25.0
 R_ON, R_OFF, V_ON, I_Q, V_MIN, I_B, N_B, BODY_EMISSION, BODY_LIMIT = range(9)
@@ -62,7 +75,7 @@ def _mode(p, u):
 def _outputs(p, x, u, y):
     element, t_lin, i_q = _mode(p, u)
     rectifier_outputs(rectifier_point(element, t_lin, i_q, u[0], u[1], u[2], u[3]), i_q, x, y)
-    y[9] = x[3]    # E_loss_quiescent_J
+    y[9] = x[3]  # E_loss_quiescent_J
 
 
 @njit(cache=True)
@@ -83,21 +96,31 @@ class ActiveRectifier(BridgeRectifier):
         param("body_saturation_current_A", 1e-10, "A", "body diode saturation current I_b (EST)"),
         param("body_ideality", 1.3, "1", "body diode emission coefficient n_b (EST)"),
         *RECTIFIER_PORTS,
-        energy("loss", "switches", "conduction and off-state loss of the four switches (or body diodes)"),
+        energy(
+            "loss",
+            "switches",
+            "conduction and off-state loss of the four switches (or body diodes)",
+        ),
         energy("loss", "quiescent", "controller supply drawn from the storage, I_q*V_dc"),
     )
     kernel = Kernel(_outputs, _advance)
 
     def validate_parameters(self):
-        self.require_positive("on_resistance_ohm", "off_resistance_ohm", "body_saturation_current_A",
-                              "body_ideality")
+        self.require_positive(
+            "on_resistance_ohm", "off_resistance_ohm", "body_saturation_current_A", "body_ideality"
+        )
         self.require_non_negative("threshold_V", "quiescent_current_A", "min_supply_V")
 
     def kernel_parameters(self):
         values = super().kernel_parameters()
         emission = emission_voltage(self.params["body_ideality"], BODY_DIODE_TEMPERATURE_C)
-        limit = _elementwise(lambda i_b, a, r_on, r_off: (junction_limit((DIODE, i_b, a, r_on, 1 / r_off)),),
-                             values[I_B], emission, values[R_ON], values[R_OFF])[0]
+        limit = _elementwise(
+            lambda i_b, a, r_on, r_off: (junction_limit((DIODE, i_b, a, r_on, 1 / r_off)),),
+            values[I_B],
+            emission,
+            values[R_ON],
+            values[R_OFF],
+        )[0]
         return [*values, emission, limit]
 
     def active(self):
@@ -113,4 +136,6 @@ class ActiveRectifier(BridgeRectifier):
             return Switch(p[R_ON], p[R_OFF], p[V_ON])
         if not np.any(active):
             return Diode(p[I_B], p[BODY_EMISSION], p[R_ON], 1 / p[R_OFF])
-        raise ValueError(f"{self.name}: the variants are in different modes; take element() per variant")
+        raise ValueError(
+            f"{self.name}: the variants are in different modes; take element() per variant"
+        )

@@ -63,6 +63,7 @@ x = (E_terminal, E_dc, E_loss, E_quiescent) [J], and its subclasses'
 kernels evaluate the point (:func:`rectifier_point`, with the element's t_lin
 from p) in both ``outputs`` and ``advance`` (~0.1 us; no memo).
 """
+
 from __future__ import annotations
 
 import math
@@ -87,11 +88,15 @@ LOG_LINEAR_SHARE = math.log(LINEAR_SHARE)
 
 def emission_voltage(ideality, temperature_C):
     """n*kT/q [V] of a junction of ideality ``n`` at ``temperature_C`` [degC]."""
-    return np.asarray(ideality, dtype=float)[()] * BOLTZMANN_OVER_Q * (np.asarray(temperature_C, dtype=float)[()]
-                                                                       + KELVIN)
+    return (
+        np.asarray(ideality, dtype=float)[()]
+        * BOLTZMANN_OVER_Q
+        * (np.asarray(temperature_C, dtype=float)[()] + KELVIN)
+    )
 
 
 # -- compiled element and bridge functions ----------------------------------------------------
+
 
 @njit(cache=True)
 def _fsc_step(z, w):
@@ -107,9 +112,9 @@ def wright_omega(z):
     """Wright omega of a real z: the w > 0 with w + ln(w) = z (see the module docstring)."""
     if z != z:
         return z
-    if z > 1e20:           # omega = z to double precision (and +inf)
+    if z > 1e20:  # omega = z to double precision (and +inf)
         return z
-    if z < -50.0:          # omega = exp(z) to double precision (and 0 at -inf)
+    if z < -50.0:  # omega = exp(z) to double precision (and 0 at -inf)
         return math.exp(z)
     if z < -2.0:
         w = math.exp(z)
@@ -204,7 +209,9 @@ def bridge_point(element, emf, source_ohm, dc_source_V, dc_resistance_ohm):
     """The bridge of four ``element`` between a source (emf [V], R_s [Ohm]) and a storage
     V_dc = dc_source_V + dc_resistance_ohm*i_dc: (i_ac [A], v [V], R_th [Ohm], i_dc [A],
     V_dc [V]), NaN if Newton's method did not converge (see the module docstring)."""
-    return bridge_point_limited(element, junction_limit(element), emf, source_ohm, dc_source_V, dc_resistance_ohm)
+    return bridge_point_limited(
+        element, junction_limit(element), emf, source_ohm, dc_source_V, dc_resistance_ohm
+    )
 
 
 @njit(cache=True)
@@ -228,7 +235,7 @@ def _switch_point(element, emf, r_s, v_dc, r_dc):
     half_loop, r_diff, r_sum = 0.5 * (r_s + r_dc), r_dc - r_s, r_dc + r_s
     beta = 1 / off
     m = 1 / (1 + 0.5 * beta * r_sum)
-    gamma = -0.5 * beta * (v_dc + big_e) * m           # I_r = gamma - delta*I_f
+    gamma = -0.5 * beta * (v_dc + big_e) * m  # I_r = gamma - delta*I_f
     delta = 0.5 * beta * r_diff * m
     u = 0.5 * (big_e - v_dc - r_diff * gamma)
     extra = half_loop - 0.5 * r_diff * delta
@@ -252,10 +259,11 @@ def _diode_point(element, t_lin, emf, r_s, v_dc, r_dc):
     k = 1 + series * g
     alpha, beta = -i_s / k, g / k
     m = 1 / (1 + 0.5 * beta * r_sum)
-    gamma = (alpha - 0.5 * beta * (v_dc + big_e)) * m   # I_r = gamma - delta*I_f
+    gamma = (alpha - 0.5 * beta * (v_dc + big_e)) * m  # I_r = gamma - delta*I_f
     delta = 0.5 * beta * r_diff * m
-    i_f, z_f = element_current_limited(element, t_lin, 0.5 * (big_e - v_dc - r_diff * gamma),
-                                       half_loop - 0.5 * r_diff * delta)
+    i_f, z_f = element_current_limited(
+        element, t_lin, 0.5 * (big_e - v_dc - r_diff * gamma), half_loop - 0.5 * r_diff * delta
+    )
     i_r = gamma - delta * i_f
     r = -0.5 * (v_dc + big_e + r_diff * i_f + r_sum * i_r)
     if r <= k * a * t_lin - series * i_s:
@@ -304,14 +312,14 @@ def _newton_point(element, emf, r_s, v_dc, r_dc):
 def port_outputs(voltage, tangent, current, dc_current, dc_voltage, e_terminal, e_dc, y):
     """y[0:8] (:data:`RECTIFIER_PORTS`) of a converter at the terminal operating point
     (``voltage`` [V], its tangent dv/di [Ohm], ``current`` [A]) and the DC side."""
-    y[0] = voltage - tangent * current   # terminal_source_voltage_V
-    y[1] = tangent                       # terminal_resistance_ohm
-    y[2] = voltage                       # terminal_voltage_V
-    y[3] = current                       # terminal_current_A
-    y[4] = dc_current                    # dc_current_A
-    y[5] = dc_voltage                    # dc_voltage_V
-    y[6] = e_terminal                    # E_port_terminal_J
-    y[7] = e_dc                          # E_port_dc_J
+    y[0] = voltage - tangent * current  # terminal_source_voltage_V
+    y[1] = tangent  # terminal_resistance_ohm
+    y[2] = voltage  # terminal_voltage_V
+    y[3] = current  # terminal_current_A
+    y[4] = dc_current  # dc_current_A
+    y[5] = dc_voltage  # dc_voltage_V
+    y[6] = e_terminal  # E_port_terminal_J
+    y[7] = e_dc  # E_port_dc_J
 
 
 @njit(cache=True)
@@ -321,8 +329,9 @@ def rectifier_point(element, t_lin, i_q, emf, source_ohm, dc_source_V, dc_resist
     u = (e, R_s, v_dc, R_dc).  The kernels call this once and hand the point to :func:`rectifier_outputs`
     or :func:`rectifier_advance` (a call per mode and array-passing wrappers cost more than
     the closed-form point itself)."""
-    return bridge_point_limited(element, t_lin, emf, source_ohm, dc_source_V - dc_resistance_ohm * i_q,
-                                dc_resistance_ohm)
+    return bridge_point_limited(
+        element, t_lin, emf, source_ohm, dc_source_V - dc_resistance_ohm * i_q, dc_resistance_ohm
+    )
 
 
 @njit(cache=True)
@@ -331,7 +340,7 @@ def rectifier_outputs(point, i_q, x, y):
     (:func:`rectifier_point`), x as :class:`BridgeRectifier`."""
     current, v, tangent, i_dc, v_dc = point
     port_outputs(v, tangent, current, i_dc - i_q, v_dc, x[0], x[1], y)
-    y[8] = x[2]                     # E_loss_<elements>_J
+    y[8] = x[2]  # E_loss_<elements>_J
 
 
 @njit(cache=True)
@@ -345,6 +354,7 @@ def rectifier_advance(point, i_q, x, h):
 
 
 # -- the Python side: elements and operating points for set-up, tests and references ------------
+
 
 def _elementwise(function, *args):
     """``function`` of float arguments returning a tuple, over broadcast arrays: a tuple of
@@ -360,13 +370,13 @@ def _elementwise(function, *args):
 class Diode:
     """Shockley junction with a shunt (leakage) conductance, behind a series resistance::
 
-        I = I_s*(exp(V_j/(n*V_T)) - 1) + G*V_j,   u = V_j + R_s*I     [A, V]
+    I = I_s*(exp(V_j/(n*V_T)) - 1) + G*V_j,   u = V_j + R_s*I     [A, V]
     """
 
     saturation_A: float
-    emission_V: float    # n*kT/q [V]
-    series_ohm: float    # R_s > 0
-    shunt_S: float       # G > 0
+    emission_V: float  # n*kT/q [V]
+    series_ohm: float  # R_s > 0
+    shunt_S: float  # G > 0
 
     def parts(self):
         return (self.saturation_A, self.emission_V, self.series_ohm, self.shunt_S)
@@ -378,7 +388,9 @@ class Diode:
     def current(self, u, extra_ohm=0.0):
         """(I [A], du/dI of the element [Ohm]) at voltage ``u`` [V] across the
         element in series with ``extra_ohm``."""
-        return _elementwise(lambda *a: element_current((DIODE, *a[:4]), a[4], a[5]), *self.parts(), u, extra_ohm)
+        return _elementwise(
+            lambda *a: element_current((DIODE, *a[:4]), a[4], a[5]), *self.parts(), u, extra_ohm
+        )
 
     def voltage(self, current):
         """(u [V], du/dI [Ohm]) at the element current ``current`` [A]."""
@@ -389,8 +401,8 @@ class Diode:
 class Switch:
     """Comparator-driven MOSFET as an ideal diode, piecewise linear::
 
-        I = u/R_off                              for u <= V_on
-        I = V_on/R_off + (u - V_on)/R_on         for u >  V_on      [A, V]
+    I = u/R_off                              for u <= V_on
+    I = V_on/R_off + (u - V_on)/R_on         for u >  V_on      [A, V]
     """
 
     on_ohm: float
@@ -407,18 +419,20 @@ class Switch:
     def current(self, u, extra_ohm=0.0):
         """(I [A], du/dI of the element [Ohm]) at voltage ``u`` [V] across the
         element in series with ``extra_ohm``."""
-        return _elementwise(lambda *a: element_current((SWITCH, *a[:4]), a[4], a[5]), *self.parts(), u, extra_ohm)
+        return _elementwise(
+            lambda *a: element_current((SWITCH, *a[:4]), a[4], a[5]), *self.parts(), u, extra_ohm
+        )
 
 
 @dataclass(frozen=True)
 class BridgePoint:
     """The bridge at its operating point."""
 
-    current_A: float         # i_ac into terminal a
-    voltage_V: float         # v across the AC terminals
-    resistance_ohm: float    # R_th = dv/di_ac, tangent of the bridge's characteristic
-    dc_current_A: float      # i_dc into the storage
-    dc_voltage_V: float      # V_dc at the storage terminals
+    current_A: float  # i_ac into terminal a
+    voltage_V: float  # v across the AC terminals
+    resistance_ohm: float  # R_th = dv/di_ac, tangent of the bridge's characteristic
+    dc_current_A: float  # i_dc into the storage
+    dc_voltage_V: float  # V_dc at the storage terminals
 
     @property
     def source_voltage_V(self):
@@ -436,11 +450,19 @@ def operating_point(element, emf_V, source_ohm, dc_source_V, dc_resistance_ohm) 
     (emf [V], R_s [Ohm]) and a storage V_dc = dc_source_V + dc_resistance_ohm*i_dc (see the
     module docstring); arrays broadcast, one solve per entry."""
     kind = type(element)
-    point = _elementwise(lambda *a: bridge_point(kind.tuple_of(*a[:4]), *a[4:]),
-                         *element.parts(), emf_V, source_ohm, dc_source_V, dc_resistance_ohm)
+    point = _elementwise(
+        lambda *a: bridge_point(kind.tuple_of(*a[:4]), *a[4:]),
+        *element.parts(),
+        emf_V,
+        source_ohm,
+        dc_source_V,
+        dc_resistance_ohm,
+    )
     if np.any(np.isnan(point[0])):
-        raise SimulationError(f"full bridge: no operating point found for emf {emf_V} V, "
-                              f"storage {dc_source_V} V + {dc_resistance_ohm} ohm")
+        raise SimulationError(
+            f"full bridge: no operating point found for emf {emf_V} V, "
+            f"storage {dc_source_V} V + {dc_resistance_ohm} ohm"
+        )
     return BridgePoint(*point)
 
 
@@ -452,20 +474,34 @@ FEEDTHROUGH = SOURCE_INPUTS + STORAGE_INPUTS
 
 RECTIFIER_PORTS = (
     inp("emf_V", "V", "source open-circuit voltage e (the generator's back-EMF)"),
-    inp("source_resistance_ohm", "Ohm", "source resistance R_s behind the terminals (generator armature)",
-        start=60.5),
+    inp(
+        "source_resistance_ohm",
+        "Ohm",
+        "source resistance R_s behind the terminals (generator armature)",
+        start=60.5,
+    ),
     inp("dc_source_voltage_V", "V", "storage Thevenin voltage v_dc (V_dc = v_dc + R_dc*i_dc)"),
     inp("dc_resistance_ohm", "Ohm", "storage Thevenin resistance R_dc (its ESR)"),
-    out("terminal_source_voltage_V", "V", "Thevenin voltage v_th of the tangent at the operating point",
-        FEEDTHROUGH),
-    out("terminal_resistance_ohm", "Ohm", "tangent R_th = dv/di at the operating point (interface Jacobian)",
-        FEEDTHROUGH),
+    out(
+        "terminal_source_voltage_V",
+        "V",
+        "Thevenin voltage v_th of the tangent at the operating point",
+        FEEDTHROUGH,
+    ),
+    out(
+        "terminal_resistance_ohm",
+        "Ohm",
+        "tangent R_th = dv/di at the operating point (interface Jacobian)",
+        FEEDTHROUGH,
+    ),
     out("terminal_voltage_V", "V", "AC voltage at the operating point", FEEDTHROUGH),
     out("terminal_current_A", "A", "AC current at the operating point", FEEDTHROUGH),
     out("dc_current_A", "A", "net current into the storage", FEEDTHROUGH),
     out("dc_voltage_V", "V", "storage terminal voltage at the operating point", FEEDTHROUGH),
     energy("port", "terminal", "energy received from the source at the AC terminals"),
-    energy("port", "dc", "energy received at the DC terminals (negative: delivered to the storage)"),
+    energy(
+        "port", "dc", "energy received at the DC terminals (negative: delivered to the storage)"
+    ),
 )
 
 

@@ -37,6 +37,7 @@ p = (C, ESR, G, v0), its x is just the storage part.
 
 Defaults: 1 mF, no ESR, no leakage, an ideal buffer capacitor (EST).
 """
+
 from __future__ import annotations
 
 import math
@@ -52,7 +53,9 @@ STORAGE_PORTS = (
     inp("supply_current_A", "A", "current the load draws (its mean over the step)"),
     out("dc_source_voltage_V", "V", "Thevenin voltage seen by the charger (v_T = v_th + R*i_dc)"),
     out("dc_resistance_ohm", "Ohm", "Thevenin resistance seen by the charger"),
-    out("supply_source_voltage_V", "V", "Thevenin voltage seen by the load (v_T = v_th - R*i_load)"),
+    out(
+        "supply_source_voltage_V", "V", "Thevenin voltage seen by the load (v_T = v_th - R*i_load)"
+    ),
     out("supply_resistance_ohm", "Ohm", "Thevenin resistance seen by the load"),
     out("voltage_V", "V", "terminal voltage over the last step"),
     energy("port", "dc", "energy received from the charger"),
@@ -67,8 +70,8 @@ V, I_DC, I_LOAD, E_DC, E_SUPPLY, E_ESR, E_LEAKAGE = range(7)
 N_PORT_OUTPUTS = 9  # y[0:9]: the ports' pairs, the terminal voltage, the port and loss energies
 
 SERIES_BELOW = 1e-2  # below this x the phi functions use their Taylor series
-_PHI2 = (1 / 2, -1 / 6, 1 / 24, -1 / 120, 1 / 720, -1 / 5040)           # sum (-x)^k/(k+2)!
-_PSI = (1 / 3, -1 / 4, 7 / 60, -1 / 24, 31 / 2520, -1 / 320)             # sum (-x)^k (2^(k+2)-2)/(k+3)!
+_PHI2 = (1 / 2, -1 / 6, 1 / 24, -1 / 120, 1 / 720, -1 / 5040)  # sum (-x)^k/(k+2)!
+_PSI = (1 / 3, -1 / 4, 7 / 60, -1 / 24, 31 / 2520, -1 / 320)  # sum (-x)^k (2^(k+2)-2)/(k+3)!
 
 
 @njit(cache=True)
@@ -92,7 +95,7 @@ def phi1(x):
 def phi2(x):
     """(x - 1 + exp(-x))/x^2, 1/2 at x = 0."""
     if x > SERIES_BELOW:
-        return (x + math.expm1(-x)) / x ** 2
+        return (x + math.expm1(-x)) / x**2
     return _series(_PHI2, x)
 
 
@@ -100,7 +103,7 @@ def phi2(x):
 def psi(x):
     """(1 - 2*phi1(x) + phi1(2x))/x^2, 1/3 at x = 0."""
     if x > SERIES_BELOW:
-        return (1 - 2 * phi1(x) + phi1(2 * x)) / x ** 2
+        return (1 - 2 * phi1(x) + phi1(2 * x)) / x**2
     return _series(_PSI, x)
 
 
@@ -122,11 +125,11 @@ def linear_step(v0, current, conductance, capacitance, h):
 def port_outputs(esr, x, y):
     """The storage outputs y[0:9] from the storage state x[0:7] and the ESR [Ohm]."""
     v = x[V]
-    y[0] = v - esr * x[I_LOAD]                   # dc_source_voltage_V
-    y[1] = esr                                   # dc_resistance_ohm
-    y[2] = v + esr * x[I_DC]                     # supply_source_voltage_V
-    y[3] = esr                                   # supply_resistance_ohm
-    y[4] = v + esr * (x[I_DC] - x[I_LOAD])       # voltage_V
+    y[0] = v - esr * x[I_LOAD]  # dc_source_voltage_V
+    y[1] = esr  # dc_resistance_ohm
+    y[2] = v + esr * x[I_DC]  # supply_source_voltage_V
+    y[3] = esr  # supply_resistance_ohm
+    y[4] = v + esr * (x[I_DC] - x[I_LOAD])  # voltage_V
     y[5], y[6], y[7], y[8] = x[E_DC], x[E_SUPPLY], x[E_ESR], x[E_LEAKAGE]
 
 
@@ -136,7 +139,7 @@ def book_ports(esr, x, u, int_v, h):
     over the step, u = (i_dc, i_load) held."""
     i_dc, i_load = u[0], u[1]
     i_net = i_dc - i_load
-    terminal = int_v + esr * i_net * h        # integral of v_T [V s]
+    terminal = int_v + esr * i_net * h  # integral of v_T [V s]
     x[E_DC] += i_dc * terminal
     x[E_SUPPLY] -= i_load * terminal
     x[E_ESR] += esr * i_net * i_net * h
@@ -183,7 +186,9 @@ def elementwise(function, *args):
         return function(*(float(a) for a in arrays))
     results = [function(*(float(a[i]) for a in arrays)) for i in np.ndindex(shape)]
     if isinstance(results[0], tuple):
-        return tuple(np.array([r[k] for r in results]).reshape(shape) for k in range(len(results[0])))
+        return tuple(
+            np.array([r[k] for r in results]).reshape(shape) for k in range(len(results[0]))
+        )
     return np.array(results).reshape(shape)
 
 
@@ -207,7 +212,11 @@ class Storage(KernelBlock):
 
     @staticmethod
     def metrics(series):
-        return {"storage_final_voltage_V": float(series["voltage_V"].iloc[-1])} if "voltage_V" in series else {}
+        return (
+            {"storage_final_voltage_V": float(series["voltage_V"].iloc[-1])}
+            if "voltage_V" in series
+            else {}
+        )
 
 
 class Capacitor(Storage):
@@ -216,9 +225,12 @@ class Capacitor(Storage):
     variables = (
         param("capacitance_F", 1e-3, "F", "capacitance C (EST: 1 mF buffer)"),
         param("esr_ohm", 0.0, "Ohm", "equivalent series resistance ESR"),
-        param("leakage_conductance_S", 0.0, "S", "leakage conductance G (leakage current / voltage)"),
+        param(
+            "leakage_conductance_S", 0.0, "S", "leakage conductance G (leakage current / voltage)"
+        ),
         param("initial_voltage_V", 0.0, "V", "capacitor voltage at t0"),
-        *STORAGE_PORTS, *STORAGE_LEDGER,
+        *STORAGE_PORTS,
+        *STORAGE_LEDGER,
         energy("stored", "electric", "electric energy C*v^2/2"),
     )
     kernel = Kernel(_outputs, _advance)

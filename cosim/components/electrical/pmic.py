@@ -42,6 +42,7 @@ the storage voltage: a pre-charged storage starts running), and time is the
 step's start (the outputs need it for the MPPT window); u = (e, R_s, v_s, R_dc);
 y = the outputs in declaration order.  In OPEN mode the front end is not solved.
 """
+
 from __future__ import annotations
 
 import math
@@ -58,11 +59,37 @@ EFFICIENCY = np.array([0.30, 0.50, 0.75, 0.85])
 OPEN, COLD, REGULATED = 0, 1, 2
 
 # p: the parameters in declaration order
-(V_CS, P_CS, ETA_CS, V_CHGEN, V_IN_MIN, I_Q, K_MPPT, T_MPPT, T_SAMPLE, V_OV, V_UV, V_HYST, R_FRONT, R_OPEN,
- V_FLOOR) = range(15)
+(
+    V_CS,
+    P_CS,
+    ETA_CS,
+    V_CHGEN,
+    V_IN_MIN,
+    I_Q,
+    K_MPPT,
+    T_MPPT,
+    T_SAMPLE,
+    V_OV,
+    V_UV,
+    V_HYST,
+    R_FRONT,
+    R_OPEN,
+    V_FLOOR,
+) = range(15)
 # x
-RUNNING, PERIOD_START, V_OC, V_OC_MAX, LOAD_ON, E_TERMINAL, E_DC, E_FRONTEND, E_CONVERSION, E_QUIESCENT, TIME = \
-    range(11)
+(
+    RUNNING,
+    PERIOD_START,
+    V_OC,
+    V_OC_MAX,
+    LOAD_ON,
+    E_TERMINAL,
+    E_DC,
+    E_FRONTEND,
+    E_CONVERSION,
+    E_QUIESCENT,
+    TIME,
+) = range(11)
 
 
 @njit(cache=True)
@@ -81,7 +108,11 @@ def _efficiency(power_W, input_V):
         j = 0
         while lg >= xs[j + 1]:
             j += 1
-        eta = ys[j] if lg == xs[j] else (ys[j + 1] - ys[j]) / (xs[j + 1] - xs[j]) * (lg - xs[j]) + ys[j]
+        eta = (
+            ys[j]
+            if lg == xs[j]
+            else (ys[j + 1] - ys[j]) / (xs[j + 1] - xs[j]) * (lg - xs[j]) + ys[j]
+        )
     low = (0.5 - input_V) / 0.3
     low = 0.0 if low < 0.0 else (1.0 if low > 1.0 else low)
     eta = eta - 0.15 * low
@@ -120,8 +151,9 @@ def _point(p, x, u):
     if mode == OPEN:
         current, tangent, p_in = emf / (r_s + p[R_OPEN]), p[R_OPEN], 0.0
     else:
-        current, _, tangent, i_in, v_in = bridge_point_limited((SWITCH, p[R_FRONT], p[R_OPEN], 0.0, 0.0), 0.0, emf, r_s,
-                                                             v_reg, 0.0)
+        current, _, tangent, i_in, v_in = bridge_point_limited(
+            (SWITCH, p[R_FRONT], p[R_OPEN], 0.0, 0.0), 0.0, emf, r_s, v_reg, 0.0
+        )
         p_in = v_in * i_in
     if mode == COLD:
         eta = p[ETA_CS] if p_in >= p[P_CS] else 0.0
@@ -142,8 +174,8 @@ def _point(p, x, u):
 def _outputs(p, x, u, y):
     v_reg, current, voltage, tangent, p_in, v_store, i_charge, i_q = _point(p, x, u)
     port_outputs(voltage, tangent, current, i_charge - i_q, v_store, x[E_TERMINAL], x[E_DC], y)
-    y[8] = v_reg                         # input_regulation_V
-    y[9] = 1.0 if _flags(p, x, u[2])[1] else 0.0   # load_enable
+    y[8] = v_reg  # input_regulation_V
+    y[9] = 1.0 if _flags(p, x, u[2])[1] else 0.0  # load_enable
     y[10] = x[E_FRONTEND]
     y[11] = x[E_CONVERSION]
     y[12] = x[E_QUIESCENT]
@@ -195,14 +227,22 @@ class HarvestingPMIC(KernelBlock):
     """Boost charger with cold start, FOCV MPPT and storage thresholds (see module docstring)."""
 
     parameter_sets = {
-        "supercap": {"source": "BQ25570 DS thresholds; V_ov 5.0 V for a 5.5 V supercap (EST)", "overvoltage_V": 5.0},
-        "cell": {"source": "BQ25570 DS thresholds; V_ov 4.2 V for a Li thin-film cell (EST)", "overvoltage_V": 4.2},
+        "supercap": {
+            "source": "BQ25570 DS thresholds; V_ov 5.0 V for a 5.5 V supercap (EST)",
+            "overvoltage_V": 5.0,
+        },
+        "cell": {
+            "source": "BQ25570 DS thresholds; V_ov 4.2 V for a Li thin-film cell (EST)",
+            "overvoltage_V": 4.2,
+        },
     }
     variables = (
         param("coldstart_voltage_V", 0.33, "V", "cold-start input voltage V_cs (DS)"),
         param("coldstart_power_W", 5e-6, "W", "cold-start minimum input power P_cs (DS)"),
         param("coldstart_efficiency", 0.05, "1", "cold-start efficiency eta_cs (DS)"),
-        param("chgen_voltage_V", 1.73, "V", "storage voltage that starts the main boost V_chgen (DS)"),
+        param(
+            "chgen_voltage_V", 1.73, "V", "storage voltage that starts the main boost V_chgen (DS)"
+        ),
         param("min_input_voltage_V", 0.1, "V", "lowest regulated input V_in,min (DS)"),
         param("quiescent_current_A", 0.49e-6, "A", "quiescent current I_q (DS)"),
         param("mppt_ratio", 0.5, "1", "fractional open-circuit ratio k (EST, coil generator)"),
@@ -212,8 +252,18 @@ class HarvestingPMIC(KernelBlock):
         param("undervoltage_V", 2.2, "V", "load switch opens below V_uv (EST)"),
         param("undervoltage_hysteresis_V", 0.1, "V", "load switch closes above V_uv + this (EST)"),
         param("front_on_resistance_ohm", 1.0, "Ohm", "front-end bridge switch on-resistance (EST)"),
-        param("open_resistance_ohm", 1e7, "Ohm", "input resistance when open, and switch off-resistance (EST)"),
-        param("floor_voltage_V", 0.1, "V", "charge current limit P_out/V_floor near an empty storage (EST)"),
+        param(
+            "open_resistance_ohm",
+            1e7,
+            "Ohm",
+            "input resistance when open, and switch off-resistance (EST)",
+        ),
+        param(
+            "floor_voltage_V",
+            0.1,
+            "V",
+            "charge current limit P_out/V_floor near an empty storage (EST)",
+        ),
         *RECTIFIER_PORTS,
         out("input_regulation_V", "V", "regulated input voltage V_reg (0: input open)"),
         out("load_enable", "1", "load switch: 1 closed, 0 open (undervoltage)"),
@@ -222,14 +272,37 @@ class HarvestingPMIC(KernelBlock):
         energy("loss", "quiescent", "quiescent supply I_q*V"),
     )
     kernel = Kernel(_outputs, _advance)
-    state_names = ("running", "period_start", "v_oc", "v_oc_max", "load_on", "E_terminal", "E_dc", "E_frontend",
-                   "E_conversion", "E_quiescent", "time")
+    state_names = (
+        "running",
+        "period_start",
+        "v_oc",
+        "v_oc_max",
+        "load_on",
+        "E_terminal",
+        "E_dc",
+        "E_frontend",
+        "E_conversion",
+        "E_quiescent",
+        "time",
+    )
 
     def validate_parameters(self):
-        self.require_positive("coldstart_voltage_V", "mppt_period_s", "mppt_sample_s", "front_on_resistance_ohm",
-                              "open_resistance_ohm", "floor_voltage_V")
-        self.require_non_negative("coldstart_power_W", "coldstart_efficiency", "quiescent_current_A",
-                                  "min_input_voltage_V", "mppt_ratio", "undervoltage_hysteresis_V")
+        self.require_positive(
+            "coldstart_voltage_V",
+            "mppt_period_s",
+            "mppt_sample_s",
+            "front_on_resistance_ohm",
+            "open_resistance_ohm",
+            "floor_voltage_V",
+        )
+        self.require_non_negative(
+            "coldstart_power_W",
+            "coldstart_efficiency",
+            "quiescent_current_A",
+            "min_input_voltage_V",
+            "mppt_ratio",
+            "undervoltage_hysteresis_V",
+        )
 
     def kernel_initial_state(self):
         return [np.nan, 0.0, 0.0, 0.0, np.nan, 0.0, 0.0, 0.0, 0.0, 0.0, self.time]

@@ -13,6 +13,7 @@ A short circuit (R = 0, or ``"short"``) and an open circuit (R = inf, or
 both.  An open circuit carries no current, and its voltage is not R*i but the
 source's terminal voltage, which it reads from the input ``terminal_voltage_V``.
 """
+
 from __future__ import annotations
 
 import math
@@ -27,10 +28,10 @@ from ...kernel import Kernel, KernelBlock
 def _outputs(p, x, u, y):
     r, i = p[0], u[0]
     y[0] = r * i if r < math.inf else u[1]  # voltage_V
-    y[1] = 0.0     # terminal_source_voltage_V
-    y[2] = r       # terminal_resistance_ohm
-    y[3] = x[0]    # E_port_terminal_J
-    y[4] = x[0]    # E_delivered_load_J
+    y[1] = 0.0  # terminal_source_voltage_V
+    y[2] = r  # terminal_resistance_ohm
+    y[3] = x[0]  # E_port_terminal_J
+    y[4] = x[0]  # E_delivered_load_J
 
 
 @njit(cache=True)
@@ -43,14 +44,33 @@ class Resistor(KernelBlock):
     """Ohmic load R [Ohm]; dissipation integrated with the held input current."""
 
     variables = (
-        param("resistance_ohm", 59.0, "Ohm", "load resistance (thesis bench optimum, 59 ohm)", "tunable"),
+        param(
+            "resistance_ohm",
+            59.0,
+            "Ohm",
+            "load resistance (thesis bench optimum, 59 ohm)",
+            "tunable",
+        ),
         inp("terminal_current_A", "A", "current flowing into the load"),
-        inp("terminal_voltage_V", "V", "the source's terminal voltage (the voltage of an open circuit)",
-            optional=True),
-        out("voltage_V", "V", "voltage across the load", ("terminal_current_A", "terminal_voltage_V")),
+        inp(
+            "terminal_voltage_V",
+            "V",
+            "the source's terminal voltage (the voltage of an open circuit)",
+            optional=True,
+        ),
+        out(
+            "voltage_V",
+            "V",
+            "voltage across the load",
+            ("terminal_current_A", "terminal_voltage_V"),
+        ),
         out("terminal_source_voltage_V", "V", "Thevenin voltage v_th (0 for a resistor)"),
-        out("terminal_resistance_ohm", "Ohm", "Thevenin resistance R_th = dv/di = R (inf: open circuit)",
-            limit=math.inf),
+        out(
+            "terminal_resistance_ohm",
+            "Ohm",
+            "Thevenin resistance R_th = dv/di = R (inf: open circuit)",
+            limit=math.inf,
+        ),
         energy("port", "terminal", "electrical energy received at the terminals"),
         energy("delivered", "load", "energy dissipated in the load resistor"),
     )
@@ -60,8 +80,10 @@ class Resistor(KernelBlock):
     NAMED_VALUES = {"short": 0.0, "open": math.inf}
 
     def set_parameters(self, values):
-        named = {k: self.NAMED_VALUES.get(v, v) if k == "resistance_ohm" and isinstance(v, str) else v
-                 for k, v in values.items()}
+        named = {
+            k: self.NAMED_VALUES.get(v, v) if k == "resistance_ohm" and isinstance(v, str) else v
+            for k, v in values.items()
+        }
         super().set_parameters(named)
 
     def validate_parameters(self):

@@ -22,6 +22,7 @@ at the temperature (I_s(T), n*kT/q, R_s, G(T)) and its linear limit t_lin
 (:func:`.bridge.junction_limit`); x as :class:`.bridge.BridgeRectifier`;
 u = (e, R_s, v_dc, R_dc); y = the outputs in declaration order.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -30,8 +31,18 @@ from numba import njit
 from ...block import energy, param
 from ...errors import ConfigError
 from ...kernel import Kernel
-from .bridge import (DIODE, RECTIFIER_PORTS, BridgeRectifier, Diode, _elementwise, emission_voltage,
-                     junction_limit, rectifier_advance, rectifier_outputs, rectifier_point)
+from .bridge import (
+    DIODE,
+    RECTIFIER_PORTS,
+    BridgeRectifier,
+    Diode,
+    _elementwise,
+    emission_voltage,
+    junction_limit,
+    rectifier_advance,
+    rectifier_outputs,
+    rectifier_point,
+)
 
 N_PARAMETERS = 6  # the diode's tuple follows the declared parameters in p
 T_LIN = N_PARAMETERS + 4  # then its junction_limit
@@ -51,47 +62,87 @@ def _outputs(p, x, u, y):
 def _advance(p, x, u, t, h):
     rectifier_advance(rectifier_point(_diode(p), p[T_LIN], 0.0, u[0], u[1], u[2], u[3]), 0.0, x, h)
 
-BAT54 = {"saturation_current_A": 2.2177e-8, "ideality": 1.0283, "series_resistance_ohm": 1.1544,
-         "reverse_current_A": 0.5e-6, "reverse_voltage_V": 25.0}
+
+BAT54 = {
+    "saturation_current_A": 2.2177e-8,
+    "ideality": 1.0283,
+    "series_resistance_ohm": 1.1544,
+    "reverse_current_A": 0.5e-6,
+    "reverse_voltage_V": 25.0,
+}
 
 
 class SchottkyBridge(BridgeRectifier):
     """Four Schottky diodes in a full bridge (see module docstring)."""
 
-    parameter_sets = {"BAT54": {"source": "BAT54 datasheet typical values (forward fit, leakage at 25 V)",
-                                **BAT54}}
+    parameter_sets = {
+        "BAT54": {
+            "source": "BAT54 datasheet typical values (forward fit, leakage at 25 V)",
+            **BAT54,
+        }
+    }
     variables = (
-        param("saturation_current_A", BAT54["saturation_current_A"], "A",
-              "diode saturation current I_s at 25 degC (DS fit, BAT54)"),
+        param(
+            "saturation_current_A",
+            BAT54["saturation_current_A"],
+            "A",
+            "diode saturation current I_s at 25 degC (DS fit, BAT54)",
+        ),
         param("ideality", BAT54["ideality"], "1", "emission coefficient n (DS fit, BAT54)"),
-        param("series_resistance_ohm", BAT54["series_resistance_ohm"], "Ohm",
-              "diode series resistance R_s (DS fit, BAT54)"),
-        param("reverse_current_A", BAT54["reverse_current_A"], "A",
-              "typical reverse leakage at reverse_voltage_V, 25 degC (DS, BAT54)"),
-        param("reverse_voltage_V", BAT54["reverse_voltage_V"], "V", "voltage of the leakage figure (DS)"),
-        param("temperature_C", 25.0, "degC", "diode temperature (tyre interior: -40 to 125 degC)", "tunable"),
+        param(
+            "series_resistance_ohm",
+            BAT54["series_resistance_ohm"],
+            "Ohm",
+            "diode series resistance R_s (DS fit, BAT54)",
+        ),
+        param(
+            "reverse_current_A",
+            BAT54["reverse_current_A"],
+            "A",
+            "typical reverse leakage at reverse_voltage_V, 25 degC (DS, BAT54)",
+        ),
+        param(
+            "reverse_voltage_V",
+            BAT54["reverse_voltage_V"],
+            "V",
+            "voltage of the leakage figure (DS)",
+        ),
+        param(
+            "temperature_C",
+            25.0,
+            "degC",
+            "diode temperature (tyre interior: -40 to 125 degC)",
+            "tunable",
+        ),
         *RECTIFIER_PORTS,
         energy("loss", "diodes", "conduction and leakage loss of the four diodes"),
     )
     kernel = Kernel(_outputs, _advance)
 
     def validate_parameters(self):
-        self.require_positive("saturation_current_A", "ideality", "series_resistance_ohm", "reverse_voltage_V")
+        self.require_positive(
+            "saturation_current_A", "ideality", "series_resistance_ohm", "reverse_voltage_V"
+        )
         p = self.params
         if not np.all(p["reverse_current_A"] > p["saturation_current_A"]):
-            raise ConfigError(f"{self.name}.reverse_current_A must exceed saturation_current_A "
-                              "(the leakage shunt adds to I_s)")
+            raise ConfigError(
+                f"{self.name}.reverse_current_A must exceed saturation_current_A "
+                "(the leakage shunt adds to I_s)"
+            )
 
     def kernel_parameters(self):
         p = {k: np.asarray(v, dtype=float)[()] for k, v in self.params.items()}
         scale = 2.0 ** ((p["temperature_C"] - 25.0) / 10.0)
         shunt = (p["reverse_current_A"] - p["saturation_current_A"]) / p["reverse_voltage_V"]
-        diode = [p["saturation_current_A"] * scale, emission_voltage(p["ideality"], p["temperature_C"]),
-                 p["series_resistance_ohm"], shunt * scale]
+        diode = [
+            p["saturation_current_A"] * scale,
+            emission_voltage(p["ideality"], p["temperature_C"]),
+            p["series_resistance_ohm"],
+            shunt * scale,
+        ]
         limit = _elementwise(lambda *d: (junction_limit((DIODE, *d)),), *diode)[0]
         return [*super().kernel_parameters(), *diode, limit]
 
     def element(self):
         """The diode at the present temperature (fields are arrays for a batch)."""
         return Diode(*(self.p[..., N_PARAMETERS + k] for k in range(4)))
-

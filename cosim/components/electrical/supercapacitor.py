@@ -21,13 +21,21 @@ cell type (DS); leakage ~2 uA at 25 degC, ~20 uA at 85 degC (EST, consistent
 with the DS "< 30 uA at 85 degC"); -30 % C and x5 ESR at the cold extreme (DS);
 their linear and exponential shapes between the anchor points are EST.
 """
+
 from __future__ import annotations
 
 from numba import njit
 
 from ...block import energy, param
 from ...kernel import Kernel
-from .capacitor import STORAGE_LEDGER, STORAGE_PORTS, Capacitor, capacitor_advance, capacitor_outputs, elementwise
+from .capacitor import (
+    STORAGE_LEDGER,
+    STORAGE_PORTS,
+    Capacitor,
+    capacitor_advance,
+    capacitor_outputs,
+    elementwise,
+)
 
 COLD_SPAN_K = 65.0  # 25 degC down to -40 degC
 C_T, ESR_T, G_T = 6, 7, 8  # the derived parts in p
@@ -37,8 +45,11 @@ C_T, ESR_T, G_T = 6, 7, 8  # the derived parts in p
 def temperature_parts(capacitance, esr, leakage_current, rated_voltage, temperature):
     """(C(T) [F], ESR(T) [Ohm], G(T) [S]) from the 25 degC values at ``temperature`` [degC]."""
     cold = min(max((25.0 - temperature) / COLD_SPAN_K, 0.0), 1.0)
-    return (capacitance * (1 - 0.3 * cold), esr * (1 + 4 * cold),
-            leakage_current * 10.0 ** ((temperature - 25.0) / 60.0) / rated_voltage)
+    return (
+        capacitance * (1 - 0.3 * cold),
+        esr * (1 + 4 * cold),
+        leakage_current * 10.0 ** ((temperature - 25.0) / 60.0) / rated_voltage,
+    )
 
 
 @njit(cache=True)
@@ -55,17 +66,26 @@ class Supercapacitor(Capacitor):
     """0.22 F / 5.5 V EDLC with temperature-dependent C, ESR and leakage."""
 
     parameter_sets = {
-        "prismatic": {"source": "0.22 F 5.5 V prismatic EDLC datasheet class (ESR 0.1 ohm)", "esr_ohm": 0.1},
-        "coin_cell": {"source": "0.22 F 5.5 V coin-cell EDLC datasheet class (ESR ~75 ohm)", "esr_ohm": 75.0},
+        "prismatic": {
+            "source": "0.22 F 5.5 V prismatic EDLC datasheet class (ESR 0.1 ohm)",
+            "esr_ohm": 0.1,
+        },
+        "coin_cell": {
+            "source": "0.22 F 5.5 V coin-cell EDLC datasheet class (ESR ~75 ohm)",
+            "esr_ohm": 75.0,
+        },
     }
     variables = (
         param("capacitance_F", 0.22, "F", "capacitance C at 25 degC (DS)"),
         param("esr_ohm", 0.1, "Ohm", "ESR at 25 degC (DS: 0.1 prismatic, ~75 coin cell)"),
-        param("leakage_current_A", 2e-6, "A", "leakage current at the rated voltage, 25 degC (EST)"),
+        param(
+            "leakage_current_A", 2e-6, "A", "leakage current at the rated voltage, 25 degC (EST)"
+        ),
         param("rated_voltage_V", 5.5, "V", "rated voltage V_rated (DS)"),
         param("temperature_C", 25.0, "degC", "part temperature (tyre interior: -40 to 125 degC)"),
         param("initial_voltage_V", 0.0, "V", "capacitor voltage at t0"),
-        *STORAGE_PORTS, *STORAGE_LEDGER,
+        *STORAGE_PORTS,
+        *STORAGE_LEDGER,
         energy("stored", "electric", "electric energy C*v^2/2"),
     )
     kernel = Kernel(_outputs, _advance)
@@ -77,6 +97,12 @@ class Supercapacitor(Capacitor):
 
     def kernel_parameters(self):
         p = self.params
-        parts = elementwise(temperature_parts, p["capacitance_F"], p["esr_ohm"], p["leakage_current_A"],
-                            p["rated_voltage_V"], p["temperature_C"])
+        parts = elementwise(
+            temperature_parts,
+            p["capacitance_F"],
+            p["esr_ohm"],
+            p["leakage_current_A"],
+            p["rated_voltage_V"],
+            p["temperature_C"],
+        )
         return [*super().kernel_parameters(), *parts]

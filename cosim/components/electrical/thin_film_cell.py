@@ -30,6 +30,7 @@ buffer (DS/SEC, EnerChip CBC050); R_int = 1.5 kohm (EST: "high internal
 resistance", DS); the OCV shape (a LiCoO2-like plateau about 3.85 V), ESR_b,
 G_b and the initial SoC are EST.
 """
+
 from __future__ import annotations
 
 import math
@@ -39,11 +40,24 @@ from numba import njit
 
 from ...block import energy, out, param
 from ...kernel import Kernel
-from .capacitor import (E_LEAKAGE, N_PORT_OUTPUTS, STORAGE_LEDGER, STORAGE_PORTS, STORAGE_STATE, V, Storage,
-                        book_ports, elementwise, linear_step, port_outputs)
+from .capacitor import (
+    E_LEAKAGE,
+    N_PORT_OUTPUTS,
+    STORAGE_LEDGER,
+    STORAGE_PORTS,
+    STORAGE_STATE,
+    Storage,
+    V,
+    book_ports,
+    elementwise,
+    linear_step,
+    port_outputs,
+)
 
 OCV_SOC = np.array([0.0, 0.02, 0.1, 0.5, 0.9, 0.98, 1.0])
-OCV_SHAPE = np.array([0.0, 0.545, 0.682, 0.773, 0.864, 0.955, 1.0])  # (OCV - V_cut)/(V_chg - V_cut), EST
+OCV_SHAPE = np.array(
+    [0.0, 0.545, 0.682, 0.773, 0.864, 0.955, 1.0]
+)  # (OCV - V_cut)/(V_chg - V_cut), EST
 SECONDS_PER_HOUR = 3600.0
 
 CAP_AH, V_CHG, V_CUT, R_INT, C_B, ESR_B, G_B, SOC0 = range(8)
@@ -88,7 +102,9 @@ def cell_energy(v_cut, v_chg, capacity_c, soc):
     for j in range(k):
         left, right = ocv(v_cut, v_chg, OCV_SOC[j]), ocv(v_cut, v_chg, OCV_SOC[j + 1])
         cumulative += 0.5 * (right + left) * (OCV_SOC[j + 1] - OCV_SOC[j])
-    partial = cumulative + 0.5 * (ocv(v_cut, v_chg, OCV_SOC[k]) + ocv(v_cut, v_chg, inside)) * (inside - OCV_SOC[k])
+    partial = cumulative + 0.5 * (ocv(v_cut, v_chg, OCV_SOC[k]) + ocv(v_cut, v_chg, inside)) * (
+        inside - OCV_SOC[k]
+    )
     beyond = 0.0
     if soc > 1:
         beyond = (soc - 1) * ocv(v_cut, v_chg, OCV_SOC[n - 1])
@@ -102,10 +118,10 @@ def _outputs(p, x, u, y):
     capacity_c = p[CAP_AH] * SECONDS_PER_HOUR
     soc = x[Q] / capacity_c
     port_outputs(p[ESR_B], x, y)
-    y[N_PORT_OUTPUTS] = soc                                                   # state_of_charge
-    y[N_PORT_OUTPUTS + 1] = x[E_INTERNAL]                                     # E_loss_internal_J
+    y[N_PORT_OUTPUTS] = soc  # state_of_charge
+    y[N_PORT_OUTPUTS + 1] = x[E_INTERNAL]  # E_loss_internal_J
     y[N_PORT_OUTPUTS + 2] = cell_energy(p[V_CUT], p[V_CHG], capacity_c, soc)  # E_stored_cell_J
-    y[N_PORT_OUTPUTS + 3] = 0.5 * p[C_B] * x[V] ** 2                          # E_stored_buffer_J
+    y[N_PORT_OUTPUTS + 3] = 0.5 * p[C_B] * x[V] ** 2  # E_stored_buffer_J
 
 
 @njit(cache=True)
@@ -137,7 +153,8 @@ class ThinFilmCell(Storage):
         param("buffer_esr_ohm", 0.1, "Ohm", "buffer ESR_b (EST)"),
         param("buffer_leakage_conductance_S", 0.0, "S", "buffer leakage G_b (EST)"),
         param("initial_state_of_charge", 0.5, "1", "SoC at t0; the buffer starts at the OCV (EST)"),
-        *STORAGE_PORTS, *STORAGE_LEDGER,
+        *STORAGE_PORTS,
+        *STORAGE_LEDGER,
         out("state_of_charge", "1", "cell state of charge q/Q"),
         energy("loss", "internal", "cell internal resistance loss"),
         energy("stored", "cell", "cell energy, integral of OCV dq"),
@@ -165,7 +182,9 @@ class ThinFilmCell(Storage):
         """Integral of OCV dq from SoC 0 to ``soc`` [J] (exact for the piecewise-linear OCV;
         beyond [0, 1] continued with the end voltages)."""
         p = self.params
-        return elementwise(cell_energy, p["cutoff_voltage_V"], p["charge_voltage_V"], self.capacity_C(), soc)
+        return elementwise(
+            cell_energy, p["cutoff_voltage_V"], p["charge_voltage_V"], self.capacity_C(), soc
+        )
 
     def kernel_initial_state(self):
         soc = self.params["initial_state_of_charge"]

@@ -39,6 +39,7 @@ bursts with 3 ms gaps, ~0.65 mJ per frame at 2.5 V (EST from DS timings); a
 frame every 60 s above 25 km/h, alert mode every 4 s (SEC, OEM manuals);
 V_bo = 1.9 V (DS, SP37 class); v_drive = 1 km/h (EST).
 """
+
 from __future__ import annotations
 
 import math
@@ -50,13 +51,62 @@ from ...block import energy, inp, out, param
 from ...kernel import Kernel, KernelBlock
 
 NEVER = -1.0  # first_frame_time_s before any frame was sent
-STATE_KEYS = ("next_meas", "meas_start", "next_slot", "frame_start", "frame_ok", "frames_due", "frames_sent",
-              "brownout", "first_frame", "v_prev", "r_prev", "mean_current", "E_sleep", "E_measure",
-              "E_transmit", "measurements")
-(NEXT_MEAS, MEAS_START, NEXT_SLOT, FRAME_START, FRAME_OK, FRAMES_DUE, FRAMES_SENT, BROWNOUT, FIRST_FRAME,
- V_PREV, R_PREV, MEAN_CURRENT, E_SLEEP, E_MEASURE, E_TRANSMIT, MEASUREMENTS) = range(len(STATE_KEYS))
-(I_SLEEP, Q_MEAS, T_MEAS, T_MEAS_DRIVE, T_MEAS_PARK, MEAS_PHASE, I_TX, T_BURST, T_GAP, BURSTS, T_FRAME, T_ALERT,
- ALERT, FRAME_PHASE, V_TX, V_DRIVE, V_BO, N_BURSTS) = range(18)
+STATE_KEYS = (
+    "next_meas",
+    "meas_start",
+    "next_slot",
+    "frame_start",
+    "frame_ok",
+    "frames_due",
+    "frames_sent",
+    "brownout",
+    "first_frame",
+    "v_prev",
+    "r_prev",
+    "mean_current",
+    "E_sleep",
+    "E_measure",
+    "E_transmit",
+    "measurements",
+)
+(
+    NEXT_MEAS,
+    MEAS_START,
+    NEXT_SLOT,
+    FRAME_START,
+    FRAME_OK,
+    FRAMES_DUE,
+    FRAMES_SENT,
+    BROWNOUT,
+    FIRST_FRAME,
+    V_PREV,
+    R_PREV,
+    MEAN_CURRENT,
+    E_SLEEP,
+    E_MEASURE,
+    E_TRANSMIT,
+    MEASUREMENTS,
+) = range(len(STATE_KEYS))
+(
+    I_SLEEP,
+    Q_MEAS,
+    T_MEAS,
+    T_MEAS_DRIVE,
+    T_MEAS_PARK,
+    MEAS_PHASE,
+    I_TX,
+    T_BURST,
+    T_GAP,
+    BURSTS,
+    T_FRAME,
+    T_ALERT,
+    ALERT,
+    FRAME_PHASE,
+    V_TX,
+    V_DRIVE,
+    V_BO,
+    N_BURSTS,
+) = range(18)
 SOURCE_V, SOURCE_R, SPEED, ENABLE = range(4)
 
 
@@ -154,13 +204,13 @@ def _advance(p, x, u, t, h):
 
 @njit(cache=True)
 def _outputs(p, x, u, y):
-    y[0] = x[MEAN_CURRENT]                             # supply_current_A
+    y[0] = x[MEAN_CURRENT]  # supply_current_A
     y[1] = x[FRAMES_DUE]
     y[2] = x[FRAMES_SENT]
     y[3] = x[MEASUREMENTS]
-    y[4] = x[BROWNOUT]                                 # brownout_time_s
-    y[5] = x[FIRST_FRAME]                              # first_frame_time_s
-    y[6] = x[E_SLEEP] + x[E_MEASURE] + x[E_TRANSMIT]   # E_port_supply_J
+    y[4] = x[BROWNOUT]  # brownout_time_s
+    y[5] = x[FIRST_FRAME]  # first_frame_time_s
+    y[6] = x[E_SLEEP] + x[E_MEASURE] + x[E_TRANSMIT]  # E_port_supply_J
     y[7], y[8], y[9] = x[E_SLEEP], x[E_MEASURE], x[E_TRANSMIT]
 
 
@@ -168,14 +218,18 @@ class TPMSNode(KernelBlock):
     """TPMS node state machine (see module docstring)."""
 
     variables = (
-        param("sleep_current_A", 1e-6, "A", "sleep current I_sleep (EST: 1 uA at 25 degC, ~5 uA hot)"),
+        param(
+            "sleep_current_A", 1e-6, "A", "sleep current I_sleep (EST: 1 uA at 25 degC, ~5 uA hot)"
+        ),
         param("measurement_charge_C", 5e-6, "C", "charge of one measurement set Q_m (EST/SEC)"),
         param("measurement_duration_s", 3e-3, "s", "duration of a measurement t_m (EST/SEC)"),
         param("measurement_interval_driving_s", 4.0, "s", "T_m,drive (EST/SEC)"),
         param("measurement_interval_parked_s", 20.0, "s", "T_m,park (EST/SEC)"),
         param("measurement_phase_s", 0.0, "s", "time of the first measurement"),
         param("transmit_current_A", 9e-3, "A", "RF burst current I_tx at +6 dBm (DS)"),
-        param("burst_duration_s", 9.1e-3, "s", "burst t_b: 8 ms chips + 1.1 ms overhead (EST from DS)"),
+        param(
+            "burst_duration_s", 9.1e-3, "s", "burst t_b: 8 ms chips + 1.1 ms overhead (EST from DS)"
+        ),
         param("burst_gap_s", 3e-3, "s", "gap t_g between bursts (EST from DS)"),
         param("bursts_per_frame", 3, "1", "bursts N per frame (EST from DS)"),
         param("frame_interval_s", 60.0, "s", "T_f while driving (SEC, OEM manuals)"),
@@ -183,12 +237,23 @@ class TPMSNode(KernelBlock):
         param("alert_mode", 0.0, "1", "1: frames every T_alert (alert mode), 0: every T_f"),
         param("frame_phase_s", 0.0, "s", "time t_f0 of the first frame slot"),
         param("transmit_min_speed_kmh", 25.0, "km/h", "v_tx: frames only above this speed (SEC)"),
-        param("driving_min_speed_kmh", 1.0, "km/h", "v_drive: driving vs parked for measurements (EST)"),
+        param(
+            "driving_min_speed_kmh",
+            1.0,
+            "km/h",
+            "v_drive: driving vs parked for measurements (EST)",
+        ),
         param("brownout_voltage_V", 1.9, "V", "brown-out threshold V_bo (DS, SP37 class)"),
         inp("supply_source_voltage_V", "V", "storage Thevenin voltage v_src (v = v_src - R_src*i)"),
         inp("supply_resistance_ohm", "Ohm", "storage Thevenin resistance R_src"),
         inp("vehicle_speed_kmh", "km/h", "vehicle speed (0: parked)"),
-        inp("supply_enable", "1", "load switch from a PMIC: 1 closed (default), 0 open", start=1.0, optional=True),
+        inp(
+            "supply_enable",
+            "1",
+            "load switch from a PMIC: 1 closed (default), 0 open",
+            start=1.0,
+            optional=True,
+        ),
         out("supply_current_A", "A", "mean current drawn over the last step"),
         out("frames_due", "1", "frame slots due so far"),
         out("frames_sent", "1", "frames sent completely so far"),
@@ -205,18 +270,33 @@ class TPMSNode(KernelBlock):
     state_names = STATE_KEYS
 
     def validate_parameters(self):
-        self.require_positive("measurement_duration_s", "measurement_interval_driving_s",
-                              "measurement_interval_parked_s", "burst_duration_s", "frame_interval_s",
-                              "alert_interval_s", "bursts_per_frame")
-        self.require_non_negative("sleep_current_A", "measurement_charge_C", "transmit_current_A", "burst_gap_s")
+        self.require_positive(
+            "measurement_duration_s",
+            "measurement_interval_driving_s",
+            "measurement_interval_parked_s",
+            "burst_duration_s",
+            "frame_interval_s",
+            "alert_interval_s",
+            "bursts_per_frame",
+        )
+        self.require_non_negative(
+            "sleep_current_A", "measurement_charge_C", "transmit_current_A", "burst_gap_s"
+        )
 
     def kernel_parameters(self):
         return [*super().kernel_parameters(), np.round(self.params["bursts_per_frame"])]
 
     def kernel_initial_state(self):
         p = self.params
-        start = {"next_meas": p["measurement_phase_s"], "meas_start": -math.inf, "next_slot": p["frame_phase_s"],
-                 "frame_start": -math.inf, "first_frame": NEVER, "v_prev": math.nan, "r_prev": math.nan}
+        start = {
+            "next_meas": p["measurement_phase_s"],
+            "meas_start": -math.inf,
+            "next_slot": p["frame_phase_s"],
+            "frame_start": -math.inf,
+            "first_frame": NEVER,
+            "v_prev": math.nan,
+            "r_prev": math.nan,
+        }
         return [start.get(k, 0.0) for k in STATE_KEYS]
 
     @staticmethod
@@ -225,6 +305,9 @@ class TPMSNode(KernelBlock):
             return {}
         last = series.iloc[-1]
         first = float(last["first_frame_time_s"])
-        return {"tpms_frames_due": int(last["frames_due"]), "tpms_frames_sent": int(last["frames_sent"]),
-                "tpms_brownout_s": float(last["brownout_time_s"]),
-                "time_to_first_frame_s": None if first == NEVER else first}
+        return {
+            "tpms_frames_due": int(last["frames_due"]),
+            "tpms_frames_sent": int(last["frames_sent"]),
+            "tpms_brownout_s": float(last["brownout_time_s"]),
+            "time_to_first_frame_s": None if first == NEVER else first,
+        }

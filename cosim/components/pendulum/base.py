@@ -39,6 +39,7 @@ the viscous joint loss, ``E_port_shaft_J`` the energy entering through the
 transducer shaft (negative: harvested), ``E_stored_kinetic_J`` the relative
 kinetic energy.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -74,13 +75,29 @@ KINEMATIC_VARIABLES = (
     inp("hub_accel_y_m_s2", "m/s2", "hub vertical acceleration"),
 )
 SHAFT_VARIABLES = (
-    inp("shaft_torque_Nm", "N.m", "transducer torque opposing the generator shaft's relative motion"),
-    inp("shaft_damping_Nms_per_rad", "N.m.s/rad", "d(transducer torque)/d(shaft speed), interface Jacobian"),
+    inp(
+        "shaft_torque_Nm", "N.m", "transducer torque opposing the generator shaft's relative motion"
+    ),
+    inp(
+        "shaft_damping_Nms_per_rad",
+        "N.m.s/rad",
+        "d(transducer torque)/d(shaft speed), interface Jacobian",
+    ),
     inp("shaft_inertia_kgm2", "kg.m2", "inertia turning with the generator shaft (its rotor)"),
-    out("shaft_speed_rad_s", "rad/s", "generator shaft speed relative to the rim: gear ratio x joint speed"),
-    out("shaft_angle_rad", "rad", "generator shaft angle relative to the rim: gear ratio x joint angle"),
+    out(
+        "shaft_speed_rad_s",
+        "rad/s",
+        "generator shaft speed relative to the rim: gear ratio x joint speed",
+    ),
+    out(
+        "shaft_angle_rad",
+        "rad",
+        "generator shaft angle relative to the rim: gear ratio x joint angle",
+    ),
     out("joint_speed_rad_s", "rad/s", "transducer joint speed relative to the rim"),
-    out("joint_angle_rad", "rad", "transducer joint angle relative to the rim (0: along the radius)"),
+    out(
+        "joint_angle_rad", "rad", "transducer joint angle relative to the rim (0: along the radius)"
+    ),
 )
 LEDGER_VARIABLES = (
     energy("in", "drive", "work of gravity and the rim's motion on the relative motion"),
@@ -89,17 +106,32 @@ LEDGER_VARIABLES = (
     energy("stored", "kinetic", "kinetic energy relative to the rim (rotor included)"),
 )
 COMMON_PARAMETERS = (
-    param("pivot_radius_m", 0.1905, "m", "rim radius R: distance hub - transducer joint (195/65 R15)"),
+    param(
+        "pivot_radius_m", 0.1905, "m", "rim radius R: distance hub - transducer joint (195/65 R15)"
+    ),
     param("gravity_m_s2", 9.81, "m/s2", "gravitational acceleration g"),
     param("gear_ratio", 1.0, "1", "gear ratio n: generator shaft turns per transducer joint turn"),
     param("max_substep_s", 5e-4, "s", "largest RK4 sub-step inside a macro step"),
 )
-COMMON_SYMBOLS = {"R": "pivot_radius_m", "g": "gravity_m_s2", "n": "gear_ratio", "J": "shaft_inertia_kgm2"}
-TRANSDUCER_DAMPING = param("damping_Nms_per_rad", 0.0, "N.m.s/rad",
-                           "viscous damping c1 of the transducer joint", "tunable")
-SECOND_DAMPING = param("second_damping_Nms_per_rad", 1e-4, "N.m.s/rad",
-                       "viscous damping c2 of the second joint (thesis ch. 2.3: 1e-4)", "tunable")
-RK4_STABLE_RATE_STEP = codegen.STIFF_RATE_STEP  # damping rate x sub-step above which Radau IIA takes over
+COMMON_SYMBOLS = {
+    "R": "pivot_radius_m",
+    "g": "gravity_m_s2",
+    "n": "gear_ratio",
+    "J": "shaft_inertia_kgm2",
+}
+TRANSDUCER_DAMPING = param(
+    "damping_Nms_per_rad", 0.0, "N.m.s/rad", "viscous damping c1 of the transducer joint", "tunable"
+)
+SECOND_DAMPING = param(
+    "second_damping_Nms_per_rad",
+    1e-4,
+    "N.m.s/rad",
+    "viscous damping c2 of the second joint (thesis ch. 2.3: 1e-4)",
+    "tunable",
+)
+RK4_STABLE_RATE_STEP = (
+    codegen.STIFF_RATE_STEP
+)  # damping rate x sub-step above which Radau IIA takes over
 
 
 def coordinate_variables(initial_angles_rad: dict[str, float]):
@@ -109,17 +141,23 @@ def coordinate_variables(initial_angles_rad: dict[str, float]):
     names = list(initial_angles_rad)
     variables = []
     for c, angle in initial_angles_rad.items():
-        variables += [param(f"{c}0_rad", angle, "rad", f"initial angle {c}(0)"),
-                      param(f"{c}_rate0_rad_s", 0.0, "rad/s", f"initial speed d{c}/dt(0)")]
+        variables += [
+            param(f"{c}0_rad", angle, "rad", f"initial angle {c}(0)"),
+            param(f"{c}_rate0_rad_s", 0.0, "rad/s", f"initial speed d{c}/dt(0)"),
+        ]
     for c in names[1:]:
-        variables += [out(f"{c}_rad", "rad", f"joint coordinate {c}"),
-                      out(f"{c}_rate_rad_s", "rad/s", f"d{c}/dt")]
+        variables += [
+            out(f"{c}_rad", "rad", f"joint coordinate {c}"),
+            out(f"{c}_rate_rad_s", "rad/s", f"d{c}/dt"),
+        ]
     return tuple(variables)
 
 
 def with_defaults(variables, **starts):
     """The variables with new start values for the names given."""
-    return tuple(dataclasses.replace(v, start=starts[v.name]) if v.name in starts else v for v in variables)
+    return tuple(
+        dataclasses.replace(v, start=starts[v.name]) if v.name in starts else v for v in variables
+    )
 
 
 def shaft_rotor(housing, axis, pivot, q0, p):
@@ -160,7 +198,13 @@ class RimPendulum(KernelBlock):
         super().__init_subclass__(**kwargs)
         if hasattr(cls, "coordinates"):
             c = cls.coordinates
-            cls.state_names = (*c, *(f"{n}_rate" for n in c), "E_in_drive", "E_loss_damping", "E_port_shaft")
+            cls.state_names = (
+                *c,
+                *(f"{n}_rate" for n in c),
+                "E_in_drive",
+                "E_loss_damping",
+                "E_port_shaft",
+            )
 
     # -- to implement per design -------------------------------------------
     @staticmethod
@@ -178,8 +222,14 @@ class RimPendulum(KernelBlock):
         blocks step the generated module (:meth:`compiled`), this is for inspection."""
         if cls not in RimPendulum._derivations:
             from .derive import derive
-            RimPendulum._derivations[cls] = derive(cls.coordinates, tuple(cls.symbols), cls.torque_names,
-                                                   cls.bodies, cls.torque_forcelist)
+
+            RimPendulum._derivations[cls] = derive(
+                cls.coordinates,
+                tuple(cls.symbols),
+                cls.torque_names,
+                cls.bodies,
+                cls.torque_forcelist,
+            )
         return RimPendulum._derivations[cls]
 
     @classmethod
@@ -200,9 +250,14 @@ class RimPendulum(KernelBlock):
         values = self._symbol_values(float) if symbol_values is None else symbol_values
         torques = [0.0] * len(self.torque_names) if torques is None else torques
         n = len(self.coordinates)
-        v = self.compiled().model(*map(float, q), *map(float, qd), *map(float, kinematics),
-                                  *map(float, values), *map(float, torques))
-        return np.array(v[:n * n]).reshape(n, n), np.array(v[n * n:n * n + n]), v[-2], v[-1]
+        v = self.compiled().model(
+            *map(float, q),
+            *map(float, qd),
+            *map(float, kinematics),
+            *map(float, values),
+            *map(float, torques),
+        )
+        return np.array(v[: n * n]).reshape(n, n), np.array(v[n * n : n * n + n]), v[-2], v[-1]
 
     # -- set-up ----------------------------------------------------------------------
     def validate_parameters(self):
@@ -215,7 +270,10 @@ class RimPendulum(KernelBlock):
 
     def kernel_parameters(self):
         derived = self.derived_parameters()
-        return [*super().kernel_parameters(), *[derived[n] for n in codegen.layout(type(self))["derived"]]]
+        return [
+            *super().kernel_parameters(),
+            *[derived[n] for n in codegen.layout(type(self))["derived"]],
+        ]
 
     def kernel_initial_state(self):
         q0 = [self.params[f"{c}0_rad"] for c in self.coordinates]
@@ -234,12 +292,18 @@ class RimPendulum(KernelBlock):
         the double pendulum's elbow mode ~3x).  The centrifugal field stiffens every mode,
         ~ theta' sqrt(R / r) for a simple pendulum."""
         n = len(self.coordinates)
-        q0, qd, kinematics = np.zeros(n), np.zeros(n), (-np.pi / 2, wheel_speed_rad_s, 0.0, 0.0, 0.0)
+        q0, qd, kinematics = (
+            np.zeros(n),
+            np.zeros(n),
+            (-np.pi / 2, wheel_speed_rad_s, 0.0, 0.0, 0.0),
+        )
         mass, stiffness, dq = self.evaluate_model(q0, qd, kinematics)[0], np.empty((n, n)), 1e-6
         for j in range(n):
             step = np.eye(n)[j] * dq
-            stiffness[:, j] = -(self.evaluate_model(q0 + step, qd, kinematics)[1]
-                                - self.evaluate_model(q0 - step, qd, kinematics)[1]) / (2 * dq)
+            stiffness[:, j] = -(
+                self.evaluate_model(q0 + step, qd, kinematics)[1]
+                - self.evaluate_model(q0 - step, qd, kinematics)[1]
+            ) / (2 * dq)
         return float(np.sqrt(np.max(np.abs(np.linalg.eigvals(np.linalg.solve(mass, stiffness))))))
 
     def step_check(self, statistics, macro_step_s: float) -> dict | None:
@@ -250,10 +314,17 @@ class RimPendulum(KernelBlock):
             return None
         speed = float(statistics.loc["wheel_speed_rad_s", ["min", "max"]].abs().max())
         period = 2 * np.pi / self.fastest_mode_rad_s(speed)
-        sub_step = macro_step_s / max(1, int(np.ceil(macro_step_s / float(self.params["max_substep_s"]) - 1e-9)))
-        return {"component": self.name, "what": f"fastest mode at {speed:.4g} rad/s wheel speed",
-                "period_s": period, "integration_step_s": sub_step, "steps_per_period": period / sub_step,
-                "remedy": f"--set {self.name}.max_substep_s={period / 20:.2g}"}
+        sub_step = macro_step_s / max(
+            1, int(np.ceil(macro_step_s / float(self.params["max_substep_s"]) - 1e-9))
+        )
+        return {
+            "component": self.name,
+            "what": f"fastest mode at {speed:.4g} rad/s wheel speed",
+            "period_s": period,
+            "integration_step_s": sub_step,
+            "steps_per_period": period / sub_step,
+            "remedy": f"--set {self.name}.max_substep_s={period / 20:.2g}",
+        }
 
     def kinetic_energy(self):
         """Kinetic energy relative to the rim [J] (rotor included)."""

@@ -25,16 +25,37 @@ the first.  Equations: Lagrange's, from :mod:`.derive` (sympy.physics.mechanics)
   2:1 (link 2 alone 2.85 Hz, link 1 with link 2 lumped at B 1.42 Hz; the
   thesis measured 2.94 Hz and 1.48 Hz, Table 3.4; its L-rod is not dimensioned).
 """
+
 from __future__ import annotations
 
 from ...block import param
-from .base import (me, COMMON_PARAMETERS, COMMON_SYMBOLS, KINEMATIC_VARIABLES, LEDGER_VARIABLES, SECOND_DAMPING,
-                   SHAFT_VARIABLES, TRANSDUCER_DAMPING, ChainPendulum, RimPendulum, coordinate_variables,
-                   joint_torque_pairs, relative_links, shaft_rotor, with_defaults)
+from .base import (
+    COMMON_PARAMETERS,
+    COMMON_SYMBOLS,
+    KINEMATIC_VARIABLES,
+    LEDGER_VARIABLES,
+    SECOND_DAMPING,
+    SHAFT_VARIABLES,
+    TRANSDUCER_DAMPING,
+    ChainPendulum,
+    RimPendulum,
+    coordinate_variables,
+    joint_torque_pairs,
+    me,
+    relative_links,
+    shaft_rotor,
+    with_defaults,
+)
 from .rigid_rott import planar_body
 
-ROD_SYMBOLS = {**COMMON_SYMBOLS, "m_r": "rod_mass_kg", "I_r": "rod_inertia_kgm2", "d": "rod_centre_m",
-               "l": "hole_spacing_m", "m_t": "tip_mass_kg"}
+ROD_SYMBOLS = {
+    **COMMON_SYMBOLS,
+    "m_r": "rod_mass_kg",
+    "I_r": "rod_inertia_kgm2",
+    "d": "rod_centre_m",
+    "l": "hole_spacing_m",
+    "m_t": "tip_mass_kg",
+}
 ROD_PARAMETERS = (
     *with_defaults(COMMON_PARAMETERS, pivot_radius_m=0.19),
     param("rod_length_m", 47e-3, "m", "rod length L (thesis ch. 3.3.2.1)"),
@@ -45,15 +66,25 @@ ROD_PARAMETERS = (
     param("tip_mass_kg", 5.8e-3, "kg", "tip mass at the last rod's far hole (DESIGN.md §2.3)"),
     TRANSDUCER_DAMPING,
 )
-ROD_POSITIVE = ("rod_length_m", "rod_width_m", "rod_thickness_m", "rod_density_kg_m3", "tip_mass_kg")
+ROD_POSITIVE = (
+    "rod_length_m",
+    "rod_width_m",
+    "rod_thickness_m",
+    "rod_density_kg_m3",
+    "tip_mass_kg",
+)
 INTERFACE = (*KINEMATIC_VARIABLES, *SHAFT_VARIABLES, *LEDGER_VARIABLES)
 
 
 def rod(name, frame, hole, p, centre_offset=None):
     """A steel rod along ``frame.x`` turning about ``hole``; returns the body and
     its far hole.  ``centre_offset`` overrides where its centre is, from ``hole``."""
-    centre = hole.locatenew(f"G_{name}", centre_offset if centre_offset is not None else p["d"] * frame.x)
-    return planar_body(name, frame, centre, p["m_r"], p["I_r"]), hole.locatenew(f"far_{name}", p["l"] * frame.x)
+    centre = hole.locatenew(
+        f"G_{name}", centre_offset if centre_offset is not None else p["d"] * frame.x
+    )
+    return planar_body(name, frame, centre, p["m_r"], p["I_r"]), hole.locatenew(
+        f"far_{name}", p["l"] * frame.x
+    )
 
 
 class RodPendulum:
@@ -63,9 +94,12 @@ class RodPendulum:
     def derived_parameters(self):
         p = self.params
         mass = p["rod_density_kg_m3"] * p["rod_length_m"] * p["rod_width_m"] * p["rod_thickness_m"]
-        return {"rod_mass_kg": mass, "rod_inertia_kgm2": mass * (p["rod_length_m"] ** 2 + p["rod_width_m"] ** 2) / 12,
-                "rod_centre_m": p["rod_length_m"] / 2 - p["hole_offset_m"],
-                "hole_spacing_m": p["rod_length_m"] - 2 * p["hole_offset_m"]}
+        return {
+            "rod_mass_kg": mass,
+            "rod_inertia_kgm2": mass * (p["rod_length_m"] ** 2 + p["rod_width_m"] ** 2) / 12,
+            "rod_centre_m": p["rod_length_m"] / 2 - p["hole_offset_m"],
+            "hole_spacing_m": p["rod_length_m"] - 2 * p["hole_offset_m"],
+        }
 
 
 class BenchSimplePendulum(RodPendulum, RimPendulum):
@@ -93,15 +127,24 @@ class BenchDoublePendulum(RodPendulum, ChainPendulum):
 
     symbols = ROD_SYMBOLS
     positive_parameters = ROD_POSITIVE
-    variables = (*ROD_PARAMETERS, with_defaults((SECOND_DAMPING,), second_damping_Nms_per_rad=0.0)[0],
-                 *coordinate_variables({"alpha": -1.5707963267948966, "beta": 0.0}), *INTERFACE)
+    variables = (
+        *ROD_PARAMETERS,
+        with_defaults((SECOND_DAMPING,), second_damping_Nms_per_rad=0.0)[0],
+        *coordinate_variables({"alpha": -1.5707963267948966, "beta": 0.0}),
+        *INTERFACE,
+    )
 
     @staticmethod
     def bodies(rim, pivot, q, p):
         _, link1, link2 = relative_links(rim, q)
         rod1, elbow = rod("rod1", link1, pivot, p)
         rod2, far = rod("rod2", link2, elbow, p)
-        return [rod1, rod2, me.Particle("tip", far, p["m_t"]), shaft_rotor(rim, rim.z, pivot, q[0], p)]
+        return [
+            rod1,
+            rod2,
+            me.Particle("tip", far, p["m_t"]),
+            shaft_rotor(rim, rim.z, pivot, q[0], p),
+        ]
 
 
 class BenchRottPendulum(RodPendulum, ChainPendulum):
@@ -109,11 +152,24 @@ class BenchRottPendulum(RodPendulum, ChainPendulum):
 
     symbols = {**ROD_SYMBOLS, "m_cw": "counterweight_mass_kg", "h": "counterweight_drop_m"}
     positive_parameters = (*ROD_POSITIVE, "counterweight_mass_kg")
-    variables = (*ROD_PARAMETERS, with_defaults((SECOND_DAMPING,), second_damping_Nms_per_rad=0.0)[0],
-                 param("counterweight_mass_kg", 7850.0 * 47e-3 * 13e-3 * 4e-3 + 5.8e-3, "kg",
-                       "counterweight m_cw of link 1 (rod + tip mass: pivots level at rest)"),
-                 param("counterweight_drop_m", 6.27e-3, "m", "counterweight offset h along x2 (2:1 partial frequencies)"),
-                 *coordinate_variables({"alpha": 0.0, "beta": 0.0}), *INTERFACE)
+    variables = (
+        *ROD_PARAMETERS,
+        with_defaults((SECOND_DAMPING,), second_damping_Nms_per_rad=0.0)[0],
+        param(
+            "counterweight_mass_kg",
+            7850.0 * 47e-3 * 13e-3 * 4e-3 + 5.8e-3,
+            "kg",
+            "counterweight m_cw of link 1 (rod + tip mass: pivots level at rest)",
+        ),
+        param(
+            "counterweight_drop_m",
+            6.27e-3,
+            "m",
+            "counterweight offset h along x2 (2:1 partial frequencies)",
+        ),
+        *coordinate_variables({"alpha": 0.0, "beta": 0.0}),
+        *INTERFACE,
+    )
 
     @staticmethod
     def bodies(rim, pivot, q, p):
@@ -123,5 +179,10 @@ class BenchRottPendulum(RodPendulum, ChainPendulum):
         joint = pivot.locatenew("B", half * link1.y)
         rod2, far = rod("rod2", link2, joint, p)
         counterweight = pivot.locatenew("CW", -half * link1.y + p["h"] * link1.x)
-        return [rod1, me.Particle("counterweight", counterweight, p["m_cw"]), rod2, me.Particle("tip", far, p["m_t"]),
-                shaft_rotor(rim, rim.z, pivot, q[0], p)]
+        return [
+            rod1,
+            me.Particle("counterweight", counterweight, p["m_cw"]),
+            rod2,
+            me.Particle("tip", far, p["m_t"]),
+            shaft_rotor(rim, rim.z, pivot, q[0], p),
+        ]

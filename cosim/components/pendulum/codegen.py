@@ -35,6 +35,7 @@ Kernel layout: ``p`` = the declared parameters, then the derived values
 parameters nor inputs, in ``symbols`` order; ``x`` = (*q, *q', E_drive,
 E_loss, E_port); ``u``, ``y`` in declaration order.
 """
+
 from __future__ import annotations
 
 import inspect
@@ -46,9 +47,9 @@ from ...cache import cache_dir, generated_module, key
 
 HERE = Path(__file__).resolve().parent
 STIFF_RATE_STEP = 2.0  # damping rate x sub-step above which RK4 hands over to Radau IIA
-NEWTON_TOL = 1e-12     # Newton increment, relative to 1 + |y| per state, at which a stage solve stops
+NEWTON_TOL = 1e-12  # Newton increment, relative to 1 + |y| per state, at which a stage solve stops
 MAX_NEWTON = 12
-STIFF_TOL = 1e-10    # step-doubling tolerance of the stiff path (states and ledger increments)
+STIFF_TOL = 1e-10  # step-doubling tolerance of the stiff path (states and ledger increments)
 
 
 def dependency_files(cls) -> list[Path]:
@@ -89,8 +90,12 @@ def layout(cls) -> dict:
     outputs = [v.name for v in cls.variables if v.causality == "output"]
     derived = [n for n in cls.symbols.values() if n not in params and n not in inputs]
     p_index = {n: i for i, n in enumerate([*params, *dict.fromkeys(derived)])}
-    return {"p": p_index, "u": {n: i for i, n in enumerate(inputs)}, "y": outputs,
-            "derived": list(dict.fromkeys(derived))}
+    return {
+        "p": p_index,
+        "u": {n: i for i, n in enumerate(inputs)},
+        "y": outputs,
+        "derived": list(dict.fromkeys(derived)),
+    }
 
 
 def _symbol_source(lay, name):
@@ -101,7 +106,9 @@ def _symbol_source(lay, name):
 def _printer():
     from sympy.printing.pycode import PythonCodePrinter
 
-    return PythonCodePrinter({"fully_qualified_modules": True, "inline": True, "allow_unknown_functions": False})
+    return PythonCodePrinter(
+        {"fully_qualified_modules": True, "inline": True, "allow_unknown_functions": False}
+    )
 
 
 def _balanced_printer():
@@ -118,9 +125,12 @@ def _balanced_printer():
                     return items[0]
                 half = len(items) // 2
                 return f"({tree(items[:half])} + {tree(items[half:])})"
+
             return tree(terms)
 
-    return Balanced({"fully_qualified_modules": True, "inline": True, "allow_unknown_functions": False})
+    return Balanced(
+        {"fully_qualified_modules": True, "inline": True, "allow_unknown_functions": False}
+    )
 
 
 def model_source(derivation) -> str:
@@ -141,7 +151,10 @@ def kinetic_source(derivation) -> str:
 
     printer = _printer()
     n = len(derivation.coordinates)
-    args = [*derivation.arguments[:2 * n], *derivation.arguments[2 * n + 5:2 * n + 5 + len(derivation.parameters)]]
+    args = [
+        *derivation.arguments[: 2 * n],
+        *derivation.arguments[2 * n + 5 : 2 * n + 5 + len(derivation.parameters)],
+    ]
     cses, (expr,) = sp.cse([derivation.expressions["kinetic"]], symbols=sp.numbered_symbols("v"))
     lines = [f"def kinetic_energy({', '.join(s.name for s in args)}):"]
     lines += [f"    {printer.doprint(s)} = {printer.doprint(e)}" for s, e in cses]
@@ -163,25 +176,33 @@ class StageCode:
         self.sp = sp
         n = len(derivation.coordinates)
         args = derivation.arguments
-        self.q, self.qd = args[:n], args[n:2 * n]
+        self.q, self.qd = args[:n], args[n : 2 * n]
         theta, self.theta_d = args[2 * n], args[2 * n + 1]
-        self.fixed_inputs = args[2 * n + 2:2 * n + 5]
-        self.symbols = args[2 * n + 5:2 * n + 5 + len(derivation.parameters)]
-        self.torques = args[2 * n + 5 + len(derivation.parameters):]
+        self.fixed_inputs = args[2 * n + 2 : 2 * n + 5]
+        self.symbols = args[2 * n + 5 : 2 * n + 5 + len(derivation.parameters)]
+        self.torques = args[2 * n + 5 + len(derivation.parameters) :]
         self.sin_theta, self.cos_theta = sp.Symbol("sin_theta__"), sp.Symbol("cos_theta__")
         self.sin_q = [sp.Symbol(f"sin_q{i}__") for i in range(n)]
         self.cos_q = [sp.Symbol(f"cos_q{i}__") for i in range(n)]
         trig = {sp.sin(theta): self.sin_theta, sp.cos(theta): self.cos_theta}
-        trig |= {f(q): v for q, sq, cq in zip(self.q, self.sin_q, self.cos_q) for f, v in ((sp.sin, sq), (sp.cos, cq))}
+        trig |= {
+            f(q): v
+            for q, sq, cq in zip(self.q, self.sin_q, self.cos_q)
+            for f, v in ((sp.sin, sq), (sp.cos, cq))
+        }
         const = set(self.fixed_inputs) | set(self.symbols)
         # drive power = q'^T F(T = 0) + 1/2 q'^T M' q' (as :mod:`.derive` defines it), from the pieces
         mass = derivation.expressions["mass_matrix"]
         free = derivation.expressions["forcing"].subs({s: 0 for s in self.torques})
         mass_dot = sum((mass.diff(qs) * qds for qs, qds in zip(self.q, self.qd)), sp.zeros(n, n))
-        exprs = [sp.expand(sp.sympify(e)).subs(trig) for e in
-                 [*mass, *free, (sp.Matrix(self.qd).T * mass_dot * sp.Matrix(self.qd))[0] / 2]]
+        exprs = [
+            sp.expand(sp.sympify(e)).subs(trig)
+            for e in [*mass, *free, (sp.Matrix(self.qd).T * mass_dot * sp.Matrix(self.qd))[0] / 2]
+        ]
         if any(theta in e.free_symbols for e in exprs):
-            raise NotImplementedError("theta enters the model other than through sin(theta), cos(theta)")
+            raise NotImplementedError(
+                "theta enters the model other than through sin(theta), cos(theta)"
+            )
         coefficients = {}  # constant expression -> symbol
 
         def coefficient(c):
@@ -194,7 +215,10 @@ class StageCode:
         polys = []
         for e in exprs:
             e = sp.expand(e)
-            trig = sorted((a for a in e.atoms(sp.sin, sp.cos) if not a.free_symbols <= const), key=sp.default_sort_key)
+            trig = sorted(
+                (a for a in e.atoms(sp.sin, sp.cos) if not a.free_symbols <= const),
+                key=sp.default_sort_key,
+            )
             dummies = [sp.Dummy() for _ in trig]
             rest = e.xreplace(dict(zip(trig, dummies)))
             others = sorted(rest.free_symbols - const - set(dummies), key=sp.default_sort_key)
@@ -203,8 +227,14 @@ class StageCode:
                 polys.append(coefficient(e))
                 continue
             terms = sp.Poly(e, *gens).as_dict(native=False)
-            polys.append(sp.Add(*[coefficient(c) * sp.Mul(*[g ** k for g, k in zip(gens, monomial)])
-                                  for monomial, c in sorted(terms.items())]))
+            polys.append(
+                sp.Add(
+                    *[
+                        coefficient(c) * sp.Mul(*[g**k for g, k in zip(gens, monomial)])
+                        for monomial, c in sorted(terms.items())
+                    ]
+                )
+            )
         self.constants = list(coefficients.items())  # (expression, symbol)
         self.joint_map = derivation.joint_map
         self.cses, self.exprs = sp.cse(polys, symbols=sp.numbered_symbols("e"), list=False)
@@ -216,29 +246,56 @@ class StageCode:
         exprs = [e.xreplace(rename) for e, _ in self.constants]
         cses, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("c"), list=False)
         lines = [f"{indent}{printer.doprint(s)} = {printer.doprint(e)}" for s, e in cses]
-        lines += [f"{indent}{printer.doprint(s)} = {printer.doprint(e)}" for (_, s), e in zip(self.constants, reduced)]
+        lines += [
+            f"{indent}{printer.doprint(s)} = {printer.doprint(e)}"
+            for (_, s), e in zip(self.constants, reduced)
+        ]
         return lines
 
-    def stage_lines(self, indent, tag, q, qd, sin_q, cos_q, sin_theta, cos_theta, theta_d, torques, names):
+    def stage_lines(
+        self, indent, tag, q, qd, sin_q, cos_q, sin_theta, cos_theta, theta_d, torques, names
+    ):
         """Lines computing the stage's outputs (named ``tag + m00, ... f0, ..., drive``) from the
         source names of the inputs (``sin_q``, ``cos_q``: of the coordinates' sines and cosines);
         ``names`` maps the constant symbols to source names."""
         sp, printer = self.sp, _balanced_printer()
         rename = {s: sp.Symbol(names[s.name]) for s in (*self.fixed_inputs, *self.symbols)}
-        rename |= {s: sp.Symbol(v) for s, v in zip((*self.q, *self.qd, *self.torques), (*q, *qd, *torques))}
-        rename |= {self.sin_theta: sp.Symbol(sin_theta), self.cos_theta: sp.Symbol(cos_theta),
-                   self.theta_d: sp.Symbol(theta_d)}
+        rename |= {
+            s: sp.Symbol(v) for s, v in zip((*self.q, *self.qd, *self.torques), (*q, *qd, *torques))
+        }
+        rename |= {
+            self.sin_theta: sp.Symbol(sin_theta),
+            self.cos_theta: sp.Symbol(cos_theta),
+            self.theta_d: sp.Symbol(theta_d),
+        }
         rename |= {s: sp.Symbol(v) for s, v in zip((*self.sin_q, *self.cos_q), (*sin_q, *cos_q))}
         rename |= {s: sp.Symbol(f"{tag}{s.name}") for s, _ in self.cses}
-        lines = [f"{indent}{tag}{s.name} = {printer.doprint(e.xreplace(rename))}" for s, e in self.cses]
+        lines = [
+            f"{indent}{tag}{s.name} = {printer.doprint(e.xreplace(rename))}" for s, e in self.cses
+        ]
         n = len(self.q)
-        outs = [f"{tag}m{i}{j}" for i in range(n) for j in range(n)] + [f"{tag}F{i}" for i in range(n)] + [f"{tag}mdot"]
-        lines += [f"{indent}{o} = {printer.doprint(e.xreplace(rename))}" for o, e in zip(outs, self.exprs)]
+        outs = (
+            [f"{tag}m{i}{j}" for i in range(n) for j in range(n)]
+            + [f"{tag}F{i}" for i in range(n)]
+            + [f"{tag}mdot"]
+        )
+        lines += [
+            f"{indent}{o} = {printer.doprint(e.xreplace(rename))}" for o, e in zip(outs, self.exprs)
+        ]
         for i in range(n):  # F = F(T = 0) + B T
-            terms = "".join(f" + {torques[j]}" if b == 1.0 else f" - {torques[j]}" if b == -1.0 else f" + {b!r} * {torques[j]}"
-                            for j, b in enumerate(self.joint_map[i]) if b)
+            terms = "".join(
+                f" + {torques[j]}"
+                if b == 1.0
+                else f" - {torques[j]}"
+                if b == -1.0
+                else f" + {b!r} * {torques[j]}"
+                for j, b in enumerate(self.joint_map[i])
+                if b
+            )
             lines.append(f"{indent}{tag}f{i} = {tag}F{i}{terms}")
-        lines.append(f"{indent}{tag}drive = {' + '.join(f'{qd[i]} * {tag}F{i}' for i in range(n))} + {tag}mdot")
+        lines.append(
+            f"{indent}{tag}drive = {' + '.join(f'{qd[i]} * {tag}F{i}' for i in range(n))} + {tag}mdot"
+        )
         return lines
 
 
@@ -250,8 +307,16 @@ def module_source(cls) -> str:
     pi, ui = lay["p"], lay["u"]
     gear, substep = pi["gear_ratio"], pi["max_substep_s"]
     damping = [pi[c] for c in cls.damping_parameters]
-    kin = [ui[v] for v in ("wheel_angle_rad", "wheel_speed_rad_s", "wheel_accel_rad_s2",
-                           "hub_accel_x_m_s2", "hub_accel_y_m_s2")]
+    kin = [
+        ui[v]
+        for v in (
+            "wheel_angle_rad",
+            "wheel_speed_rad_s",
+            "wheel_accel_rad_s2",
+            "hub_accel_x_m_s2",
+            "hub_accel_y_m_s2",
+        )
+    ]
     tau_i, d_i = ui["shaft_torque_Nm"], ui["shaft_damping_Nms_per_rad"]
     symbols = ", ".join(_symbol_source(lay, name) for name in cls.symbols.values())
     ys = [f"y{i}" for i in range(2 * n)]
@@ -262,15 +327,20 @@ def module_source(cls) -> str:
         """The joints' relative speeds w_j = (B^T q')_j as expressions of ``speeds``."""
         if identity:
             return list(speeds)
-        return [" + ".join(f"{b[k][j]!r} * {speeds[k]}" for k in range(n) if b[k][j]) or "0.0"
-                for j in range(nj)]
+        return [
+            " + ".join(f"{b[k][j]!r} * {speeds[k]}" for k in range(n) if b[k][j]) or "0.0"
+            for j in range(nj)
+        ]
 
     def solve(rows, force):
         if n == 1:
             return [f"{force[0]} / {rows[0]}"]
         if n == 2:
             a, bb, c, d = rows
-            return [f"({d} * {force[0]} - {bb} * {force[1]}) / det", f"({a} * {force[1]} - {c} * {force[0]}) / det"]
+            return [
+                f"({d} * {force[0]} - {bb} * {force[1]}) / det",
+                f"({a} * {force[1]} - {c} * {force[0]}) / det",
+            ]
         raise NotImplementedError("the generated kernel solves one or two coordinates")
 
     rows = [f"m{i}{j}" for i in range(n) for j in range(n)]
@@ -302,7 +372,9 @@ def module_source(cls) -> str:
     cmat = {}
     for i in range(n):
         for k in range(n):
-            terms = [f"{b[i][j] * b[k][j]!r} * p[{damping[j]}]" for j in range(nj) if b[i][j] * b[k][j]]
+            terms = [
+                f"{b[i][j] * b[k][j]!r} * p[{damping[j]}]" for j in range(nj) if b[i][j] * b[k][j]
+            ]
             cmat[i, k] = " + ".join(terms) or "0.0"
     if n == 1:
         trace = "(c00) / m00"
@@ -317,7 +389,9 @@ def module_source(cls) -> str:
     def stage(tag, yq, yqd, sin_theta, cos_theta, theta_d, indent="        ", first=False):
         """Lines of one RK4 stage at the states yq, yqd: its derivatives ``tag_0 .. tag_{ny + 2}``
         (the sines and cosines of the coordinates turned from those at the start, unless ``first``)."""
-        return [indent + line[8:] for line in _stage(tag, yq, yqd, sin_theta, cos_theta, theta_d, first)]
+        return [
+            indent + line[8:] for line in _stage(tag, yq, yqd, sin_theta, cos_theta, theta_d, first)
+        ]
 
     def _stage(tag, yq, yqd, sin_theta, cos_theta, theta_d, first):
         wr = rates(yqd)
@@ -325,19 +399,38 @@ def module_source(cls) -> str:
             sq, cq, lines = [f"sq{i}_0" for i in range(n)], [f"cq{i}_0" for i in range(n)], []
         else:
             sq, cq = [f"{tag}sq{i}" for i in range(n)], [f"{tag}cq{i}" for i in range(n)]
-            lines = [f"        {sq[i]}, {cq[i]} = turn(sq{i}_0, cq{i}_0, {yq[i]}, {yq[i]} - x{i}_0)" for i in range(n)]
-        lines += [f"        {tag}shaft = gear * {yqd[0]}",
-                 f"        {tag}tau = tau0 + d_shaft * ({tag}shaft - shaft0)",
-                 *[f"        {tag}w{j} = {wr[j]}" for j in range(nj)],
-                 *[f"        {tag}t{j} = -damp{j} * {tag}w{j}" for j in range(nj)],
-                 f"        {tag}t0 = {tag}t0 - gear * {tag}tau"]
-        lines += code.stage_lines("        ", tag, yq, yqd, sq, cq, sin_theta, cos_theta, theta_d,
-                                  [f"{tag}t{j}" for j in range(nj)], names)
+            lines = [
+                f"        {sq[i]}, {cq[i]} = turn(sq{i}_0, cq{i}_0, {yq[i]}, {yq[i]} - x{i}_0)"
+                for i in range(n)
+            ]
+        lines += [
+            f"        {tag}shaft = gear * {yqd[0]}",
+            f"        {tag}tau = tau0 + d_shaft * ({tag}shaft - shaft0)",
+            *[f"        {tag}w{j} = {wr[j]}" for j in range(nj)],
+            *[f"        {tag}t{j} = -damp{j} * {tag}w{j}" for j in range(nj)],
+            f"        {tag}t0 = {tag}t0 - gear * {tag}tau",
+        ]
+        lines += code.stage_lines(
+            "        ",
+            tag,
+            yq,
+            yqd,
+            sq,
+            cq,
+            sin_theta,
+            cos_theta,
+            theta_d,
+            [f"{tag}t{j}" for j in range(nj)],
+            names,
+        )
         r = [f"{tag}m{i}{j}" for i in range(n) for j in range(n)]
         f = [f"{tag}f{i}" for i in range(n)]
         if n == 2:
             lines.append(f"        {tag}det = {r[0]} * {r[3]} - {r[1]} * {r[2]}")
-            acc = [f"({r[3]} * {f[0]} - {r[1]} * {f[1]}) / {tag}det", f"({r[0]} * {f[1]} - {r[2]} * {f[0]}) / {tag}det"]
+            acc = [
+                f"({r[3]} * {f[0]} - {r[1]} * {f[1]}) / {tag}det",
+                f"({r[0]} * {f[1]} - {r[2]} * {f[0]}) / {tag}det",
+            ]
         else:
             acc = [f"{f[0]} / {r[0]}"]
         loss = " + ".join(f"damp{j} * {tag}w{j} * {tag}w{j}" for j in range(nj))
@@ -353,9 +446,11 @@ def module_source(cls) -> str:
         return lines, [f"{tag}y{i}" for i in range(n)], [f"{tag}y{i}" for i in range(n, ny)]
 
     def theta_at(time, suffix):
-        return [f"        theta{suffix} = theta0 + theta_d0 * {time} + 0.5 * s_theta_dd * {time} * {time}",
-                f"        sin{suffix}, cos{suffix} = turn(sin_0, cos_0, theta{suffix}, theta{suffix} - theta0)",
-                f"        theta_d{suffix} = theta_d0 + s_theta_dd * {time}"]
+        return [
+            f"        theta{suffix} = theta0 + theta_d0 * {time} + 0.5 * s_theta_dd * {time} * {time}",
+            f"        sin{suffix}, cos{suffix} = turn(sin_0, cos_0, theta{suffix}, theta{suffix} - theta0)",
+            f"        theta_d{suffix} = theta_d0 + s_theta_dd * {time}",
+        ]
 
     _, q1, qd1 = staged("k1_", None, None)
     step = [
@@ -379,7 +474,9 @@ def module_source(cls) -> str:
         *[f"    x{i}_0 = x[{i}]" for i in range(n)],
         *[f"    sq{i}_0 = math.sin(x{i}_0)" for i in range(n)],
         *[f"    cq{i}_0 = math.cos(x{i}_0)" for i in range(n)],
-        *stage("k1_", q1, qd1, "sin_0", "cos_0", "theta_d0", "    ", True),  # also for the stiffness check
+        *stage(
+            "k1_", q1, qd1, "sin_0", "cos_0", "theta_d0", "    ", True
+        ),  # also for the stiffness check
         *[f"    c{i}{k} = {cmat[i, k]}" for i in range(n) for k in range(n)],
         "    c00 = c00 + d_shaft * gear * gear",
         *[f"    {v} = k1_{v}" for v in rows],
@@ -395,20 +492,32 @@ def module_source(cls) -> str:
         *stage("k1_", q1, qd1, "sin_s", "cos_s", "theta_d_s", "            "),
         *theta_at("(s + 0.5 * dt)", "_h"),
     ]
-    for tag, prev, scale, suffix in (("k2_", "k1_", "0.5 * dt", "_h"), ("k3_", "k2_", "0.5 * dt", "_h"),
-                                     ("k4_", "k3_", "dt", "_1")):
+    for tag, prev, scale, suffix in (
+        ("k2_", "k1_", "0.5 * dt", "_h"),
+        ("k3_", "k2_", "0.5 * dt", "_h"),
+        ("k4_", "k3_", "dt", "_1"),
+    ):
         if tag == "k4_":
             step += theta_at("(s + dt)", "_1")
         lines, qn, qdn = staged(tag, prev, scale)
         step += lines + stage(tag, qn, qdn, f"sin{suffix}", f"cos{suffix}", f"theta_d{suffix}")
-    step += [f"        {y} = {y} + dt / 6 * (k1_{i} + 2 * k2_{i} + 2 * k3_{i} + k4_{i})" for i, y in enumerate(f"y{i}" for i in range(ny + 3))]
+    step += [
+        f"        {y} = {y} + dt / 6 * (k1_{i} + 2 * k2_{i} + 2 * k3_{i} + k4_{i})"
+        for i, y in enumerate(f"y{i}" for i in range(ny + 3))
+    ]
     step += ["        sin_s = sin_1", "        cos_s = cos_1", "        theta_d_s = theta_d_1"]
     step += [f"    x[{i}] = y{i}" for i in range(ny + 3)]
 
-    out_expr = {"shaft_speed_rad_s": f"gear * x[{n}]", "shaft_angle_rad": "gear * x[0]",
-                "joint_speed_rad_s": f"x[{n}]", "joint_angle_rad": "x[0]",
-                "E_in_drive_J": f"x[{ny}]", "E_loss_damping_J": f"x[{ny + 1}]", "E_port_shaft_J": f"x[{ny + 2}]",
-                "E_stored_kinetic_J": "kinetic"}
+    out_expr = {
+        "shaft_speed_rad_s": f"gear * x[{n}]",
+        "shaft_angle_rad": "gear * x[0]",
+        "joint_speed_rad_s": f"x[{n}]",
+        "joint_angle_rad": "x[0]",
+        "E_in_drive_J": f"x[{ny}]",
+        "E_loss_damping_J": f"x[{ny + 1}]",
+        "E_port_shaft_J": f"x[{ny + 2}]",
+        "E_stored_kinetic_J": "kinetic",
+    }
     for i, c in enumerate(cls.coordinates[1:], start=1):
         out_expr |= {f"{c}_rad": f"x[{i}]", f"{c}_rate_rad_s": f"x[{n + i}]"}
     missing = [name for name in lay["y"] if name not in out_expr]
@@ -453,11 +562,21 @@ NEWTON_TOL = {NEWTON_TOL!r}
 MAX_NEWTON = {MAX_NEWTON}
 STIFF_TOL = {STIFF_TOL!r}
 '''
-    return "\n\n\n".join([header, model_source(derivation), kinetic_source(derivation), "\n".join(rhs), "\n".join(step),
-                        "\n".join(outputs), "\n".join(rhs_into), STIFF_TEMPLATE])
+    return "\n\n\n".join(
+        [
+            header,
+            model_source(derivation),
+            kinetic_source(derivation),
+            "\n".join(rhs),
+            "\n".join(step),
+            "\n".join(outputs),
+            "\n".join(rhs_into),
+            STIFF_TEMPLATE,
+        ]
+    )
 
 
-STIFF_TEMPLATE = '''@njit(cache=True)
+STIFF_TEMPLATE = """@njit(cache=True)
 def jacobian(p, u, k, y, s, f0, ft, yt, jac):
     \"\"\"Forward-difference Jacobian of the state part of rhs at (y, s).\"\"\"
     rhs_into(p, u, k, y, s, f0)
@@ -582,4 +701,4 @@ def advance_stiff(p, u, k, x, h, n_sub):
             for i in range(NE):
                 x[i] = math.nan
             return
-'''
+"""

@@ -27,6 +27,7 @@ The blocks never evaluate these expressions through sympy: :mod:`.codegen`
 prints them (with common subexpressions) into a numba module in the cache
 folder, so the derivation runs once per design and version, not per process.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -46,9 +47,9 @@ class Derivation:
     coordinates: tuple[str, ...]
     parameters: tuple[str, ...]
     torques: tuple[str, ...]
-    arguments: tuple            # the sympy symbols, in that order
-    expressions: dict           # mass_matrix, forcing (Matrix), kinetic, drive_power (expressions)
-    joint_map: tuple = ()       # B = dF/dT as rows of floats (coordinate x joint)
+    arguments: tuple  # the sympy symbols, in that order
+    expressions: dict  # mass_matrix, forcing (Matrix), kinetic, drive_power (expressions)
+    joint_map: tuple = ()  # B = dF/dT as rows of floats (coordinate x joint)
 
     def flat(self) -> list:
         """(*mass matrix row by row, *forcing, drive_power, kinetic): the order of the generated ``model``."""
@@ -82,15 +83,21 @@ def derive(coordinates, parameters, torque_names, bodies, joint_torques) -> Deri
         point = part.masscenter
         point.set_vel(n_frame, point.pos_from(origin).dt(n_frame))
         part.potential_energy = part.mass * g * point.pos_from(origin).dot(n_frame.y)
-    method = me.LagrangesMethod(me.Lagrangian(n_frame, *parts), q,
-                                forcelist=joint_torques(rim, q, tq), frame=n_frame)
+    method = me.LagrangesMethod(
+        me.Lagrangian(n_frame, *parts), q, forcelist=joint_torques(rim, q, tq), frame=n_frame
+    )
     method.form_lagranges_equations()
 
     qd_syms = sp.symbols(" ".join(c + "_d" for c in coordinates), seq=True)
     q_syms = sp.symbols(" ".join(coordinates), seq=True)
     kin = sp.symbols(" ".join(KINEMATIC_INPUTS), seq=True)
-    replace = [(theta.diff(t, 2), kin[2]), (x0.diff(t, 2), kin[3]), (y0.diff(t, 2), kin[4]),
-               (theta.diff(t), kin[1]), (theta, kin[0])]
+    replace = [
+        (theta.diff(t, 2), kin[2]),
+        (x0.diff(t, 2), kin[3]),
+        (y0.diff(t, 2), kin[4]),
+        (theta.diff(t), kin[1]),
+        (theta, kin[0]),
+    ]
     replace += [(qi.diff(t), qdi) for qi, qdi in zip(q, qd_syms)] + list(zip(q, q_syms))
 
     def plain(expr):
@@ -110,7 +117,11 @@ def derive(coordinates, parameters, torque_names, bodies, joint_torques) -> Deri
     if joint_map.free_symbols:
         raise RuntimeError(f"joint torques enter the forcing non-linearly: {joint_map}")
     args = (*q_syms, *qd_syms, *kin, *p, *tq)
-    return Derivation(tuple(coordinates), tuple(parameters), tuple(torque_names), args,
-                      {"mass_matrix": mass, "forcing": force, "kinetic": kinetic, "drive_power": drive},
-                      tuple(tuple(float(v) for v in row) for row in joint_map.tolist()))
-
+    return Derivation(
+        tuple(coordinates),
+        tuple(parameters),
+        tuple(torque_names),
+        args,
+        {"mass_matrix": mass, "forcing": force, "kinetic": kinetic, "drive_power": drive},
+        tuple(tuple(float(v) for v in row) for row in joint_map.tolist()),
+    )

@@ -26,11 +26,25 @@ does not move with m_B), the stiff elbow mode being integrated by the
 L-stable Radau IIA (:mod:`.base`).  The generator rotor, when connected, regularises it too.
 Defaults: thesis Table 2.1 (r = 0.02 m, m = 0.01 kg, R = 0.1905 m), c2 = 1e-4.
 """
+
 from __future__ import annotations
 
 from ...block import param
-from .base import (me, COMMON_PARAMETERS, COMMON_SYMBOLS, KINEMATIC_VARIABLES, LEDGER_VARIABLES, SECOND_DAMPING,
-                   SHAFT_VARIABLES, TRANSDUCER_DAMPING, ChainPendulum, coordinate_variables, relative_links, shaft_rotor)
+from .base import (
+    COMMON_PARAMETERS,
+    COMMON_SYMBOLS,
+    KINEMATIC_VARIABLES,
+    LEDGER_VARIABLES,
+    SECOND_DAMPING,
+    SHAFT_VARIABLES,
+    TRANSDUCER_DAMPING,
+    ChainPendulum,
+    coordinate_variables,
+    me,
+    relative_links,
+    shaft_rotor,
+)
+
 
 class DoublePendulum(ChainPendulum):
     """Point-mass double pendulum, parallel axes, transducer at the first joint."""
@@ -42,15 +56,20 @@ class DoublePendulum(ChainPendulum):
         param("length_m", 0.02, "m", "total length r = AB + BM (thesis Table 2.1)"),
         param("mass_kg", 0.01, "kg", "tip mass m (thesis Table 2.1)"),
         param("elbow_mass_kg", 1e-4, "kg", "regularising point mass m_B at the elbow B"),
-        TRANSDUCER_DAMPING, SECOND_DAMPING,
+        TRANSDUCER_DAMPING,
+        SECOND_DAMPING,
         *coordinate_variables({"alpha": -1.5707963267948966, "beta": 0.0}),
-        *KINEMATIC_VARIABLES, *SHAFT_VARIABLES, *LEDGER_VARIABLES,
+        *KINEMATIC_VARIABLES,
+        *SHAFT_VARIABLES,
+        *LEDGER_VARIABLES,
     )
 
     @staticmethod
     def bodies(rim, pivot, q, p):
         _, link1, link2 = relative_links(rim, q)
         elbow = pivot.locatenew("B", p["r"] / 2 * link1.x)
-        return [me.Particle("elbow", elbow, p["m_B"]),
-                me.Particle("tip", elbow.locatenew("M", p["r"] / 2 * link2.x), p["m"]),
-                shaft_rotor(rim, rim.z, pivot, q[0], p)]
+        return [
+            me.Particle("elbow", elbow, p["m_B"]),
+            me.Particle("tip", elbow.locatenew("M", p["r"] / 2 * link2.x), p["m"]),
+            shaft_rotor(rim, rim.z, pivot, q[0], p),
+        ]

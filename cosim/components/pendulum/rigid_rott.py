@@ -26,34 +26,69 @@ equations instead (tests/test_pendulums.py compares both).
 Parameter sets ``design1``, ``design2``: Table 4.1 (c_em = 4.7e-6 N m s/rad
 is the generator's, added by the generator block when one is connected).
 """
+
 from __future__ import annotations
 
 import numpy as np
 from scipy.optimize import fsolve
 
 from ...block import param
-from .base import (me, COMMON_PARAMETERS, COMMON_SYMBOLS, KINEMATIC_VARIABLES, LEDGER_VARIABLES, SHAFT_VARIABLES,
-                   TRANSDUCER_DAMPING, ChainPendulum, RimPendulum, coordinate_variables, shaft_rotor, with_defaults)
+from .base import (
+    COMMON_PARAMETERS,
+    COMMON_SYMBOLS,
+    KINEMATIC_VARIABLES,
+    LEDGER_VARIABLES,
+    SHAFT_VARIABLES,
+    TRANSDUCER_DAMPING,
+    ChainPendulum,
+    RimPendulum,
+    coordinate_variables,
+    me,
+    shaft_rotor,
+    with_defaults,
+)
 
 GRAM_MM2 = 1e-9  # kg m2 per g mm2
 DESIGNS = {
-    "design1": {"source": "thesis Table 4.1, design 1 (y_G1: sign read from eq. 4.4)",
-                "g1_x_m": 0.06e-3, "g1_y_m": -0.86e-3, "joint_offset_m": 6e-3, "body1_mass_kg": 0.103,
-                "body1_inertia_kgm2": 10955 * GRAM_MM2, "g2_m": 5.7e-3, "body2_mass_kg": 0.0147,
-                "body2_inertia_kgm2": 2888 * GRAM_MM2, "pivot_radius_m": 0.11257,
-                "damping_Nms_per_rad": 1e-6, "second_damping_Nms_per_rad": 1e-6},
-    "design2": {"source": "thesis Table 4.1, design 2 (y_G1: sign read from eq. 4.4)",
-                "g1_x_m": 0.89e-3, "g1_y_m": -2.33e-3, "joint_offset_m": 11.33e-3, "body1_mass_kg": 0.190,
-                "body1_inertia_kgm2": 60804 * GRAM_MM2, "g2_m": 4.35e-3, "body2_mass_kg": 0.03914,
-                "body2_inertia_kgm2": 160.13 * GRAM_MM2, "pivot_radius_m": 0.0176,
-                "damping_Nms_per_rad": 1e-6, "second_damping_Nms_per_rad": 1e-6},
+    "design1": {
+        "source": "thesis Table 4.1, design 1 (y_G1: sign read from eq. 4.4)",
+        "g1_x_m": 0.06e-3,
+        "g1_y_m": -0.86e-3,
+        "joint_offset_m": 6e-3,
+        "body1_mass_kg": 0.103,
+        "body1_inertia_kgm2": 10955 * GRAM_MM2,
+        "g2_m": 5.7e-3,
+        "body2_mass_kg": 0.0147,
+        "body2_inertia_kgm2": 2888 * GRAM_MM2,
+        "pivot_radius_m": 0.11257,
+        "damping_Nms_per_rad": 1e-6,
+        "second_damping_Nms_per_rad": 1e-6,
+    },
+    "design2": {
+        "source": "thesis Table 4.1, design 2 (y_G1: sign read from eq. 4.4)",
+        "g1_x_m": 0.89e-3,
+        "g1_y_m": -2.33e-3,
+        "joint_offset_m": 11.33e-3,
+        "body1_mass_kg": 0.190,
+        "body1_inertia_kgm2": 60804 * GRAM_MM2,
+        "g2_m": 4.35e-3,
+        "body2_mass_kg": 0.03914,
+        "body2_inertia_kgm2": 160.13 * GRAM_MM2,
+        "pivot_radius_m": 0.0176,
+        "damping_Nms_per_rad": 1e-6,
+        "second_damping_Nms_per_rad": 1e-6,
+    },
 }
 D1 = DESIGNS["design1"]
 
 
 def links(rim, q):
     """Rim, P1 (alpha from the rim), P2 (beta from the rim)."""
-    return [rim, rim.orientnew("P1", "Axis", (q[0], rim.z)), rim.orientnew("P2", "Axis", (q[1], rim.z))]
+    return [
+        rim,
+        rim.orientnew("P1", "Axis", (q[0], rim.z)),
+        rim.orientnew("P2", "Axis", (q[1], rim.z)),
+    ]
 
 
 def planar_body(name, frame, centre, mass, inertia):
@@ -66,35 +101,66 @@ class RigidRottPendulum(ChainPendulum):
 
     parameter_sets = DESIGNS
     links = staticmethod(links)
-    symbols = {**COMMON_SYMBOLS, "a_G1": "g1_x_m", "y_G1": "g1_y_m", "b": "joint_offset_m",
-               "m1": "body1_mass_kg", "I1": "body1_inertia_kgm2", "c": "g2_m", "m2": "body2_mass_kg",
-               "I2": "body2_inertia_kgm2"}
-    positive_parameters = ("body1_mass_kg", "body2_mass_kg", "body1_inertia_kgm2", "body2_inertia_kgm2")
+    symbols = {
+        **COMMON_SYMBOLS,
+        "a_G1": "g1_x_m",
+        "y_G1": "g1_y_m",
+        "b": "joint_offset_m",
+        "m1": "body1_mass_kg",
+        "I1": "body1_inertia_kgm2",
+        "c": "g2_m",
+        "m2": "body2_mass_kg",
+        "I2": "body2_inertia_kgm2",
+    }
+    positive_parameters = (
+        "body1_mass_kg",
+        "body2_mass_kg",
+        "body1_inertia_kgm2",
+        "body2_inertia_kgm2",
+    )
     variables = (
         *with_defaults(COMMON_PARAMETERS, pivot_radius_m=D1["pivot_radius_m"]),
         param("g1_x_m", D1["g1_x_m"], "m", "a_G1: centre of P1 along x2 from A"),
         param("g1_y_m", D1["g1_y_m"], "m", "y_G1: centre of P1 along y2 from A"),
         param("joint_offset_m", D1["joint_offset_m"], "m", "b: joint B along y2 from A"),
         param("body1_mass_kg", D1["body1_mass_kg"], "kg", "m1: mass of P1"),
-        param("body1_inertia_kgm2", D1["body1_inertia_kgm2"], "kg.m2", "I1: inertia of P1 about G1"),
+        param(
+            "body1_inertia_kgm2", D1["body1_inertia_kgm2"], "kg.m2", "I1: inertia of P1 about G1"
+        ),
         param("g2_m", D1["g2_m"], "m", "c: centre of P2 along x3 from B"),
         param("body2_mass_kg", D1["body2_mass_kg"], "kg", "m2: mass of P2"),
-        param("body2_inertia_kgm2", D1["body2_inertia_kgm2"], "kg.m2", "I2: inertia of P2 about G2"),
+        param(
+            "body2_inertia_kgm2", D1["body2_inertia_kgm2"], "kg.m2", "I2: inertia of P2 about G2"
+        ),
         with_defaults((TRANSDUCER_DAMPING,), damping_Nms_per_rad=D1["damping_Nms_per_rad"])[0],
-        param("second_damping_Nms_per_rad", D1["second_damping_Nms_per_rad"], "N.m.s/rad",
-              "c2: viscous damping of joint B", "tunable"),
+        param(
+            "second_damping_Nms_per_rad",
+            D1["second_damping_Nms_per_rad"],
+            "N.m.s/rad",
+            "c2: viscous damping of joint B",
+            "tunable",
+        ),
         *coordinate_variables({"alpha": 0.0, "beta": 0.0}),
-        *KINEMATIC_VARIABLES, *SHAFT_VARIABLES, *LEDGER_VARIABLES,
+        *KINEMATIC_VARIABLES,
+        *SHAFT_VARIABLES,
+        *LEDGER_VARIABLES,
     )
 
     @staticmethod
     def bodies(rim, pivot, q, p):
         _, body1, body2 = links(rim, q)
         joint = pivot.locatenew("B", p["b"] * body1.y)
-        return [planar_body("P1", body1, pivot.locatenew("G1", p["a_G1"] * body1.x + p["y_G1"] * body1.y),
-                            p["m1"], p["I1"]),
-                planar_body("P2", body2, joint.locatenew("G2", p["c"] * body2.x), p["m2"], p["I2"]),
-                shaft_rotor(rim, rim.z, pivot, q[0], p)]
+        return [
+            planar_body(
+                "P1",
+                body1,
+                pivot.locatenew("G1", p["a_G1"] * body1.x + p["y_G1"] * body1.y),
+                p["m1"],
+                p["I1"],
+            ),
+            planar_body("P2", body2, joint.locatenew("G2", p["c"] * body2.x), p["m2"], p["I2"]),
+            shaft_rotor(rim, rim.z, pivot, q[0], p),
+        ]
 
 
 def _relative_forcing(pendulum: RimPendulum, speed_rad_s: float, gravity: bool):
@@ -106,9 +172,11 @@ def _relative_forcing(pendulum: RimPendulum, speed_rad_s: float, gravity: bool):
     n = len(pendulum.coordinates)
 
     def evaluate(q):
-        mass, force, _, _ = pendulum.evaluate_model(q, [0.0] * n, (0.0, speed_rad_s, 0.0, 0.0, 0.0),
-                                                    symbol_values=values)
+        mass, force, _, _ = pendulum.evaluate_model(
+            q, [0.0] * n, (0.0, speed_rad_s, 0.0, 0.0, 0.0), symbol_values=values
+        )
         return mass, force
+
     return evaluate
 
 
@@ -122,12 +190,16 @@ def radial_equilibrium(pendulum: RimPendulum, speed_rad_s: float, guess_rad=(0.0
     return q
 
 
-def linearised_frequencies(pendulum: RimPendulum, speed_rad_s: float, q_rad, gravity=False, step_rad=1e-6):
+def linearised_frequencies(
+    pendulum: RimPendulum, speed_rad_s: float, q_rad, gravity=False, step_rad=1e-6
+):
     """Angular frequencies [rad/s] of small motions about ``q_rad`` at constant wheel
     speed: sqrt(eig(M^-1 K)) with K = -dF/dq (central differences), ascending."""
     evaluate = _relative_forcing(pendulum, speed_rad_s, gravity)
     q = np.asarray(q_rad, dtype=float)
-    columns = [(evaluate(q - step_rad * e)[1] - evaluate(q + step_rad * e)[1]) / (2 * step_rad)
-               for e in np.eye(len(q))]
+    columns = [
+        (evaluate(q - step_rad * e)[1] - evaluate(q + step_rad * e)[1]) / (2 * step_rad)
+        for e in np.eye(len(q))
+    ]
     stiffness = np.array(columns).T
     return np.sort(np.sqrt(np.linalg.eigvals(np.linalg.solve(evaluate(q)[0], stiffness)).real))

@@ -8,6 +8,7 @@ its simplified Newton iteration; and :func:`turn`, the sine and cosine of an
 angle near one whose sine and cosine are known (the RK4 stages' angles near
 the step's start), to rounding, without calling sin and cos.
 """
+
 from __future__ import annotations
 
 import math
@@ -16,9 +17,11 @@ from numba import njit
 
 S6 = math.sqrt(6.0)
 RADAU_C = ((4.0 - S6) / 10.0, (4.0 + S6) / 10.0, 1.0)
-RADAU_A = (((88.0 - 7.0 * S6) / 360.0, (296.0 - 169.0 * S6) / 1800.0, (-2.0 + 3.0 * S6) / 225.0),
-           ((296.0 + 169.0 * S6) / 1800.0, (88.0 + 7.0 * S6) / 360.0, (-2.0 - 3.0 * S6) / 225.0),
-           ((16.0 - S6) / 36.0, (16.0 + S6) / 36.0, 1.0 / 9.0))
+RADAU_A = (
+    ((88.0 - 7.0 * S6) / 360.0, (296.0 - 169.0 * S6) / 1800.0, (-2.0 + 3.0 * S6) / 225.0),
+    ((296.0 + 169.0 * S6) / 1800.0, (88.0 + 7.0 * S6) / 360.0, (-2.0 - 3.0 * S6) / 225.0),
+    ((16.0 - S6) / 36.0, (16.0 + S6) / 36.0, 1.0 / 9.0),
+)
 RADAU_B = RADAU_A[2]  # stiffly accurate: the last stage is the new value
 
 
@@ -69,10 +72,23 @@ def lu_solve(a, piv, b):
 
 # Taylor coefficients of sin(d) - d (d^3 .. d^13) and cos(d) - 1 (d^2 .. d^14): for |d| <= TURN_MAX the
 # first omitted terms are below 1e-20 relative, far below the rounding of the sums
-S3, S5, S7, S9, S11, S13 = (-1.0 / 6.0, 1.0 / 120.0, -1.0 / 5040.0, 1.0 / 362880.0, -1.0 / 39916800.0,
-                            1.0 / 6227020800.0)
-C2, C4, C6, C8, C10, C12, C14 = (-0.5, 1.0 / 24.0, -1.0 / 720.0, 1.0 / 40320.0, -1.0 / 3628800.0,
-                                 1.0 / 479001600.0, -1.0 / 87178291200.0)
+S3, S5, S7, S9, S11, S13 = (
+    -1.0 / 6.0,
+    1.0 / 120.0,
+    -1.0 / 5040.0,
+    1.0 / 362880.0,
+    -1.0 / 39916800.0,
+    1.0 / 6227020800.0,
+)
+C2, C4, C6, C8, C10, C12, C14 = (
+    -0.5,
+    1.0 / 24.0,
+    -1.0 / 720.0,
+    1.0 / 40320.0,
+    -1.0 / 3628800.0,
+    1.0 / 479001600.0,
+    -1.0 / 87178291200.0,
+)
 TURN_MAX = 0.25
 
 

@@ -20,11 +20,23 @@ frequency sqrt(g/r); at constant wheel speed W the centrifugal field pins
 the rod radially (alpha = 0) with frequency W sqrt(R/r) for large W.
 Defaults: thesis Table 2.1 (r = 0.02 m, m = 0.01 kg, R = 0.1905 m).
 """
+
 from __future__ import annotations
 
 from ...block import param
-from .base import (me, COMMON_PARAMETERS, COMMON_SYMBOLS, KINEMATIC_VARIABLES, LEDGER_VARIABLES, SHAFT_VARIABLES,
-                   TRANSDUCER_DAMPING, RimPendulum, coordinate_variables, joint_torque_pairs, shaft_rotor)
+from .base import (
+    COMMON_PARAMETERS,
+    COMMON_SYMBOLS,
+    KINEMATIC_VARIABLES,
+    LEDGER_VARIABLES,
+    SHAFT_VARIABLES,
+    TRANSDUCER_DAMPING,
+    RimPendulum,
+    coordinate_variables,
+    joint_torque_pairs,
+    me,
+    shaft_rotor,
+)
 
 
 class SimplePendulum(RimPendulum):
@@ -40,14 +52,18 @@ class SimplePendulum(RimPendulum):
         param("mass_kg", 0.01, "kg", "tip mass m (thesis Table 2.1)"),
         TRANSDUCER_DAMPING,
         *coordinate_variables({"alpha": -1.5707963267948966}),  # thesis: alpha(0) = -pi/2
-        *KINEMATIC_VARIABLES, *SHAFT_VARIABLES, *LEDGER_VARIABLES,
+        *KINEMATIC_VARIABLES,
+        *SHAFT_VARIABLES,
+        *LEDGER_VARIABLES,
     )
 
     @staticmethod
     def bodies(rim, pivot, q, p):
         rod = rim.orientnew("rod", "Axis", (q[0], rim.z))
-        return [me.Particle("tip", pivot.locatenew("M", p["r"] * rod.x), p["m"]),
-                shaft_rotor(rim, rim.z, pivot, q[0], p)]
+        return [
+            me.Particle("tip", pivot.locatenew("M", p["r"] * rod.x), p["m"]),
+            shaft_rotor(rim, rim.z, pivot, q[0], p),
+        ]
 
     @staticmethod
     def torque_forcelist(rim, q, tq):

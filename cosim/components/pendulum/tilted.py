@@ -24,11 +24,23 @@ axis x2; viscous damping c [N m s/rad] acts on beta'.
 Defaults: thesis Table 2.1 (r = 0.02 m, m = 0.01 kg, R = 0.1905 m); the
 design angle is not printed in the thesis excerpt: alpha = pi/4 (EST).
 """
+
 from __future__ import annotations
 
 from ...block import param
-from .base import (me, sp, COMMON_PARAMETERS, COMMON_SYMBOLS, KINEMATIC_VARIABLES, LEDGER_VARIABLES, SHAFT_VARIABLES,
-                   TRANSDUCER_DAMPING, RimPendulum, coordinate_variables, shaft_rotor)
+from .base import (
+    COMMON_PARAMETERS,
+    COMMON_SYMBOLS,
+    KINEMATIC_VARIABLES,
+    LEDGER_VARIABLES,
+    SHAFT_VARIABLES,
+    TRANSDUCER_DAMPING,
+    RimPendulum,
+    coordinate_variables,
+    me,
+    shaft_rotor,
+    sp,
+)
 
 
 def frames(rim, q, p):
@@ -48,17 +60,26 @@ class TiltedPendulum(RimPendulum):
         *COMMON_PARAMETERS,
         param("length_m", 0.02, "m", "rod length r (thesis Table 2.1)"),
         param("mass_kg", 0.01, "kg", "tip mass m (thesis Table 2.1)"),
-        param("axis_angle_rad", 0.7853981633974483, "rad", "design angle alpha of the joint axis from x1"),
+        param(
+            "axis_angle_rad",
+            0.7853981633974483,
+            "rad",
+            "design angle alpha of the joint axis from x1",
+        ),
         TRANSDUCER_DAMPING,
         *coordinate_variables({"beta": -1.5707963267948966}),
-        *KINEMATIC_VARIABLES, *SHAFT_VARIABLES, *LEDGER_VARIABLES,
+        *KINEMATIC_VARIABLES,
+        *SHAFT_VARIABLES,
+        *LEDGER_VARIABLES,
     )
 
     @staticmethod
     def bodies(rim, pivot, q, p):
         axis, swing = frames(rim, q, p)
-        return [me.Particle("tip", pivot.locatenew("M", p["r"] * swing.y), p["m"]),
-                shaft_rotor(axis, axis.x, pivot, q[0], p)]
+        return [
+            me.Particle("tip", pivot.locatenew("M", p["r"] * swing.y), p["m"]),
+            shaft_rotor(axis, axis.x, pivot, q[0], p),
+        ]
 
     @staticmethod
     def torque_forcelist(rim, q, tq):

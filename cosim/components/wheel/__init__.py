@@ -1,4 +1,5 @@
 """Wheel drives: the source of the rim kinematics the pendulum needs."""
+
 from numba import njit
 
 from ...block import out
@@ -22,9 +23,9 @@ RIM_KINEMATICS = (
 def rim_outputs(theta0, rolling_radius, distance, speed, accel, y):
     """y[0:8] (:data:`RIM_KINEMATICS`) of a hub at ``distance`` [m], ``speed`` [m/s] and
     ``accel`` [m/s2] along the road, rolling without slip: theta = theta0 - x / R0."""
-    y[0] = theta0 - distance / rolling_radius   # wheel_angle_rad
-    y[1] = -speed / rolling_radius              # wheel_speed_rad_s
-    y[2] = -accel / rolling_radius              # wheel_accel_rad_s2
-    y[3], y[4] = speed, 0.0                     # hub velocity x, y
-    y[5], y[6] = accel, 0.0                     # hub acceleration x, y
-    y[7] = speed / KMH                          # vehicle_speed_kmh
+    y[0] = theta0 - distance / rolling_radius  # wheel_angle_rad
+    y[1] = -speed / rolling_radius  # wheel_speed_rad_s
+    y[2] = -accel / rolling_radius  # wheel_accel_rad_s2
+    y[3], y[4] = speed, 0.0  # hub velocity x, y
+    y[5], y[6] = accel, 0.0  # hub acceleration x, y
+    y[7] = speed / KMH  # vehicle_speed_kmh

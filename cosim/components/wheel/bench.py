@@ -28,6 +28,7 @@ python-control design runs in Python at set-up (cached per design values).
 A macro step that is not a whole number of control periods is a ConfigError
 (:meth:`BenchDrive.check_step`; the kernel itself answers NaN).
 """
+
 from __future__ import annotations
 
 import functools
@@ -44,12 +45,12 @@ from . import speed_loop
 RPM = 2 * math.pi / 60  # rad/s per rpm
 
 SPEED, HALF_SINE, THETA0, INERTIA, FRICTION, LAG, CROSSOVER, PERIOD = range(8)
-ORDER = 8                      # p[ORDER] = n, the closed loop's order (4)
-A0 = ORDER + 1                 # A, then B, then C
-N_LOOP = 4                     # theta, w, tau, controller
+ORDER = 8  # p[ORDER] = n, the closed loop's order (4)
+A0 = ORDER + 1  # A, then B, then C
+N_LOOP = 4  # theta, w, tau, controller
 B0 = A0 + N_LOOP * N_LOOP
 C0 = B0 + N_LOOP
-T, Z = 0, 1                    # x = (t, z_0 .. z_3)
+T, Z = 0, 1  # x = (t, z_0 .. z_3)
 
 
 @njit(cache=True)
@@ -63,15 +64,15 @@ def command(p, t):
 
 @njit(cache=True)
 def _outputs(p, x, u, y):
-    for r in range(3):   # (theta, w, dw/dt) = C z
+    for r in range(3):  # (theta, w, dw/dt) = C z
         acc = 0.0
         for j in range(N_LOOP):
             acc += p[C0 + r * N_LOOP + j] * x[Z + j]
         y[r] = acc
-    y[3] = 0.0                                   # hub_accel_x_m_s2
-    y[4] = 0.0                                   # hub_accel_y_m_s2
-    y[5] = y[1] / RPM                            # wheel_speed_rpm
-    y[6] = command(p, x[T]) / RPM                # speed_command_rpm
+    y[3] = 0.0  # hub_accel_x_m_s2
+    y[4] = 0.0  # hub_accel_y_m_s2
+    y[5] = y[1] / RPM  # wheel_speed_rpm
+    y[6] = command(p, x[T]) / RPM  # speed_command_rpm
 
 
 @njit(cache=True)
@@ -79,7 +80,7 @@ def _advance(p, x, u, t, h):
     period = p[PERIOD]
     n = round(h / period)
     if n < 1 or abs(n * period - h) > 1e-9 * max(abs(n * period), abs(h)):
-        for j in range(N_LOOP):    # not a whole number of control periods (check_step raises)
+        for j in range(N_LOOP):  # not a whole number of control periods (check_step raises)
             x[Z + j] = math.nan
         x[T] = t + h
         return
@@ -91,10 +92,12 @@ def _advance(p, x, u, t, h):
     z0, z1, z2, z3 = x[Z], x[Z + 1], x[Z + 2], x[Z + 3]
     for k in range(n):
         c = command(p, t + k * period)
-        z0, z1, z2, z3 = (a00 * z0 + a01 * z1 + a02 * z2 + a03 * z3 + b0 * c,
-                          a10 * z0 + a11 * z1 + a12 * z2 + a13 * z3 + b1 * c,
-                          a20 * z0 + a21 * z1 + a22 * z2 + a23 * z3 + b2 * c,
-                          a30 * z0 + a31 * z1 + a32 * z2 + a33 * z3 + b3 * c)
+        z0, z1, z2, z3 = (
+            a00 * z0 + a01 * z1 + a02 * z2 + a03 * z3 + b0 * c,
+            a10 * z0 + a11 * z1 + a12 * z2 + a13 * z3 + b1 * c,
+            a20 * z0 + a21 * z1 + a22 * z2 + a23 * z3 + b2 * c,
+            a30 * z0 + a31 * z1 + a32 * z2 + a33 * z3 + b3 * c,
+        )
     x[Z], x[Z + 1], x[Z + 2], x[Z + 3] = z0, z1, z2, z3
     x[T] = t + h
 
@@ -105,7 +108,9 @@ def _loop_matrices(inertia, friction, lag, crossover, period) -> np.ndarray:
     loop = speed_loop.discrete_loop(speed_loop.design(inertia, friction, lag, crossover), period)
     a, b, c = np.asarray(loop.A, float), np.asarray(loop.B, float), np.asarray(loop.C, float)
     if a.shape != (N_LOOP, N_LOOP) or b.shape != (N_LOOP, 1) or c.shape != (3, N_LOOP):
-        raise ConfigError(f"bench speed loop: expected a closed loop of order {N_LOOP}, got {a.shape}")
+        raise ConfigError(
+            f"bench speed loop: expected a closed loop of order {N_LOOP}, got {a.shape}"
+        )
     table = np.concatenate([[float(N_LOOP)], a.ravel(), b.ravel(), c.ravel()])
     table.flags.writeable = False  # shared by every block with this design
     return table
@@ -118,10 +123,22 @@ class BenchDrive(KernelBlock):
         param("speed_rpm", 100.0, "rpm", "commanded disk speed (half sine: its peak)", "tunable"),
         param("half_sine_s", 0.0, "s", "duration T of the half-sine command; 0: constant command"),
         param("initial_angle_rad", 0.0, "rad", "disk angle theta at t = 0"),
-        param("disk_inertia_kgm2", speed_loop.DISK_INERTIA_KGM2, "kg.m2", "motor + disk inertia J (EST)"),
-        param("friction_Nms_per_rad", speed_loop.FRICTION_NMS_PER_RAD, "N.m.s/rad", "viscous friction b (EST)"),
+        param(
+            "disk_inertia_kgm2",
+            speed_loop.DISK_INERTIA_KGM2,
+            "kg.m2",
+            "motor + disk inertia J (EST)",
+        ),
+        param(
+            "friction_Nms_per_rad",
+            speed_loop.FRICTION_NMS_PER_RAD,
+            "N.m.s/rad",
+            "viscous friction b (EST)",
+        ),
         param("drive_lag_s", speed_loop.DRIVE_LAG_S, "s", "drive's torque time constant (EST)"),
-        param("crossover_rad_s", speed_loop.CROSSOVER_RAD_S, "rad/s", "speed loop design crossover"),
+        param(
+            "crossover_rad_s", speed_loop.CROSSOVER_RAD_S, "rad/s", "speed loop design crossover"
+        ),
         param("control_period_s", 1e-3, "s", "sample period of the discrete speed loop"),
         out("wheel_angle_rad", "rad", "disk angle theta"),
         out("wheel_speed_rad_s", "rad/s", "disk angular speed"),
@@ -135,7 +152,9 @@ class BenchDrive(KernelBlock):
     state_names = ("t", "theta", "w", "tau", "controller")
 
     def validate_parameters(self):
-        self.require_positive("disk_inertia_kgm2", "drive_lag_s", "crossover_rad_s", "control_period_s")
+        self.require_positive(
+            "disk_inertia_kgm2", "drive_lag_s", "crossover_rad_s", "control_period_s"
+        )
         self.require_non_negative("half_sine_s", "friction_Nms_per_rad")
 
     def kernel_initial_state(self):
@@ -144,8 +163,18 @@ class BenchDrive(KernelBlock):
 
     def kernel_parameters(self):
         # one speed loop for the whole batch; the command and start angle may differ per variant
-        table = _loop_matrices(*map(self.single_value, ("disk_inertia_kgm2", "friction_Nms_per_rad",
-                                                         "drive_lag_s", "crossover_rad_s", "control_period_s")))
+        table = _loop_matrices(
+            *map(
+                self.single_value,
+                (
+                    "disk_inertia_kgm2",
+                    "friction_Nms_per_rad",
+                    "drive_lag_s",
+                    "crossover_rad_s",
+                    "control_period_s",
+                ),
+            )
+        )
         if self.batch_shape:
             table = np.broadcast_to(table, (int(np.prod(self.batch_shape)), len(table)))
         return [*super().kernel_parameters(), table]
@@ -155,7 +184,9 @@ class BenchDrive(KernelBlock):
         period = self.single_value("control_period_s")
         n = round(h / period)
         if n < 1 or not math.isclose(n * period, h, rel_tol=1e-9):
-            raise ConfigError(f"{self.name}: macro step {h} s is not a multiple of control_period_s {period} s")
+            raise ConfigError(
+                f"{self.name}: macro step {h} s is not a multiple of control_period_s {period} s"
+            )
 
     def advance(self, t, h):
         self.check_step(h)

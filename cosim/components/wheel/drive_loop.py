@@ -33,6 +33,7 @@ Defaults: a compact car, estimated (EST) from typical C-segment data:
 m = 1300 kg with driver, c_d = 0.30, A = 2.2 m2, c_r = 0.010, rho = 1.204 kg/m3
 (20 degC, 1 atm), a_drive = 3 m/s2, a_brake = 8 m/s2, tau = 0.2 s.
 """
+
 from __future__ import annotations
 
 import math
@@ -63,9 +64,20 @@ class Vehicle:
     actuator_time_constant_s: float = 0.2
 
     def __post_init__(self):
-        for name in ("mass_kg", "gravity_m_s2", "max_accel_m_s2", "max_decel_m_s2", "actuator_time_constant_s"):
+        for name in (
+            "mass_kg",
+            "gravity_m_s2",
+            "max_accel_m_s2",
+            "max_decel_m_s2",
+            "actuator_time_constant_s",
+        ):
             _require(name, getattr(self, name) > 0, "> 0")
-        for name in ("drag_coefficient", "frontal_area_m2", "rolling_resistance", "air_density_kg_m3"):
+        for name in (
+            "drag_coefficient",
+            "frontal_area_m2",
+            "rolling_resistance",
+            "air_density_kg_m3",
+        ):
             _require(name, getattr(self, name) >= 0, ">= 0")
 
     @property
@@ -76,8 +88,11 @@ class Vehicle:
     def road_load_N(self, v_m_s):
         """F_road at forward speeds v > 0 [m/s] (scalar or array) [N]."""
         mg = self.mass_kg * self.gravity_m_s2
-        return mg * math.sin(self.road_grade_rad) + mg * self.rolling_resistance * math.cos(self.road_grade_rad) \
+        return (
+            mg * math.sin(self.road_grade_rad)
+            + mg * self.rolling_resistance * math.cos(self.road_grade_rad)
             + self.drag_N_s2_m2 * np.square(v_m_s)
+        )
 
 
 @dataclass(frozen=True)
@@ -85,7 +100,7 @@ class DriverSpec:
     """Design targets of the PI driver."""
 
     crossover_rad_s: float = 1.0
-    integral_ratio: float = 4.0          # T_i = integral_ratio / crossover
+    integral_ratio: float = 4.0  # T_i = integral_ratio / crossover
     design_speed_kmh: float = 50.0
     loop_step_s: float = 0.05
     feedforward: bool = True
@@ -95,7 +110,9 @@ class DriverSpec:
         for name in ("crossover_rad_s", "integral_ratio", "loop_step_s"):
             _require(name, getattr(self, name) > 0, "> 0")
         _require("design_speed_kmh", self.design_speed_kmh >= 0, ">= 0")
-        _require("loop_step_s", self.crossover_rad_s * self.loop_step_s < 0.5, "< 0.5 / crossover_rad_s")
+        _require(
+            "loop_step_s", self.crossover_rad_s * self.loop_step_s < 0.5, "< 0.5 / crossover_rad_s"
+        )
 
 
 def _require(name, ok, what):
@@ -111,9 +128,9 @@ class DriveLoopDesign:
     driver: DriverSpec
     kp_N_per_m_s: float
     ki_N_per_m: float
-    plant: control.TransferFunction          # F command -> v, linearised [m/s per N]
-    controller: control.TransferFunction     # e [m/s] -> u [N]
-    controller_d: control.StateSpace         # its ZOH realisation at loop_step_s
+    plant: control.TransferFunction  # F command -> v, linearised [m/s per N]
+    controller: control.TransferFunction  # e [m/s] -> u [N]
+    controller_d: control.StateSpace  # its ZOH realisation at loop_step_s
     figures: dict
 
     @property
@@ -131,10 +148,26 @@ def design(vehicle: Vehicle = Vehicle(), driver: DriverSpec = DriverSpec()) -> D
     kp = 1.0 / abs(complex(control.evalfr(shape * plant, 1j * wc)))
     controller = kp * shape
     controller_d = control.c2d(control.ss(controller), driver.loop_step_s, method="zoh")
-    figures = _figures(controller * plant, controller_d * control.c2d(plant, driver.loop_step_s, method="zoh"))
-    return DriveLoopDesign(vehicle, driver, kp, kp / ti, plant, controller, controller_d,
-                           {**figures, "kp_N_per_m_s": kp, "ki_N_per_m": kp / ti, "integral_time_s": ti,
-                            "loop_step_s": driver.loop_step_s, "design_speed_kmh": driver.design_speed_kmh})
+    figures = _figures(
+        controller * plant, controller_d * control.c2d(plant, driver.loop_step_s, method="zoh")
+    )
+    return DriveLoopDesign(
+        vehicle,
+        driver,
+        kp,
+        kp / ti,
+        plant,
+        controller,
+        controller_d,
+        {
+            **figures,
+            "kp_N_per_m_s": kp,
+            "ki_N_per_m": kp / ti,
+            "integral_time_s": ti,
+            "loop_step_s": driver.loop_step_s,
+            "design_speed_kmh": driver.design_speed_kmh,
+        },
+    )
 
 
 def _figures(loop, loop_d) -> dict:
@@ -143,10 +176,17 @@ def _figures(loop, loop_d) -> dict:
         warnings.simplefilter("ignore")
         gm_d, pm_d, _, wpc_d, wgc_d, _ = control.stability_margins(loop_d)
     bandwidth = float(control.bandwidth(control.feedback(loop, 1)))
-    return {"crossover_rad_s": float(wgc), "phase_margin_deg": float(pm), "gain_margin_db": _db(gm),
-            "bandwidth_rad_s": bandwidth, "bandwidth_hz": bandwidth / (2 * math.pi),
-            "discrete_crossover_rad_s": float(wgc_d), "discrete_phase_margin_deg": float(pm_d),
-            "discrete_gain_margin_db": _db(gm_d), "discrete_phase_crossover_rad_s": float(wpc_d)}
+    return {
+        "crossover_rad_s": float(wgc),
+        "phase_margin_deg": float(pm),
+        "gain_margin_db": _db(gm),
+        "bandwidth_rad_s": bandwidth,
+        "bandwidth_hz": bandwidth / (2 * math.pi),
+        "discrete_crossover_rad_s": float(wgc_d),
+        "discrete_phase_margin_deg": float(pm_d),
+        "discrete_gain_margin_db": _db(gm_d),
+        "discrete_phase_crossover_rad_s": float(wpc_d),
+    }
 
 
 def _db(gain_margin) -> float | None:
@@ -166,13 +206,18 @@ class DriveResponse:
 
     def tracking_rms_m_s(self) -> float:
         error = self.speed_m_s - self.reference_m_s
-        return float(np.sqrt(np.trapezoid(error * error, self.time_s) / (self.time_s[-1] - self.time_s[0])))
+        return float(
+            np.sqrt(np.trapezoid(error * error, self.time_s) / (self.time_s[-1] - self.time_s[0]))
+        )
 
 
 def reference_on_grid(time_s, speed_m_s, step_s):
     """The linear interpolation of a profile and its slope at t_k = k * step_s up to its end."""
     time_s, speed_m_s = np.asarray(time_s, float), np.asarray(speed_m_s, float)
-    grid = np.arange(int(math.floor((time_s[-1] - time_s[0]) / step_s + 1e-9)) + 1) * step_s + time_s[0]
+    grid = (
+        np.arange(int(math.floor((time_s[-1] - time_s[0]) / step_s + 1e-9)) + 1) * step_s
+        + time_s[0]
+    )
     slope = np.diff(speed_m_s) / np.diff(time_s)
     segment = np.clip(np.searchsorted(time_s, grid, side="right") - 1, 0, len(slope) - 1)
     return grid, np.interp(grid, time_s, speed_m_s), slope[segment]
@@ -182,11 +227,17 @@ def simulate(loop: DriveLoopDesign, time_s, speed_m_s) -> DriveResponse:
     """Drive the vehicle along the speed profile (time_s, speed_m_s) with the designed loop."""
     veh, drv, h = loop.vehicle, loop.driver, loop.driver.loop_step_s
     grid, v_ref, a_ref = reference_on_grid(time_s, speed_m_s, h)
-    (ad,), (bd,), (cd,), (dd,) = (loop.controller_d.A[0], loop.controller_d.B[0],
-                                  loop.controller_d.C[0], loop.controller_d.D[0])
+    (ad,), (bd,), (cd,), (dd,) = (
+        loop.controller_d.A[0],
+        loop.controller_d.B[0],
+        loop.controller_d.C[0],
+        loop.controller_d.D[0],
+    )
     aw_gain = h / (loop.integral_time_s * cd) if drv.anti_windup else 0.0
     f_max, f_min = veh.mass_kg * veh.max_accel_m_s2, -veh.mass_kg * veh.max_decel_m_s2
-    feedforward = veh.mass_kg * a_ref + veh.road_load_N(v_ref) if drv.feedforward else np.zeros_like(v_ref)
+    feedforward = (
+        veh.mass_kg * a_ref + veh.road_load_N(v_ref) if drv.feedforward else np.zeros_like(v_ref)
+    )
     accel = _accel_function(veh)
     decay = math.exp(-h / veh.actuator_time_constant_s)
     n = len(grid)
@@ -207,12 +258,16 @@ def simulate(loop: DriveLoopDesign, time_s, speed_m_s) -> DriveResponse:
 def _accel_function(veh: Vehicle):
     m, drag = veh.mass_kg, veh.drag_N_s2_m2
     mg = m * veh.gravity_m_s2
-    grade, rolling = mg * math.sin(veh.road_grade_rad), mg * veh.rolling_resistance * math.cos(veh.road_grade_rad)
+    grade, rolling = (
+        mg * math.sin(veh.road_grade_rad),
+        mg * veh.rolling_resistance * math.cos(veh.road_grade_rad),
+    )
 
     def accel(v, force):
         if v <= 0.0:  # at rest: moves only if the force overcomes grade and rolling resistance
             return max((force - grade - rolling) / m, 0.0)
         return (force - grade - rolling - drag * v * v) / m
+
     return accel
 
 
@@ -225,4 +280,3 @@ def _rk4_step(accel, v, force, u_sat, h, tau):
     k3 = accel(max(v + h / 2 * k2, 0.0), f_mid)
     k4 = accel(max(v + h * k3, 0.0), f_end)
     return max(v + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), 0.0)
-

@@ -30,6 +30,7 @@ at set-up (cached per profile and parameters).
 The profile is not a number: give it as ``parameters = { profile = "FILE or
 cycle name" }`` in a scenario, or ``tpms-cosim run --profile``.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -40,12 +41,11 @@ import numpy as np
 from numba import njit
 
 from ...block import out, param
-from ...kernel import Kernel, KernelBlock
-from . import KMH, RIM_KINEMATICS, rim_outputs
 from ...errors import ConfigError
+from ...kernel import Kernel, KernelBlock
 from ...metrics import rms
+from . import KMH, RIM_KINEMATICS, rim_outputs
 from .drive_loop import DriverSpec, Vehicle, design, simulate
-
 
 VEHICLE_PARAMETERS = (
     param("mass_kg", 1300.0, "kg", "vehicle mass with driver (compact car, EST)"),
@@ -62,9 +62,16 @@ VEHICLE_PARAMETERS = (
 DRIVER_PARAMETERS = (
     param("crossover_rad_s", 1.0, "rad/s", "driver loop crossover frequency target"),
     param("integral_ratio", 4.0, "1", "PI integral time T_i = integral_ratio / crossover"),
-    param("design_speed_kmh", 50.0, "km/h", "speed at which the plant is linearised for the design"),
+    param(
+        "design_speed_kmh", 50.0, "km/h", "speed at which the plant is linearised for the design"
+    ),
     param("loop_step_s", 0.05, "s", "sample time of the discrete drive loop"),
-    param("feedforward", 1.0, "1", "1: driver feeds forward m dv_ref/dt + F_road(v_ref); 0: feedback only"),
+    param(
+        "feedforward",
+        1.0,
+        "1",
+        "1: driver feeds forward m dv_ref/dt + F_road(v_ref); 0: feedback only",
+    ),
     param("anti_windup", 1.0, "1", "1: back-calculation anti-windup; 0: none"),
 )
 BOOLEAN_PARAMETERS = ("feedforward", "anti_windup")
@@ -81,8 +88,12 @@ class Kinematics:
     @functools.cached_property
     def kernel_table(self) -> np.ndarray:
         """What the kernel reads after the declared parameters: [h, end, n_rows, rows...]."""
-        flat = np.concatenate([[self.step_s, self.end_s, float(len(self.table))],
-                               np.ascontiguousarray(self.table, dtype=float).ravel()])
+        flat = np.concatenate(
+            [
+                [self.step_s, self.end_s, float(len(self.table))],
+                np.ascontiguousarray(self.table, dtype=float).ravel(),
+            ]
+        )
         flat.flags.writeable = False
         return flat
 
@@ -102,7 +113,7 @@ def _outputs(p, x, u, y):
     h, rows = p[STEP], int(p[ROWS])
     elapsed = x[T] - x[START]
     k = int(elapsed / h)
-    if k > rows - 1:      # at the end (s = 1) and beyond it: held at the end (check_horizon raises)
+    if k > rows - 1:  # at the end (s = 1) and beyond it: held at the end (check_horizon raises)
         k = rows - 1
     elif k < 0:
         k = 0
@@ -116,9 +127,9 @@ def _outputs(p, x, u, y):
     a = (c1 + s * (2 * c2 + 3 * s * c3)) / h
     dist = x0 + h * s * (c0 + s * (c1 / 2 + s * (c2 / 3 + s * c3 / 4)))
     rim_outputs(p[THETA0], p[R0], dist, v, a, y)
-    y[8] = (vr + s * dvr) / KMH        # reference_speed_kmh
-    y[9] = dist                        # distance_m
-    y[10] = f + s * df                 # drive_force_N
+    y[8] = (vr + s * dvr) / KMH  # reference_speed_kmh
+    y[9] = dist  # distance_m
+    y[10] = f + s * df  # drive_force_N
 
 
 @njit(cache=True)
@@ -132,16 +143,19 @@ class ProfileDrive(KernelBlock):
     variables = (
         param("rolling_radius_m", 0.31725, "m", "rolling radius R0 of a 195/65 R15 tyre"),
         param("initial_angle_rad", 0.0, "rad", "wheel angle theta at t = 0"),
-        *VEHICLE_PARAMETERS, *DRIVER_PARAMETERS,
+        *VEHICLE_PARAMETERS,
+        *DRIVER_PARAMETERS,
         *RIM_KINEMATICS,
         out("reference_speed_kmh", "km/h", "speed of the cleaned profile the driver tracks"),
         out("distance_m", "m", "distance travelled since t = 0"),
         out("drive_force_N", "N", "traction (> 0) or braking (< 0) force at the wheels"),
     )
     metric_variables = ("vehicle_speed_kmh", "reference_speed_kmh", "distance_m")
-    text_parameters = {"profile": "GPS trace file or standard cycle name the wheel replays",
-                       "profile_options": "how to read and clean it: 'KEY=VALUE; ...' with the CSV reader's "
-                                          "time/lat/lon/speed_column, speed_unit, format, cleaning thresholds"}
+    text_parameters = {
+        "profile": "GPS trace file or standard cycle name the wheel replays",
+        "profile_options": "how to read and clean it: 'KEY=VALUE; ...' with the CSV reader's "
+        "time/lat/lon/speed_column, speed_unit, format, cleaning thresholds",
+    }
     kernel = Kernel(_outputs, _advance)
     state_names = ("t", "start_s")
 
@@ -157,8 +171,10 @@ class ProfileDrive(KernelBlock):
 
     def validate_parameters(self):
         if not self.profile:
-            raise ConfigError(f"component {self.name!r}: no profile; set parameters.profile to a trace file "
-                              f"or cycle name, or use tpms-cosim run --profile")
+            raise ConfigError(
+                f"component {self.name!r}: no profile; set parameters.profile to a trace file "
+                f"or cycle name, or use tpms-cosim run --profile"
+            )
         self.require_positive("rolling_radius_m")
 
     def initialize(self, t0=0.0):
@@ -173,9 +189,15 @@ class ProfileDrive(KernelBlock):
         self.validate_parameters()
         values = {n: self.single_value(n) for n in self.params}
         vehicle = Vehicle(**{p.name: values[p.name] for p in VEHICLE_PARAMETERS})
-        driver = DriverSpec(**{p.name: bool(values[p.name]) if p.name in BOOLEAN_PARAMETERS else values[p.name]
-                               for p in DRIVER_PARAMETERS})
-        return _kinematics(*_profile_key(self.profile), self.text["profile_options"], vehicle, driver)
+        driver = DriverSpec(
+            **{
+                p.name: bool(values[p.name]) if p.name in BOOLEAN_PARAMETERS else values[p.name]
+                for p in DRIVER_PARAMETERS
+            }
+        )
+        return _kinematics(
+            *_profile_key(self.profile), self.text["profile_options"], vehicle, driver
+        )
 
     def kernel_initial_state(self):
         return [self.time, self.time]  # the profile starts when the block does
@@ -206,9 +228,11 @@ class ProfileDrive(KernelBlock):
                 return
             t0_s = float(np.min(self.state["x"][..., START]))
         if t_end_s - t0_s > kin.end_s * (1 + 1e-12) + 1e-9:
-            raise ConfigError(f"component {self.name!r}: profile {self.profile} ends at "
-                              f"{kin.end_s:g} s; the run goes beyond it (tpms-cosim run "
-                              f"--profile sets the duration to the profile's)")
+            raise ConfigError(
+                f"component {self.name!r}: profile {self.profile} ends at "
+                f"{kin.end_s:g} s; the run goes beyond it (tpms-cosim run "
+                f"--profile sets the duration to the profile's)"
+            )
 
     def advance(self, t, h):
         self.check_horizon(t + h)
@@ -219,10 +243,14 @@ class ProfileDrive(KernelBlock):
         t = series.index.to_numpy(dtype=float)
         reference = series["reference_speed_kmh"].to_numpy(dtype=float)
         distance = series["distance_m"].to_numpy(dtype=float)
-        return {"profile_duration_s": float(t[-1] - t[0]),
-                "profile_distance_km": float(np.trapezoid(reference, t)) * KMH / 1000.0,
-                "vehicle_distance_km": float(distance[-1] - distance[0]) / 1000.0,
-                "speed_tracking_rms_kmh": rms(series["vehicle_speed_kmh"] - series["reference_speed_kmh"])}
+        return {
+            "profile_duration_s": float(t[-1] - t[0]),
+            "profile_distance_km": float(np.trapezoid(reference, t)) * KMH / 1000.0,
+            "vehicle_distance_km": float(distance[-1] - distance[0]) / 1000.0,
+            "speed_tracking_rms_kmh": rms(
+                series["vehicle_speed_kmh"] - series["reference_speed_kmh"]
+            ),
+        }
 
 
 def _profile_key(ref: str) -> tuple[str, int]:
@@ -232,13 +260,18 @@ def _profile_key(ref: str) -> tuple[str, int]:
 
 
 @functools.lru_cache(maxsize=8)
-def _kinematics(ref: str, _mtime_ns: int, options: str, vehicle: Vehicle, driver: DriverSpec) -> Kinematics:
+def _kinematics(
+    ref: str, _mtime_ns: int, options: str, vehicle: Vehicle, driver: DriverSpec
+) -> Kinematics:
     from ...profiles import load_profile, parse_options
 
     profile = load_profile(ref, **parse_options(options))
     response = simulate(design(vehicle, driver), profile.time_s, profile.speed_m_s)
-    return Kinematics(driver.loop_step_s, float(response.time_s[-1] - response.time_s[0]),
-                      hermite_table(response, driver.loop_step_s))
+    return Kinematics(
+        driver.loop_step_s,
+        float(response.time_s[-1] - response.time_s[0]),
+        hermite_table(response, driver.loop_step_s),
+    )
 
 
 def hermite_table(response, h: float) -> np.ndarray:
@@ -260,8 +293,13 @@ def profile_wheel(ref: str, old: dict | None = None, options: str = "") -> tuple
     profile = str(path.resolve()) if path.is_file() else ref
     names = {v.name for v in ProfileDrive.variables if v.causality == "parameter"}
     kept = {k: v for k, v in ((old or {}).get("parameters") or {}).items() if k in names}
-    spec = {"type": "wheel.profile:ProfileDrive",
-            "parameters": {**kept, "profile": profile, **({"profile_options": options} if options else {})}}
+    spec = {
+        "type": "wheel.profile:ProfileDrive",
+        "parameters": {
+            **kept,
+            "profile": profile,
+            **({"profile_options": options} if options else {}),
+        },
+    }
     wheel = ProfileDrive("wheel", spec["parameters"])
     return spec, wheel.compute_kinematics().end_s
-

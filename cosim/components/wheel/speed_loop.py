@@ -19,6 +19,7 @@ neglected (its inertia is ~1e-5 of the disk's).
 
 Run ``python -m cosim.components.wheel.speed_loop`` for the design report.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -26,26 +27,28 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-DISK_INERTIA_KGM2 = 0.09      # POM disk r = 0.25 m, 10 mm thick, plus the motor (EST)
-FRICTION_NMS_PER_RAD = 0.01   # bearings and slip rings (EST)
-DRIVE_LAG_S = 0.01            # drive's torque response (EST)
-CROSSOVER_RAD_S = 20.0        # design crossover of the speed loop
+DISK_INERTIA_KGM2 = 0.09  # POM disk r = 0.25 m, 10 mm thick, plus the motor (EST)
+FRICTION_NMS_PER_RAD = 0.01  # bearings and slip rings (EST)
+DRIVE_LAG_S = 0.01  # drive's torque response (EST)
+CROSSOVER_RAD_S = 20.0  # design crossover of the speed loop
 
 
 @dataclass
 class SpeedLoop:
-    plant: control.StateSpace        # u -> (theta, w, dw/dt), states (theta, w, tau)
+    plant: control.StateSpace  # u -> (theta, w, dw/dt), states (theta, w, tau)
     controller: control.TransferFunction
-    gain_margin: float               # [1] (inf: none)
+    gain_margin: float  # [1] (inf: none)
     phase_margin_deg: float
     crossover_rad_s: float
-    bandwidth_rad_s: float           # closed loop, -3 dB
+    bandwidth_rad_s: float  # closed loop, -3 dB
 
     def report(self) -> str:
-        return (f"PI speed loop: Kp = {self.controller.num[0][0][0]:.4g} N m s/rad, "
-                f"Ki = {self.controller.num[0][0][1]:.4g} N m/rad\n"
-                f"crossover {self.crossover_rad_s:.3g} rad/s, phase margin {self.phase_margin_deg:.1f} deg, "
-                f"gain margin {self.gain_margin:.3g}, closed-loop bandwidth {self.bandwidth_rad_s:.3g} rad/s")
+        return (
+            f"PI speed loop: Kp = {self.controller.num[0][0][0]:.4g} N m s/rad, "
+            f"Ki = {self.controller.num[0][0][1]:.4g} N m/rad\n"
+            f"crossover {self.crossover_rad_s:.3g} rad/s, phase margin {self.phase_margin_deg:.1f} deg, "
+            f"gain margin {self.gain_margin:.3g}, closed-loop bandwidth {self.bandwidth_rad_s:.3g} rad/s"
+        )
 
 
 def plant(inertia_kgm2, friction_Nms_per_rad, lag_s) -> control.StateSpace:
@@ -54,16 +57,26 @@ def plant(inertia_kgm2, friction_Nms_per_rad, lag_s) -> control.StateSpace:
     return control.ss(a, [[0], [0], [1 / lag_s]], c, np.zeros((3, 1)))
 
 
-def design(inertia_kgm2=DISK_INERTIA_KGM2, friction_Nms_per_rad=FRICTION_NMS_PER_RAD, lag_s=DRIVE_LAG_S,
-           crossover_rad_s=CROSSOVER_RAD_S) -> SpeedLoop:
+def design(
+    inertia_kgm2=DISK_INERTIA_KGM2,
+    friction_Nms_per_rad=FRICTION_NMS_PER_RAD,
+    lag_s=DRIVE_LAG_S,
+    crossover_rad_s=CROSSOVER_RAD_S,
+) -> SpeedLoop:
     p = plant(inertia_kgm2, friction_Nms_per_rad, lag_s)
     kp, ti = inertia_kgm2 * crossover_rad_s, 4 / crossover_rad_s
     pi = control.tf([kp, kp / ti], [1, 0])
     open_loop = pi * control.minreal(control.ss2tf(p[1, 0]), verbose=False)  # drop the angle's pole
     with np.errstate(invalid="ignore"):  # no phase crossover: the gain margin is infinite
         gm, pm, _, wcp = control.margin(open_loop)
-    return SpeedLoop(p, pi, float(gm), float(pm), float(wcp),
-                     float(control.bandwidth(control.feedback(open_loop, 1))))
+    return SpeedLoop(
+        p,
+        pi,
+        float(gm),
+        float(pm),
+        float(wcp),
+        float(control.bandwidth(control.feedback(open_loop, 1))),
+    )
 
 
 def discrete_loop(loop: SpeedLoop, period_s: float) -> control.StateSpace:

@@ -13,6 +13,7 @@ of a 195/65 R15 tyre.  The hub has no vertical motion (road input zero).
 The outputs are closed-form functions of time, exact at every step; the
 state is the time alone.
 """
+
 from __future__ import annotations
 
 import math
@@ -22,6 +23,7 @@ from numba import njit
 from ...block import param
 from ...kernel import Kernel, KernelBlock
 from . import KMH, RIM_KINEMATICS, rim_outputs
+
 V0, K, R0, THETA0 = range(4)
 
 
@@ -49,7 +51,9 @@ class AnalyticVehicleDrive(KernelBlock):
 
     variables = (
         param("cruise_speed_kmh", 50.0, "km/h", "cruise speed V0 (thesis ch. 2)"),
-        param("accel_rate_per_s", 0.25, "1/s", "acceleration rate k (reproduces 111.67 turns in 20 s)"),
+        param(
+            "accel_rate_per_s", 0.25, "1/s", "acceleration rate k (reproduces 111.67 turns in 20 s)"
+        ),
         param("rolling_radius_m", 0.31725, "m", "rolling radius R0 of a 195/65 R15 tyre"),
         param("initial_angle_rad", 0.0, "rad", "wheel angle theta at t = 0"),
         *RIM_KINEMATICS,
