@@ -71,7 +71,22 @@ class RunResult:
             "accuracy": self.accuracy.as_dict(),
             "metrics": self.metrics,
             "ledger": self.ledger.to_dict(orient="records"),
+            "parameters": [
+                {
+                    "component": component,
+                    "parameter": parameter,
+                    "value": _json_value(value),
+                    "unit": unit,
+                    "description_and_source": description,
+                }
+                for component, parameter, value, unit, description in self.parameters
+            ],
         }
+
+
+def _json_value(value):
+    """A parameter value as JSON can hold it: a non-finite number as its text ("inf")."""
+    return value if isinstance(value, str) or np.isfinite(value) else str(value)
 
 
 def run(
@@ -84,6 +99,7 @@ def run(
     states=None,
     progress=None,
     engine: str | None = None,
+    override_origin: str = "run() overrides",
 ) -> RunResult:
     """Simulate ``scenario`` (optionally with parameter overrides, another macro
     step or algorithm) and return its series, ledger balance and metrics.
@@ -91,7 +107,8 @@ def run(
     :meth:`RunResult.final_states`); ``progress(steps_done, n_steps)`` is told how far it is.
     ``engine`` (default: the scenario's, ``"auto"``): ``"auto"`` runs the compiled loop when every
     component has a kernel (:mod:`cosim.kernel`) and the Python master otherwise;
-    ``"compiled"`` or ``"python"`` force one."""
+    ``"compiled"`` or ``"python"`` force one.  ``override_origin`` names where the overrides
+    came from in the parameter table (the command line says ``"command line"``)."""
     return _simulate(
         scenario,
         scenario.build(overrides),
@@ -102,7 +119,7 @@ def run(
         states,
         progress,
         engine,
-        overrides,
+        (overrides, override_origin),
     )[0]
 
 
@@ -151,7 +168,7 @@ def run_batch(
         algorithm,
         record,
         engine=engine,
-        overrides=overrides,
+        overrides=(overrides, "batch variant"),
     )
 
 
@@ -165,7 +182,7 @@ def _simulate(
     states=None,
     progress=None,
     engine=None,
-    overrides=None,
+    overrides=(None, ""),
 ) -> list[RunResult]:
     """Run the system; one RunResult per variant (one for an unbatched system)."""
     h = step_s or scenario.macro_step_s
@@ -195,7 +212,9 @@ def _simulate(
     ]
 
 
-def _result(scenario, master, recording, start, end, variant, note="", overrides=None) -> RunResult:
+def _result(
+    scenario, master, recording, start, end, variant, note="", overrides=(None, "")
+) -> RunResult:
     """The ledger, balance and metrics of one (variant of a) finished run."""
     system, series = master.system, recording.series
     balance = ledger.balance(system, start, end)
@@ -220,7 +239,7 @@ def _result(scenario, master, recording, start, end, variant, note="", overrides
         master.steps,
         master.wall_time_s,
         table,
-        parameter_rows(scenario, system, variant, overrides),
+        parameter_rows(scenario, system, variant, *overrides),
         system,
         variant,
         engine,
@@ -244,11 +263,11 @@ def step_checks(system, statistics, step_s: float) -> list[dict]:
 
 
 def parameter_rows(
-    scenario: Scenario, system, variant: int | None = None, overrides=None
+    scenario: Scenario, system, variant: int | None = None, overrides=None, origin="override"
 ) -> list[tuple]:
     """Every parameter's value with its unit and description (of the ``variant``-th
     variant of a batched system) and where the value came from, the last word winning:
-    an override (``--set``, a sweep or batch variant), the scenario file, a named
+    an override (from ``origin``: the command line, a batch variant), the scenario file, a named
     parameter set (with its source), else the block's default."""
     rows, overridden = [], set(overrides or {})
     for name, comp in system.components.items():
@@ -259,9 +278,9 @@ def parameter_rows(
             else {}
         )
 
-        def provenance(par):
+        def provenance(par, name=name, spec=spec, chosen=chosen):
             if f"{name}.{par}" in overridden:
-                return "; override (--set, sweep or batch variant)"
+                return f"; {origin}"
             if par in spec.get("parameters", {}):
                 return "; scenario value"
             return f"; set {spec['parameter_set']!r}: {chosen['source']}" if par in chosen else ""

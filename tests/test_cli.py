@@ -384,3 +384,20 @@ def test_progress_bar_only_on_a_terminal(tmp_path, capsys, monkeypatch):
     assert main(["run", str(scenario), "--out", str(tmp_path / "b")]) == 0
     err = capsys.readouterr().err
     assert "thesis_transient" in err and "step" in err
+
+
+def test_set_override_is_reported_as_command_line(tmp_path):
+    """The parameter table and summary.json name the command line as the override's origin,
+    not the parameter set the value replaced."""
+    out = tmp_path / "out99"
+    assert (
+        run_cli(short_scenario(tmp_path), "--out", out, "--set", "generator.resistance_ohm=99") == 0
+    )
+    summary, _ = load(out)
+    rows = {(r["component"], r["parameter"]): r for r in summary["parameters"]}
+    row = rows["generator", "resistance_ohm"]
+    assert row["value"] == 99.0 and row["description_and_source"].endswith("; command line")
+    untouched = rows["generator", "inductance_H"]["description_and_source"]
+    assert "command line" not in untouched
+    html = (out / "report.html").read_text()
+    assert "command line" in html and "override (--set" not in html

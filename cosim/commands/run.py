@@ -83,7 +83,14 @@ def _command(args, stack) -> int:
     out = args.out or Path("results") / scenario.name
     check_output_folder(out)  # before hours of simulation, not after
     with progress_bar(f"{scenario.name}", "step") as progress:
-        result = run(scenario, parse_set(args.set), args.step, args.algorithm, progress=progress)
+        result = run(
+            scenario,
+            parse_set(args.set),
+            args.step,
+            args.algorithm,
+            progress=progress,
+            override_origin="command line",
+        )
     if result.engine_note:
         print(f"note: {result.engine_note}", file=sys.stderr)
     check_accuracy([result], args)
