@@ -40,7 +40,7 @@ def main():
     for n in map(int, args.sizes.split(",")):
         variants = [{"load.resistance_ohm": r} for r in np.geomspace(1.0, 1e4, n)]
         batch, batch_wall = timed(run_batch, default, variants)
-        singles, single_wall = timed(lambda: [run(default, v) for v in variants])
+        singles, single_wall = timed(lambda vs=variants: [run(default, v) for v in vs])
         gap = max(
             abs(b.metrics["harvested_electrical_J"] / s.metrics["harvested_electrical_J"] - 1)
             for b, s in zip(batch, singles)

@@ -54,7 +54,7 @@ KernelBlock.outputs, KernelBlock.advance = orig_out, orig_adv
 @njit
 def replay_out(f, P, X, U, n_y, reps):
     y = np.empty(n_y)
-    for r in range(reps):
+    for _r in range(reps):
         for i in range(P.shape[0]):
             f(P[i], X[i], U[i], y)
     return y[0]
@@ -63,7 +63,7 @@ def replay_out(f, P, X, U, n_y, reps):
 @njit
 def replay_adv(f, P, X, U, T, H, reps):
     x = np.empty(X.shape[1])
-    for r in range(reps):
+    for _r in range(reps):
         for i in range(P.shape[0]):
             x[:] = X[i]
             f(P[i], x, U[i], T[i], H[i])

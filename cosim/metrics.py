@@ -42,7 +42,7 @@ def component_metrics(system, series: pd.DataFrame) -> dict:
         if hasattr(comp, "metrics"):
             prefix = f"{name}."
             own = series[[c for c in series.columns if c.startswith(prefix)]]
-            out.update(comp.metrics(own.rename(columns=lambda c: c[len(prefix) :])))
+            out.update(comp.metrics(own.rename(columns=lambda c, p=prefix: c.removeprefix(p))))
     return out
 
 

@@ -151,7 +151,10 @@ class Recorder:
         out = []
         for v in range(len(self.rows)):
             index = pd.Index(self.times[v], name="time_s")
-            frame = lambda a: pd.DataFrame(a[v], index=index, columns=self.columns)  # noqa: E731
+
+            def frame(a, v=v, index=index):
+                return pd.DataFrame(a[v], index=index, columns=self.columns)
+
             duration = self.n_steps * self.h
             stats = self.stats[v]
             table = pd.DataFrame(

@@ -256,7 +256,7 @@ def step_checks(system, statistics, step_s: float) -> list[dict]:
         if hasattr(comp, "step_check"):
             prefix = f"{name}."
             own = statistics[[i.startswith(prefix) for i in statistics.index]]
-            check = comp.step_check(own.rename(index=lambda i: i[len(prefix) :]), step_s)
+            check = comp.step_check(own.rename(index=lambda i, p=prefix: i.removeprefix(p)), step_s)
             if check:
                 checks.append(check)
     return checks

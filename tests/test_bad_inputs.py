@@ -715,7 +715,7 @@ def report_sweep_empty_csv(d):
 
 
 def _params():
-    for name, (function, expected, xfail) in CASES.items():
+    for name, (_function, _expected, xfail) in CASES.items():
         marks = [pytest.mark.xfail(strict=True, reason=xfail)] if xfail else []
         yield pytest.param(name, id=name, marks=marks)
 

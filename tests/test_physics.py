@@ -11,7 +11,7 @@ from cosim.components.wheel.vehicle import AnalyticVehicleDrive
 
 def step_block(block, inputs, h, n):
     block.set_inputs({k: np.asarray(v, dtype=float) for k, v in inputs.items()})
-    for k in range(n):
+    for _k in range(n):
         block.do_step(block.time, h)
     return block.get_outputs()
 

@@ -73,7 +73,7 @@ def test_ssd_content(ssp, short_scenario):
     root = ET.parse(unpacked / "SystemStructure.ssd").getroot()
     components = {c.get("name"): c for c in root.iter(q("ssd:Component"))}
     assert list(components) == ["wheel", "pendulum", "generator", "load"]
-    for name, comp in components.items():
+    for _name, comp in components.items():
         md = fmpy.read_model_description(str(unpacked / comp.get("source")))
         assert md.fmiVersion == "2.0"
         kinds = {c.get("name"): c.get("kind") for c in comp.iter(q("ssd:Connector"))}

@@ -61,7 +61,7 @@ _MEASURED_KE = (1 + 63.4 / 59.0) * _K_OMEGA_59  # thesis eq. 3.8
 # Kernel layout (cosim.kernel): p = the parameters in declaration order,
 # u = (shaft speed, v_th, R_th), y = the outputs in declaration order.
 KE, KT, RG, L, J, TC, B, WS, I0 = range(9)
-I, E_SHAFT, E_TERMINAL, E_COPPER, E_FRICTION, E_CONVERSION = range(6)
+X_I, E_SHAFT, E_TERMINAL, E_COPPER, E_FRICTION, E_CONVERSION = range(6)
 
 
 @njit(cache=True)
@@ -76,12 +76,12 @@ def _friction(p, w):
 def _outputs(p, x, u, y):
     w, v_th, r_th = u[0], u[1], u[2]
     friction, slope = _friction(p, w)
-    y[0] = p[KT] * x[I] + friction  # shaft_torque_Nm
+    y[0] = p[KT] * x[X_I] + friction  # shaft_torque_Nm
     y[1] = p[KE] * p[KT] / (p[RG] + r_th) + slope  # shaft_damping_Nms_per_rad
     y[2] = p[J]  # shaft_inertia_kgm2
-    y[3] = x[I]  # terminal_current_A
+    y[3] = x[X_I]  # terminal_current_A
     y[4] = (
-        v_th + r_th * x[I] if r_th < math.inf else p[KE] * w - p[RG] * x[I]
+        v_th + r_th * x[X_I] if r_th < math.inf else p[KE] * w - p[RG] * x[X_I]
     )  # terminal_voltage_V (open: EMF)
     y[5] = p[KE] * w  # emf_V
     y[6] = p[RG]  # source_resistance_ohm
@@ -92,7 +92,7 @@ def _outputs(p, x, u, y):
         x[E_FRICTION],
         x[E_CONVERSION],
     )
-    y[12] = 0.5 * p[L] * x[I] ** 2  # E_stored_magnetic_J
+    y[12] = 0.5 * p[L] * x[X_I] ** 2  # E_stored_magnetic_J
 
 
 @njit(cache=True)
@@ -103,14 +103,14 @@ def _advance(p, x, u, t, h):
     x[E_FRICTION] += friction * w * h
     if r_th == math.inf:  # an open circuit: no current (tau = 0), nothing crosses the terminals
         x[E_SHAFT] += friction * h * w
-        x[I] = 0.0
+        x[X_I] = 0.0
         return
     r_total = p[RG] + r_th
     tau = p[L] / r_total
     i_inf = (p[KE] * w - v_th) / r_total
     one_minus_d = -math.expm1(-h / tau)
     one_minus_d2 = -math.expm1(-2 * h / tau)
-    di = x[I] - i_inf
+    di = x[X_I] - i_inf
     charge = i_inf * h + di * tau * one_minus_d  # [C]
     i_sq = (
         i_inf**2 * h + 2 * i_inf * di * tau * one_minus_d + di**2 * tau / 2 * one_minus_d2
@@ -119,7 +119,7 @@ def _advance(p, x, u, t, h):
     x[E_TERMINAL] -= v_th * charge + r_th * i_sq
     x[E_COPPER] += p[RG] * i_sq
     x[E_CONVERSION] += (p[KT] - p[KE]) * w * charge
-    x[I] = i_inf + di * math.exp(-h / tau)
+    x[X_I] = i_inf + di * math.exp(-h / tau)
 
 
 class DCGenerator(KernelBlock):
