@@ -23,14 +23,18 @@ Energy ledger
 Each block reports cumulative energy terms as ordinary output variables named
 ``E_<kind>_<mechanism>_J`` (joules), so FMUs carry them too:
 
-``in``        work entering the modelled system from outside (e.g. wheel work)
-``loss``      energy dissipated by a mechanism (copper, friction, ...)
-``stored``    energy currently stored (kinetic, magnetic, ...); the ledger
-              uses its change since the start
-``delivered`` energy consumed by the end load
-``port``      energy that entered the block through one of its power ports
-              (``E_port_<port>_J``, positive into the block); the two sides of
-              a connection sum to the coupling's interface energy error.
+``in``
+    work entering the modelled system from outside (e.g. wheel work)
+``loss``
+    energy dissipated by a mechanism (copper, friction, ...)
+``stored``
+    energy currently stored (kinetic, magnetic, ...); the ledger uses its change since the start
+``delivered``
+    energy consumed by the end load
+``port``
+    energy that entered the block through one of its power ports
+    (``E_port_<port>_J``, positive into the block); the two sides of
+    a connection sum to the coupling's interface energy error.
 
 A power port ``P`` is the set of the block's variables named ``P_*``.
 """
@@ -38,16 +42,26 @@ A power port ``P`` is the set of the block's variables named ``P_*``.
 from __future__ import annotations
 
 import copy
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol, TypeAlias
 
 import numpy as np
+import numpy.typing as npt
 
 from .errors import ConfigError
 
+if TYPE_CHECKING:
+    import pandas as pd
+
 CAUSALITIES = ("parameter", "input", "output")
 LEDGER_KINDS = ("in", "loss", "stored", "delivered", "port")
+
+Value: TypeAlias = np.ndarray | float
+"""A variable's value: a float64 NumPy scalar (``np.float64`` is a ``float``) unbatched, an
+array of the batch shape otherwise."""
+BlockSnapshot: TypeAlias = tuple[float, dict[str, Any], dict[str, Any], dict[str, Any]]
+"""What :meth:`Block.get_state` returns: time [s], then copies of state, inputs, parameters."""
 
 
 @dataclass(frozen=True)
@@ -72,32 +86,42 @@ class Variable:
     optional: bool = False
     """For an input: it may stay unconnected in a scenario (it then keeps its start value)."""
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         if self.causality not in CAUSALITIES:
             raise ValueError(
                 f"variable {self.name!r}: causality {self.causality!r} not in {CAUSALITIES}"
             )
 
 
-def param(name, start, unit, description, variability="fixed"):
+def param(
+    name: str, start: float, unit: str, description: str, variability: str = "fixed"
+) -> Variable:
     """Declare a parameter (FMI variability ``fixed`` or ``tunable``)."""
     return Variable(name, "parameter", unit, start, description, variability)
 
 
-def inp(name, unit, description, start=0.0, optional=False):
+def inp(
+    name: str, unit: str, description: str, start: float | None = 0.0, optional: bool = False
+) -> Variable:
     """Declare a continuous input with a start value; an ``optional`` one may stay unconnected
     in a scenario (any other must be connected or set as a constant there)."""
     return Variable(name, "input", unit, start, description, optional=optional)
 
 
-def out(name, unit, description, depends_on=(), limit=None):
+def out(
+    name: str,
+    unit: str,
+    description: str,
+    depends_on: Iterable[str] = (),
+    limit: float | None = None,
+) -> Variable:
     """Declare a continuous output, the inputs it depends on directly and its divergence limit."""
     return Variable(
         name, "output", unit, None, description, depends_on=tuple(depends_on), limit=limit
     )
 
 
-def energy(kind, mechanism, description):
+def energy(kind: str, mechanism: str, description: str) -> Variable:
     """Declare a ledger output ``E_<kind>_<mechanism>_J`` (joules)."""
     if kind not in LEDGER_KINDS:
         raise ValueError(f"ledger kind {kind!r} not in {LEDGER_KINDS}")
@@ -112,7 +136,7 @@ def parse_ledger_name(name: str) -> tuple[str, str] | None:
     return (kind, mechanism) if kind in LEDGER_KINDS and mechanism else None
 
 
-def _copied(values: Mapping) -> dict:
+def _copied(values: Mapping[str, Any]) -> dict[str, Any]:
     """A deep copy of a dict of values; arrays by ``ndarray.copy`` (4x faster than
     ``copy.deepcopy``, and coupling groups snapshot their members every step)."""
     return {
@@ -130,7 +154,7 @@ class Block:
     variables: ClassVar[tuple[Variable, ...]] = ()
     metric_variables: ClassVar[tuple[str, ...]] = ()
     """Variables (inputs or outputs) a run records for :meth:`metrics`."""
-    parameter_sets: ClassVar[Mapping[str, Mapping[str, float]]] = {}
+    parameter_sets: ClassVar[Mapping[str, Mapping[str, float | str]]] = {}
     """Named parameter sets; each maps parameter names to values and holds a
     ``"source"`` entry naming where the numbers come from."""
     text_parameters: ClassVar[Mapping[str, str]] = {}
@@ -142,7 +166,7 @@ class Block:
         name: str,
         parameters: Mapping[str, float] | None = None,
         batch_shape: tuple[int, ...] = (),
-    ):
+    ) -> None:
         self.name = name
         self.batch_shape = tuple(batch_shape)
         self._vars = {v.name: v for v in self.variables}
@@ -153,8 +177,9 @@ class Block:
             v.name: self._array(v.start) for v in self.variables if v.causality == "input"
         }
         self.text = {name: "" for name in self.text_parameters}
-        self.state: dict[str, np.ndarray] = {}
+        self.state: dict[str, Value] = {}
         self.time = 0.0
+        self.constant_inputs: dict[str, float] = {}  # a scenario's constants (cosim.scenario)
         self.set_parameters(parameters or {})
 
     # -- declarations ----------------------------------------------------
@@ -178,7 +203,7 @@ class Block:
         return [n for n in self.names("output") if parse_ledger_name(n)]
 
     # -- parameters, inputs, outputs --------------------------------------
-    def set_parameters(self, values: Mapping[str, float | str]):
+    def set_parameters(self, values: Mapping[str, npt.ArrayLike]) -> None:
         for key, value in values.items():
             if key in self.text:
                 if not isinstance(value, str):
@@ -199,34 +224,34 @@ class Block:
                     f"valid: {', '.join(sorted([*self.params, *self.text]))}"
                 )
 
-    def set_inputs(self, values: Mapping[str, np.ndarray]):
+    def set_inputs(self, values: Mapping[str, Value]) -> None:
         for key, value in values.items():
             if key not in self.inputs:
                 self.variable(key)
                 raise ConfigError(f"{self.name}.{key} is not an input")
             self.inputs[key] = value
 
-    def get_outputs(self, names=None) -> dict[str, np.ndarray]:
+    def get_outputs(self, names: Iterable[str] | None = None) -> Mapping[str, Value]:
         values = self.outputs()
         return values if names is None else {n: values[n] for n in names}
 
     # -- life cycle --------------------------------------------------------
-    def initialize(self, t0: float = 0.0):
+    def initialize(self, t0: float = 0.0) -> None:
         """Enter the initialised state at time ``t0`` (FMI initialization mode)."""
         self.time = float(t0)
         self.validate_parameters()
         self.state = {k: self._state_array(v) for k, v in self.initial_state().items()}
 
-    def do_step(self, t: float, h: float):
+    def do_step(self, t: float, h: float) -> None:
         """Advance from ``t`` to ``t + h`` with the inputs held."""
         self.advance(t, h)
         self.time = t + h
 
-    def get_state(self):
+    def get_state(self) -> BlockSnapshot:
         """A copy of everything that evolves: time, state, inputs, parameters."""
         return self.time, _copied(self.state), _copied(self.inputs), _copied(self.params)
 
-    def set_state(self, snapshot):
+    def set_state(self, snapshot: BlockSnapshot) -> None:
         time, state, inputs, params = snapshot
         self.time, self.state, self.inputs, self.params = (
             time,
@@ -237,37 +262,37 @@ class Block:
 
     # -- to implement ------------------------------------------------------
     @staticmethod
-    def metrics(series) -> dict:
+    def metrics(series: pd.DataFrame) -> dict[str, Any]:
         """Figures of merit of a finished run for ``summary.json``; ``series`` is a
         DataFrame of the recorded ``metric_variables`` (column = variable name).
         A pure function of ``series``, so an FMU exported from the block reports
         the same figures (:class:`cosim.fmu.FMUBlock` borrows it)."""
         return {}
 
-    def validate_parameters(self):
+    def validate_parameters(self) -> None:
         """Raise ConfigError for physically meaningless parameters."""
 
-    def initial_state(self) -> dict[str, np.ndarray]:
+    def initial_state(self) -> Mapping[str, npt.ArrayLike]:
         return {}
 
-    def outputs(self) -> dict[str, np.ndarray]:
+    def outputs(self) -> Mapping[str, Value]:
         raise NotImplementedError
 
-    def advance(self, t: float, h: float):
+    def advance(self, t: float, h: float) -> None:
         raise NotImplementedError
 
     # -- helpers -------------------------------------------------------------
-    def _array(self, value) -> np.ndarray:
+    def _array(self, value: npt.ArrayLike | None) -> Value:
         """A value as float64: a NumPy scalar unbatched (0-d arrays cost ~10x more per
         operation), an array of the batch shape otherwise."""
-        if value is None:
-            return None
+        if value is None:  # an input without start value, None until connected
+            return None  # type: ignore[return-value]
         array = np.asarray(value, dtype=float)
         if self.batch_shape:
             return np.broadcast_to(array, self.batch_shape).copy()
         return array[()] if array.ndim == 0 else array
 
-    def _state_array(self, value) -> np.ndarray:
+    def _state_array(self, value: npt.ArrayLike) -> Value:
         """A state value as a float array; one that already ends in the batch shape (a
         vector state per variant, shape (k, *batch_shape)) is kept, others are broadcast."""
         array = np.asarray(value, dtype=float)
@@ -276,7 +301,7 @@ class Block:
             return array.copy()
         return self._array(array)
 
-    def single_value(self, name) -> float:
+    def single_value(self, name: str) -> float:
         """The parameter's value, which must be the same for every variant of a batch
         (a parameter the block's set-up, not its stepping, depends on)."""
         values = np.unique(self.params[name])
@@ -286,12 +311,56 @@ class Block:
             )
         return float(values[0])
 
-    def require_positive(self, *names):
+    def require_positive(self, *names: str) -> None:
         for n in names:
             if not np.all(self.params[n] > 0):
                 raise ConfigError(f"{self.name}.{n} must be > 0, got {self.params[n]}")
 
-    def require_non_negative(self, *names):
+    def require_non_negative(self, *names: str) -> None:
         for n in names:
             if not np.all(self.params[n] >= 0):
                 raise ConfigError(f"{self.name}.{n} must be >= 0, got {self.params[n]}")
+
+
+class Component(Protocol):
+    """What a :class:`~cosim.system.System` and its master use of a component.
+
+    :class:`Block` (so every :class:`~cosim.kernel.KernelBlock`) and
+    :class:`cosim.fmu.FMUBlock` satisfy it; mypy checks that (``tests/test_types.py``).
+    A snapshot from :meth:`get_state` is opaque: only the same instance's :meth:`set_state`
+    takes it back.
+    """
+
+    name: str
+    time: float
+    """The component's time [s]."""
+    constant_inputs: dict[str, float]
+    """Inputs a scenario sets to constants (name -> value in the input's unit)."""
+
+    @property
+    def batch_shape(self) -> tuple[int, ...]: ...
+    @property
+    def params(self) -> Mapping[str, Value | None]: ...
+    @property
+    def inputs(self) -> Mapping[str, Value | None]: ...
+    @property
+    def text(self) -> Mapping[str, str]: ...
+    @property
+    def text_parameters(self) -> Mapping[str, str]: ...
+    @property
+    def parameter_sets(self) -> Mapping[str, Mapping[str, float | str]]: ...
+    @property
+    def metric_variables(self) -> Sequence[str]: ...
+
+    def variable(self, name: str) -> Variable: ...
+    def names(self, causality: str) -> list[str]: ...
+    def output_dependencies(self) -> dict[str, tuple[str, ...]]: ...
+    def ledger_names(self) -> list[str]: ...
+    def set_parameters(self, values: Mapping[str, npt.ArrayLike]) -> None: ...
+    def set_inputs(self, values: Mapping[str, Value]) -> None: ...
+    def get_outputs(self, names: Iterable[str] | None = None) -> Mapping[str, Value]: ...
+    def initialize(self, t0: float = 0.0) -> None: ...
+    def do_step(self, t: float, h: float) -> None: ...
+    def get_state(self) -> Any: ...
+    def set_state(self, snapshot: Any) -> None: ...
+    def metrics(self, series: pd.DataFrame) -> dict[str, Any]: ...

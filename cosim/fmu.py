@@ -29,18 +29,24 @@ uses: ``names``, ``variable``, ``output_dependencies``, ``ledger_names``,
 from __future__ import annotations
 
 import importlib
+import os
 import shutil
 import weakref
 import zipfile
 from collections import deque
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from ctypes import byref
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import numpy.typing as npt
 
-from .block import CAUSALITIES, Variable, parse_ledger_name
+from .block import CAUSALITIES, Block, Value, Variable, parse_ledger_name
 from .errors import ConfigError, SimulationError
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 ANNOTATION_TOOL = "cosim"
 """Tool name of the modelDescription annotation naming the exported block class."""
@@ -69,11 +75,14 @@ _ACCESSORS = {
 class _Snapshot:
     """An FMU state taken by :meth:`FMUBlock.get_state`; freed when garbage-collected."""
 
-    def __init__(self, owner: FMUBlock, handle, time: float):
+    inputs: dict[str, float]  # the block's inputs and parameters when it was taken
+    params: dict[str, float]
+
+    def __init__(self, owner: FMUBlock, handle: object, time: float) -> None:
         self.owner, self.handle, self.time = owner, handle, time
         self.generation = owner._generation
 
-    def free(self):
+    def free(self) -> None:
         owner, handle = self.owner, self.handle
         self.handle = None
         if handle is not None and owner._fmu is not None and owner._generation == self.generation:
@@ -82,14 +91,19 @@ class _Snapshot:
             except Exception:  # freeing must never raise (called from __del__)
                 pass
 
-    def __del__(self):
+    def __del__(self) -> None:
         self.free()
 
 
 class FMUBlock:
     """A co-simulation FMU with the interface of a :class:`cosim.block.Block`."""
 
-    def __init__(self, path, name: str | None = None, batch_shape: tuple[int, ...] = ()):
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        name: str | None = None,
+        batch_shape: tuple[int, ...] = (),
+    ) -> None:
         from fmpy import read_model_description
 
         self.path = Path(path)
@@ -107,8 +121,8 @@ class FMUBlock:
             raise ConfigError(f"FMU {self.path.name} does not support co-simulation")
         self.model_description = md
         self._block_class = _annotated_block_class(self.path, md.fmiMajorVersion)
-        self.metric_variables = getattr(self._block_class, "metric_variables", ())
-        self.parameter_sets: Mapping[str, Mapping[str, float]] = getattr(
+        self.metric_variables: tuple[str, ...] = getattr(self._block_class, "metric_variables", ())
+        self.parameter_sets: Mapping[str, Mapping[str, float | str]] = getattr(
             self._block_class, "parameter_sets", {}
         )
         self.fmi_version = md.fmiMajorVersion
@@ -116,9 +130,10 @@ class FMUBlock:
             raise ConfigError(
                 f"FMU {self.path.name}: FMI {md.fmiVersion} is not supported (2.0 or 3.0)"
             )
-        self.name = name or md.modelName
-        self.batch_shape = ()
-        self.time = (
+        self.name: str = name or md.modelName
+        self.batch_shape: tuple[int, ...] = ()
+        self.constant_inputs: dict[str, float] = {}  # a scenario's constants (cosim.scenario)
+        self.time: float = (
             float(md.defaultExperiment.startTime)
             if md.defaultExperiment and md.defaultExperiment.startTime is not None
             else 0.0
@@ -173,21 +188,23 @@ class FMUBlock:
             for v in md.modelVariables
             if v.causality == "parameter" and v.type == "String" and not v.dimensions
         }
-        self.text_parameters = {n: v.description or "" for n, v in self._strings.items()}
-        self.text = {n: v.start or "" for n, v in self._strings.items()}  # as Block.text
+        self.text_parameters: dict[str, str] = {
+            n: v.description or "" for n, v in self._strings.items()
+        }
+        self.text: dict[str, str] = {n: v.start or "" for n, v in self._strings.items()}
 
         self._params: dict[str, float] = {}  # set before initialize()
         self._inputs: dict[str, float] = {}
-        self._fmu = None
+        self._fmu: Any = None  # FMPy's FMU2Slave / FMU3Slave once initialized
         self._unzipdir: str | None = None
         self._generation = 0
-        self._snapshots: weakref.WeakSet = weakref.WeakSet()
-        self._log: deque = deque(maxlen=20)
-        self._callbacks = None
+        self._snapshots: weakref.WeakSet[_Snapshot] = weakref.WeakSet()
+        self._log: deque[tuple[int, str]] = deque(maxlen=20)  # (FMI status, message)
+        self._callbacks: object = None
 
     # -- declarations ----------------------------------------------------
 
-    def _declared(self, name):
+    def _declared(self, name: str) -> Variable | None:
         """The declaration of ``name`` in the FMU's cosim block class (its divergence limit, whether
         an input is optional), None for an FMU of another origin."""
         return {v.name: v for v in getattr(self._block_class, "variables", ())}.get(name)
@@ -213,11 +230,16 @@ class FMUBlock:
         return [n for n in self.names("output") if parse_ledger_name(n)]
 
     @property
-    def params(self) -> dict[str, float]:
+    def params(self) -> dict[str, float | None]:
         """Every parameter's value as set here, else the FMU's start value (units: the variables')."""
         return {n: self._params.get(n, self._vars[n].start) for n in self.names("parameter")}
 
-    def metrics(self, series) -> dict:
+    @property
+    def inputs(self) -> dict[str, float | None]:
+        """Every input's value as set here, else the FMU's start value (as ``Block.inputs``)."""
+        return {n: self._inputs.get(n, self._vars[n].start) for n in self.names("input")}
+
+    def metrics(self, series: pd.DataFrame) -> dict[str, Any]:
         """The exported block class' figures of merit (:meth:`cosim.block.Block.metrics`), if known."""
         return self._block_class.metrics(series) if self._block_class else {}
 
@@ -231,7 +253,7 @@ class FMUBlock:
             )
         return var
 
-    def _scalar(self, name, value) -> float:
+    def _scalar(self, name: str, value: npt.ArrayLike) -> float:
         array = np.asarray(value, dtype=float)
         if array.size != 1:
             raise ConfigError(
@@ -239,7 +261,7 @@ class FMUBlock:
             )
         return float(array.reshape(()))
 
-    def set_parameters(self, values: Mapping[str, float | str]):
+    def set_parameters(self, values: Mapping[str, npt.ArrayLike]) -> None:
         checked = {}
         for key, value in values.items():
             if key in self.text:
@@ -256,7 +278,7 @@ class FMUBlock:
         if self._fmu is not None:
             self._write(checked, "set parameters")
 
-    def _set_text(self, key: str, value):
+    def _set_text(self, key: str, value: object) -> None:
         if not isinstance(value, str):
             raise ConfigError(
                 f"{self.name}.{key} is text ({self.text_parameters[key]}), got {value!r}"
@@ -270,7 +292,7 @@ class FMUBlock:
         if self._fmu is not None:
             self._write_text([key], "set parameters")
 
-    def _write_text(self, names, what: str):
+    def _write_text(self, names: Sequence[str], what: str) -> None:
         try:
             self._fmu.setString(
                 [self._strings[n].valueReference for n in names], [self.text[n] for n in names]
@@ -281,7 +303,7 @@ class FMUBlock:
                 f"{exc}{self._log_text()}"
             ) from exc
 
-    def set_inputs(self, values: Mapping[str, np.ndarray]):
+    def set_inputs(self, values: Mapping[str, Value]) -> None:
         checked = {}
         for key, value in values.items():
             self._check(key, "input")
@@ -290,14 +312,14 @@ class FMUBlock:
         if self._fmu is not None:
             self._write(checked, "set inputs")
 
-    def get_outputs(self, names=None) -> dict[str, np.ndarray]:
-        names = self.names("output") if names is None else list(names)
-        for n in names:
+    def get_outputs(self, names: Iterable[str] | None = None) -> dict[str, np.ndarray]:
+        wanted = self.names("output") if names is None else list(names)
+        for n in wanted:
             self._check(n, "output")
-        return {n: np.asarray(v, dtype=float) for n, v in zip(names, self._read(names))}
+        return {n: np.asarray(v, dtype=float) for n, v in zip(wanted, self._read(wanted))}
 
     # -- life cycle --------------------------------------------------------
-    def initialize(self, t0: float = 0.0):
+    def initialize(self, t0: float = 0.0) -> None:
         """Instantiate, write the parameters and inputs set so far, enter and exit initialization mode."""
         from fmpy import extract
         from fmpy.fmi2 import FMU2Slave
@@ -357,7 +379,7 @@ class FMUBlock:
                 f"{exc}{self._log_text()}"
             ) from exc
 
-    def do_step(self, t: float, h: float):
+    def do_step(self, t: float, h: float) -> None:
         """Advance from ``t`` to ``t + h`` with the inputs held."""
         fmu = self._require("do_step")
         try:
@@ -374,7 +396,7 @@ class FMUBlock:
             ) from exc
         self.time = t + h
 
-    def get_state(self):
+    def get_state(self) -> _Snapshot:
         """A snapshot of the FMU state (fmiGetFMUState) for :meth:`set_state`."""
         fmu = self._require("get_state")
         self._require_rollback()
@@ -390,7 +412,7 @@ class FMUBlock:
         self._snapshots.add(snapshot)
         return snapshot
 
-    def set_state(self, snapshot):
+    def set_state(self, snapshot: object) -> None:
         fmu = self._require("set_state")
         self._require_rollback()
         if (
@@ -413,11 +435,11 @@ class FMUBlock:
         self.time = snapshot.time
         self._inputs, self._params = dict(snapshot.inputs), dict(snapshot.params)
 
-    def terminate(self):
+    def terminate(self) -> None:
         """Terminate and free the instance (idempotent); the block can be initialized again."""
         self._release(terminate=True)
 
-    def _release(self, terminate: bool):
+    def _release(self, terminate: bool) -> None:
         if self._fmu is not None:
             for snapshot in list(self._snapshots):
                 snapshot.free()  # while the instance is alive
@@ -429,35 +451,35 @@ class FMUBlock:
                     pass
         self._cleanup()
 
-    def __del__(self):
+    def __del__(self) -> None:
         try:
             self.terminate()
         except Exception:
             pass
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return f"FMUBlock({str(self.path)!r}, name={self.name!r}, FMI {self.model_description.fmiVersion})"
 
     # -- FMPy plumbing -------------------------------------------------------
-    def _require(self, what):
+    def _require(self, what: str) -> Any:
         if self._fmu is None:
             raise SimulationError(f"FMU {self.name!r}: {what} before initialize()")
         return self._fmu
 
-    def _require_rollback(self):
+    def _require_rollback(self) -> None:
         if not self.model_description.coSimulation.canGetAndSetFMUstate:
             raise SimulationError(
                 f"FMU {self.name!r} ({self.path.name}) can't roll back: it does not "
                 "declare canGetAndSetFMUState, so get_state/set_state are unavailable"
             )
 
-    def _grouped(self, names):
+    def _grouped(self, names: Iterable[str]) -> dict[str, list[str]]:
         groups: dict[str, list[str]] = {}
         for n in names:
             groups.setdefault(_ACCESSORS[self.fmi_version][self._mv[n].type], []).append(n)
         return groups
 
-    def _write(self, values: Mapping[str, float], what: str):
+    def _write(self, values: Mapping[str, float], what: str) -> None:
         fmu = self._fmu
         try:
             for accessor, names in self._grouped(values).items():
@@ -477,7 +499,7 @@ class FMUBlock:
                 f"{exc}{self._log_text()}"
             ) from exc
 
-    def _read(self, names) -> list[float]:
+    def _read(self, names: Sequence[str]) -> list[float]:
         fmu = self._require("get_outputs")
         values: dict[str, float] = {}
         try:
@@ -491,13 +513,17 @@ class FMUBlock:
             ) from exc
         return [values[n] for n in names]
 
-    def _log_message_3(self, env, status, category, message):
+    def _log_message_3(
+        self, env: object, status: int, category: object, message: bytes | None
+    ) -> None:
         self._log.append((int(status), message.decode("utf-8", "replace") if message else ""))
 
-    def _log_message_2(self, env, instance, status, category, message):
+    def _log_message_2(
+        self, env: object, instance: object, status: int, category: object, message: bytes | None
+    ) -> None:
         self._log.append((int(status), message.decode("utf-8", "replace") if message else ""))
 
-    def _callbacks_2(self):
+    def _callbacks_2(self) -> Any:
         from fmpy.fmi1 import calloc, free
         from fmpy.fmi2 import (
             fmi2CallbackAllocateMemoryTYPE,
@@ -519,7 +545,7 @@ class FMUBlock:
         problems = [m for s, m in self._log if s > 0 and m]
         return ("; FMU log: " + " | ".join(problems[-5:])) if problems else ""
 
-    def _cleanup(self):
+    def _cleanup(self) -> None:
         if self._unzipdir is not None:
             shutil.rmtree(self._unzipdir, ignore_errors=True)
             self._unzipdir = None
@@ -531,7 +557,7 @@ def borrows_from(module_name: str) -> bool:
     return module_name.startswith("cosim.")
 
 
-def _annotated_block_class(path: Path, fmi_version: int):
+def _annotated_block_class(path: Path, fmi_version: int) -> type[Block] | None:
     """The ``cosim`` block class an FMU's tool annotation names, or None (another
     tool's FMU, or a class this installation does not have)."""
     from xml.etree import ElementTree
@@ -561,6 +587,6 @@ def _annotated_block_class(path: Path, fmi_version: int):
         return None
 
 
-def load_fmu(path, name: str | None = None) -> FMUBlock:
+def load_fmu(path: str | os.PathLike[str], name: str | None = None) -> FMUBlock:
     """Load a co-simulation FMU as a block named ``name`` (default: its modelName)."""
     return FMUBlock(path, name)

@@ -31,19 +31,34 @@ the variants in parallel (``numba.prange``).
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import ClassVar, NamedTuple
+from collections.abc import Mapping, Sequence
+from typing import ClassVar, NamedTuple, Protocol
 
 import numpy as np
+import numpy.typing as npt
 
-from .block import Block
+from .block import Block, BlockSnapshot, Value
+
+
+class OutputsKernel(Protocol):
+    """``outputs(p, x, u, y)``: fill ``y`` from ``p``, ``x``, ``u`` (a numba dispatcher)."""
+
+    def __call__(self, p: np.ndarray, x: np.ndarray, u: np.ndarray, y: np.ndarray, /) -> None: ...
+
+
+class AdvanceKernel(Protocol):
+    """``advance(p, x, u, t, h)``: advance ``x`` in place from ``t`` to ``t + h`` [s]."""
+
+    def __call__(
+        self, p: np.ndarray, x: np.ndarray, u: np.ndarray, t: float, h: float, /
+    ) -> None: ...
 
 
 class Kernel(NamedTuple):
     """The two compiled functions of a block (see the module docstring)."""
 
-    outputs: Callable  # (p, x, u, y) -> None
-    advance: Callable  # (p, x, u, t, h) -> None
+    outputs: OutputsKernel
+    advance: AdvanceKernel
 
 
 class KernelBlock(Block):
@@ -54,11 +69,11 @@ class KernelBlock(Block):
     """Names of the entries of ``x`` (documentation, debugging, tests)."""
 
     # -- to implement --------------------------------------------------------
-    def kernel_initial_state(self) -> list:
+    def kernel_initial_state(self) -> Sequence[npt.ArrayLike]:
         """Initial values of ``x`` (floats or arrays of the batch shape), in ``state_names`` order."""
         raise NotImplementedError
 
-    def kernel_parameters(self) -> list:
+    def kernel_parameters(self) -> list[npt.ArrayLike]:
         """The values of ``p`` (floats or arrays of the batch shape): the declared numeric
         parameters in order; override to append derived values (call super first)."""
         return [self.params[n] for n in self.names("parameter")]
@@ -68,7 +83,7 @@ class KernelBlock(Block):
         return self.kernel
 
     # -- the Block API on top of the kernel --------------------------------------
-    def initialize(self, t0: float = 0.0):
+    def initialize(self, t0: float = 0.0) -> None:
         """Enter the initialised state at ``t0``: p from the parameters, then x."""
         self.time = float(t0)
         self.validate_parameters()
@@ -78,16 +93,16 @@ class KernelBlock(Block):
         self.refresh_kernel_parameters()
         self.state = {"x": self._flat(self.kernel_initial_state())}
 
-    def refresh_kernel_parameters(self):
+    def refresh_kernel_parameters(self) -> None:
         """Rebuild ``p`` from the parameters (after they changed)."""
         self.p = self._flat(self.kernel_parameters())
 
-    def set_parameters(self, values):
+    def set_parameters(self, values: Mapping[str, npt.ArrayLike]) -> None:
         super().set_parameters(values)
         if hasattr(self, "p"):
             self.refresh_kernel_parameters()
 
-    def set_state(self, snapshot):
+    def set_state(self, snapshot: BlockSnapshot) -> None:
         super().set_state(snapshot)
         if hasattr(self, "p"):
             self.refresh_kernel_parameters()
@@ -95,13 +110,13 @@ class KernelBlock(Block):
     @property
     def x(self) -> np.ndarray:
         """The state vector (``(n_variants, len)`` for a batch)."""
-        return self.state["x"]
+        return np.asarray(self.state["x"])
 
     def input_vector(self) -> np.ndarray:
         return self._flat([self.inputs[n] for n in self._input_names])
 
-    def outputs(self):
-        p, x, u = self.p, self.state["x"], self.input_vector()
+    def outputs(self) -> dict[str, Value]:
+        p, x, u = self.p, self.x, self.input_vector()
         if not self.batch_shape:
             y = np.empty(len(self._output_names))
             self._kernel.outputs(p, x, u, y)
@@ -111,32 +126,34 @@ class KernelBlock(Block):
             self._kernel.outputs(p[k], x[k], u[k], y[k])
         return {n: y[:, j].reshape(self.batch_shape) for j, n in enumerate(self._output_names)}
 
-    def advance(self, t, h):
-        p, x, u = self.p, self.state["x"], self.input_vector()  # in place: snapshots are copies
+    def advance(self, t: float, h: float) -> None:
+        p, x, u = self.p, self.x, self.input_vector()  # in place: snapshots are copies
         if not self.batch_shape:
             self._kernel.advance(p, x, u, float(t), float(h))
         else:
             for k in range(len(p)):
                 self._kernel.advance(p[k], x[k], u[k], float(t), float(h))
 
-    def state_value(self, name: str):
+    def state_value(self, name: str) -> Value:
         """The state entry ``name`` (a float, or an array of the batch shape)."""
-        column = self.state["x"][..., self.state_names.index(name)]
+        column = self.x[..., self.state_names.index(name)]
         return column.reshape(self.batch_shape) if self.batch_shape else float(column)
 
     # -- helpers -------------------------------------------------------------------
-    def _flat(self, values) -> np.ndarray:
+    def _flat(self, values: Sequence[npt.ArrayLike]) -> np.ndarray:
         """Floats and 1-D tables as one float64 vector; for a batch, values of the batch
         shape (one per variant) or tables of shape ``(n_variants, length)``, as ``(n, len)``."""
         if not self.batch_shape:
             parts = [np.atleast_1d(np.asarray(v, dtype=float)).ravel() for v in values]
             return np.concatenate(parts) if parts else np.empty(0)
         n = int(np.prod(self.batch_shape))
-        parts = [np.asarray(v, dtype=float) for v in values]
-        parts = [
+        arrays = [np.asarray(v, dtype=float) for v in values]
+        columns = [
             v.reshape(n, -1)
             if v.ndim == 2 and v.shape[0] == n and v.shape != self.batch_shape
             else np.broadcast_to(v, self.batch_shape).reshape(n, 1)
-            for v in parts
+            for v in arrays
         ]
-        return np.ascontiguousarray(np.concatenate(parts, axis=1)) if parts else np.empty((n, 0))
+        return (
+            np.ascontiguousarray(np.concatenate(columns, axis=1)) if columns else np.empty((n, 0))
+        )

@@ -23,15 +23,23 @@ from __future__ import annotations
 
 import math
 import time as wallclock
+from collections.abc import Callable, Collection, Iterable, Mapping, Sequence
+from typing import Any, TypeAlias
 
 import numpy as np
 import pandas as pd
 
+from .block import Value
 from .errors import ConfigError, SimulationError
 from .recording import Recorder
-from .system import System
+from .system import System, VariableRef
 
 ALGORITHMS = ("jacobi", "gauss-seidel")
+
+Unit: TypeAlias = str | tuple[str, ...]
+"""What the master steps as one: a component, or an iterated group of them (by name)."""
+RecordKey: TypeAlias = tuple[str, str, str]
+"""A recorded variable: (component, variable, causality)."""
 
 
 class Master:
@@ -43,11 +51,11 @@ class Master:
         step_s: float,
         algorithm: str = "gauss-seidel",
         divergence_limit: float = 1e9,
-        iterate=(),
+        iterate: Iterable[Iterable[str]] = (),
         tolerance: float = 1e-9,
         max_iterations: int = 50,
-        limits=None,
-    ):
+        limits: Mapping[str, object] | None = None,
+    ) -> None:
         if algorithm not in ALGORITHMS:
             raise ConfigError(f"algorithm {algorithm!r} not in {ALGORITHMS}")
         if not step_s > 0:
@@ -56,7 +64,7 @@ class Master:
         self.divergence_limit = divergence_limit
         self.limits = self._limits(limits or {})
         self._smallest_limit = min(self.limits.values(), default=divergence_limit)
-        self.values: dict[tuple[str, str], np.ndarray] = {}
+        self.values: dict[VariableRef, Value] = {}
         self.time = self.t0 = 0.0
         self.steps = 0
         self._inputs_of = {
@@ -71,13 +79,13 @@ class Master:
         self.iterations = 0
         self._active = "the master"
 
-    def _limits(self, overrides) -> dict:
+    def _limits(self, overrides: Mapping[str, object]) -> dict[VariableRef, float]:
         """Per output (comp, var): its divergence limit; ``overrides`` ({'comp.var': limit},
         a scenario's [limits]) win over the declarations, which win over the global one."""
-        limits = {}
-        for name, comp in self.system.components.items():
-            for var in comp.names("output"):
-                declared = getattr(comp.variable(var), "limit", None)
+        limits: dict[VariableRef, float] = {}
+        for name, block in self.system.components.items():
+            for var in block.names("output"):
+                declared = getattr(block.variable(var), "limit", None)
                 limits[(name, var)] = self.divergence_limit if declared is None else float(declared)
         for ref, value in overrides.items():
             comp, _, var = ref.partition(".")
@@ -90,9 +98,9 @@ class Master:
             limits[(comp, var)] = float(value)
         return limits
 
-    def _stepping_units(self, groups):
+    def _stepping_units(self, groups: list[list[str]]) -> list[Unit]:
         """The stepping order with each iterated group as one unit, at its first member."""
-        seen = {}
+        seen: dict[str, list[str]] = {}
         for group in groups:
             for name in group:
                 if name not in self.system.components:
@@ -103,31 +111,31 @@ class Master:
                 if name in seen:
                     raise ConfigError(f"component {name!r} is in two iterate groups")
                 seen[name] = group
-        order, units = self.system.stepping_order, []
+        order, units = self.system.stepping_order, list[Unit]()
         for name in order:
-            unit = name if name not in seen else tuple(n for n in order if n in seen[name])
+            unit: Unit = name if name not in seen else tuple(n for n in order if n in seen[name])
             if unit not in units:
                 units.append(unit)
         return units
 
     # -- plumbing ----------------------------------------------------------------
-    def _gather(self, name):
+    def _gather(self, name: str) -> dict[str, Value]:
         return {var: self.values[src] for var, src in self._inputs_of[name]}
 
-    def _read(self, name):
+    def _read(self, name: str) -> None:
         self._active = name  # named if a block's NumPy raises a floating-point error
         keys = self._keys[name]
         self.values.update(
             {keys[var]: value for var, value in self.system.components[name].get_outputs().items()}
         )
 
-    def _refresh_feedthrough(self, members=None):
+    def _refresh_feedthrough(self, members: Collection[str] | None = None) -> None:
         for name in self.system.feedthrough_order:
             if members is None or name in members:
                 self.system.components[name].set_inputs(self._gather(name))
                 self._read(name)
 
-    def _advance(self, name, t, h):
+    def _advance(self, name: str, t: float, h: float) -> dict[str, Value]:
         self._active = name
         inputs = self._gather(name)
         self.system.components[name].set_inputs(inputs)
@@ -135,7 +143,7 @@ class Master:
         self._read(name)
         return inputs
 
-    def _step_group(self, group, t, h):
+    def _step_group(self, group: Sequence[str], t: float, h: float) -> None:
         """Repeat the group's step with rollback until its coupling is consistent."""
         comps = self.system.components
         self._refresh_feedthrough(
@@ -155,16 +163,16 @@ class Master:
             f"iterations at t = {t:.6g} s"
         )
 
-    def _agree(self, used, now):
+    def _agree(self, used: Mapping[str, Value], now: Mapping[str, Value]) -> bool:
         return all(
             np.all(np.abs(used[k] - now[k]) <= self.tolerance * (np.abs(now[k]) + 1e-30))
             for k in used
         )
 
-    def _check_finite(self):
+    def _check_finite(self) -> None:
         # one cheap sum bounds every magnitude and catches NaN and inf; only when it
         # exceeds the smallest limit are the values searched (the sum may, while no value does)
-        total = sum(map(abs, self.values.values()))
+        total = sum(map(abs, self.values.values()))  # type: ignore[arg-type]  # abs of a Value
         if self.system.batch_shape:
             total = np.max(total)
         if total <= self._smallest_limit:  # False for NaN
@@ -181,7 +189,7 @@ class Master:
                 )
 
     # -- life cycle ----------------------------------------------------------------
-    def initialize(self, t0: float = 0.0):
+    def initialize(self, t0: float = 0.0) -> None:
         """Initialise every block, then make all outputs consistent at ``t0``."""
         self.time = self.t0 = float(t0)
         self.steps = 0
@@ -201,7 +209,7 @@ class Master:
             comps[name].set_inputs(self._gather(name))
         self._check_finite()
 
-    def restore(self, states: dict):
+    def restore(self, states: Mapping[str, Any]) -> None:
         """Set the named components' snapshots (from another run) and make the
         outputs consistent again; inputs this system leaves unconnected go back to
         their constants or start values (a parked node no longer sees the last vehicle speed)."""
@@ -222,7 +230,7 @@ class Master:
         for name in self.system.stepping_order:
             self.system.components[name].set_inputs(self._gather(name))
 
-    def step(self):
+    def step(self) -> None:
         comps, t, h = self.system.components, self.time, self.h
         if self.algorithm == "jacobi":
             # groups first: they only read the others' outputs at t, which stay until all have stepped
@@ -249,13 +257,13 @@ class Master:
     def run(
         self,
         duration_s: float,
-        record=(),
+        record: Sequence[str] = (),
         record_every: int = 1,
-        on_start=None,
+        on_start: Callable[[Master], object] | None = None,
         t0: float = 0.0,
-        states=None,
-        progress=None,
-    ) -> pd.DataFrame:
+        states: Mapping[str, Any] | None = None,
+        progress: Callable[[int, int], object] | None = None,
+    ) -> pd.DataFrame | list[pd.DataFrame]:
         """Initialise at ``t0``, step ``duration_s`` and return the recorded variables
         (``'component.variable'``, outputs or inputs) as a DataFrame indexed by time [s]
         (a batched system: a list of them, one per variant, in flattened batch order),
@@ -299,7 +307,7 @@ class Master:
         series = [r.series for r in self.recordings]
         return series if self.system.batch_shape else series[0]
 
-    def check_blocks(self, t_end: float):
+    def check_blocks(self, t_end: float) -> None:
         """Before stepping, ask the blocks that have limits: a horizon (a replayed profile
         must reach ``t_end``), a step (a sampled controller needs whole periods per step)."""
         for comp in self.system.components.values():
@@ -308,20 +316,26 @@ class Master:
             if hasattr(comp, "check_step"):
                 comp.check_step(self.h)
 
-    def prepare(self):
+    def prepare(self) -> None:
         """Get ready to step (the compiled engine loads its loop here, outside the timed run)."""
 
     @property
     def n_variants(self) -> int:
         return int(np.prod(self.system.batch_shape)) if self.system.batch_shape else 1
 
-    def _run_steps(self, n_steps, keys, recorder, progress):
+    def _run_steps(
+        self,
+        n_steps: int,
+        keys: Sequence[RecordKey],
+        recorder: Recorder,
+        progress: Callable[[int, int], object] | None,
+    ) -> None:
         report_every = max(1, n_steps // 1000) if progress else n_steps + 1
         for k in range(1, n_steps + 1):
             self.step()
             if keys:
                 recorder.add(k, self.time, self._samples(keys))
-            if k % report_every == 0 or (progress and k == n_steps):
+            if progress and (k % report_every == 0 or k == n_steps):
                 progress(k, n_steps)
         if not keys:  # the rows' times
             recorder.times[:, 1:] = (
@@ -330,14 +344,14 @@ class Master:
                 * self.h
             )
 
-    def _record_key(self, ref):
+    def _record_key(self, ref: str) -> RecordKey:
         comp, _, var = ref.partition(".")
         kind = self.system.variable(comp, var).causality
         if kind == "parameter":
             raise ConfigError(f"cannot record parameter {ref}")
         return comp, var, kind
 
-    def _samples(self, keys) -> np.ndarray:
+    def _samples(self, keys: Sequence[RecordKey]) -> np.ndarray:
         """The recorded values now, one row per variant: ``(n_variants, len(keys))``."""
         # a connected input is sampled from its source: the value it takes at this
         # time, not the one held over the previous step

@@ -9,31 +9,40 @@ mistake is a :class:`~cosim.errors.ConfigError` naming the culprit.
 from __future__ import annotations
 
 from collections import defaultdict, deque
+from collections.abc import Callable, Hashable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import TypeAlias, TypeVar
 
-from .block import parse_ledger_name
+from .block import Component, Variable, parse_ledger_name
 from .errors import ConfigError
+
+VariableRef: TypeAlias = tuple[str, str]
+"""A variable of a system: (component name, variable name)."""
+PortRef: TypeAlias = tuple[str, str]
+"""A power port of a system: (component name, port name)."""
+Bond: TypeAlias = tuple[PortRef, PortRef]
+_Node = TypeVar("_Node", bound=Hashable)
 
 
 @dataclass(frozen=True)
 class Connection:
     """``src`` output of one component drives ``dst`` input of another: (component, variable)."""
 
-    src: tuple[str, str]
-    dst: tuple[str, str]
+    src: VariableRef
+    dst: VariableRef
 
-    def __str__(self):
+    def __str__(self) -> str:
         return f"{'.'.join(self.src)} -> {'.'.join(self.dst)}"
 
 
-def _split(ref: str) -> tuple[str, str]:
+def _split(ref: str) -> VariableRef:
     comp, dot, var = ref.strip().partition(".")
     if not dot or not comp or not var:
         raise ConfigError(f"connection end {ref!r} must look like 'component.variable'")
     return comp, var
 
 
-def expand_connection(text: str, components) -> list[Connection]:
+def expand_connection(text: str, components: Mapping[str, Component]) -> list[Connection]:
     """``'a.x -> b.y'`` is one connection; ``'a -> b'`` connects every output of
     ``a`` to the input of ``b`` with the same name."""
     left, arrow, right = text.partition("->")
@@ -68,8 +77,12 @@ class System:
     """
 
     def __init__(
-        self, components: dict, connections, constants=(), require_connected: bool = False
-    ):
+        self,
+        components: Mapping[str, Component],
+        connections: Iterable[str | Connection],
+        constants: Iterable[VariableRef] = (),
+        require_connected: bool = False,
+    ) -> None:
         self.components = dict(components)
         shapes = {tuple(getattr(c, "batch_shape", ())) for c in self.components.values()}
         if len(shapes) > 1:
@@ -81,11 +94,11 @@ class System:
                 )
             )
         self.batch_shape: tuple[int, ...] = shapes.pop() if shapes else ()
-        conns = []
+        conns: list[Connection] = []
         for c in connections:
             conns.extend(expand_connection(c, self.components) if isinstance(c, str) else [c])
         self.connections = conns
-        self.source_of: dict[tuple[str, str], tuple[str, str]] = {}
+        self.source_of: dict[VariableRef, VariableRef] = {}
         for c in conns:
             self._check(c)
         self.constants = set(constants)
@@ -95,7 +108,7 @@ class System:
         self.bonds = self._bonds()
 
     # -- validation ------------------------------------------------------------
-    def variable(self, comp, var):
+    def variable(self, comp: str, var: str) -> Variable:
         """The declaration of ``comp.var``; ConfigError naming what is unknown."""
         if comp not in self.components:
             raise ConfigError(
@@ -103,7 +116,7 @@ class System:
             )
         return self.components[comp].variable(var)
 
-    def _check(self, c: Connection):
+    def _check(self, c: Connection) -> None:
         src, dst = self.variable(*c.src), self.variable(*c.dst)
         if src.causality != "output":
             raise ConfigError(
@@ -126,7 +139,7 @@ class System:
             )
         self.source_of[c.dst] = c.src
 
-    def _check_unconnected_inputs(self, require_connected: bool):
+    def _check_unconnected_inputs(self, require_connected: bool) -> None:
         for name, comp in self.components.items():
             for var in comp.names("input"):
                 if (name, var) in self.source_of or (name, var) in self.constants:
@@ -144,11 +157,11 @@ class System:
     def _feedthrough_order(self) -> list[str]:
         """Components with direct feedthrough, ordered so each sees fresh inputs;
         a cycle through direct dependencies is an algebraic loop."""
-        graph = defaultdict(set)  # (comp, var) -> (comp, var)
+        graph: defaultdict[VariableRef, set[VariableRef]] = defaultdict(set)
         for c in self.connections:
             graph[c.src].add(c.dst)
-        for name, comp in self.components.items():
-            for out_name, deps in comp.output_dependencies().items():
+        for name, block in self.components.items():
+            for out_name, deps in block.output_dependencies().items():
                 for d in deps:
                     graph[(name, d)].add((name, out_name))
         order = _toposort(
@@ -158,7 +171,8 @@ class System:
                 + " -> ".join(".".join(v) for v in cycle)
             ),
         )
-        seen, result = set(), []
+        seen: set[str] = set()
+        result: list[str] = []
         for comp, var in order:
             has_ft = any(self.components[comp].output_dependencies().values())
             if (
@@ -175,19 +189,19 @@ class System:
         group breadth-first from the members fed from outside it, one after the
         other in declaration order."""
         names = list(self.components)
-        edges = defaultdict(set)
+        edges: defaultdict[str, set[str]] = defaultdict(set)
         for c in self.connections:
             if c.src[0] != c.dst[0]:
                 edges[c.src[0]].add(c.dst[0])
         groups = _strongly_connected(names, edges)
         group_of = {n: i for i, g in enumerate(groups) for n in g}
-        dag = defaultdict(set)
+        dag: defaultdict[int, set[int]] = defaultdict(set)
         for a in names:
             for b in edges[a]:
                 if group_of[a] != group_of[b]:
                     dag[group_of[a]].add(group_of[b])
         group_order = _toposort({i: dag[i] for i in range(len(groups))}, on_cycle=None)
-        order = []
+        order: list[str] = []
         for gi in group_order:
             group = groups[gi]
             fed = [
@@ -195,7 +209,7 @@ class System:
                 for n in names
                 if n in group and any(a not in group and n in edges[a] for a in names)
             ]
-            seen = set()
+            seen: set[str] = set()
             # one entry at a time: a loop fed at several members (a chain whose last block
             # also reads an outside signal) is stepped along the first entry's flow
             for entry in fed or [min(group, key=names.index)]:
@@ -210,28 +224,32 @@ class System:
             order.extend(n for n in names if n in group and n not in seen)
         return order
 
-    def _bonds(self):
+    def _bonds(self) -> list[Bond]:
         """Pairs of power ports joined by connections: ((comp, port), (comp, port))."""
-        bonds = set()
+        bonds: set[Bond] = set()
         for c in self.connections:
-            ports = [self._port_of(*end) for end in (c.src, c.dst)]
-            if all(ports):
-                bonds.add(tuple(sorted(ports)))
+            src, dst = self._port_of(*c.src), self._port_of(*c.dst)
+            if src and dst:
+                bonds.add((min(src, dst), max(src, dst)))
         return sorted(bonds)
 
-    def _port_of(self, comp, var):
+    def _port_of(self, comp: str, var: str) -> PortRef | None:
         ledger = (parse_ledger_name(n) for n in self.components[comp].names("output"))
         ports = [mech for kind, mech in filter(None, ledger) if kind == "port"]
         match = [p for p in ports if var.startswith(p + "_")]
         return (comp, match[0]) if match else None
 
 
-def _toposort(graph, on_cycle):
+def _toposort(
+    graph: Mapping[_Node, Iterable[_Node]],
+    on_cycle: Callable[[list[_Node]], Exception] | None,
+) -> list[_Node]:
     """Depth-first topological order of a dict-of-sets graph (keys and targets)."""
     nodes = list(dict.fromkeys([*graph, *(v for targets in graph.values() for v in targets)]))
-    state, order = {}, []
+    state: dict[_Node, str] = {}
+    order: list[_Node] = []
 
-    def visit(node, path):
+    def visit(node: _Node, path: list[_Node]) -> None:
         if state.get(node) == "done":
             return
         if state.get(node) == "active":
@@ -249,11 +267,15 @@ def _toposort(graph, on_cycle):
     return order[::-1]
 
 
-def _strongly_connected(names, edges):
+def _strongly_connected(names: Sequence[str], edges: Mapping[str, set[str]]) -> list[set[str]]:
     """Tarjan's algorithm; returns the groups as sets."""
-    index, low, stack, on_stack, groups = {}, {}, [], set(), []
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    groups: list[set[str]] = []
 
-    def connect(v):
+    def connect(v: str) -> None:
         index[v] = low[v] = len(index)
         stack.append(v)
         on_stack.add(v)
@@ -264,7 +286,7 @@ def _strongly_connected(names, edges):
             elif w in on_stack:
                 low[v] = min(low[v], index[w])
         if low[v] == index[v]:
-            group = set()
+            group: set[str] = set()
             while True:
                 w = stack.pop()
                 on_stack.discard(w)
