@@ -1,6 +1,6 @@
 """DC generator with RL armature: Portescap 16N78 Athlonix (coreless, brushed).
 
-Equations (SI; thesis eq. 3.1, 3.6, 3.7; DESIGN.md §2.4)::
+Equations (SI; thesis eq. 3.1, 3.6, 3.7; docs/physics.md §DC generator)::
 
     L di/dt = kE*w - R_G*i - v               armature mesh   [V]
     tau     = kT*i + T_c*tanh(w/w_s) + b*w   shaft torque    [N m]

@@ -32,7 +32,7 @@ frame still runs, the counters, the supply pair seen at the last step's end
 (NaN before the first step: the inputs are used), the last step's mean
 current and the energies by state; y = the outputs in declaration order.
 
-Parameter sources (DESIGN.md 2.5): I_sleep 1 uA at 25 degC (~5 uA hot) (EST);
+Parameter sources (docs/physics.md §TPMS node): I_sleep 1 uA at 25 degC (~5 uA hot) (EST);
 Q_m ~ 5 uC over ~3 ms every 4 s driving, 20 s parked (EST/SEC); I_tx = 9 mA at
 +6 dBm (DS, UHF transmitter), 8 ms of chips + 1.1 ms overhead per burst, 3
 bursts with 3 ms gaps, ~0.65 mJ per frame at 2.5 V (EST from DS timings); a

@@ -7,7 +7,7 @@ hole has its centre at L/2 - e along the rod and the inertia
 m (L^2 + w^2)/12 about it.  The 5.8 g tip mass is a point mass at the far
 hole (L - 2e from the joint).  The generator rotor (and its friction, through
 the generator block) sits on the transducer joint A at OA = R*x1 on the disk,
-R = 0.19 m by default (DESIGN.md §2.3).  Coordinates are relative: alpha [rad]
+R = 0.19 m by default (docs/physics.md §Test bench).  Coordinates are relative: alpha [rad]
 of the first link from the radial axis x1, beta [rad] of the second link from
 the first.  Equations: Lagrange's, from :mod:`.derive` (sympy.physics.mechanics).
 
@@ -63,7 +63,12 @@ ROD_PARAMETERS = (
     param("rod_thickness_m", 4e-3, "m", "rod thickness t along the axis"),
     param("rod_density_kg_m3", 7850.0, "kg/m3", "density of steel"),
     param("hole_offset_m", 6.5e-3, "m", "joint hole from the rod end e (EST)"),
-    param("tip_mass_kg", 5.8e-3, "kg", "tip mass at the last rod's far hole (DESIGN.md §2.3)"),
+    param(
+        "tip_mass_kg",
+        5.8e-3,
+        "kg",
+        "tip mass at the last rod's far hole (docs/physics.md §Bench pendulums)",
+    ),
     TRANSDUCER_DAMPING,
 )
 ROD_POSITIVE = (
@@ -148,7 +153,7 @@ class BenchDoublePendulum(RodPendulum, ChainPendulum):
 
 
 class BenchRottPendulum(RodPendulum, ChainPendulum):
-    """Bench Rott's pendulum: a counterweighted rod across the shaft and a rod hanging from its end."""
+    """Bench Rott's pendulum: a counterweighted rod across the shaft, a rod hanging from its end."""
 
     symbols = {**ROD_SYMBOLS, "m_cw": "counterweight_mass_kg", "h": "counterweight_drop_m"}
     positive_parameters = (*ROD_POSITIVE, "counterweight_mass_kg")

@@ -1,6 +1,6 @@
 """Equations of motion of pendulums on a moving rim, derived with sympy.physics.mechanics.
 
-Frames (thesis ch. 2, DESIGN.md §2.1): inertial N (x along the road, y up,
+Frames (thesis ch. 2, docs/physics.md §Conventions): inertial N (x along the road, y up,
 gravity -g*y); the hub O at (x0(t), y0(t)); the rim frame turns by theta(t)
 about z; the transducer joint A sits at O + R*x1.  The rim motion is
 prescribed, so theta, x0, y0 are not coordinates: their derivatives become

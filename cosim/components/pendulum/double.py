@@ -10,7 +10,7 @@ x3 at theta + alpha + beta) carries the mass m [kg] at BM = (r/2)*x3, so
 Joint torques: viscous c1 [N m s/rad] and the transducer torque on alpha' at A,
 viscous c2 on beta' at B.  The equations of motion are Lagrange's, derived by
 :mod:`.derive` with sympy.physics.mechanics (the thesis' printed eq. 2.11-2.12
-carry typos, see DESIGN.md §2.2); with the wheel at rest and small angles
+carry typos, see docs/physics.md §Double pendulum); with the wheel at rest and small angles
 about the hanging position the frequencies are those of a double pendulum of
 equal lengths l = r/2 and masses m_B (elbow), m (tip):
 

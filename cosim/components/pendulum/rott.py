@@ -1,6 +1,6 @@
 """Rott's pendulum with parallel axes, two equal point masses (thesis ch. 2.2.4).
 
-Geometry (thesis eq. 2.15-2.16, with the pitfall of DESIGN.md §2.2 fixed):
+Geometry (thesis eq. 2.15-2.16, with the pitfall of docs/physics.md §Rott's pendulum fixed):
 link 1 (angle alpha [rad] from the rim's radial axis x1; x2 at theta + alpha)
 pivots at A (OA = R*x1) and carries the joint B at AB = r1*y2 and the mass M2
 at AM2 = -r1*y2 + r2*x2; link 2 (angle beta [rad] relative to link 1; x3 at

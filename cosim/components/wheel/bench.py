@@ -1,4 +1,4 @@
-"""Test-bench wheel drive: a disk in a vertical plane following a speed command (thesis ch. 3.4-3.5).
+"""Test-bench wheel drive: a vertical disk following a speed command (thesis ch. 3.4-3.5).
 
 Rotation only: the hub O is fixed (no translation, hub accelerations zero),
 the disk angle theta [rad] turns about the horizontal axis z (positive
@@ -10,7 +10,7 @@ with python-control) tracks the command
     constant:   w_ref(t) = speed_rpm * 2 pi / 60                  (half_sine_s = 0)
     half sine:  w_ref(t) = speed_rpm * 2 pi / 60 * sin(pi t / T)   for t < T, then 0
 
-(DESIGN.md §2.3: 0 -> 418 rpm -> 0 over T = 10 s, then 10 s at rest).  The
+(docs/physics.md §Test bench: 0 -> 418 rpm -> 0 over T = 10 s, then 10 s at rest).  The
 block steps the loop's discrete-time closed-loop realisation exactly, one
 control period T_c at a time with the command sampled at its start::
 
