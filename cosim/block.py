@@ -50,6 +50,7 @@ import numpy as np
 import numpy.typing as npt
 
 from .errors import ConfigError
+from .provenance import Source
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -85,6 +86,8 @@ class Variable:
     limit: float | None = None
     optional: bool = False
     """For an input: it may stay unconnected in a scenario (it then keeps its start value)."""
+    source: Source | None = None
+    """For a parameter: where its default value comes from (:mod:`cosim.provenance`)."""
 
     def __post_init__(self) -> None:
         if self.causality not in CAUSALITIES:
@@ -94,10 +97,17 @@ class Variable:
 
 
 def param(
-    name: str, start: float, unit: str, description: str, variability: str = "fixed"
+    name: str,
+    start: float,
+    unit: str,
+    description: str,
+    variability: str = "fixed",
+    source: Source | None = None,
 ) -> Variable:
-    """Declare a parameter (FMI variability ``fixed`` or ``tunable``)."""
-    return Variable(name, "parameter", unit, start, description, variability)
+    """Declare a parameter (FMI variability ``fixed`` or ``tunable``) and where its value
+    comes from (:func:`cosim.provenance.ds`, :func:`~cosim.provenance.sec` or
+    :func:`~cosim.provenance.est`)."""
+    return Variable(name, "parameter", unit, start, description, variability, source=source)
 
 
 def inp(

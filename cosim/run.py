@@ -1,4 +1,5 @@
-"""One run of a scenario (or a batch of variants): build, simulate, balance the ledger, compute metrics."""
+"""One run of a scenario (or a batch of variants): build, simulate, balance the ledger, compute
+the metrics."""
 
 from __future__ import annotations
 
@@ -266,32 +267,41 @@ def parameter_rows(
     scenario: Scenario, system, variant: int | None = None, overrides=None, origin="override"
 ) -> list[tuple]:
     """Every parameter's value with its unit and description (of the ``variant``-th
-    variant of a batched system) and where the value came from, the last word winning:
-    an override (from ``origin``: the command line, a batch variant), the scenario file, a named
-    parameter set (with its source), else the block's default."""
+    variant of a batched system) and where the value came from (:func:`value_origin`)."""
     rows, overridden = [], set(overrides or {})
     for name, comp in system.components.items():
         spec = scenario.components.get(name, {})
-        chosen = (
-            comp.parameter_sets.get(spec.get("parameter_set"), {})
-            if hasattr(comp, "parameter_sets")
-            else {}
-        )
 
-        def provenance(par, name=name, spec=spec, chosen=chosen):
-            if f"{name}.{par}" in overridden:
-                return f"; {origin}"
-            if par in spec.get("parameters", {}):
-                return "; scenario value"
-            return f"; set {spec['parameter_set']!r}: {chosen['source']}" if par in chosen else ""
+        def described(par, text, comp=comp, name=name, spec=spec):
+            where = value_origin(comp, spec, par, f"{name}.{par}" in overridden, origin)
+            return text + (f"; {where}" if where else "")
 
         for par in comp.names("parameter"):
             var = comp.variable(par)
             value = np.asarray(comp.params[par], dtype=float)
             value = value if variant is None or value.ndim == 0 else value.reshape(-1)[variant]
-            rows.append((name, par, float(value), var.unit, var.description + provenance(par)))
+            rows.append((name, par, float(value), var.unit, described(par, var.description)))
         rows += [
-            (name, par, comp.text[par], "", description + provenance(par))
+            (name, par, comp.text[par], "", described(par, description))
             for par, description in comp.text_parameters.items()
         ]
     return rows
+
+
+def value_origin(comp, spec: dict, par: str, overridden: bool, origin: str) -> str:
+    """Where parameter ``par`` of ``comp`` got its value, the last word winning: an override
+    (from ``origin``: the command line, a batch variant), the scenario file (``spec``), a
+    named parameter set (with its source), else the block's default with its declared
+    source (:mod:`cosim.provenance`: DS, SEC, or EST with its range); "" if none is known."""
+    chosen = getattr(comp, "parameter_sets", {}).get(spec.get("parameter_set"), {})
+    if overridden:
+        return origin
+    if par in spec.get("parameters", {}):
+        return "scenario value"
+    if par in chosen:
+        return f"set {spec['parameter_set']!r}: {chosen['source']}"
+    if par not in comp.params:  # a text parameter: no declared source
+        return ""
+    var = comp.variable(par)
+    source = getattr(var, "source", None)
+    return source.label(var.unit) if source else ""

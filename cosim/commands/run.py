@@ -1,10 +1,11 @@
-"""``tpms-cosim run [SCENARIO] [--out DIR] [--set C.P=V ...] [--step S] [--algorithm A] [--profile P]
-[--as-fmu NAME,...|all]``; SCENARIO may also be an SSP archive (``system.ssp``)."""
+"""``tpms-cosim run [SCENARIO] [--out DIR] [--set C.P=V ...] [--step S] [--algorithm A]
+[--profile P] [--as-fmu NAME,...|all]``; SCENARIO may also be an SSP archive (``system.ssp``)."""
 
 from __future__ import annotations
 
 import contextlib
 import dataclasses
+import json
 import sys
 import tempfile
 from pathlib import Path
@@ -44,13 +45,17 @@ def register(sub):
     run.add_argument(
         "--profile",
         metavar="FILE_OR_CYCLE",
-        help="drive the scenario's wheel along a GPS trace or standard cycle (duration: the profile's)",
+        help=(
+            "drive the scenario's wheel along a GPS trace or standard cycle "
+            "(duration: the profile's)"
+        ),
     )
     run.add_argument(
         "--as-fmu",
         metavar="NAME,...|all",
         help="run these components (or all) as FMI 3.0 FMUs built from the same classes",
     )
+    add_uncertainty_options(run)
     add_engine_options(run)
     add_profile_reader_options(run)
     add_accuracy_option(run)
@@ -65,8 +70,9 @@ def command(args) -> int:
 
 
 def _command(args, stack) -> int:
-    from ..report import budget_table, write_outputs
+    from ..report import budget_table
     from ..run import run
+    from ..uncertainty import text_table
 
     scenario = load_scenario(args.scenario, stack)
     scenario = with_engine_options(scenario, args)
@@ -82,6 +88,7 @@ def _command(args, stack) -> int:
         scenario = dataclasses.replace(scenario, duration_s=args.duration)
     out = args.out or Path("results") / scenario.name
     check_output_folder(out)  # before hours of simulation, not after
+    check_uncertainty_options(args)
     with progress_bar(f"{scenario.name}", "step") as progress:
         result = run(
             scenario,
@@ -94,10 +101,67 @@ def _command(args, stack) -> int:
     if result.engine_note:
         print(f"note: {result.engine_note}", file=sys.stderr)
     check_accuracy([result], args)
-    write_atomically(out, lambda folder: write_outputs(result, folder))
+    study = uncertainty_study(scenario, args)
+    write_atomically(out, lambda folder: _write(result, study, folder))
     print(budget_table(result))
+    if study:
+        print(text_table(study))
     print(f"results written to {out}")
     return 0
+
+
+def add_uncertainty_options(parser):
+    parser.add_argument(
+        "--uncertainty",
+        type=int,
+        metavar="N",
+        help="also sample the EST parameters (or the --range ones) at N Latin-hypercube points "
+        "and report the outcomes' 5-95 %% bands and the parameters that matter most",
+    )
+    parser.add_argument("--seed", type=int, default=0, help="the sampler's seed (default 0)")
+    parser.add_argument(
+        "--range",
+        action="append",
+        default=[],
+        metavar="COMPONENT.PARAM=LOW:HIGH",
+        help="sample this parameter over [LOW, HIGH] instead of the EST ranges",
+    )
+
+
+def check_uncertainty_options(args):
+    """``--uncertainty`` / ``--range`` errors before the run, not after it."""
+    from ..uncertainty import parse_ranges
+
+    if args.uncertainty is None and args.range:
+        raise ConfigError("--range is used by --uncertainty N; give --uncertainty too")
+    if args.uncertainty is not None and args.uncertainty < 2:
+        raise ConfigError(f"--uncertainty needs at least 2 points, got {args.uncertainty}")
+    parse_ranges(args.range)
+
+
+def uncertainty_study(scenario, args):
+    """The ``--uncertainty`` study of the scenario, or None; every point's accuracy checked."""
+    from types import SimpleNamespace
+
+    from ..uncertainty import scenario_study
+
+    if args.uncertainty is None:
+        return None
+    study, accuracies = scenario_study(
+        scenario, args.uncertainty, args.seed, args.range, args.step, parse_set(args.set)
+    )
+    check_accuracy([SimpleNamespace(accuracy=a) for a in accuracies], args, "uncertainty point")
+    return study
+
+
+def _write(result, study, folder):
+    from ..report import write_outputs
+    from ..uncertainty import summary
+
+    write_outputs(result, folder)
+    if study:
+        study.samples.join(study.outcomes).to_csv(folder / "uncertainty.csv", index_label="point")
+        (folder / "uncertainty.json").write_text(json.dumps(summary(study), indent=2))
 
 
 def load_scenario(ref, stack):
