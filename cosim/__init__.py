@@ -1,3 +1,4 @@
 """cosim: co-simulation of pendulum energy harvesters for battery-free TPMS."""
 
-__version__ = "0.1.0"
+# the one version source: setuptools reads it (pyproject.toml, dynamic = ["version"])
+__version__ = "0.2.0.dev0"
