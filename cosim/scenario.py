@@ -14,6 +14,33 @@ from ``--set`` on the command line) win over both.
 
 An optional ``[analysis]`` table (``start_s``, ``end_s`` [s]) sets the window
 over which steady-state metrics are computed (:mod:`cosim.regime`).
+
+Reuse: a file may start from other files, named in its ``[scenario]`` table:
+
+* ``extends = "base.toml"``: the scenario it starts from (a path relative to this
+  file, or ``"builtin:NAME"`` for a scenario shipped in the package, e.g.
+  ``"builtin:thesis_transient"``, the default);
+* ``include = ["parts/a.toml", ...]``: parts (any of the tables above, possibly
+  incomplete) merged after the base, in order;
+* ``remove = ["components.load", "analysis", ...]``: dotted keys deleted from what
+  was extended and included, before this file's own tables are merged (to drop a
+  component the base has and this scenario does not).
+
+Merge rule: tables merge key by key, recursively (``[components.x]``,
+``parameters``, ``inputs``, ``[coupling]``, ...), and the later file wins: the base,
+then each part, then the file itself.  A component table that names its ``type``
+is the whole component: it takes the place of the base's table of that name
+instead of merging into it (another class' parameters do not carry over; the
+place is kept because the Gauss-Seidel order follows the components' order); to
+change a few values of a base's component, give them without ``type``.  Every
+other value -- a number, a string, and a list such as ``connections``, ``record``
+or ``iterate`` -- is replaced whole, never appended, so that a file's wiring reads
+in one place.  ``name`` is never inherited: it is the file's own (or its stem),
+because it names the results folder.  Paths a file writes (a user block ``my_block.py:Class``, an
+``x.fmu``, a wheel's ``profile`` trace file) are relative to that file, wherever
+it is included from.  A missing file, a cycle (a includes b includes a), a key
+removed that is not there, a value merged into a table (or the reverse) and a
+table of the wrong shape are ConfigErrors naming the file and the key.
 """
 
 from __future__ import annotations
@@ -35,6 +62,7 @@ from .errors import ConfigError
 from .system import System
 
 DEFAULT_SCENARIO = "thesis_transient"
+BUILTIN = "builtin:"  # prefix of a reference to a scenario shipped in cosim/scenarios
 SCENARIO_KEYS = {
     "name",
     "description",
@@ -49,6 +77,12 @@ SCENARIO_KEYS = {
 COUPLING_KEYS = {"iterate", "tolerance", "max_iterations", "divergence_limit", "limits"}
 COMPONENT_KEYS = {"type", "parameter_set", "parameters", "inputs"}
 ANALYSIS_KEYS = {"start_s", "end_s"}
+REUSE_KEYS = {"extends", "include", "remove"}  # [scenario] keys read while merging files
+TABLE_KEYS = {
+    "scenario": SCENARIO_KEYS | REUSE_KEYS,
+    "coupling": COUPLING_KEYS,
+    "analysis": ANALYSIS_KEYS,
+}
 
 
 @dataclass
@@ -158,50 +192,28 @@ class Scenario:
 
 
 def load(ref: str | None) -> Scenario:
-    """Load a scenario file, or the built-in scenario of that name (default if None)."""
-    if ref is None or (not Path(ref).exists() and "/" not in ref and not ref.endswith(".toml")):
-        name = ref or DEFAULT_SCENARIO
-        res = importlib.resources.files("cosim.scenarios") / f"{name}.toml"
-        if not res.is_file():
-            raise ConfigError(f"no scenario file or built-in scenario named {name!r}")
-        return parse(res.read_text(), str(res))
-    path = Path(ref)
-    if path.is_dir():
-        raise ConfigError(f"{ref}: is a folder; expected a scenario file (.toml)")
-    if not path.is_file():
-        raise ConfigError(f"{ref}: scenario file not found")
-    try:
-        text = path.read_text()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{ref}: cannot read scenario ({exc})") from None
-    return parse(text, str(path))
+    """Load a scenario file, or the built-in scenario of that name (``NAME`` or
+    ``builtin:NAME``; the default if None)."""
+    if ref is not None and ref.startswith(BUILTIN):
+        ref = ref.removeprefix(BUILTIN)
+    elif ref is not None and (Path(ref).exists() or "/" in ref or ref.endswith(".toml")):
+        path = Path(ref)
+        return parse(_read_file(path, ref), str(path))
+    res = _builtin(ref or DEFAULT_SCENARIO, "no scenario file or built-in scenario")
+    return parse(res.read_text(), str(res))
 
 
 def parse(text: str, source: str) -> Scenario:
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{source}: not valid TOML ({exc})") from None
-    head = _table(data, "scenario", source)
-    unknown = set(head) - SCENARIO_KEYS
-    if unknown:
-        raise ConfigError(
-            f"{source}: unknown key(s) in [scenario]: {', '.join(sorted(unknown))}; "
-            f"valid: {', '.join(sorted(SCENARIO_KEYS))}"
-        )
+    """The scenario in ``text``, read from ``source`` (the file that relative paths,
+    ``extends`` and ``include`` start from), merged with the files it extends and
+    includes (module docstring)."""
+    data = _merged(text, source, ())
+    head = data["scenario"]
     components = _table(data, "components", source)
     coupling = data.get("coupling", {})
-    if not isinstance(coupling, dict) or set(coupling) - COUPLING_KEYS:
-        raise ConfigError(f"{source}: [coupling] accepts only {', '.join(sorted(COUPLING_KEYS))}")
     for name, spec in components.items():
-        if not isinstance(spec, dict) or "type" not in spec:
+        if "type" not in spec:
             raise ConfigError(f"{source}: [components.{name}] needs a 'type'")
-        bad = set(spec) - COMPONENT_KEYS
-        if bad:
-            raise ConfigError(
-                f"{source}: unknown key(s) in [components.{name}]: {', '.join(sorted(bad))}; "
-                f"valid: {', '.join(sorted(COMPONENT_KEYS))}"
-            )
     return Scenario(
         name=str(head.get("name", Path(source).stem)),
         description=str(head.get("description", "")),
@@ -221,14 +233,180 @@ def parse(text: str, source: str) -> Scenario:
     )
 
 
-def _analysis(data, source):
-    table = data.get("analysis", {})
-    bad = set(table) - ANALYSIS_KEYS if isinstance(table, dict) else {"(not a table)"}
-    if bad:
+def _read_file(path: Path, ref: str) -> str:
+    if path.is_dir():
+        raise ConfigError(f"{ref}: is a folder; expected a scenario file (.toml)")
+    if not path.is_file():
+        raise ConfigError(f"{ref}: scenario file not found")
+    try:
+        return path.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{ref}: cannot read scenario ({exc})") from None
+
+
+def _builtin(name: str, what: str):
+    """The packaged scenario file ``name`` (a Traversable); ``what`` starts the error."""
+    folder = importlib.resources.files("cosim.scenarios")
+    res = folder / f"{name}.toml"
+    if not res.is_file():
+        shipped = sorted(f.name[:-5] for f in folder.iterdir() if f.name.endswith(".toml"))
+        raise ConfigError(f"{what} named {name!r}; built-in: {', '.join(shipped)}")
+    return res
+
+
+def _merged(text: str, source: str, chain: tuple[str, ...]) -> dict:
+    """The tables of the file ``source`` merged over those it extends and includes;
+    ``chain``: the files that include it, outermost first (empty for the scenario)."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{source}: not valid TOML ({exc})") from None
+    if not chain:
+        _table(data, "scenario", source)  # the scenario itself says what it extends
+    _check_shape(data, source)
+    own_head = data.setdefault("scenario", {})
+    extends = own_head.pop("extends", None)
+    layers = [("extends", extends)] if extends is not None else []
+    layers += [("include", ref) for ref in own_head.pop("include", [])]
+    chain = (*chain, str(Path(source).resolve()))
+    _rebase_paths(data, Path(source).parent, absolute_types=len(chain) > 1)
+    base: dict = {}
+    for key, ref in layers:
+        path = _layer_path(ref, source, key)
+        if str(path.resolve()) in chain:
+            loop = " -> ".join([*(Path(c).name for c in chain), Path(path).name])
+            raise ConfigError(f"{source}: [scenario] {key} = {ref!r} makes a cycle ({loop})")
+        layer = _merged(path.read_text(), str(path), chain)
+        base = _merge(base, layer, str(path), "")
+    for dotted in own_head.pop("remove", []):
+        _remove(base, dotted, source)
+    if "name" not in own_head:
+        base.get("scenario", {}).pop("name", None)  # a name is never inherited
+    return _merge(base, data, source, "")
+
+
+def _check_shape(data: dict, source: str):
+    """Every table of one file has the shape and keys a scenario's has."""
+    for key, value in data.items():
+        if key not in {*TABLE_KEYS, "components"}:
+            raise ConfigError(
+                f"{source}: unknown table [{key}]; "
+                f"valid: {', '.join(sorted({*TABLE_KEYS, 'components'}))}"
+            )
+        if not isinstance(value, dict):
+            raise ConfigError(f"{source}: {key} must be a table [{key}], got {value!r}")
+    for key, valid in TABLE_KEYS.items():
+        unknown = set(data.get(key, {})) - valid
+        if unknown:
+            raise ConfigError(
+                f"{source}: unknown key(s) in [{key}]: {', '.join(sorted(unknown))}; "
+                f"valid: {', '.join(sorted(valid))}"
+            )
+    head = data.get("scenario", {})
+    if not isinstance(head.get("extends", ""), str):
         raise ConfigError(
-            f"{source}: unknown key(s) in [analysis]: {', '.join(sorted(bad))}; "
-            f"valid: {', '.join(sorted(ANALYSIS_KEYS))}"
+            f"{source}: [scenario] extends must be a file name, got {head['extends']!r}"
         )
+    for key in ("include", "remove"):
+        value = head.get(key, [])
+        if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+            raise ConfigError(
+                f"{source}: [scenario] {key} must be a list of strings, got {value!r}"
+            )
+    for name, spec in data.get("components", {}).items():
+        if not isinstance(spec, dict):
+            raise ConfigError(f"{source}: [components.{name}] must be a table, got {spec!r}")
+        bad = set(spec) - COMPONENT_KEYS
+        if bad:
+            raise ConfigError(
+                f"{source}: unknown key(s) in [components.{name}]: {', '.join(sorted(bad))}; "
+                f"valid: {', '.join(sorted(COMPONENT_KEYS))}"
+            )
+        for key in ("parameters", "inputs"):
+            if not isinstance(spec.get(key, {}), dict):
+                raise ConfigError(
+                    f"{source}: [components.{name}] {key} must be a table of name = value, "
+                    f"got {spec[key]!r}"
+                )
+
+
+def _layer_path(ref: str, source: str, key: str) -> Path:
+    """The file a ``[scenario] extends`` / ``include`` entry of ``source`` names."""
+    if ref.startswith(BUILTIN):
+        what = f"{source}: [scenario] {key}: no built-in scenario"
+        return Path(str(_builtin(ref.removeprefix(BUILTIN), what)))
+    path = Path(ref) if Path(ref).is_absolute() else Path(source).parent / ref
+    if not path.is_file():
+        raise ConfigError(f"{source}: [scenario] {key}: {ref} not found (looked for {path})")
+    return path
+
+
+def _rebase_paths(data: dict, folder: Path, absolute_types: bool):
+    """Make the paths one file writes (relative to its ``folder``) independent of the
+    file that includes it: a wheel's ``profile`` trace file always, and in an included
+    file (``absolute_types``) a user block's file or an FMU, which the scenario's own
+    file resolves at build against its folder (:attr:`Scenario.base_dir`)."""
+    for spec in data.get("components", {}).values():
+        if absolute_types and isinstance(spec.get("type"), str):
+            spec["type"] = _rebased_type(spec["type"], folder)
+        profile = spec.get("parameters", {}).get("profile")
+        if isinstance(profile, str) and profile and not Path(profile).is_absolute():
+            from .profiles import cycles
+
+            if profile not in cycles.names():  # a trace file, not a standard cycle
+                spec["parameters"]["profile"] = str((folder / profile).resolve())
+
+
+def _rebased_type(kind: str, folder: Path) -> str:
+    """A component ``type`` whose file (``x.py:Class``, ``x.fmu``) is relative to
+    ``folder``, made absolute; a ``cosim.components`` type as it is."""
+    if kind.endswith(".fmu"):
+        file, rest = kind, ""
+    else:
+        file, colon, cls = kind.rpartition(":")
+        rest = colon + cls
+    if file.endswith((".py", ".fmu")) and not Path(file).is_absolute():
+        return f"{(folder / file).resolve()}{rest}"
+    return kind
+
+
+def _merge(base: dict, over: dict, source: str, prefix: str) -> dict:
+    """``base`` with ``over`` (from the file ``source``) merged in: tables key by key
+    (a component table with a ``type`` replaces the base's whole), anything else
+    replaced; ``prefix``: the dotted key of these tables, for messages."""
+    merged = dict(base)
+    for key, value in over.items():
+        if key in base and isinstance(base[key], dict) != isinstance(value, dict):
+            here, there = (
+                ("a table", "a value") if isinstance(value, dict) else ("a value", "a table")
+            )
+            raise ConfigError(
+                f"{source}: {prefix}{key} is {here} here but {there} in what this file "
+                f"extends or includes (only a table merges into a table)"
+            )
+        mergeable = isinstance(value, dict) and key in base
+        if mergeable and not (prefix == "components." and "type" in value):
+            merged[key] = _merge(base[key], value, source, f"{prefix}{key}.")
+        else:
+            merged[key] = value
+    return merged
+
+
+def _remove(data: dict, dotted: str, source: str):
+    """Delete the dotted key ``dotted`` (``components.load``) from ``data``."""
+    *parents, last = dotted.split(".")
+    table = data
+    for key in parents:
+        table = table.get(key) if isinstance(table, dict) else None
+    if not isinstance(table, dict) or last not in table:
+        raise ConfigError(
+            f"{source}: [scenario] remove: {dotted!r} is not in what this file extends or includes"
+        )
+    del table[last]
+
+
+def _analysis(data, source):
+    table = data.get("analysis", {})  # its keys checked per file (_check_shape)
     for key in table:
         _positive(table, key, f"{source}: [analysis]")
     if table.get("start_s", 0.0) >= table.get("end_s", math.inf):
@@ -301,7 +479,7 @@ def parameter_set_values(block, name: str, set_name: str | None) -> dict:
 
 
 def _user_module(kind: str, path: Path):
-    """The module of a user's file, imported once under its stem (so that build_fmu can bundle it)."""
+    """The module of a user's file, imported once under its stem (for build_fmu to bundle)."""
     known = sys.modules.get(path.stem)
     if (
         known is not None
