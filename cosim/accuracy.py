@@ -55,8 +55,9 @@ def assess(balance, step_s: float, step_checks=()) -> Accuracy:
     for check in step_checks:
         if check["steps_per_period"] < MIN_STEPS_PER_PERIOD:
             accuracy.messages.append(
-                f"{check['component']}: its {check['what']} has a period of {check['period_s'] * 1e3:.3g} ms, "
-                f"only {check['steps_per_period']:.3g} integration steps of {check['integration_step_s'] * 1e3:.3g} ms "
+                f"{check['component']}: its {check['what']} has a period of "
+                f"{check['period_s'] * 1e3:.3g} ms, only {check['steps_per_period']:.3g} "
+                f"integration steps of {check['integration_step_s'] * 1e3:.3g} ms "
                 f"(below {MIN_STEPS_PER_PERIOD}): the motion is not resolved; try {check['remedy']}"
             )
             if accuracy.status == "ok":
@@ -83,7 +84,8 @@ def _residual(balance, step_s: float) -> Accuracy:
         status,
         [
             f"energy residual {relative:+.2%} of the energy drawn on (above {limit:.1%}): the step "
-            f"{step_s:g} s is too coarse or the coupling too weak for this case; try --step {step_s / 4:g}"
+            f"{step_s:g} s is too coarse or the coupling too weak for this case; "
+            f"try --step {step_s / 4:g}"
             + (" or --algorithm gauss-seidel with iterate groups" if status == "fail" else "")
         ],
     )

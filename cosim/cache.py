@@ -49,7 +49,8 @@ def source_of(*modules) -> str:
 
 
 def package_source() -> str:
-    """The text of every module of cosim's components and kernels (a key for what calls into them)."""
+    """The text of every module of cosim's components and kernels (a key for what calls into
+    them)."""
     root = Path(__file__).parent
     files = sorted((root / "components").rglob("*.py")) + [root / "kernel.py"]
     return "\n".join(_file_text(str(p)) for p in files)

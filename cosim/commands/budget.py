@@ -104,7 +104,8 @@ def check_phases(table, args):
             )
         if row.accuracy != "ok":
             print(
-                f"tpms-cosim: WARNING: budget phase {row.phase} ({row.profile}): {row.accuracy_message}",
+                f"tpms-cosim: WARNING: budget phase {row.phase} ({row.profile}): "
+                f"{row.accuracy_message}",
                 file=sys.stderr,
             )
 

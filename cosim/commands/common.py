@@ -54,7 +54,8 @@ READER_OPTIONS = ("time_column", "lat_column", "lon_column", "speed_column", "sp
 
 
 def add_profile_reader_options(parser):
-    """How ``--profile`` is read: the CSV reader's columns and unit, the format, cleaning thresholds."""
+    """How ``--profile`` is read: the CSV reader's columns and unit, the format, cleaning
+    thresholds."""
     parser.add_argument(
         "--format", choices=("gpx", "nmea", "csv", "json"), help="trace format (default: sniffed)"
     )
@@ -149,8 +150,9 @@ def check_output_folder(out: Path, option: str = "--out"):
             )
         if not is_results_folder(out):
             raise ConfigError(
-                f"{option} {out}: the folder exists and is not a cosim results folder (no {MANIFEST}, "
-                f"or files cosim did not write); give a new folder, cosim never replaces other files"
+                f"{option} {out}: the folder exists and is not a cosim results folder "
+                f"(no {MANIFEST}, or files cosim did not write); give a new folder, "
+                "cosim never replaces other files"
             )
     _check_writable_parent(out, option)
 

@@ -93,7 +93,7 @@ def export_ssp(args) -> int:
     scenario = scenarios.load(args.scenario)
     write_ssp(scenario, args.out, fmi_version=args.fmi)
     print(
-        f"{args.out}: scenario {scenario.name!r}, {len(scenario.components)} components as FMI {args.fmi}.0 FMUs "
-        f"({', '.join(scenario.components)})"
+        f"{args.out}: scenario {scenario.name!r}, {len(scenario.components)} components "
+        f"as FMI {args.fmi}.0 FMUs ({', '.join(scenario.components)})"
     )
     return 0

@@ -1,4 +1,5 @@
-"""``tpms-cosim profile FILE_OR_CYCLE [--json] [--plot out.png] [--speed-unit U] [--time-column C] ...``.
+"""``tpms-cosim profile FILE_OR_CYCLE [--json] [--plot out.png] [--speed-unit U]
+[--time-column C] ...``.
 
 Reads and cleans a GPS trace or standard cycle (:mod:`cosim.profiles`), drives
 the default vehicle along it with the drive loop
@@ -41,7 +42,10 @@ def register(sub):
         "--clean",
         action="append",
         metavar="PARAM=VALUE",
-        help="cleaning threshold (cosim.profiles.clean.CleanParams field; smooth_hz=none: no smoothing)",
+        help=(
+            "cleaning threshold (cosim.profiles.clean.CleanParams field; "
+            "smooth_hz=none: no smoothing)"
+        ),
     )
     cmd.set_defaults(func=command)
 
@@ -118,9 +122,11 @@ def text_report(summary: dict) -> str:
         )
     drive = summary["drive_loop"]
     lines += [
-        f"  smoothing: {summary['smoothing']['filter']}, delay {summary['smoothing']['delay_s']:g} s",
+        f"  smoothing: {summary['smoothing']['filter']}, "
+        f"delay {summary['smoothing']['delay_s']:g} s",
         f"  drive loop: tracking RMS {drive['speed_tracking_rms_kmh']:.3f} km/h, "
-        f"max {drive['max_tracking_error_kmh']:.2f} km/h; bandwidth {drive['bandwidth_rad_s']:.3f} rad/s, "
+        f"max {drive['max_tracking_error_kmh']:.2f} km/h; "
+        f"bandwidth {drive['bandwidth_rad_s']:.3f} rad/s, "
         f"phase margin {drive['phase_margin_deg']:.1f} deg, discrete gain margin "
         f"{drive['discrete_gain_margin_db']:.1f} dB",
     ]
