@@ -16,6 +16,7 @@ such an estimate is an order of magnitude, not a tolerance; others uniformly.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -62,6 +63,7 @@ class UncertaintyResult:
     samples: pd.DataFrame  # one row per point, one column per parameter key
     outcomes: pd.DataFrame  # one row per point, one column per outcome
     seed: int
+    swings: pd.DataFrame | None = None  # :func:`budget_swings` of the estimates, if computed
 
     def distribution(self) -> pd.DataFrame:
         """Mean and 5 / 50 / 95 % quantiles of each outcome (rows), over the points."""
@@ -185,31 +187,76 @@ def scenario_study(
     ``fixed`` overrides at every point, ``batch`` points per compiled batch.  Returns the
     study and every point's accuracy check (:class:`cosim.accuracy.Accuracy`), which a
     caller must not ignore."""
-    import dataclasses
-
-    from .run import run_batch
-
     fixed = dict(fixed or {})
     parameters = (
         parse_ranges(ranges) if ranges else estimated_parameters(scenario.build(), scenario)
     )
     parameters = [p for p in parameters if p.key not in fixed]  # --set wins over sampling
+    accuracies = []
+
+    def evaluate(points):
+        results = batched_runs(scenario, [{**fixed, **p} for p in points], step_s, batch)
+        accuracies.extend(r.accuracy for r in results)
+        return [r.metrics for r in results]
+
+    return study(parameters, n, seed, evaluate), accuracies
+
+
+def batched_runs(scenario, points: list[dict], step_s=None, batch: int = 8) -> list:
+    """The runs of ``points`` in compiled batches of ``batch``, each recorded at no more than
+    :data:`STUDY_ROWS` rows (memory flat in the number of points)."""
+    from .run import run_batch
+
     h = step_s or scenario.macro_step_s
     every = max(1, math.ceil(scenario.duration_s / h / STUDY_ROWS))  # a multiple of the step
     interval = max(every * h, scenario.record_interval_s or 0.0)
     light = dataclasses.replace(scenario, record_interval_s=interval)
-    accuracies = []
+    results = []
+    for start in range(0, len(points), batch):
+        results += run_batch(light, points[start : start + batch], step_s)
+    return results
 
-    def evaluate(points):
-        metrics = []
-        for start in range(0, len(points), batch):
-            chunk = [{**fixed, **point} for point in points[start : start + batch]]
-            for result in run_batch(light, chunk, step_s):
-                metrics.append(result.metrics)
-                accuracies.append(result.accuracy)
-        return metrics
 
-    return study(parameters, n, seed, evaluate), accuracies
+CARRY_SHARE = 0.10  # an estimate that moves a budget term by more than this is listed
+TERM_FLOOR = 1e-3  # terms below this share of the energy drawn on are not judged
+
+
+def budget_swings(scenario, parameters, nominal, step_s=None, fixed=None) -> pd.DataFrame:
+    """One at a time, each parameter at the two ends of its range (one batch of 2k runs):
+    how much each ledger term of the ``nominal`` run moves.  Rows (parameter, term) whose
+    relative swing max(|E_low - E|, |E_high - E|) / |E| exceeds :data:`CARRY_SHARE`, for the
+    terms above :data:`TERM_FLOOR` of the energy drawn on, largest first."""
+    base = {**{p.key: _value(nominal.system, p.key) for p in parameters}, **(fixed or {})}
+    points = [{**base, p.key: end} for p in parameters for end in (p.low, p.high)]
+    ends = batched_runs(scenario, points, step_s)
+    terms = _terms(nominal.balance)
+    floor = TERM_FLOOR * max(nominal.balance.sources_J, float(terms.abs().max()))
+    rows = []
+    for j, par in enumerate(parameters):
+        low, high = (_terms(r.balance) for r in ends[2 * j : 2 * j + 2])
+        for term, energy in terms.items():
+            if abs(energy) <= floor:
+                continue
+            swing = max(abs(low[term] - energy), abs(high[term] - energy)) / abs(energy)
+            if swing > CARRY_SHARE:
+                rows.append((par.key, term, energy, low[term], high[term], swing))
+    columns = ["parameter", "term", "nominal_J", "at_low_J", "at_high_J", "relative_swing"]
+    table = pd.DataFrame(rows, columns=columns)
+    return table.sort_values("relative_swing", ascending=False, ignore_index=True)
+
+
+def _value(system, key: str) -> float:
+    """The value of parameter ``component.parameter`` in a built (unbatched) system."""
+    component, parameter = key.split(".", 1)
+    return float(system.components[component].params[parameter])
+
+
+def _terms(balance) -> pd.Series:
+    """A balance's ledger terms as energies [J] by ``component.kind_mechanism``."""
+    t = balance.terms[balance.terms.kind != "port"]  # bond flows, not the budget's own terms
+    return pd.Series(
+        t["energy_J"].to_numpy(), index=t["component"] + "." + t["kind"] + "_" + t["mechanism"]
+    )
 
 
 def summary(result: UncertaintyResult) -> dict:
@@ -227,6 +274,9 @@ def summary(result: UncertaintyResult) -> dict:
                 }
                 for name in result.outcomes.columns
             },
+            "carrying_over_10_percent_of_a_term": (
+                None if result.swings is None else result.swings.to_dict(orient="records")
+            ),
         }
     )
 
@@ -255,4 +305,14 @@ def text_table(result: UncertaintyResult, top: int = 3) -> str:
                 f"{s1:.2f}" if np.isfinite(s1) else f"n/a (needs > {2 * RBD_HARMONICS} points)"
             )
             lines.append(f"      {key}: rank corr. {inf['rank_correlation']:+.2f}, S1 {s1_text}")
+    if result.swings is not None:
+        lines.append(
+            f"  estimates that move a budget term by more than {CARRY_SHARE:.0%} across "
+            "their range:" + ("" if len(result.swings) else " none")
+        )
+        for row in result.swings.itertuples():
+            lines.append(
+                f"      {row.parameter}: {row.term} {row.relative_swing:.0%} "
+                f"({row.at_low_J:.3g} .. {row.at_high_J:.3g} J, nominal {row.nominal_J:.3g} J)"
+            )
     return "\n".join(lines)

@@ -155,3 +155,22 @@ def test_run_range_without_uncertainty_is_an_error(tmp_path):
     out = tmp_path / "x"
     assert run_cli(short_toml(tmp_path), "--out", out, "--range", "load.resistance_ohm=1:2") == 2
     assert not out.exists()
+
+
+def test_budget_swings_are_the_terms_of_runs_at_the_range_ends():
+    """Each listed swing is the ledger term of a single run at that end of the range, and only
+    terms that move by more than 10 % are listed."""
+    from cosim.uncertainty import CARRY_SHARE, _terms, budget_swings
+
+    sc = dataclasses.replace(scenarios.load(None), duration_s=0.5)
+    nominal = run(sc)
+    load = UncertainParameter("load.resistance_ohm", 20.0, 200.0, "Ohm", "test")
+    fixed_l = UncertainParameter("generator.inductance_H", 2.3e-3, 2.5e-3, "H", "test")
+    table = budget_swings(sc, [load, fixed_l], nominal)
+    assert set(table.parameter) == {"load.resistance_ohm"}  # +-4 % of L moves no term by 10 %
+    ends = [_terms(run(sc, {"load.resistance_ohm": r}).balance) for r in (20.0, 200.0)]
+    for row in table.itertuples():
+        assert row.at_low_J == pytest.approx(ends[0][row.term], rel=1e-9)
+        assert row.at_high_J == pytest.approx(ends[1][row.term], rel=1e-9)
+        assert row.relative_swing > CARRY_SHARE
+    assert "load.delivered_load" in set(table.term)

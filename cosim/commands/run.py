@@ -101,7 +101,7 @@ def _command(args, stack) -> int:
     if result.engine_note:
         print(f"note: {result.engine_note}", file=sys.stderr)
     check_accuracy([result], args)
-    study = uncertainty_study(scenario, args)
+    study = uncertainty_study(scenario, args, result)
     write_atomically(out, lambda folder: _write(result, study, folder))
     print(budget_table(result))
     if study:
@@ -139,18 +139,21 @@ def check_uncertainty_options(args):
     parse_ranges(args.range)
 
 
-def uncertainty_study(scenario, args):
-    """The ``--uncertainty`` study of the scenario, or None; every point's accuracy checked."""
+def uncertainty_study(scenario, args, nominal):
+    """The ``--uncertainty`` study of the scenario, or None, with the estimates' swings of the
+    ``nominal`` run's budget terms; every point's accuracy checked."""
     from types import SimpleNamespace
 
-    from ..uncertainty import scenario_study
+    from ..uncertainty import budget_swings, scenario_study
 
     if args.uncertainty is None:
         return None
+    fixed = parse_set(args.set)
     study, accuracies = scenario_study(
-        scenario, args.uncertainty, args.seed, args.range, args.step, parse_set(args.set)
+        scenario, args.uncertainty, args.seed, args.range, args.step, fixed
     )
     check_accuracy([SimpleNamespace(accuracy=a) for a in accuracies], args, "uncertainty point")
+    study.swings = budget_swings(scenario, study.parameters, nominal, args.step, fixed)
     return study
 
 

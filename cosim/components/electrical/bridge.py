@@ -326,9 +326,9 @@ def port_outputs(voltage, tangent, current, dc_current, dc_voltage, e_terminal, 
 def rectifier_point(element, t_lin, i_q, emf, source_ohm, dc_source_V, dc_resistance_ohm):
     """The bridge's operating point (as :func:`bridge_point`) for a rectifier with ``element``
     (its :func:`junction_limit` ``t_lin``) drawing ``i_q`` [A] from the storage, at the inputs
-    u = (e, R_s, v_dc, R_dc).  The kernels call this once and hand the point to :func:`rectifier_outputs`
-    or :func:`rectifier_advance` (a call per mode and array-passing wrappers cost more than
-    the closed-form point itself)."""
+    u = (e, R_s, v_dc, R_dc).  The kernels call this once and hand the point to
+    :func:`rectifier_outputs` or :func:`rectifier_advance` (a call per mode and array-passing
+    wrappers cost more than the closed-form point itself)."""
     return bridge_point_limited(
         element, t_lin, emf, source_ohm, dc_source_V - dc_resistance_ohm * i_q, dc_resistance_ohm
     )

@@ -234,7 +234,8 @@ class RimPendulum(KernelBlock):
 
     @classmethod
     def compiled(cls):
-        """The generated module of the class (:mod:`.codegen`): ``model``, ``outputs``, ``advance``, ..."""
+        """The generated module of the class (:mod:`.codegen`): ``model``, ``outputs``,
+        ``advance``, ..."""
         if cls not in RimPendulum._modules:
             RimPendulum._modules[cls] = codegen.kernel_module(cls)
         return RimPendulum._modules[cls]
@@ -265,7 +266,8 @@ class RimPendulum(KernelBlock):
         self.require_non_negative(*self.damping_parameters)
 
     def derived_parameters(self) -> dict:
-        """Values of symbols computed from the parameters (name -> value), fixed after initialisation."""
+        """Values of symbols computed from the parameters (name -> value), fixed after
+        initialisation."""
         return {}
 
     def kernel_parameters(self):

@@ -191,7 +191,8 @@ class StageCode:
             for f, v in ((sp.sin, sq), (sp.cos, cq))
         }
         const = set(self.fixed_inputs) | set(self.symbols)
-        # drive power = q'^T F(T = 0) + 1/2 q'^T M' q' (as :mod:`.derive` defines it), from the pieces
+        # drive power = q'^T F(T = 0) + 1/2 q'^T M' q' (as :mod:`.derive` defines it), from the
+        # pieces
         mass = derivation.expressions["mass_matrix"]
         free = derivation.expressions["forcing"].subs({s: 0 for s in self.torques})
         mass_dot = sum((mass.diff(qs) * qds for qs, qds in zip(self.q, self.qd)), sp.zeros(n, n))
@@ -240,7 +241,8 @@ class StageCode:
         self.cses, self.exprs = sp.cse(polys, symbols=sp.numbered_symbols("e"), list=False)
 
     def constant_lines(self, indent, names):
-        """Lines defining the coefficients K*, with ``names`` mapping the constant symbols to source."""
+        """Lines defining the coefficients K*, with ``names`` mapping the constant symbols to
+        source."""
         sp, printer = self.sp, _printer()
         rename = {s: sp.Symbol(names[s.name]) for s in (*self.fixed_inputs, *self.symbols)}
         exprs = [e.xreplace(rename) for e, _ in self.constants]
@@ -293,9 +295,8 @@ class StageCode:
                 if b
             )
             lines.append(f"{indent}{tag}f{i} = {tag}F{i}{terms}")
-        lines.append(
-            f"{indent}{tag}drive = {' + '.join(f'{qd[i]} * {tag}F{i}' for i in range(n))} + {tag}mdot"
-        )
+        products = " + ".join(f"{qd[i]} * {tag}F{i}" for i in range(n))
+        lines.append(f"{indent}{tag}drive = {products} + {tag}mdot")
         return lines
 
 
@@ -350,7 +351,8 @@ def module_source(cls) -> str:
     rhs = [
         "@njit(cache=True)",
         f"def rhs(p, u, k, {', '.join(ys)}, s):",
-        '    """d/dt of (*q, *qd, E_drive, E_loss, E_port) at s into the step; k = (gear, theta0, theta_d0,',
+        '    """d/dt of (*q, *qd, E_drive, E_loss, E_port) at s into the step; '
+        "k = (gear, theta0, theta_d0,",
         '    theta_dd, ax, ay, tau0, d, shaft speed at the start)."""',
         "    gear = k[0]",
         "    theta = k[1] + k[2] * s + 0.5 * k[3] * s * s",
@@ -360,12 +362,14 @@ def module_source(cls) -> str:
         *[f"    w{j} = {w[j]}" for j in range(nj)],
         *[f"    t{j} = -p[{damping[j]}] * w{j}" for j in range(nj)],
         "    t0 = t0 - gear * tau",
-        f"    {', '.join(rows)}, {', '.join(force)}, drive, _ = model({', '.join(ys)}, theta, theta_d, k[3], k[4], k[5], "
+        f"    {', '.join(rows)}, {', '.join(force)}, drive, _ = "
+        f"model({', '.join(ys)}, theta, theta_d, k[3], k[4], k[5], "
         f"{symbols}, {', '.join(f't{j}' for j in range(nj))})",
         *det,
         *[f"    a{i} = {e}" for i, e in enumerate(solve(rows, force))],
         "    loss = " + " + ".join(f"p[{damping[j]}] * w{j} * w{j}" for j in range(nj)),
-        f"    return ({', '.join(qd)}, {', '.join(f'a{i}' for i in range(n))}, drive, loss, -tau * shaft_speed)",
+        f"    return ({', '.join(qd)}, {', '.join(f'a{i}' for i in range(n))}, "
+        "drive, loss, -tau * shaft_speed)",
     ]
 
     # trace(M^-1 C), C = B diag(c) B^T + n^2 d e0 e0^T, at the start of the step
@@ -388,7 +392,8 @@ def module_source(cls) -> str:
 
     def stage(tag, yq, yqd, sin_theta, cos_theta, theta_d, indent="        ", first=False):
         """Lines of one RK4 stage at the states yq, yqd: its derivatives ``tag_0 .. tag_{ny + 2}``
-        (the sines and cosines of the coordinates turned from those at the start, unless ``first``)."""
+        (the sines and cosines of the coordinates turned from those at the start, unless
+        ``first``)."""
         return [
             indent + line[8:] for line in _stage(tag, yq, yqd, sin_theta, cos_theta, theta_d, first)
         ]
@@ -447,8 +452,10 @@ def module_source(cls) -> str:
 
     def theta_at(time, suffix):
         return [
-            f"        theta{suffix} = theta0 + theta_d0 * {time} + 0.5 * s_theta_dd * {time} * {time}",
-            f"        sin{suffix}, cos{suffix} = turn(sin_0, cos_0, theta{suffix}, theta{suffix} - theta0)",
+            f"        theta{suffix} = "
+            f"theta0 + theta_d0 * {time} + 0.5 * s_theta_dd * {time} * {time}",
+            f"        sin{suffix}, cos{suffix} = "
+            f"turn(sin_0, cos_0, theta{suffix}, theta{suffix} - theta0)",
             f"        theta_d{suffix} = theta_d0 + s_theta_dd * {time}",
         ]
 
@@ -482,7 +489,8 @@ def module_source(cls) -> str:
         *[f"    {v} = k1_{v}" for v in rows],
         *(["    det = m00 * m11 - m01 * m10"] if n == 2 else []),
         f"    if {trace} * h / n_sub > {STIFF_RATE_STEP!r}:",
-        f"        k = (gear, {', '.join(f'u[{i}]' for i in kin)}, u[{tau_i}], u[{d_i}], gear * x[{n}])",
+        f"        k = (gear, {', '.join(f'u[{i}]' for i in kin)}, "
+        f"u[{tau_i}], u[{d_i}], gear * x[{n}])",
         "        advance_stiff(p, u, k, x, h, n_sub)",
         "        return",
         "    sin_s, cos_s, theta_d_s = sin_0, cos_0, theta_d0",
@@ -536,12 +544,15 @@ def module_source(cls) -> str:
         f"    r = rhs(p, u, k, {', '.join(f'y[{i}]' for i in range(ny))}, s)",
         *[f"    out[{i}] = r[{i}]" for i in range(ny + 3)],
     ]
-    header = f'''"""Generated by cosim.components.pendulum.codegen for {cls.__module__}.{cls.__qualname__}: do not edit.
+    design = f"{cls.__module__}.{cls.__qualname__}"
+    speed_names = [c + "_rate" for c in cls.coordinates]
+    states = [*cls.coordinates, *speed_names, "E_drive", "E_loss", "E_port"]
+    header = f'''"""Generated by cosim.components.pendulum.codegen for {design}: do not edit.
 
 Equations: {cls.__module__} (sympy.physics.mechanics, cosim.components.pendulum.derive).
 p: {", ".join(lay["p"])}
 u: {", ".join(lay["u"])}
-x: {", ".join([*cls.coordinates, *(c + "_rate" for c in cls.coordinates), "E_drive", "E_loss", "E_port"])}
+x: {", ".join(states)}
 y: {", ".join(lay["y"])}
 """
 import math
@@ -593,7 +604,8 @@ def jacobian(p, u, k, y, s, f0, ft, yt, jac):
 @njit(cache=True)
 def radau_step(p, u, k, y, s, dt, jac, out, ft, yt, big, piv, z, dz, fz):
     \"\"\"One Radau IIA step from y (NE entries: NY states and the three ledger integrals) over
-    [s, s + dt] into out, Jacobian jac; False if the simplified Newton iteration does not converge.\"\"\"
+    [s, s + dt] into out, Jacobian jac; False if the simplified Newton iteration does not
+    converge.\"\"\"
     for a in range(3):  # I - dt (A x J)
         for c in range(3):
             factor = dt * A[a, c]
@@ -678,7 +690,9 @@ def advance_stiff(p, u, k, x, h, n_sub):
         ok = ok and radau_step(p, u, k, x, s, 0.5 * dt, jac, half, ft, yt, big, piv, z, dz, fz)
         if ok:
             jacobian(p, u, k, half, s + 0.5 * dt, f0, ft, yt, jac)
-            ok = radau_step(p, u, k, half, s + 0.5 * dt, 0.5 * dt, jac, two, ft, yt, big, piv, z, dz, fz)
+            ok = radau_step(
+                p, u, k, half, s + 0.5 * dt, 0.5 * dt, jac, two, ft, yt, big, piv, z, dz, fz
+            )
         err = math.inf
         if ok:
             err = 0.0

@@ -70,8 +70,9 @@ def lu_solve(a, piv, b):
         b[i] = acc / a[i, i]
 
 
-# Taylor coefficients of sin(d) - d (d^3 .. d^13) and cos(d) - 1 (d^2 .. d^14): for |d| <= TURN_MAX the
-# first omitted terms are below 1e-20 relative, far below the rounding of the sums
+# Taylor coefficients of sin(d) - d (d^3 .. d^13) and cos(d) - 1 (d^2 .. d^14): for
+# |d| <= TURN_MAX the first omitted terms are below 1e-20 relative, far below the rounding of
+# the sums
 S3, S5, S7, S9, S11, S13 = (
     -1.0 / 6.0,
     1.0 / 120.0,

@@ -79,7 +79,8 @@ BOOLEAN_PARAMETERS = ("feedforward", "anti_windup")
 
 @dataclasses.dataclass(frozen=True)
 class Kinematics:
-    """The precomputed response: rows [x, c0, c1, c2, c3, v_ref, dv_ref, F, dF] per grid interval."""
+    """The precomputed response: rows [x, c0, c1, c2, c3, v_ref, dv_ref, F, dF] per grid
+    interval."""
 
     step_s: float
     end_s: float

@@ -46,8 +46,10 @@ class SpeedLoop:
         return (
             f"PI speed loop: Kp = {self.controller.num[0][0][0]:.4g} N m s/rad, "
             f"Ki = {self.controller.num[0][0][1]:.4g} N m/rad\n"
-            f"crossover {self.crossover_rad_s:.3g} rad/s, phase margin {self.phase_margin_deg:.1f} deg, "
-            f"gain margin {self.gain_margin:.3g}, closed-loop bandwidth {self.bandwidth_rad_s:.3g} rad/s"
+            f"crossover {self.crossover_rad_s:.3g} rad/s, "
+            f"phase margin {self.phase_margin_deg:.1f} deg, "
+            f"gain margin {self.gain_margin:.3g}, "
+            f"closed-loop bandwidth {self.bandwidth_rad_s:.3g} rad/s"
         )
 
 
