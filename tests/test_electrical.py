@@ -174,7 +174,7 @@ def test_active_rectifier_runs_on_its_body_diodes_below_its_minimum_supply():
     )
 
 
-# -- storage ------------------------------------------------------------------------------------------
+# -- storage ---------------------------------------------------------------------------------------
 
 
 @pytest.mark.parametrize("g, h", [(0.0, 1e-3), (2e-3, 1e-3), (2e-3, 10.0), (1e-9, 0.5)])
@@ -232,7 +232,7 @@ def test_supercapacitor_temperature_laws():
     assert float(hot.leakage_conductance() / room.leakage_conductance()) == pytest.approx(10.0)
 
 
-# -- thin-film cell ----------------------------------------------------------------------------------
+# -- thin-film cell --------------------------------------------------------------------------------
 
 
 def test_cell_ocv_and_its_energy_integral():
@@ -353,7 +353,12 @@ def test_frame_charge_is_exact_whatever_the_step(h):
     0.1 s, sleep 1 uA otherwise: the charge over ~2 s is a closed form at any step."""
     duration = round(2.0 / h) * h
     node, charge = node_run(
-        h, duration, frame_phase_s=0.2, measurement_phase_s=0.1, measurement_interval_driving_s=10.0
+        h,
+        duration,
+        frame_phase_s=0.2,
+        measurement_phase_s=0.1,
+        measurement_interval_driving_s=10.0,
+        initially_driving=1.0,
     )
     busy = 3 * 9.1e-3 + 3e-3
     expected = 3 * 9.1e-3 * 9e-3 + 5e-6 + 1e-6 * (duration - busy)
@@ -368,7 +373,7 @@ def test_frame_charge_is_exact_whatever_the_step(h):
 
 
 def test_frames_due_every_minute_above_25_kmh_and_none_parked():
-    node, _ = node_run(0.05, 130.0, frame_phase_s=5.0)
+    node, _ = node_run(0.05, 130.0, frame_phase_s=5.0, initially_driving=1.0)
     o = node.get_outputs()
     assert (float(o["frames_due"]), float(o["frames_sent"]), float(o["measurements"])) == (3, 3, 33)
     node, _ = node_run(0.05, 130.0, speed=0.0, frame_phase_s=5.0)
@@ -382,17 +387,19 @@ def test_frames_due_every_minute_above_25_kmh_and_none_parked():
     assert float(node.get_outputs()["frames_due"]) == 0  # below 25 km/h
 
 
-def test_brownout_draws_nothing_and_counts_the_frames_missed():
-    node, charge = node_run(1e-3, 10.0, v=1.8, alert_mode=1.0)
+def test_brownout_draws_the_supervisor_current_and_counts_the_frames_missed():
+    node, charge = node_run(1e-3, 10.0, v=1.8, alert_mode=1.0, initially_driving=1.0)
     o = node.get_outputs()
-    assert charge == 0 and float(o["brownout_time_s"]) == pytest.approx(10.0)
+    assert charge == pytest.approx(1e-6 * 10.0, rel=1e-12)  # I_bo = 1 uA at 1.8 V >= 0.9 V
+    assert float(o["E_delivered_brownout_J"]) == pytest.approx(1.8 * 1e-6 * 10.0, rel=1e-12)
+    assert float(o["brownout_time_s"]) == pytest.approx(10.0)
     assert float(o["frames_due"]) == 3 and float(o["frames_sent"]) == 0
     assert node.metrics(_series(o))["time_to_first_frame_s"] is None
 
 
 def test_a_supply_too_weak_for_the_rf_burst_aborts_the_frame():
     """2.5 V behind 75 ohm: 2.5 - 75*9 mA = 1.83 V < 1.9 V during a burst; sleep is fine."""
-    node, charge = node_run(1e-3, 10.0, v=2.5, r=75.0, alert_mode=1.0)
+    node, charge = node_run(1e-3, 10.0, v=2.5, r=75.0, alert_mode=1.0, initially_driving=1.0)
     o = node.get_outputs()
     assert (
         float(o["frames_due"]) == 3
@@ -408,7 +415,7 @@ def _series(outputs):
     return pd.DataFrame([{k: float(v) for k, v in outputs.items()}])
 
 
-# -- swapping by scenario ------------------------------------------------------------------------------
+# -- swapping by scenario --------------------------------------------------------------------------
 
 
 def short(path, duration=0.5):

@@ -39,6 +39,14 @@ NODE = {
     "alert_interval_s": 0.7,
     "measurement_interval_driving_s": 0.33,
     "measurement_interval_parked_s": 1.1,
+    "initially_driving": 1.0,
+}
+# in the chains the node starts parked and switches mode on the charger's speed schedule
+CHAIN_NODE = {
+    **NODE,
+    "initially_driving": 0.0,
+    "motion_detection_delay_s": 0.4,
+    "stop_detection_delay_s": 0.3,
 }
 
 
@@ -74,7 +82,8 @@ def _charger_advance(p, x, u, t, h):
 
 
 class Charger(KernelBlock):
-    """i_dc = max(0, (A |sin(2 pi f t)| - v_th)/(R + R_th)), with speed and load-switch schedules."""
+    """i_dc = max(0, (A |sin(2 pi f t)| - v_th)/(R + R_th)), with speed and load-switch
+    schedules."""
 
     variables = (
         param("amplitude_V", 4.0, "V", "A"),
@@ -93,7 +102,7 @@ class Charger(KernelBlock):
         return [self.time, 0.0]
 
 
-def chain(storage, batch_shape=(), node=NODE, charger=None):
+def chain(storage, batch_shape=(), node=CHAIN_NODE, charger=None):
     cls, params = STORAGES[storage]
     comps = {
         "charger": Charger("charger", charger or {}, batch_shape),
@@ -116,7 +125,7 @@ def recorded(system):
     return [f"{c}.{v}" for c in ("storage", "node") for v in system.components[c].names("output")]
 
 
-# -- layout ------------------------------------------------------------------------------------------
+# -- layout ----------------------------------------------------------------------------------------
 
 
 @pytest.mark.parametrize("cls", [Capacitor, Supercapacitor, ThinFilmCell, TPMSNode])
@@ -137,7 +146,7 @@ def test_storage_port_outputs_come_first_in_every_storage():
         assert cls.state_names[:7] == capacitor.STORAGE_STATE
 
 
-# -- the Python helpers are the kernels' equations ---------------------------------------------------
+# -- the Python helpers are the kernels' equations -------------------------------------------------
 
 
 @pytest.mark.parametrize("temperature", [-60.0, -40.0, 0.0, 25.0, 60.0, 85.0, 125.0])
@@ -226,7 +235,7 @@ def test_linear_step_series_and_closed_form_agree_at_the_switch():
     )
 
 
-# -- batches, snapshots ------------------------------------------------------------------------------
+# -- batches, snapshots ----------------------------------------------------------------------------
 
 
 @pytest.mark.parametrize("storage", STORAGES)
@@ -293,7 +302,7 @@ def test_node_decides_on_the_supply_it_saw_at_the_last_step_end():
     step(node, {**supply, "supply_source_voltage_V": 1.5}, 1e-3)  # decided on 2.5 V: powered
     assert node.get_outputs()["brownout_time_s"] == 0 and node.get_outputs()["supply_current_A"] > 0
     o = step(node, {**supply, "supply_source_voltage_V": 1.5}, 1e-3)  # now on 1.5 V: browned out
-    assert o["brownout_time_s"] == pytest.approx(1e-3) and o["supply_current_A"] == 0
+    assert o["brownout_time_s"] == pytest.approx(1e-3) and o["supply_current_A"] == 1e-6  # I_bo
     assert node.state_value("v_prev") == 1.5 and math.isnan(block(TPMSNode).state_value("v_prev"))
 
 
@@ -341,7 +350,7 @@ def test_load_switch_open_skips_the_schedule_and_counts_the_frames_due():
     assert o["brownout_time_s"] == pytest.approx(3.0)
 
 
-# -- the compiled engine -----------------------------------------------------------------------------
+# -- the compiled engine ---------------------------------------------------------------------------
 
 
 @pytest.mark.parametrize("storage", STORAGES)

@@ -59,9 +59,15 @@ STORAGES = {
     "supercap": (Supercapacitor, {"initial_voltage_V": 2.5}),
     "cell": (ThinFilmCell, {}),
 }
-# speed amplitudes [rad/s]: emf peaks of 2 V (empty capacitor; PMIC), 4.4 V (2.5 V supercap), 5.8 V (cell)
+# speed amplitudes [rad/s]: emf peaks of 2 V (empty capacitor; PMIC), 4.4 V (2.5 V supercap),
+# 5.8 V (cell)
 AMPLITUDE = {"capacitor": 72.0, "supercap": 160.0, "cell": 210.0}
-NODE = {"alert_mode": 1.0, "frame_phase_s": 0.5, "measurement_phase_s": 0.2}
+NODE = {
+    "alert_mode": 1.0,
+    "frame_phase_s": 0.5,
+    "measurement_phase_s": 0.2,
+    "initially_driving": 1.0,
+}
 
 
 def floats(block):
@@ -224,17 +230,18 @@ if __name__ == "__main__":
         h, r = resistive_case(ohm)
         print(f"| {name} | {h:.5e} | {r:.5e} | {(h - r) / r:+.2e} |")
     print(
-        "\n| rectifier | storage | harvested [J] | reference [J] | error | to storage [J] | reference [J] | error |"
+        "\n| rectifier | storage | harvested [J] | reference [J] | error "
+        "| to storage [J] | reference [J] | error |"
     )
     print("|---|---|---|---|---|---|---|---|")
     for rect in RECTIFIERS:
         for store in STORAGES:
             co, ref = electrical_case(rect, store)
-            print(
-                f"| {rect} | {store} | {co['harvested_J']:.5e} | {ref['harvested_J']:.5e} | "
-                f"{(co['harvested_J'] - ref['harvested_J']) / ref['harvested_J']:+.2e} | {co['to_storage_J']:.5e} | "
-                f"{ref['to_storage_J']:.5e} | {(co['to_storage_J'] - ref['to_storage_J']) / ref['to_storage_J']:+.2e} |"
-            )
+            cells = [rect, store]
+            for key in ("harvested_J", "to_storage_J"):
+                error = (co[key] - ref[key]) / ref[key]
+                cells += [f"{co[key]:.5e}", f"{ref[key]:.5e}", f"{error:+.2e}"]
+            print("| " + " | ".join(cells) + " |")
 
 
 # -- exact short and open circuits ----------------------------------------------------------------
@@ -242,7 +249,8 @@ if __name__ == "__main__":
 
 @pytest.mark.parametrize("step_s", [STEP_S, 0.02])
 def test_exact_short_circuit_is_stable_and_takes_the_copper_loss(step_s):
-    """R = 0: no energy reaches the load, the armature dissipates what the shaft gives (at any step)."""
+    """R = 0: no energy reaches the load, the armature dissipates what the shaft gives (at any
+    step)."""
     sc = scenario.load("thesis_transient")
     sc.duration_s = RESISTIVE_S
     shorted = run(
@@ -279,7 +287,8 @@ def test_exact_open_circuit_carries_no_current_and_shows_the_emf(step_s):
     assert (
         opened.metrics["harvested_electrical_J"] == 0.0 and s["generator.emf_V"].abs().max() > 0.05
     )
-    # stable at any step; accurate at the default one (20 ms: the held friction torque's 2 % bond error)
+    # stable at any step; accurate at the default one (20 ms: the held friction torque's 2 % bond
+    # error)
     assert abs(opened.balance.relative_residual) < (5e-3 if step_s == STEP_S else 5e-2)
     if step_s == STEP_S:  # the limit of a huge resistor
         huge = run(sc, overrides={"load.resistance_ohm": 1e9}, step_s=step_s)
