@@ -582,9 +582,10 @@ def _annotated_block_class(path: Path, fmi_version: int) -> type[Block] | None:
     if not borrows_from(module_name):
         return None
     try:
-        return getattr(importlib.import_module(module_name), class_name)
+        block_class: type[Block] = getattr(importlib.import_module(module_name), class_name)
     except (ImportError, AttributeError):
         return None
+    return block_class
 
 
 def load_fmu(path: str | os.PathLike[str], name: str | None = None) -> FMUBlock:

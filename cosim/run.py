@@ -4,9 +4,12 @@ the metrics."""
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, TypeAlias
 
 import numpy as np
+import numpy.typing as npt
 import pandas as pd
 
 from . import ledger, metrics, regime
@@ -16,8 +19,20 @@ from .errors import ConfigError
 from .master import Master
 from .recording import Recording, steps_per_row
 from .scenario import Scenario
+from .system import System
+
+if TYPE_CHECKING:
+    from .accuracy import Accuracy
+    from .block import Component
 
 ENGINES = ("auto", "compiled", "python")
+
+Progress: TypeAlias = Callable[[int, int], object]
+"""``progress(steps_done, n_steps)``, told how far a run is."""
+Overrides: TypeAlias = Mapping[str, npt.ArrayLike]
+"""Parameter overrides ``{'comp.param': value}`` (an array of the batch shape in a batch)."""
+ParameterRow: TypeAlias = tuple[str, str, float | str, str, str]
+"""(component, parameter, value, unit, description and where the value came from)."""
 
 
 @dataclass
@@ -27,34 +42,36 @@ class RunResult:
     macro_step_s: float
     series: pd.DataFrame
     balance: ledger.Balance
-    metrics: dict
+    metrics: dict[str, Any]
     steps: int
     wall_time_s: float  # of the whole run (a batch: of all its variants)
     ledger: pd.DataFrame  # the balance along the chain (cosim.budget.table)
-    parameters: list  # (component, parameter, value, unit, description / source)
-    system: object = None  # the simulated System, in its final state
+    parameters: list[ParameterRow]
+    system: System | None = None  # the simulated System, in its final state
     variant: int | None = None  # the result's index in a batch (run_batch), else None
     engine: str = "python"  # "compiled" (cosim.engine) or "python" (cosim.master)
     engine_note: str = ""  # why a run asked for "auto" fell back to the Python master
     recording: Recording | None = None  # envelopes and full-rate statistics of the series
-    step_checks: list = dataclasses.field(
+    step_checks: list[dict[str, Any]] = dataclasses.field(
         default_factory=list
     )  # the blocks' step adequacy (cosim.accuracy)
 
     @property
-    def accuracy(self):
+    def accuracy(self) -> Accuracy:
         """The run's own accuracy check (:mod:`cosim.accuracy`)."""
         from .accuracy import assess
 
         return assess(self.balance, self.macro_step_s, self.step_checks)
 
-    def final_states(self, names) -> dict:
+    def final_states(self, names: Iterable[str]) -> dict[str, Any]:
         """Snapshots of the named components at the end of the run."""
         if self.variant is not None:
             raise ConfigError("a variant of a batch run has no states of its own to continue from")
+        if self.system is None:
+            raise ConfigError("this result carries no system to continue from")
         return {n: self.system.components[n].get_state() for n in names}
 
-    def summary(self) -> dict:
+    def summary(self) -> dict[str, Any]:
         terms = self.balance.terms
         return {
             "scenario": self.scenario.name,
@@ -85,20 +102,20 @@ class RunResult:
         }
 
 
-def _json_value(value):
+def _json_value(value: float | str) -> float | str:
     """A parameter value as JSON can hold it: a non-finite number as its text ("inf")."""
     return value if isinstance(value, str) or np.isfinite(value) else str(value)
 
 
 def run(
     scenario: Scenario,
-    overrides=None,
-    step_s=None,
-    algorithm=None,
-    record=None,
+    overrides: Overrides | None = None,
+    step_s: float | None = None,
+    algorithm: str | None = None,
+    record: Iterable[str] | None = None,
     t0: float = 0.0,
-    states=None,
-    progress=None,
+    states: Mapping[str, Any] | None = None,
+    progress: Progress | None = None,
     engine: str | None = None,
     override_origin: str = "run() overrides",
 ) -> RunResult:
@@ -124,7 +141,13 @@ def run(
     )[0]
 
 
-def make_master(system, step_s: float, algorithm: str, coupling: dict, engine: str = "auto"):
+def make_master(
+    system: System,
+    step_s: float,
+    algorithm: str,
+    coupling: Mapping[str, Any],
+    engine: str = "auto",
+) -> tuple[Master, str]:
     """The master for ``system`` and a note (empty, or why ``auto`` fell back to Python)."""
     from .engine import compiled_master, unsupported_components
 
@@ -144,10 +167,10 @@ def make_master(system, step_s: float, algorithm: str, coupling: dict, engine: s
 
 def run_batch(
     scenario: Scenario,
-    variants: list[dict],
-    step_s=None,
-    algorithm=None,
-    record=None,
+    variants: Sequence[Mapping[str, float]],
+    step_s: float | None = None,
+    algorithm: str | None = None,
+    record: Iterable[str] | None = None,
     engine: str | None = None,
 ) -> list[RunResult]:
     """Simulate the variants ``[{'comp.param': value, ...}, ...]`` (all with the same
@@ -174,16 +197,16 @@ def run_batch(
 
 
 def _simulate(
-    scenario,
-    system,
-    step_s,
-    algorithm,
-    record,
-    t0=0.0,
-    states=None,
-    progress=None,
-    engine=None,
-    overrides=(None, ""),
+    scenario: Scenario,
+    system: System,
+    step_s: float | None,
+    algorithm: str | None,
+    record: Iterable[str] | None,
+    t0: float = 0.0,
+    states: Mapping[str, Any] | None = None,
+    progress: Progress | None = None,
+    engine: str | None = None,
+    overrides: tuple[Overrides | None, str] = (None, ""),
 ) -> list[RunResult]:
     """Run the system; one RunResult per variant (one for an unbatched system)."""
     h = step_s or scenario.macro_step_s
@@ -195,7 +218,7 @@ def _simulate(
         dict.fromkeys(metrics.default_record(system) + scenario.record + list(record or []))
     )
     every = steps_per_row(round(scenario.duration_s / h), h, scenario.record_interval_s)
-    start = []
+    start: list[dict[tuple[str, str], float]] = []
     master.run(
         scenario.duration_s,
         record=record,
@@ -214,7 +237,14 @@ def _simulate(
 
 
 def _result(
-    scenario, master, recording, start, end, variant, note="", overrides=(None, "")
+    scenario: Scenario,
+    master: Master,
+    recording: Recording,
+    start: dict[tuple[str, str], float],
+    end: dict[tuple[str, str], float],
+    variant: int | None,
+    note: str = "",
+    overrides: tuple[Overrides | None, str] = (None, ""),
 ) -> RunResult:
     """The ledger, balance and metrics of one (variant of a) finished run."""
     system, series = master.system, recording.series
@@ -250,29 +280,37 @@ def _result(
     )
 
 
-def step_checks(system, statistics, step_s: float) -> list[dict]:
+def step_checks(system: System, statistics: pd.DataFrame, step_s: float) -> list[dict[str, Any]]:
     """The blocks' own step-adequacy figures (``step_check``) from the run's statistics."""
     checks = []
     for name, comp in system.components.items():
         if hasattr(comp, "step_check"):
             prefix = f"{name}."
             own = statistics[[i.startswith(prefix) for i in statistics.index]]
-            check = comp.step_check(own.rename(index=lambda i, p=prefix: i.removeprefix(p)), step_s)
+            own = own.set_axis([i.removeprefix(prefix) for i in own.index], axis=0)
+            check = comp.step_check(own, step_s)
             if check:
                 checks.append(check)
     return checks
 
 
 def parameter_rows(
-    scenario: Scenario, system, variant: int | None = None, overrides=None, origin="override"
-) -> list[tuple]:
+    scenario: Scenario,
+    system: System,
+    variant: int | None = None,
+    overrides: Overrides | None = None,
+    origin: str = "override",
+) -> list[ParameterRow]:
     """Every parameter's value with its unit and description (of the ``variant``-th
     variant of a batched system) and where the value came from (:func:`value_origin`)."""
-    rows, overridden = [], set(overrides or {})
+    rows: list[ParameterRow] = []
+    overridden = set(overrides or {})
     for name, comp in system.components.items():
         spec = scenario.components.get(name, {})
 
-        def described(par, text, comp=comp, name=name, spec=spec):
+        def described(
+            par: str, text: str, comp: Component = comp, name: str = name, spec: dict = spec
+        ) -> str:
             where = value_origin(comp, spec, par, f"{name}.{par}" in overridden, origin)
             return text + (f"; {where}" if where else "")
 
@@ -288,7 +326,7 @@ def parameter_rows(
     return rows
 
 
-def value_origin(comp, spec: dict, par: str, overridden: bool, origin: str) -> str:
+def value_origin(comp: Component, spec: dict, par: str, overridden: bool, origin: str) -> str:
     """Where parameter ``par`` of ``comp`` got its value, the last word winning: an override
     (from ``origin``: the command line, a batch variant), the scenario file (``spec``), a
     named parameter set (with its source), else the block's default with its declared
