@@ -15,6 +15,11 @@ from ``--set`` on the command line) win over both.
 An optional ``[analysis]`` table (``start_s``, ``end_s`` [s]) sets the window
 over which steady-state metrics are computed (:mod:`cosim.regime`).
 
+``[scenario] temperature_C`` [degC] is the parts' temperature: it sets the
+``temperature_C`` parameter of every block that has one (a component's own value
+wins), and a block that declares ``rated_temperature_C = (low, high, source)``
+refuses a temperature outside its rated range, since its laws are not valid there.
+
 Reuse: a file may start from other files, named in its ``[scenario]`` table:
 
 * ``extends = "base.toml"``: the scenario it starts from (a path relative to this
@@ -73,6 +78,7 @@ SCENARIO_KEYS = {
     "record",
     "record_interval_s",
     "engine",
+    "temperature_C",
 }
 COUPLING_KEYS = {"iterate", "tolerance", "max_iterations", "divergence_limit", "limits"}
 COMPONENT_KEYS = {"type", "parameter_set", "parameters", "inputs"}
@@ -105,6 +111,7 @@ class Scenario:
     )
     engine: str = "auto"  # "auto" | "compiled" | "python" (cosim.run.make_master)
     require_connected: bool = True  # every input connected, optional or a constant (SSP: False)
+    temperature_C: float | None = None  # the parts' temperature [degC]; None: each block's own
 
     def build(
         self, overrides: dict[str, float] | None = None, batch_shape: tuple[int, ...] = ()
@@ -122,7 +129,9 @@ class Scenario:
                 )
             per_comp.setdefault(comp, {})[par] = value
         blocks = {
-            name: make_component(name, spec, per_comp.get(name, {}), self.base_dir, batch_shape)
+            name: make_component(
+                name, spec, per_comp.get(name, {}), self.base_dir, batch_shape, self.temperature_C
+            )
             for name, spec in self.components.items()
         }
         constants = {
@@ -230,7 +239,15 @@ def parse(text: str, source: str) -> Scenario:
         if "record_interval_s" in head
         else None,
         engine=str(head.get("engine", "auto")),
+        temperature_C=_number(head, "temperature_C", source) if "temperature_C" in head else None,
     )
+
+
+def _number(head: dict, key: str, source: str) -> float:
+    value = head[key]
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ConfigError(f"{source}: [scenario] {key} must be a finite number, got {value!r}")
+    return float(value)
 
 
 def _read_file(path: Path, ref: str) -> str:
@@ -428,9 +445,16 @@ def _positive(head, key, source):
 
 
 def make_component(
-    name: str, spec: dict, overrides: dict, base_dir: Path, batch_shape: tuple[int, ...] = ()
+    name: str,
+    spec: dict,
+    overrides: dict,
+    base_dir: Path,
+    batch_shape: tuple[int, ...] = (),
+    temperature_C: float | None = None,
 ):
-    """Instantiate one component from its scenario table."""
+    """Instantiate one component from its scenario table; the scenario's ``temperature_C``
+    [degC] sets the parameter of that name of every block that has one (unless its own table
+    or an override sets it), and a block's ``rated_temperature_C`` range is enforced."""
     kind = spec["type"]
     if kind.endswith(".fmu"):
         from .fmu import FMUBlock  # FMPy is only needed when an FMU is used
@@ -440,9 +464,12 @@ def make_component(
     else:
         block = resolve_class(kind, base_dir)(name, batch_shape=batch_shape)
     values = parameter_set_values(block, name, spec.get("parameter_set"))
+    if temperature_C is not None and "temperature_C" in block.names("parameter"):
+        values["temperature_C"] = temperature_C
     values.update(spec.get("parameters", {}))
     values.update(overrides)
     block.set_parameters(values)
+    check_rated_temperature(block, name)
     constants = spec.get("inputs", {})
     if not isinstance(constants, dict):
         raise ConfigError(f"[components.{name}] inputs must be a table of input = value")
@@ -463,6 +490,23 @@ def make_component(
     )
     block.constant_inputs = {var: float(v) for var, v in constants.items()}
     return block
+
+
+def check_rated_temperature(block, name: str) -> None:
+    """A block whose laws hold only over a rated range (``rated_temperature_C = (low, high,
+    source)`` [degC]) refuses a ``temperature_C`` outside it, naming both."""
+    rated = getattr(block, "rated_temperature_C", None)
+    if rated is None or "temperature_C" not in block.names("parameter"):
+        return
+    low, high, source = rated
+    value = np.asarray(block.params["temperature_C"], dtype=float)
+    outside = value[(value < low) | (value > high)]
+    if outside.size:
+        raise ConfigError(
+            f"{name}.temperature_C = {outside.flat[0]:g} degC is outside the rated range "
+            f"{low:g}..{high:g} degC of {type(block).__name__} ({source}); its temperature "
+            f"laws are not valid there"
+        )
 
 
 def parameter_set_values(block, name: str, set_name: str | None) -> dict:

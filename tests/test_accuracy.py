@@ -7,6 +7,7 @@ import json
 import math
 
 import pytest
+from conftest import DEFAULT_TOML
 
 from cosim import scenario
 from cosim.accuracy import FAIL_RELATIVE_RESIDUAL, MIN_STEPS_PER_PERIOD, WARN_RELATIVE_RESIDUAL
@@ -103,7 +104,7 @@ def test_the_default_run_is_accurate_and_its_check_is_the_closed_form(tmp_path, 
 
 
 def test_a_budget_with_an_inaccurate_phase_fails_unless_accepted(tmp_path, capsys):
-    text = open(DEFAULT).read().replace('algorithm = "gauss-seidel"', 'algorithm = "jacobi"')
+    text = DEFAULT_TOML.replace('algorithm = "gauss-seidel"', 'algorithm = "jacobi"')
     text = text.replace("macro_step_s = 1e-3", "macro_step_s = 1e-2")
     text = text.replace(
         "damping_Nms_per_rad = 0.0 }", "damping_Nms_per_rad = 0.0, max_substep_s = 0.01 }"

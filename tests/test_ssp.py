@@ -136,7 +136,7 @@ def test_text_parameters_and_the_electrical_chain_round_trip(tmp_path):
     follows the schemas and the archive runs like the scenario, metrics included."""
     source = Path(__file__).resolve().parents[1] / "scenarios" / "wltc_budget_pmic.toml"
     short = tmp_path / "short.toml"
-    short_toml(short, DURATION, source)
+    short_toml(short, DURATION, f'[scenario]\nextends = "{source.as_posix()}"\n')
     out = tmp_path / "wltc.ssp"
     assert main(["export-ssp", str(short), "--out", str(out)]) == 0
     ssd = zipfile.ZipFile(out).read("SystemStructure.ssd").decode()

@@ -303,8 +303,8 @@ def test_a_worker_killed_mid_sweep_loses_no_rows_and_duplicates_none(tmp_path):
         0.05,
         Path(SCENARIO),
         **{
-            "[components.wheel]": f'[components.killer]\ntype = "killer.py:Killer"\n'
-            f'parameters = {{ kill_at = 2.0, marker = "{marker}" }}\n\n[components.wheel]'
+            "[components.pendulum]": f'[components.killer]\ntype = "killer.py:Killer"\n'
+            f'parameters = {{ kill_at = 2.0, marker = "{marker}" }}\n\n[components.pendulum]'
         },
     )
     sc = scenarios.load(str(path))

@@ -7,7 +7,7 @@ Each diode (see :class:`.bridge.Diode`)::
 
 The bridge's equations, its operating point between the generator and the
 storage and its tangent are in :mod:`.bridge`.  Two diodes conduct in series,
-so the harvest needs |e| > V_dc + 2*V_f: at the tenths of a volt a pendulum
+so the harvest needs ``|e|`` > V_dc + 2*V_f: at the tenths of a volt a pendulum
 generator makes, the drops swallow most of it.
 
 Parameter sources: I_s, n, R_s are a least-squares fit (DS fit) of the BAT54
@@ -74,6 +74,9 @@ BAT54 = {
 
 class SchottkyBridge(BridgeRectifier):
     """Four Schottky diodes in a full bridge (see module docstring)."""
+
+    # a scenario refuses temperatures outside it (cosim.scenario.check_rated_temperature)
+    rated_temperature_C = (-65.0, 125.0, "BAT54 datasheet: operating temperature range")
 
     parameter_sets = {
         "BAT54": {

@@ -65,6 +65,9 @@ def _advance(p, x, u, t, h):
 class Supercapacitor(Capacitor):
     """0.22 F / 5.5 V EDLC with temperature-dependent C, ESR and leakage."""
 
+    # a scenario refuses temperatures outside it (cosim.scenario.check_rated_temperature)
+    rated_temperature_C = (-25.0, 70.0, "0.1-0.47 F 5.5 V EDLC datasheets' operating range")
+
     parameter_sets = {
         "prismatic": {
             "source": "0.22 F 5.5 V prismatic EDLC datasheet class (ESR 0.1 ohm)",
