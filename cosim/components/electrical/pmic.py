@@ -1,46 +1,104 @@
 """Harvesting power-management IC, BQ25570 class: boost charger with cold start and MPPT, SI.
 
-Input: the generator's AC voltage goes through a low-loss switch bridge (the
-front end, :class:`.bridge.Switch`) into the boost's input, which the
-converter regulates at V_reg; the operating point, its tangent for the
-generator and the input power P_in = V_reg*i_in come from :mod:`.bridge` with
-the DC side held at (V_reg, 0).  An open input (the boost stopped) is a
-resistance R_open across the terminals.  Modes, from the storage voltage v_s
-(``dc_source_voltage_V``) and the state at each step's start:
+Two blocks share the converter (modes, MPPT, efficiency, output to the storage):
+
+* :class:`BoostChargerPMIC` takes DC, as the chip does: its input ``VIN_DC`` is a
+  DC port that a rectifier connected in the scenario drives (a shipped bridge,
+  a user's block or an FMU).  This is the circuit that exists.
+* :class:`HarvestingPMIC` has the generator's AC terminals and an *ideal* bridge
+  inside (R_on = 1 ohm, zero threshold, no supply, working from 0 V and during
+  cold start).  No circuit reaches it: it is the upper bound of what a
+  BQ25570-class charger could harvest, kept for comparison (and for the
+  scenarios written against it).  Everything a real chain delivers lies below.
+
+Converter (both blocks)
+-----------------------
+Modes, from the storage voltage v_s (``dc_source_voltage_V``) and the state at
+each step's start:
 
 * storage full, v_s >= V_ov: input open;
 * cold start while the boost is not running (v_s < V_chgen): V_reg = V_cs and
   P_out = eta_cs*P_in if P_in >= P_cs, else 0 (the charge pump does not start);
 * running (set once v_s >= V_chgen, cleared below it): fractional open-circuit
   MPPT.  Every T_mppt, starting when the boost starts, the input is opened for
-  T_sample and V_oc is the largest |emf| seen in that window (the input
-  capacitor holds the peak); then V_reg = k*V_oc, and the input stays open
-  while V_reg < V_in,min.  P_out = eta(P_in, V_reg)*P_in::
+  T_sample and V_oc is the largest input open-circuit voltage seen in that
+  window (the input capacitor holds the peak); then V_reg = k*V_oc, and the
+  input stays open while V_reg < V_in,min.  P_out = eta(P_in, V_reg)*P_in::
 
-      eta(P, V) = interp(log10 P; EFFICIENCY_LOG10_W -> EFFICIENCY) - 0.15*clip((0.5 V - V)/0.3 V, 0, 1)
+      eta(P, V) = interp(log10 P; EFFICIENCY_LOG10_W -> EFFICIENCY)
+                  - 0.15*clip((0.5 V - V)/0.3 V, 0, 1)
 
-Output: P_out reaches the storage at V = v_s + R_dc*(i_ch - I_q), with
-i_ch = P_out/max(V, V_floor) (a charge current limit near an empty storage);
-the quiescent current I_q is drawn from the storage while the boost runs.
-Load switch (VBAT_OK-like): ``load_enable`` opens when the storage falls below
-V_uv and closes above V_uv + hysteresis.  Ledger: front-end loss v*i - P_in,
-conversion loss P_in - V*i_ch, quiescent V*I_q.
+Output: P_out reaches the storage at V = v_s + R_dc*(i_ch - I_q - i_aux), with
+i_ch = P_out/max(V, V_floor) (a charge current limit near an empty storage),
+solved in closed form (the positive root of V^2 - (v_s - R_dc*(I_q + i_aux))*V
+- R_dc*P_out = 0); the quiescent current I_q is drawn from the storage while
+the boost runs.  Load switch (VBAT_OK-like): ``load_enable`` opens when the
+storage falls below V_uv and closes above V_uv + hysteresis.
 
-Parameter sources: V_cs = 0.33 V and P_cs = 5 uW, eta_cs ~5 %, V_chgen = 1.73 V,
-V_in,min = 0.1 V, I_q = 0.49 uA (DS, BQ25570); 256 ms sampling every 16 s
-(DS, BQ25504); k = 0.5 for a coil generator, the efficiency points (50 % at
-10 uW, 75 % at 100 uW, 85 % at >= 1 mW, 15 points lower at 0.1-0.2 V), V_ov =
-5.0 V (5.5 V supercap; 4.2 V for a cell), V_uv = 2.2 V (EST, from DS plots and
-application notes); front end R_on = 1 ohm, R_off = R_open = 10 Mohm,
-V_floor = 0.1 V, hysteresis 0.1 V and 30 % at 1 uW (EST).
+DC input (BoostChargerPMIC)
+---------------------------
+The boost regulates VIN_DC (its input capacitor C_in, 4.7 uF in the DS test
+circuit) at V_reg by drawing current only while VIN_DC > V_reg (hysteretic
+control; C_in's ripple at the ms step is not resolved).  Towards the rectifier
+the input is therefore a Thevenin pair, taken from the state and v_s only (no
+algebraic loop with the rectifier)::
 
-Kernel layout: p = the fifteen parameters in declaration order; x = (running,
-period start [s], V_oc [V], largest |emf| of the window [V], load switch,
-E_terminal, E_dc, E_frontend, E_conversion, E_quiescent [J], time [s]) where
-running and load switch are 1/0, NaN before the first step (then decided from
-the storage voltage: a pre-charged storage starts running), and time is the
-step's start (the outputs need it for the MPPT window); u = (e, R_s, v_s, R_dc);
-y = the outputs in declaration order.  In OPEN mode the front end is not solved.
+    converting:  V_in = V_reg + R_in*i_in        (input_source_voltage_V = V_reg)  [V]
+    open:        V_in = R_open*i_in              (sampling, overvoltage, V_reg < V_in,min,
+                                                  or the input below V_reg)          [V]
+    P_in = V_in*i_in,  P_conv = max(P_in, 0) while converting, else 0              [W]
+
+The rectifier returns (i_in, V_in) at that pair (``input_current_A``,
+``input_voltage_V``).  The boost only sinks current: after a converting step
+with i_in <= 0 (the bridge blocks, its reverse leakage would discharge C_in)
+the input is open until its open-circuit voltage, read from V_in, reaches
+V_reg again; the MPPT's V_oc is the largest V_in of the sampling window, the
+rectifier's DC open-circuit voltage.  A device supplied from the storage (the
+active front end's comparators) draws i_aux through the ``vstor`` port
+(``vstor_load_current_A``, at ``vstor_voltage_V`` = the storage voltage at the
+end of the last step).  Ledger: E_loss_input = P_in - P_conv (the open input's
+resistance; a step's negative P_in before the boost pauses), conversion loss
+P_conv - V*i_ch, quiescent V*I_q.
+
+Ideal front end (HarvestingPMIC)
+--------------------------------
+The generator's AC voltage goes through four switches (:class:`.bridge.Switch`:
+R_on = 1 ohm, R_off = 10 Mohm, V_on = 0) into the input held at (V_reg, 0); the
+operating point, its tangent for the generator and P_in = V_reg*i_in come from
+:mod:`.bridge`.  An open input is R_open across the terminals; V_oc is the
+largest ``|emf|`` of the window.  Ledger: front-end loss v*i - P_in, conversion
+loss P_in - V*i_ch, quiescent V*I_q.
+
+Parameter sources (TI BQ25570 datasheet SLUSBH2, section 6.5 Electrical
+Characteristics, unless noted): V_cs = 0.33 V typ (0.40 V max), P_cs = 5 uW,
+V_chgen = 1.73 V typ (1.6-1.9 V), V_in,min = 0.1 V (VIN(DC), cold start
+completed), normal charging from P_in = 5 uW, I_q = 488 nA typ (full operating
+mode, VSTOR = 2.1 V); C_in = 4.7 uF (test conditions of the same table);
+256 ms sampling every 16 s and k = 0.5 with VOC_SAMP tied to ground (section
+7.3.1, and the BQ25504 datasheet SLUSAH0, 7.3.1): for a source behind a
+resistance (the coil's R_G) the maximum power point is at V_oc/2, so k = 0.5
+is also the closed form.  EST: eta_cs = 5 % (not in the datasheet); the
+efficiency points (50 % at 10 uW, 75 % at 100 uW, 85 % at >= 1 mW, 15 points
+lower at 0.1-0.2 V; read off the shape of SLUSBH2 Figures 1-7, charger
+efficiency vs input current and voltage; the 30 % at 1 uW lies below the
+5 uW minimum input and is an extrapolation); V_ov = 5.0 V (5.5 V supercap;
+4.2 V for a cell), V_uv = 2.2 V (set by resistors on the chip); R_in = 0 (the
+regulation's ripple not modelled), R_open = 10 Mohm (input leakage and sense
+divider); the ideal front end's R_on = 1 ohm and R_off = 10 Mohm; V_floor =
+0.1 V, hysteresis 0.1 V.
+
+Kernel layout: p = the fifteen parameters in declaration order (the DC block
+has ``regulation_resistance_ohm`` R_in where the ideal one has its front end's R_on);
+x = (running, period start [s], V_oc [V], largest open-circuit voltage of the
+window [V], load switch, E_terminal (DC: E_input), E_dc, E_frontend (DC:
+E_loss_input), E_conversion, E_quiescent [J], time [s]) where running and load
+switch are 1/0, NaN before the first step (then decided from the storage
+voltage: a pre-charged storage starts running), and time is the step's start
+(the outputs need it for the MPPT window); the DC block adds (input below V_reg
+1/0, E_vstor [J], storage voltage at the last step's end [V], NaN before the
+first step).  u = (e, R_s, v_s, R_dc) for the ideal block, (i_in, V_in, v_s,
+R_dc, i_aux) for the DC one; y = the outputs in declaration order.  In OPEN mode
+the ideal front end is not solved.
 """
 
 from __future__ import annotations
@@ -50,7 +108,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ...block import energy, out, param
+from ...block import energy, inp, out, param
 from ...kernel import Kernel, KernelBlock
 from .bridge import RECTIFIER_PORTS, SWITCH, bridge_point_limited, port_outputs
 
@@ -90,6 +148,10 @@ OPEN, COLD, REGULATED = 0, 1, 2
     E_QUIESCENT,
     TIME,
 ) = range(11)
+# the DC-input block: R_in in R_front's place, and three more state entries
+R_IN = R_FRONT
+INPUT_LOW, E_VSTOR, V_LAST = range(11, 14)
+I_IN, V_IN, V_S, R_DC, I_AUX = range(5)  # its inputs u
 
 
 @njit(cache=True)
@@ -160,14 +222,21 @@ def _point(p, x, u):
     else:
         eta = _efficiency(p_in, v_reg)
     i_q = p[I_Q] if _flags(p, x, v_s)[0] else 0.0
-    # the storage voltage V = v_s + R*(P_out/max(V, V_floor) - I_q) and the charge current
-    p_out, floor = eta * p_in, p[V_FLOOR]
-    b = v_s - r_dc * i_q
+    v_store, i_charge = _storage_point(p, v_s, r_dc, eta * p_in, i_q)
+    return v_reg, current, emf - r_s * current, tangent, p_in, v_store, i_charge, i_q
+
+
+@njit(cache=True)
+def _storage_point(p, v_s, r_dc, p_out, i_draw):
+    """(V [V], i_ch [A]): the storage voltage V = v_s + R_dc*(P_out/max(V, V_floor) - i_draw)
+    with ``i_draw`` [A] taken from the storage besides the charge, and the charge current."""
+    floor = p[V_FLOOR]
+    b = v_s - r_dc * i_draw
     v_store = 0.5 * (b + math.sqrt(b * b + 4 * r_dc * p_out))
     if not v_store >= floor:
-        v_store = v_s + r_dc * (p_out / floor - i_q)
+        v_store = v_s + r_dc * (p_out / floor - i_draw)
     i_charge = p_out / (v_store if not v_store < floor else floor)
-    return v_reg, current, emf - r_s * current, tangent, p_in, v_store, i_charge, i_q
+    return v_store, i_charge
 
 
 @njit(cache=True)
@@ -191,10 +260,17 @@ def _advance(p, x, u, t, h):
     x[E_FRONTEND] = x[E_FRONTEND] + (p_ac - p_in) * h
     x[E_CONVERSION] = x[E_CONVERSION] + (p_in - p_store) * h
     x[E_QUIESCENT] = x[E_QUIESCENT] + v_store * i_q * h
-    was_running, load_on = _flags(p, x, u[2])
-    # MPPT: the window's largest |emf|, V_oc when it closes, a new period every T_mppt
+    _update_controller(p, x, u[2], abs(u[0]), v_store, t, h)
+
+
+@njit(cache=True)
+def _update_controller(p, x, v_s, open_circuit_V, v_store, t, h):
+    """The MPPT window and the thresholds at the end of the step [t, t + h]: the window's
+    largest ``open_circuit_V`` [V], V_oc when it closes, a new period every T_mppt; running
+    and the load switch from the storage voltage ``v_store`` [V] at the step's end."""
+    was_running, load_on = _flags(p, x, v_s)
     if was_running and t - x[PERIOD_START] < p[T_SAMPLE]:
-        peak, e = x[V_OC_MAX], abs(u[0])
+        peak, e = x[V_OC_MAX], open_circuit_V
         x[V_OC_MAX] = math.nan if (peak != peak or e != e) else max(peak, e)
         if t + h - x[PERIOD_START] >= p[T_SAMPLE]:
             x[V_OC] = x[V_OC_MAX]
@@ -223,8 +299,67 @@ def efficiency(power_W, input_V):
     return np.vectorize(_efficiency, otypes=[float])(power_W, input_V)
 
 
-class HarvestingPMIC(KernelBlock):
-    """Boost charger with cold start, FOCV MPPT and storage thresholds (see module docstring)."""
+DS = "DS, BQ25570 SLUSBH2"
+CONVERTER_PARAMETERS = (
+    param("coldstart_voltage_V", 0.33, "V", f"cold-start input voltage V_cs ({DS} 6.5: typ)"),
+    param("coldstart_power_W", 5e-6, "W", f"cold-start minimum input power P_cs ({DS} 6.5)"),
+    param("coldstart_efficiency", 0.05, "1", "cold-start efficiency eta_cs (EST: not in the DS)"),
+    param(
+        "chgen_voltage_V",
+        1.73,
+        "V",
+        f"storage voltage that starts the main boost V_chgen ({DS} 6.5: typ)",
+    ),
+    param("min_input_voltage_V", 0.1, "V", f"lowest regulated input V_in,min ({DS} 6.5)"),
+    param("quiescent_current_A", 0.49e-6, "A", f"quiescent current I_q ({DS} 6.5: 488 nA typ)"),
+    param("mppt_ratio", 0.5, "1", f"open-circuit ratio k ({DS} 7.3.1, VOC_SAMP to GND: 50 %)"),
+    param("mppt_period_s", 16.0, "s", f"MPPT sampling period T_mppt ({DS} 7.3.1)"),
+    param("mppt_sample_s", 0.256, "s", f"open-circuit sampling window T_sample ({DS} 7.3.1)"),
+    param("overvoltage_V", 5.0, "V", "storage overvoltage V_ov (EST: 5.0 supercap, 4.2 cell)"),
+    param("undervoltage_V", 2.2, "V", "load switch opens below V_uv (EST)"),
+    param("undervoltage_hysteresis_V", 0.1, "V", "load switch closes above V_uv + this (EST)"),
+)
+CONVERTER_OUTPUTS = (
+    out("input_regulation_V", "V", "regulated input voltage V_reg (0: input open)"),
+    out("load_enable", "1", "load switch: 1 closed, 0 open (undervoltage)"),
+)
+CONVERTER_STATE = (
+    "running",
+    "period_start",
+    "v_oc",
+    "v_oc_max",
+    "load_on",
+    "E_terminal",
+    "E_dc",
+    "E_frontend",
+    "E_conversion",
+    "E_quiescent",
+    "time",
+)
+
+
+def _tail_parameters(resistance):
+    """The input resistance (the ideal front end's R_on or the DC input's R_in), R_open and
+    V_floor: the last three parameters of both blocks."""
+    return (
+        resistance,
+        param(
+            "open_resistance_ohm",
+            1e7,
+            "Ohm",
+            "input resistance when open (and the ideal switches' off-resistance) (EST)",
+        ),
+        param(
+            "floor_voltage_V",
+            0.1,
+            "V",
+            "charge current limit P_out/V_floor near an empty storage (EST)",
+        ),
+    )
+
+
+class _BoostConverter(KernelBlock):
+    """What both PMIC blocks share: parameter sets, checks, the initial state, the mode."""
 
     parameter_sets = {
         "supercap": {
@@ -236,62 +371,13 @@ class HarvestingPMIC(KernelBlock):
             "overvoltage_V": 4.2,
         },
     }
-    variables = (
-        param("coldstart_voltage_V", 0.33, "V", "cold-start input voltage V_cs (DS)"),
-        param("coldstart_power_W", 5e-6, "W", "cold-start minimum input power P_cs (DS)"),
-        param("coldstart_efficiency", 0.05, "1", "cold-start efficiency eta_cs (DS)"),
-        param(
-            "chgen_voltage_V", 1.73, "V", "storage voltage that starts the main boost V_chgen (DS)"
-        ),
-        param("min_input_voltage_V", 0.1, "V", "lowest regulated input V_in,min (DS)"),
-        param("quiescent_current_A", 0.49e-6, "A", "quiescent current I_q (DS)"),
-        param("mppt_ratio", 0.5, "1", "fractional open-circuit ratio k (EST, coil generator)"),
-        param("mppt_period_s", 16.0, "s", "MPPT sampling period T_mppt (DS, BQ25504)"),
-        param("mppt_sample_s", 0.256, "s", "open-circuit sampling window T_sample (DS, BQ25504)"),
-        param("overvoltage_V", 5.0, "V", "storage overvoltage V_ov (EST: 5.0 supercap, 4.2 cell)"),
-        param("undervoltage_V", 2.2, "V", "load switch opens below V_uv (EST)"),
-        param("undervoltage_hysteresis_V", 0.1, "V", "load switch closes above V_uv + this (EST)"),
-        param("front_on_resistance_ohm", 1.0, "Ohm", "front-end bridge switch on-resistance (EST)"),
-        param(
-            "open_resistance_ohm",
-            1e7,
-            "Ohm",
-            "input resistance when open, and switch off-resistance (EST)",
-        ),
-        param(
-            "floor_voltage_V",
-            0.1,
-            "V",
-            "charge current limit P_out/V_floor near an empty storage (EST)",
-        ),
-        *RECTIFIER_PORTS,
-        out("input_regulation_V", "V", "regulated input voltage V_reg (0: input open)"),
-        out("load_enable", "1", "load switch: 1 closed, 0 open (undervoltage)"),
-        energy("loss", "frontend", "front-end bridge loss"),
-        energy("loss", "conversion", "boost (and cold-start) conversion loss"),
-        energy("loss", "quiescent", "quiescent supply I_q*V"),
-    )
-    kernel = Kernel(_outputs, _advance)
-    state_names = (
-        "running",
-        "period_start",
-        "v_oc",
-        "v_oc_max",
-        "load_on",
-        "E_terminal",
-        "E_dc",
-        "E_frontend",
-        "E_conversion",
-        "E_quiescent",
-        "time",
-    )
+    state_names = CONVERTER_STATE
 
     def validate_parameters(self):
         self.require_positive(
             "coldstart_voltage_V",
             "mppt_period_s",
             "mppt_sample_s",
-            "front_on_resistance_ohm",
             "open_resistance_ohm",
             "floor_voltage_V",
         )
@@ -308,9 +394,200 @@ class HarvestingPMIC(KernelBlock):
         return [np.nan, 0.0, 0.0, 0.0, np.nan, 0.0, 0.0, 0.0, 0.0, 0.0, self.time]
 
     def mode(self):
-        """(mode OPEN/COLD/REGULATED, V_reg [V]) for the step starting now."""
-        p, x, v_s = self.p, self.x, self.input_vector()[..., 2]
+        """(mode OPEN/COLD/REGULATED, V_reg [V]) of the converter for the step starting now
+        (before the DC block's input-below-V_reg pause, see :meth:`BoostChargerPMIC.converting`)."""
+        p, x, v_s = self.p, self.x, self.input_vector()[..., V_S]  # both blocks
         if not self.batch_shape:
             return _mode(p, x, float(v_s))
         modes = [_mode(p[k], x[k], float(v_s[k])) for k in range(len(p))]
         return tuple(np.array(column).reshape(self.batch_shape) for column in zip(*modes))
+
+
+class HarvestingPMIC(_BoostConverter):
+    """Boost charger behind an IDEAL bridge (1 ohm switches, no threshold, no supply): an
+    upper bound no circuit reaches; :class:`BoostChargerPMIC` is the real chip behind a
+    rectifier of the scenario (see the module docstring)."""
+
+    parameter_sets = {
+        name: {**values, "source": f"{values['source']}; IDEAL front end: an upper bound"}
+        for name, values in _BoostConverter.parameter_sets.items()
+    }
+    variables = (
+        *CONVERTER_PARAMETERS,
+        *_tail_parameters(
+            param(
+                "front_on_resistance_ohm",
+                1.0,
+                "Ohm",
+                "ideal front-end switch on-resistance (EST; the ideal bridge is an upper bound)",
+            )
+        ),
+        *RECTIFIER_PORTS,
+        *CONVERTER_OUTPUTS,
+        energy("loss", "frontend", "ideal front-end bridge loss"),
+        energy("loss", "conversion", "boost (and cold-start) conversion loss"),
+        energy("loss", "quiescent", "quiescent supply I_q*V"),
+    )
+    kernel = Kernel(_outputs, _advance)
+
+    def validate_parameters(self):
+        super().validate_parameters()
+        self.require_positive("front_on_resistance_ohm")
+
+
+# -- the DC-input block ---------------------------------------------------------------------
+
+
+@njit(cache=True)
+def _dc_converting(p, x, v_s):
+    """(mode, V_reg [V], converting): the converter's mode, and whether the input is held at
+    V_reg this step (not open, and not paused below V_reg)."""
+    mode, v_reg = _mode(p, x, v_s)
+    return mode, v_reg, mode != OPEN and not x[INPUT_LOW] > 0
+
+
+@njit(cache=True)
+def _dc_point(p, x, u):
+    """(V_reg, converting, P_in, P_conv, V_store, i_ch, I_q, V_aux) of the held inputs."""
+    v_s, r_dc, i_aux = u[V_S], u[R_DC], u[I_AUX]
+    mode, v_reg, converting = _dc_converting(p, x, v_s)
+    p_in = u[V_IN] * u[I_IN]
+    p_conv = (p_in if p_in > 0.0 else 0.0) if converting else 0.0
+    if mode == COLD:
+        eta = p[ETA_CS] if p_conv >= p[P_CS] else 0.0
+    else:
+        eta = _efficiency(p_conv, v_reg)
+    i_q = p[I_Q] if _flags(p, x, v_s)[0] else 0.0
+    v_store, i_charge = _storage_point(p, v_s, r_dc, eta * p_conv, i_q + i_aux)
+    v_aux = v_s if math.isnan(x[V_LAST]) else x[V_LAST]
+    return v_reg, converting, p_in, p_conv, v_store, i_charge, i_q, v_aux
+
+
+@njit(cache=True)
+def _dc_outputs(p, x, u, y):
+    v_reg, converting, p_in, p_conv, v_store, i_charge, i_q, v_aux = _dc_point(p, x, u)
+    y[0] = v_reg if converting else 0.0  # input_source_voltage_V
+    y[1] = p[R_IN] if converting else p[R_OPEN]  # input_resistance_ohm
+    y[2] = i_charge - i_q - u[I_AUX]  # dc_current_A
+    y[3] = v_store  # dc_voltage_V
+    y[4] = x[E_TERMINAL]  # E_port_input_J
+    y[5] = x[E_DC]  # E_port_dc_J
+    y[6] = v_aux  # vstor_voltage_V
+    y[7] = x[E_VSTOR]  # E_port_vstor_J
+    y[8] = v_reg if converting else 0.0  # input_regulation_V
+    y[9] = 1.0 if _flags(p, x, u[V_S])[1] else 0.0  # load_enable
+    y[10] = x[E_FRONTEND]  # E_loss_input_J
+    y[11] = x[E_CONVERSION]
+    y[12] = x[E_QUIESCENT]
+
+
+@njit(cache=True)
+def _dc_advance(p, x, u, t, h):
+    v_reg, converting, p_in, p_conv, v_store, i_charge, i_q, v_aux = _dc_point(p, x, u)
+    i_aux = u[I_AUX]
+    x[E_TERMINAL] = x[E_TERMINAL] + p_in * h
+    # the auxiliary draw leaves through the dc port and the vstor port at the same v_aux
+    x[E_DC] = x[E_DC] - (v_store * (i_charge - i_q) - v_aux * i_aux) * h
+    x[E_VSTOR] = x[E_VSTOR] - v_aux * i_aux * h
+    x[E_FRONTEND] = x[E_FRONTEND] + (p_in - p_conv) * h
+    x[E_CONVERSION] = x[E_CONVERSION] + (p_conv - v_store * i_charge) * h
+    x[E_QUIESCENT] = x[E_QUIESCENT] + v_store * i_q * h
+    # the boost only sinks current: it pauses after a step the rectifier gave nothing, and
+    # resumes once the input's open-circuit voltage is back at V_reg
+    if _mode(p, x, u[V_S])[0] == OPEN:
+        x[INPUT_LOW] = 0.0
+    elif x[INPUT_LOW] > 0:
+        x[INPUT_LOW] = 0.0 if u[V_IN] >= v_reg else 1.0
+    else:
+        x[INPUT_LOW] = 1.0 if not u[I_IN] > 0.0 else 0.0
+    x[V_LAST] = v_store
+    _update_controller(p, x, u[V_S], u[V_IN], v_store, t, h)
+
+
+INPUT_PORT = ("input_current_A", "input_voltage_V", "dc_source_voltage_V")
+STORAGE_PORT = ("dc_source_voltage_V", "dc_resistance_ohm")
+
+
+class BoostChargerPMIC(_BoostConverter):
+    """BQ25570-class boost charger with a DC input ``VIN_DC`` that a rectifier of the scenario
+    drives (see the module docstring): connect the rectifier's ``dc_current_A`` and
+    ``dc_voltage_V`` to ``input_current_A`` and ``input_voltage_V``, and this block's
+    ``input_source_voltage_V`` and ``input_resistance_ohm`` to the rectifier's DC pair."""
+
+    variables = (
+        *CONVERTER_PARAMETERS,
+        *_tail_parameters(
+            param(
+                "regulation_resistance_ohm",
+                0.0,
+                "Ohm",
+                "input regulation's resistance R_in, V_in = V_reg + R_in*i_in (EST: ideal)",
+            )
+        ),
+        inp("input_current_A", "A", "current the rectifier delivers into VIN_DC"),
+        inp("input_voltage_V", "V", "VIN_DC at the rectifier's operating point"),
+        inp("dc_source_voltage_V", "V", "storage Thevenin voltage v_s (V = v_s + R_dc*i)"),
+        inp("dc_resistance_ohm", "Ohm", "storage Thevenin resistance R_dc (its ESR)"),
+        inp(
+            "vstor_load_current_A",
+            "A",
+            "current a device supplied from the storage draws (an active front end's "
+            "controller; 0 if unconnected)",
+            optional=True,
+        ),
+        out(
+            "input_source_voltage_V",
+            "V",
+            "Thevenin voltage of the input towards the rectifier: V_reg, 0 when open",
+            ("dc_source_voltage_V",),
+        ),
+        out(
+            "input_resistance_ohm",
+            "Ohm",
+            "Thevenin resistance of the input towards the rectifier: R_in, R_open when open",
+            ("dc_source_voltage_V",),
+        ),
+        out(
+            "dc_current_A",
+            "A",
+            "net current into the storage",
+            (*INPUT_PORT, "dc_resistance_ohm", "vstor_load_current_A"),
+        ),
+        out(
+            "dc_voltage_V",
+            "V",
+            "storage terminal voltage at the operating point",
+            (*INPUT_PORT, "dc_resistance_ohm", "vstor_load_current_A"),
+        ),
+        energy("port", "input", "energy received from the rectifier at VIN_DC"),
+        energy("port", "dc", "energy received at the storage port (negative: delivered)"),
+        out(
+            "vstor_voltage_V",
+            "V",
+            "storage voltage for a device it supplies (at the end of the last step)",
+            ("dc_source_voltage_V",),
+        ),
+        energy("port", "vstor", "energy received from the supplied device (negative: delivered)"),
+        CONVERTER_OUTPUTS[0],
+        CONVERTER_OUTPUTS[1],
+        energy("loss", "input", "open input's resistance (and a step's leakage before a pause)"),
+        energy("loss", "conversion", "boost (and cold-start) conversion loss"),
+        energy("loss", "quiescent", "quiescent supply I_q*V"),
+    )
+    kernel = Kernel(_dc_outputs, _dc_advance)
+    state_names = (*CONVERTER_STATE, "input_low", "E_vstor", "v_last")
+
+    def validate_parameters(self):
+        super().validate_parameters()
+        self.require_non_negative("regulation_resistance_ohm")
+
+    def kernel_initial_state(self):
+        return [*super().kernel_initial_state(), 0.0, 0.0, np.nan]
+
+    def converting(self):
+        """True where the input is held at V_reg for the step starting now."""
+        p, x, v_s = self.p, self.x, self.input_vector()[..., V_S]
+        if not self.batch_shape:
+            return bool(_dc_converting(p, x, float(v_s))[2])
+        flags = [_dc_converting(p[k], x[k], float(v_s[k]))[2] for k in range(len(p))]
+        return np.array(flags).reshape(self.batch_shape)
