@@ -1,4 +1,4 @@
-"""What a run leaves behind: summary.json, timeseries.csv, a plot, report.html, and the budget table."""
+"""What a run leaves behind (summary.json, timeseries.csv, a plot, report.html), its budget."""
 
 from __future__ import annotations
 
@@ -7,32 +7,37 @@ from pathlib import Path
 
 
 def budget_table(result) -> str:
-    """The energy budget as a short text table (mJ)."""
+    """The energy budget as a short text table: energies in one auto-scaled unit, the
+    metrics with their labels and units (:mod:`cosim.budget.units`)."""
+    from .budget.units import metric_label, number, scale
+
     b = result.balance
+    terms = [(f"{c} {kind} {mech}", e) for c, kind, mech, e in b.terms.itertuples(index=False)]
+    terms = [(name, e) for name, e in terms if " port " not in f" {name} "]
+    terms += [(f"coupling {bond}", e) for bond, e in b.coupling.itertuples(index=False)]
+    totals = [
+        ("input", b.input_J),
+        ("losses + stored + delivered", b.losses_J + b.stored_J + b.delivered_J),
+        ("residual", b.residual_J),
+    ]
+    factor, unit = scale([e for _, e in terms + totals], "J")
+    width = max(38, *(len(name) + 2 for name, _ in terms))
     lines = [
         f"{result.scenario.name}: {result.summary()['simulated_time_s']:g} s simulated, "
         f"{result.steps} steps of {result.macro_step_s:g} s ({result.algorithm}), "
         f"wall {result.wall_time_s:.2f} s",
         "",
-        f"{'energy term':<38}{'mJ':>12}",
-    ]
-    for c, kind, mech, e in b.terms.itertuples(index=False):
-        if kind != "port":
-            lines.append(f"{c + '.' + kind + '.' + mech:<38}{e * 1e3:>12.5f}")
-    for bond, e in b.coupling.itertuples(index=False):
-        lines.append(f"{'coupling ' + bond:<38}{e * 1e3:>12.5f}")
-    lines += [
+        f"{'energy term':<{width}}{unit:>12}",
+        *(f"{name:<{width}}{number(e, factor):>12}" for name, e in terms),
         "",
-        f"{'input':<38}{b.input_J * 1e3:>12.5f}",
-        f"{'losses + stored + delivered':<38}{(b.losses_J + b.stored_J + b.delivered_J) * 1e3:>12.5f}",
-        f"{'residual (relative)':<38}{b.residual_J * 1e3:>12.5f}   ({_relative(b.relative_residual)})",
+        *(f"{name:<{width}}{number(e, factor):>12}" for name, e in totals),
+        f"{'relative residual':<{width}}{_relative(b.relative_residual):>12}",
+        "",
     ]
     for key, value in result.metrics.items():
-        lines.append(
-            f"{key:<38}{value:>12.6g}"
-            if isinstance(value, (int, float))
-            else f"{key:<38}{value!s:>12}"
-        )
+        label, si = metric_label(key)
+        metric_factor, shown = scale([value], si)
+        lines.append(f"{label:<{width}}{number(value, metric_factor):>12} {shown}".rstrip())
     return "\n".join(lines)
 
 

@@ -7,9 +7,9 @@ task to a Dask cluster: a :class:`~dask.distributed.LocalCluster` of N worker
 processes by default, or an existing scheduler by address, so the same sweep
 runs on a laptop or a real cluster.  With ``batch`` > 1 a task steps that many
 points together as one NumPy batch (:func:`cosim.run.run_batch`): for a
-scalar-heavy chain a batch of 256 costs about what 5 single runs do.  Each run gives one row: the varied
-values, every scalar metric, the energy balance [J], the run's status and
-wall time [s].  A failed run is a row with its error, never the sweep's end.
+scalar-heavy chain a batch of 256 costs about what 5 single runs do.  Each run
+gives one row: the varied values, every scalar metric, the energy balance [J],
+the run's status and wall time [s].  A failed run is a row with its error, never the sweep's end.
 
 Rows are kept as they finish (:class:`PartialRows`): each finished task's rows
 are appended, flushed and fsynced, by the client alone, to a JSON-lines file
@@ -232,7 +232,8 @@ def run_sweep(
     if lost:
         count = sum(len(chunk) for chunk, _ in lost)
         kept = (
-            f"; the {len(rows)} finished rows are kept in {partial.path}, --resume runs the missing points"
+            f"; the {len(rows)} finished rows are kept in {partial.path}, "
+            "--resume runs the missing points"
             if partial is not None
             else ""
         )
@@ -385,28 +386,111 @@ class PartialRows:
             self.path.unlink()
 
 
-def plot(table: pd.DataFrame, key: str, metric: str, path):
-    """``metric`` against the varied ``key``; points coloured by ``pendulum_regime`` if present."""
+def write_plots(table: pd.DataFrame, keys: list[str], metric: str, folder) -> list[str]:
+    """The sweep's figures in ``folder``: ``metric`` against the first varied key (one line
+    per value of a second key) and, with exactly two varied keys, their heat map.
+    Returns the file names written."""
+    names = [f"{metric}_vs_{keys[0]}.png"]
+    _save(lambda fig: draw_plot(table, keys, metric, fig), Path(folder) / names[0], (7, 4))
+    if len(keys) == 2:
+        names.append(f"{metric}_map_{keys[0]}_{keys[1]}.png")
+        _save(
+            lambda fig: draw_heat_map(table, keys, metric, fig),
+            Path(folder) / names[1],
+            (7, 5),
+        )
+    return names
+
+
+def _save(draw, path, size):
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    ok = table[table["status"] == "ok"].sort_values(key)
-    fig, ax = plt.subplots(figsize=(7, 4))
-    ax.plot(ok[key], ok[metric], color="0.6", lw=0.8)
-    groups = ok.groupby("pendulum_regime") if "pendulum_regime" in ok else [(None, ok)]
-    for regime, part in groups:
-        ax.plot(part[key], part[metric], "o", ms=4, label=regime)
-    if "pendulum_regime" in ok:
-        ax.legend(title="regime")
-    ax.set_xlabel(key)
-    ax.set_ylabel(metric)
-    ax.grid(alpha=0.3)
+    fig = plt.figure(figsize=size)
+    draw(fig)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, metadata={"Software": "cosim"})
     plt.close(fig)
 
 
+def varied_keys(table: pd.DataFrame) -> list[str]:
+    """The varied parameters of a sweep table: its ``COMPONENT.PARAM`` columns (a metric's
+    or a balance term's name has no dot)."""
+    return [c for c in table.columns if "." in c]
+
+
+def draw_plot(table: pd.DataFrame, keys: list[str], metric: str, fig):
+    """``metric`` (auto-scaled unit) against ``keys[0]``: points coloured by
+    ``pendulum_regime`` if present, one line per value of ``keys[1]`` if given."""
+    from .budget.units import axis_label, metric_label
+
+    ok = table[table["status"] == "ok"].sort_values(keys)
+    label, unit = metric_label(metric)
+    factor, ylabel = axis_label(label, ok[metric].to_numpy(), unit)
+    ax = fig.add_subplot(111)
+    if len(keys) > 1:
+        for k, (value, part) in enumerate(ok.groupby(keys[1])):
+            colour = f"C{k % 10}"
+            ax.plot(
+                part[keys[0]],
+                part[metric] / factor,
+                "o-",
+                ms=4,
+                color=colour,
+                label=f"{value:g}",
+            )
+        ax.legend(title=keys[1], fontsize=8)
+    else:
+        ax.plot(ok[keys[0]], ok[metric] / factor, color="0.6", lw=0.8)
+        groups = ok.groupby("pendulum_regime") if "pendulum_regime" in ok else [(None, ok)]
+        for regime, part in groups:
+            ax.plot(part[keys[0]], part[metric] / factor, "o", ms=4, label=regime)
+        if "pendulum_regime" in ok:
+            ax.legend(title="regime")
+    ax.set_xlabel(keys[0])
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+
+
+def draw_heat_map(table: pd.DataFrame, keys: list[str], metric: str, fig):
+    """``metric`` over the grid of two varied keys: ``keys[0]`` across, ``keys[1]`` up,
+    colour = the metric (auto-scaled unit, colour bar); failed points are left blank."""
+    from .budget.units import axis_label, metric_label
+
+    ok = table[table["status"] == "ok"]
+    grid_values = ok.pivot_table(index=keys[1], columns=keys[0], values=metric, aggfunc="mean")
+    grid_values = grid_values.reindex(
+        index=sorted(table[keys[1]].unique()), columns=sorted(table[keys[0]].unique())
+    )
+    label, unit = metric_label(metric)
+    factor, bar_label = axis_label(label, grid_values.to_numpy(), unit)
+    ax = fig.add_subplot(111)
+    mesh = ax.pcolormesh(
+        _cell_edges(grid_values.columns.to_numpy(dtype=float)),
+        _cell_edges(grid_values.index.to_numpy(dtype=float)),
+        np.ma.masked_invalid(grid_values.to_numpy(dtype=float) / factor),
+        cmap="viridis",
+        shading="flat",
+    )
+    fig.colorbar(mesh, ax=ax, label=bar_label)
+    ax.set_xlabel(keys[0])
+    ax.set_ylabel(keys[1])
+    ax.set_title(f"{label} over the sweep", fontsize=10)
+
+
+def _cell_edges(centres: np.ndarray) -> np.ndarray:
+    """Cell boundaries around sorted grid values: midway between neighbours, and as far
+    beyond the ends (one value: +-half of itself or 0.5)."""
+    if len(centres) == 1:
+        half = abs(centres[0]) / 2 or 0.5
+        return np.array([centres[0] - half, centres[0] + half])
+    middle = 0.5 * (centres[1:] + centres[:-1])
+    return np.concatenate([[2 * centres[0] - middle[0]], middle, [2 * centres[-1] - middle[-1]]])
+
+
 def default_metric(table: pd.DataFrame) -> str | None:
+    """The metric a sweep plots unless told: the first of PLOT_METRICS (the mean harvested
+    power first) that the sweep's rows hold."""
     return next((m for m in PLOT_METRICS if m in table and table[m].notna().any()), None)

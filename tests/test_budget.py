@@ -13,7 +13,6 @@ import pytest
 from conftest import short_toml
 
 from cosim import scenario
-from cosim.budget.figures import harvested_power_vs_speed
 from cosim.budget.sankey import sankey_flows
 from cosim.cli import main
 from cosim.run import run
@@ -89,21 +88,6 @@ def test_sankey_flows_balance(default_run):
     assert sum(flows) == pytest.approx(0.0, abs=1e-12 * default_run.balance.input_J)
 
 
-def test_power_vs_speed_bins_are_exact_means():
-    speed = np.repeat([1.0, 2.0, 3.0], 4)
-    power = np.repeat([2.0, 5.0, 7.0], 4) + np.tile([-1.0, 1.0, -0.5, 0.5], 3)
-    series = pd.DataFrame(
-        {
-            "generator.terminal_voltage_V": power,
-            "generator.terminal_current_A": 1.0,
-            "wheel.wheel_speed_rad_s": -speed,
-        }
-    )
-    centres, mean, share = harvested_power_vs_speed(series, n_bins=3)
-    np.testing.assert_allclose(mean, [2.0, 5.0, 7.0])
-    np.testing.assert_allclose(share, [1 / 3] * 3)
-
-
 def chromium_text(html_file: Path, tmp_path) -> str:
     browser = shutil.which("chromium") or shutil.which("chromium-browser")
     if not browser:  # CI must render it: .ci/run installs Debian's chromium and sets the variable
@@ -135,18 +119,22 @@ def test_run_report_renders_in_headless_chromium(tmp_path):
     report = tmp_path / "run" / "report.html"
     dom = chromium_text(report, tmp_path)
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    harvested = summary["metrics"]["harvested_electrical_J"]
+    assert 1e-6 < harvested < 1e-3  # so that the report shows it in µJ
     for text in (
         "Energy budget",
         "Metrics",
         "Parameters",
         "Versions",
-        "harvested_electrical_J",
+        "<td>harvested energy (generator terminals)</td>"
+        f'<td class="num">{harvested * 1e6:.4g}</td><td>µJ</td>',
         "Portescap 16N78 Athlonix datasheet",
-        f"{summary['metrics']['harvested_electrical_J']:.6g}",
     ):
         assert text in dom, text
+    for raw_key in ("harvested_electrical_J", "sources_J", "coupling_J", "unexplained_J"):
+        assert raw_key not in dom, raw_key  # raw keys stay in summary.json
     raw = report.read_text()
-    assert raw.count("<img") >= 3 and raw.count('src="data:image/png;base64,') == raw.count("<img")
+    assert raw.count("<img") >= 5 and raw.count('src="data:image/png;base64,') == raw.count("<img")
     assert "http://" not in raw and "https://" not in raw  # self-contained
 
 
@@ -171,11 +159,14 @@ def test_comparison_report_lists_every_run(tmp_path):
         outs.append(out)
     assert main(["report", *map(str, outs), "--out", str(tmp_path / "cmp.html")]) == 0
     dom = chromium_text(tmp_path / "cmp.html", tmp_path)
-    for out in outs:
-        harvested = json.loads((out / "summary.json").read_text())["metrics"][
-            "harvested_electrical_J"
-        ]
-        assert out.name in dom and f"{harvested:.6g}" in dom
+    harvests = [
+        json.loads((out / "summary.json").read_text())["metrics"]["harvested_electrical_J"]
+        for out in outs
+    ]
+    assert all(1e-6 < h < 1e-3 for h in harvests)  # one row in µJ
+    cells = "".join(f'<td class="num">{h * 1e6:.4g}</td>' for h in harvests)
+    assert f"<td>harvested energy (generator terminals)</td><td>µJ</td>{cells}" in dom
+    assert all(f"<th>{out.name}</th>" in dom for out in outs)
 
 
 def test_report_of_a_folder_without_results_is_a_user_error(tmp_path, capsys):

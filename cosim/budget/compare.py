@@ -1,15 +1,23 @@
-"""Comparison report across finished runs (folders with ``summary.json``) or a
-sweep folder (``sweep.csv``)."""
+"""Comparison report across finished runs (folders with ``summary.json``) or sweep
+folders (``sweep.csv``).
+
+Runs are set side by side: a table with one column per run (the key figures in
+auto-scaled units) and each run's figures in a row, taken from its own ``report.html``
+(every figure there carries ``data-figure="KEY"``, :data:`cosim.budget.html.FIGURES`).
+A sweep shows its plot, its heat map when two parameters were varied, and its table."""
 
 from __future__ import annotations
 
+import html
 import json
+import re
 from pathlib import Path
 
 import pandas as pd
 
 from ..errors import ConfigError
-from .html import _img, _table, figure_png, page, versions
+from .html import FIGURES, _img, _note, _table, figure_png, page, versions
+from .units import metric_label, number, scale
 
 SHARE_KINDS = ("loss", "stored", "delivered", "coupling")
 
@@ -19,8 +27,8 @@ BALANCE_KEYS = ("input_J", "relative_residual")
 SWEEP_COLUMNS = ("status", "error", "wall_time_s")
 
 
-def load_runs(folders) -> tuple[list[dict], list[pd.DataFrame]]:
-    """The summaries of run folders and the tables of sweep folders; a file that is not
+def load_runs(folders) -> tuple[list[dict], list[tuple[Path, pd.DataFrame]]]:
+    """The summaries of run folders and (folder, table) of sweep folders; a file that is not
     what cosim writes is a :class:`ConfigError` naming it and what was expected."""
     runs, sweeps = [], []
     for folder in map(Path, folders):
@@ -33,7 +41,7 @@ def load_runs(folders) -> tuple[list[dict], list[pd.DataFrame]]:
         if (folder / "summary.json").is_file():
             runs.append({"folder": str(folder), **read_summary(folder / "summary.json")})
         elif (folder / "sweep.csv").is_file():
-            sweeps.append(read_sweep(folder / "sweep.csv"))
+            sweeps.append((folder, read_sweep(folder / "sweep.csv")))
         else:
             raise ConfigError(
                 f"{folder}: neither a run folder (summary.json) nor a sweep folder (sweep.csv)"
@@ -107,42 +115,167 @@ def shares(run: dict) -> dict[str, float]:
     return out
 
 
+def run_names(runs) -> list[str]:
+    """Each run's column title: its folder's name, or its path where names repeat."""
+    names = [Path(r["folder"]).name for r in runs]
+    return [n if names.count(n) == 1 else r["folder"] for n, r in zip(names, runs)]
+
+
+def energy_to_storage_J(run: dict) -> float | None:
+    """Energy [J] into the storage over the run: into the DC port of every component that
+    stores electric energy (``X.E_stored_electric_J`` and ``X.E_port_dc_J``); None without."""
+    energy = run.get("energy_J") or {}
+    stores = [
+        k[: -len(".E_stored_electric_J")] for k in energy if k.endswith(".E_stored_electric_J")
+    ]
+    ports = [f"{c}.E_port_dc_J" for c in stores if f"{c}.E_port_dc_J" in energy]
+    return -sum(energy[k] for k in ports) if ports else None
+
+
+def _per_km(run):
+    metrics = run["metrics"]
+    km, harvested = metrics.get("distance_km"), metrics.get("harvested_electrical_J")
+    return harvested / km if km and harvested is not None else None
+
+
+KEY_FIGURES = (
+    (
+        "harvested energy (generator terminals)",
+        "J",
+        lambda r: r["metrics"].get("harvested_electrical_J"),
+    ),
+    ("mean harvested power", "W", lambda r: r["metrics"].get("mean_harvested_power_W")),
+    ("energy into storage", "J", energy_to_storage_J),
+    ("frames sent of those due", "%", lambda r: r["metrics"].get("tpms_frames_sent_fraction")),
+    ("storage voltage at the end", "V", lambda r: r["metrics"].get("storage_final_voltage_V")),
+    ("energy used by the node", "J", lambda r: r["metrics"].get("node_energy_J")),
+    ("harvested energy per km", "J/km", _per_km),
+    ("energy in (the drive's work)", "J", lambda r: r["energy_balance"]["input_J"]),
+    ("residual of the energy ledger", "J", lambda r: r["energy_balance"].get("residual_J")),
+    (
+        "residual relative to the energy drawn",
+        "%",
+        lambda r: r["energy_balance"]["relative_residual"],
+    ),
+)
+"""The rows of the side-by-side table: (label, SI unit, value of a run's summary or None)."""
+
+
+def key_figures_table(runs) -> str:
+    """One column per run, one row per key figure, each row in one auto-scaled unit."""
+    rows = [("scenario", "", *[r["scenario"] for r in runs])]
+    for label, unit, value_of in KEY_FIGURES:
+        values = [value_of(r) for r in runs]
+        factor, shown = scale(values, unit)
+        rows.append((label, shown, *[number(v, factor) for v in values]))
+    names = run_names(runs)
+    return _table(rows, ["quantity", "unit", *names], names)
+
+
+FIGURE_IMG = re.compile(r'<img data-figure="(\w+)"[^>]*>')
+FIGURE_NOTE = re.compile(r'<p class="note" data-figure="(\w+)">([^<]*)</p>')
+
+
+def report_figures(folder: Path) -> dict[str, str]:
+    """``{key: '<img ...>' or the note why it is left out}`` from a run's ``report.html``;
+    {} when it has none (an older run, or no report)."""
+    try:
+        text = (Path(folder) / "report.html").read_text()
+    except (OSError, UnicodeDecodeError):
+        return {}
+    out = {key: _note(html.unescape(note)) for key, note in FIGURE_NOTE.findall(text)}
+    for match in FIGURE_IMG.finditer(text):
+        out[match[1]] = match[0].replace("max-width:100%", "width:100%")
+    return out
+
+
+def figures_side_by_side(runs) -> list[str]:
+    """Each figure of the runs in one row, a run per column, in FIGURES order."""
+    found = [report_figures(r["folder"]) for r in runs]
+    names = run_names(runs)
+    parts = []
+    for key, title in FIGURES.items():
+        cells = [
+            f"<div><b>{html.escape(name)}</b>"
+            + figs.get(key, _note("not in this run's report.html"))
+            + "</div>"
+            for name, figs in zip(names, found)
+        ]
+        parts += [f"<h3>{html.escape(title)}</h3>", f'<div class="side">{"".join(cells)}</div>']
+    return parts
+
+
 def plot_shares(runs, fig):
-    frame = pd.DataFrame(
-        [shares(r) for r in runs], index=[Path(r["folder"]).name for r in runs]
-    ).fillna(0.0)
+    frame = pd.DataFrame([shares(r) for r in runs], index=run_names(runs)).fillna(0.0)
     ax = fig.add_subplot(111)
-    frame.plot.barh(stacked=True, ax=ax, width=0.7)
-    ax.set_xlabel("share of the input energy")
+    (frame * 100.0).plot.barh(stacked=True, ax=ax, width=0.7)
+    ax.set_xlabel("share of the input energy [%]")
     ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.0, 0.5))
     ax.grid(alpha=0.3, axis="x")
+
+
+def sweep_table(table: pd.DataFrame) -> str:
+    """A sweep's rows: varied parameters by name, metrics by label, each column in one
+    auto-scaled unit."""
+    header, columns = [], []
+    for col in table.columns:
+        if "." in col or table[col].dtype == object:
+            header.append(col)
+            columns.append([number(v) if not isinstance(v, str) else v for v in table[col]])
+            continue
+        label, unit = metric_label(col)
+        factor, shown = scale(table[col].to_numpy(), unit)
+        header.append(f"{label} [{shown}]" if shown else label)
+        columns.append([number(v, factor) for v in table[col]])
+    rows = list(zip(*columns))
+    numeric = [h for h, col in zip(header, table.columns) if table[col].dtype != object]
+    return _table(rows, header, numeric)
+
+
+def sweep_parts(folder: Path, table: pd.DataFrame) -> list[str]:
+    """A sweep's figures (its metric against the first varied key; the heat map of two)
+    and its table."""
+    from .. import sweep
+
+    parts = [f"<h2>Sweep {html.escape(folder.name)}</h2>"]
+    keys, metric = sweep.varied_keys(table), sweep.default_metric(table)
+    if keys and metric is not None and (table["status"] == "ok").any():
+        parts.append(
+            _img(
+                figure_png(lambda f: sweep.draw_plot(table, keys, metric, f), (7, 4)), "sweep plot"
+            )
+        )
+        if len(keys) == 2:
+            parts.append(
+                _img(
+                    figure_png(lambda f: sweep.draw_heat_map(table, keys, metric, f), (7, 5)),
+                    "sweep heat map",
+                )
+            )
+    return [*parts, sweep_table(table)]
+
+
+SIDE_STYLE = (
+    "body{max-width:none;margin:2em}"
+    ".side{display:grid;grid-template-columns:repeat(auto-fit,minmax(420px,1fr));gap:12px}"
+)
 
 
 def comparison_report(folders) -> str:
     runs, sweeps = load_runs(folders)
     parts = ["<h1>Comparison of runs</h1>"]
     if runs:
-        metric_names = sorted({k for r in runs for k in r["metrics"]})
-        rows = [
-            (
-                Path(r["folder"]).name,
-                r["scenario"],
-                r["energy_balance"]["input_J"] * 1e3,
-                r["energy_balance"]["relative_residual"],
-                *[r["metrics"].get(m, "") for m in metric_names],
-            )
-            for r in runs
-        ]
-        header = ["run", "scenario", "input [mJ]", "relative residual", *metric_names]
         parts += [
-            _table(rows, header, header[2:]),
+            key_figures_table(runs),
+            "<h2>Figures side by side</h2>",
+            *figures_side_by_side(runs),
             "<h2>Where the energy went</h2>",
             _img(
                 figure_png(lambda fig: plot_shares(runs, fig), (10, 1.2 + 0.5 * len(runs))),
                 "shares",
             ),
         ]
-    for sweep in sweeps:
-        parts += ["<h2>Sweep</h2>", sweep.to_html(index=False, float_format=lambda v: f"{v:.6g}")]
+    for folder, table in sweeps:
+        parts += sweep_parts(folder, table)
     parts += ["<h2>Versions</h2>", _table(sorted(versions().items()), ["package", "version"])]
-    return page("comparison", parts)
+    return page("comparison", parts, SIDE_STYLE)

@@ -1,4 +1,10 @@
-"""Self-contained ``report.html`` of a run (figures embedded as base64 PNG)."""
+"""Self-contained ``report.html`` of a run (figures embedded as base64 PNG).
+
+Every table shows auto-scaled SI units (:mod:`cosim.budget.units`) and human labels; the
+raw keys stay in ``summary.json``.  Each figure's ``<img>`` carries ``data-figure="KEY"``
+(:data:`FIGURES`), so that ``tpms-cosim report DIR...`` can set the runs' figures side by
+side; a figure whose data the run did not record is left out with a one-line note.
+"""
 
 from __future__ import annotations
 
@@ -13,13 +19,24 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from .figures import harvested_power_vs_speed, plot_power_vs_speed, plot_series  # noqa: E402
+from . import figures  # noqa: E402
 from .sankey import plot_sankey  # noqa: E402
+from .units import metric_label, number, scale  # noqa: E402
 
 PACKAGES = ("cosim", "numpy", "scipy", "pandas", "sympy", "matplotlib", "control", "fmpy")
 STYLE = """body{font-family:sans-serif;max-width:1100px;margin:2em auto;color:#222}
-table{border-collapse:collapse;font-size:13px;margin:.5em 0 1.5em}td,th{border:1px solid #ccc;padding:3px 8px}
-th{background:#eee}td.num{text-align:right;font-family:monospace}h2{border-bottom:1px solid #ccc}"""
+table{border-collapse:collapse;font-size:13px;margin:.5em 0 1.5em}
+td,th{border:1px solid #ccc;padding:3px 8px}th{background:#eee}
+td.num{text-align:right;font-family:monospace}h2{border-bottom:1px solid #ccc}
+p.note{color:#555;font-style:italic}"""
+FIGURES = {
+    "speed_power": "Vehicle speed and harvested power",
+    "storage": "Storage voltage, thresholds and frames",
+    "power_vs_speed": "Harvested power against vehicle speed",
+    "energy_per_km": "Energy per km",
+    "sankey": "Energy budget (Sankey)",
+}
+"""The figures a run's report draws, by key, in order."""
 
 
 def figure_png(draw, size=(9, 4)) -> str:
@@ -27,7 +44,7 @@ def figure_png(draw, size=(9, 4)) -> str:
     fig = plt.figure(figsize=size)
     draw(fig)
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=100, bbox_inches="tight")
+    fig.savefig(buf, format="png", dpi=100, bbox_inches="tight", metadata={"Software": "cosim"})
     plt.close(fig)
     return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode()
 
@@ -43,19 +60,26 @@ def versions() -> dict[str, str]:
 
 
 def _table(rows, header, numeric=()) -> str:
+    """An HTML table; cells are shown as given (numbers formatted by the caller)."""
     head = "".join(f"<th>{html.escape(h)}</th>" for h in header)
     body = []
     for row in rows:
         cells = []
         for h, v in zip(header, row):
-            text = f"{v:.6g}" if isinstance(v, float) else html.escape(str(v))
+            text = html.escape(v if isinstance(v, str) else number(v))
             cells.append(f'<td class="num">{text}</td>' if h in numeric else f"<td>{text}</td>")
         body.append("<tr>" + "".join(cells) + "</tr>")
     return f"<table><tr>{head}</tr>{''.join(body)}</table>"
 
 
-def _img(uri, alt) -> str:
-    return f'<p><img alt="{html.escape(alt)}" src="{uri}" style="max-width:100%"></p>'
+def _img(uri, alt, key=None) -> str:
+    tag = f' data-figure="{key}"' if key else ""
+    return f'<p><img{tag} alt="{html.escape(alt)}" src="{uri}" style="max-width:100%"></p>'
+
+
+def _note(text, key=None) -> str:
+    tag = f' data-figure="{key}"' if key else ""
+    return f'<p class="note"{tag}>{html.escape(text)}</p>'
 
 
 BALANCE_LABELS = {
@@ -70,9 +94,53 @@ BALANCE_LABELS = {
 }
 
 
-def _balance_rows(balance: dict) -> list[tuple]:
-    """The energy balance in mJ with words for its terms (the ledger table's unit)."""
-    return [(label, balance[key] * 1e3) for key, label in BALANCE_LABELS.items() if key in balance]
+def energy_column(values) -> tuple[float, str]:
+    """(factor, header) of an energy column: one auto-scaled unit for the whole column."""
+    factor, unit = scale(values, "J")
+    return factor, f"energy [{unit}]"
+
+
+def balance_table(balance: dict) -> str:
+    """The energy balance with words for its terms, in one auto-scaled unit."""
+    keys = [k for k in BALANCE_LABELS if k in balance]
+    factor, header = energy_column([balance[k] for k in keys])
+    rows = [(BALANCE_LABELS[k], number(balance[k], factor)) for k in keys]
+    return _table(rows, ["quantity", header], [header])
+
+
+def ledger_rows_table(table) -> str:
+    """The ledger along the chain: energy in one auto-scaled unit, share of the input in %."""
+    factor, header = energy_column(table.energy_J.to_numpy())
+    rows = [
+        (c, k, m, number(e, factor), number(share * 100.0))
+        for c, k, m, e, share in table.itertuples(index=False)
+    ]
+    return _table(
+        rows,
+        ["component", "kind", "mechanism", header, "share of input [%]"],
+        [header, "share of input [%]"],
+    )
+
+
+def metrics_table(metrics: dict) -> str:
+    """Each metric with its human label and its value in an auto-scaled unit."""
+    rows = []
+    for key, value in metrics.items():
+        label, unit = metric_label(key)
+        factor, shown = scale([value], unit)
+        rows.append((label, number(value, factor), shown if value is not None else ""))
+    return _table(rows, ["quantity", "value", "unit"], ["value"])
+
+
+def parameters_table(parameters) -> str:
+    """The parameters (named as ``--set`` takes them), each value in an auto-scaled unit."""
+    rows = []
+    for component, parameter, value, unit, description in parameters:
+        factor, shown = scale([value], unit) if not isinstance(value, str) else (1.0, unit)
+        rows.append((component, parameter, number(value, factor), shown, description))
+    return _table(
+        rows, ["component", "parameter", "value", "unit", "description / source"], ["value"]
+    )
 
 
 def _accuracy(accuracy) -> list[str]:
@@ -93,75 +161,186 @@ def _accuracy(accuracy) -> list[str]:
     return rows
 
 
+def node_view(result):
+    """(storage voltage column, thresholds [(label, V)], node name) of a run with a TPMS
+    node (a component with ``brownout_voltage_V``) fed by a storage whose ``voltage_V`` was
+    recorded; None otherwise.  Thresholds: the node's brown-out, a PMIC's load switch."""
+    params = {(c, p): v for c, p, v, *_ in result.parameters}
+    node = next((c for c, p in params if p == "brownout_voltage_V"), None)
+    if node is None:
+        return None
+    connections = getattr(result.system, "connections", ())
+    feeds = [c.src[0] for c in connections if c.dst == (node, "supply_source_voltage_V")]
+    column = f"{feeds[0] if feeds else 'storage'}.voltage_V"
+    if column not in result.series:
+        return None
+    thresholds = [(f"{node}: brown-out and turn-on V_bo", params[node, "brownout_voltage_V"])]
+    for c, p in params:
+        if p == "undervoltage_V" and (c, "undervoltage_hysteresis_V") in params:
+            opens = params[c, p]
+            thresholds += [
+                (f"{c}: load switch opens below", opens),
+                (f"{c}: load switch closes above", opens + params[c, "undervoltage_hysteresis_V"]),
+            ]
+    return column, thresholds, node
+
+
+def run_figures(result) -> list[tuple[str, str | None, str]]:
+    """``[(key, data URI or None, caption or the note why it is left out)]`` in FIGURES order."""
+    series, rec = result.series, result.recording
+    low, high = (rec.minimum, rec.maximum) if rec is not None else (series, series)
+    if figures.harvested_power(series) is not None and figures.SPEED in series:
+        driven = [
+            speed_power_figure(series, low, high),
+            storage_figure(result, low, high),
+            power_vs_speed_figure(series, low, high),
+            energy_per_km_figure(series),
+        ]
+    else:
+        missing = "not recorded in this run (vehicle speed, generator voltage and current)"
+        driven = [
+            ("speed_power", None, f"Speed and harvested power: not drawn, {missing}."),
+            storage_figure(result, low, high),
+            ("power_vs_speed", None, f"Power against speed: not drawn, {missing}."),
+            ("energy_per_km", None, f"Energy per km: not drawn, {missing}."),
+        ]
+    sankey = figure_png(lambda fig: plot_sankey(result.ledger, fig.add_subplot(111)), (10, 6))
+    return [
+        *driven,
+        (
+            "sankey",
+            sankey,
+            "Where the energy went: the drive's work enters on the left, every loss, store "
+            "and delivery leaves as an arrow.",
+        ),
+    ]
+
+
+def speed_power_figure(series, low, high):
+    return (
+        "speed_power",
+        figure_png(lambda f: figures.plot_speed_and_power(series, f, low, high), (10, 4)),
+        "Vehicle speed (blue, left axis) and the harvested electrical power at the "
+        "generator's terminals (right axis; red band: its recorded values, orange: its "
+        "sliding mean).",
+    )
+
+
+def storage_figure(result, low, high):
+    view = node_view(result)
+    if view is None:
+        return (
+            "storage",
+            None,
+            "Storage voltage: not drawn, this run has no TPMS node fed by a recorded storage "
+            "voltage.",
+        )
+    column, thresholds, node = view
+    frames = figures.frame_events(result.series, node)
+
+    def draw(fig):
+        figures.plot_storage(result.series, column, thresholds, frames, fig, low, high)
+
+    return (
+        "storage",
+        figure_png(draw, (10, 5.5)),
+        f"The storage voltage ({column}) against the node's thresholds, read from its "
+        "parameters; a mark at every frame slot that fell due: sent or missed.",
+    )
+
+
+def power_vs_speed_figure(series, low, high):
+    window = figures.averaging_window_s(series)
+    windows = figures.windowed_power(series, window, low=low, high=high)
+    if windows is None:
+        return ("power_vs_speed", None, "Power against speed: not drawn, the run is too short.")
+    return (
+        "power_vs_speed",
+        figure_png(
+            lambda f: figures.plot_power_vs_speed(windows, f.add_subplot(111), window), (8, 4.5)
+        ),
+        f"The mean harvested power over consecutive {window:.3g} s windows against their mean "
+        "speed: steady windows (the speed held) answer 'what does it harvest at this speed', "
+        "transient ones (accelerating, braking) are shown apart.",
+    )
+
+
+def energy_per_km_figure(series):
+    along = figures.energy_along_distance(series)
+    if along is None:
+        return ("energy_per_km", None, "Energy per km: not drawn, the vehicle did not move.")
+    return (
+        "energy_per_km",
+        figure_png(lambda f: figures.plot_energy_per_km(*along, f), (10, 3.8)),
+        "The harvested energy against the distance driven (left) and per km over each "
+        "stretch of the way (right).",
+    )
+
+
+def figure_parts(rows) -> list[str]:
+    """The figures' HTML: each one under its heading with its caption, or its note."""
+    parts = []
+    for key, uri, text in rows:
+        if uri is None:
+            parts.append(_note(text, key))
+        else:
+            parts += [
+                f"<h3>{html.escape(FIGURES[key])}</h3>",
+                _img(uri, FIGURES[key], key),
+                f"<p>{html.escape(text)}</p>",
+            ]
+    return parts
+
+
 def run_report(result) -> str:
     """The HTML text of one run's report."""
-    s, table = result.summary(), result.ledger
-    bal = s["energy_balance"]
+    s = result.summary()
+    *driven, sankey = run_figures(result)
     parts = [
         f"<h1>{html.escape(s['scenario'])}</h1><p>{html.escape(s['description'])}</p>",
-        f"<p>{s['simulated_time_s']:g} s simulated in {s['steps']} macro steps of {s['macro_step_s']:g} s "
-        f"({html.escape(s['algorithm'])}, {html.escape(s['engine'])} engine), wall time "
-        f"{s['wall_time_s']:.2f} s.</p>",
+        f"<p>{s['simulated_time_s']:g} s simulated in {s['steps']} macro steps of "
+        f"{s['macro_step_s']:g} s ({html.escape(s['algorithm'])}, {html.escape(s['engine'])} "
+        f"engine), wall time {s['wall_time_s']:.2f} s.</p>",
         *_accuracy(s["accuracy"]),
+        "<h2>What the harvester did</h2>",
+        *figure_parts(driven),
         "<h2>Energy budget</h2>",
-        _img(
-            figure_png(lambda fig: plot_sankey(table, fig.add_subplot(111)), (10, 6)),
-            "Sankey diagram",
-        ),
-        _table(_balance_rows(bal), ["quantity", "energy [mJ]"], ["energy [mJ]"]),
-        _table(
-            [(c, k, m, e * 1e3, sh) for c, k, m, e, sh in table.itertuples(index=False)],
-            ["component", "kind", "mechanism", "energy [mJ]", "share of input"],
-            ["energy [mJ]", "share of input"],
-        ),
+        *figure_parts([sankey]),
+        balance_table(s["energy_balance"]),
+        ledger_rows_table(result.ledger),
         "<h2>Metrics</h2>",
-        _table(sorted(s["metrics"].items()), ["metric", "value"], ["value"]),
+        metrics_table(s["metrics"]),
     ]
     columns = list(result.series.columns)
     if columns:
+        low, high = (
+            (result.recording.minimum, result.recording.maximum)
+            if result.recording is not None
+            else (None, None)
+        )
         parts += [
             "<h2>Time series</h2>",
             _img(
                 figure_png(
-                    lambda fig: plot_series(
-                        result.series,
-                        columns,
-                        fig,
-                        result.recording.minimum,
-                        result.recording.maximum,
-                    ),
+                    lambda fig: figures.plot_series(result.series, columns, fig, low, high),
                     (9, 1.6 * len(columns)),
                 ),
                 "time series",
             ),
         ]
-    if harvested_power_vs_speed(result.series) is not None:
-        parts += [
-            "<h2>Harvest by wheel speed</h2><p>The energy delivered while the wheel turned at each speed "
-            "(not a steady-state characteristic: a transient run harvests from its speed changes).</p>",
-            _img(
-                figure_png(
-                    lambda f: plot_power_vs_speed(result.series, f.add_subplot(111)), (7, 3.5)
-                ),
-                "harvested energy by wheel speed",
-            ),
-        ]
     parts += [
         "<h2>Parameters</h2>",
-        _table(
-            result.parameters,
-            ["component", "parameter", "value", "unit", "description / source"],
-            ["value"],
-        ),
+        parameters_table(result.parameters),
         "<h2>Versions</h2>",
         _table(sorted(versions().items()), ["package", "version"]),
     ]
     return page(s["scenario"], parts)
 
 
-def page(title, parts) -> str:
+def page(title, parts, style="") -> str:
+    """A self-contained HTML page of ``parts``; ``style`` adds to the reports' STYLE."""
     return (
         f"<!DOCTYPE html><html><head><meta charset='utf-8'><meta name='generator' content='cosim'>"
         f"<title>{html.escape(title)}</title>"
-        f"<style>{STYLE}</style></head><body>{''.join(parts)}</body></html>"
+        f"<style>{STYLE}{style}</style></head><body>{''.join(parts)}</body></html>"
     )

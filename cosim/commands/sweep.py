@@ -58,7 +58,11 @@ def register(sub):
     sweep.add_argument(
         "--scheduler", metavar="ADDRESS", help="use the Dask scheduler at ADDRESS instead"
     )
-    sweep.add_argument("--metric", help="metric plotted against a single varied key")
+    sweep.add_argument(
+        "--metric",
+        help="metric plotted (default: the mean harvested power), against the first varied "
+        "key and, for two varied keys, as their heat map",
+    )
     sweep.add_argument("--step", type=float, metavar="SECONDS", help="macro step [s]")
     sweep.add_argument(
         "--resume",
@@ -92,7 +96,8 @@ def command(args) -> int:
     )
     if partial.rows:
         print(
-            f"note: resuming {partial.path}: {len(partial.rows)} of {len(sweep.grid(vary))} points done",
+            f"note: resuming {partial.path}: {len(partial.rows)} of {len(sweep.grid(vary))} "
+            "points done",
             file=sys.stderr,
         )
     try:
@@ -128,17 +133,16 @@ def command(args) -> int:
 
     def write(folder):
         table.to_csv(folder / "sweep.csv", index=False)
-        if len(vary) == 1 and metric is not None and not everything_failed:
-            sweep.plot(
-                table, next(iter(vary)), metric, folder / f"{metric}_vs_{next(iter(vary))}.png"
-            )
+        if metric is not None and not everything_failed:
+            sweep.write_plots(table, list(vary), metric, folder)
 
     write_atomically(out, write)
     partial.remove()
     reasons = sweep.failure_reasons(table)
     if everything_failed:
         print(
-            f"tpms-cosim: simulation failed: all {len(table)} sweep points failed; their rows and errors are in "
+            f"tpms-cosim: simulation failed: all {len(table)} sweep points failed; "
+            "their rows and errors are in "
             f"{out / 'sweep.csv'}; reasons:",
             file=sys.stderr,
         )
@@ -188,5 +192,6 @@ def check_names(scenario, vary, fixed):
         )
         if par not in names:
             raise ConfigError(
-                f"--vary {key}: component {comp!r} has no parameter {par!r}; valid: {', '.join(names)}"
+                f"--vary {key}: component {comp!r} has no parameter {par!r}; "
+                f"valid: {', '.join(names)}"
             )
