@@ -127,13 +127,13 @@ class Recorder:
         self.stats = np.zeros((n_variants, len(self.columns), 5))
         self.row = np.ones(n_variants, dtype=np.int64)
 
-    def start(self, t, samples):
+    def start(self, t: float, samples: np.ndarray) -> None:
         for v, sample in enumerate(samples):
             start_recording(
                 sample, t, self.rows[v], self.low[v], self.high[v], self.times[v], self.stats[v]
             )
 
-    def add(self, k, t, samples):
+    def add(self, k: int, t: float, samples: np.ndarray) -> None:
         for v, sample in enumerate(samples):
             self.row[v] = record_step(
                 sample,

@@ -309,7 +309,11 @@ def parameter_rows(
         spec = scenario.components.get(name, {})
 
         def described(
-            par: str, text: str, comp: Component = comp, name: str = name, spec: dict = spec
+            par: str,
+            text: str,
+            comp: Component = comp,
+            name: str = name,
+            spec: dict[str, Any] = spec,
         ) -> str:
             where = value_origin(comp, spec, par, f"{name}.{par}" in overridden, origin)
             return text + (f"; {where}" if where else "")
@@ -326,7 +330,9 @@ def parameter_rows(
     return rows
 
 
-def value_origin(comp: Component, spec: dict, par: str, overridden: bool, origin: str) -> str:
+def value_origin(
+    comp: Component, spec: dict[str, Any], par: str, overridden: bool, origin: str
+) -> str:
     """Where parameter ``par`` of ``comp`` got its value, the last word winning: an override
     (from ``origin``: the command line, a batch variant), the scenario file (``spec``), a
     named parameter set (with its source), else the block's default with its declared
