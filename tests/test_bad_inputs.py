@@ -140,6 +140,23 @@ def malformed_component_type(d):
     return [*RUN, scenario(d, **{"electrical.resistor:Resistor": "Resistor"}), *OUT]
 
 
+@case("scenario", "[scenario] extends: base.toml not found")
+def extends_a_missing_file(d):
+    return [*RUN, text_file(d, "s.toml", '[scenario]\nextends = "base.toml"\n'), *OUT]
+
+
+@case("scenario", "makes a cycle (a.toml -> b.toml -> a.toml)")
+def include_cycle(d):
+    text_file(d, "b.toml", '[scenario]\ninclude = ["a.toml"]\n')
+    return [*RUN, text_file(d, "a.toml", '[scenario]\nextends = "b.toml"\n'), *OUT]
+
+
+@case("scenario", "part.toml: components must be a table [components], got 3")
+def include_of_the_wrong_shape(d):
+    text_file(d, "part.toml", "components = 3\n")
+    return [*RUN, scenario(d, **{"[scenario]": '[scenario]\ninclude = ["part.toml"]'}), *OUT]
+
+
 @case("scenario", "not found")
 def user_block_file_missing(d):
     return [*RUN, scenario(d, **{"electrical.resistor:Resistor": "my_load.py:MyLoad"}), *OUT]
