@@ -18,7 +18,7 @@ Operating point
 ---------------
 The bridge sits between a source of open-circuit voltage e and resistance R_s
 (the generator's ``emf_V``, ``source_resistance_ohm``) and a storage seen as
-V_dc = v_dc + R_dc*i_dc.  With E = |e| the forward element carries I_f, the
+V_dc = v_dc + R_dc*i_dc.  With E = ``|e|`` the forward element carries I_f, the
 reverse one I_r = I(r) at its voltage r <= 0, and the two loops give::
 
     2*u(I_f) + (R_s + R_dc)*I_f = E - v_dc - (R_dc - R_s)*I_r       (I_f explicit in r)
@@ -368,9 +368,11 @@ def _elementwise(function, *args):
 
 @dataclass(frozen=True)
 class Diode:
-    """Shockley junction with a shunt (leakage) conductance, behind a series resistance::
+    """Shockley junction with a shunt (leakage) conductance, behind a series resistance:
 
-    I = I_s*(exp(V_j/(n*V_T)) - 1) + G*V_j,   u = V_j + R_s*I     [A, V]
+    ::
+
+        I = I_s*(exp(V_j/(n*V_T)) - 1) + G*V_j,   u = V_j + R_s*I     [A, V]
     """
 
     saturation_A: float
@@ -399,10 +401,12 @@ class Diode:
 
 @dataclass(frozen=True)
 class Switch:
-    """Comparator-driven MOSFET as an ideal diode, piecewise linear::
+    """Comparator-driven MOSFET as an ideal diode, piecewise linear:
 
-    I = u/R_off                              for u <= V_on
-    I = V_on/R_off + (u - V_on)/R_on         for u >  V_on      [A, V]
+    ::
+
+        I = u/R_off                              for u <= V_on
+        I = V_on/R_off + (u - V_on)/R_on         for u >  V_on      [A, V]
     """
 
     on_ohm: float

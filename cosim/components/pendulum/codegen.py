@@ -4,7 +4,7 @@
 (:mod:`cosim.cache`) holding ``@njit(cache=True)`` functions:
 
 ``model(*q, *qd, theta, theta_d, theta_dd, ax, ay, *symbols, *torques)``
-    -> (*mass matrix rows, *forcing, drive_power, kinetic): the expressions of
+    -> ``(*mass matrix rows, *forcing, drive_power, kinetic)``: the expressions of
     :mod:`.derive` printed by sympy's Python code printer after ``sympy.cse``
     (the same common subexpressions and operations the lambdified model had)
 ``kinetic_energy(*q, *qd, *symbols)``
@@ -32,8 +32,8 @@ without importing sympy -- and an edited design gets a new module.
 
 Kernel layout: ``p`` = the declared parameters, then the derived values
 (:meth:`RimPendulum.derived_parameters`) of the symbols that are neither
-parameters nor inputs, in ``symbols`` order; ``x`` = (*q, *q', E_drive,
-E_loss, E_port); ``u``, ``y`` in declaration order.
+parameters nor inputs, in ``symbols`` order; ``x`` = ``(*q, *q', E_drive,
+E_loss, E_port)``; ``u``, ``y`` in declaration order.
 """
 
 from __future__ import annotations

@@ -42,7 +42,7 @@ KINEMATIC_INPUTS = ("theta", "theta_d", "theta_dd", "ax", "ay")
 @dataclass
 class Derivation:
     """The derived model: expressions in the symbols ``arguments`` =
-    (*q, *qd, *kinematics, *params, *torques)."""
+    ``(*q, *qd, *kinematics, *params, *torques)``."""
 
     coordinates: tuple[str, ...]
     parameters: tuple[str, ...]
@@ -52,7 +52,8 @@ class Derivation:
     joint_map: tuple = ()  # B = dF/dT as rows of floats (coordinate x joint)
 
     def flat(self) -> list:
-        """(*mass matrix row by row, *forcing, drive_power, kinetic): the order of the generated ``model``."""
+        """``(*mass matrix row by row, *forcing, drive_power, kinetic)``: the order of the generated
+        ``model``."""
         e = self.expressions
         return [*e["mass_matrix"], *e["forcing"], e["drive_power"], e["kinetic"]]
 

@@ -16,7 +16,7 @@ transducer on alpha' at A, c2 on beta' at B.
 Small oscillations about the hanging position, wheel at rest (x1 down): with
 M = m [[2(r1^2 + r2^2), r2^2], [r2^2, r2^2]] and K = m g r2 [[2, 1], [1, 1]],
 det(K - w^2 M) = (g r2 - r2^2 w^2)(g r2 - (2 r1^2 + r2^2) w^2), so the modes
-are exactly Rott's two partial pendulums:
+are exactly Rott's two partial pendulums::
 
     omega_R1 = sqrt(g / r2)                     (link 2 alone, link 1 at rest)
     omega_R2 = sqrt(g r2 / (2 r1^2 + r2^2))     (link 1 with M1 lumped at B,

@@ -96,7 +96,7 @@ TURN_MAX = 0.25
 @njit(cache=True)
 def turn(s0, c0, angle, delta):
     """(sin(angle), cos(angle)) from s0 = sin(angle - delta), c0 = cos(angle - delta) by the
-    addition theorem with the Taylor series of sin(delta), cos(delta) - 1 (|delta| <= TURN_MAX;
+    addition theorem with the Taylor series of sin(delta), cos(delta) - 1 (``|delta|`` <= TURN_MAX;
     sin and cos of ``angle`` beyond)."""
     if not abs(delta) <= TURN_MAX:
         return math.sin(angle), math.cos(angle)

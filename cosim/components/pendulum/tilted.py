@@ -16,7 +16,7 @@ printed gravity sign is wrong (with the axis horizontal the mass is stable
 hanging at beta = pi, not at beta = 0), and the equations used here are
 Lagrange's from :mod:`.derive` (sympy.physics.mechanics).  Closed forms:
 wheel at rest, small swings about the hanging position, omega^2 =
-g |cos(theta + alpha)| / r; at constant wheel speed W without gravity the
+g ``|cos(theta + alpha)|`` / r; at constant wheel speed W without gravity the
 equilibria are beta = 0, pi and cos(beta) = R sin(alpha)/r, and about beta = pi
 omega^2 = W^2 (r + R sin(alpha)) / r.
 The transducer (and the generator rotor, inertia J about x2) sits on the joint

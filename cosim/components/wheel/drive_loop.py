@@ -19,7 +19,7 @@ sec. 10.4): dI/dt = K_i e + (u_sat - u)/T_t with tracking time T_t = T_i.
 
 Design (:func:`design`): the plant linearised at ``design_speed_kmh``,
 P(s) = 1/((tau s + 1)(m s + b)) with b = dF_road/dv = rho c_d A v_op;
-T_i = ``integral_ratio`` / omega_c and K_p = 1/|P(j w_c)(1 + 1/(j w_c T_i))| so
+T_i = ``integral_ratio`` / omega_c and K_p = ``1/|P(j w_c)(1 + 1/(j w_c T_i))|`` so
 that the loop L = C P crosses 0 dB at omega_c.  python-control reports the
 phase and gain margins of L and of its discrete-time version (controller and
 ZOH-sampled plant at ``loop_step_s``) and the closed loop's -3 dB bandwidth;

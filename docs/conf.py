@@ -1,0 +1,79 @@
+"""Sphinx configuration of cosim's documentation site.
+
+Build (warnings are errors, as in CI)::
+
+    .venv/bin/python -m sphinx -W --keep-going -b html docs docs/_build/html
+
+The gallery's figures are made at build time by ``docs/gallery/make_gallery.py``
+(every shipped scenario run through :func:`cosim.run.run`); a figure is remade
+only when its scenario or cosim's source changed.
+"""
+
+from __future__ import annotations
+
+import inspect
+import sys
+from pathlib import Path
+
+DOCS = Path(__file__).resolve().parent
+sys.path.insert(0, str(DOCS / "gallery"))
+
+import cosim  # noqa: E402  (after the path set-up above, like make_gallery)
+
+project = "cosim"
+author = "the cosim authors"
+copyright = "the cosim authors, BSD-3-Clause"
+release = cosim.__version__
+version = release
+
+extensions = [
+    "myst_parser",
+    "sphinx.ext.autodoc",
+    "sphinx.ext.autosummary",
+    "sphinx.ext.mathjax",
+    "sphinx.ext.viewcode",
+]
+
+source_suffix = {".md": "markdown", ".rst": "restructuredtext"}
+exclude_patterns = ["_build", "**/_generated/*.md"]  # the gallery's listing is included, not a page
+
+# markdown: $...$ and $$...$$ math, ::: fences, heading anchors for links into the notes
+myst_enable_extensions = ["dollarmath", "amsmath", "colon_fence", "deflist"]
+myst_heading_anchors = 3
+
+# API reference: every public member of the documented modules, in source order
+autosummary_generate = True
+autodoc_default_options = {"members": True, "show-inheritance": True}
+autodoc_member_order = "bysource"
+autodoc_typehints = "signature"
+
+html_theme = "furo"
+html_title = f"cosim {release}"
+
+
+_documented_module = [""]  # the module autodoc is documenting now
+
+
+def _note_module(app, what, name, obj, options, lines):
+    if what == "module":
+        _documented_module[0] = name
+
+
+def _skip_imported(app, what, name, obj, skip, options):
+    """Skip a module's imported functions and classes: autodoc's own check misses a function
+    named like the submodule it comes from (``cosim.profiles.clean``), and documents it twice."""
+    if what == "module" and (inspect.isfunction(obj) or inspect.isclass(obj)):
+        return skip or obj.__module__ != _documented_module[0]
+    return None
+
+
+def _make_gallery(app):
+    from make_gallery import make_gallery
+
+    make_gallery(DOCS / "gallery" / "_generated")
+
+
+def setup(app):
+    app.connect("builder-inited", _make_gallery)
+    app.connect("autodoc-process-docstring", _note_module)
+    app.connect("autodoc-skip-member", _skip_imported)
