@@ -400,12 +400,14 @@ class _Reader:
             pset = None if inline is None else inline.find(_q("ssv:ParameterSet"))
             if pset is None:
                 raise self.error(
-                    f"{where}: ssd:ParameterBinding has neither a source nor an inline ssv:ParameterSet"
+                    f"{where}: ssd:ParameterBinding has neither a source "
+                    "nor an inline ssv:ParameterSet"
                 )
             return pset
         if binding.get("sourceBase", "SSD") != "SSD":
             raise self.error(
-                f"{where}: ssd:ParameterBinding sourceBase {binding.get('sourceBase')!r} is not supported"
+                f"{where}: ssd:ParameterBinding sourceBase {binding.get('sourceBase')!r} "
+                "is not supported"
             )
         path = self._source(source, f"{where}: parameter binding")
         pset = _parse_xml(path, f"{self.archive}: {path.relative_to(self.base)}")
@@ -445,7 +447,8 @@ class _Reader:
                 raise self.error("an ssd:Connection needs startConnector and endConnector")
             if ends[0] is None or ends[2] is None:
                 raise self.error(
-                    f"connection {text}: connections to the system's own connectors are not supported"
+                    f"connection {text}: connections to the system's own connectors "
+                    "are not supported"
                 )
             for comp in (ends[0], ends[2]):
                 if comp not in components:

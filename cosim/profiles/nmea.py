@@ -129,8 +129,6 @@ def _datetimes(epochs: dict) -> list[dt.datetime]:
             date = own
         elif last is not None and _seconds(time_of_day) < _seconds(last) - 43200:
             date += dt.timedelta(days=1)
-        out.append(
-            dt.datetime.combine(date, time_of_day.replace(tzinfo=None), tzinfo=dt.UTC)
-        )
+        out.append(dt.datetime.combine(date, time_of_day.replace(tzinfo=None), tzinfo=dt.UTC))
         last = time_of_day
     return out

@@ -113,7 +113,8 @@ def to_float(text) -> float:
 
 
 def geodesic_m(lat1, lon1, lat2, lon2) -> np.ndarray:
-    """WGS84 geodesic distances [m] between arrays of points [deg] (NaN where a point is missing)."""
+    """WGS84 geodesic distances [m] between arrays of points [deg] (NaN where a point is
+    missing)."""
     geod = Geodesic.WGS84
     out = np.full(len(lat1), np.nan)
     for i, (a, b, c, d) in enumerate(zip(lat1, lon1, lat2, lon2)):
