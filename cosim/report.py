@@ -37,6 +37,7 @@ def budget_table(result) -> str:
     for key, value in result.metrics.items():
         label, si = metric_label(key)
         metric_factor, shown = scale([value], si)
+        shown = shown if value is not None else ""  # "n/a", no unit
         lines.append(f"{label:<{width}}{number(value, metric_factor):>12} {shown}".rstrip())
     return "\n".join(lines)
 

@@ -91,9 +91,8 @@ def test_sankey_flows_balance(default_run):
 def chromium_text(html_file: Path, tmp_path) -> str:
     browser = shutil.which("chromium") or shutil.which("chromium-browser")
     if not browser:  # CI must render it: .ci/run installs Debian's chromium and sets the variable
-        assert not os.environ.get("COSIM_REQUIRE_CHROMIUM"), (
-            "COSIM_REQUIRE_CHROMIUM is set but chromium is missing"
-        )
+        required = os.environ.get("CI") == "true" or os.environ.get("COSIM_REQUIRE_CHROMIUM")
+        assert not required, "CI=true or COSIM_REQUIRE_CHROMIUM is set but chromium is missing"
         pytest.skip("Chromium is not installed (apt-get install chromium); .ci/run installs it")
     flags = [
         "--headless",

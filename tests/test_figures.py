@@ -99,7 +99,11 @@ def test_storage_figure_draws_voltage_thresholds_and_frame_marks():
     due = np.searchsorted([10.0, 40.0, 70.0], t, side="right")
     sent = np.searchsorted([10.05, 70.05], t, side="right")  # the slot at 40 s is missed
     frame = pd.DataFrame(
-        {"storage.voltage_V": 2.5 - 1e-3 * t / 100, "node.frames_due": due, "node.frames_sent": sent},
+        {
+            "storage.voltage_V": 2.5 - 1e-3 * t / 100,
+            "node.frames_due": due,
+            "node.frames_sent": sent,
+        },
         index=t,
     )
     frames = figures.frame_events(frame, "node")
@@ -251,3 +255,152 @@ def test_quantities_and_labels():
     )
     assert units.metric_label("some_new_peak_W") == ("some new peak", "W")
     assert units.metric_label("speed_rms_rad_s") == ("speed rms", "rad/s")
+
+
+def test_a_symmetric_log_axis_only_for_a_few_bursts():
+    assert figures.wide_range_threshold([1e-3, 2e-3, 1.5e-3]) is None
+    bursts = [4e-4, 3e-4, *[5e-11] * 100]
+    assert figures.wide_range_threshold(bursts) == pytest.approx(4e-10)  # 1e-6 of the top
+    assert figures.wide_range_threshold([4e-4, *[2e-9] * 100]) == pytest.approx(2e-9)
+    assert figures.wide_range_threshold([0.0, 0.0]) is None
+
+
+# -- the reports: which figures a run gets, the thresholds, side by side, sweeps --------------
+
+
+@pytest.fixture(scope="module")
+def chain_runs():
+    """2 s of the bridge chain and of the active-rectifier chain (same front end)."""
+    from conftest import shortened
+
+    from cosim.run import run
+
+    return {
+        name: run(shortened(f"scenarios/chain_{name}_supercap_tpms.toml", 2.0))
+        for name in ("bridge", "active")
+    }
+
+
+def test_a_run_without_storage_leaves_its_figure_out_with_a_note():
+    from conftest import shortened
+
+    from cosim.budget.html import FIGURES, run_figures, run_report
+    from cosim.run import run
+
+    result = run(shortened("thesis_transient", 1.0))
+    shown = {key: uri for key, uri, _ in run_figures(result)}
+    assert list(shown) == list(FIGURES)
+    assert shown["storage"] is None and all(shown[k] for k in FIGURES if k != "storage")
+    page = run_report(result)
+    assert page.count('<p class="note" data-figure="storage">Storage voltage: not drawn') == 1
+    assert 'data-figure="storage"' not in page.replace('<p class="note" data-figure="storage"', "")
+
+
+def test_the_storage_figure_reads_the_thresholds_from_the_parameters(chain_runs):
+    from conftest import shortened
+
+    from cosim.budget.html import node_view
+    from cosim.run import run
+
+    column, thresholds, node = node_view(chain_runs["bridge"])
+    assert (column, node) == ("storage.voltage_V", "node")
+    assert thresholds == [("node: brown-out and turn-on V_bo", 1.9)]
+    moved = run(
+        shortened("scenarios/chain_bridge_supercap_tpms.toml", 0.1),
+        {"node.brownout_voltage_V": 2.1},
+    )
+    assert node_view(moved)[1] == [("node: brown-out and turn-on V_bo", 2.1)]
+    pmic = run(shortened("scenarios/chain_pmic_supercap_tpms.toml", 0.1))
+    params = {(c, p): v for c, p, v, *_ in pmic.parameters}
+    opens, hysteresis = (
+        params["pmic", "undervoltage_V"],
+        params["pmic", "undervoltage_hysteresis_V"],
+    )
+    assert node_view(pmic)[1][1:] == [
+        ("pmic: load switch opens below", opens),
+        ("pmic: load switch closes above", opens + hysteresis),
+    ]
+
+
+def test_report_compares_two_rectifiers_side_by_side(chain_runs, tmp_path):
+    import json
+    import re
+
+    from cosim.budget.compare import comparison_report, energy_to_storage_J
+    from cosim.budget.html import FIGURES
+    from cosim.report import write_outputs
+
+    folders = []
+    for name, result in chain_runs.items():
+        write_outputs(result, tmp_path / name)
+        folders.append(tmp_path / name)
+    page = comparison_report(folders)
+    summaries = [json.loads((f / "summary.json").read_text()) for f in folders]
+    # the key figures, one column per run, each row in one unit
+    to_storage = [energy_to_storage_J(s) for s in summaries]
+    assert to_storage == [-s["energy_J"]["storage.E_port_dc_J"] for s in summaries]
+    assert to_storage[1] > 1e-6 > 0 < to_storage[0] < to_storage[1]  # active puts more in
+    factor, unit = units.scale(to_storage, "J")
+    cells = "".join(f'<td class="num">{v / factor:.4g}</td>' for v in to_storage)
+    assert f"<td>energy into storage</td><td>{unit}</td>{cells}" in page
+    volts = [s["metrics"]["storage_final_voltage_V"] for s in summaries]
+    assert (
+        "<td>storage voltage at the end</td><td>V</td>"
+        + "".join(f'<td class="num">{v:.4g}</td>' for v in volts)
+        in page
+    )
+    assert "<th>bridge</th><th>active</th>" in page
+    # each run's figures side by side: the very images of its own report
+    for key in FIGURES:
+        row = page.split(f"<h3>{FIGURES[key]}</h3>")[1].split("<h3>")[0]
+        for folder in folders:
+            own = re.search(
+                f'<img data-figure="{key}"[^>]*src="([^"]+)"', (folder / "report.html").read_text()
+            )
+            assert own[1] in row, (key, folder.name)
+    assert "sources_J" not in page and "harvested_electrical_J" not in page
+
+
+def test_sweep_of_two_parameters_draws_a_heat_map(tmp_path):
+    from cosim import sweep
+    from cosim.budget.compare import sweep_parts
+
+    a, b = [1.0, 2.0, 4.0], [10.0, 20.0]
+    table = pd.DataFrame(
+        [
+            {
+                "x.a_V": x,
+                "y.b_V": y,
+                "mean_harvested_power_W": 1e-6 * x * y,
+                "generator_terminal_voltage_pp_V": 1.0,
+                "status": "ok",
+                "error": "",
+                "wall_time_s": 0.1,
+            }
+            for x in a
+            for y in b
+        ]
+    )
+    table.loc[5, ["status", "mean_harvested_power_W"]] = ["failed", np.nan]
+    assert sweep.default_metric(table) == "mean_harvested_power_W"
+    names = sweep.write_plots(table, ["x.a_V", "y.b_V"], "mean_harvested_power_W", tmp_path)
+    assert names == [
+        "mean_harvested_power_W_vs_x.a_V.png",
+        "mean_harvested_power_W_map_x.a_V_y.b_V.png",
+    ]
+    assert all((tmp_path / n).stat().st_size > 1000 for n in names)
+    fig = plt.figure(figsize=(7, 5))
+    sweep.draw_heat_map(table, ["x.a_V", "y.b_V"], "mean_harvested_power_W", fig)
+    ax, bar = fig.axes
+    mesh = ax.collections[0]
+    expected = np.array([[x * y for x in a] for y in b])  # µW: rows b, columns a
+    expected[1, 2] = np.nan  # the failed point is left blank
+    np.testing.assert_allclose(mesh.get_array().filled(np.nan).reshape(2, 3), expected)
+    assert bar.get_ylabel() == "mean harvested power [µW]"
+    np.testing.assert_allclose(ax.get_xlim(), [0.5, 5.0])  # cells midway between values
+    pixels = axes_pixels(fig, ax)
+    assert coloured(pixels).mean() > 0.7  # the map fills its axes, bar the blank cell
+    plt.close(fig)
+    parts = "".join(sweep_parts(tmp_path, table))
+    assert parts.count("<img") == 2 and "mean harvested power [µW]" in parts
+    assert sweep.varied_keys(table) == ["x.a_V", "y.b_V"]

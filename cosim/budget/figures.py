@@ -158,6 +158,7 @@ def plot_storage(series, column, thresholds, frames, fig, low=None, high=None):
     top.set_ylabel("storage voltage [V]")
     top.legend(handles=handles, fontsize=8, loc="best")
     top.set_title("storage voltage, the node's thresholds and its frames", fontsize=10)
+    zoom.ticklabel_format(axis="y", useOffset=False)  # volts as read, not "+2.499"
     zoom.set_ylabel("zoomed [V]")
     zoom.set_xlabel("time [s]")
 
