@@ -41,7 +41,7 @@ def plot_sankey(table, ax, unit_scale=1e3, unit="mJ"):
         if flow > 0 or "delivered" in label:
             orientations.append(0)
             lengths.append(0.6)
-        else:  # alternately up and down; neighbours on one side at staggered lengths, so labels part
+        else:  # alternately up and down; neighbours on a side at staggered lengths: labels part
             orientations.append(side)
             lengths.append(0.45 + 0.55 * (stagger[side] % 2))
             stagger[side] += 1
@@ -62,5 +62,4 @@ def plot_sankey(table, ax, unit_scale=1e3, unit="mJ"):
             {"facecolor": "white", "alpha": 0.85, "edgecolor": "none", "pad": 1.5}
         )  # readable over arrows
     ax.set_aspect("equal", adjustable="box")
-    ax.axis("off")
     ax.axis("off")
