@@ -57,8 +57,11 @@ def test_storage_and_node_carry_over(sequence):
 def test_cli_writes_the_verdict(sequence, capsys):
     _, _, profile, folder = sequence
     out = folder / "cli"
+    # a park long enough that one step's node energy (the storage sees the node's current a
+    # step late: a measurement in the last 1-s step) stays well inside the 5 % accuracy check
+    park = "park:120"
     assert (
-        main(["budget", CHAIN, "--profile", str(profile), "--profile", "park:5", "--out", str(out)])
+        main(["budget", CHAIN, "--profile", str(profile), "--profile", park, "--out", str(out)])
         == 0
     )
     verdict = json.loads((out / "budget.json").read_text())
