@@ -455,8 +455,10 @@ def draw_plot(table: pd.DataFrame, keys: list[str], metric: str, fig):
 
 
 def draw_heat_map(table: pd.DataFrame, keys: list[str], metric: str, fig):
-    """``metric`` over the grid of two varied keys: ``keys[0]`` across, ``keys[1]`` up,
-    colour = the metric (auto-scaled unit, colour bar); failed points are left blank."""
+    """``metric`` over the grid of two varied keys: ``keys[0]`` across, ``keys[1]`` up, one
+    equal cell per grid point (the grid may be spaced unevenly, e.g. in decades), colour =
+    the metric (auto-scaled unit, colour bar), its value written in the cell while the grid
+    is small; failed points are left blank."""
     from .budget.units import axis_label, metric_label
 
     ok = table[table["status"] == "ok"]
@@ -466,28 +468,23 @@ def draw_heat_map(table: pd.DataFrame, keys: list[str], metric: str, fig):
     )
     label, unit = metric_label(metric)
     factor, bar_label = axis_label(label, grid_values.to_numpy(), unit)
+    shown = np.ma.masked_invalid(grid_values.to_numpy(dtype=float) / factor)
     ax = fig.add_subplot(111)
-    mesh = ax.pcolormesh(
-        _cell_edges(grid_values.columns.to_numpy(dtype=float)),
-        _cell_edges(grid_values.index.to_numpy(dtype=float)),
-        np.ma.masked_invalid(grid_values.to_numpy(dtype=float) / factor),
-        cmap="viridis",
-        shading="flat",
-    )
+    mesh = ax.pcolormesh(shown, cmap="viridis")
     fig.colorbar(mesh, ax=ax, label=bar_label)
+    if shown.size <= 150:
+        for (row, col), value in np.ndenumerate(shown.filled(np.nan)):
+            if np.isfinite(value):
+                dark = mesh.norm(value) < 0.6  # white text on the dark end of viridis
+                colour = "white" if dark else "black"
+                ax.text(
+                    col + 0.5, row + 0.5, f"{value:.3g}", ha="center", va="center", color=colour
+                )
+    for axis, values in ((ax.xaxis, grid_values.columns), (ax.yaxis, grid_values.index)):
+        axis.set_ticks(np.arange(len(values)) + 0.5, [f"{v:g}" for v in values])
     ax.set_xlabel(keys[0])
     ax.set_ylabel(keys[1])
     ax.set_title(f"{label} over the sweep", fontsize=10)
-
-
-def _cell_edges(centres: np.ndarray) -> np.ndarray:
-    """Cell boundaries around sorted grid values: midway between neighbours, and as far
-    beyond the ends (one value: +-half of itself or 0.5)."""
-    if len(centres) == 1:
-        half = abs(centres[0]) / 2 or 0.5
-        return np.array([centres[0] - half, centres[0] + half])
-    middle = 0.5 * (centres[1:] + centres[:-1])
-    return np.concatenate([[2 * centres[0] - middle[0]], middle, [2 * centres[-1] - middle[-1]]])
 
 
 def default_metric(table: pd.DataFrame) -> str | None:

@@ -397,7 +397,8 @@ def test_sweep_of_two_parameters_draws_a_heat_map(tmp_path):
     expected[1, 2] = np.nan  # the failed point is left blank
     np.testing.assert_allclose(mesh.get_array().filled(np.nan).reshape(2, 3), expected)
     assert bar.get_ylabel() == "mean harvested power [µW]"
-    np.testing.assert_allclose(ax.get_xlim(), [0.5, 5.0])  # cells midway between values
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["1", "2", "4"]  # a cell per value
+    assert [t.get_text() for t in ax.texts] == ["10", "20", "40", "20", "40"]  # µW, not failed
     pixels = axes_pixels(fig, ax)
     assert coloured(pixels).mean() > 0.7  # the map fills its axes, bar the blank cell
     plt.close(fig)

@@ -252,7 +252,7 @@ def sweep_parts(folder: Path, table: pd.DataFrame) -> list[str]:
                     "sweep heat map",
                 )
             )
-    return [*parts, sweep_table(table)]
+    return [*parts, f'<div style="overflow-x:auto">{sweep_table(table)}</div>']
 
 
 SIDE_STYLE = (
