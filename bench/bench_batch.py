@@ -34,8 +34,8 @@ def main():
     run(default)  # warm: the sympy derivation and imports are not timed
     print(f"default scenario, {args.seconds:g} s simulated, macro step {default.macro_step_s:g} s")
     print(
-        f"{'N':>5} {'single runs [s]':>16} {'batch [s]':>10} {'per variant [s]':>16} {'single / batch':>15} "
-        f"{'max rel. diff':>14}"
+        f"{'N':>5} {'single runs [s]':>16} {'batch [s]':>10} {'per variant [s]':>16} "
+        f"{'single / batch':>15} {'max rel. diff':>14}"
     )
     for n in map(int, args.sizes.split(",")):
         variants = [{"load.resistance_ohm": r} for r in np.geomspace(1.0, 1e4, n)]
@@ -46,8 +46,8 @@ def main():
             for b, s in zip(batch, singles)
         )
         print(
-            f"{n:5d} {single_wall:16.2f} {batch_wall:10.2f} {batch_wall / n:16.4f} {single_wall / batch_wall:15.1f} "
-            f"{gap:14.1e}"
+            f"{n:5d} {single_wall:16.2f} {batch_wall:10.2f} {batch_wall / n:16.4f} "
+            f"{single_wall / batch_wall:15.1f} {gap:14.1e}"
         )
 
 

@@ -130,10 +130,12 @@ def main():
 
     steps_per_run = cosim_run.steps
     print(
-        f"default scenario: {default.duration_s:g} s simulated, macro step {cosim_run.macro_step_s:g} s"
+        f"default scenario: {default.duration_s:g} s simulated, "
+        f"macro step {cosim_run.macro_step_s:g} s"
     )
     print(
-        f"  co-simulation          {cosim_run.wall_time_s:8.3f} s wall = {per_sim_s:.4f} s per simulated s "
+        f"  co-simulation          {cosim_run.wall_time_s:8.3f} s wall = "
+        f"{per_sim_s:.4f} s per simulated s "
         f"({cosim_run.wall_time_s / steps_per_run * 1e6:.1f} us per macro step)"
     )
     print(
@@ -149,8 +151,9 @@ def main():
         f"(error {mono_error / reference:.2e} relative)"
     )
     print(
-        f"  all components as FMUs {fmu_run.wall_time_s:8.3f} s wall for {short.duration_s:g} s simulated "
-        f"vs {in_process_short:.3f} s in-process (harvested energy differs by {fmu_gap:.1e})"
+        f"  all components as FMUs {fmu_run.wall_time_s:8.3f} s wall for "
+        f"{short.duration_s:g} s simulated vs {in_process_short:.3f} s in-process "
+        f"(harvested energy differs by {fmu_gap:.1e})"
     )
     try:
         compiled = compiled_loop(
@@ -171,19 +174,15 @@ def main():
     print(
         f"  co-simulation / monolithic at equal accuracy   {cosim_run.wall_time_s / mono_wall:8.2f}"
     )
-    print(
-        f"  all-FMU / in-process co-simulation             {fmu_run.wall_time_s / in_process_short:8.2f}"
-    )
-    print(
-        f"  master overhead / co-simulation step           {overhead * steps_per_run / cosim_run.wall_time_s:8.3f}"
-    )
+    fmu_ratio = fmu_run.wall_time_s / in_process_short
+    overhead_ratio = overhead * steps_per_run / cosim_run.wall_time_s
+    print(f"  all-FMU / in-process co-simulation             {fmu_ratio:8.2f}")
+    print(f"  master overhead / co-simulation step           {overhead_ratio:8.3f}")
     if compiled:
-        print(
-            f"  co-simulation / compiled loop, equal accuracy  {cosim_run.wall_time_s / compiled[0][1]:8.0f}"
-        )
-        print(
-            f"  co-simulation / compiled loop, equal step      {cosim_run.wall_time_s / compiled[1][1]:8.0f}"
-        )
+        equal_accuracy = cosim_run.wall_time_s / compiled[0][1]
+        equal_step = cosim_run.wall_time_s / compiled[1][1]
+        print(f"  co-simulation / compiled loop, equal accuracy  {equal_accuracy:8.0f}")
+        print(f"  co-simulation / compiled loop, equal step      {equal_step:8.0f}")
 
 
 if __name__ == "__main__":

@@ -105,8 +105,8 @@ def wltc(report, seconds):
 
 def compile_times(report):
     code = (
-        "import time; t = time.perf_counter(); from cosim import scenario; from cosim.run import run; "
-        "import dataclasses; sc = scenario.load('{path}'); "
+        "import time; t = time.perf_counter(); from cosim import scenario; "
+        "from cosim.run import run; import dataclasses; sc = scenario.load('{path}'); "
         "r = run(dataclasses.replace(sc, duration_s=0.01), engine='compiled'); "
         "print(time.perf_counter() - t)"
     )
@@ -175,7 +175,8 @@ def dask_sweep(report, seconds):
 
 
 def simulated_day(report, repeats):
-    """``tpms-cosim budget`` in a process of its own, its peak RSS read by a parent that ran nothing else."""
+    """``tpms-cosim budget`` in a process of its own, its peak RSS read by a parent that ran
+    nothing else."""
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [
             sys.executable,
@@ -195,7 +196,8 @@ def simulated_day(report, repeats):
         parent = (
             "import resource, subprocess, sys, time; t = time.perf_counter(); "
             f"subprocess.run({cmd!r}, check=True, stdout=subprocess.DEVNULL); "
-            "print(time.perf_counter() - t, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024)"
+            "print(time.perf_counter() - t, "
+            "resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024)"
         )
         wall, peak_mb = map(float, subprocess.check_output([sys.executable, "-c", parent]).split())
         verdict = json.loads((Path(tmp) / "day" / "budget.json").read_text())
@@ -206,7 +208,9 @@ def simulated_day(report, repeats):
             "peak_rss_MB": peak_mb,
             "target": "<= 500 MB",
             "node_alive": verdict.get("node_alive"),
-            "frames_sent / due": f"{verdict.get('tpms_frames_sent')} / {verdict.get('tpms_frames_due')}",
+            "frames_sent / due": (
+                f"{verdict.get('tpms_frames_sent')} / {verdict.get('tpms_frames_due')}"
+            ),
             "storage_voltage_min_V": verdict.get("storage_voltage_min_V"),
         },
     )

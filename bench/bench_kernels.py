@@ -92,6 +92,7 @@ for (name, role), calls in sorted(log.items()):
     per_step = dt / steps
     total += per_step
     print(
-        f"{name:10s} {role}: {len(calls) / steps:.1f} calls/step, {dt / len(calls) * 1e9:7.0f} ns/call, {per_step * 1e9:7.0f} ns/step"
+        f"{name:10s} {role}: {len(calls) / steps:.1f} calls/step, "
+        f"{dt / len(calls) * 1e9:7.0f} ns/call, {per_step * 1e9:7.0f} ns/step"
     )
 print(f"sum {total * 1e9:.0f} ns/step")

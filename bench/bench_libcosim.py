@@ -37,12 +37,13 @@ def bench(ref, seconds, folder: Path):
         ssp, scenario.macro_step_s, scenario.duration_s, theirs.columns
     )
     print(
-        f"{scenario.name}: {scenario.duration_s:g} s simulated, macro step {scenario.macro_step_s:g} s, "
-        f"{len(theirs)} steps, FMI 2.0 FMUs from one SSP"
+        f"{scenario.name}: {scenario.duration_s:g} s simulated, "
+        f"macro step {scenario.macro_step_s:g} s, {len(theirs)} steps, FMI 2.0 FMUs from one SSP"
     )
     if scenario.coupling.get("iterate"):
         print(
-            "  note: its [coupling] iterate groups are not used on either side (libcosim does not iterate)"
+            "  note: its [coupling] iterate groups are not used on either side "
+            "(libcosim does not iterate)"
         )
     for label, columns in (
         ("state-only outputs", [c for c in theirs.columns if not deps[c]]),

@@ -25,27 +25,42 @@ from cosim import scenario
 from cosim.run import run
 
 SCENARIOS = Path(__file__).resolve().parent.parent / "scenarios"
-# chain -> (its thesis-transient scenario, its WLTC scenario)
+# chain -> (its thesis-transient scenario, its WLTC scenario, parameter overrides)
 CHAINS = {
-    "BAT54 bridge": ("chain_bridge_supercap_tpms.toml", "wltc_budget_bat54.toml"),
-    "active bridge": ("chain_active_supercap_tpms.toml", "wltc_budget.toml"),
-    "PMIC + ideal front end (bound)": ("chain_pmic_supercap_tpms.toml", "wltc_budget_pmic.toml"),
-    "PMIC + BAT54 bridge": ("chain_pmic_bat54_supercap_tpms.toml", "wltc_budget_pmic_bat54.toml"),
+    "BAT54 bridge": ("chain_bridge_supercap_tpms.toml", "wltc_budget_bat54.toml", {}),
+    "active bridge": ("chain_active_supercap_tpms.toml", "wltc_budget.toml", {}),
+    "PMIC + ideal front end (bound)": (
+        "chain_pmic_supercap_tpms.toml",
+        "wltc_budget_pmic.toml",
+        {},
+    ),
+    "PMIC + BAT54 bridge": (
+        "chain_pmic_bat54_supercap_tpms.toml",
+        "wltc_budget_pmic_bat54.toml",
+        {},
+    ),
     "PMIC + active bridge": (
         "chain_pmic_active_supercap_tpms.toml",
         "wltc_budget_pmic_active.toml",
+        {},
+    ),
+    # the MPPT ratio set by the VOC_SAMP resistors (BQ25570 DS 7.3.1) nearer the BAT54
+    # bridge's maximum power point, 0.14-0.39 of its open-circuit voltage for emf 0.55-2.5 V
+    "PMIC + BAT54 bridge, k = 0.3": (
+        "chain_pmic_bat54_supercap_tpms.toml",
+        "wltc_budget_pmic_bat54.toml",
+        {"pmic.mppt_ratio": 0.3},
     ),
 }
 DRIVES = ("thesis transient", "bench 70 rpm", "WLTC")
 FRONT_ENDS = ("rectifier", "pmic")  # the components whose losses are the front end's
 
 
-def case(chain: str, drive: str, v0: float) -> scenario.Scenario:
-    """The scenario of ``chain`` on ``drive`` with the storage starting at ``v0`` [V]."""
-    transient, wltc = CHAINS[chain]
+def case(chain: str, drive: str) -> scenario.Scenario:
+    """The scenario of ``chain`` on ``drive``."""
+    transient, wltc, _ = CHAINS[chain]
     sc = scenario.load(str(SCENARIOS / (wltc if drive == "WLTC" else transient)))
     sc.components = copy.deepcopy(sc.components)
-    sc.components["storage"].setdefault("parameters", {})["initial_voltage_V"] = v0
     if drive == "bench 70 rpm":
         bench = scenario.load(str(SCENARIOS / "bench_constant_simple.toml"))
         for name in ("wheel", "pendulum", "generator"):
@@ -59,7 +74,8 @@ def case(chain: str, drive: str, v0: float) -> scenario.Scenario:
 
 def figures(args: tuple[str, str, float]) -> dict[str, float]:
     """Harvest, energy to the storage, front-end losses [J] and final voltage [V] of a case."""
-    result = run(case(*args))
+    chain, drive, v0 = args
+    result = run(case(chain, drive), {**CHAINS[chain][2], "storage.initial_voltage_V": v0})
     energy = result.summary()["energy_J"]
     return {
         "harvested_J": result.metrics["harvested_electrical_J"],

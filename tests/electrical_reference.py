@@ -249,7 +249,8 @@ def _segment(rhs, rectifier, inputs, t0, t1, y, rtol):
 
 
 def _event(rectifier, inputs, name, on):
-    """The root of indicator ``name`` that ends the decision ``on`` (falling if on, rising if off)."""
+    """The root of indicator ``name`` that ends the decision ``on`` (falling if on, rising if
+    off)."""
 
     def crossing(t, y, mode):
         return rectifier.indicators(t, *inputs(t, y))[name]
@@ -262,7 +263,8 @@ def _event(rectifier, inputs, name, on):
 
 
 class PMIC:
-    """The PMIC's front-end bridge into its regulated input, boost efficiency, output to the storage.
+    """The PMIC's front-end bridge into its regulated input, boost efficiency, output to the
+    storage.
     ``p``: the PMIC's parameters plus ``running`` (main mode throughout, else cold start),
     ``v_oc`` (the open-circuit voltage its samples find) and ``efficiency(P, V)``."""
 

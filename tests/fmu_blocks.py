@@ -1,4 +1,5 @@
-"""Blocks the FMU tests export (a module of tests/, not of cosim: its FMU names a class outside cosim)."""
+"""Blocks the FMU tests export (a module of tests/, not of cosim: its FMU names a class outside
+cosim)."""
 
 from cosim.block import Block, inp, out
 from cosim.errors import SimulationError

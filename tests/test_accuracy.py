@@ -91,7 +91,8 @@ def test_the_default_run_is_accurate_and_its_check_is_the_closed_form(tmp_path, 
     assert (
         accuracy["status"] == "ok" and abs(accuracy["relative_residual"]) < WARN_RELATIVE_RESIDUAL
     )
-    # simple pendulum with its rotor J at wheel speed W, rim axis down: (m r^2 + J) w^2 = m r (R W^2 + g)
+    # simple pendulum with its rotor J at wheel speed W, rim axis down:
+    # (m r^2 + J) w^2 = m r (R W^2 + g)
     block = scenario.load(DEFAULT).build().components["pendulum"]
     block.set_inputs({"shaft_inertia_kgm2": 1.18e-7})
     block.initialize()

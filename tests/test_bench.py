@@ -39,7 +39,8 @@ def test_speed_loop_margins_and_bandwidth_match_the_hand_computation():
 
 
 def continuous_loop(command, t_end):
-    """Plant and PI integrated as one ODE (solve_ivp): states theta, w, tau, integral of the error."""
+    """Plant and PI integrated as one ODE (solve_ivp): states theta, w, tau, integral of the
+    error."""
     kp, ki = J * WC, J * WC * WC / 4
 
     def rhs(t, y):

@@ -128,7 +128,8 @@ def test_small_step_matches_an_independent_discrete_closed_loop():
 
 
 def test_saturated_launch_follows_the_force_limit_and_anti_windup_limits_overshoot():
-    """Full throttle from rest: F -> F_max with the lag tau, so v = a_max (t - tau (1 - exp(-t/tau)))."""
+    """Full throttle from rest: F -> F_max with the lag tau, so
+    v = a_max (t - tau (1 - exp(-t/tau)))."""
     target, opens = 30.0, 1.05  # the reference jumps to the target within one loop step
     t, reference = [0.0, 1.0, opens, 60.0], [0.0, 0.0, target, target]
     with_aw = simulate(design(FRICTIONLESS, FEEDBACK_ONLY), t, reference)

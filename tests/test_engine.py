@@ -38,7 +38,8 @@ def test_compiled_loop_equals_the_python_master(algorithm):
     (a, ma), (b, mb) = runs
     np.testing.assert_array_equal(a.to_numpy(), b.to_numpy())
     assert ma.values == mb.values
-    # Gauss-Seidel integrates the fresh sine: i(t_n) = 3 h sum_{k=1..n} sin(k h); Jacobi the held one
+    # Gauss-Seidel integrates the fresh sine: i(t_n) = 3 h sum_{k=1..n} sin(k h); Jacobi the
+    # held one
     h, n = 0.01, 100
     k = np.arange(1, n + 1) if algorithm == "gauss-seidel" else np.arange(0, n)
     assert b["i.y"].iloc[-1] == pytest.approx(3 * h * np.sin(k * h).sum(), rel=1e-12)
@@ -131,7 +132,8 @@ def test_generated_loop_is_straight_line_index_copies():
 
 @pytest.mark.parametrize("cls", [Master, CompiledMaster])
 def test_per_variable_limits(cls):
-    """A scenario's [coupling] limits override the global one, per output; inf admits inf, not NaN."""
+    """A scenario's [coupling] limits override the global one, per output; inf admits inf, not
+    NaN."""
     tight = cls(System({"e": KExp("e", {"r": 100.0})}, []), 0.01, limits={"e.y": 1e3})
     with pytest.raises(SimulationError, match=r"e.y diverged beyond 1000 at t = 0.07 s"):
         tight.run(1.0)

@@ -25,7 +25,8 @@ N_STEPS = 60
 
 @pytest.fixture(scope="session")
 def exported(tmp_path_factory):
-    """``export-fmu --all`` (FMI 3.0) and ``export-fmu --all --fmi 2``, once: {(name, version): path}."""
+    """``export-fmu --all`` (FMI 3.0) and ``export-fmu --all --fmi 2``, once:
+    {(name, version): path}."""
     out = tmp_path_factory.mktemp("export")
     assert main(["export-fmu", "--all", "--out", str(out)]) == 0
     assert main(["export-fmu", "--all", "--fmi", "2", "--out", str(out)]) == 0

@@ -126,7 +126,8 @@ def test_units_are_si():
 
 
 def _rewritten(source, target, edit):
-    """A copy of the FMU ``source`` at ``target`` with ``edit`` applied to its modelDescription text."""
+    """A copy of the FMU ``source`` at ``target`` with ``edit`` applied to its modelDescription
+    text."""
     with zipfile.ZipFile(source) as zin, zipfile.ZipFile(target, "w") as zout:
         for item in zin.infolist():
             data = zin.read(item)
@@ -298,7 +299,8 @@ def test_two_instances_are_independent(fmus, v):
 
 @pytest.mark.parametrize("v", VERSIONS)
 def test_start_time(fmus, v):
-    """A run from t0 != 0 matches the block (FMI 3.0: from the first step on, see cosim.export.fmu)."""
+    """A run from t0 != 0 matches the block (FMI 3.0: from the first step on, see
+    cosim.export.fmu)."""
     fb, block = load_fmu(fmus["wheel", v], "wheel"), COMPONENTS["wheel"]("wheel")
     t0 = 0.5
     for b in (fb, block):

@@ -145,7 +145,8 @@ def test_a_warm_process_neither_derives_nor_imports_sympy():
         "from cosim.components.pendulum.double import DoublePendulum\n"
         "p = DoublePendulum('p'); p.initialize(0.0); p.do_step(0.0, 1e-3); p.get_outputs()\n"
         "assert 'sympy.physics.mechanics' not in sys.modules\n"
-        "assert not any(m == 'sympy' or m.startswith('sympy.') for m in sys.modules), 'sympy imported'\n"
+        "assert not any(m == 'sympy' or m.startswith('sympy.') for m in sys.modules), "
+        "'sympy imported'\n"
     )
     env = {**os.environ, "COSIM_CACHE_DIR": str(cache_dir())}
     done = subprocess.run(

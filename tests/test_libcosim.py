@@ -99,7 +99,8 @@ def largest_relative_difference(a: pd.DataFrame, b: pd.DataFrame) -> pd.Series:
 
 
 def chain_ssp(folder, generator_parameters=None):
-    """The default chain (DURATION s) as an FMI 2.0 SSP, optionally with other generator parameters."""
+    """The default chain (DURATION s) as an FMI 2.0 SSP, optionally with other generator
+    parameters."""
     source = folder / "short.toml"
     short_toml(source, DURATION)
     scenario = scenarios.load(str(source))
@@ -153,7 +154,8 @@ def test_same_coupling_same_trajectories(frictionless_ssp):
 
 @pytest.mark.parametrize("ssp", ["default_ssp", "electrical_ssp"])
 def test_chain_differs_at_first_order(ssp, request):
-    """With friction (and a rectifier) the two masters differ by O(h): the difference halves with h."""
+    """With friction (and a rectifier) the two masters differ by O(h): the difference halves
+    with h."""
     gaps = []
     for step in (H, H / 2):
         theirs, ours, state_only, _ = compare(request.getfixturevalue(ssp), step)

@@ -45,7 +45,8 @@ def test_package_is_valid_and_every_model_balanced(session):
 
 
 def test_generator_step_matches_closed_form(session):
-    """Constant shaft speed into a resistor: i = kE w/(R_G + R)(1 - exp(-t/tau)), tau = L/(R_G + R)."""
+    """Constant shaft speed into a resistor: i = kE w/(R_G + R)(1 - exp(-t/tau)),
+    tau = L/(R_G + R)."""
     t, result = simulate(session, "Systems.GeneratorStep")
     gen = scenarios.resolve_class("generator:DCGenerator", Path(".")).parameter_sets["datasheet"]
     r_total = gen["resistance_ohm"] + 59.0

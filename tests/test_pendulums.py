@@ -54,7 +54,8 @@ def rods(p):
     )
 
 
-# (mass [kg], inertia about the centre [kg m2], centre in the rim frame [m], body angle [rad]) per part
+# (mass [kg], inertia about the centre [kg m2], centre in the rim frame [m], body angle [rad])
+# per part
 def simple_parts(q, p, a):
     return [(p["mass_kg"], 0.0, a + p["length_m"] * planar(q[0]), 0.0)]
 
@@ -375,7 +376,7 @@ def test_bench_rott_partial_frequencies_are_two_to_one():
     assert small / large == pytest.approx(2.0, rel=1e-3)
 
 
-# -- rigid Rott: radial equilibrium and frequencies at 55 rad/s -------------------------------------
+# -- rigid Rott: radial equilibrium and frequencies at 55 rad/s ------------------------------------
 PRINTED_EQUILIBRIUM_DEG = {"design1": -3.04, "design2": -24.73}
 
 
@@ -405,7 +406,8 @@ def test_radial_equilibrium_solves_the_hand_geometry(name):
 
 @pytest.mark.parametrize("name", list(DESIGNS))
 def test_printed_equilibrium_is_eq_4_17_with_alpha0_equal_minus_beta0(name):
-    """The thesis' values solve R sin(beta0) = b cos(alpha0 - beta0) with alpha0 = -beta0 imposed."""
+    """The thesis' values solve R sin(beta0) = b cos(alpha0 - beta0) with alpha0 = -beta0
+    imposed."""
     p = DESIGNS[name]
     beta0 = -np.radians(PRINTED_EQUILIBRIUM_DEG[name])
     assert p["pivot_radius_m"] * np.sin(beta0) == pytest.approx(
@@ -426,7 +428,7 @@ def test_linearised_frequencies_at_55_rad_s_match_the_hand_geometry(name):
     )  # proportional to the speed
 
 
-# -- joints, gear, stiff damping, regularisation ----------------------------------------------------
+# -- joints, gear, stiff damping, regularisation ---------------------------------------------------
 @pytest.mark.parametrize("cls", [DoublePendulum, RigidRottPendulum, BenchRottPendulum])
 def test_ledger_closes_with_damped_joints_gear_and_torque(cls):
     p = block(cls, damping_Nms_per_rad=2e-5, second_damping_Nms_per_rad=1e-5, gear_ratio=4.0)
@@ -454,7 +456,8 @@ def test_ledger_closes_with_damped_joints_gear_and_torque(cls):
 
 
 def test_stiff_damping_matches_an_independent_solution():
-    """c = 0.5 N m s/rad on the point mass (c / (m r^2) = 1.25e5 1/s): Radau IIA takes over from RK4."""
+    """c = 0.5 N m s/rad on the point mass (c / (m r^2) = 1.25e5 1/s): Radau IIA takes over
+    from RK4."""
     m, r, big_r, c, g = 0.01, 0.02, 0.1905, 0.5, 9.81
     wheel_speed, accel = -30.0, -4.0
     p = block(SimplePendulum, damping_Nms_per_rad=c, alpha0_rad=HANG)

@@ -196,7 +196,8 @@ def test_measured_set_reproduces_the_bench_characterisation():
         voltage = float(load.get_outputs()["voltage_V"])
         assert voltage == pytest.approx(59.0 * currents[-1], rel=1e-12)
         assert voltage / rpm == pytest.approx(1.576e-3, rel=1e-3)  # K_w, thesis ch. 3.2.3
-        # P(w) fit [mW]: the thesis' own K_w and P fit differ by 1.2 % (1.576e-3^2/59 = 4.21e-8 W/rpm^2)
+        # P(w) fit [mW]: the thesis' own K_w and P fit differ by 1.2 %
+        # (1.576e-3^2/59 = 4.21e-8 W/rpm^2)
         assert voltage**2 / 59.0 * 1e3 == pytest.approx(4.16e-5 * rpm**2, rel=0.015)
 
 

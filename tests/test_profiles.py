@@ -187,7 +187,8 @@ def test_every_cycle_loads_with_its_duration_distance_and_max(name):
     t, v_kmh = cycle_rows(name)
     report = load_profile(name).report
     assert report["duration_s"] == t[-1] - t[0]
-    # SOURCES.md: distance = sum of speed * 1 s; trapezoid equals it when the cycle starts and ends at rest
+    # SOURCES.md: distance = sum of speed * 1 s; trapezoid equals it when the cycle starts and
+    # ends at rest
     assert report["distance_km"] == pytest.approx(
         np.sum(v_kmh) / KMH / 1000 - (v_kmh[0] + v_kmh[-1]) / 2 / KMH / 1000, rel=1e-9
     )
@@ -255,7 +256,8 @@ def test_gpx_speed_from_extension_and_gpx10(tmp_path):
         '<?xml version="1.0"?><gpx version="1.1" xmlns="http://www.topografix.com/GPX/1/1" '
         'xmlns:tpx="http://www.garmin.com/xmlschemas/TrackPointExtension/v2"><trk><trkseg>'
         + "".join(
-            f'<trkpt lat="45" lon="{13 + i * 1e-4}"><time>2020-01-01T10:00:0{i}+01:00</time><extensions>'
+            f'<trkpt lat="45" lon="{13 + i * 1e-4}">'
+            f"<time>2020-01-01T10:00:0{i}+01:00</time><extensions>"
             f"<tpx:TrackPointExtension><tpx:speed>{3.5 + i}</tpx:speed></tpx:TrackPointExtension>"
             f"</extensions></trkpt>"
             for i in range(3)
@@ -263,9 +265,11 @@ def test_gpx_speed_from_extension_and_gpx10(tmp_path):
         + "</trkseg></trk></gpx>"
     )
     v10 = (
-        '<?xml version="1.0"?><gpx version="1.0" xmlns="http://www.topografix.com/GPX/1/0"><trk><trkseg>'
+        '<?xml version="1.0"?><gpx version="1.0" xmlns="http://www.topografix.com/GPX/1/0">'
+        "<trk><trkseg>"
         + "".join(
-            f'<trkpt lat="45" lon="13"><time>2020-01-01T09:00:0{i}Z</time><speed>{2.0 * i}</speed></trkpt>'
+            f'<trkpt lat="45" lon="13"><time>2020-01-01T09:00:0{i}Z</time>'
+            f"<speed>{2.0 * i}</speed></trkpt>"
             for i in range(3)
         )
         + "</trkseg></trk></gpx>"
@@ -474,7 +478,7 @@ def test_stops_counted_with_their_durations():
     assert p.report["time_stopped_s"] == 40.0
 
 
-# -- bad input ---------------------------------------------------------------------------------------
+# -- bad input -------------------------------------------------------------------------------------
 
 GPX_HEAD = '<?xml version="1.0"?><gpx version="1.1" xmlns="http://www.topografix.com/GPX/1/1"><trk><trkseg>'
 BAD_FILES = {

@@ -187,7 +187,8 @@ FOREIGN_SSD = """<?xml version="1.0" encoding="UTF-8"?>
 </SystemStructureDescription>
 """
 FOREIGN_SSV = """<?xml version="1.0" encoding="UTF-8"?>
-<v:ParameterSet xmlns:v="http://ssp-standard.org/SSP1/SystemStructureParameterValues" version="1.0" name="p">
+<v:ParameterSet xmlns:v="http://ssp-standard.org/SSP1/SystemStructureParameterValues"
+                version="1.0" name="p">
   <v:Parameters>{parameters}</v:Parameters>
 </v:ParameterSet>
 """
@@ -218,7 +219,8 @@ def foreign_ssp(ssp, folder, stop=DURATION):
         (stage / f"{name}.ssv").write_text(FOREIGN_SSV.format(parameters="".join(parameters)))
         components.append(
             f'<Component name="{name}" source="my%20models/{name}.fmu"><ParameterBindings>'
-            f'<ParameterBinding source="{name}.ssv" prefix="{name}."/></ParameterBindings></Component>'
+            f'<ParameterBinding source="{name}.ssv" prefix="{name}."/>'
+            "</ParameterBindings></Component>"
         )
     for c in root.iter(q("ssd:Connection")):
         connections.append(
@@ -250,7 +252,8 @@ def test_foreign_ssd_runs_like_the_scenario(ssp, in_process, tmp_path):
 
 # -- broken archives -----------------------------------------------------------------
 def rewrite(ssp, folder, edit=str, drop=(), ssd_text=None):
-    """A copy of the exported SSP with its SSD edited (``edit(text) -> text``) or members dropped."""
+    """A copy of the exported SSP with its SSD edited (``edit(text) -> text``) or members
+    dropped."""
     out = folder / "broken.ssp"
     with zipfile.ZipFile(ssp[0]) as zin, zipfile.ZipFile(out, "w") as zout:
         for item in zin.infolist():
@@ -303,7 +306,8 @@ BROKEN = {
         dict(
             edit=lambda t: t.replace(
                 'endConnector="terminal_current_A" />',
-                'endConnector="terminal_current_A"><ssc:LinearTransformation factor="2"/></ssd:Connection>',
+                'endConnector="terminal_current_A">'
+                '<ssc:LinearTransformation factor="2"/></ssd:Connection>',
                 1,
             )
         ),

@@ -194,7 +194,7 @@ def test_failure_reasons_are_counted_numbers_aside():
     ]
 
 
-# -- rows kept as they finish, --resume -------------------------------------------------------------
+# -- rows kept as they finish, --resume ------------------------------------------------------------
 
 
 def test_resume_runs_only_the_missing_points(tmp_path, capsys):
@@ -267,7 +267,7 @@ def test_rows_are_written_as_they_finish(tmp_path):
     )
 
 
-# -- a worker killed mid-sweep -------------------------------------------------------------------------
+# -- a worker killed mid-sweep ---------------------------------------------------------------------
 
 KILLER_PY = '''
 import os
@@ -280,8 +280,11 @@ class Killer(Block):
     """Reports its grid point; the first attempt at point ``kill_at`` kills its worker
     process (os._exit) and leaves a marker file, so that Dask's retry runs it normally."""
 
-    variables = (param("point", 0.0, "1", "grid point"), param("kill_at", -1.0, "1", "point that kills"),
-                 out("y", "1", "the grid point"))
+    variables = (
+        param("point", 0.0, "1", "grid point"),
+        param("kill_at", -1.0, "1", "point that kills"),
+        out("y", "1", "the grid point"),
+    )
     text_parameters = {"marker": "file whose absence makes point kill_at kill its process"}
 
     def outputs(self):
