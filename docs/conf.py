@@ -47,6 +47,9 @@ autodoc_default_options = {"members": True, "show-inheritance": True}
 autodoc_member_order = "bysource"
 autodoc_typehints = "signature"
 
+# literal blocks in the docstrings are equations and layouts, not Python: no highlighting
+highlight_language = "none"
+
 html_theme = "furo"
 html_title = f"cosim {release}"
 

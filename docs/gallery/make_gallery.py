@@ -79,6 +79,7 @@ def run_scenario(scenario_file: Path, out: Path) -> dict:
         "algorithm": result.algorithm,
         "steps": result.steps,
         "engine": result.engine,
+        "engine_note": result.engine_note,
         "wall_s": result.wall_time_s,
         "total_s": total_s,
         "components": {name: spec["type"] for name, spec in sc.components.items()},
@@ -125,6 +126,7 @@ def entry_markdown(entry: dict) -> str:
     metrics = "".join(f"\n| `{k}` | {v:.6g} |" for k, v in entry["metrics"].items())
     residual = entry["relative_residual"]
     residual_text = "n/a" if residual is None else f"{residual:.2e}"
+    note = f" The run says: {entry['engine_note']}." if entry.get("engine_note") else ""
     return f"""
 ({entry["name"]})=
 ## {entry["name"]}
@@ -134,7 +136,7 @@ def entry_markdown(entry: dict) -> str:
 `{entry["file"]}`: {entry["duration_s"]:g} s at a {entry["macro_step_s"]:g} s macro step
 ({entry["algorithm"]}, {entry["steps"]} steps), simulated in {entry["wall_s"]:.2f} s on the
 {entry["engine"]} engine ({entry["total_s"]:.1f} s with building the system and compiling or
-loading its loop, at the docs build). Components: {components}.
+loading its loop, at the docs build).{note} Components: {components}.
 
 ![{entry["name"]}]({entry["name"]}.png)
 
@@ -144,12 +146,28 @@ loading its loop, at the docs build). Components: {components}.
 """
 
 
+def summary_table(entries: list[dict]) -> str:
+    """One row per scenario, linking to its entry: what it is and what it harvested."""
+    rows = [
+        "| scenario | what | simulated | harvested at the generator |",
+        "|---|---|---|---|",
+    ]
+    for e in entries:
+        harvested = e["metrics"].get("harvested_electrical_J")
+        harvested_text = "—" if harvested is None else f"{harvested * 1e3:.4g} mJ"
+        rows.append(
+            f"| [{e['name']}](#{e['name']}) | {e['description']} | {e['duration_s']:g} s "
+            f"| {harvested_text} |"
+        )
+    return "\n".join(rows) + "\n"
+
+
 def make_gallery(out: Path = DEFAULT_OUT) -> Path:
     """Write every scenario's figure and ``scenarios.md`` (the listing) into ``out``."""
     out.mkdir(parents=True, exist_ok=True)
     entries = [facts(f, out) for f in sorted(SCENARIOS.glob("*.toml"))]
     listing = out / "scenarios.md"
-    listing.write_text("".join(entry_markdown(e) for e in entries))
+    listing.write_text(summary_table(entries) + "".join(entry_markdown(e) for e in entries))
     return listing
 
 
