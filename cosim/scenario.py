@@ -41,11 +41,14 @@ change a few values of a base's component, give them without ``type``.  Every
 other value -- a number, a string, and a list such as ``connections``, ``record``
 or ``iterate`` -- is replaced whole, never appended, so that a file's wiring reads
 in one place.  ``name`` is never inherited: it is the file's own (or its stem),
-because it names the results folder.  Paths a file writes (a user block ``my_block.py:Class``, an
-``x.fmu``, a wheel's ``profile`` trace file) are relative to that file, wherever
-it is included from.  A missing file, a cycle (a includes b includes a), a key
-removed that is not there, a value merged into a table (or the reverse) and a
-table of the wrong shape are ConfigErrors naming the file and the key.
+because it names the results folder.
+
+Paths a file writes (a user block ``my_block.py:Class``, an ``x.fmu``, a wheel's
+``profile`` trace file, unless it names a standard cycle) are relative to that
+file, wherever it is included from.  A missing file, a cycle (a includes b
+includes a), a key removed that is not there, a value merged into a table (or
+the reverse) and a table of the wrong shape are ConfigErrors naming the file and
+the key.
 """
 
 from __future__ import annotations
