@@ -276,6 +276,19 @@ type = "own_block.py:OwnBlock"
     assert loaded == str(parts / "models" / "thing.fmu")
 
 
+def test_the_scenario_s_own_profile_trace_is_relative_to_it(tmp_path, monkeypatch):
+    write(tmp_path, "runs/trace.csv", "time_s,speed_kmh\n0,0\n2,40\n")
+    main = write(
+        tmp_path,
+        "runs/s.toml",
+        "[scenario]\nduration_s = 1.0\nmacro_step_s = 1e-3\n[components.wheel]\n"
+        'type = "wheel.profile:ProfileDrive"\nparameters = { profile = "trace.csv" }\n',
+    )
+    monkeypatch.chdir(tmp_path)  # where a trace.csv would have been looked for before
+    profile = scenario.load(str(main)).components["wheel"]["parameters"]["profile"]
+    assert profile == str((tmp_path / "runs" / "trace.csv").resolve())
+
+
 def test_a_standard_cycle_is_not_a_path(tmp_path):
     path = write(
         tmp_path,
