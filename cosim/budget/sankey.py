@@ -43,7 +43,7 @@ def plot_sankey(table, ax, unit_scale=1e3, unit="mJ"):
             lengths.append(0.6)
         else:  # alternately up and down; neighbours on a side at staggered lengths: labels part
             orientations.append(side)
-            lengths.append(0.45 + 0.55 * (stagger[side] % 2))
+            lengths.append(0.45 + 0.85 * (stagger[side] % 2))
             stagger[side] += 1
             side = -side
     sankey = Sankey(ax=ax, scale=1.0 / total, unit=None, gap=0.6, offset=0.45, margin=0.9)
