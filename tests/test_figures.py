@@ -405,3 +405,17 @@ def test_sweep_of_two_parameters_draws_a_heat_map(tmp_path):
     parts = "".join(sweep_parts(tmp_path, table))
     assert parts.count("<img") == 2 and "mean harvested power [µW]" in parts
     assert sweep.varied_keys(table) == ["x.a_V", "y.b_V"]
+
+
+def test_a_bench_run_without_vehicle_speed_says_what_is_missing():
+    from conftest import shortened
+
+    from cosim.budget.html import run_figures
+    from cosim.run import run
+
+    rows = run_figures(run(shortened("scenarios/bench_constant_simple.toml", 0.2)))
+    notes = {key: text for key, uri, text in rows if uri is None}
+    assert set(notes) == {"speed_power", "storage", "power_vs_speed", "energy_per_km"}
+    assert notes["energy_per_km"] == (
+        "Energy per km: not drawn, this run did not record the vehicle speed."
+    )

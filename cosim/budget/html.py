@@ -197,7 +197,13 @@ def run_figures(result) -> list[tuple[str, str | None, str]]:
             energy_per_km_figure(series),
         ]
     else:
-        missing = "not recorded in this run (vehicle speed, generator voltage and current)"
+        names = {
+            figures.SPEED: "the vehicle speed",
+            figures.VOLTAGE: "the generator's terminal voltage",
+            figures.CURRENT: "the generator's terminal current",
+        }
+        missing = " or ".join(name for col, name in names.items() if col not in series)
+        missing = f"this run did not record {missing}"
         driven = [
             ("speed_power", None, f"Speed and harvested power: not drawn, {missing}."),
             storage_figure(result, low, high),
