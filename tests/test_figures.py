@@ -1,6 +1,8 @@
 """The report's figures and units: their data against closed forms, and what they draw
 (rendered with Agg: coloured curve pixels inside each axes, on every machine)."""
 
+from pathlib import Path
+
 import matplotlib
 
 matplotlib.use("Agg")
@@ -11,6 +13,7 @@ import pytest  # noqa: E402
 
 from cosim.budget import figures, units  # noqa: E402
 
+SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
 SPEED, VOLTAGE, CURRENT = figures.SPEED, figures.VOLTAGE, figures.CURRENT
 BLUE, RED, ORANGE, GREEN = (31, 119, 180), (214, 39, 40), (255, 127, 14), (44, 160, 44)
 
@@ -276,7 +279,7 @@ def chain_runs():
     from cosim.run import run
 
     return {
-        name: run(shortened(f"scenarios/chain_{name}_supercap_tpms.toml", 2.0))
+        name: run(shortened(SCENARIOS / f"chain_{name}_supercap_tpms.toml", 2.0))
         for name in ("bridge", "active")
     }
 
@@ -306,11 +309,11 @@ def test_the_storage_figure_reads_the_thresholds_from_the_parameters(chain_runs)
     assert (column, node) == ("storage.voltage_V", "node")
     assert thresholds == [("node: brown-out and turn-on V_bo", 1.9)]
     moved = run(
-        shortened("scenarios/chain_bridge_supercap_tpms.toml", 0.1),
+        shortened(SCENARIOS / "chain_bridge_supercap_tpms.toml", 0.1),
         {"node.brownout_voltage_V": 2.1},
     )
     assert node_view(moved)[1] == [("node: brown-out and turn-on V_bo", 2.1)]
-    pmic = run(shortened("scenarios/chain_pmic_supercap_tpms.toml", 0.1))
+    pmic = run(shortened(SCENARIOS / "chain_pmic_supercap_tpms.toml", 0.1))
     params = {(c, p): v for c, p, v, *_ in pmic.parameters}
     opens, hysteresis = (
         params["pmic", "undervoltage_V"],
@@ -322,19 +325,21 @@ def test_the_storage_figure_reads_the_thresholds_from_the_parameters(chain_runs)
     ]
 
 
-def test_report_compares_two_rectifiers_side_by_side(chain_runs, tmp_path):
+def test_report_compares_two_rectifiers_side_by_side(tmp_path):
+    """``tpms-cosim report DIR DIR`` of 2 s of the bridge chain and of the active one."""
     import json
     import re
 
-    from cosim.budget.compare import comparison_report, energy_to_storage_J
+    from cosim.budget.compare import energy_to_storage_J
     from cosim.budget.html import FIGURES
-    from cosim.report import write_outputs
+    from cosim.cli import main
 
-    folders = []
-    for name, result in chain_runs.items():
-        write_outputs(result, tmp_path / name)
-        folders.append(tmp_path / name)
-    page = comparison_report(folders)
+    folders = [tmp_path / "bridge", tmp_path / "active"]
+    for folder in folders:
+        scenario = SCENARIOS / f"chain_{folder.name}_supercap_tpms.toml"
+        assert main(["run", str(scenario), "--duration", "2", "--out", str(folder)]) == 0
+    assert main(["report", *map(str, folders), "--out", str(tmp_path / "both.html")]) == 0
+    page = (tmp_path / "both.html").read_text()
     summaries = [json.loads((f / "summary.json").read_text()) for f in folders]
     # the key figures, one column per run, each row in one unit
     to_storage = [energy_to_storage_J(s) for s in summaries]
@@ -413,7 +418,7 @@ def test_a_bench_run_without_vehicle_speed_says_what_is_missing():
     from cosim.budget.html import run_figures
     from cosim.run import run
 
-    rows = run_figures(run(shortened("scenarios/bench_constant_simple.toml", 0.2)))
+    rows = run_figures(run(shortened(SCENARIOS / "bench_constant_simple.toml", 0.2)))
     notes = {key: text for key, uri, text in rows if uri is None}
     assert set(notes) == {"speed_power", "storage", "power_vs_speed", "energy_per_km"}
     assert notes["energy_per_km"] == (
