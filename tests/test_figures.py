@@ -343,11 +343,15 @@ def test_report_compares_two_rectifiers_side_by_side(tmp_path):
     summaries = [json.loads((f / "summary.json").read_text()) for f in folders]
     # the key figures, one column per run, each row in one unit
     to_storage = [energy_to_storage_J(s) for s in summaries]
-    assert to_storage == [-s["energy_J"]["storage.E_port_dc_J"] for s in summaries]
-    assert to_storage[1] > 1e-6 > 0 < to_storage[0] < to_storage[1]  # active puts more in
+    for into, s in zip(to_storage, summaries):  # the storage's own balance closes on it
+        e = s["energy_J"]
+        kept = e["storage.E_stored_electric_J"] + e["storage.E_loss_esr_J"]
+        kept += e["storage.E_loss_leakage_J"]
+        assert into + e["storage.E_port_supply_J"] == pytest.approx(kept, rel=1e-6)
+    assert to_storage[1] < to_storage[0] < 0  # 2 s of a slow start: the rectifiers draw
     factor, unit = units.scale(to_storage, "J")
     cells = "".join(f'<td class="num">{v / factor:.4g}</td>' for v in to_storage)
-    assert f"<td>energy into storage</td><td>{unit}</td>{cells}" in page
+    assert f"<td>net energy into storage from the rectifier</td><td>{unit}</td>{cells}" in page
     volts = [s["metrics"]["storage_final_voltage_V"] for s in summaries]
     assert (
         "<td>storage voltage at the end</td><td>V</td>"

@@ -122,14 +122,17 @@ def run_names(runs) -> list[str]:
 
 
 def energy_to_storage_J(run: dict) -> float | None:
-    """Energy [J] into the storage over the run: into the DC port of every component that
-    stores electric energy (``X.E_stored_electric_J`` and ``X.E_port_dc_J``); None without."""
+    """Net energy [J] into the storage over the run through its charging port: the DC port
+    of every component that stores electric energy (``X.E_stored_electric_J`` and
+    ``X.E_port_dc_J``, a port's energy counted positive into its block); negative when the
+    rectifier drew more from the storage (reverse leakage, quiescent supply) than it
+    charged in.  None without such a component."""
     energy = run.get("energy_J") or {}
     stores = [
         k[: -len(".E_stored_electric_J")] for k in energy if k.endswith(".E_stored_electric_J")
     ]
     ports = [f"{c}.E_port_dc_J" for c in stores if f"{c}.E_port_dc_J" in energy]
-    return -sum(energy[k] for k in ports) if ports else None
+    return sum(energy[k] for k in ports) if ports else None
 
 
 def _per_km(run):
@@ -145,7 +148,7 @@ KEY_FIGURES = (
         lambda r: r["metrics"].get("harvested_electrical_J"),
     ),
     ("mean harvested power", "W", lambda r: r["metrics"].get("mean_harvested_power_W")),
-    ("energy into storage", "J", energy_to_storage_J),
+    ("net energy into storage from the rectifier", "J", energy_to_storage_J),
     ("frames sent of those due", "%", lambda r: r["metrics"].get("tpms_frames_sent_fraction")),
     ("storage voltage at the end", "V", lambda r: r["metrics"].get("storage_final_voltage_V")),
     ("energy used by the node", "J", lambda r: r["metrics"].get("node_energy_J")),
