@@ -428,3 +428,16 @@ def test_a_bench_run_without_vehicle_speed_says_what_is_missing():
     assert notes["energy_per_km"] == (
         "Energy per km: not drawn, this run did not record the vehicle speed."
     )
+
+
+def test_the_energy_figure_integrates_to_the_ledger_harvest():
+    """The figures' harvested power (terminal voltage x current at each row), integrated,
+    is the generator's port energy the ledger counts (its sign too)."""
+    from conftest import shortened
+
+    from cosim.run import run
+
+    result = run(shortened(SCENARIOS / "thesis_transient.toml", 3.0))
+    km, energy = figures.energy_along_distance(result.series)
+    assert energy[-1] == pytest.approx(result.metrics["harvested_electrical_J"], rel=1e-3)
+    assert km[-1] == pytest.approx(result.metrics["distance_km"], rel=1e-12)
