@@ -15,7 +15,9 @@ Relative links in the docs resolve to a file and heading. The backticked names i
 
 from __future__ import annotations
 
+import importlib
 import os
+import pkgutil
 import re
 import shlex
 import shutil
@@ -151,12 +153,26 @@ def test_relative_links_resolve(page):
             assert anchor in anchors, f"{page.name}: no heading #{anchor} in {linked.name}"
 
 
+def shipped_block_classes() -> list[type]:
+    """Every block class defined in the modules of :mod:`cosim.components`."""
+    import cosim.components
+
+    classes = []
+    for info in pkgutil.walk_packages(cosim.components.__path__, "cosim.components."):
+        module = importlib.import_module(info.name)
+        classes += [
+            c
+            for c in vars(module).values()
+            if isinstance(c, type) and c.__module__ == info.name and hasattr(c, "variables")
+        ]
+    return classes
+
+
 def test_names_in_the_physics_notes_are_the_codes():
     from cosim.components.pendulum import rigid_rott
-    from cosim.export.fmu import COMPONENTS
 
     known = {"radial_equilibrium"} if hasattr(rigid_rott, "radial_equilibrium") else set()
-    for block_class in COMPONENTS.values():
+    for block_class in shipped_block_classes():
         known |= {v.name for v in block_class.variables}
         known |= set(getattr(block_class, "parameter_sets", {}))
     names = set(re.findall(r"`([A-Za-z][A-Za-z0-9]*_[A-Za-z0-9_]*)`", PHYSICS.read_text()))
