@@ -15,3 +15,16 @@ class SimulationError(CosimError):
 
 class InaccurateError(SimulationError):
     """A run's own checks (energy residual) say its results cannot be trusted."""
+
+
+class StopRequested(Exception):
+    """Not an error: a block's ``do_step`` legally asks to end the run (an FMU's terminate
+    request); the master finishes that macro step, keeps the results and stops there."""
+
+    def __init__(self, component: str, time_s: float, reason: str) -> None:
+        super().__init__(f"{component} asked to stop the run at t = {time_s:g} s: {reason}")
+        self.component, self.time_s, self.reason = component, float(time_s), reason
+
+    def as_dict(self) -> dict[str, str | float]:
+        """``{"component", "time_s" [s], "reason"}`` (a run summary's ``stopped_by``)."""
+        return {"component": self.component, "time_s": self.time_s, "reason": self.reason}

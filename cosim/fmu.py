@@ -43,7 +43,7 @@ import numpy as np
 import numpy.typing as npt
 
 from .block import CAUSALITIES, Block, Value, Variable, parse_ledger_name
-from .errors import ConfigError, SimulationError
+from .errors import ConfigError, SimulationError, StopRequested
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -51,6 +51,7 @@ if TYPE_CHECKING:
 ANNOTATION_TOOL = "cosim"
 """Tool name of the modelDescription annotation naming the exported block class."""
 
+_ERROR = 3  # fmi2Error / fmi3Error: statuses at and above it are failures
 _FLOAT_TYPES = {"Real", "Float64", "Float32"}
 # FMPy accessor suffix per FMI type (get<suffix> / set<suffix>)
 _ACCESSORS = {
@@ -152,7 +153,8 @@ class FMUBlock:
             depends_on: tuple[str, ...] = ()
             if v.causality == "output":
                 listed = deps.get(n)
-                # no dependency information: the output depends on all inputs (FMI 2.0 / 3.0 ModelStructure)
+                # no dependency information: the output depends on all inputs (FMI 2.0 / 3.0
+                # ModelStructure)
                 depends_on = (
                     tuple(inputs)
                     if listed is None
@@ -200,6 +202,7 @@ class FMUBlock:
         self._generation = 0
         self._snapshots: weakref.WeakSet[_Snapshot] = weakref.WeakSet()
         self._log: deque[tuple[int, str]] = deque(maxlen=20)  # (FMI status, message)
+        self._errors_logged = 0  # messages of status error or fatal, since loading
         self._callbacks: object = None
 
     # -- declarations ----------------------------------------------------
@@ -231,7 +234,8 @@ class FMUBlock:
 
     @property
     def params(self) -> dict[str, float | None]:
-        """Every parameter's value as set here, else the FMU's start value (units: the variables')."""
+        """Every parameter's value as set here, else the FMU's start value (units: the
+        variables')."""
         return {n: self._params.get(n, self._vars[n].start) for n in self.names("parameter")}
 
     @property
@@ -240,7 +244,8 @@ class FMUBlock:
         return {n: self._inputs.get(n, self._vars[n].start) for n in self.names("input")}
 
     def metrics(self, series: pd.DataFrame) -> dict[str, Any]:
-        """The exported block class' figures of merit (:meth:`cosim.block.Block.metrics`), if known."""
+        """The exported block class' figures of merit (:meth:`cosim.block.Block.metrics`), if
+        known."""
         return self._block_class.metrics(series) if self._block_class else {}
 
     # -- parameters, inputs, outputs --------------------------------------
@@ -320,7 +325,8 @@ class FMUBlock:
 
     # -- life cycle --------------------------------------------------------
     def initialize(self, t0: float = 0.0) -> None:
-        """Instantiate, write the parameters and inputs set so far, enter and exit initialization mode."""
+        """Instantiate, write the parameters and inputs set so far, enter and exit
+        initialization mode."""
         from fmpy import extract
         from fmpy.fmi2 import FMU2Slave
         from fmpy.fmi3 import FMU3Slave
@@ -380,21 +386,53 @@ class FMUBlock:
             ) from exc
 
     def do_step(self, t: float, h: float) -> None:
-        """Advance from ``t`` to ``t + h`` with the inputs held."""
+        """Advance from ``t`` to ``t + h`` with the inputs held.  The FMU's legal request to
+        end the simulation (FMI 3.0 ``terminateSimulation``, FMI 2.0 ``fmi2Discard`` with
+        ``fmi2Terminated``) raises :class:`~cosim.errors.StopRequested` at the time it reached."""
         fmu = self._require("do_step")
+        stopped_at, errors_before = None, self._errors_logged
         try:
             if self.fmi_version == 3:
-                _, terminate, _, _ = fmu.doStep(t, h, noSetFMUStatePriorToCurrentPoint=False)
+                _, terminate, early, last = fmu.doStep(t, h, noSetFMUStatePriorToCurrentPoint=False)
                 if terminate:
-                    raise RuntimeError("the FMU requested to terminate the simulation")
+                    stopped_at = float(last) if early else t + h
             else:
                 fmu.doStep(t, h, noSetFMUStatePriorToCurrentPoint=False)
         except Exception as exc:
-            raise SimulationError(
-                f"FMU {self.name!r} ({self.path.name}): doStep failed at t={t} "
-                f"(h={h}): {exc}{self._log_text()}"
-            ) from exc
+            # a request that comes with a logged error is a failure (pythonfmu's on an exception)
+            failed = self._errors_logged > errors_before
+            stopped_at = None if failed else self._terminated_at_2(exc)
+            if stopped_at is None:
+                raise SimulationError(
+                    f"FMU {self.name!r} ({self.path.name}): doStep failed at t={t} "
+                    f"(h={h}): {exc}{self._log_text()}"
+                ) from exc
+        if stopped_at is not None:
+            self.time = stopped_at
+            how = "terminateSimulation" if self.fmi_version == 3 else "fmi2Discard, fmi2Terminated"
+            last_words = [m for _, m in self._log if m][-1:]
+            raise StopRequested(
+                self.name,
+                stopped_at,
+                f"FMU {self.path.name} asked to terminate the simulation ({how})"
+                + (f": {last_words[0]}" if last_words else ""),
+            )
         self.time = t + h
+
+    def _terminated_at_2(self, exc: Exception) -> float | None:
+        """The time an FMI 2.0 FMU stopped at, if its failed doStep is a request to terminate
+        (status fmi2Discard and fmi2GetBooleanStatus(fmi2Terminated) true), else None."""
+        from fmpy.fmi1 import FMICallException
+        from fmpy.fmi2 import fmi2Discard, fmi2LastSuccessfulTime, fmi2Terminated
+
+        if not (isinstance(exc, FMICallException) and exc.status == fmi2Discard):
+            return None
+        try:
+            if not self._fmu.getBooleanStatus(fmi2Terminated):
+                return None
+            return float(self._fmu.getRealStatus(fmi2LastSuccessfulTime))
+        except Exception:  # fmi2GetStatus is optional: a discard it cannot explain is a failure
+            return None
 
     def get_state(self) -> _Snapshot:
         """A snapshot of the FMU state (fmiGetFMUState) for :meth:`set_state`."""
@@ -458,7 +496,8 @@ class FMUBlock:
             pass
 
     def __repr__(self) -> str:
-        return f"FMUBlock({str(self.path)!r}, name={self.name!r}, FMI {self.model_description.fmiVersion})"
+        version = self.model_description.fmiVersion
+        return f"FMUBlock({str(self.path)!r}, name={self.name!r}, FMI {version})"
 
     # -- FMPy plumbing -------------------------------------------------------
     def _require(self, what: str) -> Any:
@@ -516,12 +555,16 @@ class FMUBlock:
     def _log_message_3(
         self, env: object, status: int, category: object, message: bytes | None
     ) -> None:
-        self._log.append((int(status), message.decode("utf-8", "replace") if message else ""))
+        self._logged(int(status), message)
 
     def _log_message_2(
         self, env: object, instance: object, status: int, category: object, message: bytes | None
     ) -> None:
-        self._log.append((int(status), message.decode("utf-8", "replace") if message else ""))
+        self._logged(int(status), message)
+
+    def _logged(self, status: int, message: bytes | None) -> None:
+        self._errors_logged += status >= _ERROR
+        self._log.append((status, message.decode("utf-8", "replace") if message else ""))
 
     def _callbacks_2(self) -> Any:
         from fmpy.fmi1 import calloc, free

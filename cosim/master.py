@@ -15,8 +15,9 @@ Strongly coupled groups (``iterate``) are stepped as one unit: their members
 step in order, then the step is rolled back (get/set state) and repeated with
 the members' latest outputs until the inputs they used agree with the outputs
 they produced (relative ``tolerance``), i.e. the coupling is solved
-implicitly at the end of the step.  See docs/coupling.md.  A non-finite value or one beyond ``divergence_limit`` stops the run
-with a :class:`~cosim.errors.SimulationError` naming the variable and time.
+implicitly at the end of the step.  See docs/coupling.md.  A non-finite value or one
+beyond ``divergence_limit`` stops the run with a :class:`~cosim.errors.SimulationError`
+naming the variable and time.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ import numpy as np
 import pandas as pd
 
 from .block import Value
-from .errors import ConfigError, SimulationError
+from .errors import ConfigError, SimulationError, StopRequested
 from .recording import Recorder
 from .system import System, VariableRef
 
@@ -78,6 +79,7 @@ class Master:
         self.units = self._stepping_units([list(g) for g in iterate])
         self.iterations = 0
         self._active = "the master"
+        self.stopped_by: StopRequested | None = None  # a block that ended the run early
 
     def _limits(self, overrides: Mapping[str, object]) -> dict[VariableRef, float]:
         """Per output (comp, var): its divergence limit; ``overrides`` ({'comp.var': limit},
@@ -136,12 +138,18 @@ class Master:
                 self._read(name)
 
     def _advance(self, name: str, t: float, h: float) -> dict[str, Value]:
-        self._active = name
         inputs = self._gather(name)
         self.system.components[name].set_inputs(inputs)
-        self.system.components[name].do_step(t, h)
+        self._do_step(name, t, h)
         self._read(name)
         return inputs
+
+    def _do_step(self, name: str, t: float, h: float) -> None:
+        self._active = name
+        try:
+            self.system.components[name].do_step(t, h)
+        except StopRequested as request:  # the others finish this step; the run ends after it
+            self.stopped_by = self.stopped_by or request
 
     def _step_group(self, group: Sequence[str], t: float, h: float) -> None:
         """Repeat the group's step with rollback until its coupling is consistent."""
@@ -193,6 +201,7 @@ class Master:
         """Initialise every block, then make all outputs consistent at ``t0``."""
         self.time = self.t0 = float(t0)
         self.steps = 0
+        self.stopped_by = None
         comps, order = self.system.components, self.system.stepping_order
         for name in order:
             comps[name].initialize(self.time)
@@ -233,14 +242,14 @@ class Master:
     def step(self) -> None:
         comps, t, h = self.system.components, self.time, self.h
         if self.algorithm == "jacobi":
-            # groups first: they only read the others' outputs at t, which stay until all have stepped
+            # groups first: they only read the others' outputs at t, which stay until all have
+            # stepped
             inputs = {n: self._gather(n) for n in self.units if isinstance(n, str)}
             for group in (u for u in self.units if not isinstance(u, str)):
                 self._step_group(group, t, h)
             for name, values in inputs.items():
                 comps[name].set_inputs(values)
-                self._active = name
-                comps[name].do_step(t, h)
+                self._do_step(name, t, h)
             for name in inputs:
                 self._read(name)
         else:
@@ -271,7 +280,10 @@ class Master:
         their envelopes and full-rate statistics too (:mod:`cosim.recording`).
         ``states`` (``{name: get_state() snapshot}``) continues those components
         from an earlier run; ``on_start(master)`` is called once the system is initialised;
-        ``progress(steps_done, n_steps)`` about a thousand times over the run."""
+        ``progress(steps_done, n_steps)`` about a thousand times over the run.
+        A block that asks to stop (:class:`~cosim.errors.StopRequested`, e.g. an FMU's
+        terminate request) ends the run after that step, which is recorded; ``self.stopped_by``
+        then says who and when."""
         keys = [self._record_key(r) for r in record]
         n_steps = int(round(duration_s / self.h))
         if not math.isclose(n_steps * self.h, duration_s, rel_tol=1e-9, abs_tol=1e-12):
@@ -333,10 +345,15 @@ class Master:
         report_every = max(1, n_steps // 1000) if progress else n_steps + 1
         for k in range(1, n_steps + 1):
             self.step()
+            if self.stopped_by is not None:
+                n_steps = k
+                recorder.end_at(k)  # this step is the last row
             if keys:
                 recorder.add(k, self.time, self._samples(keys))
             if progress and (k % report_every == 0 or k == n_steps):
                 progress(k, n_steps)
+            if self.stopped_by is not None:
+                break
         if not keys:  # the rows' times
             recorder.times[:, 1:] = (
                 self.t0

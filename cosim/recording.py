@@ -150,6 +150,14 @@ class Recorder:
                 self.stats[v],
             )
 
+    def end_at(self, k_done: int) -> None:
+        """End the run at step ``k_done`` (a block asked to stop): the rows after it go, and
+        the next :meth:`add` of step ``k_done`` writes the last row."""
+        self.n_steps = k_done
+        n_rows = 1 + k_done // self.every + (k_done % self.every > 0)
+        self.rows, self.low, self.high = (a[:, :n_rows] for a in (self.rows, self.low, self.high))
+        self.times = self.times[:, :n_rows]
+
     def recordings(self) -> list[Recording]:
         out = []
         for v in range(len(self.rows)):

@@ -21,7 +21,7 @@ def budget_table(result) -> str:
         ("residual", b.residual_J),
     ]
     factor, unit = scale([e for _, e in terms + totals], "J")
-    width = max(38, *(len(name) + 2 for name, _ in terms))
+    width = max([38, *(len(name) + 2 for name, _ in terms)])  # a third-party FMU: no terms
     lines = [
         f"{result.scenario.name}: {result.summary()['simulated_time_s']:g} s simulated, "
         f"{result.steps} steps of {result.macro_step_s:g} s ({result.algorithm}), "

@@ -55,6 +55,7 @@ class RunResult:
     step_checks: list[dict[str, Any]] = dataclasses.field(
         default_factory=list
     )  # the blocks' step adequacy (cosim.accuracy)
+    stopped_by: dict[str, Any] | None = None  # a block that ended the run early: who, when, why
 
     @property
     def accuracy(self) -> Accuracy:
@@ -82,6 +83,7 @@ class RunResult:
             "simulated_time_s": float(self.series.index[-1]),
             "steps": self.steps,
             "wall_time_s": self.wall_time_s,
+            "stopped_by": self.stopped_by,
             "energy_J": {
                 f"{c}.E_{k}_{m}_J": float(e) for c, k, m, e in terms.itertuples(index=False)
             },
@@ -277,6 +279,7 @@ def _result(
         note,
         recording,
         step_checks(system, recording.statistics, master.h),
+        master.stopped_by.as_dict() if master.stopped_by else None,
     )
 
 

@@ -104,6 +104,9 @@ def _command(args, stack) -> int:
     study = uncertainty_study(scenario, args, result)
     write_atomically(out, lambda folder: _write(result, study, folder))
     print(budget_table(result))
+    if result.stopped_by:
+        stop = result.stopped_by
+        print(f"stopped early by {stop['component']} at t = {stop['time_s']:g} s: {stop['reason']}")
     if study:
         print(text_table(study))
     print(f"results written to {out}")

@@ -1,0 +1,126 @@
+"""Third-party FMUs: the FMI project's Reference FMUs (tests/data/reference-fmus, FMI 2.0 and
+3.0, x86_64 Linux), run through cosim from a scenario file and compared with the results the
+FMI project publishes (``reference/<Model>_out.csv``) and with FMPy's own ``simulate_fmu``."""
+
+from __future__ import annotations
+
+import json
+import platform
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+fmpy = pytest.importorskip("fmpy")
+
+from cosim.errors import StopRequested  # noqa: E402
+from cosim.fmu import FMUBlock  # noqa: E402
+from cosim.run import run  # noqa: E402
+from cosim.scenario import load as load_scenario  # noqa: E402
+
+DATA = Path(__file__).parent / "data" / "reference-fmus"
+pytestmark = pytest.mark.skipif(
+    (sys.platform, platform.machine()) != ("linux", "x86_64"),
+    reason="the Reference FMUs here hold x86_64-linux binaries only",
+)
+
+
+def fmu(model: str, version: int) -> Path:
+    return DATA / f"fmi{version}" / f"{model}.fmu"
+
+
+def write_scenario(
+    folder: Path,
+    model: str,
+    version: int,
+    step_s: float,
+    duration_s: float,
+    extra: str = "",
+    record: tuple[str, ...] | None = None,
+) -> str:
+    """A scenario file running one Reference FMU alone (its name: the model's, lower case)."""
+    name = model.lower()
+    lines = [
+        "[scenario]",
+        f'name = "{name}_fmi{version}"',
+        f"duration_s = {duration_s!r}",
+        f"macro_step_s = {step_s!r}",
+        "connections = []",
+    ]
+    if record is not None:
+        lines.append(f"record = {json.dumps([f'{name}.{r}' for r in record])}")
+    lines += ["", f"[components.{name}]", f'type = "{fmu(model, version)}"', extra]
+    path = folder / f"{name}_fmi{version}.toml"
+    path.write_text("\n".join(lines) + "\n")
+    return str(path)
+
+
+def cli(*args: str | Path) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "cosim", *map(str, args)], capture_output=True, text=True
+    )
+
+
+# -- early termination ---------------------------------------------------------------
+@pytest.mark.parametrize("version", (2, 3))
+def test_stair_stops_by_request_as_fmpy_does(version, tmp_path):
+    """Stair counts up every second and asks to terminate when the counter reaches 10 (in the
+    step from 8.8 s to 9 s at the default 0.2 s step): the run ends there, results kept."""
+    scenario = load_scenario(
+        write_scenario(tmp_path, "Stair", version, 0.2, 10.0, record=("counter",))
+    )
+    result = run(scenario)
+    expected = fmpy.simulate_fmu(str(fmu("Stair", version)), step_size=0.2, output_interval=0.2)
+    assert result.stopped_by == {
+        "component": "stair",
+        "time_s": pytest.approx(expected["time"][-1]),
+        "reason": result.stopped_by["reason"],
+    }
+    assert "terminat" in result.stopped_by["reason"]
+    assert result.series.index[-1] == pytest.approx(9.0)
+    np.testing.assert_allclose(result.series.index, expected["time"], atol=1e-12)
+    np.testing.assert_array_equal(result.series["stair.counter"], expected["counter"])
+    published = pd.read_csv(DATA / "reference" / "Stair_out.csv")
+    np.testing.assert_array_equal(result.series["stair.counter"], published["counter"])
+    assert result.summary()["stopped_by"]["time_s"] == pytest.approx(9.0)
+
+
+def test_stair_stop_through_the_cli(tmp_path):
+    out = tmp_path / "out"
+    done = cli(
+        "run", write_scenario(tmp_path, "Stair", 2, 0.2, 10.0, record=("counter",)), "--out", out
+    )
+    assert done.returncode == 0, done.stderr
+    assert "stopped early by stair at t = 9 s" in done.stdout
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["stopped_by"]["component"] == "stair"
+    assert summary["simulated_time_s"] == pytest.approx(9.0)
+    assert pd.read_csv(out / "timeseries.csv")["stair.counter"].iloc[-1] == 10
+
+
+def test_stop_with_rows_at_an_interval(tmp_path):
+    """Rows every 3 steps: the stopping step is still the last row, the statistics cover the
+    9 s run, not the 10 s asked for."""
+    scenario = load_scenario(write_scenario(tmp_path, "Stair", 3, 0.2, 10.0, record=("counter",)))
+    scenario.record_interval_s = 0.6
+    result = run(scenario)
+    assert list(np.round(result.series.index, 9))[-2:] == [8.4, 9.0]
+    assert result.series["stair.counter"].iloc[-1] == 10
+    stats = result.recording.statistics.loc["stair.counter"]
+    every_step = fmpy.simulate_fmu(str(fmu("Stair", 3)), step_size=0.2, output_interval=0.2)
+    mean = np.trapezoid(every_step["counter"], every_step["time"]) / 9.0
+    assert stats["mean"] == pytest.approx(mean, rel=1e-12)
+
+
+def test_block_raises_stop_request_and_may_go_on_being_read():
+    block = FMUBlock(fmu("Stair", 2), "stair")
+    block.initialize(0.0)
+    with pytest.raises(StopRequested) as stop:
+        for k in range(100):
+            block.do_step(k * 0.2, 0.2)
+    assert (k, stop.value.time_s) == (44, pytest.approx(9.0))
+    assert block.get_outputs()["counter"] == 10
+    block.terminate()
