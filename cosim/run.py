@@ -120,6 +120,7 @@ def run(
     progress: Progress | None = None,
     engine: str | None = None,
     override_origin: str = "run() overrides",
+    until_settled_s: float | None = None,
 ) -> RunResult:
     """Simulate ``scenario`` (optionally with parameter overrides, another macro
     step or algorithm) and return its series, ledger balance and metrics.
@@ -128,7 +129,10 @@ def run(
     ``engine`` (default: the scenario's, ``"auto"``): ``"auto"`` runs the compiled loop when every
     component has a kernel (:mod:`cosim.kernel`) and the Python master otherwise;
     ``"compiled"`` or ``"python"`` force one.  ``override_origin`` names where the overrides
-    came from in the parameter table (the command line says ``"command line"``)."""
+    came from in the parameter table (the command line says ``"command line"``).
+    ``until_settled_s`` [s] (default: ``[analysis] until_settled_max_s``, else none) continues
+    the run from its final state until it has settled or lasted that long
+    (:func:`cosim.steady.continue_until_settled`)."""
     return _simulate(
         scenario,
         scenario.build(overrides),
@@ -140,6 +144,7 @@ def run(
         progress,
         engine,
         (overrides, override_origin),
+        until_settled_s,
     )[0]
 
 
@@ -209,6 +214,7 @@ def _simulate(
     progress: Progress | None = None,
     engine: str | None = None,
     overrides: tuple[Overrides | None, str] = (None, ""),
+    until_settled_s: float | None = None,
 ) -> list[RunResult]:
     """Run the system; one RunResult per variant (one for an unbatched system)."""
     h = step_s or scenario.macro_step_s
@@ -230,11 +236,19 @@ def _simulate(
         states=states,
         progress=progress,
     )
-    ends = ledger.snapshots(master)
+    ends, recordings = ledger.snapshots(master), master.recordings
+    limit = until_settled_s or scenario.analysis.get("until_settled_max_s")
+    if limit and limit > scenario.duration_s:
+        from .steady import continue_until_settled
+
+        recordings, ends, duration = continue_until_settled(
+            master, scenario, limit, record, every, start, ends
+        )
+        scenario = dataclasses.replace(scenario, duration_s=duration)
     variants = [None] if not system.batch_shape else range(len(ends))
     return [
         _result(scenario, master, recording, start_k, end_k, k, note, overrides)
-        for recording, start_k, end_k, k in zip(master.recordings, start, ends, variants)
+        for recording, start_k, end_k, k in zip(recordings, start, ends, variants)
     ]
 
 
@@ -255,7 +269,7 @@ def _result(
     figures = {
         **metrics.harvester_metrics(recording.statistics, energy, scenario.duration_s),
         **metrics.component_metrics(system, series),
-        **regime.window_metrics(series, scenario.analysis),
+        **regime.window_metrics(series, recording.minimum, recording.maximum, scenario.analysis),
     }
     table = ledger_table(balance, system.stepping_order)
     figures.update(

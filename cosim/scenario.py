@@ -85,7 +85,7 @@ SCENARIO_KEYS = {
 }
 COUPLING_KEYS = {"iterate", "tolerance", "max_iterations", "divergence_limit", "limits"}
 COMPONENT_KEYS = {"type", "parameter_set", "parameters", "inputs"}
-ANALYSIS_KEYS = {"start_s", "end_s"}
+ANALYSIS_KEYS = {"start_s", "end_s", "settle_tolerance", "settle_periods", "until_settled_max_s"}
 REUSE_KEYS = {"extends", "include", "remove"}  # [scenario] keys read while merging files
 TABLE_KEYS = {
     "scenario": SCENARIO_KEYS | REUSE_KEYS,

@@ -1,0 +1,240 @@
+"""Steady states: a run continued until it settles, and speed sweeps up and down.
+
+:func:`continue_until_settled` steps a finished run on from its final state, a chunk of the
+scenario's duration at a time, until the response has settled (:mod:`cosim.regime`) or the
+limit ``[analysis] until_settled_max_s`` [s] (or ``run(..., until_settled_s=)``, ``tpms-cosim
+run --until-settled``) is reached; the chunks' recordings are joined and their energy
+changes summed, so the result reads as one run of the total duration.
+
+:func:`sweep` turns the bench's speed (``wheel.speed_rpm`` by default) up through a list of
+values and then down again, each point starting from the previous point's final state (the
+disk's speed loop then follows the new command, as on the bench turning the knob) and run
+until settled: a response with coexisting branches shows them as the up and down sweeps
+parting (hysteresis).  Each point gives the swing amplitude of each joint coordinate (alpha,
+and beta for the two-link designs), the mean harvested power and the voltage over its
+settled cycles, the regime, and whether and when it settled.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pandas as pd
+
+from . import ledger, regime
+from .errors import ConfigError
+from .recording import Recording
+
+if TYPE_CHECKING:
+    from .master import Master
+    from .run import RunResult
+    from .scenario import Scenario
+
+Snapshot = dict[tuple[str, str], float]
+CHUNKS_KEY = "until_settled_max_s"
+
+
+def is_settled(recording: Recording, analysis: dict[str, Any]) -> bool:
+    """Whether the recorded response has settled in the ``[analysis]`` window."""
+    found = regime.settling(recording.series, recording.minimum, recording.maximum, analysis)
+    return found.settled
+
+
+def join_recordings(first: Recording, then: Recording) -> Recording:
+    """One recording of a run and its continuation (which starts where ``first`` ends: its
+    first row is ``first``'s last); the statistics weighted by the two spans."""
+
+    def joined(a: pd.DataFrame, b: pd.DataFrame) -> pd.DataFrame:
+        return pd.concat([a, b.iloc[1:]])
+
+    spans = [float(r.series.index[-1] - r.series.index[0]) for r in (first, then)]
+    total = sum(spans)
+    a, b = first.statistics, then.statistics
+    statistics = pd.DataFrame(
+        {
+            "mean": (a["mean"] * spans[0] + b["mean"] * spans[1]) / total,
+            "rms": np.sqrt((a["rms"] ** 2 * spans[0] + b["rms"] ** 2 * spans[1]) / total),
+            "min": np.minimum(a["min"], b["min"]),
+            "max": np.maximum(a["max"], b["max"]),
+        }
+    )
+    return Recording(
+        joined(first.series, then.series),
+        joined(first.minimum, then.minimum),
+        joined(first.maximum, then.maximum),
+        statistics,
+    )
+
+
+def continue_until_settled(
+    master: Master,
+    scenario: Scenario,
+    limit_s: float,
+    record: list[str],
+    record_every: int,
+    starts: list[Snapshot],
+    ends: list[Snapshot],
+) -> tuple[list[Recording], list[Snapshot], float]:
+    """Step ``master`` (which has just run ``scenario``) on in chunks of the scenario's
+    duration, from its final state, until every variant's response has settled or the run has
+    lasted ``limit_s`` [s].  Returns each variant's joined recording, its end snapshot as if the
+    run had been one (start + the summed changes of every chunk) and the total duration [s];
+    the master's ``steps`` and ``wall_time_s`` then count every chunk."""
+    if "end_s" in scenario.analysis:
+        raise ConfigError(
+            f"{scenario.source}: [analysis] end_s ends the window a continued run is judged "
+            f"on; remove it to continue until settled"
+        )
+    recordings, duration = list(master.recordings), scenario.duration_s
+    h, steps, wall = master.h, master.steps, master.wall_time_s
+    changes = [{k: e - s.get(k, 0.0) for k, e in end.items()} for s, end in zip(starts, ends)]
+    while not all(is_settled(r, scenario.analysis) for r in recordings):
+        chunk = round(min(scenario.duration_s, limit_s - duration) / h) * h
+        if chunk < h:
+            break
+        states = {name: comp.get_state() for name, comp in master.system.components.items()}
+        chunk_starts: list[Snapshot] = []
+        master.run(
+            chunk,
+            record=record,
+            record_every=record_every,
+            on_start=lambda m, into=chunk_starts: into.extend(ledger.snapshots(m)),
+            t0=master.time,
+            states=states,
+        )
+        for change, start, end in zip(changes, chunk_starts, ledger.snapshots(master)):
+            for key, value in end.items():
+                change[key] = change.get(key, 0.0) + value - start.get(key, 0.0)
+        recordings = [join_recordings(a, b) for a, b in zip(recordings, master.recordings)]
+        duration += chunk
+        steps, wall = steps + master.steps, wall + master.wall_time_s
+    master.steps, master.wall_time_s = steps, wall
+    totals = [
+        {k: start.get(k, 0.0) + c for k, c in change.items()}
+        for start, change in zip(starts, changes)
+    ]
+    return recordings, totals, duration
+
+
+# -- the up-and-down sweep ---------------------------------------------------------------------
+SWEEP_COLUMNS = (
+    "settled",
+    "settling_time_s",
+    "pendulum_regime",
+    "settled_harvested_power_W",
+    "generator_terminal_voltage_pp_V",
+    "generator_terminal_voltage_rms_V",
+)
+
+
+def sweep(
+    scenario: Scenario,
+    values: Sequence[float],
+    key: str = "wheel.speed_rpm",
+    fixed: dict[str, float] | None = None,
+    until_settled_s: float | None = None,
+    step_s: float | None = None,
+    keep: Callable[[str, int, RunResult], object] | None = None,
+) -> pd.DataFrame:
+    """Steady states of ``scenario`` with ``key`` set to each of ``values`` in turn, up and
+    then back down (the top value once), every point continued from the previous point's final
+    state and run until settled (at most ``until_settled_s`` [s] per point; default the
+    scenario's ``[analysis] until_settled_max_s``, else 10 x its duration).  One row per point:
+    sweep direction ("up" / "down"), the value, the start time [s] of the point on the sweep's
+    one time line, each joint's swing amplitude [rad], the mean harvested power [W] and the
+    voltage over its settled cycles, the regime and ``settled`` / ``settling_time_s``
+    (measured from the point's start).  ``keep(direction, index, result)`` sees each point's
+    RunResult (e.g. to keep it)."""
+    from .run import run
+
+    if len(values) < 1:
+        raise ConfigError("steady-state sweep: give at least one value")
+    if not scenario.analysis:
+        raise ConfigError(
+            f"{scenario.source}: the steady-state sweep needs an [analysis] table (start_s = 0.0 "
+            "will do): it says how the steady state is judged"
+        )
+    limit = until_settled_s or scenario.analysis.get(CHUNKS_KEY) or 10 * scenario.duration_s
+    ordered = sorted(values)
+    path = [("up", v) for v in ordered] + [("down", v) for v in reversed(ordered[:-1])]
+    outputs = scenario.build(fixed).components["pendulum"].names("output")
+    record = [c for c in regime.JOINTS if c.removeprefix("pendulum.") in outputs]
+    rows: list[dict[str, Any]] = []
+    t0, states = 0.0, None
+    for index, (direction, value) in enumerate(path):
+        point = dataclasses.replace(scenario, analysis={**scenario.analysis, "start_s": t0})
+        result = run(
+            point,
+            {**(fixed or {}), key: value},
+            step_s,
+            record=record,
+            t0=t0,
+            states=states,
+            until_settled_s=limit,
+        )
+        rows.append(_row(direction, value, key, t0, result))
+        if keep:
+            keep(direction, index, result)
+        t0 = float(result.series.index[-1])
+        states = result.final_states(list(scenario.components))
+    return pd.DataFrame(rows)
+
+
+def _row(direction: str, value: float, key: str, t0: float, result: RunResult) -> dict[str, Any]:
+    figures = result.metrics
+    settled_at = figures.get("settling_time_s")
+    row: dict[str, Any] = {"direction": direction, key: value, "start_s": t0}
+    row["duration_s"] = float(result.series.index[-1]) - t0
+    for coordinate in regime.JOINTS.values():
+        name = f"pendulum_{coordinate}_amplitude_rad"
+        if name in figures:
+            row[name] = figures[name]
+    row.update({k: figures.get(k) for k in SWEEP_COLUMNS})
+    row["settling_time_s"] = settled_at - t0 if settled_at is not None else math.nan
+    return row
+
+
+def plot(table: pd.DataFrame, key: str, path: Path) -> None:
+    """Each joint's swing amplitude against ``key``, the up sweep and the down sweep apart
+    (an unsettled point hollow), and the mean harvested power below."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    amplitudes = [c for c in table.columns if c.endswith("_amplitude_rad")]
+    fig, axes = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True)
+    styles = {"up": ("tab:blue", "^", "-"), "down": ("tab:red", "v", "--")}
+    for direction, (colour, marker, line) in styles.items():
+        part = table[table["direction"] == direction]
+        settled = part["settled"].astype(bool)
+        for column, shade in zip(amplitudes, (1.0, 0.55)):
+            label = f"{column.split('_')[1]}, sweep {direction}"
+            axes[0].plot(part[key], np.degrees(part[column]), line, color=colour, alpha=shade)
+            axes[0].scatter(
+                part[key],
+                np.degrees(part[column]),
+                marker=marker,
+                facecolors=np.where(settled, colour, "none"),
+                edgecolors=colour,
+                alpha=shade,
+                label=label,
+            )
+        axes[1].plot(
+            part[key], part["settled_harvested_power_W"] * 1e3, line, marker=marker, color=colour
+        )
+    axes[0].set_ylabel("swing amplitude [deg]")
+    axes[0].legend(title="hollow: not settled", fontsize="small")
+    axes[1].set_ylabel("mean harvested power [mW]")
+    axes[1].set_xlabel(key)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    fig.suptitle("Steady states, speed swept up then down (state carried over)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120, metadata={"Software": "cosim"})
+    plt.close(fig)
