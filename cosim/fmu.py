@@ -52,6 +52,12 @@ ANNOTATION_TOOL = "cosim"
 """Tool name of the modelDescription annotation naming the exported block class."""
 
 _ERROR = 3  # fmi2Error / fmi3Error: statuses at and above it are failures
+_OBSERVABLE = (
+    "local",
+    "calculatedParameter",
+    "parameter",
+    "structuralParameter",
+)  # recordable by reading the FMU
 _FLOAT_TYPES = {"Real", "Float64", "Float32"}
 # FMPy accessor suffix per FMI type (get<suffix> / set<suffix>)
 _ACCESSORS = {
@@ -195,6 +201,17 @@ class FMUBlock:
         }
         self.text: dict[str, str] = {n: v.start or "" for n, v in self._strings.items()}
 
+        # every other scalar the FMU can be asked for: recordable by name, never connected
+        self._observed = {
+            v.name: v
+            for v in md.modelVariables
+            if v.causality in _OBSERVABLE and v.type in accessors and not v.dimensions
+        }
+        self._readable = {**self._mv, **self._observed}
+        if _annotation(self.path, self.fmi_version) is None:  # another tool's: what a run shows
+            locals_ = [n for n, v in self._observed.items() if v.causality == "local"]
+            self.metric_variables = tuple(self.names("output") or locals_)
+
         self._params: dict[str, float] = {}  # set before initialize()
         self._inputs: dict[str, float] = {}
         self._fmu: Any = None  # FMPy's FMU2Slave / FMU3Slave once initialized
@@ -216,9 +233,11 @@ class FMUBlock:
         try:
             return self._vars[name]
         except KeyError:
+            more = [n for n in self._observed if n not in self._vars]
             raise ConfigError(
                 f"FMU {self.name!r} ({self.path.name}) has no variable {name!r}; "
                 f"valid: {', '.join(sorted(self._vars))}"
+                + (f"; recordable too: {', '.join(more)}" if more else "")
             ) from None
 
     def names(self, causality: str) -> list[str]:
@@ -228,6 +247,22 @@ class FMUBlock:
 
     def output_dependencies(self) -> dict[str, tuple[str, ...]]:
         return {n: v.depends_on for n, v in self._vars.items() if v.causality == "output"}
+
+    @property
+    def observables(self) -> tuple[str, ...]:
+        """The variables recordable only by reading the FMU (:meth:`observe`): its locals,
+        calculated parameters and parameters (units: the modelDescription's)."""
+        return tuple(self._observed)
+
+    def observe(self, names: Sequence[str]) -> list[float]:
+        """The current values of ``names``, any of :attr:`observables`, outputs or inputs."""
+        unknown = [n for n in names if n not in self._readable]
+        if unknown:
+            raise ConfigError(
+                f"FMU {self.name!r} ({self.path.name}) has no variable {unknown[0]!r} to record; "
+                f"valid: {', '.join(sorted(self._readable))}"
+            )
+        return self._read(names)
 
     def ledger_names(self) -> list[str]:
         return [n for n in self.names("output") if parse_ledger_name(n)]
@@ -515,7 +550,7 @@ class FMUBlock:
     def _grouped(self, names: Iterable[str]) -> dict[str, list[str]]:
         groups: dict[str, list[str]] = {}
         for n in names:
-            groups.setdefault(_ACCESSORS[self.fmi_version][self._mv[n].type], []).append(n)
+            groups.setdefault(_ACCESSORS[self.fmi_version][self._readable[n].type], []).append(n)
         return groups
 
     def _write(self, values: Mapping[str, float], what: str) -> None:
@@ -543,7 +578,7 @@ class FMUBlock:
         values: dict[str, float] = {}
         try:
             for accessor, group in self._grouped(names).items():
-                vrs = [self._mv[n].valueReference for n in group]
+                vrs = [self._readable[n].valueReference for n in group]
                 values.update(zip(group, map(float, getattr(fmu, "get" + accessor)(vrs))))
         except Exception as exc:
             raise SimulationError(
@@ -603,6 +638,19 @@ def borrows_from(module_name: str) -> bool:
 def _annotated_block_class(path: Path, fmi_version: int) -> type[Block] | None:
     """The ``cosim`` block class an FMU's tool annotation names, or None (another
     tool's FMU, or a class this installation does not have)."""
+    module_name, _, class_name = (_annotation(path, fmi_version) or "").partition(":")
+    if not borrows_from(module_name):
+        return None
+    try:
+        block_class: type[Block] = getattr(importlib.import_module(module_name), class_name)
+    except (ImportError, AttributeError):
+        return None
+    return block_class
+
+
+def _annotation(path: Path, fmi_version: int) -> str | None:
+    """The block class (``module:Class``) an FMU exported by cosim names, None for an FMU
+    of another tool."""
     from xml.etree import ElementTree
 
     try:
@@ -619,16 +667,7 @@ def _annotated_block_class(path: Path, fmi_version: int) -> type[Block] | None:
         else f"VendorAnnotations/Tool[@name='{ANNOTATION_TOOL}']/Block"
     )
     element = root.find(where)
-    module_name, _, class_name = (
-        element.get("class", "") if element is not None else ""
-    ).partition(":")
-    if not borrows_from(module_name):
-        return None
-    try:
-        block_class: type[Block] = getattr(importlib.import_module(module_name), class_name)
-    except (ImportError, AttributeError):
-        return None
-    return block_class
+    return None if element is None else element.get("class", "")
 
 
 def load_fmu(path: str | os.PathLike[str], name: str | None = None) -> FMUBlock:

@@ -363,19 +363,38 @@ class Master:
 
     def _record_key(self, ref: str) -> RecordKey:
         comp, _, var = ref.partition(".")
+        block = self.system.components.get(comp)
+        if var in getattr(block, "observables", ()):  # an FMU's local, read from the FMU
+            return comp, var, "observed"
         kind = self.system.variable(comp, var).causality
         if kind == "parameter":
             raise ConfigError(f"cannot record parameter {ref}")
         return comp, var, kind
+
+    def _observe(self, keys: Sequence[RecordKey]) -> dict[VariableRef, Value]:
+        """The recorded variables read from their blocks (an FMU's locals), one call per block."""
+        wanted: dict[str, list[str]] = {}
+        for c, v, kind in keys:
+            if kind == "observed":
+                wanted.setdefault(c, []).append(v)
+        comps = self.system.components
+        return {
+            (c, v): value
+            for c, names in wanted.items()
+            for v, value in zip(names, comps[c].observe(names))  # type: ignore[attr-defined]
+        }
 
     def _samples(self, keys: Sequence[RecordKey]) -> np.ndarray:
         """The recorded values now, one row per variant: ``(n_variants, len(keys))``."""
         # a connected input is sampled from its source: the value it takes at this
         # time, not the one held over the previous step
         comps, source_of = self.system.components, self.system.source_of
+        observed = self._observe(keys)
         values = [
             self.values[(c, v)]
             if kind == "output"
+            else observed[(c, v)]
+            if kind == "observed"
             else self.values[source_of[(c, v)]]
             if (c, v) in source_of
             else comps[c].inputs[v]

@@ -29,9 +29,8 @@ def default_record(system) -> list[str]:
     present = {
         (name, v)
         for name, comp in system.components.items()
-        for c in ("input", "output")
-        for v in comp.names(c)
-    }
+        for v in [*comp.names("input"), *comp.names("output"), *getattr(comp, "observables", ())]
+    }  # an FMU's observables: its locals, recorded when it has no outputs
     return [f"{comp}.{var}" for comp, var in dict.fromkeys(wanted) if (comp, var) in present]
 
 

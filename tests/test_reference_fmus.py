@@ -6,8 +6,10 @@ from __future__ import annotations
 
 import json
 import platform
+import re
 import subprocess
 import sys
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -124,3 +126,67 @@ def test_block_raises_stop_request_and_may_go_on_being_read():
     assert (k, stop.value.time_s) == (44, pytest.approx(9.0))
     assert block.get_outputs()["counter"] == 10
     block.terminate()
+
+
+# -- every variable recordable ---------------------------------------------------------------
+def rewritten(model: str, version: int, folder: Path, edit) -> Path:
+    """A copy of a Reference FMU whose modelDescription.xml is ``edit(text)``."""
+    out = folder / f"{model}_fmi{version}_edited.fmu"
+    with zipfile.ZipFile(fmu(model, version)) as src, zipfile.ZipFile(out, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item)
+            if item.filename == "modelDescription.xml":
+                data = edit(data.decode()).encode()
+            dst.writestr(item, data)
+    return out
+
+
+def without_outputs(text: str) -> str:
+    """Dahlquist with its output x turned into a local and the ModelStructure's outputs gone."""
+    text = text.replace('causality="output"', 'causality="local"')
+    text = re.sub(r"<Outputs>.*?</Outputs>", "", text, flags=re.S)
+    return re.sub(r"<Output [^>]*/>", "", text)
+
+
+@pytest.mark.parametrize("version", (2, 3))
+def test_locals_and_parameters_are_recordable(version, tmp_path):
+    """Dahlquist: x' = -k x; its local der(x) and its parameter k are recorded by name."""
+    path = write_scenario(
+        tmp_path, "Dahlquist", version, 0.1, 2.0, "parameters = { k = 0.5 }", ("x", "der(x)", "k")
+    )
+    series = run(load_scenario(path)).series
+    np.testing.assert_array_equal(series["dahlquist.k"], 0.5)
+    np.testing.assert_allclose(series["dahlquist.der(x)"], -0.5 * series["dahlquist.x"], rtol=1e-15)
+    assert series["dahlquist.x"].iloc[-1] < series["dahlquist.x"].iloc[0] == 1.0
+
+
+@pytest.mark.parametrize("version", (2, 3))
+def test_fmu_without_outputs_records_its_locals_by_default(version, tmp_path):
+    """No outputs, no ``record``: the CLI's timeseries.csv holds the FMU's locals, equal to
+    FMPy's run of the original FMU (whose x is an output)."""
+    edited = rewritten("Dahlquist", version, tmp_path, without_outputs)
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(
+        '[scenario]\nname = "d"\nduration_s = 10.0\nmacro_step_s = 0.1\nconnections = []\n'
+        f'[components.dahlquist]\ntype = "{edited}"\n'
+    )
+    done = cli("run", scenario, "--out", tmp_path / "out")
+    assert done.returncode == 0, done.stderr
+    table = pd.read_csv(tmp_path / "out" / "timeseries.csv", index_col=0)
+    assert list(table.columns) == ["dahlquist.x", "dahlquist.der(x)"]
+    expected = fmpy.simulate_fmu(str(fmu("Dahlquist", version)), step_size=0.1, output=["x"])
+    np.testing.assert_allclose(table.index, expected["time"], atol=1e-12)
+    np.testing.assert_allclose(table["dahlquist.x"], expected["x"], rtol=1e-12)
+
+
+def test_third_party_fmu_records_its_outputs_by_default(tmp_path):
+    done = cli("run", write_scenario(tmp_path, "VanDerPol", 3, 0.1, 2.0), "--out", tmp_path / "o")
+    assert done.returncode == 0, done.stderr
+    table = pd.read_csv(tmp_path / "o" / "timeseries.csv", index_col=0)
+    assert list(table.columns) == ["vanderpol.x0", "vanderpol.x1"]
+
+
+def test_unknown_recorded_name_is_a_config_error(tmp_path):
+    done = cli("run", write_scenario(tmp_path, "Dahlquist", 3, 0.1, 1.0, record=("nope",)))
+    assert done.returncode == 2
+    assert "nope" in done.stderr and "der(x)" in done.stderr and "Traceback" not in done.stderr
