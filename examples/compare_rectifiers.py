@@ -51,6 +51,12 @@ CHAINS = {
         "wltc_budget_pmic_bat54.toml",
         {"pmic.mppt_ratio": 0.3},
     ),
+    # the comparators' draw, an estimate (1 uA), at a nano-power comparator's figure
+    "PMIC + active bridge, I_q = 0.2 uA": (
+        "chain_pmic_active_supercap_tpms.toml",
+        "wltc_budget_pmic_active.toml",
+        {"rectifier.quiescent_current_A": 0.2e-6},
+    ),
 }
 DRIVES = ("thesis transient", "bench 70 rpm", "WLTC")
 FRONT_ENDS = ("rectifier", "pmic")  # the components whose losses are the front end's

@@ -157,9 +157,14 @@ def test_a_real_front_end_stays_below_the_ideal_bound(emf):
     inputs = {"emf_V": emf, "source_resistance_ohm": R_G, "dc_source_voltage_V": V_STORE}
     for k in range(SAMPLED + 1):
         ideal.set_inputs({n: np.float64(v) for n, v in inputs.items()})
-        bound = ideal.get_outputs()
+        before = ideal.get_outputs()
         ideal.do_step(k * H, H)
-    p_bound = float(bound["input_regulation_V"] * bound["terminal_current_A"])
+    after = ideal.get_outputs()
+    # the boost's input power: what entered at the terminals less the ideal bridge's loss
+    p_bound = sum(
+        sign * float(after[n] - before[n]) / H
+        for sign, n in ((1, "E_port_terminal_J"), (-1, "E_loss_frontend_J"))
+    )
     inputs = {}
     for kind in ELEMENTS:
         dc = run_chain(kind, emf, V_STORE, SAMPLED + 1)[2]
