@@ -12,7 +12,12 @@ import pandas as pd
 
 RECORDED = {
     "pendulum": ["shaft_speed_rad_s", "shaft_angle_rad"],
-    "generator": ["terminal_voltage_V", "terminal_current_A", "shaft_torque_Nm"],
+    "generator": [
+        "terminal_voltage_V",
+        "terminal_current_A",
+        "shaft_torque_Nm",
+        "E_port_terminal_J",
+    ],
     "wheel": ["vehicle_speed_kmh", "wheel_speed_rad_s"],
 }
 

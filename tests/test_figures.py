@@ -213,10 +213,12 @@ def test_energy_along_distance_is_the_integral_of_power_over_distance():
     assert figures.energy_along_distance(series_of(t, 0.0, 1.0)) is None
 
 
-def test_running_mean_over_a_window():
+def test_sliding_mean_power_over_a_window():
+    """Power 2 t [W]: energy t^2 [J]; its mean over the second before t is 2 t - 1."""
     t = np.linspace(0.0, 10.0, 1001)
-    mean = figures.running_mean(pd.Series(2.0 * t, index=t), 1.0)
-    np.testing.assert_allclose(mean[100:], 2.0 * (t[100:] - 0.5), rtol=1e-12)
+    mean = figures.sliding_mean_power(t, t**2, 1.0)
+    np.testing.assert_allclose(mean[100:], 2.0 * t[100:] - 1.0, rtol=1e-12)
+    np.testing.assert_allclose(mean[1:100], t[1:100], rtol=1e-12)  # the run's start: 0 .. t
 
 
 def test_stretches_are_round_and_few():
@@ -431,13 +433,39 @@ def test_a_bench_run_without_vehicle_speed_says_what_is_missing():
 
 
 def test_the_energy_figure_integrates_to_the_ledger_harvest():
-    """The figures' harvested power (terminal voltage x current at each row), integrated,
-    is the generator's port energy the ledger counts (its sign too)."""
+    """The figures' harvested energy is the generator's port energy the ledger counts (its
+    sign too), at any recording interval."""
+    import dataclasses
+
     from conftest import shortened
 
     from cosim.run import run
 
-    result = run(shortened(SCENARIOS / "thesis_transient.toml", 3.0))
+    scenario = shortened(SCENARIOS / "thesis_transient.toml", 3.0)
+    result = run(scenario)
     km, energy = figures.energy_along_distance(result.series)
-    assert energy[-1] == pytest.approx(result.metrics["harvested_electrical_J"], rel=1e-3)
+    harvested = result.metrics["harvested_electrical_J"]
+    assert energy[-1] == pytest.approx(harvested, rel=1e-12)  # the recorded ledger output
     assert km[-1] == pytest.approx(result.metrics["distance_km"], rel=1e-12)
+    # a row every 50 steps: the ledger output keeps it exact, the samples alone do not
+    sparse = run(dataclasses.replace(scenario, record_interval_s=0.05))
+    assert figures.harvested_energy(sparse.series)[-1] == pytest.approx(harvested, rel=1e-12)
+    sampled = figures.harvested_energy(sparse.series.drop(columns=figures.ENERGY))
+    assert abs(sampled[-1] / harvested - 1) > 1e-3
+    windows = figures.windowed_power(sparse.series, 0.5)
+    assert (windows.power_W * 0.5).sum() == pytest.approx(harvested, rel=1e-12)
+
+
+def test_speed_and_power_turn_logarithmic_for_short_bursts():
+    """Two 50 ms bursts of 40 mW on a background of 10 nW: the mean would be a flat zero
+    on a linear axis, so the power axis is symmetric-logarithmic and says so."""
+    t = np.linspace(0.0, 600.0, 600_001)
+    bursts = (np.abs(t - 100.0) < 0.025) | (np.abs(t - 400.0) < 0.025)
+    frame = series_of(t, 30.0 + 10 * np.sin(t / 50), np.where(bursts, 40e-3, 1e-8))
+    fig = plt.figure(figsize=(10, 4))
+    figures.plot_speed_and_power(frame, fig)
+    _, right = fig.axes
+    assert right.get_yscale() == "symlog"
+    assert right.get_ylabel() == "harvested power (symmetric log scale) [mW]"
+    assert_curve_across(coloured(axes_pixels(fig, right), ORANGE), share=0.8)
+    plt.close(fig)

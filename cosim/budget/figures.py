@@ -10,7 +10,9 @@
 Long runs keep their swings: a recorded column is drawn as the band of the recording's
 envelopes (``low`` / ``high``: the minimum and maximum over each row's interval,
 :class:`cosim.recording.Recording`), merged block-wise to at most MAX_POINTS points.  The
-harvested power is the generator's terminal voltage times its current at each recorded row.
+harvested power is the generator's terminal voltage times its current at each recorded row;
+energies and mean powers come from the generator's recorded ledger output (exact between
+rows), else from the trapezoid integral of those samples.
 """
 
 from __future__ import annotations
@@ -23,6 +25,9 @@ from .units import axis_label, quantity
 MAX_POINTS = 20_000
 SPEED = "wheel.vehicle_speed_kmh"
 VOLTAGE, CURRENT = "generator.terminal_voltage_V", "generator.terminal_current_A"
+ENERGY = "generator.E_port_terminal_J"
+"""The generator's ledger output (energy into its terminals): recorded, it makes every
+harvested energy and mean power exact whatever the recording interval."""
 POWER_COLOUR, SPEED_COLOUR = "C3", "C0"
 STEADY_KMH = 1.0
 """A window is steady when its vehicle speed spans at most this [km/h]."""
@@ -69,15 +74,33 @@ def harvested_power(series) -> pd.Series | None:
     return (series[VOLTAGE] * series[CURRENT]).rename("harvested_power_W")
 
 
-def running_mean(values: pd.Series, window_s: float) -> np.ndarray:
-    """Time-weighted mean of ``values`` over the ``window_s`` [s] before each row (trapezoid)."""
-    t = values.index.to_numpy(dtype=float)
-    y = values.to_numpy(dtype=float)
-    area = np.concatenate([[0.0], np.cumsum(0.5 * (y[1:] + y[:-1]) * np.diff(t))])
+def cumulative(t, y) -> np.ndarray:
+    """The trapezoidal integral of ``y`` over ``t`` from the first row, at every row."""
+    return np.concatenate([[0.0], np.cumsum(0.5 * (y[1:] + y[:-1]) * np.diff(t))])
+
+
+def harvested_energy(series) -> np.ndarray | None:
+    """Energy [J] out of the generator's terminals since the first row, at every row: from
+    its recorded ledger output (ENERGY, exact) or the integral of the sampled power; None
+    when neither was recorded."""
+    if ENERGY in series:
+        energy = -series[ENERGY].to_numpy(dtype=float)
+        return energy - energy[0]
+    power = harvested_power(series)
+    if power is None:
+        return None
+    return cumulative(series.index.to_numpy(dtype=float), power.to_numpy(dtype=float))
+
+
+def sliding_mean_power(t, energy, window_s: float) -> np.ndarray:
+    """Mean power [W] over the ``window_s`` [s] before each row, from the cumulative energy
+    [J] at the rows ``t`` [s]; the first row's value is that of the next."""
     start = np.searchsorted(t, t - window_s * (1 + 1e-9))  # a row on the edge is inside
     span = t - t[start]
     with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(span > 0, (area - area[start]) / span, y)
+        mean = (energy - energy[start]) / span
+    mean[0] = mean[1] if len(mean) > 1 else 0.0
+    return mean
 
 
 def plot_speed_and_power(series, fig, low=None, high=None) -> bool:
@@ -96,8 +119,13 @@ def plot_speed_and_power(series, fig, low=None, high=None) -> bool:
     ax.grid(alpha=0.3)
     right = ax.twinx()
     window = averaging_window_s(series)
-    mean = running_mean(power, window)
-    factor, label = axis_label("harvested power", power.to_numpy(), "W")
+    t = series.index.to_numpy(dtype=float)
+    mean = sliding_mean_power(t, harvested_energy(series), window)
+    linear_below = wide_range_threshold(mean)
+    name = "harvested power" + (" (symmetric log scale)" if linear_below else "")
+    factor, label = axis_label(name, power.to_numpy(), "W")
+    if linear_below is not None:  # short bursts would flatten the mean to zero elsewhere
+        right.set_yscale("symlog", linthresh=linear_below / factor)
     t, lo, hi = merged(series.index, power.to_numpy(), power.to_numpy())
     right.fill_between(t, lo / factor, hi / factor, color=POWER_COLOUR, alpha=0.25, lw=0)
     (band,) = right.plot(t, hi / factor, color=POWER_COLOUR, lw=0.5, alpha=0.6)
@@ -183,16 +211,17 @@ def windowed_power(
     series, window_s: float, tolerance_kmh: float = STEADY_KMH, low=None, high=None
 ) -> pd.DataFrame | None:
     """Consecutive windows of ``window_s`` [s]: mean vehicle speed [km/h], mean harvested
-    power [W] (time-weighted, trapezoid) and whether the window is steady: its speed spans
-    at most ``tolerance_kmh`` (on the recording's envelopes ``low`` / ``high`` when given,
-    so swings between recorded rows count).  None without the speed and generator power."""
-    power = harvested_power(series)
-    if power is None or SPEED not in series:
+    power [W] (the energy harvested in the window over its length) and whether the window
+    is steady: its speed spans at most ``tolerance_kmh`` (on the recording's envelopes
+    ``low`` / ``high`` when given, so swings between recorded rows count).  None without the
+    speed and generator power."""
+    energy = harvested_energy(series)
+    if energy is None or SPEED not in series:
         return None
     t = series.index.to_numpy(dtype=float)
     speed_low = (series if low is None else low)[SPEED].to_numpy()
     speed_high = (series if high is None else high)[SPEED].to_numpy()
-    speed, power = series[SPEED].to_numpy(), power.to_numpy()
+    speed = series[SPEED].to_numpy()
     rows = []
     for start in np.arange(t[0], t[-1] - 0.5 * window_s, window_s):
         first = np.searchsorted(t, start)
@@ -205,7 +234,7 @@ def windowed_power(
             {
                 "start_s": start,
                 "speed_kmh": np.trapezoid(speed[inside], t[inside]) / span,
-                "power_W": np.trapezoid(power[inside], t[inside]) / span,
+                "power_W": (energy[last - 1] - energy[first]) / span,
                 "speed_span_kmh": speed_high[inside].max() - speed_low[inside].min(),
             }
         )
@@ -259,21 +288,17 @@ def wide_range_threshold(values, decades: float = 3.0) -> float | None:
 
 
 def energy_along_distance(series) -> tuple[np.ndarray, np.ndarray] | None:
-    """(distance driven [km], harvested energy [J]) at every recorded row, both the
-    trapezoidal integrals from the start; None without speed and generator power or
-    when the vehicle did not move."""
-    power = harvested_power(series)
-    if power is None or SPEED not in series:
+    """(distance driven [km], harvested energy [J]) at every recorded row, from the start
+    (:func:`harvested_energy`; the distance the trapezoidal integral of the speed); None
+    without speed and generator power or when the vehicle did not move."""
+    energy = harvested_energy(series)
+    if energy is None or SPEED not in series:
         return None
     t = series.index.to_numpy(dtype=float)
-
-    def cumulative(y):
-        return np.concatenate([[0.0], np.cumsum(0.5 * (y[1:] + y[:-1]) * np.diff(t))])
-
-    km = cumulative(np.abs(series[SPEED].to_numpy()) / 3.6) / 1000.0
+    km = cumulative(t, np.abs(series[SPEED].to_numpy()) / 3.6) / 1000.0
     if not km[-1] > 0:
         return None
-    return km, cumulative(power.to_numpy())
+    return km, energy
 
 
 def plot_energy_per_km(km, energy, fig):
