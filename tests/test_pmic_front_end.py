@@ -227,3 +227,23 @@ def test_chain_energy_balance(name):
         assert bonds["pmic.vstor <-> rectifier.controller"] == pytest.approx(0.0, abs=1e-15)
     energy = result.summary()["energy_J"]
     assert energy["pmic.E_port_input_J"] == pytest.approx(-energy["rectifier.E_port_dc_J"])
+
+
+def test_an_fmu_rectifier_drives_the_pmic_as_the_block_does(tmp_path):
+    """The front end may be an FMU: the BAT54 bridge exported as one, in front of the PMIC,
+    gives the block's energies (python master for both)."""
+    export = pytest.importorskip("cosim.export.fmu")
+    pytest.importorskip("pythonfmu3")
+    pytest.importorskip("fmpy")
+    fmu = export.build_fmu(SchottkyBridge, tmp_path, fmi_version=3)
+    sc = copy.copy(scenario.load(str(ROOT / "scenarios" / "chain_pmic_bat54_supercap_tpms.toml")))
+    sc.duration_s = 1.0
+    block_run = run(sc, engine="python")
+    sc.components = copy.deepcopy(sc.components)
+    sc.components["rectifier"] = {"type": str(fmu)}
+    fmu_run = run(sc)
+    for key in ("rectifier.E_port_dc_J", "pmic.E_port_input_J", "storage.E_port_dc_J"):
+        assert fmu_run.summary()["energy_J"][key] == pytest.approx(
+            block_run.summary()["energy_J"][key], rel=1e-9
+        )
+    assert block_run.summary()["energy_J"]["pmic.E_port_input_J"] > 0  # something flowed
