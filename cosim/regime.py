@@ -79,6 +79,7 @@ class Settling:
     settling_time_s: float | None  # start of the settled part [s]; None when never settled
     end_s: float  # end of the searched window [s]
     cycles: pd.DataFrame  # per forcing period: start_s, end_s, then each feature
+    period_s: float = math.nan  # mean forcing period (one turn of the disk) in the window [s]
     note: str = ""  # why the run is not settled ("" when it is)
 
     @property
@@ -87,12 +88,6 @@ class Settling:
         if not self.settled:
             return 0
         return int((self.cycles["start_s"] >= self.settling_time_s).sum())
-
-    @property
-    def period_s(self) -> float:
-        """Mean forcing period over the window [s] (NaN without a whole period)."""
-        spans = self.cycles["end_s"] - self.cycles["start_s"]
-        return float(spans.mean()) if len(spans) else math.nan
 
 
 def settings(analysis: dict) -> tuple[float, int]:
@@ -155,24 +150,22 @@ def cycle_features(
 ) -> tuple[pd.DataFrame, np.ndarray]:
     """Per forcing period: its start and end [s], then each tracked signal's peak-to-peak (from
     the envelopes) and mean; and each feature's scale, its signal's largest magnitude in the
-    period (same shape)."""
-    tracked = [c for c in TRACKED if c in series]
-    rows, scales = [], []
+    period (same shape).  ``number`` is :func:`forcing_periods`' (non-decreasing, -1 at the
+    tail only)."""
+    whole = int(np.count_nonzero(number >= 0))
+    first = np.flatnonzero(np.r_[True, number[1:whole] != number[: whole - 1]])
     times = series.index.to_numpy(dtype=float)
-    for k in range(int(number.max()) + 1):
-        inside = number == k
-        span = times[inside]
-        row = {"start_s": span[0] if k == 0 else times[np.flatnonzero(inside)[0] - 1]}
-        row["end_s"] = span[-1]
-        scale = []
-        for column in tracked:
-            top, bottom = high.loc[inside, column].max(), low.loc[inside, column].min()
-            row[f"{column}:pp"] = top - bottom
-            row[f"{column}:mean"] = series.loc[inside, column].mean()
-            scale += [max(abs(top), abs(bottom))] * 2
-        rows.append(row)
-        scales.append(scale)
-    return pd.DataFrame(rows), np.array(scales, dtype=float).reshape(len(rows), 2 * len(tracked))
+    last = np.r_[first[1:] - 1, whole - 1]
+    table = {"start_s": np.r_[times[0], times[last[:-1]]], "end_s": times[last]}
+    scales = []
+    for column in (c for c in TRACKED if c in series):
+        top = np.maximum.reduceat(high[column].to_numpy(dtype=float)[:whole], first)
+        bottom = np.minimum.reduceat(low[column].to_numpy(dtype=float)[:whole], first)
+        total = np.add.reduceat(series[column].to_numpy(dtype=float)[:whole], first)
+        table[f"{column}:pp"] = top - bottom
+        table[f"{column}:mean"] = total / np.diff(np.r_[first, whole])
+        scales += [np.maximum(np.abs(top), np.abs(bottom))] * 2
+    return pd.DataFrame(table), np.column_stack(scales)
 
 
 def settled_from(
@@ -203,7 +196,11 @@ def settling(
     empty = pd.DataFrame(columns=["start_s", "end_s"])
     theta = disk_angle(window) if len(window) >= 2 else None
     if theta is None or not any(c in window for c in TRACKED):
-        return Settling(False, None, end, empty, "no disk angle or speed, or no tracked signal")
+        return Settling(
+            False, None, end, empty, note="no disk angle or speed, or no tracked signal"
+        )
+    turned = abs(float(theta.iloc[-1] - theta.iloc[0]))
+    period = float(TURN * (theta.index[-1] - theta.index[0]) / turned) if turned else math.inf
     number = forcing_periods(theta)
     whole = int(number.max()) + 1
     if whole < periods:
@@ -211,7 +208,7 @@ def settling(
             f"the disk turned {whole} whole times in the window "
             f"[{start:g}, {end:g}] s; settle_periods = {periods} needs more (run longer)"
         )
-        return Settling(False, None, end, empty, note)
+        return Settling(False, None, end, empty, period, note)
     cycles, scales = cycle_features(window, low.loc[start:end], high.loc[start:end], number)
     rows_per_period = np.median(np.bincount(number[number >= 0]))
     if rows_per_period < MIN_ROWS_PER_PERIOD:
@@ -219,15 +216,15 @@ def settling(
             f"recorded {rows_per_period:.0f} rows per forcing period, fewer than "
             f"{MIN_ROWS_PER_PERIOD}: record finer ([scenario] record_interval_s)"
         )
-        return Settling(False, None, end, cycles, note)
+        return Settling(False, None, end, cycles, period, note)
     first = settled_from(cycles.iloc[:, 2:].to_numpy(dtype=float), scales, tolerance, periods)
     if first is None:
         note = (
             f"the envelope still changes by more than {tolerance:g} over the last {periods} "
             f"forcing periods (to t = {cycles['end_s'].iloc[-1]:g} s)"
         )
-        return Settling(False, None, end, cycles, note)
-    return Settling(True, float(cycles["start_s"].iloc[first]), end, cycles)
+        return Settling(False, None, end, cycles, period, note)
+    return Settling(True, float(cycles["start_s"].iloc[first]), end, cycles, period)
 
 
 def part_metrics(part: pd.DataFrame, low: pd.DataFrame, high: pd.DataFrame) -> dict:

@@ -241,14 +241,15 @@ def _simulate(
     if limit and limit > scenario.duration_s:
         from .steady import continue_until_settled
 
-        recordings, ends, duration = continue_until_settled(
+        recordings, ends, durations = continue_until_settled(
             master, scenario, limit, record, every, start, ends
         )
-        scenario = dataclasses.replace(scenario, duration_s=duration)
+    else:
+        durations = [scenario.duration_s] * len(recordings)
     variants = [None] if not system.batch_shape else range(len(ends))
     return [
-        _result(scenario, master, recording, start_k, end_k, k, note, overrides)
-        for recording, start_k, end_k, k in zip(recordings, start, ends, variants)
+        _result(dataclasses.replace(scenario, duration_s=d), master, rec, s, e, k, note, overrides)
+        for rec, s, e, k, d in zip(recordings, start, ends, variants, durations)
     ]
 
 

@@ -431,6 +431,8 @@ def _analysis(data, source):
         _positive(table, key, f"{source}: [analysis]")
     if table.get("start_s", 0.0) >= table.get("end_s", math.inf):
         raise ConfigError(f"{source}: [analysis] start_s must be below end_s")
+    if table.get("settle_periods", 1) % 1:
+        raise ConfigError(f"{source}: [analysis] settle_periods must be a whole number")
     return {k: float(v) for k, v in table.items()}
 
 

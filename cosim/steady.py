@@ -1,7 +1,7 @@
 """Steady states: a run continued until it settles, and speed sweeps up and down.
 
 :func:`continue_until_settled` steps a finished run on from its final state, a chunk of the
-scenario's duration at a time, until the response has settled (:mod:`cosim.regime`) or the
+run so far at a time (doubling it), until the response has settled (:mod:`cosim.regime`) or the
 limit ``[analysis] until_settled_max_s`` [s] (or ``run(..., until_settled_s=)``, ``tpms-cosim
 run --until-settled``) is reached; the chunks' recordings are joined and their energy
 changes summed, so the result reads as one run of the total duration.
@@ -79,22 +79,26 @@ def continue_until_settled(
     record_every: int,
     starts: list[Snapshot],
     ends: list[Snapshot],
-) -> tuple[list[Recording], list[Snapshot], float]:
-    """Step ``master`` (which has just run ``scenario``) on in chunks of the scenario's
-    duration, from its final state, until every variant's response has settled or the run has
-    lasted ``limit_s`` [s].  Returns each variant's joined recording, its end snapshot as if the
-    run had been one (start + the summed changes of every chunk) and the total duration [s];
-    the master's ``steps`` and ``wall_time_s`` then count every chunk."""
+) -> tuple[list[Recording], list[Snapshot], list[float]]:
+    """Step ``master`` (which has just run ``scenario``) on from its final state, each chunk as
+    long as the run so far (so a run needs few chunks: the settled check reads the whole
+    recording), until every variant's response has settled or the run has lasted ``limit_s``
+    [s].  A variant ends with the first chunk after which it is settled, so a variant of a
+    batch gives what its single run gives.  Returns each variant's joined recording, its end
+    snapshot as if its run had been one (start + the summed changes of its chunks) and its
+    duration [s]; the master's ``steps`` and ``wall_time_s`` then count every chunk."""
     if "end_s" in scenario.analysis:
         raise ConfigError(
             f"{scenario.source}: [analysis] end_s ends the window a continued run is judged "
             f"on; remove it to continue until settled"
         )
-    recordings, duration = list(master.recordings), scenario.duration_s
+    recordings, total = list(master.recordings), scenario.duration_s
+    durations = [total] * len(recordings)
+    done = [is_settled(r, scenario.analysis) for r in recordings]
     h, steps, wall = master.h, master.steps, master.wall_time_s
     changes = [{k: e - s.get(k, 0.0) for k, e in end.items()} for s, end in zip(starts, ends)]
-    while not all(is_settled(r, scenario.analysis) for r in recordings):
-        chunk = round(min(scenario.duration_s, limit_s - duration) / h) * h
+    while not all(done):
+        chunk = round(min(total, limit_s - total) / h) * h
         if chunk < h:
             break
         states = {name: comp.get_state() for name, comp in master.system.components.items()}
@@ -107,18 +111,21 @@ def continue_until_settled(
             t0=master.time,
             states=states,
         )
-        for change, start, end in zip(changes, chunk_starts, ledger.snapshots(master)):
-            for key, value in end.items():
-                change[key] = change.get(key, 0.0) + value - start.get(key, 0.0)
-        recordings = [join_recordings(a, b) for a, b in zip(recordings, master.recordings)]
-        duration += chunk
+        chunk_ends = ledger.snapshots(master)
+        for v in (v for v in range(len(recordings)) if not done[v]):
+            for key, value in chunk_ends[v].items():
+                changes[v][key] = changes[v].get(key, 0.0) + value - chunk_starts[v].get(key, 0.0)
+            recordings[v] = join_recordings(recordings[v], master.recordings[v])
+            durations[v] += chunk
+            done[v] = is_settled(recordings[v], scenario.analysis)
+        total += chunk
         steps, wall = steps + master.steps, wall + master.wall_time_s
     master.steps, master.wall_time_s = steps, wall
     totals = [
         {k: start.get(k, 0.0) + c for k, c in change.items()}
         for start, change in zip(starts, changes)
     ]
-    return recordings, totals, duration
+    return recordings, totals, durations
 
 
 # -- the up-and-down sweep ---------------------------------------------------------------------
@@ -174,7 +181,7 @@ def sweep(
             step_s,
             record=record,
             t0=t0,
-            states=states,
+            states=states and with_parameter(states, key, value),
             until_settled_s=limit,
         )
         rows.append(_row(direction, value, key, t0, result))
@@ -183,6 +190,21 @@ def sweep(
         t0 = float(result.series.index[-1])
         states = result.final_states(list(scenario.components))
     return pd.DataFrame(rows)
+
+
+def with_parameter(states: dict[str, Any], key: str, value: float) -> dict[str, Any]:
+    """The snapshots with parameter ``key`` ('component.param') set to ``value``: a snapshot
+    holds its block's parameters (:meth:`cosim.block.Block.get_state`), and the next point
+    continues the state, not the old speed."""
+    name, _, parameter = key.partition(".")
+    snapshot = states[name]
+    if not (isinstance(snapshot, tuple) and len(snapshot) == 4 and parameter in snapshot[3]):
+        raise ConfigError(
+            f"steady-state sweep: {name} keeps no parameter {parameter!r} in its state "
+            "(an FMU?); the sweep needs a cosim block there"
+        )
+    time, state, inputs, parameters = snapshot
+    return {**states, name: (time, state, inputs, {**parameters, parameter: np.asarray(value)})}
 
 
 def _row(direction: str, value: float, key: str, t0: float, result: RunResult) -> dict[str, Any]:

@@ -49,11 +49,13 @@ BALANCE_KEYS = (
     "coupling_J",
 )
 PLOT_METRICS = (
+    "settled_harvested_power_W",  # a run with an [analysis] window: at steady state
     "mean_harvested_power_W",
     "generator_terminal_voltage_pp_V",
     "transducer_speed_rms_rad_s",
 )
-"""The metric a one-key sweep plots by default: the harvest first (what a designer sweeps for)."""
+"""The metric a one-key sweep plots by default: the harvest first (what a designer sweeps for),
+at steady state where the scenario says how to find it (:mod:`cosim.regime`)."""
 
 
 def parse_values(key: str, text: str) -> list[float]:
@@ -140,7 +142,7 @@ def run_chunk(scenario, points: list[dict], fixed: dict | None = None, step_s=No
         rows.append(
             {
                 **point,
-                **{k: v for k, v in result.metrics.items() if isinstance(v, (int, float, str))},
+                **{k: _cell(v) for k, v in result.metrics.items() if _cell(v) is not None},
                 **{k: balance[k] for k in BALANCE_KEYS},
                 **({"accuracy": accuracy.status} if accuracy is not None else {}),
                 "status": status,
@@ -149,6 +151,14 @@ def run_chunk(scenario, points: list[dict], fixed: dict | None = None, step_s=No
             }
         )
     return rows
+
+
+def _cell(value):
+    """A scalar metric as a table cell: NaN for a figure a run has not got (None: e.g. the
+    settling time of a run that never settled); None for what is no scalar (left out)."""
+    if value is None:
+        return math.nan
+    return value if isinstance(value, (int, float, str)) else None
 
 
 def client(jobs: int, scheduler: str | None):

@@ -55,6 +55,13 @@ def register(sub):
         metavar="NAME,...|all",
         help="run these components (or all) as FMI 3.0 FMUs built from the same classes",
     )
+    run.add_argument(
+        "--until-settled",
+        type=float,
+        metavar="MAX_SECONDS",
+        help="continue the run until its response has settled ([analysis] table), at most "
+        "this long [s] (default: [analysis] until_settled_max_s)",
+    )
     add_uncertainty_options(run)
     add_engine_options(run)
     add_profile_reader_options(run)
@@ -70,6 +77,7 @@ def command(args) -> int:
 
 
 def _command(args, stack) -> int:
+    from ..regime import unsettled_warning
     from ..report import budget_table
     from ..run import run
     from ..uncertainty import text_table
@@ -82,6 +90,10 @@ def _command(args, stack) -> int:
         scenario = as_fmus(scenario, args.as_fmu, stack)
     if args.step is not None and not args.step > 0:
         raise ConfigError(f"--step must be > 0 s, got {args.step}")
+    if args.until_settled is not None and not 0 < args.until_settled < float("inf"):
+        raise ConfigError(
+            f"--until-settled must be a finite number > 0 s, got {args.until_settled}"
+        )
     if args.duration is not None:
         if not 0 < args.duration < float("inf"):
             raise ConfigError(f"--duration must be a finite number > 0 s, got {args.duration}")
@@ -97,10 +109,13 @@ def _command(args, stack) -> int:
             args.algorithm,
             progress=progress,
             override_origin="command line",
+            until_settled_s=args.until_settled,
         )
     if result.engine_note:
         print(f"note: {result.engine_note}", file=sys.stderr)
     check_accuracy([result], args)
+    if unsettled := unsettled_warning(result.metrics):
+        print(f"tpms-cosim: WARNING: {unsettled}", file=sys.stderr)
     study = uncertainty_study(scenario, args, result)
     write_atomically(out, lambda folder: _write(result, study, folder))
     print(budget_table(result))

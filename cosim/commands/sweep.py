@@ -154,6 +154,13 @@ def command(args) -> int:
         f"{len(table)} runs, {failed} failed, {table['wall_time_s'].sum():.1f} s of run time; "
         f"results written to {out}"
     )
+    unsettled = int(table["settled"].eq(False).sum()) if "settled" in table else 0
+    if unsettled:
+        print(
+            f"tpms-cosim: WARNING: {unsettled} of {len(table)} sweep points never settled (column "
+            "settled); their figures include the transient ([analysis] until_settled_max_s)",
+            file=sys.stderr,
+        )
     if failed:
         print(
             f"tpms-cosim: WARNING: {failed} of {len(table)} sweep points failed; reasons:",
