@@ -11,13 +11,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import shortened
 from scipy.optimize import brentq, root
+from test_batch import assert_same_result
 
-from cosim import scenario
 from cosim.components.electrical.pmic import BoostChargerPMIC, HarvestingPMIC
 from cosim.components.electrical.schottky_bridge import BAT54, SchottkyBridge
 from cosim.components.electrical.supplied_active_rectifier import SuppliedActiveRectifier
-from cosim.run import run
+from cosim.run import run, run_batch
 
 ROOT = Path(__file__).parent.parent
 H = 1e-3  # step [s]
@@ -214,9 +215,7 @@ def test_pmic_ledger_closes_with_a_varying_emf(kind):
     "name", ["chain_pmic_bat54_supercap_tpms", "chain_pmic_active_supercap_tpms"]
 )
 def test_chain_energy_balance(name):
-    sc = scenario.load(str(ROOT / "scenarios" / f"{name}.toml"))
-    sc = copy.copy(sc)
-    sc.duration_s = 4.0
+    sc = shortened(ROOT / "scenarios" / f"{name}.toml", 4.0)
     result = run(sc)
     balance = result.balance.as_dict()
     assert abs(balance["relative_residual"]) < 1e-3
@@ -236,8 +235,7 @@ def test_an_fmu_rectifier_drives_the_pmic_as_the_block_does(tmp_path):
     pytest.importorskip("pythonfmu3")
     pytest.importorskip("fmpy")
     fmu = export.build_fmu(SchottkyBridge, tmp_path, fmi_version=3)
-    sc = copy.copy(scenario.load(str(ROOT / "scenarios" / "chain_pmic_bat54_supercap_tpms.toml")))
-    sc.duration_s = 1.0
+    sc = shortened(ROOT / "scenarios" / "chain_pmic_bat54_supercap_tpms.toml", 1.0)
     block_run = run(sc, engine="python")
     sc.components = copy.deepcopy(sc.components)
     sc.components["rectifier"] = {"type": str(fmu)}
@@ -247,3 +245,13 @@ def test_an_fmu_rectifier_drives_the_pmic_as_the_block_does(tmp_path):
             block_run.summary()["energy_J"][key], rel=1e-9
         )
     assert block_run.summary()["energy_J"]["pmic.E_port_input_J"] > 0  # something flowed
+
+
+def test_each_variant_of_a_front_end_batch_is_its_single_run():
+    """Cold start behind unsupplied body diodes and MPPT behind supplied switches in one batch
+    (compiled engine) equal their single runs."""
+    sc = shortened(ROOT / "scenarios" / "chain_pmic_active_supercap_tpms.toml", 0.5)
+    values = [0.0, 2.5]
+    batch = run_batch(sc, [{"storage.initial_voltage_V": v} for v in values])
+    for value, batched in zip(values, batch):
+        assert_same_result(batched, run(sc, {"storage.initial_voltage_V": value}), rtol=1e-12)
