@@ -9,7 +9,9 @@ Two blocks share the converter (modes, MPPT, efficiency, output to the storage):
   inside (R_on = 1 ohm, zero threshold, no supply, working from 0 V and during
   cold start).  No circuit reaches it: it is the upper bound of what a
   BQ25570-class charger could harvest, kept for comparison (and for the
-  scenarios written against it).  Everything a real chain delivers lies below.
+  scenarios written against it).  At every operating point a real front end's
+  input power lies below it; over a drive, whose pendulum responds to its load,
+  the energies can differ by a few percent either way (docs/electrical.md).
 
 Converter (both blocks)
 -----------------------
@@ -82,7 +84,7 @@ efficiency points (50 % at 10 uW, 75 % at 100 uW, 85 % at >= 1 mW, 15 points
 lower at 0.1-0.2 V; read off the shape of SLUSBH2 Figures 1-7, charger
 efficiency vs input current and voltage; the 30 % at 1 uW lies below the
 5 uW minimum input and is an extrapolation); V_ov = 5.0 V (5.5 V supercap;
-4.2 V for a cell), V_uv = 2.2 V (set by resistors on the chip); R_in = 0 (the
+4.2 V for a cell), V_uv = 2.2 V (both set by external resistors); R_in = 0 (the
 regulation's ripple not modelled), R_open = 10 Mohm (input leakage and sense
 divider); the ideal front end's R_on = 1 ohm and R_off = 10 Mohm; V_floor =
 0.1 V, hysteresis 0.1 V.
