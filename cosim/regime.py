@@ -17,7 +17,10 @@ the period.  With ``[analysis]`` parameters ``settle_tolerance`` (tol, default 0
   so a swing dying out to nothing settles as well as one reaching a limit cycle;
 * the run is *settled* when its last N periods are all within; its settled part starts
   with the first period after which every period is within (``settling_time_s`` [s], from
-  the start of the run).
+  the start of the run);
+* a response that repeats only every 2, 3 or 4 turns (period doubling, a subharmonic) has
+  features alternating from turn to turn: the rule is then tried on periods of that many
+  turns (``response_period_turns``), the fewest that settle winning.
 
 The search starts at ``[analysis] start_s`` and ends at ``end_s`` [s] (default: the whole
 run).  A run that never settled (or cannot be judged: too few periods, too coarse a
@@ -67,6 +70,9 @@ JOINTS = {"pendulum.joint_angle_rad": "alpha", "pendulum.beta_rad": "beta"}
 """Joint coordinates [rad] whose swing amplitude a run reports, by the coordinate's name."""
 DEFAULT_TOLERANCE = 0.05
 DEFAULT_PERIODS = 10
+MAX_TURNS = 4
+"""A response that repeats only every 2, 3 or 4 turns (period doubling, subharmonics) is settled
+too: the rule is tried on periods of 1 to MAX_TURNS turns, the first that settles wins."""
 MIN_ROWS_PER_PERIOD = 16
 """Fewer recorded rows per forcing period cannot follow the swing's mean within a period."""
 
@@ -81,6 +87,7 @@ class Settling:
     cycles: pd.DataFrame  # per forcing period: start_s, end_s, then each feature
     period_s: float = math.nan  # mean forcing period (one turn of the disk) in the window [s]
     note: str = ""  # why the run is not settled ("" when it is)
+    turns: int = 1  # disk turns per period of the settled response (2: period-doubled)
 
     @property
     def settled_periods(self) -> int:
@@ -217,14 +224,30 @@ def settling(
             f"{MIN_ROWS_PER_PERIOD}: record finer ([scenario] record_interval_s)"
         )
         return Settling(False, None, end, cycles, period, note)
-    first = settled_from(cycles.iloc[:, 2:].to_numpy(dtype=float), scales, tolerance, periods)
-    if first is None:
-        note = (
-            f"the envelope still changes by more than {tolerance:g} over the last {periods} "
-            f"forcing periods (to t = {cycles['end_s'].iloc[-1]:g} s)"
-        )
-        return Settling(False, None, end, cycles, period, note)
-    return Settling(True, float(cycles["start_s"].iloc[first]), end, cycles, period)
+    window_low, window_high = low.loc[start:end], high.loc[start:end]
+    for turns in range(1, MAX_TURNS + 1):
+        grouped = group_turns(number, turns)
+        if grouped.max() + 1 < periods:
+            break
+        found, scales = cycle_features(window, window_low, window_high, grouped)
+        first = settled_from(found.iloc[:, 2:].to_numpy(dtype=float), scales, tolerance, periods)
+        if first is not None:
+            settled_at = float(found["start_s"].iloc[first])
+            return Settling(True, settled_at, end, found, period, turns=turns)
+    note = (
+        f"the envelope still changes by more than {tolerance:g} over the last {periods} "
+        f"forcing periods, or as many periods of up to {MAX_TURNS} turns "
+        f"(to t = {cycles['end_s'].iloc[-1]:g} s)"
+    )
+    return Settling(False, None, end, cycles, period, note)
+
+
+def group_turns(number: np.ndarray, turns: int) -> np.ndarray:
+    """Each row's period number when a period is ``turns`` disk turns (-1 after the last whole
+    one), from :func:`forcing_periods`' numbers."""
+    grouped = number // turns  # -1 stays -1
+    grouped[grouped >= (int(number.max()) + 1) // turns] = -1
+    return grouped
 
 
 def part_metrics(part: pd.DataFrame, low: pd.DataFrame, high: pd.DataFrame) -> dict:
@@ -262,6 +285,7 @@ def window_metrics(
         "settling_time_s": found.settling_time_s,
         "settled_periods": found.settled_periods,
         "forcing_period_s": found.period_s,
+        "response_period_turns": found.turns if found.settled else None,
         **part_metrics(series.loc[part], low.loc[part], high.loc[part]),
     }
     if found.settled and VOLTAGE in series:

@@ -13,7 +13,9 @@ overrides single values, and ``overrides`` (``{"load.resistance_ohm": 200}``,
 from ``--set`` on the command line) win over both.
 
 An optional ``[analysis]`` table (``start_s``, ``end_s`` [s]) sets the window
-over which steady-state metrics are computed (:mod:`cosim.regime`).
+in which the settled part of the run is sought and its steady-state metrics are
+computed (``settle_tolerance``, ``settle_periods``: :mod:`cosim.regime`);
+``until_settled_max_s`` [s] continues an unsettled run up to that long (:mod:`cosim.steady`).
 
 ``[scenario] temperature_C`` [degC] is the parts' temperature: it sets the
 ``temperature_C`` parameter of every block that has one (a component's own value

@@ -133,6 +133,7 @@ SWEEP_COLUMNS = (
     "settled",
     "settling_time_s",
     "pendulum_regime",
+    "response_period_turns",
     "settled_harvested_power_W",
     "generator_terminal_voltage_pp_V",
     "generator_terminal_voltage_rms_V",

@@ -77,6 +77,21 @@ def test_a_decimated_recording_settles_alike_through_its_envelopes():
     assert found.settling_time_s == pytest.approx(known_settling_time(0.05), abs=PERIOD)
 
 
+def test_a_period_doubled_response_settles_on_periods_of_two_turns():
+    """v = sin(W t) + 0.3 sin(W t / 2): its turns alternate (the subharmonic's sign flips),
+    every second turn repeats; with a decay on top it settles where the decay's closed form
+    says (the half-amplitude subharmonic widens the peak-to-peak band's reference only)."""
+    t = np.arange(0.0, 60.0, 1e-3)
+    omega = 2 * np.pi / PERIOD
+    v = (A + B * np.exp(-t / TAU)) * np.sin(omega * t) + 0.3 * A * np.sin(omega * t / 2)
+    signal = pd.DataFrame({"pendulum.wheel_angle_rad": omega * t, VOLTAGE: v}, index=t)
+    found = regime.settling(signal, signal, signal, {})
+    assert found.settled and found.turns == 2
+    magnitude = np.abs(v[t > 40]).max()  # the rule's scale: the final largest |v|
+    expected = TAU * math.log(2 * B / (0.05 * magnitude))
+    assert found.settling_time_s == pytest.approx(expected, abs=2 * PERIOD)
+
+
 def test_too_coarse_a_recording_is_not_judged():
     rows, low, high = decimated(decaying(), 100)  # 10 rows per period
     found = regime.settling(rows, low, high, {})
@@ -202,7 +217,7 @@ def test_the_down_sweep_starts_from_the_up_sweeps_last_state(bench):
     pd.testing.assert_series_equal(
         down_first[pendulum].iloc[0], up_last[pendulum].iloc[-1], check_names=False
     )
-    for (direction, index), result in kept.items():
+    for (_, index), result in kept.items():
         speed = result.series["wheel.wheel_speed_rad_s"].iloc[-1]
         assert speed == pytest.approx(table["wheel.speed_rpm"].iloc[index] * RPM, rel=1e-6)
     assert table["settled"].all()
