@@ -31,13 +31,15 @@ from __future__ import annotations
 import importlib
 import os
 import shutil
+import tempfile
+import warnings
 import weakref
 import zipfile
 from collections import deque
 from collections.abc import Iterable, Mapping, Sequence
 from ctypes import byref
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import IO, TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -52,6 +54,7 @@ ANNOTATION_TOOL = "cosim"
 """Tool name of the modelDescription annotation naming the exported block class."""
 
 _ERROR = 3  # fmi2Error / fmi3Error: statuses at and above it are failures
+_STATUSES = ("ok", "warning", "discard", "error", "fatal", "pending")
 _OBSERVABLE = (
     "local",
     "calculatedParameter",
@@ -77,6 +80,10 @@ _ACCESSORS = {
         "Boolean": "Boolean",
     },
 }
+
+
+class FMUWarning(UserWarning):
+    """An FMU that runs although something about it is wrong (its modelDescription)."""
 
 
 class _Snapshot:
@@ -110,22 +117,21 @@ class FMUBlock:
         path: str | os.PathLike[str],
         name: str | None = None,
         batch_shape: tuple[int, ...] = (),
+        logging: bool = False,
+        validate: bool = True,
     ) -> None:
-        from fmpy import read_model_description
-
         self.path = Path(path)
+        self.logging = logging  # the FMU's debug logging, into a file (write_log)
         if not self.path.exists():
             raise ConfigError(f"FMU file {str(self.path)!r} does not exist")
         if tuple(batch_shape):
             raise ConfigError(
                 f"FMU {self.path.name}: an FMU instance is scalar, batch_shape must be ()"
             )
-        try:
-            md = read_model_description(str(self.path))
-        except Exception as exc:
-            raise ConfigError(f"cannot read the modelDescription of {self.path}: {exc}") from exc
+        md = _model_description(self.path, validate)
         if md.coSimulation is None:
             raise ConfigError(f"FMU {self.path.name} does not support co-simulation")
+        _check_platform(self.path, md)
         self.model_description = md
         self._block_class = _annotated_block_class(self.path, md.fmiMajorVersion)
         self.metric_variables: tuple[str, ...] = getattr(self._block_class, "metric_variables", ())
@@ -220,6 +226,7 @@ class FMUBlock:
         self._snapshots: weakref.WeakSet[_Snapshot] = weakref.WeakSet()
         self._log: deque[tuple[int, str]] = deque(maxlen=20)  # (FMI status, message)
         self._errors_logged = 0  # messages of status error or fatal, since loading
+        self._log_file: IO[str] | None = None  # every message, with ``logging``
         self._callbacks: object = None
 
     # -- declarations ----------------------------------------------------
@@ -385,11 +392,15 @@ class FMUBlock:
                 f"FMU {self.name!r} ({self.path.name}): cannot load its binary: {exc}"
             ) from exc
         self._log.clear()
+        self._open_log_file()
         try:
+            # cosim's own FMUs log only errors, which pythonfmu's FMI 2.0 runtime forwards
+            # only with loggingOn; another tool's FMU may log every step (off unless asked)
+            logging_on = self.logging or _annotation(self.path, self.fmi_version) is not None
             if self.fmi_version == 3:
-                fmu.instantiate(logMessage=self._log_message_3)
-            else:  # pythonfmu's FMI 2.0 runtime forwards the slave's log only with loggingOn
-                fmu.instantiate(callbacks=self._callbacks_2(), loggingOn=True)
+                fmu.instantiate(loggingOn=logging_on, logMessage=self._log_message_3)
+            else:
+                fmu.instantiate(callbacks=self._callbacks_2(), loggingOn=logging_on)
         except Exception as exc:
             try:
                 fmu.freeLibrary()
@@ -527,6 +538,7 @@ class FMUBlock:
     def __del__(self) -> None:
         try:
             self.terminate()
+            self._close_log_file()
         except Exception:
             pass
 
@@ -598,8 +610,35 @@ class FMUBlock:
         self._logged(int(status), message)
 
     def _logged(self, status: int, message: bytes | None) -> None:
+        text = message.decode("utf-8", "replace") if message else ""
         self._errors_logged += status >= _ERROR
-        self._log.append((status, message.decode("utf-8", "replace") if message else ""))
+        self._log.append((status, text))
+        if self._log_file is not None:
+            label = _STATUSES[status] if 0 <= status < len(_STATUSES) else str(status)
+            self._log_file.write(f"t={self.time:.9g} s [{label}] {text}\n")
+
+    def _open_log_file(self) -> None:
+        """With ``logging``, the FMU's messages go to a temporary file until :meth:`write_log`."""
+        self._close_log_file()
+        if self.logging:
+            handle, name = tempfile.mkstemp(prefix=f"cosim-{self.name}-", suffix=".log")
+            self._log_file = os.fdopen(handle, "w", encoding="utf-8")
+
+    def _close_log_file(self) -> None:
+        if self._log_file is not None:
+            self._log_file.close()
+            os.unlink(self._log_file.name)
+            self._log_file = None
+
+    def write_log(self, folder: Path) -> Path | None:
+        """Copy the FMU's log messages of this run (with ``logging`` on) to
+        ``folder/<name>.log``; None when logging is off."""
+        if self._log_file is None:
+            return None
+        self._log_file.flush()
+        target = folder / f"{self.name}.log"
+        shutil.copyfile(self._log_file.name, target)
+        return target
 
     def _callbacks_2(self) -> Any:
         from fmpy.fmi1 import calloc, free
@@ -627,6 +666,66 @@ class FMUBlock:
         if self._unzipdir is not None:
             shutil.rmtree(self._unzipdir, ignore_errors=True)
             self._unzipdir = None
+
+
+def _model_description(path: Path, validate: bool) -> Any:
+    """FMPy's reading of the modelDescription; ``validate=False`` reads one that breaks the
+    standard's rules (older exporters), with a warning naming the failures."""
+    from fmpy import read_model_description
+    from fmpy.model_description import ValidationError
+    from fmpy.validation import validate_fmu
+
+    try:
+        md = read_model_description(str(path), validate=validate)
+    except ValidationError as exc:
+        raise ConfigError(
+            f"FMU {path}: its modelDescription fails validation: {'; '.join(exc.problems)} "
+            "(validate = false in its [components.NAME] table runs it anyway)"
+        ) from None
+    except Exception as exc:
+        raise ConfigError(f"cannot read the modelDescription of {path}: {exc}") from exc
+    if not validate:
+        problems = validate_fmu(str(path))
+        if problems:
+            warnings.warn(
+                f"FMU {path.name}: run with validate = false although its modelDescription "
+                f"fails validation: {'; '.join(problems)}",
+                FMUWarning,
+                stacklevel=3,
+            )
+    return md
+
+
+def platforms(path: Path, model_identifier: str) -> list[str]:
+    """The platforms an FMU has a binary of its model for (``binaries/<platform>/``),
+    and ``sources`` if it ships its C sources."""
+    if path.is_dir():
+        names = [p.relative_to(path).as_posix() for p in path.rglob("*")]
+    else:
+        with zipfile.ZipFile(path) as archive:
+            names = archive.namelist()
+    found = {
+        parts[1]
+        for parts in (name.split("/") for name in names)
+        if len(parts) == 3
+        and parts[0] == "binaries"
+        and parts[2].startswith(model_identifier + ".")
+    }
+    has_sources = any(name.startswith("sources/") and name.endswith(".c") for name in names)
+    return sorted(found) + (["sources"] if has_sources else [])
+
+
+def _check_platform(path: Path, md: Any) -> None:
+    """An FMU without a binary for this machine is refused when it loads, not when it runs."""
+    import fmpy
+
+    needed = fmpy.platform_tuple if md.fmiMajorVersion == 3 else fmpy.platform
+    available = platforms(path, md.coSimulation.modelIdentifier)
+    if needed not in available:
+        raise ConfigError(
+            f"FMU {path.name} has no binary for this platform ({needed}); it has: "
+            f"{', '.join(available) or 'no binaries'}"
+        )
 
 
 def borrows_from(module_name: str) -> bool:

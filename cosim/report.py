@@ -56,6 +56,9 @@ def write_outputs(result, folder: Path):
     (folder / "summary.json").write_text(json.dumps(result.summary(), indent=2))
     every = -(-len(result.series) // MAX_CSV_ROWS)
     result.series.iloc[::every].to_csv(folder / "timeseries.csv")
+    for comp in result.system.components.values() if result.system else ():
+        if hasattr(comp, "write_log"):
+            comp.write_log(folder)  # an FMU's messages, with logging = true in its table
     plot_run(result, folder / "transducer_and_voltage.png")
     (folder / "report.html").write_text(run_report(result))
 

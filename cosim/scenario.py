@@ -86,7 +86,8 @@ SCENARIO_KEYS = {
     "temperature_C",
 }
 COUPLING_KEYS = {"iterate", "tolerance", "max_iterations", "divergence_limit", "limits"}
-COMPONENT_KEYS = {"type", "parameter_set", "parameters", "inputs"}
+FMU_KEYS = {"logging", "validate"}  # an FMU component's options (cosim.fmu.FMUBlock)
+COMPONENT_KEYS = {"type", "parameter_set", "parameters", "inputs"} | FMU_KEYS
 ANALYSIS_KEYS = {"start_s", "end_s", "settle_tolerance", "settle_periods", "until_settled_max_s"}
 REUSE_KEYS = {"extends", "include", "remove"}  # [scenario] keys read while merging files
 TABLE_KEYS = {
@@ -467,8 +468,13 @@ def make_component(
         from .fmu import FMUBlock  # FMPy is only needed when an FMU is used
 
         path = Path(kind) if Path(kind).is_absolute() else base_dir / kind
-        block = FMUBlock(path, name, batch_shape)
+        block = FMUBlock(path, name, batch_shape, **fmu_options(name, spec))
     else:
+        if set(spec) & FMU_KEYS:
+            raise ConfigError(
+                f"[components.{name}] {', '.join(sorted(set(spec) & FMU_KEYS))}: "
+                "options of an FMU component (type = 'x.fmu')"
+            )
         block = resolve_class(kind, base_dir)(name, batch_shape=batch_shape)
     values = parameter_set_values(block, name, spec.get("parameter_set"))
     if temperature_C is not None and "temperature_C" in block.names("parameter"):
@@ -497,6 +503,18 @@ def make_component(
     )
     block.constant_inputs = {var: float(v) for var, v in constants.items()}
     return block
+
+
+def fmu_options(name: str, spec: dict[str, object]) -> dict[str, bool]:
+    """An FMU component's ``logging`` (its log messages to ``<name>.log`` in the results) and
+    ``validate`` (false: run it although its modelDescription breaks rules), both booleans."""
+    options = {}
+    for key in FMU_KEYS & set(spec):
+        value = spec[key]
+        if not isinstance(value, bool):
+            raise ConfigError(f"[components.{name}] {key} must be true or false, got {value!r}")
+        options[key] = value
+    return options
 
 
 def check_rated_temperature(block, name: str) -> None:

@@ -17,6 +17,7 @@ import pandas as pd
 import pytest
 
 fmpy = pytest.importorskip("fmpy")
+from fmpy.fmi1 import FMICallException  # noqa: E402
 
 from cosim.errors import StopRequested  # noqa: E402
 from cosim.fmu import FMUBlock  # noqa: E402
@@ -190,3 +191,112 @@ def test_unknown_recorded_name_is_a_config_error(tmp_path):
     done = cli("run", write_scenario(tmp_path, "Dahlquist", 3, 0.1, 1.0, record=("nope",)))
     assert done.returncode == 2
     assert "nope" in done.stderr and "der(x)" in done.stderr and "Traceback" not in done.stderr
+
+
+# -- logging -----------------------------------------------------------------------------------
+def test_logging_is_off_unless_asked(monkeypatch):
+    from fmpy.fmi2 import FMU2Slave
+    from fmpy.fmi3 import FMU3Slave
+
+    asked = []
+    for cls in (FMU2Slave, FMU3Slave):
+        original = cls.instantiate
+
+        def spy(self, *args, _original=original, **kwargs):
+            asked.append(kwargs.get("loggingOn"))
+            return _original(self, *args, **kwargs)
+
+        monkeypatch.setattr(cls, "instantiate", spy)
+    for version in (2, 3):
+        for logging in (False, True):
+            block = FMUBlock(fmu("Dahlquist", version), "d", logging=logging)
+            block.initialize(0.0)
+            block.terminate()
+    assert asked == [False, True, False, True]
+
+
+@pytest.mark.parametrize("version", (2, 3))
+def test_log_messages_go_to_the_log_file(version, tmp_path):
+    """An FMU's message (here Feedthrough's error on a call out of order) goes to
+    ``write_log``'s file with its time and status."""
+    block = FMUBlock(fmu("Feedthrough", version), "ft", logging=True)
+    block.initialize(0.0)
+    block.do_step(0.0, 0.5)
+    with pytest.raises(FMICallException):  # a call out of order: the FMU logs an error
+        block._fmu.enterInitializationMode()
+    log = block.write_log(tmp_path)
+    text = log.read_text()
+    assert log.name == "ft.log" and "t=0.5 s [error]" in text, text
+    quiet = FMUBlock(fmu("Feedthrough", version), "ft")
+    quiet.initialize(0.0)
+    assert quiet.write_log(tmp_path / "nothing") is None
+
+
+def test_scenario_logging_writes_a_log_file_in_the_results(tmp_path):
+    for logging, expected in (("logging = true", True), ("", False)):
+        out = tmp_path / f"out{expected}"
+        done = cli(
+            "run", write_scenario(tmp_path, "BouncingBall", 3, 0.01, 1.0, logging), "--out", out
+        )
+        assert done.returncode == 0, done.stderr
+        assert (out / "bouncingball.log").exists() is expected
+
+
+def test_fmu_options_are_checked(tmp_path):
+    done = cli("run", write_scenario(tmp_path, "Dahlquist", 3, 0.1, 1.0, "logging = 1"))
+    assert done.returncode == 2 and "logging must be true or false, got 1" in done.stderr
+
+
+# -- load-time checks --------------------------------------------------------------------------
+def moved_binaries(model: str, version: int, folder: Path) -> Path:
+    """A copy of a Reference FMU with its binaries for another platform only."""
+    out = folder / f"{model}_fmi{version}_elsewhere.fmu"
+    with zipfile.ZipFile(fmu(model, version)) as src, zipfile.ZipFile(out, "w") as dst:
+        for item in src.infolist():
+            name = item.filename.replace("x86_64-linux", "aarch64-linux")
+            name = name.replace("linux64", "darwin64")
+            dst.writestr(name, src.read(item))
+    return out
+
+
+@pytest.mark.parametrize("version", (2, 3))
+def test_platform_is_checked_at_load(version, tmp_path):
+    moved = moved_binaries("Dahlquist", version, tmp_path)
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(
+        '[scenario]\nname = "d"\nduration_s = 1.0\nmacro_step_s = 0.1\nconnections = []\n'
+        f'[components.d]\ntype = "{moved}"\n'
+    )
+    done = cli("run", scenario, "--out", tmp_path / "out")
+    assert done.returncode == 2, done.stderr
+    here, there = ("linux64", "darwin64") if version == 2 else ("x86_64-linux", "aarch64-linux")
+    assert f"no binary for this platform ({here}); it has: {there}, sources" in done.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def parameter_made_continuous(text: str) -> str:
+    """A rule broken as older exporters do: a parameter of variability continuous."""
+    return re.sub(r'(name="k"[^>]*)variability="fixed"', r'\1variability="continuous"', text)
+
+
+@pytest.mark.parametrize("version", (2, 3))
+def test_invalid_model_description_runs_when_asked(version, tmp_path):
+    broken = rewritten("Dahlquist", version, tmp_path, parameter_made_continuous)
+    for validate in ("", "validate = false"):
+        scenario = tmp_path / "s.toml"
+        scenario.write_text(
+            '[scenario]\nname = "d"\nduration_s = 1.0\nmacro_step_s = 0.1\nconnections = []\n'
+            f'[components.d]\ntype = "{broken}"\n{validate}\n'
+        )
+        done = cli("run", scenario, "--out", tmp_path / f"out{bool(validate)}")
+        rule = 'causality="parameter" and variability="continuous" in variable "k"'
+        assert rule in done.stderr
+        if validate:
+            assert done.returncode == 0 and "run with validate = false" in done.stderr
+            table = pd.read_csv(tmp_path / "outTrue" / "timeseries.csv", index_col=0)
+            expected = fmpy.simulate_fmu(
+                str(fmu("Dahlquist", version)), step_size=0.1, stop_time=1.0
+            )
+            np.testing.assert_allclose(table["d.x"], expected["x"], rtol=1e-12)
+        else:
+            assert done.returncode == 2 and "validate = false" in done.stderr
