@@ -9,6 +9,7 @@ when complete, so a failed run never leaves partial output.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from .commands import SUBCOMMANDS
@@ -36,6 +37,10 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("tpms-cosim: interrupted; no output written", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the reader of stdout went away (``... | head``): not an error
+        # Python would report the failed flush of stdout at exit: point it at /dev/null first
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":

@@ -163,11 +163,13 @@ def make_master(
     missing = unsupported_components(system) if engine != "python" else []
     if engine == "compiled" and missing:
         raise ConfigError(
-            f"--engine compiled: {', '.join(missing)} has no compiled kernel "
+            f"--engine compiled: {', '.join(missing)} {'has' if len(missing) == 1 else 'have'} "
+            "no compiled kernel "
             f"(an FMU or a Python block); use --engine python or auto"
         )
     if engine == "python" or missing:
-        note = f"Python master: {', '.join(missing)} has no compiled kernel" if missing else ""
+        verb = "has" if len(missing) == 1 else "have"
+        note = f"Python master: {', '.join(missing)} {verb} no compiled kernel" if missing else ""
         return Master(system, step_s, algorithm, **coupling), note
     return compiled_master(system, step_s, algorithm, **coupling), ""
 
@@ -365,5 +367,4 @@ def value_origin(
     if par not in comp.params:  # a text parameter: no declared source
         return ""
     var = comp.variable(par)
-    source = getattr(var, "source", None)
-    return source.label(var.unit) if source else ""
+    return var.source.label(var.unit) if var.source else ""

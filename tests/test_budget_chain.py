@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from cosim import scenario
@@ -74,3 +75,25 @@ def test_cli_writes_the_verdict(sequence, capsys):
 def test_bad_parking_is_a_user_error(bad):
     with pytest.raises(ConfigError, match="park:SECONDS"):
         parse_phases([bad])
+
+
+def test_set_and_step_reach_every_phase(sequence):
+    """--set applies in drives and parks (the storage starts at the set voltage and a parked
+    phase keeps it), --step sets the drives' macro step, parking keeps --park-step."""
+    _, _, profile, folder = sequence
+    out = folder / "cli_set"
+    args = ["budget", CHAIN, "--profile", str(profile), "--profile", "park:20"]
+    args += ["--set", "storage.initial_voltage_V=3.1", "--set", "wheel.rolling_radius_m=0.3"]
+    assert main([*args, "--step", "5e-4", "--park-step", "2", "--out", str(out)]) == 0
+    phases = pd.read_csv(out / "phases.csv")
+    assert list(phases.macro_step_s) == [5e-4, 2.0]
+    verdict = json.loads((out / "budget.json").read_text())
+    assert verdict["storage_voltage_start_V"] == pytest.approx(3.1, abs=1e-3)
+
+
+def test_set_of_an_unknown_component_is_a_user_error(sequence, capsys):
+    _, _, profile, folder = sequence
+    args = ["budget", CHAIN, "--profile", str(profile), "--set", "nothere.x=1"]
+    assert main([*args, "--out", str(folder / "cli_bad")]) == 2
+    assert "--set nothere.x: unknown component 'nothere'" in capsys.readouterr().err
+    assert not (folder / "cli_bad").exists()

@@ -401,3 +401,25 @@ def test_set_override_is_reported_as_command_line(tmp_path):
     assert "command line" not in untouched
     html = (out / "report.html").read_text()
     assert "command line" in html and "override (--set" not in html
+
+
+def test_set_takes_the_words_a_scenario_file_takes(tmp_path):
+    """--set load.resistance_ohm=short is the scenario file's "short": no current reaches the
+    load, and the harvest shows as 0, not -0."""
+    out = tmp_path / "short"
+    assert (
+        run_cli(short_scenario(tmp_path), "--out", out, "--set", "load.resistance_ohm=short") == 0
+    )
+    summary, series = load(out)
+    np.testing.assert_array_equal(series["generator.terminal_voltage_V"].to_numpy(), 0.0)
+    assert "-0 " not in (out / "report.html").read_text()
+
+
+def test_output_into_a_closed_pipe_is_not_a_traceback():
+    """``tpms-cosim profile ... | head -1``: the reader leaves, cosim exits quietly."""
+    shell = f"{sys.executable} -m cosim profile wltc_class3b | head -1"
+    done = subprocess.run(
+        ["bash", "-c", f"set -o pipefail; {shell}"], capture_output=True, text=True
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.startswith("cycle wltc_class3b") and "Traceback" not in done.stderr

@@ -113,8 +113,12 @@ def run_budget(
     record=(),
     progress=None,
     options: str = "",
+    overrides: dict | None = None,
+    step_s: float | None = None,
 ):
     """Run the phases in sequence; returns (phase table, concatenated series).
+    ``overrides`` (``--set``) apply in every phase to the components it has; ``step_s``
+    replaces the drives' macro step (parking keeps ``park_step_s``).
     ``progress(label)``, if given, is a context manager yielding each phase's
     ``progress(done, total)`` callback (see :func:`cosim.run.run`); ``options``: how the
     drives' traces are read (``profile_options`` of the profile wheel)."""
@@ -124,11 +128,12 @@ def run_budget(
     states, t0, rows, pieces = None, 0.0, [], []
     rows_per_phase = max(100, DEFAULT_MAX_ROWS // len(phases))  # the whole budget: ~1e5 rows
     for k, phase in enumerate(phases):
-        sc = (
-            scenario.with_profile(phase.ref, options)
-            if phase.kind == "drive"
-            else parked(scenario, keep, phase.duration_s, park_step_s)
-        )
+        if phase.kind == "drive":
+            sc = scenario.with_profile(phase.ref, options)
+            if step_s is not None:
+                sc = dataclasses.replace(sc, macro_step_s=step_s)
+        else:
+            sc = parked(scenario, keep, phase.duration_s, park_step_s)
         if scenario.record_interval_s is None:
             steps = round(sc.duration_s / sc.macro_step_s)
             sc = dataclasses.replace(
@@ -137,7 +142,18 @@ def run_budget(
         with (
             progress(f"phase {k}: {phase.ref}") if progress else contextlib.nullcontext() as report
         ):
-            result = run(sc, record=record or None, t0=t0, states=states, progress=report)
+            present = {
+                k: v for k, v in (overrides or {}).items() if k.split(".")[0] in sc.components
+            }
+            result = run(
+                sc,
+                present,
+                record=record or None,
+                t0=t0,
+                states=states,
+                progress=report,
+                override_origin="command line",
+            )
         states = result.final_states(keep)
         series = result.series
         rows.append(

@@ -114,7 +114,7 @@ def number(value, factor: float = 1.0) -> str:
         return str(int(value))
     if not _is_number(value):
         return str(value)
-    return f"{value / factor:.4g}"
+    return f"{value / factor + 0.0:.4g}"  # + 0.0: a negative zero shows as 0
 
 
 def quantity(value, unit: str) -> str:

@@ -8,11 +8,13 @@ import sys
 from pathlib import Path
 
 from .. import scenario as scenarios
+from ..errors import ConfigError
 from .common import (
     add_accuracy_option,
     add_engine_options,
     add_profile_reader_options,
     check_output_folder,
+    parse_set,
     profile_options,
     progress_bar,
     with_engine_options,
@@ -43,6 +45,13 @@ def register(sub):
         help="macro step while parked [s]",
     )
     cmd.add_argument("--out", type=Path, help="output folder (default ./results/<scenario>_budget)")
+    cmd.add_argument(
+        "--set",
+        action="append",
+        metavar="COMPONENT.PARAM=VALUE",
+        help="override a parameter in every phase",
+    )
+    cmd.add_argument("--step", type=float, metavar="SECONDS", help="macro step of the drives [s]")
     add_engine_options(cmd)
     add_accuracy_option(cmd)
     add_profile_reader_options(cmd)
@@ -55,6 +64,15 @@ def command(args) -> int:
     scenario = scenarios.load(args.scenario)
     scenario = with_engine_options(scenario, args)
     phases = parse_phases(args.profile, args.repeat)
+    overrides = parse_set(args.set, scenario)
+    for key in overrides:
+        if key.split(".")[0] not in scenario.components:
+            raise ConfigError(
+                f"--set {key}: unknown component {key.split('.')[0]!r}; "
+                f"components: {', '.join(scenario.components)}"
+            )
+    if args.step is not None and not args.step > 0:
+        raise ConfigError(f"--step must be > 0 s, got {args.step}")
     out = args.out or Path("results") / f"{scenario.name}_budget"
     check_output_folder(out)
     table, series = run_budget(
@@ -63,6 +81,8 @@ def command(args) -> int:
         park_step_s=args.park_step,
         options=profile_options(args),
         progress=lambda label: progress_bar(label, "step"),
+        overrides=overrides,
+        step_s=args.step,
     )
     check_phases(table, args)
     verdict = budget_verdict(table, series)

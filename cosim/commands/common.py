@@ -14,13 +14,18 @@ from pathlib import Path
 from ..errors import ConfigError
 
 
-def parse_set(items) -> dict[str, float]:
-    """``['load.resistance_ohm=200']`` -> ``{'load.resistance_ohm': 200.0}``."""
-    out = {}
+def parse_set(items, scenario=None) -> dict[str, float | str]:
+    """``['load.resistance_ohm=200']`` -> ``{'load.resistance_ohm': 200.0}``.  With the
+    ``scenario``, a word its component takes is kept as text: a text parameter's value, or a
+    named value such as a resistor's ``short`` / ``open``."""
+    out: dict[str, float | str] = {}
     for item in items or []:
         key, eq, value = item.partition("=")
         if not eq or "." not in key:
             raise ConfigError(f"--set {item!r}: expected COMPONENT.PARAM=VALUE")
+        if scenario is not None and takes_text(scenario, key.strip(), value):
+            out[key.strip()] = value
+            continue
         try:
             number = float(value)
         except ValueError:
@@ -32,6 +37,22 @@ def parse_set(items) -> dict[str, float]:
             )
         out[key.strip()] = number
     return out
+
+
+def takes_text(scenario, key: str, value: str) -> bool:
+    """Whether component parameter ``key`` of ``scenario`` takes the word ``value``."""
+    from ..scenario import resolve_class
+
+    name, _, parameter = key.partition(".")
+    spec = scenario.components.get(name)
+    if spec is None or spec["type"].endswith(".fmu"):
+        return False
+    block_class = resolve_class(spec["type"], scenario.base_dir)
+    named = getattr(block_class, "NAMED_VALUES", {})
+    return parameter in block_class.text_parameters or (
+        value in named
+        and parameter in {v.name for v in block_class.variables if v.causality == "parameter"}
+    )
 
 
 def add_engine_options(parser):

@@ -104,7 +104,7 @@ def _command(args, stack) -> int:
     with progress_bar(f"{scenario.name}", "step") as progress:
         result = run(
             scenario,
-            parse_set(args.set),
+            parse_set(args.set, scenario),
             args.step,
             args.algorithm,
             progress=progress,
