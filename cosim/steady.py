@@ -223,41 +223,48 @@ def _row(direction: str, value: float, key: str, t0: float, result: RunResult) -
 
 
 def plot(table: pd.DataFrame, key: str, path: Path) -> None:
-    """Each joint's swing amplitude against ``key``, the up sweep and the down sweep apart
-    (an unsettled point hollow), and the mean harvested power below."""
+    """Each joint coordinate's swing amplitude and the mean harvested power against ``key`` at
+    the settled points, the up and the down sweep apart; a point that never settled (no steady
+    state to draw: aperiodic, or still changing) is a hollow marker on the axis."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     amplitudes = [c for c in table.columns if c.endswith("_amplitude_rad")]
-    fig, axes = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True)
+    fig, axes = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
     styles = {"up": ("tab:blue", "^", "-"), "down": ("tab:red", "v", "--")}
     for direction, (colour, marker, line) in styles.items():
         part = table[table["direction"] == direction]
-        settled = part["settled"].astype(bool)
-        for column, shade in zip(amplitudes, (1.0, 0.55)):
-            label = f"{column.split('_')[1]}, sweep {direction}"
-            axes[0].plot(part[key], np.degrees(part[column]), line, color=colour, alpha=shade)
-            axes[0].scatter(
-                part[key],
-                np.degrees(part[column]),
-                marker=marker,
-                facecolors=np.where(settled, colour, "none"),
-                edgecolors=colour,
-                alpha=shade,
-                label=label,
-            )
-        axes[1].plot(
-            part[key], part["settled_harvested_power_W"] * 1e3, line, marker=marker, color=colour
-        )
+        settled = part["settled"].astype(bool).to_numpy()
+        curves = [
+            (axes[0], np.degrees(part[c]), c.split("_")[1], shade)
+            for c, shade in zip(amplitudes, (1.0, 0.5))
+        ]
+        curves.append((axes[1], part["settled_harvested_power_W"] * 1e3, "", 1.0))
+        for ax, values, coordinate, shade in curves:
+            label = f"{coordinate}, {direction}".lstrip(", ")
+            y = np.where(settled, values, np.nan)
+            ax.plot(part[key], y, line, marker=marker, color=colour, alpha=shade, label=label)
+        if not settled.all():
+            for ax in axes:
+                ax.scatter(
+                    part[key][~settled],
+                    np.full((~settled).sum(), 0.03),
+                    marker=marker,
+                    facecolors="none",
+                    edgecolors=colour,
+                    transform=ax.get_xaxis_transform(),
+                    label=f"not settled, {direction}" if ax is axes[0] else None,
+                )
     axes[0].set_ylabel("swing amplitude [deg]")
-    axes[0].legend(title="hollow: not settled", fontsize="small")
+    axes[0].legend(fontsize="small", ncol=2)
     axes[1].set_ylabel("mean harvested power [mW]")
     axes[1].set_xlabel(key)
     for ax in axes:
-        ax.grid(alpha=0.3)
-    fig.suptitle("Steady states, speed swept up then down (state carried over)")
+        ax.set_yscale("log")
+        ax.grid(alpha=0.3, which="both")
+    fig.suptitle("Steady states, swept up then down (each point from the previous final state)")
     fig.tight_layout()
     fig.savefig(path, dpi=120, metadata={"Software": "cosim"})
     plt.close(fig)

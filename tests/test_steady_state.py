@@ -229,3 +229,19 @@ def test_the_down_sweep_starts_from_the_up_sweeps_last_state(bench):
 def test_a_parameter_the_state_does_not_hold_is_refused():
     with pytest.raises(ConfigError, match="keeps no parameter"):
         steady.with_parameter({"wheel": (0.0, {}, {}, {"speed_rpm": 1.0})}, "wheel.nope", 2.0)
+
+
+def test_the_steady_state_command_writes_its_table_and_plot(tmp_path, capsys):
+    out = tmp_path / "steady"
+    args = ["steady-state", BENCH, "--vary", "wheel.speed_rpm=150,300", "--out", str(out)]
+    assert main(args) == 0
+    table = pd.read_csv(out / "steady_state.csv")
+    assert list(table["direction"]) == ["up", "up", "down"]
+    assert table["settled"].all() and (table["pendulum_alpha_amplitude_rad"] > 0).all()
+    assert b"cosim" in (out / "steady_state.png").read_bytes()[:4096]
+    assert "WARNING" not in capsys.readouterr().err
+    foreign = tmp_path / "mine"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("mine")
+    assert main([*args[:-1], str(foreign)]) == 2
+    assert "not a cosim results folder" in capsys.readouterr().err
