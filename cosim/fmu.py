@@ -29,6 +29,7 @@ uses: ``names``, ``variable``, ``output_dependencies``, ``ledger_names``,
 from __future__ import annotations
 
 import importlib
+import math
 import os
 import shutil
 import tempfile
@@ -64,7 +65,13 @@ _OBSERVABLE = (
 _FLOAT_TYPES = {"Real", "Float64", "Float32"}
 # FMPy accessor suffix per FMI type (get<suffix> / set<suffix>)
 _ACCESSORS = {
-    2: {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean"},
+    2: {
+        "Real": "Real",
+        "Integer": "Integer",
+        "Enumeration": "Integer",
+        "Boolean": "Boolean",
+        "String": "String",
+    },
     3: {
         "Float64": "Float64",
         "Float32": "Float32",
@@ -78,8 +85,29 @@ _ACCESSORS = {
         "UInt64": "UInt64",
         "Enumeration": "Int64",
         "Boolean": "Boolean",
+        "String": "String",
+        "Binary": "Binary",
     },
 }
+# the ranges of the integer types (FMI 2.0 Integer and Enumeration are 32-bit, FMI 3.0's
+# Enumeration 64-bit): a value outside is refused, never wrapped
+_INT_RANGES = {
+    f"{sign}Int{bits}": (0, 2**bits - 1) if sign else (-(2 ** (bits - 1)), 2 ** (bits - 1) - 1)
+    for sign in ("", "U")
+    for bits in (8, 16, 32, 64)
+}
+_INT_RANGES["Integer"] = _INT_RANGES["Int32"]
+_TEXT_TYPES: dict[str, type[str] | type[bytes]] = {"String": str, "Binary": bytes}  # kept as is
+
+
+def _kind(fmi_type: str) -> str:
+    """How cosim holds a value of this FMI type: ``float`` (also Boolean, as 0.0 / 1.0),
+    ``int`` (exact, NumPy int64), ``uint64`` (exact, NumPy uint64), ``str`` or ``bytes``."""
+    if fmi_type in _FLOAT_TYPES or fmi_type == "Boolean":
+        return "float"
+    if fmi_type in _TEXT_TYPES:
+        return _TEXT_TYPES[fmi_type].__name__
+    return "uint64" if fmi_type == "UInt64" else "int"
 
 
 class FMUWarning(UserWarning):
@@ -130,8 +158,20 @@ class FMUBlock:
             )
         md = _model_description(self.path, validate)
         if md.coSimulation is None:
-            raise ConfigError(f"FMU {self.path.name} does not support co-simulation")
+            others = [
+                what
+                for what, interface in (
+                    ("model exchange", md.modelExchange),
+                    ("scheduled execution", getattr(md, "scheduledExecution", None)),
+                )
+                if interface is not None
+            ]
+            raise ConfigError(
+                f"FMU {self.path.name} does not support co-simulation, which cosim runs; it "
+                f"supports only {' and '.join(others) or 'no interface'}"
+            )
         _check_platform(self.path, md)
+        _refuse_unsupported(self.path, md)
         self.model_description = md
         self._block_class = _annotated_block_class(self.path, md.fmiMajorVersion)
         self.metric_variables: tuple[str, ...] = getattr(self._block_class, "metric_variables", ())
@@ -156,11 +196,15 @@ class FMUBlock:
         self._mv = {
             v.name: v
             for v in md.modelVariables
-            if v.causality in CAUSALITIES and v.type in accessors and not v.dimensions
+            if v.causality in CAUSALITIES
+            and v.type in accessors
+            and not (v.causality == "parameter" and v.type in _TEXT_TYPES)
         }
         inputs = [n for n, v in self._mv.items() if v.causality == "input"]
         deps = {u.variable.name: u.dependencies for u in md.outputs}
         self._vars: dict[str, Variable] = {}
+        foreign = _annotation(self.path, md.fmiMajorVersion) is None  # not exported by cosim
+        self._starts: dict[str, Any] = {}  # start values of their own type (exact integers)
         for n, v in self._mv.items():
             depends_on: tuple[str, ...] = ()
             if v.causality == "output":
@@ -177,24 +221,24 @@ class FMUBlock:
                     )
                 )
             variability = v.variability or ("continuous" if v.type in _FLOAT_TYPES else "discrete")
-            if v.start is None:
-                start = None
-            elif v.type == "Boolean":
-                start = float(str(v.start).lower() in ("true", "1"))
-            else:
-                start = float(v._python_type(v.start))
+            self._starts[n] = _start(v)
+            start = self._starts[n]
             unit = v.unit or (v.declaredType.unit if v.declaredType is not None else None) or "1"
             declared = self._declared(n)
+            exact = _kind(v.type) != "float"  # integers and text never diverge: no limit
+            exact_text = v.type in _TEXT_TYPES
             self._vars[n] = Variable(
                 n,
                 v.causality,
                 unit,
-                start,
+                # text has no float start: NaN says "has one" (the FMU's own, in .inputs)
+                None if start is None else math.nan if exact_text else float(start),
                 v.description or "",
                 variability,
                 depends_on,
-                getattr(declared, "limit", None),
-                getattr(declared, "optional", False),
+                math.inf if exact else getattr(declared, "limit", None),
+                # another tool's input with a start value need not be connected: FMI's default
+                getattr(declared, "optional", start is not None and foreign),
             )
 
         self._strings = {
@@ -214,12 +258,15 @@ class FMUBlock:
             if v.causality in _OBSERVABLE and v.type in accessors and not v.dimensions
         }
         self._readable = {**self._mv, **self._observed}
-        if _annotation(self.path, self.fmi_version) is None:  # another tool's: what a run shows
+        self.exact: dict[str, str] = {  # the variables not held as float64: their kind
+            n: _kind(v.type) for n, v in self._readable.items() if _kind(v.type) != "float"
+        }
+        if foreign:  # another tool's FMU: what a run shows by default
             locals_ = [n for n, v in self._observed.items() if v.causality == "local"]
             self.metric_variables = tuple(self.names("output") or locals_)
 
-        self._params: dict[str, float] = {}  # set before initialize()
-        self._inputs: dict[str, float] = {}
+        self._params: dict[str, Any] = {}  # set before initialize(), of their own type
+        self._inputs: dict[str, Any] = {}
         self._fmu: Any = None  # FMPy's FMU2Slave / FMU3Slave once initialized
         self._unzipdir: str | None = None
         self._generation = 0
@@ -261,7 +308,7 @@ class FMUBlock:
         calculated parameters and parameters (units: the modelDescription's)."""
         return tuple(self._observed)
 
-    def observe(self, names: Sequence[str]) -> list[float]:
+    def observe(self, names: Sequence[str]) -> list[Any]:
         """The current values of ``names``, any of :attr:`observables`, outputs or inputs."""
         unknown = [n for n in names if n not in self._readable]
         if unknown:
@@ -275,15 +322,16 @@ class FMUBlock:
         return [n for n in self.names("output") if parse_ledger_name(n)]
 
     @property
-    def params(self) -> dict[str, float | None]:
+    def params(self) -> dict[str, Any]:
         """Every parameter's value as set here, else the FMU's start value (units: the
         variables')."""
-        return {n: self._params.get(n, self._vars[n].start) for n in self.names("parameter")}
+        return {n: self._params.get(n, self._starts[n]) for n in self.names("parameter")}
 
     @property
-    def inputs(self) -> dict[str, float | None]:
-        """Every input's value as set here, else the FMU's start value (as ``Block.inputs``)."""
-        return {n: self._inputs.get(n, self._vars[n].start) for n in self.names("input")}
+    def inputs(self) -> dict[str, Any]:
+        """Every input's value as set here, else the FMU's start value (as ``Block.inputs``;
+        of the variable's own type, :attr:`exact`)."""
+        return {n: self._inputs.get(n, self._starts[n]) for n in self.names("input")}
 
     def metrics(self, series: pd.DataFrame) -> dict[str, Any]:
         """The exported block class' figures of merit (:meth:`cosim.block.Block.metrics`), if
@@ -300,13 +348,38 @@ class FMUBlock:
             )
         return var
 
-    def _scalar(self, name: str, value: npt.ArrayLike) -> float:
-        array = np.asarray(value, dtype=float)
+    def _value(self, name: str, value: object) -> Any:
+        """``value`` as the FMU variable ``name`` takes it: a float, an exact int within its
+        type's range, a bool, a str or bytes."""
+        fmi_type = self._mv[name].type
+        error = SimulationError if self._fmu is not None else ConfigError
+        if fmi_type in _TEXT_TYPES:
+            wanted = _TEXT_TYPES[fmi_type]
+            if not isinstance(value, wanted):
+                raise error(
+                    f"{self.name}.{name} is a {fmi_type}: it takes {wanted.__name__}, got {value!r}"
+                )
+            return value
+        if isinstance(value, (str, bytes)):
+            raise error(f"{self.name}.{name} is a {fmi_type}: it takes a number, got {value!r}")
+        array = np.asarray(value)
         if array.size != 1:
-            raise ConfigError(
-                f"{self.name}.{name}: an FMU takes scalar values, got shape {array.shape}"
+            raise error(f"{self.name}.{name}: an FMU takes scalar values, got shape {array.shape}")
+        item = array.reshape(()).item()
+        if fmi_type in _FLOAT_TYPES:
+            return float(item)
+        if fmi_type == "Boolean":
+            return bool(item)
+        if isinstance(item, float) and not math.isfinite(item):
+            raise error(f"{self.name}.{name} is a {fmi_type}: got {item}")
+        number = round(item) if isinstance(item, float) else int(item)
+        low, high = _INT_RANGES.get(fmi_type, _INT_RANGES["Int64"])
+        if not low <= number <= high:
+            raise error(
+                f"{self.name}.{name} = {number} is outside the range of its type {fmi_type} "
+                f"({low}..{high})"
             )
-        return float(array.reshape(()))
+        return number
 
     def set_parameters(self, values: Mapping[str, npt.ArrayLike]) -> None:
         checked = {}
@@ -320,7 +393,7 @@ class FMUBlock:
                     f"{self.name}.{key} is a {var.variability} parameter: "
                     "it can only be set before initialize()"
                 )
-            checked[key] = self._scalar(key, value)
+            checked[key] = self._value(key, value)
         self._params.update(checked)
         if self._fmu is not None:
             self._write(checked, "set parameters")
@@ -354,16 +427,18 @@ class FMUBlock:
         checked = {}
         for key, value in values.items():
             self._check(key, "input")
-            checked[key] = self._scalar(key, value)
+            checked[key] = self._value(key, value)
         self._inputs.update(checked)
         if self._fmu is not None:
             self._write(checked, "set inputs")
 
-    def get_outputs(self, names: Iterable[str] | None = None) -> dict[str, np.ndarray]:
+    def get_outputs(self, names: Iterable[str] | None = None) -> dict[str, Any]:
+        """The outputs: NumPy 0-d arrays (float64; int64 / uint64 for integers, exact),
+        ``str`` and ``bytes`` for FMI String and Binary."""
         wanted = self.names("output") if names is None else list(names)
         for n in wanted:
             self._check(n, "output")
-        return {n: np.asarray(v, dtype=float) for n, v in zip(wanted, self._read(wanted))}
+        return dict(zip(wanted, self._read(wanted)))
 
     # -- life cycle --------------------------------------------------------
     def initialize(self, t0: float = 0.0) -> None:
@@ -565,33 +640,30 @@ class FMUBlock:
             groups.setdefault(_ACCESSORS[self.fmi_version][self._readable[n].type], []).append(n)
         return groups
 
-    def _write(self, values: Mapping[str, float], what: str) -> None:
+    def _write(self, values: Mapping[str, Any], what: str) -> None:
+        """Write values already of their variables' types (:meth:`_value`)."""
         fmu = self._fmu
         try:
             for accessor, names in self._grouped(values).items():
                 vrs = [self._mv[n].valueReference for n in names]
-                data = [
-                    values[n]
-                    if accessor.startswith("Float") or accessor == "Real"
-                    else bool(values[n])
-                    if accessor == "Boolean"
-                    else int(round(values[n]))
-                    for n in names
-                ]
-                getattr(fmu, "set" + accessor)(vrs, data)
+                getattr(fmu, "set" + accessor)(vrs, [values[n] for n in names])
         except Exception as exc:
             raise SimulationError(
                 f"FMU {self.name!r}: {what} ({', '.join(values)}) failed at t={self.time}: "
                 f"{exc}{self._log_text()}"
             ) from exc
 
-    def _read(self, names: Sequence[str]) -> list[float]:
+    def _read(self, names: Sequence[str]) -> list[Any]:
         fmu = self._require("get_outputs")
-        values: dict[str, float] = {}
+        values: dict[str, Any] = {}
         try:
             for accessor, group in self._grouped(names).items():
                 vrs = [self._readable[n].valueReference for n in group]
-                values.update(zip(group, map(float, getattr(fmu, "get" + accessor)(vrs))))
+                raw = getattr(fmu, "get" + accessor)(vrs)
+                convert = _CONVERT[_kind(self._readable[group[0]].type)]
+                if accessor == "String" and self.fmi_version == 2:  # FMPy's FMI 2.0: bytes
+                    raw = [b.decode("utf-8", "replace") if b is not None else "" for b in raw]
+                values.update(zip(group, map(convert, raw)))
         except Exception as exc:
             raise SimulationError(
                 f"FMU {self.name!r}: reading outputs failed at t={self.time}: "
@@ -666,6 +738,49 @@ class FMUBlock:
         if self._unzipdir is not None:
             shutil.rmtree(self._unzipdir, ignore_errors=True)
             self._unzipdir = None
+
+
+_CONVERT: dict[str, Any] = {
+    "float": lambda v: np.asarray(float(v)),
+    "int": lambda v: np.asarray(v, dtype=np.int64),
+    "uint64": lambda v: np.asarray(v, dtype=np.uint64),
+    "str": str,
+    "bytes": bytes,
+}
+
+
+def _start(v: Any) -> Any:
+    """A variable's start value of its own type (an exact int, bool as 0.0 / 1.0, str,
+    bytes), None without one."""
+    if v.start is None:
+        return None
+    if v.type == "Boolean":
+        return float(str(v.start).lower() in ("true", "1"))
+    if v.type == "Binary":
+        return bytes.fromhex(v.start) if isinstance(v.start, str) else bytes(v.start)
+    if v.type == "String":
+        return str(v.start)
+    return float(v.start) if v.type in _FLOAT_TYPES else int(v.start)
+
+
+def _refuse_unsupported(path: Path, md: Any) -> None:
+    """FMI 3.0 arrays, clocks (and clocked variables) and variables of a type cosim cannot
+    hold are refused when the FMU loads, naming them, rather than silently left out."""
+    accessors = _ACCESSORS[md.fmiMajorVersion]
+    problems = []
+    for v in md.modelVariables:
+        if v.causality == "independent":
+            continue
+        if v.dimensions:
+            problems.append(f"{v.name} is an array ({v.type}[...])")
+        elif v.type == "Clock" or getattr(v, "clocks", None):
+            problems.append(f"{v.name} is a clock or clocked ({v.type})")
+        elif v.type not in accessors:
+            problems.append(f"{v.name} is of type {v.type}")
+    if problems:
+        raise ConfigError(
+            f"FMU {path.name} uses what cosim does not support: {'; '.join(problems)}"
+        )
 
 
 def _model_description(path: Path, validate: bool) -> Any:

@@ -80,6 +80,15 @@ class Master:
         self.iterations = 0
         self._active = "the master"
         self.stopped_by: StopRequested | None = None  # a block that ended the run early
+        # values not held as float64 (an FMU's exact integers, strings, bytes): never in the
+        # finite check, recorded as they are (bytes as hex), a row of them per recorded step
+        self._exact_rows: list[Sequence[object]] = []
+        self._record_every = 1
+        self._exact = {
+            (n, v): kind
+            for n, comp in system.components.items()
+            for v, kind in getattr(comp, "exact", {}).items()
+        }
 
     def _limits(self, overrides: Mapping[str, object]) -> dict[VariableRef, float]:
         """Per output (comp, var): its divergence limit; ``overrides`` ({'comp.var': limit},
@@ -180,12 +189,19 @@ class Master:
     def _check_finite(self) -> None:
         # one cheap sum bounds every magnitude and catches NaN and inf; only when it
         # exceeds the smallest limit are the values searched (the sum may, while no value does)
-        total = sum(map(abs, self.values.values()))  # type: ignore[arg-type]  # abs of a Value
+        values = (
+            [v for k, v in self.values.items() if k not in self._exact]
+            if self._exact
+            else self.values.values()
+        )
+        total = sum(map(abs, values))  # type: ignore[arg-type]  # abs of a Value
         if self.system.batch_shape:
             total = np.max(total)
         if total <= self._smallest_limit:  # False for NaN
             return
         for key, value in self.values.items():
+            if key in self._exact:
+                continue
             limit = self.limits[key]
             if not np.all(np.abs(value) <= limit):
                 finite = np.all(np.isfinite(value)) or (
@@ -285,6 +301,7 @@ class Master:
         terminate request) ends the run after that step, which is recorded; ``self.stopped_by``
         then says who and when."""
         keys = [self._record_key(r) for r in record]
+        self._record_every = max(1, int(record_every))
         n_steps = int(round(duration_s / self.h))
         if not math.isclose(n_steps * self.h, duration_s, rel_tol=1e-9, abs_tol=1e-12):
             n = max(1, n_steps)
@@ -306,6 +323,7 @@ class Master:
                 recorder = Recorder(
                     record, n_steps, max(1, int(record_every)), self.n_variants, self.h
                 )
+                self._exact_rows = []
                 recorder.start(self.time, self._samples(keys))
                 start = wallclock.perf_counter()
                 self._run_steps(n_steps, keys, recorder, progress)
@@ -316,6 +334,7 @@ class Master:
                     f"t = {self.time:.6g} s"
                 ) from None
         self.recordings = recorder.recordings()
+        self._put_exact(keys, self.recordings[0].series)
         series = [r.series for r in self.recordings]
         return series if self.system.batch_shape else series[0]
 
@@ -371,6 +390,24 @@ class Master:
             raise ConfigError(f"cannot record parameter {ref}")
         return comp, var, kind
 
+    def _put_exact(self, keys: Sequence[RecordKey], series: pd.DataFrame) -> None:
+        """Replace the float64 copies of the exact columns by their values (one per row)."""
+        columns = [i for i, (c, v, _) in enumerate(keys) if (c, v) in self._exact]
+        if not columns:
+            return
+        every, done = self._record_every, self.steps
+        rows = sorted({0, *range(every, done + 1, every), done})  # the steps the rows are of
+        for i in columns:
+            c, v, _ = keys[i]
+            values = [self._exact_rows[k][i] for k in rows]
+            values = [v.hex() if isinstance(v, bytes) else v for v in values]
+            kind = self._exact[(c, v)]
+            series[f"{c}.{v}"] = (
+                np.array(values, dtype=np.int64 if kind == "int" else np.uint64)
+                if kind in ("int", "uint64")
+                else pd.Series(values, index=series.index, dtype=object)
+            )
+
     def _observe(self, keys: Sequence[RecordKey]) -> dict[VariableRef, Value]:
         """The recorded variables read from their blocks (an FMU's locals), one call per block."""
         wanted: dict[str, list[str]] = {}
@@ -401,6 +438,9 @@ class Master:
             for c, v, kind in keys
         ]
         if not self.system.batch_shape:
+            if self._exact:
+                self._exact_rows.append(values)
+                values = [np.nan if isinstance(v, (str, bytes)) else v for v in values]
             return np.array([values], dtype=float)
         n = self.n_variants
         return (

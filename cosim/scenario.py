@@ -486,6 +486,8 @@ def make_component(
     constants = spec.get("inputs", {})
     if not isinstance(constants, dict):
         raise ConfigError(f"[components.{name}] inputs must be a table of input = value")
+    exact = getattr(block, "exact", {})  # an FMU's integer, String and Binary inputs: as given
+    values = {}
     for var, value in constants.items():
         if block.variable(var).causality != "input":
             kind = block.variable(var).causality
@@ -493,16 +495,32 @@ def make_component(
                 f"[components.{name}] inputs: {var} is {'an' if kind == 'output' else 'a'} {kind}, "
                 f"not an input"
             )
+        if exact.get(var) in ("str", "bytes"):
+            values[var] = _text_constant(name, var, value, exact[var])
+            continue
         if not isinstance(value, (int, float)) or isinstance(value, bool):
             raise ConfigError(f"[components.{name}] inputs: {var} must be a number, got {value!r}")
-    block.set_inputs(
-        {
-            var: np.asarray(float(v)) if batch_shape else np.float64(v)
-            for var, v in constants.items()
-        }
-    )
-    block.constant_inputs = {var: float(v) for var, v in constants.items()}
+        exact_int = var in exact and isinstance(value, int)
+        values[var] = (
+            value if exact_int else np.asarray(float(value)) if batch_shape else np.float64(value)
+        )
+    block.set_inputs(values)
+    block.constant_inputs = values
     return block
+
+
+def _text_constant(name: str, var: str, value: object, kind: str) -> str | bytes:
+    """An FMU's String input as given, a Binary one from its hex digits."""
+    if not isinstance(value, str):
+        raise ConfigError(f"[components.{name}] inputs: {var} is text, got {value!r}")
+    if kind == "str":
+        return value
+    try:
+        return bytes.fromhex(value)
+    except ValueError:
+        raise ConfigError(
+            f"[components.{name}] inputs: {var} is binary, given as hex digits; got {value!r}"
+        ) from None
 
 
 def fmu_options(name: str, spec: dict[str, object]) -> dict[str, bool]:

@@ -19,7 +19,7 @@ import pytest
 fmpy = pytest.importorskip("fmpy")
 from fmpy.fmi1 import FMICallException  # noqa: E402
 
-from cosim.errors import StopRequested  # noqa: E402
+from cosim.errors import ConfigError, StopRequested  # noqa: E402
 from cosim.fmu import FMUBlock  # noqa: E402
 from cosim.run import run  # noqa: E402
 from cosim.scenario import load as load_scenario  # noqa: E402
@@ -300,3 +300,152 @@ def test_invalid_model_description_runs_when_asked(version, tmp_path):
             np.testing.assert_allclose(table["d.x"], expected["x"], rtol=1e-12)
         else:
             assert done.returncode == 2 and "validate = false" in done.stderr
+
+
+# -- types -------------------------------------------------------------------------------------
+EXTREMES = {  # Feedthrough input -> a value at the edge of its type
+    3: {
+        "Int8_input": -(2**7),
+        "UInt8_input": 2**8 - 1,
+        "Int16_input": 2**15 - 1,
+        "UInt16_input": 2**16 - 1,
+        "Int32_input": -(2**31),
+        "UInt32_input": 2**32 - 1,
+        "Int64_input": -(2**63),
+        "UInt64_input": 2**64 - 1,
+        "Enumeration_input": 2,
+        "Boolean_input": 1.0,
+        "String_input": "héllo, wörld",
+        "Binary_input": b"\x00\xff\x10",
+        "Float64_continuous_input": 1.0 / 3.0,
+    },
+    2: {
+        "Int32_input": -(2**31),
+        "Enumeration_input": 2,
+        "Boolean_input": 1.0,
+        "String_input": "héllo, wörld",
+        "Float64_continuous_input": 1.0 / 3.0,
+    },
+}
+NEAR_2_53 = 2**53 + 1  # not a float64
+
+
+@pytest.mark.parametrize("version", (2, 3))
+def test_feedthrough_types_round_trip_exactly(version):
+    block = FMUBlock(fmu("Feedthrough", version), "ft")
+    block.initialize(0.0)
+    block.set_inputs(EXTREMES[version])
+    block.do_step(0.0, 0.1)
+    outputs = block.get_outputs()
+    for name, value in EXTREMES[version].items():
+        got = outputs[name.replace("_input", "_output")]
+        assert got == value and type(np.asarray(got).item()) is type(np.asarray(value).item())
+    if version == 3:
+        block.set_inputs({"Int64_input": NEAR_2_53, "UInt64_input": NEAR_2_53 + 2})
+        assert block.get_outputs(["Int64_output"])["Int64_output"] == NEAR_2_53
+        assert block.get_outputs(["UInt64_output"])["UInt64_output"].dtype == np.uint64
+    block.terminate()
+
+
+@pytest.mark.parametrize(
+    ("name", "value", "message"),
+    [
+        (
+            "UInt8_input",
+            256,
+            r"ft.UInt8_input = 256 is outside the range of its type UInt8 \(0..255\)",
+        ),
+        ("Int64_input", 2**63, r"Int64_input = 9223372036854775808 is outside"),
+        ("UInt64_input", -1, r"UInt64_input = -1 is outside"),
+        ("String_input", 3.0, r"ft.String_input is a String: it takes str, got 3.0"),
+        ("Int32_input", "3", r"ft.Int32_input is a Int32: it takes a number"),
+    ],
+)
+def test_values_out_of_their_type_are_refused(name, value, message):
+    block = FMUBlock(fmu("Feedthrough", 3), "ft")
+    with pytest.raises(ConfigError, match=message):
+        block.set_inputs({name: value})
+
+
+def feedthrough_scenario(folder: Path, version: int, chained: bool) -> str:
+    """Feedthrough with its inputs at their types' extremes (TOML constants), and, chained,
+    a second Feedthrough fed by the first's outputs, every type connected."""
+    constants = {
+        n: (v.hex() if isinstance(v, bytes) else v)
+        for n, v in EXTREMES[version].items()
+        if n != "Boolean_input"  # TOML true is not a number: set from a float below
+    }
+    constants["Boolean_input"] = 1
+    table = ", ".join(f"{n} = {json.dumps(v, ensure_ascii=False)}" for n, v in constants.items())
+    connections = [f'"a.{n.replace("_input", "_output")} -> b.{n}"' for n in EXTREMES[version]]
+    outputs = [n.replace("_input", "_output") for n in EXTREMES[version]]
+    last = "b" if chained else "a"
+    text = f"""[scenario]
+name = "ft"
+duration_s = 0.3
+macro_step_s = 0.1
+connections = [{", ".join(connections) if chained else ""}]
+record = {json.dumps([f"{last}.{n}" for n in outputs])}
+
+[components.a]
+type = "{fmu("Feedthrough", version)}"
+inputs = {{ {table} }}
+"""
+    if chained:
+        text += f'\n[components.b]\ntype = "{fmu("Feedthrough", version)}"\n'
+    path = folder / f"ft{version}{chained}.toml"
+    path.write_text(text, encoding="utf-8")
+    return str(path)
+
+
+@pytest.mark.parametrize("version", (2, 3))
+@pytest.mark.parametrize("chained", (False, True), ids=("alone", "chained"))
+def test_feedthrough_types_exact_through_a_run(version, chained, tmp_path):
+    """Integers up to 64 bits, Booleans, Strings and Binary through scenario constants,
+    connections and the recording, exactly (Int32 at -2^31 is no divergence)."""
+    series = run(load_scenario(feedthrough_scenario(tmp_path, version, chained))).series
+    last = "b" if chained else "a"
+    for name, value in EXTREMES[version].items():
+        column = series[f"{last}.{name.replace('_input', '_output')}"]
+        expected = value.hex() if isinstance(value, bytes) else value
+        assert list(column) == [expected] * len(series), name
+    if version == 3:
+        assert series[f"{last}.UInt64_output"].dtype == np.uint64
+        assert series[f"{last}.Int64_output"].dtype == np.int64
+
+
+def test_feedthrough_types_exact_in_the_cli_timeseries(tmp_path):
+    done = cli("run", feedthrough_scenario(tmp_path, 3, True), "--out", tmp_path / "o")
+    assert done.returncode == 0, done.stderr
+    text = (tmp_path / "o" / "timeseries.csv").read_text(encoding="utf-8")
+    table = pd.read_csv(tmp_path / "o" / "timeseries.csv", dtype=str)
+    assert set(table["b.UInt64_output"]) == {str(2**64 - 1)}
+    assert set(table["b.Int64_output"]) == {str(-(2**63))}
+    assert set(table["b.String_output"]) == {"héllo, wörld"}
+    assert set(table["b.Binary_output"]) == {"00ff10"}
+    assert "e+" not in text
+
+
+def test_arrays_are_refused_naming_them():
+    with pytest.raises(ConfigError) as refused:
+        FMUBlock(fmu("StateSpace", 3))
+    for name in ("A is an array", "u is an array", "y is an array", "x is an array"):
+        assert name in str(refused.value)
+
+
+def test_clocks_fmu_is_refused_clearly(tmp_path):
+    done = cli("run", write_scenario(tmp_path, "Clocks", 3, 0.1, 1.0))
+    assert done.returncode == 2
+    assert "Clocks.fmu does not support co-simulation" in done.stderr
+    assert "scheduled execution" in done.stderr and "Traceback" not in done.stderr
+
+
+def test_clocked_variables_are_refused_naming_them(tmp_path):
+    """Clocks made to claim co-simulation: its clocks and clocked variables are named."""
+
+    def claims_co_simulation(text: str) -> str:
+        return text.replace("<ScheduledExecution", "<CoSimulation")
+
+    edited = rewritten("Clocks", 3, tmp_path, claims_co_simulation)
+    with pytest.raises(ConfigError, match=r"inClock1 is a clock or clocked \(Clock\)"):
+        FMUBlock(edited, validate=False)
