@@ -245,3 +245,21 @@ def test_the_steady_state_command_writes_its_table_and_plot(tmp_path, capsys):
     (foreign / "notes.txt").write_text("mine")
     assert main([*args[:-1], str(foreign)]) == 2
     assert "not a cosim results folder" in capsys.readouterr().err
+
+
+def test_the_report_says_whether_and_when_the_run_settled():
+    from cosim.budget.html import _steady_state
+
+    settled = {
+        "settled": True,
+        "settling_time_s": 9.529,
+        "settled_periods": 25,
+        "forcing_period_s": 0.0954,
+        "startup_generator_terminal_voltage_pp_V": 2.66,
+    }
+    text = "".join(_steady_state(settled))
+    assert "Settled from 9.529 s on (25 settled forcing periods of 95.4 ms)" in text
+    assert "2.66 V peak to peak" in text
+    unsettled = "".join(_steady_state({"settled": False, "steady_state_note": "aperiodic"}))
+    assert "WARNING: the run did not settle" in unsettled and "aperiodic" in unsettled
+    assert _steady_state({"harvested_electrical_J": 1.0}) == []  # no [analysis]: nothing said

@@ -21,7 +21,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from . import figures  # noqa: E402
 from .sankey import plot_sankey  # noqa: E402
-from .units import metric_label, number, scale  # noqa: E402
+from .units import metric_label, number, quantity, scale  # noqa: E402
 
 PACKAGES = ("cosim", "numpy", "scipy", "pandas", "sympy", "matplotlib", "control", "fmpy")
 STYLE = """body{font-family:sans-serif;max-width:1100px;margin:2em auto;color:#222}
@@ -298,6 +298,32 @@ def figure_parts(rows) -> list[str]:
     return parts
 
 
+def _steady_state(metrics: dict) -> list[str]:
+    """A run with an ``[analysis]`` window says whether it settled, when, and what the
+    start-up transient was, apart from the steady-state figures (:mod:`cosim.regime`)."""
+    if "settled" not in metrics:
+        return []
+    if not metrics["settled"]:
+        note = html.escape(str(metrics.get("steady_state_note") or "no settled forcing periods"))
+        return [
+            "<h2>Steady state</h2><p style='color:#b00020;font-weight:bold'>WARNING: the run "
+            "did not settle: the steady-state figures below cover the "
+            f"whole analysis window, start-up transient included ({note}).</p>"
+        ]
+    startup = metrics.get("startup_generator_terminal_voltage_pp_V")
+    before = (
+        f"; the start-up transient before it reached {quantity(startup, 'V')} peak to peak"
+        if startup is not None
+        else ""
+    )
+    return [
+        f"<h2>Steady state</h2><p>Settled from {quantity(metrics['settling_time_s'], 's')} on "
+        f"({metrics['settled_periods']} settled forcing periods of "
+        f"{quantity(metrics['forcing_period_s'], 's')}){before}. The regime, voltage and "
+        "steady-state power figures are over the settled periods only.</p>"
+    ]
+
+
 def run_report(result) -> str:
     """The HTML text of one run's report."""
     s = result.summary()
@@ -308,6 +334,7 @@ def run_report(result) -> str:
         f"{s['macro_step_s']:g} s ({html.escape(s['algorithm'])}, {html.escape(s['engine'])} "
         f"engine), wall time {s['wall_time_s']:.2f} s.</p>",
         *_accuracy(s["accuracy"]),
+        *_steady_state(s["metrics"]),
         "<h2>What the harvester did</h2>",
         *figure_parts(driven),
         "<h2>Energy budget</h2>",

@@ -43,6 +43,19 @@ METRICS = {
     "speed_tracking_rms_kmh": ("drive loop speed tracking error, RMS", "km/h"),
     "pendulum_regime": ("pendulum regime (SV, AP or SR)", ""),
     "pendulum_slip_ratio": ("pendulum slip ratio", ""),
+    "settled": ("settled (steady state reached)", ""),
+    "settling_time_s": ("settling time (start of the steady state)", "s"),
+    "settled_periods": ("forcing periods at steady state", ""),
+    "forcing_period_s": ("forcing period (one disk turn)", "s"),
+    "response_period_turns": ("response period, in forcing periods", ""),
+    "settled_harvested_power_W": ("mean harvested power at steady state", "W"),
+    "pendulum_alpha_amplitude_rad": ("pendulum amplitude at steady state, alpha", "rad"),
+    "pendulum_beta_amplitude_rad": ("pendulum amplitude at steady state, beta", "rad"),
+    "startup_generator_terminal_voltage_pp_V": (
+        "terminal voltage peak to peak in the start-up transient",
+        "V",
+    ),
+    "steady_state_note": ("why the run did not settle", ""),
 }
 SUFFIXES = (
     ("_per_km_J", "J/km"),
