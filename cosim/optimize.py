@@ -1,0 +1,504 @@
+"""Design optimisation: the parameters within bounds that maximise (or minimise) a run metric.
+
+A study varies parameters ``{'comp.param': (low, high)}`` of a scenario and looks
+for the best value of one of its run metrics (``harvested_energy_per_km_J``,
+``tpms_frames_sent_fraction``, ...), under optional constraints between the
+parameters (``pendulum.length_m + 0.01 <= pendulum.pivot_radius_m``: what fits
+inside the rim).  With several driving profiles the objective is the mean of the
+metric over them (each candidate runs on every profile).
+
+The search is scipy.optimize's:
+
+* one parameter and no constraint: bounded Brent (``minimize_scalar``,
+  ``method="bounded"``), one run per evaluation;
+* otherwise differential evolution (``differential_evolution`` with
+  ``vectorized=True``): each generation's population is one batch of variants
+  on the compiled engine (:func:`cosim.run.run_batch`), constraints by
+  Lampinen's feasibility rules, seeded, without gradient polishing (the
+  objective is a simulation).
+
+A run that fails (or whose energy check says it is inaccurate, unless accepted)
+costs ``PENALTY``, so the search moves away from it; every evaluation is kept in
+the history.  Around the optimum each parameter is moved by +-``sensitivity``
+(relative) with the others held, and when the proof mass ``pendulum.mass_kg``
+is varied, the evaluations that no lighter one beats form the Pareto front of
+the objective against the mass.  The scenario's own values are evaluated too
+(the baseline), so the gain of the optimum over them is known.
+"""
+
+from __future__ import annotations
+
+import ast
+import copy
+import dataclasses
+import math
+import operator
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from .errors import ConfigError, SimulationError
+from .scenario import Scenario
+
+PENALTY = 1e30
+"""Cost of a failed or rejected evaluation (on the minimised scale)."""
+MASS_KEY = "pendulum.mass_kg"
+"""The proof mass: varying it gives a Pareto front of the objective against it."""
+METHODS = ("auto", "bounded", "differential-evolution")
+
+
+def parse_bounds(items: Sequence[str]) -> dict[str, tuple[float, float]]:
+    """``['load.resistance_ohm=10:300']`` -> ``{'load.resistance_ohm': (10.0, 300.0)}``."""
+    bounds: dict[str, tuple[float, float]] = {}
+    for item in items or []:
+        key, eq, text = item.partition("=")
+        key = key.strip()
+        low, colon, high = text.partition(":")
+        try:
+            if not eq or "." not in key or not colon:
+                raise ValueError
+            pair = (float(low), float(high))
+        except ValueError:
+            raise ConfigError(f"--vary {item!r}: expected COMPONENT.PARAM=LOW:HIGH") from None
+        if not (math.isfinite(pair[0]) and math.isfinite(pair[1]) and pair[0] < pair[1]):
+            raise ConfigError(f"--vary {item!r}: expected finite bounds with LOW < HIGH")
+        if key in bounds:
+            raise ConfigError(f"--vary {key} given twice")
+        bounds[key] = pair
+    if not bounds:
+        raise ConfigError("optimize needs at least one --vary COMPONENT.PARAM=LOW:HIGH")
+    return bounds
+
+
+_OPERATORS: dict[type, Callable] = {
+    ast.Add: operator.add,
+    ast.Sub: operator.sub,
+    ast.Mult: operator.mul,
+    ast.Div: operator.truediv,
+    ast.Pow: operator.pow,
+    ast.USub: operator.neg,
+    ast.UAdd: operator.pos,
+}
+_FUNCTIONS: dict[str, Callable] = {"sqrt": np.sqrt, "abs": np.abs, "min": np.minimum}
+_CONSTANTS = {"pi": math.pi}
+
+
+@dataclasses.dataclass(frozen=True)
+class Constraint:
+    """``LEFT <= RIGHT`` (or ``>=``) over parameters ``comp.param``, numbers, + - * / **,
+    sqrt, abs, min and pi."""
+
+    text: str
+    left: ast.expr
+    right: ast.expr
+    at_most: bool  # True for <=
+
+    @classmethod
+    def parse(cls, text: str) -> Constraint:
+        try:
+            tree = ast.parse(text.strip(), mode="eval").body
+        except SyntaxError:
+            tree = None
+        if not (
+            isinstance(tree, ast.Compare)
+            and len(tree.ops) == 1
+            and isinstance(tree.ops[0], (ast.LtE, ast.GtE, ast.Lt, ast.Gt))
+        ):
+            raise ConfigError(
+                f"--constraint {text!r}: expected 'EXPRESSION <= EXPRESSION' (or >=) over "
+                f"COMPONENT.PARAM names and numbers"
+            )
+        constraint = cls(
+            text, tree.left, tree.comparators[0], isinstance(tree.ops[0], ast.LtE | ast.Lt)
+        )
+        constraint.names()  # an unsupported construct is named now
+        return constraint
+
+    def names(self) -> set[str]:
+        """The ``comp.param`` names the constraint reads."""
+        found: set[str] = set()
+        for side in (self.left, self.right):
+            self._walk(side, found)
+        return found
+
+    def _walk(self, node, found):
+        if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name):
+            found.add(f"{node.value.id}.{node.attr}")
+        elif isinstance(node, ast.BinOp) and type(node.op) in _OPERATORS:
+            self._walk(node.left, found)
+            self._walk(node.right, found)
+        elif isinstance(node, ast.UnaryOp) and type(node.op) in _OPERATORS:
+            self._walk(node.operand, found)
+        elif isinstance(node, ast.Call) and getattr(node.func, "id", None) in _FUNCTIONS:
+            for arg in node.args:
+                self._walk(arg, found)
+        elif isinstance(node, ast.Constant) and isinstance(node.value, (int, float)):
+            pass
+        elif isinstance(node, ast.Name) and node.id in _CONSTANTS:
+            pass
+        else:
+            raise ConfigError(
+                f"--constraint {self.text!r}: {ast.unparse(node)!r} is not a parameter "
+                f"(COMPONENT.PARAM), a number, + - * / **, {', '.join(_FUNCTIONS)} or pi"
+            )
+
+    def violation(self, values: Mapping[str, Any]) -> np.ndarray:
+        """LEFT - RIGHT for <= (RIGHT - LEFT for >=): <= 0 where the constraint holds."""
+        left, right = self._value(self.left, values), self._value(self.right, values)
+        return np.asarray(left - right if self.at_most else right - left, dtype=float)
+
+    def _value(self, node, values):
+        if isinstance(node, ast.Attribute):
+            return values[f"{node.value.id}.{node.attr}"]
+        if isinstance(node, ast.BinOp):
+            return _OPERATORS[type(node.op)](
+                self._value(node.left, values), self._value(node.right, values)
+            )
+        if isinstance(node, ast.UnaryOp):
+            return _OPERATORS[type(node.op)](self._value(node.operand, values))
+        if isinstance(node, ast.Call):
+            return _FUNCTIONS[node.func.id](*(self._value(a, values) for a in node.args))
+        if isinstance(node, ast.Name):
+            return _CONSTANTS[node.id]
+        return float(node.value)
+
+
+def with_parameters(scenario: Scenario, values: Mapping[str, float | str]) -> Scenario:
+    """A copy of ``scenario`` with parameter values ``{'comp.param': value}`` written into
+    its component tables (text values too, which a batch's overrides cannot carry)."""
+    components = copy.deepcopy(scenario.components)
+    for key, value in values.items():
+        comp, _, par = key.partition(".")
+        if comp not in components:
+            raise ConfigError(
+                f"--set {key}: unknown component {comp!r}; components: {', '.join(components)}"
+            )
+        components[comp].setdefault("parameters", {})[par] = value
+    return dataclasses.replace(scenario, components=components)
+
+
+def scenario_values(scenario: Scenario, names) -> dict[str, float]:
+    """The values [their units] the scenario gives parameters ``comp.param`` (its own
+    settings, parameter sets and the blocks' defaults); a ConfigError names an unknown one."""
+    system = scenario.build()
+    out = {}
+    for key in sorted(names):
+        comp, _, par = key.partition(".")
+        block = system.components.get(comp)
+        if block is None:
+            raise ConfigError(
+                f"{key}: unknown component {comp!r}; components: {', '.join(system.components)}"
+            )
+        if par not in block.names("parameter"):
+            raise ConfigError(
+                f"{key}: component {comp!r} has no numeric parameter {par!r}; "
+                f"valid: {', '.join(sorted(block.names('parameter')))}"
+            )
+        out[key] = float(np.ravel(block.params[par])[0])
+    return out
+
+
+@dataclasses.dataclass
+class Study:
+    """What :func:`optimize` found (the objective in the metric's own unit)."""
+
+    objective: str
+    maximize: bool
+    bounds: dict[str, tuple[float, float]]
+    constraints: list[str]
+    profiles: list[str]
+    method: str
+    message: str
+    optimum: dict[str, float]
+    optimum_value: float
+    baseline: dict[str, float]
+    baseline_value: float
+    history: pd.DataFrame
+    sensitivity: pd.DataFrame
+    pareto: pd.DataFrame | None
+
+    @property
+    def gain(self) -> float | None:
+        """Optimum over baseline, minus one (None when the baseline is zero or failed)."""
+        if not math.isfinite(self.baseline_value) or self.baseline_value == 0:
+            return None
+        return self.optimum_value / self.baseline_value - 1
+
+    def summary(self) -> dict[str, Any]:
+        def finite(v):
+            return v if v is not None and math.isfinite(v) else None
+
+        return {
+            "objective": self.objective,
+            "sense": "maximize" if self.maximize else "minimize",
+            "method": self.method,
+            "message": self.message,
+            "bounds": {k: list(v) for k, v in self.bounds.items()},
+            "constraints": self.constraints,
+            "profiles": self.profiles,
+            "optimum": self.optimum,
+            "optimum_value": finite(self.optimum_value),
+            "baseline": self.baseline,
+            "baseline_value": finite(self.baseline_value),
+            "gain_over_baseline": finite(self.gain),
+            "evaluations": int((self.history.phase == "search").sum()),
+        }
+
+
+class _Objective:
+    """Evaluates points on every scenario (one per profile) and keeps the history."""
+
+    def __init__(self, scenarios, keys, metric, maximize, constraints, fixed, step_s, accept):
+        self.scenarios, self.keys, self.metric = scenarios, keys, metric
+        self.sign = -1.0 if maximize else 1.0
+        self.constraints, self.fixed, self.step_s, self.accept = constraints, fixed, step_s, accept
+        self.rows: list[dict[str, Any]] = []
+
+    def values(self, points: np.ndarray, phase: str) -> np.ndarray:
+        """The objective at each row of ``points`` (S x N): the metric's mean over the
+        profiles, NaN where a run failed (or was inaccurate and not accepted)."""
+        from .sweep import run_chunk
+
+        variants = [dict(zip(self.keys, map(float, row))) for row in np.atleast_2d(points)]
+        per_profile = np.full((len(self.scenarios), len(variants)), np.nan)
+        errors = [""] * len(variants)
+        for j, scenario in enumerate(self.scenarios):
+            for k, row in enumerate(run_chunk(scenario, variants, None, self.step_s)):
+                status = row["status"]
+                if status == "ok" or (status == "inaccurate" and self.accept):
+                    if self.metric not in row:
+                        raise ConfigError(
+                            f"--objective {self.metric}: not a metric of this scenario; "
+                            f"metrics: {', '.join(sorted(_metric_names(row, self.keys)))}"
+                        )
+                    per_profile[j, k] = row[self.metric]
+                else:
+                    errors[k] = errors[k] or row["error"]
+        values = per_profile.mean(axis=0)
+        for variant, value, error in zip(variants, values, errors):
+            self.rows.append(
+                {
+                    "evaluation": len(self.rows),
+                    "phase": phase,
+                    **variant,
+                    self.metric: value,
+                    "feasible": self.feasible(variant),
+                    "error": error,
+                }
+            )
+        return values
+
+    def feasible(self, values: Mapping[str, float]) -> bool:
+        merged = {**self.fixed, **values}
+        return all(float(c.violation(merged)) <= 0 for c in self.constraints)
+
+    def cost(self, points: np.ndarray) -> np.ndarray:
+        """What scipy minimises: sign * objective, PENALTY where it failed."""
+        values = self.sign * self.values(points, "search")
+        return np.where(np.isfinite(values), values, PENALTY)
+
+
+def _metric_names(row, keys):
+    skip = {*keys, "status", "error", "wall_time_s", "accuracy"}
+    return [k for k, v in row.items() if k not in skip and isinstance(v, (int, float))]
+
+
+def optimize(
+    scenario: Scenario,
+    bounds: Mapping[str, tuple[float, float]],
+    objective: str,
+    maximize: bool = True,
+    constraints: Sequence[str] = (),
+    profiles: Sequence[str] = (),
+    profile_options: str = "",
+    method: str = "auto",
+    max_generations: int = 30,
+    population: int = 8,
+    tolerance: float = 1e-3,
+    seed: int = 0,
+    sensitivity: float = 0.1,
+    step_s: float | None = None,
+    accept_inaccurate: bool = False,
+) -> Study:
+    """Search ``bounds`` for the best ``objective`` metric of ``scenario`` (module docstring).
+    ``population``: DE's population per parameter; ``tolerance``: DE's relative
+    convergence tolerance, and Brent's on the parameter as a fraction of its range;
+    ``sensitivity``: the relative step of the sensitivity around the optimum."""
+    if method not in METHODS:
+        raise ConfigError(f"--method {method!r}: expected one of {', '.join(METHODS)}")
+    parsed = [Constraint.parse(c) for c in constraints]
+    keys = list(bounds)
+    scenario_names = set(keys) | {n for c in parsed for n in c.names()}
+    fixed = scenario_values(scenario, scenario_names)  # names checked before any run
+    scenarios = [scenario.with_profile(p, profile_options) for p in profiles] or [scenario]
+    if method == "bounded" and (len(keys) > 1 or parsed):
+        raise ConfigError("--method bounded: one --vary and no --constraint")
+    if method == "auto":
+        method = "bounded" if len(keys) == 1 and not parsed else "differential-evolution"
+    if not 0 < sensitivity < 1:
+        raise ConfigError(f"--sensitivity must be between 0 and 1, got {sensitivity}")
+    study = _Objective(
+        scenarios, keys, objective, maximize, parsed, fixed, step_s, accept_inaccurate
+    )
+    baseline = {k: fixed[k] for k in keys}
+    baseline_value = float(study.values(np.array([list(baseline.values())]), "baseline")[0])
+    if method == "bounded":
+        message = _bounded(study, bounds[keys[0]], tolerance, max_generations * population)
+    else:
+        message = _evolve(
+            study, bounds, parsed, fixed, max_generations, population, tolerance, seed
+        )
+    optimum, best_value = _best(pd.DataFrame(study.rows), keys, objective, maximize)
+    sensitivity_table = _sensitivity(study, optimum, sensitivity, best_value, bounds)
+    history = pd.DataFrame(study.rows)
+    return Study(
+        objective,
+        maximize,
+        dict(bounds),
+        list(constraints),
+        list(profiles),
+        method,
+        message,
+        optimum,
+        best_value,
+        baseline,
+        baseline_value,
+        history,
+        sensitivity_table,
+        _pareto(history, objective, maximize) if MASS_KEY in keys else None,
+    )
+
+
+def _best(history: pd.DataFrame, keys, objective: str, maximize: bool):
+    """The best feasible evaluation of the search (the solver's answer is one of them)."""
+    rows = history[(history.phase == "search") & history.feasible]
+    rows = rows[np.isfinite(rows[objective])]
+    if rows.empty:
+        raise SimulationError(
+            f"optimize: no feasible evaluation of {objective} succeeded; first error: "
+            f"{next((e for e in history.error if e), 'none')}"
+        )
+    best = rows.loc[rows[objective].idxmax() if maximize else rows[objective].idxmin()]
+    return {k: float(best[k]) for k in keys}, float(best[objective])
+
+
+def _bounded(study: _Objective, bound, tolerance, max_evaluations):
+    from scipy.optimize import minimize_scalar
+
+    low, high = bound
+    result = minimize_scalar(
+        lambda v: float(study.cost(np.array([[v]]))[0]),
+        bounds=(low, high),
+        method="bounded",
+        options={"xatol": tolerance * (high - low), "maxiter": max_evaluations},
+    )
+    return str(result.message)
+
+
+def _evolve(study, bounds, constraints, fixed, generations, population, tolerance, seed):
+    from scipy.optimize import NonlinearConstraint, differential_evolution
+
+    keys = list(bounds)
+
+    def violations(x):  # x: (N, S) -> (M, S), <= 0 where feasible
+        values = {**fixed, **{k: x[i] for i, k in enumerate(keys)}}
+        return np.vstack([np.broadcast_to(c.violation(values), x.shape[1:]) for c in constraints])
+
+    result = differential_evolution(
+        lambda x: study.cost(np.asarray(x).T),
+        list(bounds.values()),
+        vectorized=True,
+        updating="deferred",
+        popsize=population,
+        maxiter=generations,
+        tol=tolerance,
+        seed=seed,
+        polish=False,
+        constraints=[NonlinearConstraint(violations, -np.inf, 0.0)] if constraints else (),
+    )
+    return str(result.message)
+
+
+def _sensitivity(study: _Objective, optimum, step, best_value, bounds) -> pd.DataFrame:
+    """The objective with each parameter moved by -step and +step (relative), the others at
+    the optimum, in one batch; ``admissible`` says which moves stay inside the bounds and
+    constraints (a better objective outside them is what they cost)."""
+    points, labels = [], []
+    for key in optimum:
+        for factor in (1 - step, 1 + step):
+            points.append([optimum[k] * (factor if k == key else 1.0) for k in optimum])
+            labels.append((key, factor))
+    values = study.values(np.array(points), "sensitivity")
+    return pd.DataFrame(
+        {
+            "parameter": [k for k, _ in labels],
+            "factor": [f for _, f in labels],
+            "value": [p[list(optimum).index(k)] for p, (k, _) in zip(points, labels)],
+            study.metric: values,
+            "change_percent": 100 * (values / best_value - 1) if best_value else np.nan,
+            "admissible": [  # inside the bounds and the constraints: a design the search could pick
+                all(low <= v <= high for v, (low, high) in zip(p, bounds.values()))
+                and study.feasible(dict(zip(optimum, p)))
+                for p in points
+            ],
+        }
+    )
+
+
+def _pareto(history: pd.DataFrame, objective: str, maximize: bool) -> pd.DataFrame:
+    """The feasible evaluations that no lighter (or equal-mass) one beats on the objective."""
+    rows = history[history.feasible & np.isfinite(history[objective])]
+    rows = rows.sort_values(MASS_KEY, kind="stable")
+    sign = 1.0 if maximize else -1.0
+    best, keep = -np.inf, []
+    for index, value in zip(rows.index, sign * rows[objective].to_numpy()):
+        if value > best:
+            best = value
+            keep.append(index)
+    return rows.loc[keep].reset_index(drop=True)
+
+
+def write_plot(study: Study, path) -> None:
+    """The search history, the sensitivity around the optimum and, with the proof mass
+    varied, the Pareto front, side by side (a PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    panels = 3 if study.pareto is not None else 2
+    fig, axes = plt.subplots(1, panels, figsize=(5.2 * panels, 4.2))
+    search = study.history[study.history.phase == "search"]
+    values = search[study.objective].to_numpy(dtype=float)
+    running = np.fmax.accumulate(values) if study.maximize else np.fmin.accumulate(values)
+    axes[0].plot(search.evaluation, values, ".", alpha=0.5, label="evaluation")
+    axes[0].plot(search.evaluation, running, "-", label="best so far")
+    if math.isfinite(study.baseline_value):
+        axes[0].axhline(study.baseline_value, color="grey", ls="--", label="scenario's design")
+    axes[0].set(xlabel="evaluation", ylabel=study.objective, title="search")
+    axes[0].legend(fontsize=8)
+    sens = study.sensitivity
+    labels = [f"{r.parameter}\n×{r.factor:.2f}" for r in sens.itertuples()]
+    bars = axes[1].barh(
+        labels, sens.change_percent, color=np.where(sens.change_percent < 0, "C3", "C2")
+    )
+    for bar, admissible in zip(bars, sens.admissible):
+        if not admissible:  # outside the bounds or constraints
+            bar.set(alpha=0.35, hatch="//")
+    axes[1].axvline(0, color="black", lw=0.8)
+    axes[1].set(
+        xlabel=f"change of {study.objective} [%]",
+        title="sensitivity at the optimum (hatched: not admissible)",
+    )
+    axes[1].tick_params(axis="y", labelsize=7)
+    if study.pareto is not None:
+        everything = study.history[study.history.feasible]
+        axes[2].plot(everything[MASS_KEY], everything[study.objective], ".", alpha=0.3)
+        axes[2].plot(study.pareto[MASS_KEY], study.pareto[study.objective], "o-", label="Pareto")
+        axes[2].set(xlabel="proof mass [kg]", ylabel=study.objective, title="Pareto front")
+        axes[2].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110, metadata={"Software": "cosim"})
+    plt.close(fig)

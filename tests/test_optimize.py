@@ -1,0 +1,151 @@
+"""Design optimisation (cosim/optimize.py, tpms-cosim optimize).
+
+The known optimum: a DC generator turned at a constant speed (EMF E = k_E w) behind its
+armature resistance R_G delivers E^2 R / (R_G + R)^2 into a load R, largest at R = R_G
+(the inductance plays no part at DC), E^2 / (4 R_G).  Bounded Brent must find it; differential
+evolution over (R, R_G) with R >= 50 ohm must find the smallest R_G and the constraint's R.
+The shaft speed is a constant input, so the shaft's work is outside the ledger: the runs'
+energy check fails by design and is accepted here."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from cosim import scenario
+from cosim.cli import main
+from cosim.optimize import MASS_KEY, Constraint, _pareto, optimize, scenario_values
+
+SHAFT_SPEED_RAD_S = 300.0
+DC_SCENARIO = f"""
+[scenario]
+name = "dc_matched_load"
+duration_s = 0.05
+macro_step_s = 1e-4
+algorithm = "gauss-seidel"
+connections = ["generator -> load", "load -> generator"]
+
+[components.generator]
+type = "generator:DCGenerator"
+parameter_set = "datasheet"
+inputs = {{ shaft_speed_rad_s = {SHAFT_SPEED_RAD_S} }}
+
+[components.load]
+type = "electrical.resistor:Resistor"
+parameters = {{ resistance_ohm = 59.0 }}
+"""
+
+
+@pytest.fixture(scope="module")
+def dc(tmp_path_factory):
+    path = tmp_path_factory.mktemp("dc") / "dc.toml"
+    path.write_text(DC_SCENARIO)
+    return path
+
+
+def power_into_load(emf_V, source_ohm, load_ohm):
+    return emf_V**2 * load_ohm / (source_ohm + load_ohm) ** 2
+
+
+def emf(sc):
+    k_e = scenario_values(sc, ["generator.emf_constant_Vs_per_rad"])
+    return k_e["generator.emf_constant_Vs_per_rad"] * SHAFT_SPEED_RAD_S
+
+
+def test_bounded_search_finds_the_matched_load(dc):
+    sc = scenario.load(str(dc))
+    r_g = scenario_values(sc, ["generator.resistance_ohm"])["generator.resistance_ohm"]
+    study = optimize(
+        sc,
+        {"load.resistance_ohm": (5.0, 300.0)},
+        "mean_harvested_power_W",
+        accept_inaccurate=True,
+    )
+    assert study.method == "bounded"
+    assert study.optimum["load.resistance_ohm"] == pytest.approx(r_g, rel=5e-3)
+    assert study.optimum_value == pytest.approx(emf(sc) ** 2 / (4 * r_g), rel=2e-3)
+    assert study.baseline_value == pytest.approx(power_into_load(emf(sc), r_g, 59.0), rel=2e-3)
+    assert (study.sensitivity.change_percent < 0).all()  # a maximum: both sides lower
+
+
+def test_evolution_respects_bounds_and_constraint(dc):
+    sc = scenario.load(str(dc))
+    study = optimize(
+        sc,
+        {"load.resistance_ohm": (5.0, 300.0), "generator.resistance_ohm": (30.0, 100.0)},
+        "mean_harvested_power_W",
+        constraints=["load.resistance_ohm >= 50"],
+        max_generations=40,
+        accept_inaccurate=True,
+    )
+    assert study.method == "differential-evolution"
+    assert study.optimum["generator.resistance_ohm"] == pytest.approx(30.0, rel=1e-2)
+    assert study.optimum["load.resistance_ohm"] == pytest.approx(50.0, rel=2e-2)
+    assert study.optimum_value == pytest.approx(power_into_load(emf(sc), 30.0, 50.0), rel=5e-3)
+    search = study.history[study.history.phase == "search"]
+    assert search["load.resistance_ohm"].between(5.0, 300.0).all()
+    assert study.gain == pytest.approx(study.optimum_value / study.baseline_value - 1)
+
+
+def test_the_command_writes_its_folder_and_names_bad_input(dc, tmp_path, capsys):
+    out = tmp_path / "opt"
+    code = main(
+        [
+            "optimize",
+            str(dc),
+            "--vary",
+            "load.resistance_ohm=20:200",
+            "--objective",
+            "mean_harvested_power_W",
+            "--accept-inaccurate",
+            "--out",
+            str(out),
+        ]
+    )
+    assert code == 0
+    summary = json.loads((out / "optimize.json").read_text())
+    assert summary["optimum"]["load.resistance_ohm"] == pytest.approx(60.5, rel=5e-3)
+    assert {"history.csv", "sensitivity.csv", "optimize.png"} <= {p.name for p in out.iterdir()}
+    history = pd.read_csv(out / "history.csv")
+    assert len(history) == summary["evaluations"] + 1 + 2  # the baseline, the sensitivity
+    capsys.readouterr()
+    base = ["optimize", str(dc), "--accept-inaccurate", "--out", str(tmp_path / "x")]
+    for extra, message in [
+        (["--vary", "load.resistance_ohm=200:20", "--objective", "x"], "LOW < HIGH"),
+        (["--vary", "load.nothing=1:2", "--objective", "x"], "no numeric parameter 'nothing'"),
+        (["--vary", "load.resistance_ohm=20:200", "--objective", "energy"], "metrics: "),
+        (
+            ["--vary", "load.resistance_ohm=20:200", "--objective", "x", "--constraint", "1"],
+            "expected 'EXPRESSION <= EXPRESSION'",
+        ),
+    ]:
+        assert main(base + extra) == 2
+        err = capsys.readouterr().err
+        assert message in err and "Traceback" not in err and len(err.splitlines()) == 1
+
+
+def test_constraint_expressions():
+    fits = Constraint.parse("pendulum.length_m + 0.01 <= pendulum.pivot_radius_m")
+    values = {"pendulum.length_m": np.array([0.05, 0.2]), "pendulum.pivot_radius_m": 0.19}
+    np.testing.assert_allclose(fits.violation(values), [-0.13, 0.02])
+    assert fits.names() == {"pendulum.length_m", "pendulum.pivot_radius_m"}
+    area = Constraint.parse("sqrt(a.x) * pi >= 2")
+    assert float(area.violation({"a.x": 4.0})) == pytest.approx(2 - 2 * math.pi)
+    with pytest.raises(Exception, match="is not a parameter"):
+        Constraint.parse("__import__('os') <= 1")
+
+
+def test_pareto_front_keeps_what_no_lighter_design_beats():
+    history = pd.DataFrame(
+        {
+            MASS_KEY: [0.01, 0.02, 0.015, 0.03, 0.025],
+            "energy": [1.0, 3.0, 0.5, 2.5, 4.0],
+            "feasible": [True, True, True, True, False],
+        }
+    )
+    front = _pareto(history, "energy", maximize=True)
+    assert front[MASS_KEY].tolist() == [0.01, 0.02]  # 0.025 is infeasible, 0.03 is beaten
