@@ -4,12 +4,16 @@ A :class:`KernelBlock` is an ordinary :class:`~cosim.block.Block` (same
 variables, parameters, life cycle, get/set state) whose equations live in two
 numba functions, the *kernel*, over four flat float64 vectors:
 
-``p``  parameters: by default the declared numeric parameters in declaration
-       order (:meth:`KernelBlock.kernel_parameters`); a block may append
-       derived numbers or tables after them
-``x``  state: whatever evolves (:meth:`KernelBlock.kernel_initial_state`)
-``u``  inputs, in declaration order (``block.names("input")``)
-``y``  outputs, in declaration order (``block.names("output")``)
+``p``
+    parameters: by default the declared numeric parameters in declaration
+    order (:meth:`KernelBlock.kernel_parameters`); a block may append
+    derived numbers or tables after them
+``x``
+    state: whatever evolves (:meth:`KernelBlock.kernel_initial_state`)
+``u``
+    inputs, in declaration order (``block.names("input")``)
+``y``
+    outputs, in declaration order (``block.names("output")``)
 
 and the two functions (module-level ``@numba.njit(cache=True)`` in an
 importable file, so numba's disk cache finds them again in a new process)::
