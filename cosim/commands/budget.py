@@ -1,5 +1,13 @@
 """``tpms-cosim budget SCENARIO --profile P1 --profile P2 ... [--repeat N]``: does
-the node stay alive across a sequence of drives and parking times?"""
+the node stay alive across a sequence of drives and parking times?
+
+``--profiles-from FOLDER``: the random rotation of real use.  Every trace of the
+folder (GPX, NMEA, CSV, JSON; by name) is its own budget -- the trace, then the
+``--profile`` phases if any (e.g. ``park:3600``), repeated ``--repeat`` times --
+and the figures' distribution over the traces (mean, standard deviation,
+minimum, maximum) is reported with the worst trace for the node's survival: the
+longest brown-out, then the lowest storage voltage, then the fewest frames sent
+(``traces.csv``, ``distribution.json``, ``traces.png``)."""
 
 from __future__ import annotations
 
@@ -32,9 +40,16 @@ def register(sub):
     cmd.add_argument(
         "--profile",
         action="append",
-        required=True,
+        default=[],
         metavar="FILE|CYCLE|park:SECONDS",
         help="a driving profile, or park:SECONDS standing still; repeat the option to chain",
+    )
+    cmd.add_argument(
+        "--profiles-from",
+        type=Path,
+        metavar="FOLDER",
+        help="one budget per trace file of FOLDER (then the --profile phases), and their "
+        "distribution",
     )
     cmd.add_argument("--repeat", type=int, default=1, help="repeat the whole sequence N times")
     cmd.add_argument(
@@ -63,6 +78,10 @@ def command(args) -> int:
 
     scenario = scenarios.load(args.scenario)
     scenario = with_engine_options(scenario, args)
+    if args.profiles_from is not None:
+        return per_trace_command(scenario, args)
+    if not args.profile:
+        raise ConfigError("budget needs --profile (repeat to chain) or --profiles-from FOLDER")
     phases = parse_phases(args.profile, args.repeat)
     overrides = parse_set(args.set, scenario)
     for key in overrides:
@@ -181,3 +200,126 @@ def _write(folder, table, series, verdict):
         fig.tight_layout()
         fig.savefig(folder / "storage_voltage.png", dpi=110)
         plt.close(fig)
+
+
+TRACE_SUFFIXES = (".gpx", ".nmea", ".csv", ".json", ".geojson")
+SURVIVAL = ("tpms_brownout_s", "storage_voltage_min_V", "tpms_frames_sent_fraction")
+"""The worst trace: the longest brown-out, then the lowest storage voltage, then the
+fewest frames sent."""
+
+
+def trace_files(folder: Path) -> list[Path]:
+    """The trace files of ``folder`` (by suffix, sorted by name); a ConfigError if none."""
+    if not folder.is_dir():
+        raise ConfigError(f"--profiles-from {folder}: not a folder")
+    traces = sorted(p for p in folder.iterdir() if p.suffix.lower() in TRACE_SUFFIXES)
+    if not traces:
+        raise ConfigError(
+            f"--profiles-from {folder}: no trace file ({', '.join(TRACE_SUFFIXES)}) in it"
+        )
+    return traces
+
+
+def per_trace_command(scenario, args) -> int:
+    import pandas as pd
+
+    from ..budget.chain import parse_phases, run_budget
+
+    traces = trace_files(args.profiles_from)
+    overrides = parse_set(args.set, scenario)
+    if args.step is not None and not args.step > 0:
+        raise ConfigError(f"--step must be > 0 s, got {args.step}")
+    out = args.out or Path("results") / f"{scenario.name}_traces"
+    check_output_folder(out)
+    rows = []
+    for trace in traces:
+        try:
+            table, series = run_budget(
+                scenario,
+                parse_phases([str(trace), *args.profile], args.repeat),
+                park_step_s=args.park_step,
+                options=profile_options(args),
+                progress=lambda label, t=trace: progress_bar(f"{t.name} {label}", "step"),
+                overrides=overrides,
+                step_s=args.step,
+            )
+        except ConfigError as exc:
+            raise ConfigError(f"--profiles-from {trace}: {exc}") from None
+        check_phases(table, args)
+        rows.append({"trace": trace.name, **trace_figures(table, series)})
+    traces_table = pd.DataFrame(rows)
+    summary = distribution(traces_table)
+    write_atomically(out, lambda folder: _write_traces(folder, traces_table, summary))
+    print(traces_table.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+    print(json.dumps(summary, indent=1))
+    print(f"results written to {out}")
+    return 0
+
+
+def trace_figures(table, series) -> dict:
+    """One trace's budget as a row: its verdict, distance, energy per km, frames sent."""
+    verdict = budget_verdict(table, series)
+    row = {k: v for k, v in verdict.items() if isinstance(v, (int, float))}
+    km = float(table.get("distance_km", 0.0 * table.duration_s).fillna(0.0).sum())
+    row["distance_km"] = km
+    if km > 0:
+        row["harvested_energy_per_km_J"] = row["harvested_electrical_J"] / km
+    if row.get("tpms_frames_due"):
+        row["tpms_frames_sent_fraction"] = row["tpms_frames_sent"] / row["tpms_frames_due"]
+    return row
+
+
+def distribution(table) -> dict:
+    """Mean, standard deviation (ddof 1; 0 for a single trace), minimum and maximum of every
+    numeric figure over the traces, and the worst trace for the node's survival."""
+    numeric = table.drop(columns=["trace"]).select_dtypes("number")
+    stats = {
+        name: {
+            "mean": float(column.mean()),
+            "std": float(column.std(ddof=1)) if len(column) > 1 else 0.0,
+            "min": float(column.min()),
+            "max": float(column.max()),
+        }
+        for name, column in numeric.items()
+    }
+    keys = [k for k in SURVIVAL if k in table]
+    worst = None
+    if keys:  # descending brown-out, ascending voltage and frames: the first row is the worst
+        ranked = table.sort_values(
+            keys, ascending=[k != "tpms_brownout_s" for k in keys], kind="stable"
+        )
+        worst = str(ranked.trace.iloc[0])
+    return {
+        "traces": len(table),
+        "alive": int(table["node_alive"].sum()) if "node_alive" in table else None,
+        "worst_trace": worst,
+        "figures": stats,
+    }
+
+
+def _write_traces(folder, table, summary):
+    import matplotlib
+    import numpy as np
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    table.to_csv(folder / "traces.csv", index=False)
+    (folder / "distribution.json").write_text(json.dumps(summary, indent=2))
+    shown = [
+        c
+        for c in ("harvested_energy_per_km_J", "storage_voltage_min_V", "tpms_brownout_s")
+        if c in table
+    ]
+    fig, axes = plt.subplots(1, len(shown), figsize=(4.2 * len(shown), 0.5 * len(table) + 1.6))
+    for ax, column in zip(np.atleast_1d(axes), shown):
+        colours = ["C3" if t == summary["worst_trace"] else "C0" for t in table.trace]
+        ax.barh(table.trace, table[column], color=colours)
+        ax.axvline(table[column].mean(), color="black", lw=0.8, ls="--", label="mean")
+        ax.set_xlabel(column)
+        ax.tick_params(axis="y", labelsize=7)
+    np.atleast_1d(axes)[0].legend(fontsize=8)
+    fig.suptitle(f"{len(table)} traces; worst for the node (red): {summary['worst_trace']}")
+    fig.tight_layout()
+    fig.savefig(folder / "traces.png", dpi=110, metadata={"Software": "cosim"})
+    plt.close(fig)
