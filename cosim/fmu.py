@@ -45,6 +45,7 @@ from typing import IO, TYPE_CHECKING, Any
 import numpy as np
 import numpy.typing as npt
 
+from . import units
 from .block import CAUSALITIES, Block, Value, Variable, parse_ledger_name
 from .errors import ConfigError, SimulationError, StopRequested
 
@@ -239,6 +240,7 @@ class FMUBlock:
                 math.inf if exact else getattr(declared, "limit", None),
                 # another tool's input with a start value need not be connected: FMI's default
                 getattr(declared, "optional", start is not None and foreign),
+                getattr(declared, "source", None),  # a parameter's provenance, from its class
             )
 
         self._strings = {
@@ -258,6 +260,7 @@ class FMUBlock:
             if v.causality in _OBSERVABLE and v.type in accessors and not v.dimensions
         }
         self._readable = {**self._mv, **self._observed}
+        self.unit_definitions = units.fmi_definitions(md, self.path.name)  # connections' units
         self.exact: dict[str, str] = {  # the variables not held as float64: their kind
             n: _kind(v.type) for n, v in self._readable.items() if _kind(v.type) != "float"
         }

@@ -72,6 +72,11 @@ class Master:
             n: [(c.dst[1], c.src) for c in system.connections if c.dst[0] == n]
             for n in system.components
         }
+        conversions = getattr(system, "conversions", {})
+        self._conversions = {  # component -> [(input, (factor, offset))] (cosim.units)
+            n: [(var, factor_offset) for (c, var), factor_offset in conversions.items() if c == n]
+            for n in {c for c, _ in conversions}
+        }
         self._keys = {
             n: {v: (n, v) for v in comp.names("output")} for n, comp in system.components.items()
         }
@@ -131,7 +136,10 @@ class Master:
 
     # -- plumbing ----------------------------------------------------------------
     def _gather(self, name: str) -> dict[str, Value]:
-        return {var: self.values[src] for var, src in self._inputs_of[name]}
+        values = {var: self.values[src] for var, src in self._inputs_of[name]}
+        for var, (factor, offset) in self._conversions.get(name, ()):  # to the input's unit
+            values[var] = values[var] * factor + offset
+        return values
 
     def _read(self, name: str) -> None:
         self._active = name  # named if a block's NumPy raises a floating-point error

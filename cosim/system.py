@@ -13,6 +13,7 @@ from collections.abc import Callable, Hashable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TypeAlias, TypeVar
 
+from . import units
 from .block import Component, Variable, parse_ledger_name
 from .errors import ConfigError
 
@@ -99,6 +100,8 @@ class System:
             conns.extend(expand_connection(c, self.components) if isinstance(c, str) else [c])
         self.connections = conns
         self.source_of: dict[VariableRef, VariableRef] = {}
+        # input -> (factor, offset): its source's value converted to its unit (cosim.units)
+        self.conversions: dict[VariableRef, tuple[float, float]] = {}
         for c in conns:
             self._check(c)
         self.constants = set(constants)
@@ -130,8 +133,16 @@ class System:
             raise ConfigError(
                 f"connection {c}: {'.'.join(c.dst)} is a {dst.causality}, not an input"
             )
-        if src.unit != dst.unit:
-            raise ConfigError(f"connection {c}: unit mismatch, {src.unit!r} -> {dst.unit!r}")
+        converts = units.conversion(
+            str(c),
+            src.unit,
+            dst.unit,
+            getattr(self.components[c.src[0]], "unit_definitions", {}),
+            getattr(self.components[c.dst[0]], "unit_definitions", {}),
+            any(hasattr(self.components[end[0]], "unit_definitions") for end in (c.src, c.dst)),
+        )
+        if converts:
+            self.conversions[c.dst] = converts
         if c.dst in self.source_of:
             raise ConfigError(
                 f"input {'.'.join(c.dst)} is connected twice "
@@ -149,8 +160,9 @@ class System:
                     raise ConfigError(f"input {name}.{var} is not connected and has no start value")
                 if require_connected and not getattr(declared, "optional", False):
                     raise ConfigError(
-                        f"input {name}.{var} ({declared.description}) is not connected: connect it, "
-                        f"or set it in the scenario: [components.{name}] inputs = {{ {var} = VALUE }}"
+                        f"input {name}.{var} ({declared.description}) is not connected: "
+                        f"connect it, or set it in the scenario: [components.{name}] "
+                        f"inputs = {{ {var} = VALUE }}"
                     )
 
     # -- graphs ------------------------------------------------------------------

@@ -130,9 +130,9 @@ def test_block_raises_stop_request_and_may_go_on_being_read():
 
 
 # -- every variable recordable ---------------------------------------------------------------
-def rewritten(model: str, version: int, folder: Path, edit) -> Path:
+def rewritten(model: str, version: int, folder: Path, edit, name: str = "") -> Path:
     """A copy of a Reference FMU whose modelDescription.xml is ``edit(text)``."""
-    out = folder / f"{model}_fmi{version}_edited.fmu"
+    out = folder / (name or f"{model}_fmi{version}_edited.fmu")
     with zipfile.ZipFile(fmu(model, version)) as src, zipfile.ZipFile(out, "w") as dst:
         for item in src.infolist():
             data = src.read(item)
@@ -449,3 +449,98 @@ def test_clocked_variables_are_refused_naming_them(tmp_path):
     edited = rewritten("Clocks", 3, tmp_path, claims_co_simulation)
     with pytest.raises(ConfigError, match=r"inClock1 is a clock or clocked \(Clock\)"):
         FMUBlock(edited, validate=False)
+
+
+# -- units by meaning --------------------------------------------------------------------------
+UNIT_DEFINITIONS = """<UnitDefinitions>
+    <Unit name="rpm"><BaseUnit rad="1" s="-1" factor="0.10471975511965977"/></Unit>
+    <Unit name="rad/s"><BaseUnit rad="1" s="-1"/></Unit>
+    <Unit name="V"><BaseUnit kg="1" m="2" s="-3" A="-1"/></Unit>
+    <Unit name="degC"><BaseUnit K="1" offset="273.15"/></Unit>
+    <Unit name="degF">
+      <BaseUnit K="1" factor="0.5555555555555556" offset="255.3722222222222"/>
+    </Unit>
+  </UnitDefinitions>
+  """
+
+
+def with_units(output_unit: str, input_unit: str, defined: bool = True):
+    """An edit of Feedthrough: Float64_continuous_output in ``output_unit``,
+    Float64_continuous_input in ``input_unit``, with (or without) FMI unit definitions."""
+
+    def edit(text: str) -> str:
+        if defined:
+            text = text.replace("<TypeDefinitions>", UNIT_DEFINITIONS + "<TypeDefinitions>", 1)
+        for name, unit in (("output", output_unit), ("input", input_unit)):
+            if not unit:
+                continue
+            # FMI 3.0: the attribute of <Float64 name=...>; FMI 2.0: of the <Real> that follows
+            text = re.sub(
+                rf'(<Float64 name="Float64_continuous_{name}")',
+                rf'\1 unit="{unit}"',
+                text,
+            )
+            text = re.sub(
+                rf'(name="Float64_continuous_{name}"[^>]*>\s*<Real)',
+                rf'\1 unit="{unit}"',
+                text,
+            )
+        return text
+
+    return edit
+
+
+def unit_chain(tmp_path: Path, version: int, src_unit: str, dst_unit: str, defined=(True, True)):
+    """Feedthrough ``a`` (its Float64 output in ``src_unit``) feeding Feedthrough ``b`` (its
+    Float64 input in ``dst_unit``); a's input is 600 (in a's input unit, none)."""
+    a = rewritten("Feedthrough", version, tmp_path, with_units(src_unit, "", defined[0]))
+    b = rewritten("Feedthrough", version, tmp_path, with_units("", dst_unit, defined[1]), "b.fmu")
+    path = tmp_path / "units.toml"
+    path.write_text(
+        '[scenario]\nname = "u"\nduration_s = 0.2\nmacro_step_s = 0.1\n'
+        'connections = ["a.Float64_continuous_output -> b.Float64_continuous_input"]\n'
+        'record = ["b.Float64_continuous_output"]\n'
+        f'[components.a]\ntype = "{a}"\ninputs = {{ Float64_continuous_input = 600.0 }}\n'
+        f"{'' if defined[0] else 'validate = false'}\n"  # FMI: a unit must have a definition
+        f'[components.b]\ntype = "{b}"\n'
+        f"{'' if defined[1] else 'validate = false'}\n"
+    )
+    return str(path)
+
+
+@pytest.mark.parametrize("version", (2, 3))
+@pytest.mark.parametrize(
+    ("src", "dst", "expected", "defined"),
+    [
+        ("rpm", "rad/s", 600 * 2 * np.pi / 60, (True, True)),  # both FMI definitions
+        ("rpm", "rad/s", 600 * 2 * np.pi / 60, (True, False)),  # b's read by Pint
+        ("rad/s", "rpm", 600 * 60 / (2 * np.pi), (True, True)),
+        ("degC", "degF", 600 * 9 / 5 + 32, (True, True)),  # factor and offset
+        ("-", "1", 600.0, (False, False)),  # dimensionless, spelled two ways
+        ("", "-", 600.0, (False, False)),
+    ],
+)
+@pytest.mark.filterwarnings("ignore:FMU .* run with validate = false")
+def test_compatible_units_convert(version, src, dst, expected, defined, tmp_path):
+    series = run(load_scenario(unit_chain(tmp_path, version, src, dst, defined))).series
+    np.testing.assert_allclose(series["b.Float64_continuous_output"], expected, rtol=1e-14)
+
+
+@pytest.mark.parametrize("version", (2, 3))
+def test_incompatible_units_name_both_definitions(version, tmp_path):
+    with pytest.raises(ConfigError) as refused:
+        load_scenario(unit_chain(tmp_path, version, "rpm", "V")).build()
+    message = str(refused.value)
+    assert "units not compatible" in message
+    assert "'rpm' = 0.10472 s-1 (unit definition of Feedthrough_fmi" in message
+    assert "'V' = 1 kg.m2.s-3.A-1 (unit definition of b.fmu)" in message
+
+
+def test_native_blocks_still_connect_in_one_unit():
+    from cosim.units import conversion
+
+    with pytest.raises(ConfigError, match="conversion applies between an FMU and another"):
+        conversion("g.x -> l.y", "km/h", "m/s", {}, {}, may_convert=False)
+    assert conversion("g.x -> l.y", "1", "-", {}, {}, may_convert=False) is None
+    with pytest.raises(ConfigError, match="'flurbs' has no unit definition"):
+        conversion("g.x -> l.y", "m/s", "flurbs", {}, {}, may_convert=True)
