@@ -6,7 +6,8 @@ with exponents of kg, m, s, A, K, mol and cd:
 
 * ``'1'``, ``'-'`` and ``''`` are the same dimensionless unit;
 * an FMU's own ``<UnitDefinitions>`` (FMI 2.0 / 3.0 ``BaseUnit``) define its units;
-* any other unit is read by Pint (``'rad/s'``, ``'rpm'``, ``'km/h'``, ``'degC'``).
+* any other unit is read by Pint if it is installed (``'rad/s'``, ``'rpm'``, ``'km/h'``,
+  ``'degC'``).
 
 Radians count as dimensionless, as in SI (FMI's ``rad`` exponent is left out), so ``rpm``
 converts to ``rad/s``.  Units spelled the same are never parsed; a connection between two
@@ -83,8 +84,10 @@ def definition(unit: str, own: Mapping[str, UnitDefinition]) -> UnitDefinition |
 
 @functools.cache
 def _pint_definition(unit: str) -> UnitDefinition | None:
-    import pint
-
+    try:
+        import pint
+    except ImportError:  # Pint is optional: without it only FMI definitions are known
+        return None
     registry = _registry()
     try:
         zero = registry.Quantity(0.0, unit).to_base_units()

@@ -4,6 +4,7 @@ FMI project publishes (``reference/<Model>_out.csv``) and with FMPy's own ``simu
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import platform
 import re
@@ -513,7 +514,13 @@ def unit_chain(tmp_path: Path, version: int, src_unit: str, dst_unit: str, defin
     ("src", "dst", "expected", "defined"),
     [
         ("rpm", "rad/s", 600 * 2 * np.pi / 60, (True, True)),  # both FMI definitions
-        ("rpm", "rad/s", 600 * 2 * np.pi / 60, (True, False)),  # b's read by Pint
+        pytest.param(
+            "rpm",
+            "rad/s",
+            600 * 2 * np.pi / 60,
+            (True, False),  # b's read by Pint
+            marks=pytest.mark.skipif(not importlib.util.find_spec("pint"), reason="no Pint"),
+        ),
         ("rad/s", "rpm", 600 * 60 / (2 * np.pi), (True, True)),
         ("degC", "degF", 600 * 9 / 5 + 32, (True, True)),  # factor and offset
         ("-", "1", 600.0, (False, False)),  # dimensionless, spelled two ways
