@@ -318,9 +318,11 @@ class PMIC:
         p = self.p
         v_ac, p_in = (p["open_resistance_ohm"] * i, 0.0) if mode["full"] else self.input_power(t, i)
         if p["running"]:
-            eta, i_q = p["efficiency"](p_in, self.regulation(t) or 0.0), p["quiescent_current_A"]
+            eta = p["efficiency"](p_in, self.regulation(t) or 0.0)
         else:
-            eta, i_q = (p["coldstart_efficiency"] if mode["started"] else 0.0), 0.0
+            eta = p["coldstart_efficiency"] if mode["started"] else 0.0
+        # the chip's supply current in every mode, a resistor below V_floor
+        i_q = p["quiescent_current_A"] * min(max(v_c / p["floor_voltage_V"], 0.0), 1.0)
         p_out = eta * p_in
         b = v_c - esr * (i_q + i_load)
         v_p = 0.5 * (b + math.sqrt(b * b + 4 * esr * p_out))

@@ -292,7 +292,8 @@ def test_pmic_cold_start_needs_voltage_and_power():
     assert float(weak["terminal_current_A"]) > 0 and float(weak["dc_current_A"]) == 0
     strong = pmic_step(pmic, 1.0, 0.5)
     p_in = 0.33 * float(strong["terminal_current_A"])
-    assert float(strong["dc_current_A"]) * 0.5 == pytest.approx(0.05 * p_in, rel=1e-3)
+    i_q = 0.49e-6  # drawn in cold start too (at 0 V the storage gives nothing)
+    assert (float(strong["dc_current_A"]) + i_q) * 0.5 == pytest.approx(0.05 * p_in, rel=1e-3)
 
 
 def test_pmic_mppt_samples_the_open_circuit_voltage_then_regulates_at_the_ratio():

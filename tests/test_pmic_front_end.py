@@ -15,7 +15,7 @@ from conftest import shortened
 from scipy.optimize import brentq, root
 from test_batch import assert_same_result
 
-from cosim.components.electrical.pmic import BoostChargerPMIC, HarvestingPMIC
+from cosim.components.electrical.pmic import COLD, OPEN, BoostChargerPMIC, HarvestingPMIC
 from cosim.components.electrical.schottky_bridge import BAT54, SchottkyBridge
 from cosim.components.electrical.supplied_active_rectifier import SuppliedActiveRectifier
 from cosim.run import run, run_batch
@@ -87,9 +87,10 @@ def efficiency_by_hand(power_W, input_V):
 # -- the coupled blocks --------------------------------------------------------------------
 
 
-def front_end(kind):
+def front_end(kind, **pmic_parameters):
     rectifier = {"bat54": SchottkyBridge, "active": SuppliedActiveRectifier}[kind]("rectifier")
     pmic = BoostChargerPMIC("pmic")
+    pmic.set_parameters(pmic_parameters)
     for b in (rectifier, pmic):
         b.initialize(0.0)
     return rectifier, pmic
@@ -124,8 +125,8 @@ def step_chain(rectifier, pmic, emf, v_store, t):
     return dc, out
 
 
-def run_chain(kind, emf, v_store, n):
-    rectifier, pmic = front_end(kind)
+def run_chain(kind, emf, v_store, n, **pmic_parameters):
+    rectifier, pmic = front_end(kind, **pmic_parameters)
     for k in range(n):
         dc, out = step_chain(rectifier, pmic, emf, v_store, k * H)
     return rectifier, pmic, dc, out
@@ -149,6 +150,35 @@ def test_regulated_input_power_equals_the_hand_solved_bridge_point(kind, emf):
     eta = efficiency_by_hand(p_in, v_reg)
     i_q = I_Q_PMIC + (1e-6 if kind == "active" else 0.0)  # the comparators from the storage
     assert float(out["dc_current_A"]) == pytest.approx(eta * p_in / V_STORE - i_q, rel=1e-7)
+
+
+@pytest.mark.parametrize("offset", [-0.1, 0.05])
+def test_the_efficiency_offset_shifts_the_curve(offset):
+    """``efficiency_offset`` adds to the curve's efficiency at the same operating point."""
+    emf = 1.0
+    v_reg = 0.5 * bridge_by_kirchhoff(bat54_current, emf, load_ohm=R_OPEN)[1]
+    i_in, v_in = bridge_by_kirchhoff(bat54_current, emf, v_dc=v_reg)
+    out = run_chain("bat54", emf, V_STORE, SAMPLED + 1, efficiency_offset=offset)[3]
+    eta = efficiency_by_hand(v_in * i_in, v_reg) + offset
+    expected = eta * v_in * i_in / V_STORE - I_Q_PMIC
+    assert float(out["dc_current_A"]) == pytest.approx(expected, rel=1e-7)
+
+
+@pytest.mark.parametrize(
+    "v_store, mode, share",
+    [(1.0, "cold start", 1.0), (5.2, "full", 1.0), (0.05, "cold start", 0.5)],
+)
+def test_the_quiescent_current_is_drawn_in_every_mode(v_store, mode, share):
+    """The datasheet's I_q is the chip's supply current: drawn in cold start (below V_chgen)
+    and with a full storage (above V_ov) too, and below V_floor = 0.1 V as the resistor
+    V_floor/I_q (at 0.05 V half of it).  No EMF: nothing is converted."""
+    n = 3
+    rectifier, pmic, dc, out = run_chain("bat54", 0.0, v_store, n)
+    assert pmic.mode()[0] == {"cold start": COLD, "full": OPEN}[mode]
+    i_q = I_Q_PMIC * share
+    assert float(out["dc_current_A"]) == pytest.approx(-i_q, rel=1e-12)
+    e_q = float(pmic.get_outputs()["E_loss_quiescent_J"])
+    assert e_q == pytest.approx(v_store * i_q * n * H, rel=1e-12)  # R_dc = 0: V = v_s
 
 
 @pytest.mark.parametrize("emf", [0.55, 1.0, 1.66])

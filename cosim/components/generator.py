@@ -42,8 +42,10 @@ from numba import njit
 
 from ..block import energy, inp, out, param
 from ..kernel import Kernel, KernelBlock
+from ..provenance import ds
 
 RPM = 2 * np.pi / 60  # rad/s per rpm
+PORTESCAP = "Portescap 16N78 Athlonix datasheet (thesis Table 3.1)"
 
 _DATASHEET = {
     "emf_constant_Vs_per_rad": 2.90e-3 / RPM,
@@ -146,29 +148,49 @@ class DCGenerator(KernelBlock):
             _DATASHEET["emf_constant_Vs_per_rad"],
             "V.s/rad",
             "back-EMF constant kE",
+            source=ds(f"{PORTESCAP}: 2.90 mV/rpm"),
         ),
         param(
             "torque_constant_Nm_per_A",
             _DATASHEET["torque_constant_Nm_per_A"],
             "N.m/A",
             "torque constant kT",
+            source=ds(f"{PORTESCAP}: 27.7 mN.m/A"),
         ),
-        param("resistance_ohm", _DATASHEET["resistance_ohm"], "Ohm", "armature resistance R_G"),
-        param("inductance_H", _DATASHEET["inductance_H"], "H", "armature inductance L"),
+        param(
+            "resistance_ohm",
+            _DATASHEET["resistance_ohm"],
+            "Ohm",
+            "armature resistance R_G",
+            source=ds(f"{PORTESCAP}: 60.5 ohm"),
+        ),
+        param(
+            "inductance_H",
+            _DATASHEET["inductance_H"],
+            "H",
+            "armature inductance L",
+            source=ds(f"{PORTESCAP}: 2.40 mH"),
+        ),
         param(
             "rotor_inertia_kgm2",
             _DATASHEET["rotor_inertia_kgm2"],
             "kg.m2",
-            "rotor inertia J (1.18 g cm2), handed to the driving shaft",
+            "rotor inertia J, handed to the driving shaft",
+            source=ds(f"{PORTESCAP}: 1.18 g.cm2"),
         ),
         param(
-            "friction_torque_Nm", _DATASHEET["friction_torque_Nm"], "N.m", "Coulomb friction T_c"
+            "friction_torque_Nm",
+            _DATASHEET["friction_torque_Nm"],
+            "N.m",
+            "Coulomb friction T_c",
+            source=ds(f"{PORTESCAP}: 0.08 mN.m"),
         ),
         param(
             "viscous_friction_Nms_per_rad",
             _DATASHEET["viscous_friction_Nms_per_rad"],
             "N.m.s/rad",
-            "viscous friction b (fitted to the no-load current)",
+            "viscous friction b",
+            source=ds(f"{PORTESCAP}: fitted to the no-load current, 4.0 mA at 8200 rpm"),
         ),
         param(
             "friction_smoothing_rad_s",

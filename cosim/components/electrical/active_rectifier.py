@@ -33,6 +33,7 @@ from numba import njit
 
 from ...block import energy, param
 from ...kernel import Kernel
+from ...provenance import est
 from .bridge import (
     DIODE,
     RECTIFIER_PORTS,
@@ -49,6 +50,7 @@ from .bridge import (
 )
 
 BODY_DIODE_TEMPERATURE_C = 25.0
+CLASS = "low-power active rectifiers for energy harvesting"
 R_ON, R_OFF, V_ON, I_Q, V_MIN, I_B, N_B, BODY_EMISSION, BODY_LIMIT = range(9)
 
 
@@ -88,13 +90,55 @@ class ActiveRectifier(BridgeRectifier):
     """MOSFET full bridge with comparators (see module docstring)."""
 
     variables = (
-        param("on_resistance_ohm", 1.0, "Ohm", "switch on-resistance R_on (EST)"),
-        param("off_resistance_ohm", 1e7, "Ohm", "switch off-resistance R_off (EST)"),
-        param("threshold_V", 5e-3, "V", "comparator offset V_on (EST)"),
-        param("quiescent_current_A", 1e-6, "A", "controller draw from the storage I_q (EST)"),
-        param("min_supply_V", 0.5, "V", "storage voltage the comparators need V_min (EST)"),
-        param("body_saturation_current_A", 1e-10, "A", "body diode saturation current I_b (EST)"),
-        param("body_ideality", 1.3, "1", "body diode emission coefficient n_b (EST)"),
+        param(
+            "on_resistance_ohm",
+            1.0,
+            "Ohm",
+            "switch on-resistance R_on",
+            source=est(0.3, 5.0, f"{CLASS}: small-signal MOSFET pairs"),
+        ),
+        param(
+            "off_resistance_ohm",
+            1e7,
+            "Ohm",
+            "switch off-resistance R_off",
+            source=est(1e6, 1e8, f"{CLASS}: off-state leakage"),
+        ),
+        param(
+            "threshold_V",
+            5e-3,
+            "V",
+            "comparator offset V_on",
+            source=est(1e-3, 20e-3, f"{CLASS}: comparator offset"),
+        ),
+        param(
+            "quiescent_current_A",
+            1e-6,
+            "A",
+            "controller draw from the storage I_q",
+            source=est(0.1e-6, 2e-6, f"{CLASS}: four comparators and gate drivers"),
+        ),
+        param(
+            "min_supply_V",
+            0.5,
+            "V",
+            "storage voltage the comparators need V_min",
+            source=est(0.3, 1.0, f"{CLASS}: sub-volt comparators"),
+        ),
+        param(
+            "body_saturation_current_A",
+            1e-10,
+            "A",
+            "body diode saturation current I_b",
+            source=est(1e-11, 1e-9, "small-signal MOSFET body diode, ~0.55 V at 1 mA"),
+        ),
+        param(
+            "body_ideality",
+            1.3,
+            "1",
+            "body diode emission coefficient n_b",
+            source=est(1.1, 1.6, "small-signal MOSFET body diode"),
+        ),
         *RECTIFIER_PORTS,
         energy(
             "loss",

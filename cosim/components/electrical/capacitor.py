@@ -35,7 +35,8 @@ voltage behind the ESR, ``i_dc``, ``i_load`` the last step's currents); y starts
 with the nine storage outputs (:func:`port_outputs`).  The capacitor's
 p = (C, ESR, G, v0), its x is just the storage part.
 
-Defaults: 1 mF, no ESR, no leakage, an ideal buffer capacitor (EST).
+Defaults: 1 mF, no ESR, no leakage, an ideal buffer capacitor (EST; the ranges of the
+``source`` fields span real buffer parts).
 """
 
 from __future__ import annotations
@@ -47,6 +48,7 @@ from numba import njit
 
 from ...block import energy, inp, out, param
 from ...kernel import Kernel, KernelBlock
+from ...provenance import est
 
 STORAGE_PORTS = (
     inp("dc_current_A", "A", "current from the charger into the storage"),
@@ -223,10 +225,26 @@ class Capacitor(Storage):
     """Capacitor with ESR and leakage (see module docstring)."""
 
     variables = (
-        param("capacitance_F", 1e-3, "F", "capacitance C (EST: 1 mF buffer)"),
-        param("esr_ohm", 0.0, "Ohm", "equivalent series resistance ESR"),
         param(
-            "leakage_conductance_S", 0.0, "S", "leakage conductance G (leakage current / voltage)"
+            "capacitance_F",
+            1e-3,
+            "F",
+            "capacitance C",
+            source=est(0.8e-3, 1.2e-3, "a 1 mF buffer, +-20 % part tolerance"),
+        ),
+        param(
+            "esr_ohm",
+            0.0,
+            "Ohm",
+            "equivalent series resistance ESR",
+            source=est(0.0, 0.5, "0: an ideal buffer; tantalum or polymer parts 0.01-0.5 ohm"),
+        ),
+        param(
+            "leakage_conductance_S",
+            0.0,
+            "S",
+            "leakage conductance G (leakage current / voltage)",
+            source=est(0.0, 1e-6, "0: an ideal buffer; a 1 mF tantalum's typical leakage"),
         ),
         param("initial_voltage_V", 0.0, "V", "capacitor voltage at t0"),
         *STORAGE_PORTS,

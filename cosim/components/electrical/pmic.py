@@ -33,9 +33,12 @@ each step's start:
 Output: P_out reaches the storage at V = v_s + R_dc*(i_ch - I_q - i_aux), with
 i_ch = P_out/max(V, V_floor) (a charge current limit near an empty storage),
 solved in closed form (the positive root of V^2 - (v_s - R_dc*(I_q + i_aux))*V
-- R_dc*P_out = 0); the quiescent current I_q is drawn from the storage while
-the boost runs.  Load switch (VBAT_OK-like): ``load_enable`` opens when the
-storage falls below V_uv and closes above V_uv + hysteresis.
+- R_dc*P_out = 0); the quiescent current I_q is drawn from the storage in every
+mode, cold start and a full or open input included (the datasheet's I_q), as a
+resistor V_floor/I_q below V_floor.  While running, eta is the curve shifted by
+``efficiency_offset`` (0 by default; an estimate's uncertainty), within [0, 1].
+Load switch (VBAT_OK-like): ``load_enable`` opens when the storage falls below
+V_uv and closes above V_uv + hysteresis.
 
 DC input (BoostChargerPMIC)
 ---------------------------
@@ -79,17 +82,18 @@ mode, VSTOR = 2.1 V); C_in = 4.7 uF (test conditions of the same table);
 256 ms sampling every 16 s and k = 0.5 with VOC_SAMP tied to ground (section
 7.3.1, and the BQ25504 datasheet SLUSAH0, 7.3.1): for a source behind a
 resistance (the coil's R_G) the maximum power point is at V_oc/2, so k = 0.5
-is also the closed form.  EST: eta_cs = 5 % (not in the datasheet); the
-efficiency points (50 % at 10 uW, 75 % at 100 uW, 85 % at >= 1 mW, 15 points
-lower at 0.1-0.2 V; read off the shape of SLUSBH2 Figures 1-7, charger
+is also the closed form.  EST (ranges in the ``source`` fields): eta_cs = 5 %
+(not in the datasheet); the efficiency points (50 % at 10 uW, 75 % at 100 uW,
+85 % at >= 1 mW, 15 points lower at 0.1-0.2 V; read off the shape of SLUSBH2 Figures 1-7, charger
 efficiency vs input current and voltage; the 30 % at 1 uW lies below the
 5 uW minimum input and is an extrapolation); V_ov = 5.0 V (5.5 V supercap;
-4.2 V for a cell), V_uv = 2.2 V (both set by external resistors); R_in = 0 (the
+4.2 V for a cell), V_uv = 2.2 V (both set by external resistors: design
+choices, no source); R_in = 0 (the
 regulation's ripple not modelled), R_open = 10 Mohm (input leakage and sense
 divider); the ideal front end's R_on = 1 ohm and R_off = 10 Mohm; V_floor =
 0.1 V, hysteresis 0.1 V.
 
-Kernel layout: p = the fifteen parameters in declaration order (the DC block
+Kernel layout: p = the sixteen parameters in declaration order (the DC block
 has ``regulation_resistance_ohm`` R_in where the ideal one has its front end's R_on);
 x = (running, period start [s], V_oc [V], largest open-circuit voltage of the
 window [V], load switch, E_terminal (DC: E_input), E_dc, E_frontend (DC:
@@ -112,6 +116,7 @@ from numba import njit
 
 from ...block import energy, inp, out, param
 from ...kernel import Kernel, KernelBlock
+from ...provenance import ds, est
 from .bridge import RECTIFIER_PORTS, SWITCH, bridge_point_limited, port_outputs
 
 EFFICIENCY_LOG10_W = np.array([-6.0, -5.0, -4.0, -3.0])
@@ -135,7 +140,8 @@ OPEN, COLD, REGULATED = 0, 1, 2
     R_FRONT,
     R_OPEN,
     V_FLOOR,
-) = range(15)
+    ETA_OFFSET,
+) = range(16)
 # x
 (
     RUNNING,
@@ -219,13 +225,29 @@ def _point(p, x, u):
             (SWITCH, p[R_FRONT], p[R_OPEN], 0.0, 0.0), 0.0, emf, r_s, v_reg, 0.0
         )
         p_in = v_in * i_in
-    if mode == COLD:
-        eta = p[ETA_CS] if p_in >= p[P_CS] else 0.0
-    else:
-        eta = _efficiency(p_in, v_reg)
-    i_q = p[I_Q] if _flags(p, x, v_s)[0] else 0.0
+    eta = _conversion_efficiency(p, mode, p_in, v_reg)
+    i_q = _quiescent_current(p, v_s)
     v_store, i_charge = _storage_point(p, v_s, r_dc, eta * p_in, i_q)
     return v_reg, current, emf - r_s * current, tangent, p_in, v_store, i_charge, i_q
+
+
+@njit(cache=True)
+def _conversion_efficiency(p, mode, power_W, v_reg):
+    """Efficiency [1] of the boost in ``mode`` at the input power [W] and V_reg [V]: eta_cs in
+    cold start once P_cs is reached, else the curve shifted by the offset, within [0, 1]."""
+    if mode == COLD:
+        return p[ETA_CS] if power_W >= p[P_CS] else 0.0
+    eta = _efficiency(power_W, v_reg) + p[ETA_OFFSET]
+    return 0.0 if eta < 0.0 else (1.0 if eta > 1.0 else eta)
+
+
+@njit(cache=True)
+def _quiescent_current(p, v_s):
+    """I_q [A] drawn from the storage in every mode (the datasheet's I_q is the chip's supply
+    current); below V_floor a resistor V_floor/I_q, so an empty storage is not driven
+    negative."""
+    share = v_s / p[V_FLOOR]
+    return p[I_Q] * (0.0 if not share > 0.0 else (1.0 if share > 1.0 else share))
 
 
 @njit(cache=True)
@@ -301,25 +323,80 @@ def efficiency(power_W, input_V):
     return np.vectorize(_efficiency, otypes=[float])(power_W, input_V)
 
 
-DS = "DS, BQ25570 SLUSBH2"
+DS = "TI BQ25570 datasheet SLUSBH2"
+RESISTORS = "set by the external resistors of the design"
 CONVERTER_PARAMETERS = (
-    param("coldstart_voltage_V", 0.33, "V", f"cold-start input voltage V_cs ({DS} 6.5: typ)"),
-    param("coldstart_power_W", 5e-6, "W", f"cold-start minimum input power P_cs ({DS} 6.5)"),
-    param("coldstart_efficiency", 0.05, "1", "cold-start efficiency eta_cs (EST: not in the DS)"),
+    param(
+        "coldstart_voltage_V",
+        0.33,
+        "V",
+        "cold-start input voltage V_cs",
+        source=ds(f"{DS}, 6.5: 0.33 V typ, 0.40 V max"),
+    ),
+    param(
+        "coldstart_power_W",
+        5e-6,
+        "W",
+        "cold-start minimum input power P_cs",
+        source=ds(f"{DS}, 6.5: 5 uW"),
+    ),
+    param(
+        "coldstart_efficiency",
+        0.05,
+        "1",
+        "cold-start efficiency eta_cs",
+        source=est(0.02, 0.15, f"not in {DS}; a cold-start charge pump of this class"),
+    ),
     param(
         "chgen_voltage_V",
         1.73,
         "V",
-        f"storage voltage that starts the main boost V_chgen ({DS} 6.5: typ)",
+        "storage voltage that starts the main boost V_chgen",
+        source=ds(f"{DS}, 6.5: VSTOR_CHGEN 1.73 V typ (1.6-1.9 V)"),
     ),
-    param("min_input_voltage_V", 0.1, "V", f"lowest regulated input V_in,min ({DS} 6.5)"),
-    param("quiescent_current_A", 0.49e-6, "A", f"quiescent current I_q ({DS} 6.5: 488 nA typ)"),
-    param("mppt_ratio", 0.5, "1", f"open-circuit ratio k ({DS} 7.3.1, VOC_SAMP to GND: 50 %)"),
-    param("mppt_period_s", 16.0, "s", f"MPPT sampling period T_mppt ({DS} 7.3.1)"),
-    param("mppt_sample_s", 0.256, "s", f"open-circuit sampling window T_sample ({DS} 7.3.1)"),
-    param("overvoltage_V", 5.0, "V", "storage overvoltage V_ov (EST: 5.0 supercap, 4.2 cell)"),
-    param("undervoltage_V", 2.2, "V", "load switch opens below V_uv (EST)"),
-    param("undervoltage_hysteresis_V", 0.1, "V", "load switch closes above V_uv + this (EST)"),
+    param(
+        "min_input_voltage_V",
+        0.1,
+        "V",
+        "lowest regulated input V_in,min",
+        source=ds(f"{DS}, 6.5: VIN(DC) 0.1 V, cold start completed"),
+    ),
+    param(
+        "quiescent_current_A",
+        0.49e-6,
+        "A",
+        "quiescent current I_q, drawn from the storage in every mode",
+        source=ds(f"{DS}, 6.5: 488 nA typ at VSTOR = 2.1 V"),
+    ),
+    param(
+        "mppt_ratio",
+        0.5,
+        "1",
+        "open-circuit ratio k",
+        source=ds(f"{DS}, 7.3.1: VOC_SAMP to GND, 50 %"),
+    ),
+    param(
+        "mppt_period_s",
+        16.0,
+        "s",
+        "MPPT sampling period T_mppt",
+        source=ds(f"{DS}, 7.3.1 (and BQ25504 SLUSAH0, 7.3.1): 16 s"),
+    ),
+    param(
+        "mppt_sample_s",
+        0.256,
+        "s",
+        "open-circuit sampling window T_sample",
+        source=ds(f"{DS}, 7.3.1 (and BQ25504 SLUSAH0, 7.3.1): 256 ms"),
+    ),
+    param("overvoltage_V", 5.0, "V", f"storage overvoltage V_ov ({RESISTORS})"),
+    param("undervoltage_V", 2.2, "V", f"load switch opens below V_uv ({RESISTORS})"),
+    param(
+        "undervoltage_hysteresis_V",
+        0.1,
+        "V",
+        f"load switch closes above V_uv + this ({RESISTORS})",
+    ),
 )
 CONVERTER_OUTPUTS = (
     out("input_regulation_V", "V", "regulated input voltage V_reg (0: input open)"),
@@ -341,21 +418,36 @@ CONVERTER_STATE = (
 
 
 def _tail_parameters(resistance):
-    """The input resistance (the ideal front end's R_on or the DC input's R_in), R_open and
-    V_floor: the last three parameters of both blocks."""
+    """The input resistance (the ideal front end's R_on or the DC input's R_in), R_open,
+    V_floor and the efficiency offset: the last four parameters of both blocks."""
     return (
         resistance,
         param(
             "open_resistance_ohm",
             1e7,
             "Ohm",
-            "input resistance when open (and the ideal switches' off-resistance) (EST)",
+            "input resistance when open (and the ideal switches' off-resistance)",
+            source=est(1e6, 1e8, "input leakage and the VOC sense divider"),
         ),
         param(
             "floor_voltage_V",
             0.1,
             "V",
-            "charge current limit P_out/V_floor near an empty storage (EST)",
+            "charge current limit P_out/V_floor near an empty storage; below it the "
+            "quiescent draw is the resistor V_floor/I_q",
+            source=est(0.05, 0.3, f"not in {DS}: the output stage near an empty storage"),
+        ),
+        param(
+            "efficiency_offset",
+            0.0,
+            "1",
+            "shift of the boost efficiency curve eta(P, V) while running",
+            source=est(
+                -0.15,
+                0.05,
+                f"curve read off {DS} Figures 1-7; its 1 uW point extrapolated below the "
+                "5 uW minimum input",
+            ),
         ),
     )
 
@@ -421,7 +513,8 @@ class HarvestingPMIC(_BoostConverter):
                 "front_on_resistance_ohm",
                 1.0,
                 "Ohm",
-                "ideal front-end switch on-resistance (EST; the ideal bridge is an upper bound)",
+                "ideal front-end switch on-resistance (the ideal bridge is an upper bound)",
+                source=est(0.3, 5.0, "small-signal MOSFET pairs"),
             )
         ),
         *RECTIFIER_PORTS,
@@ -455,11 +548,8 @@ def _dc_point(p, x, u):
     mode, v_reg, converting = _dc_converting(p, x, v_s)
     p_in = u[V_IN] * u[I_IN]
     p_conv = (p_in if p_in > 0.0 else 0.0) if converting else 0.0
-    if mode == COLD:
-        eta = p[ETA_CS] if p_conv >= p[P_CS] else 0.0
-    else:
-        eta = _efficiency(p_conv, v_reg)
-    i_q = p[I_Q] if _flags(p, x, v_s)[0] else 0.0
+    eta = _conversion_efficiency(p, mode, p_conv, v_reg)
+    i_q = _quiescent_current(p, v_s)
     v_store, i_charge = _storage_point(p, v_s, r_dc, eta * p_conv, i_q + i_aux)
     v_aux = v_s if math.isnan(x[V_LAST]) else x[V_LAST]
     return v_reg, converting, p_in, p_conv, v_store, i_charge, i_q, v_aux
@@ -523,7 +613,8 @@ class BoostChargerPMIC(_BoostConverter):
                 "regulation_resistance_ohm",
                 0.0,
                 "Ohm",
-                "input regulation's resistance R_in, V_in = V_reg + R_in*i_in (EST: ideal)",
+                "input regulation's resistance R_in, V_in = V_reg + R_in*i_in",
+                source=est(0.0, 2.0, "0: ideal regulation; C_in's ripple is not modelled"),
             )
         ),
         inp("input_current_A", "A", "current the rectifier delivers into VIN_DC"),

@@ -22,6 +22,7 @@ from numba import njit
 
 from ...block import energy, inp, out, param
 from ...kernel import Kernel, KernelBlock
+from ...provenance import sec
 
 
 @njit(cache=True)
@@ -48,8 +49,9 @@ class Resistor(KernelBlock):
             "resistance_ohm",
             59.0,
             "Ohm",
-            "load resistance (thesis bench optimum, 59 ohm)",
+            "load resistance",
             "tunable",
+            source=sec("thesis ch. 3.2.3: bench optimum load R_opt = 59 ohm"),
         ),
         inp("terminal_current_A", "A", "current flowing into the load"),
         inp(

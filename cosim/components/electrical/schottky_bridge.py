@@ -31,6 +31,7 @@ from numba import njit
 from ...block import energy, param
 from ...errors import ConfigError
 from ...kernel import Kernel
+from ...provenance import ds
 from .bridge import (
     DIODE,
     RECTIFIER_PORTS,
@@ -71,6 +72,12 @@ BAT54 = {
     "reverse_voltage_V": 25.0,
 }
 
+FIT = (
+    "BAT54 datasheet, typical forward voltage 0.22/0.29/0.35/0.41/0.52 V at "
+    "0.1/1/10/30/100 mA, 25 degC: least-squares fit"
+)
+LEAKAGE = "BAT54 datasheet: typical reverse current 0.5 uA at 25 V, 25 degC"
+
 
 class SchottkyBridge(BridgeRectifier):
     """Four Schottky diodes in a full bridge (see module docstring)."""
@@ -89,26 +96,30 @@ class SchottkyBridge(BridgeRectifier):
             "saturation_current_A",
             BAT54["saturation_current_A"],
             "A",
-            "diode saturation current I_s at 25 degC (DS fit, BAT54)",
+            "diode saturation current I_s at 25 degC",
+            source=ds(FIT),
         ),
-        param("ideality", BAT54["ideality"], "1", "emission coefficient n (DS fit, BAT54)"),
+        param("ideality", BAT54["ideality"], "1", "emission coefficient n", source=ds(FIT)),
         param(
             "series_resistance_ohm",
             BAT54["series_resistance_ohm"],
             "Ohm",
-            "diode series resistance R_s (DS fit, BAT54)",
+            "diode series resistance R_s",
+            source=ds(FIT),
         ),
         param(
             "reverse_current_A",
             BAT54["reverse_current_A"],
             "A",
-            "typical reverse leakage at reverse_voltage_V, 25 degC (DS, BAT54)",
+            "typical reverse leakage at reverse_voltage_V, 25 degC",
+            source=ds(LEAKAGE),
         ),
         param(
             "reverse_voltage_V",
             BAT54["reverse_voltage_V"],
             "V",
-            "voltage of the leakage figure (DS)",
+            "voltage of the leakage figure",
+            source=ds(LEAKAGE),
         ),
         param(
             "temperature_C",

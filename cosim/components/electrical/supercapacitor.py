@@ -17,8 +17,9 @@ ESR(T), G(T)), the last three computed at set-up (:func:`temperature_parts`);
 x, u, y as the capacitor's.
 
 Parameter sources: 0.22 F, 5.5 V (DS); ESR 0.1 ohm prismatic or ~75 ohm coin
-cell type (DS); leakage ~2 uA at 25 degC, ~20 uA at 85 degC (EST, consistent
-with the DS "< 30 uA at 85 degC"); -30 % C and x5 ESR at the cold extreme (DS);
+cell type (DS); leakage 2 uA at 25 degC, ~20 uA at 85 degC (EST, range 1-7 uA:
+comparable 0.1-0.47 F datasheets give 3-7 uA after 72 h, so 2 uA is on the low side;
+consistent with the DS "< 30 uA at 85 degC"); -30 % C and x5 ESR at the cold extreme (DS);
 their linear and exponential shapes between the anchor points are EST.
 """
 
@@ -28,6 +29,7 @@ from numba import njit
 
 from ...block import energy, param
 from ...kernel import Kernel
+from ...provenance import ds, est
 from .capacitor import (
     STORAGE_LEDGER,
     STORAGE_PORTS,
@@ -39,6 +41,7 @@ from .capacitor import (
 
 COLD_SPAN_K = 65.0  # 25 degC down to -40 degC
 C_T, ESR_T, G_T = 6, 7, 8  # the derived parts in p
+EDLC = "0.22 F 5.5 V EDLC datasheets"
 
 
 @njit(cache=True)
@@ -79,12 +82,29 @@ class Supercapacitor(Capacitor):
         },
     }
     variables = (
-        param("capacitance_F", 0.22, "F", "capacitance C at 25 degC (DS)"),
-        param("esr_ohm", 0.1, "Ohm", "ESR at 25 degC (DS: 0.1 prismatic, ~75 coin cell)"),
         param(
-            "leakage_current_A", 2e-6, "A", "leakage current at the rated voltage, 25 degC (EST)"
+            "capacitance_F", 0.22, "F", "capacitance C at 25 degC", source=ds(f"{EDLC}: rated C")
         ),
-        param("rated_voltage_V", 5.5, "V", "rated voltage V_rated (DS)"),
+        param(
+            "esr_ohm",
+            0.1,
+            "Ohm",
+            "ESR at 25 degC",
+            source=ds(f"{EDLC}, prismatic: 0.1 ohm (coin cell ~75 ohm: set coin_cell)"),
+        ),
+        param(
+            "leakage_current_A",
+            2e-6,
+            "A",
+            "leakage current at the rated voltage, 25 degC",
+            source=est(
+                1e-6,
+                7e-6,
+                "0.1-0.47 F 5.5 V EDLC datasheets: 3-7 uA after 72 h at 25 degC, "
+                "< 30 uA at 85 degC",
+            ),
+        ),
+        param("rated_voltage_V", 5.5, "V", "rated voltage V_rated", source=ds(f"{EDLC}: 5.5 V")),
         param("temperature_C", 25.0, "degC", "part temperature (tyre interior: -40 to 125 degC)"),
         param("initial_voltage_V", 0.0, "V", "capacitor voltage at t0"),
         *STORAGE_PORTS,

@@ -40,6 +40,7 @@ from numba import njit
 
 from ...block import energy, out, param
 from ...kernel import Kernel
+from ...provenance import ds, est, sec
 from .capacitor import (
     E_LEAKAGE,
     N_PORT_OUTPUTS,
@@ -54,6 +55,7 @@ from .capacitor import (
     port_outputs,
 )
 
+CBC050 = "EnerChip CBC050 datasheet"
 OCV_SOC = np.array([0.0, 0.02, 0.1, 0.5, 0.9, 0.98, 1.0])
 OCV_SHAPE = np.array(
     [0.0, 0.545, 0.682, 0.773, 0.864, 0.955, 1.0]
@@ -145,14 +147,50 @@ class ThinFilmCell(Storage):
     """Thin-film lithium cell behind a buffer capacitor (see module docstring)."""
 
     variables = (
-        param("capacity_Ah", 50e-6, "A.h", "cell capacity Q (DS: 50 uAh)"),
-        param("charge_voltage_V", 4.1, "V", "OCV at full charge, constant-voltage charge end (DS)"),
-        param("cutoff_voltage_V", 3.0, "V", "OCV at the discharge cut-off (DS)"),
-        param("internal_resistance_ohm", 1500.0, "Ohm", "cell internal resistance R_int (EST)"),
-        param("buffer_capacitance_F", 1e-3, "F", "buffer capacitor C_b (DS/SEC: ~1 mF)"),
-        param("buffer_esr_ohm", 0.1, "Ohm", "buffer ESR_b (EST)"),
-        param("buffer_leakage_conductance_S", 0.0, "S", "buffer leakage G_b (EST)"),
-        param("initial_state_of_charge", 0.5, "1", "SoC at t0; the buffer starts at the OCV (EST)"),
+        param("capacity_Ah", 50e-6, "A.h", "cell capacity Q", source=ds(f"{CBC050}: 50 uAh")),
+        param(
+            "charge_voltage_V",
+            4.1,
+            "V",
+            "OCV at full charge, constant-voltage charge end",
+            source=ds(f"{CBC050}: 4.1 V charge voltage"),
+        ),
+        param(
+            "cutoff_voltage_V",
+            3.0,
+            "V",
+            "OCV at the discharge cut-off",
+            source=ds(f"{CBC050}: 3.0 V cut-off"),
+        ),
+        param(
+            "internal_resistance_ohm",
+            1500.0,
+            "Ohm",
+            "cell internal resistance R_int",
+            source=est(1e3, 5e3, f"{CBC050}: 'high internal resistance'; rises cold and aged"),
+        ),
+        param(
+            "buffer_capacitance_F",
+            1e-3,
+            "F",
+            "buffer capacitor C_b",
+            source=sec(f"{CBC050} and its application notes: ~1 mF buffer for pulse loads"),
+        ),
+        param(
+            "buffer_esr_ohm",
+            0.1,
+            "Ohm",
+            "buffer ESR_b",
+            source=est(0.01, 1.0, "tantalum or polymer 1 mF buffer"),
+        ),
+        param(
+            "buffer_leakage_conductance_S",
+            0.0,
+            "S",
+            "buffer leakage G_b",
+            source=est(0.0, 1e-6, "0: ideal; a 1 mF tantalum's typical leakage"),
+        ),
+        param("initial_state_of_charge", 0.5, "1", "SoC at t0; the buffer starts at the OCV"),
         *STORAGE_PORTS,
         *STORAGE_LEDGER,
         out("state_of_charge", "1", "cell state of charge q/Q"),

@@ -54,7 +54,7 @@ used), the last step's mean current, the energies by state, the mode (1
 driving) and since when the motion test has disagreed with it (inf: it
 agrees); y = the outputs in declaration order.
 
-Parameter sources (docs/physics.md §TPMS node):
+Parameter sources (the parameters' ``source`` fields; docs/physics.md §TPMS node):
 
 * I_sleep 1 uA at 25 degC (~5 uA hot) (EST, range 0.5-5 uA).
 * Q_m ~ 5 uC over ~3 ms for pressure, temperature, voltage and acceleration
@@ -93,9 +93,13 @@ from numba import njit
 
 from ...block import energy, inp, out, param
 from ...kernel import Kernel, KernelBlock
+from ...provenance import ds, est, sec
 
 NEVER = -1.0  # first_frame_time_s before any frame was sent
 AGREES = math.inf  # pending_since while the motion test agrees with the mode
+ROM = "SP37 ROM Library Function Guide rev. 1.0, Table 11: 1.6 uC typ, acceleration alone"
+TELEGRAM = "SP37 ROM Library Function Guide rev. 1.0, Table 164, Send_RF_Telegram"
+SP809 = "MaxLinear SP809/SP810 datasheet rev. 2.0.2"
 STATE_KEYS = (
     "next_meas",
     "meas_start",
@@ -340,53 +344,150 @@ class TPMSNode(KernelBlock):
 
     variables = (
         param(
-            "sleep_current_A", 1e-6, "A", "sleep current I_sleep (EST: 1 uA at 25 degC, ~5 uA hot)"
+            "sleep_current_A",
+            1e-6,
+            "A",
+            "sleep current I_sleep at 25 degC",
+            source=est(0.5e-6, 5e-6, "SP37-class sleep, 1 uA at 25 degC, ~5 uA hot"),
         ),
-        param("measurement_charge_C", 5e-6, "C", "charge of one measurement set Q_m (EST/SEC)"),
-        param("measurement_duration_s", 3e-3, "s", "duration of a measurement t_m (EST/SEC)"),
-        param("measurement_interval_driving_s", 4.0, "s", "T_m,drive (SEC, OEM manuals)"),
-        param("measurement_interval_parked_s", 20.0, "s", "T_m,park (SEC, OEM manuals)"),
+        param(
+            "measurement_charge_C",
+            5e-6,
+            "C",
+            "charge of one measurement set Q_m",
+            source=est(3e-6, 8e-6, f"pressure, temperature, voltage, acceleration; {ROM}"),
+        ),
+        param(
+            "measurement_duration_s",
+            3e-3,
+            "s",
+            "duration of a measurement t_m",
+            source=est(1e-3, 6e-3, "~3 ms for the set (SP37 class)"),
+        ),
+        param(
+            "measurement_interval_driving_s",
+            4.0,
+            "s",
+            "T_m,drive",
+            source=sec("OEM TPMS service manuals: every 4 s driving"),
+        ),
+        param(
+            "measurement_interval_parked_s",
+            20.0,
+            "s",
+            "T_m,park",
+            source=sec("OEM TPMS service manuals: every 20 s parked"),
+        ),
         param("measurement_phase_s", 0.0, "s", "time of the first measurement"),
-        param("transmit_current_A", 9e-3, "A", "RF burst current I_tx at +6 dBm (DS)"),
-        param("burst_duration_s", 9.1e-3, "s", "burst t_b: 8 ms chips + 1.1 ms overhead (DS)"),
-        param("burst_gap_s", 3e-3, "s", "gap t_g between bursts (DS, SP37 ROM library)"),
-        param("bursts_per_frame", 3, "1", "bursts N per frame (EST, 1-6)"),
-        param("frame_interval_s", 60.0, "s", "T_f while driving (SEC, OEM manuals)"),
-        param("alert_interval_s", 4.0, "s", "T_alert after a pressure change (SEC)"),
+        param(
+            "transmit_current_A",
+            9e-3,
+            "A",
+            "RF burst current I_tx at +6 dBm",
+            source=ds("SP37-class UHF transmitter datasheet: 9 mA at +6 dBm"),
+        ),
+        param(
+            "burst_duration_s",
+            9.1e-3,
+            "s",
+            "burst t_b: 8 ms chips + 1.1 ms overhead",
+            source=ds(f"{TELEGRAM}: 1082 us overhead, 52.1 us per chip at 9600 bps"),
+        ),
+        param(
+            "burst_gap_s",
+            3e-3,
+            "s",
+            "gap t_g between bursts",
+            source=ds(f"{TELEGRAM}: 3 ms fixed delay"),
+        ),
+        param(
+            "bursts_per_frame",
+            3,
+            "1",
+            "bursts N per frame (rounded to an integer)",
+            source=est(1, 6, "redundant bursts per frame; a sample is rounded to an integer"),
+        ),
+        param(
+            "frame_interval_s",
+            60.0,
+            "s",
+            "T_f while driving",
+            source=sec("OEM TPMS service manuals: a frame every 60 s driving"),
+        ),
+        param(
+            "alert_interval_s",
+            4.0,
+            "s",
+            "T_alert after a pressure change",
+            source=sec("OEM TPMS service manuals: every 4 s after a pressure change"),
+        ),
         param("alert_mode", 0.0, "1", "1: frames every T_alert (alert mode), 0: every T_f"),
         param("frame_phase_s", 0.0, "s", "time t_f0 of the first frame slot"),
-        param("transmit_min_speed_kmh", 25.0, "km/h", "v_tx: frames only above this speed (SEC)"),
+        param(
+            "transmit_min_speed_kmh",
+            25.0,
+            "km/h",
+            "v_tx: frames only above this speed",
+            source=sec("OEM TPMS service manuals: frames above 25 km/h"),
+        ),
         param(
             "driving_min_speed_kmh",
             5.0,
             "km/h",
-            "v_drive: the accelerometer sees motion at or above it (SEC, 1-30 km/h)",
+            "v_drive: the accelerometer sees motion at or above it",
+            source=sec(
+                "Suzuki Kizashi 2013 service manual: no rotation detected below ~5 km/h "
+                "(1-30 km/h across sensors; roll switches ~30 km/h)"
+            ),
         ),
         param(
             "motion_detection_delay_s",
             2.0,
             "s",
-            "t_detect: motion seen this long switches to driving (EST, 0.5-20 s)",
+            "t_detect: motion seen this long switches to driving",
+            source=est(
+                0.5,
+                20.0,
+                "accelerometer sampled ~1 s and confirmed; 20 s if checked only at the "
+                "parked measurements",
+            ),
         ),
         param(
             "stop_detection_delay_s",
             300.0,
             "s",
-            "t_stop: standing this long switches to parked (SEC, 300-900 s)",
+            "t_stop: standing this long switches to parked",
+            source=sec(
+                "Honda service manuals: 5 min stationary; Suzuki XL-7, Dodge roll-switch "
+                "sensors 15 min"
+            ),
         ),
         param("initially_driving", 0.0, "1", "mode at t0: 1 driving, 0 parked (a car at rest)"),
-        param("brownout_voltage_V", 1.9, "V", "brown-out threshold V_bo (DS, SP37 class)"),
+        param(
+            "brownout_voltage_V",
+            1.9,
+            "V",
+            "brown-out threshold V_bo",
+            source=ds("SP37-class TPMS sensor datasheet: brown-out 1.9 V"),
+        ),
         param(
             "brownout_current_A",
             1e-6,
             "A",
-            "I_bo drawn in brown-out: supervisor and leakage (EST, 0.15-5 uA)",
+            "I_bo drawn in brown-out: supervisor and leakage",
+            source=est(
+                0.15e-6,
+                5e-6,
+                f"{SP809}: 1 uA typ; nano-power supervisors 0.15 uA; plus the SoC's leakage "
+                "in reset, up to the hot sleep current",
+            ),
         ),
         param(
             "brownout_min_voltage_V",
             0.9,
             "V",
-            "V_min: below it the brown-out draw is the resistor V_min/I_bo (DS, SP809)",
+            "V_min: below it the brown-out draw is the resistor V_min/I_bo",
+            source=ds(f"{SP809}: reset valid down to V_CC = 0.9 V"),
         ),
         inp("supply_source_voltage_V", "V", "storage Thevenin voltage v_src (v = v_src - R_src*i)"),
         inp("supply_resistance_ohm", "Ohm", "storage Thevenin resistance R_src"),
