@@ -25,7 +25,7 @@ from cosim.components.road.quarter_car import (
     _outputs,
 )
 from cosim.errors import ConfigError
-from cosim.run import run
+from cosim.run import run, run_batch
 
 ROOT = Path(__file__).resolve().parents[1]
 SPACING_M, SAMPLES_N = 0.05, 2**16
@@ -133,3 +133,15 @@ def test_a_smooth_road_is_no_road():
 def test_a_bad_road_class_is_named():
     with pytest.raises(ConfigError, match=r"'road'.*road class 'Z'.*A, B, C"):
         QuarterCarRoad("road", {"road_class": "Z"}).initialize()
+
+
+def test_a_batch_of_cars_equals_their_single_runs():
+    rough = scenario.load(str(ROOT / "scenarios" / "road_transient_c.toml"))
+    rough = dataclasses.replace(rough, duration_s=0.5)
+    variants = [{"road.suspension_damping_Ns_m": c} for c in (800.0, 3000.0)]
+    batch = run_batch(rough, variants)
+    for variant, result in zip(variants, batch):
+        single = run(rough, variant)
+        column = "pendulum.shaft_speed_rad_s"
+        np.testing.assert_allclose(result.series[column], single.series[column], rtol=1e-12)
+    assert not np.allclose(batch[0].series[column], batch[1].series[column])
