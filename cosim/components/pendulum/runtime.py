@@ -104,3 +104,22 @@ def turn(s0, c0, angle, delta):
     sd = delta + delta * d2 * (S3 + d2 * (S5 + d2 * (S7 + d2 * (S9 + d2 * (S11 + d2 * S13)))))
     cm = d2 * (C2 + d2 * (C4 + d2 * (C6 + d2 * (C8 + d2 * (C10 + d2 * (C12 + d2 * C14))))))
     return s0 + (s0 * cm + c0 * sd), c0 + (c0 * cm - s0 * sd)
+
+
+@njit(cache=True)
+def joint_spring(k, preload, neutral, lower, upper, k_stop, c_stop, q, w):
+    """The elastic transducer joint (:mod:`.elastic`) at joint angle ``q`` [rad] and speed ``w``
+    [rad/s]: (torque resisting the joint [N m], power lost in the end stops [W]).  Torsion
+    spring preload + k (q - neutral); beyond a stop (penetration e) a stiff spring k_stop e with
+    Hunt-Crossley damping c_stop |e| w, which is continuous at contact."""
+    e = max(q - upper, 0.0) + min(q - lower, 0.0)
+    damping = c_stop * abs(e)
+    return preload + k * (q - neutral) + k_stop * e + damping * w, damping * w * w
+
+
+@njit(cache=True)
+def joint_spring_energy(k, preload, neutral, lower, upper, k_stop, q):
+    """The elastic energy of :func:`joint_spring` at joint angle ``q`` [J] (zero at the neutral
+    angle, inside the stops)."""
+    e = max(q - upper, 0.0) + min(q - lower, 0.0)
+    return preload * (q - neutral) + 0.5 * k * (q - neutral) ** 2 + 0.5 * k_stop * e * e
