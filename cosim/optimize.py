@@ -252,6 +252,7 @@ class _Objective:
 
     def __init__(self, scenarios, keys, metric, maximize, constraints, fixed, step_s, accept):
         self.scenarios, self.keys, self.metric = scenarios, keys, metric
+        self.progress: Callable[[str], object] | None = None
         self.sign = -1.0 if maximize else 1.0
         self.constraints, self.fixed, self.step_s, self.accept = constraints, fixed, step_s, accept
         self.rows: list[dict[str, Any]] = []
@@ -288,6 +289,10 @@ class _Objective:
                     "error": error,
                 }
             )
+        if self.progress is not None:
+            finite = [r[self.metric] for r in self.rows if math.isfinite(r[self.metric])]
+            best = (max if self.sign < 0 else min)(finite) if finite else math.nan
+            self.progress(f"{len(self.rows)} evaluations ({phase}), best {best:.6g}")
         return values
 
     def feasible(self, values: Mapping[str, float]) -> bool:
@@ -321,11 +326,13 @@ def optimize(
     sensitivity: float = 0.1,
     step_s: float | None = None,
     accept_inaccurate: bool = False,
+    progress: Callable[[str], object] | None = None,
 ) -> Study:
     """Search ``bounds`` for the best ``objective`` metric of ``scenario`` (module docstring).
     ``population``: DE's population per parameter; ``tolerance``: DE's relative
     convergence tolerance, and Brent's on the parameter as a fraction of its range;
-    ``sensitivity``: the relative step of the sensitivity around the optimum."""
+    ``sensitivity``: the relative step of the sensitivity around the optimum;
+    ``progress(text)`` is told after each batch how far the search is."""
     if method not in METHODS:
         raise ConfigError(f"--method {method!r}: expected one of {', '.join(METHODS)}")
     parsed = [Constraint.parse(c) for c in constraints]
@@ -342,6 +349,7 @@ def optimize(
     study = _Objective(
         scenarios, keys, objective, maximize, parsed, fixed, step_s, accept_inaccurate
     )
+    study.progress = progress
     baseline = {k: fixed[k] for k in keys}
     baseline_value = float(study.values(np.array([list(baseline.values())]), "baseline")[0])
     if method == "bounded":

@@ -126,6 +126,7 @@ def command(args) -> int:
         sensitivity=args.sensitivity,
         step_s=args.step,
         accept_inaccurate=args.accept_inaccurate,
+        progress=lambda text: print(f"optimize: {text}", file=sys.stderr, flush=True),
     )
 
     def write(folder):
