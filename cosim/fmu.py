@@ -6,17 +6,26 @@ uses: ``names``, ``variable``, ``output_dependencies``, ``ledger_names``,
 ``set_parameters``, ``set_inputs``, ``get_outputs``, ``initialize``,
 ``do_step``, ``get_state`` / ``set_state`` and ``terminate``.
 
-* Variables are built from the modelDescription: causality (only
-  ``parameter``, ``input`` and ``output`` are exposed), variability, unit
-  (``"1"`` when the FMU declares none), start and description; an output's
+* Variables are built from the modelDescription: causality (``parameter``,
+  ``input`` and ``output`` are the block's; locals, calculated and structural
+  parameters are :attr:`FMUBlock.observables`, recordable by name), variability,
+  unit (``"1"`` when the FMU declares none; its unit definitions in
+  ``unit_definitions`` for :mod:`cosim.units`), start and description; an output's
   ``depends_on`` comes from the ModelStructure, and an output without
   dependency information depends on *all* inputs, as the FMI standard says.
 * Parameters and inputs set before :meth:`FMUBlock.initialize` are written
   between instantiation and initialization mode; the FMU keeps its own start
   values for everything else.  After initialization, inputs and tunable
   parameters go to the FMU at once, so direct-feedthrough outputs see them.
-* Values come back as NumPy 0-d float arrays; an FMU instance is scalar
-  (``batch_shape == ()``).
+* Values keep their FMI type (:attr:`FMUBlock.exact`): float64 NumPy 0-d arrays
+  for floats and Booleans (0.0 / 1.0), exact int64 / uint64 for integers, ``str``
+  and ``bytes`` for String and Binary; an FMU instance is scalar
+  (``batch_shape == ()``).  FMI 3.0 arrays and clocks are refused at load.
+* Load-time checks: the binary for this platform, the modelDescription's
+  validity (``validate=False`` runs an invalid one with an :class:`FMUWarning`).
+* Logging is off unless ``logging=True`` (messages to :meth:`FMUBlock.write_log`).
+* A legal request to terminate raises :class:`~cosim.errors.StopRequested`, which
+  the master turns into a clean early end of the run.
 * An FMU exported by :func:`cosim.export.fmu.build_fmu` names its block class
   in a tool annotation; when that class (in ``cosim``) is importable, the FMU
   records the class' ``metric_variables``, reports its ``metrics`` (pure
@@ -493,12 +502,12 @@ class FMUBlock:
         self._generation += 1
         try:
             if self.fmi_version == 2:
-                fmu.setupExperiment(startTime=self.time)
+                fmu.setupExperiment(tolerance=self._tolerance(), startTime=self.time)
             self._write({**self._params, **self._inputs}, "set start values")
             if self.text:
                 self._write_text(list(self.text), "set start values")
             if self.fmi_version == 3:
-                fmu.enterInitializationMode(startTime=self.time)
+                fmu.enterInitializationMode(tolerance=self._tolerance(), startTime=self.time)
             else:
                 fmu.enterInitializationMode()
             fmu.exitInitializationMode()
@@ -508,6 +517,12 @@ class FMUBlock:
                 f"FMU {self.name!r} ({self.path.name}) failed to initialize at t={self.time}: "
                 f"{exc}{self._log_text()}"
             ) from exc
+
+    def _tolerance(self) -> float | None:
+        """The relative tolerance of the FMU's DefaultExperiment, for its own solver (as
+        FMPy and other importers pass it); None if it gives none."""
+        default = self.model_description.defaultExperiment
+        return None if default is None or default.tolerance is None else float(default.tolerance)
 
     def do_step(self, t: float, h: float) -> None:
         """Advance from ``t`` to ``t + h`` with the inputs held.  The FMU's legal request to

@@ -551,3 +551,82 @@ def test_native_blocks_still_connect_in_one_unit():
     assert conversion("g.x -> l.y", "1", "-", {}, {}, may_convert=False) is None
     with pytest.raises(ConfigError, match="'flurbs' has no unit definition"):
         conversion("g.x -> l.y", "m/s", "flurbs", {}, {}, may_convert=True)
+
+
+# -- every co-simulation Reference FMU against the published results and FMPy -------------------
+def experiment(model: str, version: int) -> tuple[float, float]:
+    """(step, stop) [s]: the model's DefaultExperiment; Feedthrough and Resource give no step
+    (the published files' spacing), Roberts runs to 1e8 s by default (1 s at 0.01 s here)."""
+    if model == "Roberts":
+        return 0.01, 1.0
+    default = fmpy.read_model_description(str(fmu(model, version))).defaultExperiment
+    step = {"Feedthrough": 0.1, "Resource": 1.0}.get(model, default.stepSize)
+    return float(step), float(default.stopTime)
+
+
+CO_SIMULATION = [
+    (model, version)
+    for version in (2, 3)
+    for model in ("BouncingBall", "Dahlquist", "Feedthrough", "Resource", "Stair", "VanDerPol")
+    + (("Roberts",) if version == 3 else ())
+]
+# at the same steps cosim and FMPy make the same FMI calls: the same numbers, except
+# Roberts, whose internal fixed-step solver (1e-3 s) sees FMPy's step as the difference of
+# two communication points (0.07 - 0.06 != 0.01) and cosim's as 0.01: 4e-8 at most
+FMPY_TOLERANCE = {"Roberts": 1e-7}
+
+
+def on_common_times(ours: pd.DataFrame, theirs: pd.DataFrame):
+    """Rows of both at the times both have (the first of a time repeated at an event)."""
+    theirs = theirs[~theirs.index.duplicated(keep="first")]
+    a, b = np.round(ours.index.to_numpy(float), 9), np.round(theirs.index.to_numpy(float), 9)
+    common, ia, ib = np.intersect1d(a, b, return_indices=True)
+    return common, ours.iloc[ia], theirs.iloc[ib]
+
+
+def assert_same(ours: pd.Series, theirs: pd.Series, atol: float, what: str) -> None:
+    """Numbers within ``atol``; text equal; a Boolean as cosim holds it, 0.0 / 1.0."""
+    if theirs.dtype == bool:
+        theirs = theirs.astype(float)
+    if ours.dtype == object or theirs.dtype == object:
+        normal = [str(x).lower() for x in theirs]
+        assert [str(x).lower() for x in ours] == normal, what
+    else:
+        np.testing.assert_allclose(ours.to_numpy(float), theirs.to_numpy(float), rtol=0, atol=atol)
+
+
+@pytest.mark.parametrize(("model", "version"), CO_SIMULATION, ids=lambda x: str(x))
+def test_reference_fmu_matches_fmpy_and_the_published_results(model, version, tmp_path):
+    step, stop = experiment(model, version)
+    series = run(load_scenario(write_scenario(tmp_path, model, version, step, stop))).series
+    ours = series.rename(columns=lambda c: c.split(".", 1)[1])
+    md = FMUBlock(fmu(model, version)).model_description
+    outputs = [v.name for v in md.modelVariables if v.causality == "output"]
+    assert list(ours.columns) == outputs  # a third-party FMU records its outputs by default
+
+    result = fmpy.simulate_fmu(
+        str(fmu(model, version)),
+        start_time=0.0,
+        stop_time=stop,
+        step_size=step,
+        output_interval=step,
+        fmi_type="CoSimulation",
+    )
+    recorded = [n for n in outputs if n in result.dtype.names]  # FMPy records no text
+    theirs = pd.DataFrame({n: result[n] for n in recorded}, index=result["time"])
+    np.testing.assert_allclose(ours.index, theirs.index, rtol=0, atol=1e-9)
+    for name in recorded:
+        atol = FMPY_TOLERANCE.get(model, 1e-12)
+        assert_same(ours[name], theirs[name], atol, f"{model} FMI {version} {name} vs FMPy")
+
+    reference_file = DATA / "reference" / f"{model}_out.csv"
+    reference = pd.read_csv(reference_file, index_col=0)
+    own = [c for c in reference.columns if c in outputs]
+    if model == "Roberts":  # the published file holds BouncingBall's h and v
+        assert not own
+        return
+    assert own, f"{reference_file.name} has none of the outputs {outputs}"
+    common, a, b = on_common_times(ours, reference)
+    assert len(common) >= min(len(ours), len(reference.index.unique())) - 1
+    for name in own:
+        assert_same(a[name], b[name], 1e-12, f"{model} FMI {version} {name} vs published")
