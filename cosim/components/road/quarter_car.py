@@ -304,6 +304,25 @@ class QuarterCarRoad(KernelBlock):
         matrices = np.stack([_flat_model(self.model(k)) for k in range(n)])
         return [*super().kernel_parameters(), matrices, np.broadcast_to(table, (n, len(table)))]
 
+    def step_check(self, statistics, macro_step_s: float) -> dict | None:
+        """How finely the RK4 sub-step resolves the quarter car's fastest mode (the wheel hop);
+        None for a batch (each variant has its own)."""
+        if self.batch_shape:
+            return None
+        fastest = float(np.abs(np.linalg.eigvals(self.model().A)).max())
+        period = 2 * np.pi / fastest
+        sub_step = macro_step_s / max(
+            1, int(np.ceil(macro_step_s / float(self.params["max_substep_s"]) - 1e-9))
+        )
+        return {
+            "component": self.name,
+            "what": "quarter car's fastest mode (wheel hop)",
+            "period_s": period,
+            "integration_step_s": sub_step,
+            "steps_per_period": period / sub_step,
+            "remedy": f"--set {self.name}.max_substep_s={period / 20:.2g}",
+        }
+
     @staticmethod
     def metrics(series) -> dict:
         if series.empty:
