@@ -630,3 +630,23 @@ def test_reference_fmu_matches_fmpy_and_the_published_results(model, version, tm
     assert len(common) >= min(len(ours), len(reference.index.unique())) - 1
     for name in own:
         assert_same(a[name], b[name], 1e-12, f"{model} FMI {version} {name} vs published")
+
+
+def test_fmu_error_is_exit_3_naming_fmu_time_status_and_log(tmp_path):
+    """Stair's counter (1, 2, 3 ... each second) drives Feedthrough's Enumeration input,
+    whose legal values are 1 and 2: the counter's 3 of t = 2 s is refused as the input of
+    Feedthrough's (Gauss-Seidel) step from 1.5 s."""
+    scenario = tmp_path / "bad.toml"
+    scenario.write_text(
+        '[scenario]\nname = "bad"\nduration_s = 5.0\nmacro_step_s = 0.5\n'
+        'connections = ["stair.counter -> ft.Enumeration_input"]\n'
+        f'[components.stair]\ntype = "{fmu("Stair", 3)}"\n'
+        f'[components.ft]\ntype = "{fmu("Feedthrough", 3)}"\n'
+    )
+    done = cli("run", scenario, "--out", tmp_path / "out")
+    assert done.returncode == 3, done.stderr
+    message = done.stderr
+    assert "FMU 'ft'" in message and "t=1.5" in message
+    assert "status 3 (error)" in message
+    assert "3 is not a legal value for Enumeration_input" in message  # the FMU's own log
+    assert not (tmp_path / "out").exists()
