@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import inspect
 import sys
+from collections.abc import Mapping
 from pathlib import Path
 
 DOCS = Path(__file__).resolve().parent
@@ -70,6 +71,45 @@ def _skip_imported(app, what, name, obj, skip, options):
     return None
 
 
+def _rst_text(text: str) -> str:
+    """Plain text in a reST table cell: inline markup characters escaped."""
+    for char in "\\*`|_":
+        text = text.replace(char, "\\" + char)
+    return " ".join(text.split())
+
+
+def _variable_row(v) -> list[str]:
+    if v.start is None:
+        start = ""
+    else:
+        start = f"{v.start:.6g}" if isinstance(v.start, float) else _rst_text(str(v.start))
+    about = _rst_text(v.description)
+    if v.source is not None:
+        about += f" [{_rst_text(v.source.label(v.unit))}]"
+    return [f"``{v.name}``", v.causality, _rst_text(v.unit), start, about]
+
+
+def _block_variables(app, what, name, obj, options, lines):
+    """A block's declared variables (name, causality, unit, start value, description and
+    source) and its named parameter sets, as a table under its class docstring."""
+    from cosim.block import Block
+
+    if what != "class" or not (isinstance(obj, type) and issubclass(obj, Block)):
+        return
+    if not obj.variables:
+        return
+    lines += ["", ".. list-table:: Declared variables", "   :header-rows: 1"]
+    lines += ["   :widths: 28 10 8 10 44", ""]
+    for row in [["name", "causality", "unit", "start", "description [source]"]] + [
+        _variable_row(v) for v in obj.variables
+    ]:
+        lines += [f"   * - {row[0]}"] + [f"     - {cell}" for cell in row[1:]]
+    if isinstance(obj.parameter_sets, Mapping) and obj.parameter_sets:
+        names = ", ".join(f"``{n}``" for n in obj.parameter_sets)
+        lines += ["", f"Parameter sets: {names}."]
+    lines.append("")
+
+
 def _make_gallery(app):
     from make_gallery import make_gallery
 
@@ -79,4 +119,5 @@ def _make_gallery(app):
 def setup(app):
     app.connect("builder-inited", _make_gallery)
     app.connect("autodoc-process-docstring", _note_module)
+    app.connect("autodoc-process-docstring", _block_variables)
     app.connect("autodoc-skip-member", _skip_imported)

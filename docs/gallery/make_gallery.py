@@ -115,7 +115,10 @@ def facts(scenario_file: Path, out: Path) -> dict:
         cached = json.loads(stamp.read_text())
         if cached.get("key") == key and (out / f"{cached['name']}.png").is_file():
             return cached
-    entry = run_scenario(scenario_file, out) | {"key": key}
+    try:
+        entry = run_scenario(scenario_file, out) | {"key": key}
+    except Exception as error:  # name the scenario: the docs build shows only this message
+        raise RuntimeError(f"gallery: {scenario_file.relative_to(ROOT)}: {error}") from error
     stamp.write_text(json.dumps(entry, indent=1))
     print(f"gallery: {entry['name']} in {entry['total_s']:.1f} s ({entry['engine']} engine)")
     return entry
