@@ -79,6 +79,7 @@ def _components() -> dict[str, type[Block]]:
         resistor,
         schottky_bridge,
         supercapacitor,
+        supplied_active_rectifier,
         thin_film_cell,
         tpms_node,
     )
@@ -109,7 +110,9 @@ def _components() -> dict[str, type[Block]]:
         "load": resistor.Resistor,
         "schottky_bridge": schottky_bridge.SchottkyBridge,
         "active_rectifier": active_rectifier.ActiveRectifier,
+        "supplied_active_rectifier": supplied_active_rectifier.SuppliedActiveRectifier,
         "pmic": pmic.HarvestingPMIC,
+        "boost_charger_pmic": pmic.BoostChargerPMIC,
         "capacitor": capacitor.Capacitor,
         "supercapacitor": supercapacitor.Supercapacitor,
         "thin_film_cell": thin_film_cell.ThinFilmCell,
