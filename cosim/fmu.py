@@ -183,7 +183,9 @@ class FMUBlock:
         _check_platform(self.path, md)
         _refuse_unsupported(self.path, md)
         self.model_description = md
-        self._block_class = _annotated_block_class(self.path, md.fmiMajorVersion)
+        annotation = _annotation(self.path, md.fmiMajorVersion)  # None: another tool's FMU
+        self._foreign = annotation is None
+        self._block_class = _annotated_block_class(annotation)
         self.metric_variables: tuple[str, ...] = getattr(self._block_class, "metric_variables", ())
         self.parameter_sets: Mapping[str, Mapping[str, float | str]] = getattr(
             self._block_class, "parameter_sets", {}
@@ -213,7 +215,7 @@ class FMUBlock:
         inputs = [n for n, v in self._mv.items() if v.causality == "input"]
         deps = {u.variable.name: u.dependencies for u in md.outputs}
         self._vars: dict[str, Variable] = {}
-        foreign = _annotation(self.path, md.fmiMajorVersion) is None  # not exported by cosim
+        foreign = self._foreign
         self._starts: dict[str, Any] = {}  # start values of their own type (exact integers)
         for n, v in self._mv.items():
             depends_on: tuple[str, ...] = ()
@@ -483,7 +485,7 @@ class FMUBlock:
         try:
             # cosim's own FMUs log only errors, which pythonfmu's FMI 2.0 runtime forwards
             # only with loggingOn; another tool's FMU may log every step (off unless asked)
-            logging_on = self.logging or _annotation(self.path, self.fmi_version) is not None
+            logging_on = self.logging or not self._foreign
             if self.fmi_version == 3:
                 fmu.instantiate(loggingOn=logging_on, logMessage=self._log_message_3)
             else:
@@ -867,10 +869,10 @@ def borrows_from(module_name: str) -> bool:
     return module_name.startswith("cosim.")
 
 
-def _annotated_block_class(path: Path, fmi_version: int) -> type[Block] | None:
-    """The ``cosim`` block class an FMU's tool annotation names, or None (another
-    tool's FMU, or a class this installation does not have)."""
-    module_name, _, class_name = (_annotation(path, fmi_version) or "").partition(":")
+def _annotated_block_class(annotation: str | None) -> type[Block] | None:
+    """The ``cosim`` block class an FMU's tool annotation (``module:Class``) names, or None
+    (another tool's FMU, or a class this installation does not have)."""
+    module_name, _, class_name = (annotation or "").partition(":")
     if not borrows_from(module_name):
         return None
     try:
