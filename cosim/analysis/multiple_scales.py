@@ -464,15 +464,16 @@ def response_curve(make, values, n_random=30, seed=0):
     solved again from its last point) plus random starts that open new branches.  Returns a
     list of branches, each a list of (v, FixedPoint)."""
     branches: list[list] = []
+    previous = None
     for v in values:
         m = make(v)
         claimed: list[np.ndarray] = []
-        for branch in branches:
-            if branch[-1][0] != previous_value(values, v):
-                continue
-            x = np.zeros(4) if not np.any(branch[-1][1].x) else solve_from(m, branch[-1][1].x)
-            if x is not None and not np.any(x) and not m.trivial_is_solution():
-                x = None
+        for branch in (b for b in branches if b[-1][0] == previous):  # the branches still open
+            last = branch[-1][1].x
+            if not np.any(last):  # the zero solution continues while it is one
+                x = np.zeros(4) if m.trivial_is_solution() else None
+            else:
+                x = solve_from(m, last)
             if x is not None and not any(_same(x, y) for y in claimed):
                 claimed.append(x)
                 branch.append((v, FixedPoint(x, *amplitudes_rad(x), m.is_stable(x))))
@@ -480,12 +481,8 @@ def response_curve(make, values, n_random=30, seed=0):
             if not any(_same(point.x, y) for y in claimed):
                 claimed.append(point.x)
                 branches.append([(v, point)])
+        previous = v
     return branches
-
-
-def previous_value(values, v):
-    index = list(values).index(v)
-    return values[index - 1] if index else None
 
 
 def integrate(m: Modulation, x0, duration_s: float, t_eval=None):
