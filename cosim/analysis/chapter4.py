@@ -349,6 +349,57 @@ def side_by_side_figure(path, runs=SIDE_BY_SIDE):
     plt.close(fig)
 
 
+BIFURCATION_SPEEDS_RAD_S = (50.0, 60.0, 80.0, 100.0, 120.0, 140.0, 160.0, 200.0)
+
+
+def settled_ranges(design, speeds=BIFURCATION_SPEEDS_RAD_S, duration_s=300.0, last_s=100.0):
+    """[(W, (a1 min, a1 max), (a2 min, a2 max))] [rad]: the co-simulated envelopes over the
+    last ``last_s`` of a run from beta0 + 0.01 rad (an amplitude-modulated steady state spans
+    a range; a settled periodic one, a point)."""
+    rows = []
+    for w in speeds:
+        sim = simulate(design, w, duration_s, seed_rad=1e-2)
+        window = 8 * np.pi / w
+        late = []
+        for q, omega in ((sim.alpha, w / 4), (sim.beta, w / 2)):
+            centres, amplitude = envelope(sim.t, q, omega, window)
+            tail = amplitude[centres >= centres[-1] - last_s]
+            late.append((float(tail.min()), float(tail.max())))
+        rows.append((w, *late))
+    return rows
+
+
+def bifurcation_figure(path, ranges):
+    """Fixed points of the resonant design against speed (derived set; solid stable, dashed
+    unstable) with the co-simulation's settled envelope ranges as bars."""
+    import matplotlib.pyplot as plt
+
+    design = resonant_design()
+    branches = ms.response_curve(
+        lambda w: ms.modulation(design, w, "second", "consistent"), list(SPEEDS_RAD_S)
+    )
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharex=True)
+    plot_branches(axes, branches, "C0", "multiple scales (derived set)")
+    for w, *late in ranges:
+        for ax, (low, high) in zip(axes, late):
+            ax.plot([w, w], [low, high], "-", color="C3", lw=3, alpha=0.7)
+            ax.plot([w, w], [low, high], "_", color="C3", ms=8)
+    axes[0].plot(
+        [], [], "-", color="C3", lw=3, alpha=0.7, label="co-simulation, last 100 s of 300 s"
+    )
+    for ax, name in zip(axes, ("a1: amplitude of alpha at W/4 [rad]", "a2: of beta at W/2 [rad]")):
+        ax.set_xlabel("wheel speed W [rad/s]")
+        ax.set_ylabel(name)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.suptitle(
+        "Resonant design: periodic solutions (solid stable, dashed unstable) and settled motion"
+    )
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 if __name__ == "__main__":
     folder = Path(sys.argv[1] if len(sys.argv) > 1 else "docs/chapter4")
     write_figures(folder)
@@ -360,3 +411,8 @@ if __name__ == "__main__":
         print(f"  a2 differs by <= {100 * error:.1f} % over {stage:.0f} s")
     comparison_figure(folder / "ch4_comparison.png", rows)
     side_by_side_figure(folder / "ch4_side_by_side.png")
+    ranges = settled_ranges(resonant_design())
+    for w, (a1_low, a1_high), (a2_low, a2_high) in ranges:
+        print(f"W = {w:5.0f} rad/s  settled a1 {a1_low:.4f}-{a1_high:.4f}", end="")
+        print(f"  a2 {a2_low:.4f}-{a2_high:.4f} rad")
+    bifurcation_figure(folder / "ch4_bifurcation.png", ranges)
