@@ -314,7 +314,8 @@ def _write_traces(folder, table, summary):
     fig, axes = plt.subplots(1, len(shown), figsize=(4.2 * len(shown), 0.5 * len(table) + 1.6))
     for ax, column in zip(np.atleast_1d(axes), shown):
         colours = ["C3" if t == summary["worst_trace"] else "C0" for t in table.trace]
-        ax.barh(table.trace, table[column], color=colours)
+        ax.scatter(table[column], table.trace, color=colours, zorder=3)  # dots: the axis
+        ax.grid(axis="x", alpha=0.3)  # autoscales to the spread, not from zero
         ax.axvline(table[column].mean(), color="black", lw=0.8, ls="--", label="mean")
         ax.set_xlabel(column)
         ax.tick_params(axis="y", labelsize=7)
