@@ -39,7 +39,12 @@ the drive's work), the shaft reversing inside a step while the clutch still driv
 work conserves energy across the bond (what NEPCE-type energy-preserving coupling corrects for;
 Benedikt et al., Math. Comput. Model. Dyn. Syst. 19 (2013) 451); the co-simulation's error is
 then in the wound angle: where the shaft reverses inside a step, the held torque unwinds the
-spring by that backward turn (~1e-4 rad a swing) instead of the pawl holding it.
+spring by that backward turn (~1e-4 rad a swing) instead of the pawl holding it, and where it
+turns forward inside a step the clutch engages a step late.  Both are first order in the macro
+step: transmission_freewheel_wltc.toml's harvest goes 227, 299, 337, 338.5, 331 mJ at 1, 0.5,
+0.25, 0.125, 0.0625 ms (within 2 % from 0.25 ms on), so that scenario runs at 0.25 ms.  (The
+exact form would put the clutch inside the pendulum's integrator, as its joint spring is: not
+done.)
 
 Events inside a macro step (the inputs held over it): while locked, the stored energy is linear
 in time, so the release instant is exact, t* = (k theta_rel^2 / 2 - k theta^2 / 2) / P_in, and
