@@ -189,7 +189,7 @@ class Block:
         self.text = {name: "" for name in self.text_parameters}
         self.state: dict[str, Value] = {}
         self.time = 0.0
-        self.constant_inputs: dict[str, float] = {}  # a scenario's constants (cosim.scenario)
+        self.constant_inputs: dict[str, Value] = {}  # a scenario's constants (cosim.scenario)
         self.set_parameters(parameters or {})
 
     # -- declarations ----------------------------------------------------
@@ -344,8 +344,9 @@ class Component(Protocol):
     name: str
     time: float
     """The component's time [s]."""
-    constant_inputs: dict[str, float]
-    """Inputs a scenario sets to constants (name -> value in the input's unit)."""
+    constant_inputs: dict[str, Any]
+    """Inputs a scenario sets to constants (name -> value in the input's unit; an FMU's
+    String or Binary input: its text)."""
 
     @property
     def batch_shape(self) -> tuple[int, ...]: ...

@@ -197,7 +197,7 @@ class FMUBlock:
             )
         self.name: str = name or md.modelName
         self.batch_shape: tuple[int, ...] = ()
-        self.constant_inputs: dict[str, float] = {}  # a scenario's constants (cosim.scenario)
+        self.constant_inputs: dict[str, Any] = {}  # a scenario's constants (cosim.scenario)
         self.time: float = (
             float(md.defaultExperiment.startTime)
             if md.defaultExperiment and md.defaultExperiment.startTime is not None
@@ -437,7 +437,7 @@ class FMUBlock:
                 f"{exc}{self._log_text()}"
             ) from exc
 
-    def set_inputs(self, values: Mapping[str, Value]) -> None:
+    def set_inputs(self, values: Mapping[str, Value | str | bytes]) -> None:
         checked = {}
         for key, value in values.items():
             self._check(key, "input")

@@ -63,13 +63,24 @@ import importlib.util
 import math
 import sys
 import tomllib
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import ModuleType
+from typing import TYPE_CHECKING, Any, TypeAlias
 
 import numpy as np
+import numpy.typing as npt
 
+from .block import Block, Component
 from .errors import ConfigError
 from .system import System
+
+if TYPE_CHECKING:
+    from importlib.resources.abc import Traversable
+
+ComponentSpec: TypeAlias = dict[str, Any]
+"""A ``[components.NAME]`` table: ``type``, ``parameter_set``, ``parameters``, ``inputs``."""
 
 DEFAULT_SCENARIO = "thesis_transient"
 BUILTIN = "builtin:"  # prefix of a reference to a scenario shipped in cosim/scenarios
@@ -104,12 +115,12 @@ class Scenario:
     duration_s: float
     macro_step_s: float
     algorithm: str
-    components: dict  # name -> {"type", "parameter_set", "parameters"}
-    connections: list
+    components: dict[str, ComponentSpec]  # name -> its table
+    connections: list[str]
     source: str  # file the scenario came from
-    record: list = field(default_factory=list)
-    analysis: dict = field(default_factory=dict)  # steady-state window {"start_s", "end_s"} [s]
-    coupling: dict = field(
+    record: list[str] = field(default_factory=list)
+    analysis: dict[str, float] = field(default_factory=dict)  # steady-state window [s]
+    coupling: dict[str, Any] = field(
         default_factory=dict
     )  # Master options: iterate, tolerance, max_iterations
     record_interval_s: float | None = (
@@ -120,12 +131,14 @@ class Scenario:
     temperature_C: float | None = None  # the parts' temperature [degC]; None: each block's own
 
     def build(
-        self, overrides: dict[str, float] | None = None, batch_shape: tuple[int, ...] = ()
+        self,
+        overrides: Mapping[str, npt.ArrayLike] | None = None,
+        batch_shape: tuple[int, ...] = (),
     ) -> System:
         """Instantiate the components (with overrides ``{'comp.param': value}``) and wire
         them; with a ``batch_shape`` every component steps that many variants at once
         (an override may then be an array of that shape: one value per variant)."""
-        per_comp: dict[str, dict] = {}
+        per_comp: dict[str, dict[str, npt.ArrayLike]] = {}
         for key, value in (overrides or {}).items():
             comp, dot, par = key.partition(".")
             if not dot or comp not in self.components:
@@ -149,7 +162,7 @@ class Scenario:
     def base_dir(self) -> Path:
         return Path(self.source).parent
 
-    def with_fmus(self, names, folder: Path, fmi_version: int = 3) -> Scenario:
+    def with_fmus(self, names: Iterable[str], folder: Path, fmi_version: int = 3) -> Scenario:
         """A copy in which the named in-process components (or ``'all'``) are
         replaced by FMUs built from the same classes into ``folder``, with the same
         parameters (an FMU of a ``cosim`` block knows its class' parameter sets;
@@ -249,7 +262,7 @@ def parse(text: str, source: str) -> Scenario:
     )
 
 
-def _number(head: dict, key: str, source: str) -> float:
+def _number(head: Mapping[str, Any], key: str, source: str) -> float:
     value = head[key]
     if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
         raise ConfigError(f"{source}: [scenario] {key} must be a finite number, got {value!r}")
@@ -267,7 +280,7 @@ def _read_file(path: Path, ref: str) -> str:
         raise ConfigError(f"{ref}: cannot read scenario ({exc})") from None
 
 
-def _builtin(name: str, what: str):
+def _builtin(name: str, what: str) -> Traversable:
     """The packaged scenario file ``name`` (a Traversable); ``what`` starts the error."""
     folder = importlib.resources.files("cosim.scenarios")
     res = folder / f"{name}.toml"
@@ -277,7 +290,7 @@ def _builtin(name: str, what: str):
     return res
 
 
-def _merged(text: str, source: str, chain: tuple[str, ...]) -> dict:
+def _merged(text: str, source: str, chain: tuple[str, ...]) -> dict[str, Any]:
     """The tables of the file ``source`` merged over those it extends and includes;
     ``chain``: the files that include it, outermost first (empty for the scenario)."""
     try:
@@ -293,7 +306,7 @@ def _merged(text: str, source: str, chain: tuple[str, ...]) -> dict:
     layers += [("include", ref) for ref in own_head.pop("include", [])]
     chain = (*chain, str(Path(source).resolve()))
     _rebase_paths(data, Path(source).parent, absolute_types=len(chain) > 1)
-    base: dict = {}
+    base: dict[str, Any] = {}
     for key, ref in layers:
         path = _layer_path(ref, source, key)
         if str(path.resolve()) in chain:
@@ -308,7 +321,7 @@ def _merged(text: str, source: str, chain: tuple[str, ...]) -> dict:
     return _merge(base, data, source, "")
 
 
-def _check_shape(data: dict, source: str):
+def _check_shape(data: dict[str, Any], source: str) -> None:
     """Every table of one file has the shape and keys a scenario's has."""
     for key, value in data.items():
         if key not in {*TABLE_KEYS, "components"}:
@@ -364,7 +377,7 @@ def _layer_path(ref: str, source: str, key: str) -> Path:
     return path
 
 
-def _rebase_paths(data: dict, folder: Path, absolute_types: bool):
+def _rebase_paths(data: dict[str, Any], folder: Path, absolute_types: bool) -> None:
     """Make the paths one file writes (relative to its ``folder``) independent of the
     file that includes it: a wheel's ``profile`` trace file always, and in an included
     file (``absolute_types``) a user block's file or an FMU, which the scenario's own
@@ -393,7 +406,7 @@ def _rebased_type(kind: str, folder: Path) -> str:
     return kind
 
 
-def _merge(base: dict, over: dict, source: str, prefix: str) -> dict:
+def _merge(base: dict[str, Any], over: dict[str, Any], source: str, prefix: str) -> dict[str, Any]:
     """``base`` with ``over`` (from the file ``source``) merged in: tables key by key
     (a component table with a ``type`` replaces the base's whole), anything else
     replaced; ``prefix``: the dotted key of these tables, for messages."""
@@ -415,10 +428,10 @@ def _merge(base: dict, over: dict, source: str, prefix: str) -> dict:
     return merged
 
 
-def _remove(data: dict, dotted: str, source: str):
+def _remove(data: dict[str, Any], dotted: str, source: str) -> None:
     """Delete the dotted key ``dotted`` (``components.load``) from ``data``."""
     *parents, last = dotted.split(".")
-    table = data
+    table: dict[str, Any] | None = data
     for key in parents:
         table = table.get(key) if isinstance(table, dict) else None
     if not isinstance(table, dict) or last not in table:
@@ -428,7 +441,7 @@ def _remove(data: dict, dotted: str, source: str):
     del table[last]
 
 
-def _analysis(data, source):
+def _analysis(data: Mapping[str, Any], source: str) -> dict[str, float]:
     table = data.get("analysis", {})  # its keys checked per file (_check_shape)
     for key in table:
         _positive(table, key, f"{source}: [analysis]")
@@ -439,13 +452,14 @@ def _analysis(data, source):
     return {k: float(v) for k, v in table.items()}
 
 
-def _table(data, key, source):
-    if not isinstance(data.get(key), dict):
+def _table(data: Mapping[str, Any], key: str, source: str) -> dict[str, Any]:
+    table = data.get(key)
+    if not isinstance(table, dict):
         raise ConfigError(f"{source}: missing table [{key}]")
-    return data[key]
+    return table
 
 
-def _positive(head, key, source):
+def _positive(head: Mapping[str, Any], key: str, source: str) -> float:
     value = head.get(key)
     if not isinstance(value, (int, float)) or isinstance(value, bool) or not 0 < value < math.inf:
         raise ConfigError(f"{source}: [scenario] {key} must be a finite number > 0, got {value!r}")
@@ -454,12 +468,12 @@ def _positive(head, key, source):
 
 def make_component(
     name: str,
-    spec: dict,
-    overrides: dict,
+    spec: ComponentSpec,
+    overrides: Mapping[str, npt.ArrayLike],
     base_dir: Path,
     batch_shape: tuple[int, ...] = (),
     temperature_C: float | None = None,
-):
+) -> Component:
     """Instantiate one component from its scenario table; the scenario's ``temperature_C``
     [degC] sets the parameter of that name of every block that has one (unless its own table
     or an override sets it), and a block's ``rated_temperature_C`` range is enforced."""
@@ -468,7 +482,7 @@ def make_component(
         from .fmu import FMUBlock  # FMPy is only needed when an FMU is used
 
         path = Path(kind) if Path(kind).is_absolute() else base_dir / kind
-        block = FMUBlock(path, name, batch_shape, **fmu_options(name, spec))
+        block: Component = FMUBlock(path, name, batch_shape, **fmu_options(name, spec))
     else:
         if set(spec) & FMU_KEYS:
             raise ConfigError(
@@ -476,7 +490,9 @@ def make_component(
                 "options of an FMU component (type = 'x.fmu')"
             )
         block = resolve_class(kind, base_dir)(name, batch_shape=batch_shape)
-    values = parameter_set_values(block, name, spec.get("parameter_set"))
+    values: dict[str, npt.ArrayLike] = {
+        **parameter_set_values(block, name, spec.get("parameter_set"))
+    }
     if temperature_C is not None and "temperature_C" in block.names("parameter"):
         values["temperature_C"] = temperature_C
     values.update(spec.get("parameters", {}))
@@ -487,7 +503,7 @@ def make_component(
     if not isinstance(constants, dict):
         raise ConfigError(f"[components.{name}] inputs must be a table of input = value")
     exact = getattr(block, "exact", {})  # an FMU's integer, String and Binary inputs: as given
-    values = {}
+    given: dict[str, Any] = {}  # numbers; an FMU's text inputs as text
     for var, value in constants.items():
         if block.variable(var).causality != "input":
             kind = block.variable(var).causality
@@ -496,16 +512,16 @@ def make_component(
                 f"not an input"
             )
         if exact.get(var) in ("str", "bytes"):
-            values[var] = _text_constant(name, var, value, exact[var])
+            given[var] = _text_constant(name, var, value, exact[var])
             continue
         if not isinstance(value, (int, float)) or isinstance(value, bool):
             raise ConfigError(f"[components.{name}] inputs: {var} must be a number, got {value!r}")
         exact_int = var in exact and isinstance(value, int)
-        values[var] = (
+        given[var] = (
             value if exact_int else np.asarray(float(value)) if batch_shape else np.float64(value)
         )
-    block.set_inputs(values)
-    block.constant_inputs = values
+    block.set_inputs(given)
+    block.constant_inputs = given
     return block
 
 
@@ -535,7 +551,7 @@ def fmu_options(name: str, spec: dict[str, object]) -> dict[str, bool]:
     return options
 
 
-def check_rated_temperature(block, name: str) -> None:
+def check_rated_temperature(block: Component, name: str) -> None:
     """A block whose laws hold only over a rated range (``rated_temperature_C = (low, high,
     source)`` [degC]) refuses a ``temperature_C`` outside it, naming both."""
     rated = getattr(block, "rated_temperature_C", None)
@@ -552,7 +568,9 @@ def check_rated_temperature(block, name: str) -> None:
         )
 
 
-def parameter_set_values(block, name: str, set_name: str | None) -> dict:
+def parameter_set_values(
+    block: Component | type[Block], name: str, set_name: str | None
+) -> dict[str, float | str]:
     """The values of a block's (or block class') named parameter set, without its source."""
     if set_name is None:
         return {}
@@ -565,7 +583,7 @@ def parameter_set_values(block, name: str, set_name: str | None) -> dict:
     return {k: v for k, v in sets[set_name].items() if k != "source"}
 
 
-def _user_module(kind: str, path: Path):
+def _user_module(kind: str, path: Path) -> ModuleType:
     """The module of a user's file, imported once under its stem (for build_fmu to bundle)."""
     known = sys.modules.get(path.stem)
     if (
@@ -574,6 +592,8 @@ def _user_module(kind: str, path: Path):
     ):
         return known
     spec = importlib.util.spec_from_file_location(path.stem, path)
+    if spec is None or spec.loader is None:
+        raise ConfigError(f"component type {kind!r}: {path} is not an importable Python file")
     module = importlib.util.module_from_spec(spec)
     try:
         spec.loader.exec_module(module)
@@ -586,7 +606,7 @@ def _user_module(kind: str, path: Path):
     return module
 
 
-def resolve_class(kind: str, base_dir: Path):
+def resolve_class(kind: str, base_dir: Path) -> type[Block]:
     """``'generator:DCGenerator'`` (in cosim.components) or ``'file.py:Class'``."""
     module_name, colon, class_name = kind.rpartition(":")
     if not colon:
@@ -605,7 +625,7 @@ def resolve_class(kind: str, base_dir: Path):
             raise ConfigError(
                 f"component type {kind!r}: no module cosim.components.{module_name}"
             ) from None
-    cls = getattr(module, class_name, None)
+    cls: type[Block] | None = getattr(module, class_name, None)
     if cls is None:
         raise ConfigError(f"component type {kind!r}: {module_name} has no class {class_name!r}")
     return cls
