@@ -74,7 +74,8 @@ class KernelBlock(Block):
 
     # -- to implement --------------------------------------------------------
     def kernel_initial_state(self) -> Sequence[npt.ArrayLike]:
-        """Initial values of ``x`` (floats or arrays of the batch shape), in ``state_names`` order."""
+        """Initial values of ``x`` (floats or arrays of the batch shape), in ``state_names``
+        order."""
         raise NotImplementedError
 
     def kernel_parameters(self) -> list[npt.ArrayLike]:
