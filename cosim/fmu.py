@@ -38,6 +38,7 @@ uses: ``names``, ``variable``, ``output_dependencies``, ``ledger_names``,
 from __future__ import annotations
 
 import importlib
+import itertools
 import math
 import os
 import shutil
@@ -696,11 +697,6 @@ class FMUBlock:
     ) -> None:
         self._logged(int(status), message)
 
-    def _log_message_2(
-        self, env: object, instance: object, status: int, category: object, message: bytes | None
-    ) -> None:
-        self._logged(int(status), message)
-
     def _logged(self, status: int, message: bytes | None) -> None:
         text = message.decode("utf-8", "replace") if message else ""
         self._errors_logged += status >= _ERROR
@@ -733,6 +729,10 @@ class FMUBlock:
         return target
 
     def _callbacks_2(self) -> Any:
+        """FMI 2.0 callbacks whose logger reaches this block.  FMPy's C proxy, which formats
+        the variadic message, calls one process-wide Python logger (the last one given to
+        it): that is :func:`_route_fmi2_message`, alive for the process, which finds the
+        block by the componentEnvironment each instance passes."""
         from fmpy.fmi1 import calloc, free
         from fmpy.fmi2 import (
             fmi2CallbackAllocateMemoryTYPE,
@@ -742,10 +742,16 @@ class FMUBlock:
         )
         from fmpy.logging import addLoggerProxy
 
+        global _FMI2_LOGGER
+        if _FMI2_LOGGER is None:
+            _FMI2_LOGGER = fmi2CallbackLoggerTYPE(_route_fmi2_message)
+        key = next(_LOG_KEYS)
+        _FMI2_LOG_TARGETS[key] = self
         callbacks = fmi2CallbackFunctions()
-        callbacks.logger = fmi2CallbackLoggerTYPE(self._log_message_2)
+        callbacks.logger = _FMI2_LOGGER
         callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        callbacks.componentEnvironment = key
         addLoggerProxy(byref(callbacks))  # formats the variadic message in C
         self._callbacks = callbacks  # keep alive while the instance lives
         return callbacks
@@ -758,6 +764,20 @@ class FMUBlock:
         if self._unzipdir is not None:
             shutil.rmtree(self._unzipdir, ignore_errors=True)
             self._unzipdir = None
+
+
+_LOG_KEYS = itertools.count(1)
+_FMI2_LOG_TARGETS: weakref.WeakValueDictionary[int, FMUBlock] = weakref.WeakValueDictionary()
+_FMI2_LOGGER: Any = None  # the ctypes logger of _route_fmi2_message, never freed
+
+
+def _route_fmi2_message(
+    env: int | None, instance: object, status: int, category: object, message: bytes | None
+) -> None:
+    """Every FMI 2.0 FMU's log message, to the block whose instance sent it."""
+    block = _FMI2_LOG_TARGETS.get(env or 0)
+    if block is not None:
+        block._logged(int(status), message)
 
 
 _CONVERT: dict[str, Any] = {

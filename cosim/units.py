@@ -122,10 +122,17 @@ def conversion(
 ) -> tuple[float, float] | None:
     """``(factor, offset)`` with ``dst = factor * src + offset`` for a connection from a
     ``src_unit`` output to a ``dst_unit`` input, None when no conversion is needed; a
-    ConfigError naming both definitions when they are not compatible (or, unless
-    ``may_convert``, when the values would need converting)."""
-    if src_unit == dst_unit:
+    ConfigError naming both definitions when they are not compatible, and, unless
+    ``may_convert`` (an FMU at one end), whenever the units are not spelled the same or
+    both dimensionless."""
+    if src_unit == dst_unit or {src_unit, dst_unit} <= DIMENSIONLESS:
         return None
+    if not may_convert:  # cosim's own blocks: SI units, compared as written
+        raise ConfigError(
+            f"connection {connection}: unit mismatch, {src_unit!r} -> {dst_unit!r} (cosim's "
+            "blocks connect in the same unit; conversion applies between an FMU and another "
+            "block)"
+        )
     src, dst = definition(src_unit, src_units), definition(dst_unit, dst_units)
     if src is None or dst is None:
         unknown = src_unit if src is None else dst_unit
@@ -134,14 +141,12 @@ def conversion(
             f"({unknown!r} has no unit definition)"
         )
     if not all(math.isclose(a, b) for a, b in zip(src.exponents, dst.exponents)):
-        raise ConfigError(f"connection {connection}: units not compatible, {src} -> {dst}")
+        raise ConfigError(
+            f"connection {connection}: unit mismatch, {src_unit!r} -> {dst_unit!r}: "
+            f"not compatible, {src} -> {dst}"
+        )
     factor = src.factor / dst.factor
     offset = (src.offset - dst.offset) / dst.factor
     if math.isclose(factor, 1.0, rel_tol=1e-12) and abs(offset) < 1e-12:
         return None
-    if not may_convert:
-        raise ConfigError(
-            f"connection {connection}: unit mismatch, {src} -> {dst}: cosim's blocks connect "
-            "in the same unit (conversion applies between an FMU and another block)"
-        )
     return factor, offset

@@ -4,6 +4,7 @@ FMI project publishes (``reference/<Model>_out.csv``) and with FMPy's own ``simu
 
 from __future__ import annotations
 
+import gc
 import importlib.util
 import json
 import platform
@@ -538,7 +539,7 @@ def test_incompatible_units_name_both_definitions(version, tmp_path):
     with pytest.raises(ConfigError) as refused:
         load_scenario(unit_chain(tmp_path, version, "rpm", "V")).build()
     message = str(refused.value)
-    assert "units not compatible" in message
+    assert "unit mismatch, 'rpm' -> 'V': not compatible" in message
     assert "'rpm' = 0.10472 s-1 (unit definition of Feedthrough_fmi" in message
     assert "'V' = 1 kg.m2.s-3.A-1 (unit definition of b.fmu)" in message
 
@@ -650,3 +651,22 @@ def test_fmu_error_is_exit_3_naming_fmu_time_status_and_log(tmp_path):
     assert "status 3 (error)" in message
     assert "3 is not a legal value for Enumeration_input" in message  # the FMU's own log
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("version", (2, 3))
+def test_each_fmu_gets_its_own_log_messages(version):
+    """FMPy's FMI 2.0 logger proxy is one for the process: cosim routes each message to the
+    instance that sent it (the error of the first of two instances is the first's)."""
+    first = FMUBlock(fmu("Feedthrough", version), "first")
+    second = FMUBlock(fmu("Feedthrough", version), "second")
+    first.initialize(0.0)
+    second.initialize(0.0)
+    with pytest.raises(FMICallException):
+        first._fmu.enterInitializationMode()
+    assert "EnterInitializationMode: Illegal call sequence" in first._log_text()
+    assert not second._log_text()
+    del second
+    gc.collect()  # the second instance gone: the first still logs, to itself
+    with pytest.raises(FMICallException):
+        first._fmu.enterInitializationMode()
+    assert len(first._log) == 2
