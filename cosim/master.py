@@ -86,8 +86,12 @@ class Master:
         self._active = "the master"
         self.stopped_by: StopRequested | None = None  # a block that ended the run early
         # values not held as float64 (an FMU's exact integers, strings, bytes): never in the
-        # finite check, recorded as they are (bytes as hex), a row of them per recorded step
-        self._exact_rows: list[Sequence[object]] = []
+        # finite check, recorded as they are (bytes as hex): the recorded ones' positions
+        # among the recorded keys, their values at each row and at the latest step
+        self._exact_columns: list[int] = []
+        self._exact_rows: list[list[object]] = []
+        self._exact_latest: list[object] | None = None
+        self._exact_samples = 0
         self._record_every = 1
         self._exact = {
             (n, v): kind
@@ -331,7 +335,10 @@ class Master:
                 recorder = Recorder(
                     record, n_steps, max(1, int(record_every)), self.n_variants, self.h
                 )
-                self._exact_rows = []
+                self._exact_columns = [
+                    i for i, (c, v, _) in enumerate(keys) if (c, v) in self._exact
+                ]
+                self._exact_rows, self._exact_latest, self._exact_samples = [], None, 0
                 recorder.start(self.time, self._samples(keys))
                 start = wallclock.perf_counter()
                 self._run_steps(n_steps, keys, recorder, progress)
@@ -343,6 +350,7 @@ class Master:
                 ) from None
         self.recordings = recorder.recordings()
         self._put_exact(keys, self.recordings[0].series)
+        self._exact_rows = []
         series = [r.series for r in self.recordings]
         return series if self.system.batch_shape else series[0]
 
@@ -398,17 +406,26 @@ class Master:
             raise ConfigError(f"cannot record parameter {ref}")
         return comp, var, kind
 
+    def _keep_exact(self, values: list[Any]) -> None:
+        """Keep the exact recorded values of this sample (the k-th: a row's if k is a
+        multiple of the interval, else maybe the last step's); NaN in place of text."""
+        exact = [values[i] for i in self._exact_columns]
+        if self._exact_samples % self._record_every == 0:
+            self._exact_rows.append(exact)
+            self._exact_latest = None
+        else:
+            self._exact_latest = exact
+        self._exact_samples += 1
+        for i in self._exact_columns:
+            if isinstance(values[i], (str, bytes)):
+                values[i] = np.nan
+
     def _put_exact(self, keys: Sequence[RecordKey], series: pd.DataFrame) -> None:
         """Replace the float64 copies of the exact columns by their values (one per row)."""
-        columns = [i for i, (c, v, _) in enumerate(keys) if (c, v) in self._exact]
-        if not columns:
-            return
-        every, done = self._record_every, self.steps
-        rows = sorted({0, *range(every, done + 1, every), done})  # the steps the rows are of
-        for i in columns:
+        rows = self._exact_rows + ([self._exact_latest] if self._exact_latest is not None else [])
+        for j, i in enumerate(self._exact_columns):
             c, v, _ = keys[i]
-            values = [self._exact_rows[k][i] for k in rows]
-            values = [v.hex() if isinstance(v, bytes) else v for v in values]
+            values = [x.hex() if isinstance(x, bytes) else x for x in (row[j] for row in rows)]
             kind = self._exact[(c, v)]
             series[f"{c}.{v}"] = (
                 np.array(values, dtype=np.int64 if kind == "int" else np.uint64)
@@ -446,9 +463,8 @@ class Master:
             for c, v, kind in keys
         ]
         if not self.system.batch_shape:
-            if self._exact:
-                self._exact_rows.append(values)
-                values = [np.nan if isinstance(v, (str, bytes)) else v for v in values]
+            if self._exact_columns:
+                self._keep_exact(values)
             return np.array([values], dtype=float)
         n = self.n_variants
         return (
