@@ -87,8 +87,8 @@ _CONSTANTS = {"pi": math.pi}
 
 @dataclasses.dataclass(frozen=True)
 class Constraint:
-    """``LEFT <= RIGHT`` (or ``>=``) over parameters ``comp.param``, numbers, + - * / **,
-    sqrt, abs, min and pi."""
+    """``LEFT <= RIGHT`` (or ``>=``) over parameters ``comp.param``, numbers,
+    ``+ - * / **``, sqrt, abs, min and pi."""
 
     text: str
     left: ast.expr
