@@ -12,6 +12,7 @@ only when its scenario or cosim's source changed.
 from __future__ import annotations
 
 import inspect
+import re
 import sys
 from collections.abc import Mapping
 from pathlib import Path
@@ -71,6 +72,29 @@ def _skip_imported(app, what, name, obj, skip, options):
     return None
 
 
+_INLINE_LITERAL = re.compile(r"(``.+?``)")
+
+
+def _escape_bars(line: str) -> str:
+    """``|x|`` outside inline literals, escaped: an absolute value, not a substitution."""
+    parts = _INLINE_LITERAL.split(line)
+    return "".join(p if i % 2 else p.replace("|", "\\|") for i, p in enumerate(parts))
+
+
+def _absolute_values(app, what, name, obj, options, lines):
+    """The docstrings write an absolute value as ``|x|`` (none uses a reST substitution): escape
+    the bars, except in inline literals and in literal blocks (after a line ending in ``::``)."""
+    block_indent = None  # indent of the line that opened a literal block, while inside it
+    for i, line in enumerate(lines):
+        indent = len(line) - len(line.lstrip())
+        if block_indent is not None and line.strip() and indent <= block_indent:
+            block_indent = None
+        if block_indent is None:
+            lines[i] = _escape_bars(line)
+            if line.rstrip().endswith("::"):
+                block_indent = indent
+
+
 def _rst_text(text: str) -> str:
     """Plain text in a reST table cell: inline markup characters escaped."""
     for char in "\\*`|_":
@@ -119,5 +143,6 @@ def _make_gallery(app):
 def setup(app):
     app.connect("builder-inited", _make_gallery)
     app.connect("autodoc-process-docstring", _note_module)
+    app.connect("autodoc-process-docstring", _absolute_values)
     app.connect("autodoc-process-docstring", _block_variables)
     app.connect("autodoc-skip-member", _skip_imported)
