@@ -299,7 +299,11 @@ def text_table(result: UncertaintyResult, top: int = 3) -> str:
         lines.append(
             f"  {name}: mean {row['mean']:.4g}, 5-95 % [{row['p5']:.4g}, {row['p95']:.4g}]"
         )
-        for key, inf in result.influence(name).head(top).iterrows():
+        influence = result.influence(name)
+        if influence["rank_correlation"].isna().all():
+            lines[-1] += " (the same at every point: no parameter moves it)"
+            continue
+        for key, inf in influence.head(top).iterrows():
             s1 = inf["first_order_index"]
             s1_text = (
                 f"{s1:.2f}" if np.isfinite(s1) else f"n/a (needs > {2 * RBD_HARMONICS} points)"

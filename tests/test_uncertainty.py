@@ -75,12 +75,14 @@ def test_a_decade_wide_range_is_sampled_log_uniformly():
 
 
 def test_a_constant_outcome_has_no_influence_and_json_has_no_nan():
-    from cosim.uncertainty import summary
+    from cosim.uncertainty import summary, text_table
 
     result = study([A, B], 30, 0, lambda pts: [{"y": 1.0} for _ in pts], outcomes=("y",))
     assert result.influence("y")["rank_correlation"].isna().all()
     text = json.dumps(summary(result), allow_nan=False)
     assert '"rank_correlation": null' in text
+    table = text_table(result)
+    assert "the same at every point" in table and "nan" not in table
 
 
 class Tagged(Block):
