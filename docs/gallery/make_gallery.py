@@ -150,14 +150,17 @@ loading its loop, at the docs build).{note} Components: {components}.
 
 
 def summary_table(entries: list[dict]) -> str:
-    """One row per scenario, linking to its entry: what it is and what it harvested."""
+    """One row per scenario, linking to its entry: what it is and what it harvested (in the
+    reports' auto-scaled SI unit: nJ to J)."""
+    from cosim.budget.units import quantity
+
     rows = [
         "| scenario | what | simulated | harvested at the generator |",
         "|---|---|---|---|",
     ]
     for e in entries:
         harvested = e["metrics"].get("harvested_electrical_J")
-        harvested_text = "—" if harvested is None else f"{harvested * 1e3:.4g} mJ"
+        harvested_text = "—" if harvested is None else quantity(harvested, "J")
         rows.append(
             f"| [{e['name']}](#{e['name']}) | {e['description']} | {e['duration_s']:g} s "
             f"| {harvested_text} |"
