@@ -73,6 +73,7 @@ class Master:
             for n in system.components
         }
         conversions = getattr(system, "conversions", {})
+        self._conversion_of: dict[VariableRef, tuple[float, float]] = dict(conversions)
         self._conversions = {  # component -> [(input, (factor, offset))] (cosim.units)
             n: [(var, factor_offset) for (c, var), factor_offset in conversions.items() if c == n]
             for n in {c for c, _ in conversions}
@@ -175,9 +176,8 @@ class Master:
     def _step_group(self, group: Sequence[str], t: float, h: float) -> None:
         """Repeat the group's step with rollback until its coupling is consistent."""
         comps = self.system.components
-        self._refresh_feedthrough(
-            group
-        )  # start from outputs consistent with the fresh inputs from upstream
+        # start from outputs consistent with the fresh inputs from upstream
+        self._refresh_feedthrough(group)
         saved = {n: comps[n].get_state() for n in group}
         for k in range(1, self.max_iterations + 1):
             used = {n: self._advance(n, t, h) for n in group}
@@ -439,12 +439,22 @@ class Master:
         for c, v, kind in keys:
             if kind == "observed":
                 wanted.setdefault(c, []).append(v)
+        if not wanted:  # the usual case: nothing to ask the blocks for
+            return {}
         comps = self.system.components
         return {
             (c, v): value
             for c, names in wanted.items()
             for v, value in zip(names, comps[c].observe(names))  # type: ignore[attr-defined]
         }
+
+    def _converted_input(self, c: str, v: str) -> Value:
+        """A connected input's value now, from its source, in the input's own unit."""
+        value = self.values[self.system.source_of[(c, v)]]
+        if (c, v) in self._conversion_of:
+            factor, offset = self._conversion_of[(c, v)]
+            return value * factor + offset
+        return value
 
     def _samples(self, keys: Sequence[RecordKey]) -> np.ndarray:
         """The recorded values now, one row per variant: ``(n_variants, len(keys))``."""
@@ -457,7 +467,7 @@ class Master:
             if kind == "output"
             else observed[(c, v)]
             if kind == "observed"
-            else self.values[source_of[(c, v)]]
+            else self._converted_input(c, v)
             if (c, v) in source_of
             else comps[c].inputs[v]
             for c, v, kind in keys

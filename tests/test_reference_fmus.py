@@ -535,6 +535,15 @@ def test_compatible_units_convert(version, src, dst, expected, defined, tmp_path
 
 
 @pytest.mark.parametrize("version", (2, 3))
+def test_a_converted_input_is_recorded_in_its_own_unit(version, tmp_path):
+    """Recording b's input shows what b was given (rad/s), not its source's rpm."""
+    sc = load_scenario(unit_chain(tmp_path, version, "rpm", "rad/s"))
+    sc.record = [*sc.record, "b.Float64_continuous_input"]
+    series = run(sc).series
+    np.testing.assert_allclose(series["b.Float64_continuous_input"], 20 * np.pi, rtol=1e-14)
+
+
+@pytest.mark.parametrize("version", (2, 3))
 def test_incompatible_units_name_both_definitions(version, tmp_path):
     with pytest.raises(ConfigError) as refused:
         load_scenario(unit_chain(tmp_path, version, "rpm", "V")).build()
