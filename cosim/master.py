@@ -93,6 +93,7 @@ class Master:
         self._exact_rows: list[list[object]] = []
         self._exact_latest: list[object] | None = None
         self._exact_samples = 0
+        self._observed: dict[str, list[str]] = {}  # recorded variables read from blocks
         self._record_every = 1
         self._exact = {
             (n, v): kind
@@ -313,6 +314,7 @@ class Master:
         terminate request) ends the run after that step, which is recorded; ``self.stopped_by``
         then says who and when."""
         keys = [self._record_key(r) for r in record]
+        self._observed = self._observed_by_block(keys)
         self._record_every = max(1, int(record_every))
         n_steps = int(round(duration_s / self.h))
         if not math.isclose(n_steps * self.h, duration_s, rel_tol=1e-9, abs_tol=1e-12):
@@ -433,18 +435,20 @@ class Master:
                 else pd.Series(values, index=series.index, dtype=object)
             )
 
-    def _observe(self, keys: Sequence[RecordKey]) -> dict[VariableRef, Value]:
-        """The recorded variables read from their blocks (an FMU's locals), one call per block."""
+    def _observed_by_block(self, keys: Sequence[RecordKey]) -> dict[str, list[str]]:
+        """The recorded variables read from their blocks (an FMU's locals), by block."""
         wanted: dict[str, list[str]] = {}
         for c, v, kind in keys:
             if kind == "observed":
                 wanted.setdefault(c, []).append(v)
-        if not wanted:  # the usual case: nothing to ask the blocks for
-            return {}
+        return wanted
+
+    def _observe(self) -> dict[VariableRef, Value]:
+        """The observed recorded variables now, one call per block."""
         comps = self.system.components
         return {
             (c, v): value
-            for c, names in wanted.items()
+            for c, names in self._observed.items()
             for v, value in zip(names, comps[c].observe(names))  # type: ignore[attr-defined]
         }
 
@@ -461,7 +465,7 @@ class Master:
         # a connected input is sampled from its source: the value it takes at this
         # time, not the one held over the previous step
         comps, source_of = self.system.components, self.system.source_of
-        observed = self._observe(keys)
+        observed = self._observe() if self._observed else {}
         values = [
             self.values[(c, v)]
             if kind == "output"
