@@ -49,7 +49,9 @@ def _relative(value):
 MAX_CSV_ROWS = 200_000  # longer runs are written decimated (metrics use every step)
 
 
-def write_outputs(result, folder: Path):
+def write_outputs(result, folder: Path, study=None):
+    """summary.json, timeseries.csv, the plot and report.html of ``result`` (with its
+    ``--uncertainty`` study in the report, if given) into ``folder``."""
     from .budget.html import run_report
 
     folder.mkdir(parents=True, exist_ok=True)
@@ -60,7 +62,7 @@ def write_outputs(result, folder: Path):
         if hasattr(comp, "write_log"):
             comp.write_log(folder)  # an FMU's messages, with logging = true in its table
     plot_run(result, folder / "transducer_and_voltage.png")
-    (folder / "report.html").write_text(run_report(result))
+    (folder / "report.html").write_text(run_report(result, study))
 
 
 def plot_run(result, path: Path):

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -30,12 +31,17 @@ from .errors import ConfigError
 
 OUTCOMES = (
     "tpms_frames_sent_fraction",
+    "tpms_brownout_s",
     "energy_surplus_per_km_J",
     "storage_final_voltage_V",
     "harvested_electrical_J",
 )
 """The run metrics an uncertainty study reports by default (those a run has)."""
 
+SURVIVAL_LABELS = {
+    "never_browned_out": "node never browned out",
+    "all_frames_sent": "node sent every frame due",
+}
 RBD_HARMONICS = 10  # RBD-FAST's M (SALib's default); it needs more than 2 M points
 LOG_SPAN = 10.0  # ranges spanning a decade or more are sampled log-uniformly
 
@@ -70,6 +76,17 @@ class UncertaintyResult:
         q = self.outcomes.quantile([0.05, 0.5, 0.95]).T
         q.columns = ["p5", "p50", "p95"]
         return q.assign(mean=self.outcomes.mean())[["mean", "p5", "p50", "p95"]]
+
+    def survival(self) -> dict[str, float]:
+        """The node's odds over the points: the share at which it never browned out
+        (``never_browned_out``) and at which it sent every frame due (``all_frames_sent``),
+        for the outcomes the study has."""
+        out = {}
+        if "tpms_brownout_s" in self.outcomes:
+            out["never_browned_out"] = float((self.outcomes["tpms_brownout_s"] == 0).mean())
+        if "tpms_frames_sent_fraction" in self.outcomes:
+            out["all_frames_sent"] = float((self.outcomes["tpms_frames_sent_fraction"] >= 1).mean())
+        return out
 
     def influence(self, outcome: str) -> pd.DataFrame:
         """Per parameter: Spearman rank correlation with ``outcome`` and the RBD-FAST first-order
@@ -151,7 +168,9 @@ def influence(
             "bounds": [[p.low, p.high] for p in parameters],
         }
         x = samples[keys].to_numpy()
-        s1 = rbd_fast.analyze(problem, x, y, M=RBD_HARMONICS, seed=0)["S1"]
+        with warnings.catch_warnings():  # 0/0 for an outcome a few points leave flat: S1 NaN
+            warnings.simplefilter("ignore", RuntimeWarning)
+            s1 = rbd_fast.analyze(problem, x, y, M=RBD_HARMONICS, seed=0)["S1"]
     table = pd.DataFrame({"rank_correlation": rho, "first_order_index": s1}, index=keys)
     return table.reindex(table["rank_correlation"].abs().sort_values(ascending=False).index)
 
@@ -188,10 +207,7 @@ def scenario_study(
     study and every point's accuracy check (:class:`cosim.accuracy.Accuracy`), which a
     caller must not ignore."""
     fixed = dict(fixed or {})
-    parameters = (
-        parse_ranges(ranges) if ranges else estimated_parameters(scenario.build(), scenario)
-    )
-    parameters = [p for p in parameters if p.key not in fixed]  # --set wins over sampling
+    parameters = study_parameters(scenario, ranges, fixed)
     accuracies = []
 
     def evaluate(points):
@@ -200,6 +216,15 @@ def scenario_study(
         return [r.metrics for r in results]
 
     return study(parameters, n, seed, evaluate), accuracies
+
+
+def study_parameters(scenario, ranges: Sequence[str] = (), fixed=None):
+    """The ``--range`` parameters, else the scenario's EST parameters that hold their block
+    default; a parameter the ``fixed`` overrides (``--set``) give is not sampled."""
+    parameters = (
+        parse_ranges(ranges) if ranges else estimated_parameters(scenario.build(), scenario)
+    )
+    return [p for p in parameters if p.key not in (fixed or {})]
 
 
 def batched_runs(scenario, points: list[dict], step_s=None, batch: int = 8) -> list:
@@ -266,6 +291,7 @@ def summary(result: UncertaintyResult) -> dict:
         {
             "seed": result.seed,
             "samples": len(result.samples),
+            "survival": result.survival(),
             "parameters": [vars(p) | {"log_uniform": p.log_uniform} for p in result.parameters],
             "outcomes": {
                 name: {
@@ -295,6 +321,10 @@ def _json_safe(value):
 def text_table(result: UncertaintyResult, top: int = 3) -> str:
     """Each outcome's mean and 5-95 % band, and its most influential parameters."""
     lines = [f"uncertainty: {len(result.samples)} Latin-hypercube points (seed {result.seed})"]
+    lines += [
+        f"  {SURVIVAL_LABELS[k]}: {share:.1%} of the points"
+        for k, share in result.survival().items()
+    ]
     for name, row in result.distribution().iterrows():
         lines.append(
             f"  {name}: mean {row['mean']:.4g}, 5-95 % [{row['p5']:.4g}, {row['p95']:.4g}]"

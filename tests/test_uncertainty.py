@@ -6,6 +6,7 @@ import json
 from types import SimpleNamespace
 
 import numpy as np
+import pandas as pd
 import pytest
 from conftest import short_toml
 
@@ -176,3 +177,75 @@ def test_budget_swings_are_the_terms_of_runs_at_the_range_ends():
         assert row.at_high_J == pytest.approx(ends[1][row.term], rel=1e-9)
         assert row.relative_swing > CARRY_SHARE
     assert "load.delivered_load" in set(table.term)
+
+
+def test_survival_is_the_share_of_points_that_lived():
+    def node(points):  # browns out when the drain exceeds 2 (a threshold on a known sample)
+        return [
+            {
+                "tpms_brownout_s": max(0.0, p["toy.a"] - 2.0),
+                "tpms_frames_sent_fraction": 1.0 if p["toy.a"] <= 2.5 else 0.5,
+            }
+            for p in points
+        ]
+
+    result = study([A], 40, seed=2, evaluate=node)
+    a = result.samples["toy.a"]
+    assert result.survival() == {
+        "never_browned_out": pytest.approx(float((a <= 2.0).mean())),
+        "all_frames_sent": pytest.approx(float((a <= 2.5).mean())),
+    }
+    assert 0.4 < result.survival()["never_browned_out"] < 0.6  # half the range, stratified
+
+
+def test_run_report_lists_the_estimates_that_carry_a_term(tmp_path):
+    """report.html of ``run --uncertainty`` has the study's bands and, in the parameter
+    table, the budget terms an estimate moves by more than 10 % (here the load's)."""
+    out = tmp_path / "study"
+    args = [short_toml(tmp_path, 0.3), "--out", out, "--uncertainty", "4"]
+    assert run_cli(*args, "--range", "load.resistance_ohm=20:200") == 0
+    page = (out / "report.html").read_text()
+    assert "<h2>Uncertainty</h2>" in page and "carries &gt; 10% of" in page
+    swings = json.loads((out / "uncertainty.json").read_text())[
+        "carrying_over_10_percent_of_a_term"
+    ]
+    carried = [s["term"] for s in swings if s["parameter"] == "load.resistance_ohm"]
+    assert "load.delivered_load" in carried
+    row = next(r for r in page.split("<tr>") if "<td>load</td><td>resistance_ohm</td>" in r)
+    assert all(term in row for term in carried)  # the parameter's row names every term
+
+
+BUDGET_CHAIN = "scenarios/chain_bridge_supercap_tpms.toml"
+
+
+def test_budget_uncertainty_points_equal_single_budgets(tmp_path):
+    """Each point of ``budget --uncertainty`` is the budget run alone with its values."""
+    from cosim.budget.chain import parse_phases, run_budget
+
+    hop = tmp_path / "hop.csv"
+    hop.write_text("time_s,speed_kmh\n0,0\n2,40\n5,40\n6,0\n")
+    out = tmp_path / "budget"
+    sleep = "node.sleep_current_A"
+    args = ["budget", BUDGET_CHAIN, "--profile", hop, "--profile", "park:40", "--out", out]
+    assert main([*map(str, args), "--uncertainty", "3", "--range", f"{sleep}=1e-7:1e-5"]) == 0
+    table = pd.read_csv(out / "uncertainty.csv", index_col="point")
+    assert len(table) == 3 and (out / "budget.json").exists()
+    sc = scenarios.load(BUDGET_CHAIN)
+    for _, point in table.iterrows():
+        _, series = run_budget(
+            sc, parse_phases([str(hop), "park:40"]), overrides={sleep: point[sleep]}
+        )
+        assert point["storage_voltage_end_V"] == pytest.approx(
+            series["storage.voltage_V"].iloc[-1], rel=1e-12
+        )
+    spread = table["storage_voltage_end_V"]
+    assert spread.max() - spread.min() > 1e-4  # 1e-7..1e-5 A over 46 s on 0.22 F: ~2 mV
+    summary = json.loads((out / "uncertainty.json").read_text())
+    assert summary["survival"]["never_browned_out"] == 1.0
+
+
+def test_budget_uncertainty_needs_two_points(tmp_path):
+    out = tmp_path / "b"
+    args = ["budget", BUDGET_CHAIN, "--profile", "park:10", "--out", str(out)]
+    assert main([*args, "--uncertainty", "1"]) == 2
+    assert not out.exists()

@@ -15,10 +15,12 @@ import platform
 from importlib import metadata
 
 import matplotlib
+import numpy as np
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from ..uncertainty import CARRY_SHARE, SURVIVAL_LABELS  # noqa: E402
 from . import figures  # noqa: E402
 from .sankey import plot_sankey  # noqa: E402
 from .units import metric_label, number, quantity, scale  # noqa: E402
@@ -132,14 +134,105 @@ def metrics_table(metrics: dict) -> str:
     return _table(rows, ["quantity", "value", "unit"], ["value"])
 
 
-def parameters_table(parameters) -> str:
-    """The parameters (named as ``--set`` takes them), each value in an auto-scaled unit."""
+def parameters_table(parameters, carried: dict[str, str] | None = None) -> str:
+    """The parameters (named as ``--set`` takes them), each value in an auto-scaled unit;
+    with ``carried`` (``{"component.parameter": text}``, an uncertainty study's
+    :func:`carried_terms`) a column naming the budget terms each estimate carries."""
     rows = []
     for component, parameter, value, unit, description in parameters:
         factor, shown = scale([value], unit) if not isinstance(value, str) else (1.0, unit)
-        rows.append((component, parameter, number(value, factor), shown, description))
-    return _table(
-        rows, ["component", "parameter", "value", "unit", "description / source"], ["value"]
+        row = (component, parameter, number(value, factor), shown, description)
+        rows.append(row if carried is None else (*row, carried.get(f"{component}.{parameter}", "")))
+    header = ["component", "parameter", "value", "unit", "description / source"]
+    if carried is not None:
+        header.append(f"carries > {CARRY_SHARE:.0%} of")
+    return _table(rows, header, ["value"])
+
+
+def carried_terms(swings) -> dict[str, str]:
+    """``{"component.parameter": "term 397 %, ..."}``: the budget terms each estimate moves by
+    more than :data:`cosim.uncertainty.CARRY_SHARE` across its range (largest first)."""
+    carried: dict[str, list[str]] = {}
+    for row in swings.itertuples():
+        carried.setdefault(row.parameter, []).append(f"{row.term} {row.relative_swing:.0%}")
+    return {key: ", ".join(terms) for key, terms in carried.items()}
+
+
+def uncertainty_parts(study, nominal: dict) -> list[str]:
+    """The ``--uncertainty`` study: each outcome's band beside the nominal run, the
+    parameters that matter most for it, and the estimates that carry a budget term."""
+    parts = [
+        "<h2>Uncertainty</h2>",
+        f"<p>{len(study.samples)} Latin-hypercube points (seed {study.seed}) over "
+        f"{len(study.parameters)} parameters, each within its range: "
+        + html.escape(
+            ", ".join(f"{p.key} {p.low:g}..{p.high:g} {p.unit}".rstrip() for p in study.parameters)
+        )
+        + ".</p>",
+        *(
+            f"<p><b>{html.escape(SURVIVAL_LABELS[k].capitalize())}</b> at {share:.0%} of the "
+            "points.</p>"
+            for k, share in study.survival().items()
+        ),
+    ]
+    rows, drivers = [], []
+    for name, band in study.distribution().iterrows():
+        label, unit = metric_label(name)
+        values = [nominal.get(name), band["mean"], band["p5"], band["p50"], band["p95"]]
+        factor, shown = scale(values, unit)
+        rows.append((label, shown, *(number(v, factor) for v in values)))
+        influence = study.influence(name).dropna(subset=["rank_correlation"]).head(3)
+        for key, inf in influence.iterrows():
+            s1 = inf["first_order_index"]  # RBD-FAST's noise puts some at < 0: shown as 0
+            s1_text = number(max(0.0, s1)) if np.isfinite(s1) else "n/a (too few points)"
+            drivers.append((label, key, number(inf["rank_correlation"]), s1_text))
+    band_header = ["outcome", "unit", "this run", "mean", "5 %", "50 %", "95 %"]
+    parts.append(_table(rows, band_header, band_header[2:]))
+    if drivers:
+        header = ["outcome", "parameter", "Spearman rank correlation", "first-order index S1"]
+        parts += [
+            "<p>The parameters that matter most for each outcome. S1 (RBD-FAST): the share of "
+            "the outcome's variance the parameter explains alone; its estimates are noisy "
+            "below ~100 points, and those below 0 are shown as 0.</p>",
+            _table(drivers, header, header[2:]),
+        ]
+    parts.append(_carried_table(study.swings))
+    return parts
+
+
+def _carried_table(swings) -> str:
+    """The estimates that move a budget term by more than 10 % across their range."""
+    if swings is None:
+        return ""
+    if not len(swings):
+        return _note(
+            f"No estimate moves a budget term by more than {CARRY_SHARE:.0%} across its range."
+        )
+    factor, header = energy_column(swings[["nominal_J", "at_low_J", "at_high_J"]].to_numpy())
+    rows = [
+        (
+            r.parameter,
+            r.term,
+            number(r.nominal_J, factor),
+            number(r.at_low_J, factor),
+            number(r.at_high_J, factor),
+            number(r.relative_swing * 100.0),
+        )
+        for r in swings.itertuples()
+    ]
+    unit = header.removeprefix("energy ")
+    columns = [
+        "estimate",
+        "budget term",
+        f"this run {unit}",
+        f"at range low {unit}",
+        f"at range high {unit}",
+        "swing [%]",
+    ]
+    return (
+        f"<p><b>Estimates that carry more than {CARRY_SHARE:.0%} of a budget term</b> "
+        "(each alone at the ends of its range, the others at their values):</p>"
+        + _table(rows, columns, columns[2:])
     )
 
 
@@ -324,8 +417,8 @@ def _steady_state(metrics: dict) -> list[str]:
     ]
 
 
-def run_report(result) -> str:
-    """The HTML text of one run's report."""
+def run_report(result, study=None) -> str:
+    """The HTML text of one run's report (with its ``--uncertainty`` study, if any)."""
     s = result.summary()
     *driven, sankey = run_figures(result)
     parts = [
@@ -362,8 +455,12 @@ def run_report(result) -> str:
             ),
         ]
     parts += [
+        *(uncertainty_parts(study, s["metrics"]) if study else []),
         "<h2>Parameters</h2>",
-        parameters_table(result.parameters),
+        parameters_table(
+            result.parameters,
+            carried_terms(study.swings) if study and study.swings is not None else None,
+        ),
         "<h2>Versions</h2>",
         _table(sorted(versions().items()), ["package", "version"]),
     ]

@@ -21,7 +21,9 @@ from .common import (
     add_accuracy_option,
     add_engine_options,
     add_profile_reader_options,
+    add_uncertainty_options,
     check_output_folder,
+    check_uncertainty_options,
     parse_set,
     profile_options,
     progress_bar,
@@ -67,6 +69,7 @@ def register(sub):
         help="override a parameter in every phase",
     )
     cmd.add_argument("--step", type=float, metavar="SECONDS", help="macro step of the drives [s]")
+    add_uncertainty_options(cmd)
     add_engine_options(cmd)
     add_accuracy_option(cmd)
     add_profile_reader_options(cmd)
@@ -94,6 +97,7 @@ def command(args) -> int:
         raise ConfigError(f"--step must be > 0 s, got {args.step}")
     out = args.out or Path("results") / f"{scenario.name}_budget"
     check_output_folder(out)
+    check_uncertainty_options(args)
     table, series = run_budget(
         scenario,
         phases,
@@ -105,7 +109,8 @@ def command(args) -> int:
     )
     check_phases(table, args)
     verdict = budget_verdict(table, series)
-    write_atomically(out, lambda folder: _write(folder, table, series, verdict))
+    study = budget_study(scenario, phases, args, overrides)
+    write_atomically(out, lambda folder: _write(folder, table, series, verdict, study))
     print(
         table[
             [
@@ -126,8 +131,55 @@ def command(args) -> int:
         ].to_string(index=False)
     )
     print(json.dumps(verdict, indent=1))
+    if study:
+        from ..uncertainty import text_table
+
+        print(text_table(study))
     print(f"results written to {out}")
     return 0
+
+
+BUDGET_OUTCOMES = (
+    "tpms_frames_sent_fraction",
+    "tpms_brownout_s",
+    "storage_voltage_min_V",
+    "storage_voltage_end_V",
+    "harvested_energy_per_km_J",
+)
+"""What a budget's ``--uncertainty`` study reports (those the budget has)."""
+
+
+def budget_study(scenario, phases, args, overrides):
+    """The ``--uncertainty`` study of a budget, or None: the whole sequence of phases once per
+    Latin-hypercube point (one point after the other: a budget's phases carry states that a
+    batch cannot), with the ``--set`` overrides at every point; every phase's accuracy
+    checked as the nominal budget's is."""
+    from ..budget.chain import run_budget
+    from ..uncertainty import study, study_parameters
+
+    if args.uncertainty is None:
+        return None
+    parameters = study_parameters(scenario, args.range, overrides)
+
+    def evaluate(points):
+        figures = []
+        with progress_bar("uncertainty", "point") as progress:
+            for k, point in enumerate(points):
+                table, series = run_budget(
+                    scenario,
+                    phases,
+                    park_step_s=args.park_step,
+                    options=profile_options(args),
+                    overrides={**overrides, **point},
+                    step_s=args.step,
+                )
+                check_phases(table, args)
+                figures.append(trace_figures(table, series))
+                if progress:
+                    progress(k + 1, len(points))
+        return figures
+
+    return study(parameters, args.uncertainty, args.seed, evaluate, BUDGET_OUTCOMES)
 
 
 def check_phases(table, args):
@@ -180,14 +232,19 @@ def budget_verdict(table, series) -> dict:
     return verdict
 
 
-def _write(folder, table, series, verdict):
+def _write(folder, table, series, verdict, study=None):
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from ..uncertainty import summary
+
     table.to_csv(folder / "phases.csv", index=False)
     (folder / "budget.json").write_text(json.dumps(verdict, indent=2))
+    if study:
+        study.samples.join(study.outcomes).to_csv(folder / "uncertainty.csv", index_label="point")
+        (folder / "uncertainty.json").write_text(json.dumps(summary(study), indent=2))
     voltage = [c for c in series.columns if c.endswith("storage.voltage_V")]
     if voltage:
         fig, ax = plt.subplots(figsize=(9, 3.2))

@@ -140,6 +140,36 @@ def check_accuracy(results, args, what: str = "run"):
             print(f"tpms-cosim: WARNING: {what}{state}: {message}", file=sys.stderr)
 
 
+def add_uncertainty_options(parser):
+    """``--uncertainty N``, ``--seed``, ``--range`` (:mod:`cosim.uncertainty`)."""
+    parser.add_argument(
+        "--uncertainty",
+        type=int,
+        metavar="N",
+        help="also sample the EST parameters (or the --range ones) at N Latin-hypercube points "
+        "and report the outcomes' 5-95 %% bands and the parameters that matter most",
+    )
+    parser.add_argument("--seed", type=int, default=0, help="the sampler's seed (default 0)")
+    parser.add_argument(
+        "--range",
+        action="append",
+        default=[],
+        metavar="COMPONENT.PARAM=LOW:HIGH",
+        help="sample this parameter over [LOW, HIGH] instead of the EST ranges",
+    )
+
+
+def check_uncertainty_options(args):
+    """``--uncertainty`` / ``--range`` errors before the run, not after it."""
+    from ..uncertainty import parse_ranges
+
+    if args.uncertainty is None and args.range:
+        raise ConfigError("--range is used by --uncertainty N; give --uncertainty too")
+    if args.uncertainty is not None and args.uncertainty < 2:
+        raise ConfigError(f"--uncertainty needs at least 2 points, got {args.uncertainty}")
+    parse_ranges(args.range)
+
+
 def with_engine_options(scenario, args):
     """The scenario with the command line's ``--engine`` and ``--record-interval``."""
     import dataclasses

@@ -17,8 +17,10 @@ from .common import (
     add_accuracy_option,
     add_engine_options,
     add_profile_reader_options,
+    add_uncertainty_options,
     check_accuracy,
     check_output_folder,
+    check_uncertainty_options,
     parse_set,
     profile_options,
     progress_bar,
@@ -128,35 +130,6 @@ def _command(args, stack) -> int:
     return 0
 
 
-def add_uncertainty_options(parser):
-    parser.add_argument(
-        "--uncertainty",
-        type=int,
-        metavar="N",
-        help="also sample the EST parameters (or the --range ones) at N Latin-hypercube points "
-        "and report the outcomes' 5-95 %% bands and the parameters that matter most",
-    )
-    parser.add_argument("--seed", type=int, default=0, help="the sampler's seed (default 0)")
-    parser.add_argument(
-        "--range",
-        action="append",
-        default=[],
-        metavar="COMPONENT.PARAM=LOW:HIGH",
-        help="sample this parameter over [LOW, HIGH] instead of the EST ranges",
-    )
-
-
-def check_uncertainty_options(args):
-    """``--uncertainty`` / ``--range`` errors before the run, not after it."""
-    from ..uncertainty import parse_ranges
-
-    if args.uncertainty is None and args.range:
-        raise ConfigError("--range is used by --uncertainty N; give --uncertainty too")
-    if args.uncertainty is not None and args.uncertainty < 2:
-        raise ConfigError(f"--uncertainty needs at least 2 points, got {args.uncertainty}")
-    parse_ranges(args.range)
-
-
 def uncertainty_study(scenario, args, nominal):
     """The ``--uncertainty`` study of the scenario, or None, with the estimates' swings of the
     ``nominal`` run's budget terms; every point's accuracy checked."""
@@ -179,7 +152,7 @@ def _write(result, study, folder):
     from ..report import write_outputs
     from ..uncertainty import summary
 
-    write_outputs(result, folder)
+    write_outputs(result, folder, study)
     if study:
         study.samples.join(study.outcomes).to_csv(folder / "uncertainty.csv", index_label="point")
         (folder / "uncertainty.json").write_text(json.dumps(summary(study), indent=2))
