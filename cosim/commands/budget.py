@@ -160,6 +160,7 @@ def budget_study(scenario, phases, args, overrides):
     if args.uncertainty is None:
         return None
     parameters = study_parameters(scenario, args.range, overrides)
+    warned: set[str] = set()
 
     def evaluate(points):
         figures = []
@@ -173,7 +174,7 @@ def budget_study(scenario, phases, args, overrides):
                     overrides={**overrides, **point},
                     step_s=args.step,
                 )
-                check_phases(table, args)
+                check_phases(table, args, f"uncertainty point {k}, phase", warned)
                 figures.append(trace_figures(table, series))
                 if progress:
                     progress(k + 1, len(points))
@@ -182,23 +183,27 @@ def budget_study(scenario, phases, args, overrides):
     return study(parameters, args.uncertainty, args.seed, evaluate, BUDGET_OUTCOMES)
 
 
-def check_phases(table, args):
-    """Each phase's accuracy check: warnings on stderr; a failed phase fails the budget
-    (exit 3, nothing written) unless ``--accept-inaccurate``."""
+def check_phases(table, args, what: str = "budget phase", warned: set | None = None):
+    """Each phase's accuracy check: warnings on stderr (each text once when ``warned``
+    collects those already given); a failed phase fails the budget (exit 3, nothing
+    written) unless ``--accept-inaccurate``."""
     from ..errors import InaccurateError
 
     for row in table.itertuples(index=False):
         if row.accuracy == "fail" and not args.accept_inaccurate:
             raise InaccurateError(
-                f"budget phase {row.phase} ({row.profile}) is INACCURATE, results not written: "
+                f"{what} {row.phase} ({row.profile}) is INACCURATE, results not written: "
                 f"{row.accuracy_message} (or --accept-inaccurate to write them anyway)"
             )
-        if row.accuracy != "ok":
+        if row.accuracy != "ok" and (row.phase, row.accuracy) not in (warned or ()):
+            again = "" if warned is None else " (the first point to warn so; others not shown)"
             print(
-                f"tpms-cosim: WARNING: budget phase {row.phase} ({row.profile}): "
-                f"{row.accuracy_message}",
+                f"tpms-cosim: WARNING: {what} {row.phase} ({row.profile}): "
+                f"{row.accuracy_message}{again}",
                 file=sys.stderr,
             )
+            if warned is not None:
+                warned.add((row.phase, row.accuracy))
 
 
 def budget_verdict(table, series) -> dict:
