@@ -46,8 +46,8 @@ in one place.  ``name`` is never inherited: it is the file's own (or its stem),
 because it names the results folder.
 
 Paths a file writes (a user block ``my_block.py:Class``, an ``x.fmu``, a wheel's
-``profile`` trace file, unless it names a standard cycle) are relative to that
-file, wherever it is included from.  A missing file, a cycle (a includes b
+``profile`` trace file, unless it names a standard cycle; a table source's ``table_file``)
+are relative to that file, wherever it is included from.  A missing file, a cycle (a includes b
 includes a), a key removed that is not there, a value merged into a table (or
 the reverse) and a table of the wrong shape are ConfigErrors naming the file and
 the key.
@@ -153,6 +153,10 @@ class Scenario:
             )
             for name, spec in self.components.items()
         }
+        for block in blocks.values():  # a table source takes its columns' kinds from their inputs
+            connect_targets = getattr(block, "connect_targets", None)
+            if connect_targets is not None:
+                connect_targets(blocks, self.connections)
         constants = {
             (name, var) for name, spec in self.components.items() for var in spec.get("inputs", {})
         }
@@ -379,12 +383,15 @@ def _layer_path(ref: str, source: str, key: str) -> Path:
 
 def _rebase_paths(data: dict[str, Any], folder: Path, absolute_types: bool) -> None:
     """Make the paths one file writes (relative to its ``folder``) independent of the
-    file that includes it: a wheel's ``profile`` trace file always, and in an included
-    file (``absolute_types``) a user block's file or an FMU, which the scenario's own
+    file that includes it: a wheel's ``profile`` trace file and a ``table_file`` always, and in
+    an included file (``absolute_types``) a user block's file or an FMU, which the scenario's own
     file resolves at build against its folder (:attr:`Scenario.base_dir`)."""
     for spec in data.get("components", {}).values():
         if absolute_types and isinstance(spec.get("type"), str):
             spec["type"] = _rebased_type(spec["type"], folder)
+        table = spec.get("parameters", {}).get("table_file")  # a table source's CSV
+        if isinstance(table, str) and table and not Path(table).is_absolute():
+            spec["parameters"]["table_file"] = str((folder / table).resolve())
         profile = spec.get("parameters", {}).get("profile")
         if isinstance(profile, str) and profile and not Path(profile).is_absolute():
             from .profiles import cycles
