@@ -11,7 +11,8 @@ compiled-engine issue:
    storage voltage at the start, minimum and end;
 3. compile time in a new process with a cold cache and with a warm one;
 4. batches: variant-cycles of WLTC per hour (run_batch on the compiled loop, all cores);
-5. a 16-point Dask sweep on a LocalCluster with 1 and with 2 workers;
+5. a 16-point Dask sweep on a LocalCluster with 1 and with 2 workers, and an ``optimize``
+   search in process and on 2 workers;
 6. a simulated day (24 x WLTC + parking, ``tpms-cosim budget``): peak RSS;
 7. the Python master's own cost per step (trivial blocks, bench_default.py).
 
@@ -174,6 +175,33 @@ def dask_sweep(report, seconds):
     )
 
 
+def dask_optimize(report, seconds):
+    """``optimize`` (differential evolution, 2 parameters, 3 generations of 16) in this
+    process and on 2 local Dask workers: each generation split into one task per worker."""
+    from cosim.optimize import optimize
+
+    sc = shortened(scenario.load(str(ROOT / "scenarios" / "wltc_budget.toml")), seconds)
+    run(shortened(sc, 0.01), engine="compiled")  # the disk caches are warm before workers start
+    bounds = {"pendulum.mass_kg": (0.005, 0.04), "pendulum.length_m": (0.01, 0.04)}
+    walls, optima = {}, {}
+    for jobs in (1, 2):
+        start = time.perf_counter()
+        study = optimize(
+            sc, bounds, "harvested_electrical_J", max_generations=3, population=8, jobs=jobs
+        )
+        walls[jobs] = time.perf_counter() - start
+        optima[jobs] = study.optimum
+    report(
+        f"optimize on Dask, 3 generations of 16 variants of wltc_budget ({sc.duration_s:g} s each)",
+        {
+            "wall_in_process_s": walls[1],
+            "wall_2_workers_s": walls[2],
+            "speedup": walls[1] / walls[2],
+            "same_optimum": optima[1] == optima[2],
+        },
+    )
+
+
 def simulated_day(report, repeats):
     """``tpms-cosim budget`` in a process of its own, its peak RSS read by a parent that ran
     nothing else."""
@@ -232,7 +260,8 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="shorter runs, for a smoke test")
     parser.add_argument(
-        "--only", help="comma-separated items: default,wltc,compile,batch,dask,day,python"
+        "--only",
+        help="comma-separated items: default,wltc,compile,batch,dask,optimize,day,python",
     )
     args = parser.parse_args()
     seconds = 60.0 if args.quick else None
@@ -250,6 +279,7 @@ def main():
         "compile": lambda: compile_times(report),
         "batch": lambda: batches(report, seconds),
         "dask": lambda: dask_sweep(report, seconds),
+        "optimize": lambda: dask_optimize(report, seconds),
         "day": lambda: simulated_day(report, 2 if args.quick else 24),
         "python": lambda: python_master(report),
     }

@@ -17,6 +17,12 @@ The search is scipy.optimize's:
   Lampinen's feasibility rules, seeded, without gradient polishing (the
   objective is a simulation).
 
+Large jobs go to Dask (``jobs`` > 1 or a ``scheduler`` address, as :mod:`cosim.sweep`
+does): each evaluation batch (a generation on every profile) is split into tasks of one
+profile and at most ``batch`` variants (default: the population shared evenly among the
+workers), each task one compiled batch on a worker; the results are the same as in
+process, to round-off.
+
 A run that fails (or whose energy check says it is inaccurate, unless accepted)
 costs ``PENALTY``, so the search moves away from it; every evaluation is kept in
 the history.  Around the optimum each parameter is moved by +-``sensitivity``
@@ -29,6 +35,7 @@ the objective against the mass.  The scenario's own values are evaluated too
 from __future__ import annotations
 
 import ast
+import contextlib
 import copy
 import dataclasses
 import math
@@ -253,6 +260,8 @@ class _Objective:
     def __init__(self, scenarios, keys, metric, maximize, constraints, fixed, step_s, accept):
         self.scenarios, self.keys, self.metric = scenarios, keys, metric
         self.progress: Callable[[str], object] | None = None
+        self.client: Any = None  # a Dask client, else every batch runs in this process
+        self.batch: int | None = None  # variants per Dask task (None: shared among workers)
         self.sign = -1.0 if maximize else 1.0
         self.constraints, self.fixed, self.step_s, self.accept = constraints, fixed, step_s, accept
         self.rows: list[dict[str, Any]] = []
@@ -260,13 +269,11 @@ class _Objective:
     def values(self, points: np.ndarray, phase: str) -> np.ndarray:
         """The objective at each row of ``points`` (S x N): the metric's mean over the
         profiles, NaN where a run failed (or was inaccurate and not accepted)."""
-        from .sweep import run_chunk
-
         variants = [dict(zip(self.keys, map(float, row))) for row in np.atleast_2d(points)]
         per_profile = np.full((len(self.scenarios), len(variants)), np.nan)
         errors = [""] * len(variants)
-        for j, scenario in enumerate(self.scenarios):
-            for k, row in enumerate(run_chunk(scenario, variants, None, self.step_s)):
+        for j, rows in enumerate(self._run(variants)):
+            for k, row in enumerate(rows):
                 status = row["status"]
                 if status == "ok" or (status == "inaccurate" and self.accept):
                     if self.metric not in row:
@@ -294,6 +301,27 @@ class _Objective:
             best = (max if self.sign < 0 else min)(finite) if finite else math.nan
             self.progress(f"{len(self.rows)} evaluations ({phase}), best {best:.6g}")
         return values
+
+    def _run(self, variants: list[dict[str, float]]) -> list[list[dict[str, Any]]]:
+        """The rows of every variant on every profile (:func:`cosim.sweep.run_chunk`): one
+        batch per profile in this process, or Dask tasks of at most ``batch`` variants."""
+        from .sweep import run_chunk
+
+        if self.client is None:
+            return [run_chunk(sc, variants, None, self.step_s) for sc in self.scenarios]
+        workers = max(1, len(self.client.scheduler_info()["workers"]))
+        size = self.batch or max(1, math.ceil(len(variants) * len(self.scenarios) / workers))
+        starts = range(0, len(variants), size)
+        futures = [
+            [
+                self.client.submit(
+                    run_chunk, sc, variants[i : i + size], None, self.step_s, pure=False
+                )
+                for i in starts
+            ]
+            for sc in self.scenarios
+        ]
+        return [[row for f in per_profile for row in f.result()] for per_profile in futures]
 
     def feasible(self, values: Mapping[str, float]) -> bool:
         merged = {**self.fixed, **values}
@@ -327,12 +355,17 @@ def optimize(
     step_s: float | None = None,
     accept_inaccurate: bool = False,
     progress: Callable[[str], object] | None = None,
+    jobs: int = 1,
+    scheduler: str | None = None,
+    batch: int | None = None,
 ) -> Study:
     """Search ``bounds`` for the best ``objective`` metric of ``scenario`` (module docstring).
     ``population``: DE's population per parameter; ``tolerance``: DE's relative
     convergence tolerance, and Brent's on the parameter as a fraction of its range;
     ``sensitivity``: the relative step of the sensitivity around the optimum;
-    ``progress(text)`` is told after each batch how far the search is."""
+    ``progress(text)`` is told after each batch how far the search is; ``jobs`` > 1 (local
+    worker processes) or ``scheduler`` (an address) runs the batches on Dask, ``batch``
+    variants per task."""
     if method not in METHODS:
         raise ConfigError(f"--method {method!r}: expected one of {', '.join(METHODS)}")
     parsed = [Constraint.parse(c) for c in constraints]
@@ -350,33 +383,41 @@ def optimize(
         scenarios, keys, objective, maximize, parsed, fixed, step_s, accept_inaccurate
     )
     study.progress = progress
-    baseline = {k: fixed[k] for k in keys}
-    baseline_value = float(study.values(np.array([list(baseline.values())]), "baseline")[0])
-    if method == "bounded":
-        message = _bounded(study, bounds[keys[0]], tolerance, max_generations * population)
-    else:
-        message = _evolve(
-            study, bounds, parsed, fixed, max_generations, population, tolerance, seed
+    if jobs < 1 or (batch is not None and batch < 1):
+        raise ConfigError(f"--jobs and --batch must be >= 1, got {jobs} and {batch}")
+    with contextlib.ExitStack() as stack:
+        if jobs > 1 or scheduler:
+            from .sweep import client
+
+            study.client, study.batch = client(jobs, scheduler), batch
+            stack.callback(study.client.close)
+        baseline = {k: fixed[k] for k in keys}
+        baseline_value = float(study.values(np.array([list(baseline.values())]), "baseline")[0])
+        if method == "bounded":
+            message = _bounded(study, bounds[keys[0]], tolerance, max_generations * population)
+        else:
+            message = _evolve(
+                study, bounds, parsed, fixed, max_generations, population, tolerance, seed
+            )
+        optimum, best_value = _best(pd.DataFrame(study.rows), keys, objective, maximize)
+        sensitivity_table = _sensitivity(study, optimum, sensitivity, best_value, bounds)
+        history = pd.DataFrame(study.rows)
+        return Study(
+            objective,
+            maximize,
+            dict(bounds),
+            list(constraints),
+            list(profiles),
+            method,
+            message,
+            optimum,
+            best_value,
+            baseline,
+            baseline_value,
+            history,
+            sensitivity_table,
+            _pareto(history, objective, maximize) if MASS_KEY in keys else None,
         )
-    optimum, best_value = _best(pd.DataFrame(study.rows), keys, objective, maximize)
-    sensitivity_table = _sensitivity(study, optimum, sensitivity, best_value, bounds)
-    history = pd.DataFrame(study.rows)
-    return Study(
-        objective,
-        maximize,
-        dict(bounds),
-        list(constraints),
-        list(profiles),
-        method,
-        message,
-        optimum,
-        best_value,
-        baseline,
-        baseline_value,
-        history,
-        sensitivity_table,
-        _pareto(history, objective, maximize) if MASS_KEY in keys else None,
-    )
 
 
 def _best(history: pd.DataFrame, keys, objective: str, maximize: bool):

@@ -149,3 +149,22 @@ def test_pareto_front_keeps_what_no_lighter_design_beats():
     )
     front = _pareto(history, "energy", maximize=True)
     assert front[MASS_KEY].tolist() == [0.01, 0.02]  # 0.025 is infeasible, 0.03 is beaten
+
+
+def test_dask_workers_give_the_search_of_one_process(dc):
+    """The same seeded evolution on two Dask workers (tasks of 5 variants) evaluates the same
+    points to the same values as in process: the workers change where, not what."""
+    sc = scenario.load(str(dc))
+    settings = dict(
+        bounds={"load.resistance_ohm": (5.0, 300.0), "generator.resistance_ohm": (30.0, 100.0)},
+        objective="mean_harvested_power_W",
+        max_generations=3,
+        population=6,
+        accept_inaccurate=True,
+    )
+    alone = optimize(sc, **settings)
+    shared = optimize(sc, **settings, jobs=2, batch=5)
+    columns = ["load.resistance_ohm", "generator.resistance_ohm", "mean_harvested_power_W"]
+    assert len(shared.history) == len(alone.history) > 12
+    np.testing.assert_allclose(shared.history[columns], alone.history[columns], rtol=1e-12)
+    assert shared.optimum == alone.optimum

@@ -1,5 +1,6 @@
 """``tpms-cosim optimize SCENARIO --vary KEY=LOW:HIGH ... --objective METRIC [--maximize |
---minimize] [--constraint EXPR ...] [--profile P ...] [--set C.P=V ...] [--out DIR]``.
+--minimize] [--constraint EXPR ...] [--profile P ...] [--set C.P=V ...] [--jobs N]
+[--batch N] [--scheduler ADDRESS] [--out DIR]``.
 
 Writes ``optimize.json`` (optimum, baseline, gain, settings), ``history.csv``
 (every evaluation), ``sensitivity.csv``, ``pareto.csv`` (when ``pendulum.mass_kg``
@@ -88,6 +89,22 @@ def register(sub):
         help="relative step of the sensitivity around the optimum (default 0.1: +-10 %%)",
     )
     cmd.add_argument("--step", type=float, metavar="SECONDS", help="macro step [s]")
+    cmd.add_argument(
+        "--jobs",
+        type=int,
+        default=1,
+        help="worker processes of a local Dask cluster (default 1: no Dask, in this process)",
+    )
+    cmd.add_argument(
+        "--batch",
+        type=int,
+        metavar="N",
+        help="with Dask, variants per task as one compiled batch (default: each generation "
+        "shared evenly among the workers)",
+    )
+    cmd.add_argument(
+        "--scheduler", metavar="ADDRESS", help="run the batches on the Dask scheduler at ADDRESS"
+    )
     cmd.add_argument("--out", type=Path, help="output folder (default ./results/optimize_<name>)")
     add_engine_options(cmd)
     add_profile_reader_options(cmd)
@@ -104,6 +121,8 @@ def command(args) -> int:
     for option, value in (("--generations", args.generations), ("--population", args.population)):
         if value < 1:
             raise ConfigError(f"{option} must be >= 1, got {value}")
+    if args.jobs < 1 or (args.batch is not None and args.batch < 1):
+        raise ConfigError(f"--jobs and --batch must be >= 1, got {args.jobs} and {args.batch}")
     if not args.tolerance > 0:
         raise ConfigError(f"--tolerance must be > 0, got {args.tolerance}")
     if args.step is not None and not args.step > 0:
@@ -127,6 +146,9 @@ def command(args) -> int:
         step_s=args.step,
         accept_inaccurate=args.accept_inaccurate,
         progress=lambda text: print(f"optimize: {text}", file=sys.stderr, flush=True),
+        jobs=args.jobs,
+        scheduler=args.scheduler,
+        batch=args.batch,
     )
 
     def write(folder):
