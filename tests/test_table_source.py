@@ -236,8 +236,10 @@ def test_integers_exact_through_the_table(tmp_path):
     assert system.components["inputs"].exact == {"UInt64_input": "uint64"} | {
         c: "int" for c in pd.read_csv(csv, nrows=0).columns[1:] if c != "UInt64_input"
     }
+    scenario.record = ["inputs.Int64_input", "inputs.UInt64_input"]
     series = run(scenario).series
     extremes = pd.read_csv(csv, dtype=str)
+    assert list(series["inputs.UInt64_input"]) == [0, 0] + [2**64 - 1] * 3  # its own record
     outputs = [c.replace("_input", "_output") for c in extremes.columns[1:]]
     theirs = fmpy_run(3, csv, stop, h, outputs)
     for column, name in zip(extremes.columns[1:], outputs):
@@ -348,6 +350,11 @@ def test_bad_tables_for_an_fmu(tmp_path):
     ):
         load_scenario(path).build()
     Path(path).write_text(Path(path).read_text().replace("src.nope", "src.Int32_input"))
+    text = Path(path).read_text()
+    Path(path).write_text(text.replace("-> ft.Int32_input", "-> ft.String_input"))
+    with pytest.raises(ConfigError, match=r"column 'Int32_input' holds numbers; ft.String_input"):
+        load_scenario(path).build()
+    Path(path).write_text(text)
     with pytest.raises(
         ConfigError,
         match=r"line 3, column 'Int32_input': '1\.5'; expected an integer .* ft\.Int32_input",

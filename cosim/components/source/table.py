@@ -259,6 +259,8 @@ class TableSource(KernelBlock):
             if "table_file" in values or self.table is None:
                 self.table = read_table(Path(self.text["table_file"]))
             self._declare()
+            if hasattr(self, "p"):  # set again after initialisation: p from the new table
+                self.refresh_kernel_parameters()
 
     @property
     def discrete(self) -> list[str]:
