@@ -47,7 +47,7 @@ import warnings
 import weakref
 import zipfile
 from collections import deque
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from ctypes import byref
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any
@@ -66,6 +66,7 @@ ANNOTATION_TOOL = "cosim"
 """Tool name of the modelDescription annotation naming the exported block class."""
 
 _ERROR = 3  # fmi2Error / fmi3Error: statuses at and above it are failures
+_WARNING = 1  # statuses above it (discard, error, fatal) end a call as FMPy does
 _STATUSES = ("ok", "warning", "discard", "error", "fatal", "pending")
 _OBSERVABLE = (
     "local",
@@ -146,6 +147,135 @@ class _Snapshot:
 
     def __del__(self) -> None:
         self.free()
+
+
+class SteppingPlan:
+    """An initialized FMU instance's direct FMI calls, built once per instance: ``doStep`` and
+    get / set of float64 variables through ctypes arrays made once per transfer
+    (:meth:`reader`, :meth:`writer`), so that a step costs the C calls, not FMPy's
+    per-call wrapping (new ctypes arrays, a logger check).  Failures raise what
+    :meth:`FMUBlock.do_step`, ``get_outputs`` and ``set_inputs`` raise.  Valid until
+    the instance is freed (:meth:`FMUBlock.terminate`)."""
+
+    FLOAT64 = ("Real", "Float64")
+    """The FMI types a reader or writer transfers (as float64, without conversion)."""
+
+    def __init__(self, block: FMUBlock, fmu: Any) -> None:
+        # the block weakly: it owns the plan, and is freed (terminating its instance) as soon
+        # as it is unreferenced, as FMI 2.0 logging's routing by weak reference allows
+        self.block = weakref.ref(block)
+        self.name, self._c, self._dll = block.name, fmu.component, fmu.dll
+        self._v3 = block.fmi_version == 3
+        self.do_step: Callable[[float, float], None] = (
+            self._stepper_3() if self._v3 else self._stepper_2()
+        )
+        """:meth:`FMUBlock.do_step`: fmiDoStep from ``t`` [s] by ``h`` [s]."""
+
+    def _function(self, name: str, *argtypes: Any) -> Any:
+        """A fresh ctypes function of the library (FMPy's own objects stay as they are)."""
+        from ctypes import c_int, c_void_p
+
+        function = self._dll[f"fmi{3 if self._v3 else 2}{name}"]
+        function.argtypes = [c_void_p, *argtypes]
+        function.restype = c_int
+        return function
+
+    def _stepper_2(self) -> Callable[[float, float], None]:
+        from ctypes import c_double, c_int
+
+        do, c, ref = self._function("DoStep", c_double, c_double, c_int), self._c, self.block
+
+        def do_step(t: float, h: float) -> None:
+            block = ref()
+            assert block is not None  # the caller holds it
+            errors_before = block._errors_logged
+            status = do(c, t, h, 0)
+            if status > _WARNING:
+                block._step_failed(status, t, h, errors_before)
+            block.time = t + h
+
+        return do_step
+
+    def _stepper_3(self) -> Callable[[float, float], None]:
+        from ctypes import POINTER, c_bool, c_double
+
+        flag, when = POINTER(c_bool), POINTER(c_double)
+        do = self._function("DoStep", c_double, c_double, c_bool, flag, flag, flag, when)
+        c, ref = self._c, self.block
+        terminate, early, last = c_bool(), c_bool(), c_double()
+        # eventHandlingNeeded (ignored, as FMPy does), terminateSimulation, earlyReturn,
+        # lastSuccessfulTime
+        flags = (byref(c_bool()), byref(terminate), byref(early), byref(last))
+
+        def do_step(t: float, h: float) -> None:
+            block = ref()
+            assert block is not None  # the caller holds it
+            errors_before = block._errors_logged
+            status = do(c, t, h, False, *flags)
+            if status > _WARNING:
+                block._step_failed(status, t, h, errors_before)
+            if terminate.value:
+                block._stop(last.value if early.value else t + h)
+            block.time = t + h
+
+        return do_step
+
+    def _transfer(
+        self, what: str, names: Sequence[str], buffer: npt.NDArray[np.float64]
+    ) -> tuple[Any, ...]:
+        """The C function, value references and a ctypes view of ``buffer`` for
+        ``names`` (float64 variables, :data:`FLOAT64`)."""
+        from ctypes import POINTER, c_double, c_size_t, c_uint
+
+        block = self.block()
+        assert block is not None  # the caller holds it
+        variables = [block._readable[n] for n in names]
+        wrong = [v.name for v in variables if v.type not in self.FLOAT64]
+        if wrong or buffer.shape != (len(names),) or buffer.dtype != np.float64:
+            raise ValueError(f"{self.name}: cannot {what} {wrong or names} as float64")
+        name = ("Get" if what == "read" else "Set") + ("Float64" if self._v3 else "Real")
+        argtypes = [POINTER(c_uint), c_size_t, POINTER(c_double)] + ([c_size_t] * self._v3)
+        references = (c_uint * len(names))(*(v.valueReference for v in variables))
+        view = (c_double * len(names)).from_buffer(buffer.data)
+        sizes = (len(names),) * (2 if self._v3 else 1)  # nValueReferences (, nValues)
+        return self._function(name, *argtypes), f"fmi{2 + self._v3}{name}", references, view, sizes
+
+    def reader(self, names: Sequence[str], into: npt.NDArray[np.float64]) -> Callable[[], None]:
+        """A call that reads the float64 variables ``names`` into the array ``into`` (C
+        contiguous, one element each)."""
+        get, function, references, view, (n, *more) = self._transfer("read", names, into)
+        c, ref = self._c, self.block
+
+        def read() -> None:
+            status = get(c, references, n, view, *more)
+            if status > _WARNING:
+                block = ref()
+                assert block is not None  # the caller holds it
+                block._call_failed("reading outputs", names, function, status)
+
+        return read
+
+    def writer(self, names: Sequence[str], source: npt.NDArray[np.float64]) -> Callable[[], None]:
+        """A call that writes the array ``source`` to the float64 inputs ``names``; what
+        the block shows as its inputs is set by :meth:`hold`."""
+        put, function, references, view, (n, *more) = self._transfer("write", names, source)
+        c, ref = self._c, self.block
+
+        def write() -> None:
+            status = put(c, references, n, view, *more)
+            if status > _WARNING:
+                block = ref()
+                assert block is not None  # the caller holds it
+                block._call_failed("set inputs", names, function, status)
+
+        return write
+
+    def hold(self, names: Sequence[str], values: Iterable[float]) -> None:
+        """The inputs a :meth:`writer` wrote last, as the block's inputs (:attr:`FMUBlock.inputs`,
+        snapshots), as :meth:`FMUBlock.set_inputs` keeps them."""
+        block = self.block()
+        if block is not None:
+            block._inputs.update(zip(names, map(float, values)))
 
 
 class FMUBlock:
@@ -283,6 +413,7 @@ class FMUBlock:
         self._params: dict[str, Any] = {}  # set before initialize(), of their own type
         self._inputs: dict[str, Any] = {}
         self._fmu: Any = None  # FMPy's FMU2Slave / FMU3Slave once initialized
+        self._plan: SteppingPlan | None = None  # its direct FMI calls, while it lives
         self._unzipdir: str | None = None
         self._generation = 0
         self._snapshots: weakref.WeakSet[_Snapshot] = weakref.WeakSet()
@@ -332,6 +463,11 @@ class FMUBlock:
                 f"valid: {', '.join(sorted(self._readable))}"
             )
         return self._read(names)
+
+    def fmi_type(self, name: str) -> str:
+        """The FMI type (``Real``, ``Float64``, ``Int64``, ``String``, ...) of ``name``, any
+        variable of :attr:`observables`, the outputs, inputs or parameters."""
+        return str(self._readable[name].type)
 
     def ledger_names(self) -> list[str]:
         return [n for n in self.names("output") if parse_ledger_name(n)]
@@ -502,6 +638,7 @@ class FMUBlock:
                 f"{exc}{self._log_text()}"
             ) from exc
         self._fmu = fmu
+        self._plan = SteppingPlan(self, fmu)
         self._generation += 1
         try:
             if self.fmi_version == 2:
@@ -531,35 +668,54 @@ class FMUBlock:
         """Advance from ``t`` to ``t + h`` with the inputs held.  The FMU's legal request to
         end the simulation (FMI 3.0 ``terminateSimulation``, FMI 2.0 ``fmi2Discard`` with
         ``fmi2Terminated``) raises :class:`~cosim.errors.StopRequested` at the time it reached."""
-        fmu = self._require("do_step")
-        stopped_at, errors_before = None, self._errors_logged
-        try:
-            if self.fmi_version == 3:
-                _, terminate, early, last = fmu.doStep(t, h, noSetFMUStatePriorToCurrentPoint=False)
-                if terminate:
-                    stopped_at = float(last) if early else t + h
-            else:
-                fmu.doStep(t, h, noSetFMUStatePriorToCurrentPoint=False)
-        except Exception as exc:
-            # a request that comes with a logged error is a failure (pythonfmu's on an exception)
-            failed = self._errors_logged > errors_before
-            stopped_at = None if failed else self._terminated_at_2(exc)
-            if stopped_at is None:
-                raise SimulationError(
-                    f"FMU {self.name!r} ({self.path.name}): doStep failed at t={t} "
-                    f"(h={h}): {exc}{self._log_text()}"
-                ) from exc
-        if stopped_at is not None:
-            self.time = stopped_at
-            how = "terminateSimulation" if self.fmi_version == 3 else "fmi2Discard, fmi2Terminated"
-            last_words = [m for _, m in self._log if m][-1:]
-            raise StopRequested(
-                self.name,
-                stopped_at,
-                f"FMU {self.path.name} asked to terminate the simulation ({how})"
-                + (f": {last_words[0]}" if last_words else ""),
-            )
-        self.time = t + h
+        self.stepping_plan("do_step").do_step(t, h)
+
+    def stepping_plan(self, what: str = "stepping_plan") -> SteppingPlan:
+        """The initialized instance's direct FMI calls (:class:`SteppingPlan`), for a master
+        that builds its transfers once per run."""
+        if self._plan is None:
+            raise SimulationError(f"FMU {self.name!r}: {what} before initialize()")
+        return self._plan
+
+    def _step_failed(self, status: int, t: float, h: float, errors_before: int) -> None:
+        """A doStep that returned ``status`` (discard or worse): a legal request to terminate
+        raises :class:`~cosim.errors.StopRequested`, anything else a SimulationError."""
+        from fmpy.fmi1 import FMICallException
+
+        exc = FMICallException(function=f"fmi{self.fmi_version}DoStep", status=status)
+        # a request that comes with a logged error is a failure (pythonfmu's on an exception)
+        failed = self._errors_logged > errors_before
+        stopped_at = None if failed or self.fmi_version == 3 else self._terminated_at_2(exc)
+        if stopped_at is None:
+            raise SimulationError(
+                f"FMU {self.name!r} ({self.path.name}): doStep failed at t={t} "
+                f"(h={h}): {exc}{self._log_text()}"
+            ) from exc
+        self._stop(stopped_at)
+
+    def _stop(self, stopped_at: float) -> None:
+        """The FMU asked to end the simulation at ``stopped_at`` [s]."""
+        self.time = stopped_at
+        how = "terminateSimulation" if self.fmi_version == 3 else "fmi2Discard, fmi2Terminated"
+        last_words = [m for _, m in self._log if m][-1:]
+        raise StopRequested(
+            self.name,
+            stopped_at,
+            f"FMU {self.path.name} asked to terminate the simulation ({how})"
+            + (f": {last_words[0]}" if last_words else ""),
+        )
+
+    def _call_failed(self, what: str, names: Sequence[str], function: str, status: int) -> None:
+        """An FMI get / set call of a :class:`SteppingPlan` returned ``status`` (discard or
+        worse): the SimulationError :meth:`_read` or :meth:`_write` raises."""
+        from fmpy.fmi1 import FMICallException
+
+        exc = FMICallException(function=function, status=status)
+        names_text = "" if what == "reading outputs" else f" ({', '.join(names)})"
+        raise SimulationError(
+            f"FMU {self.name!r}: {what}{names_text} failed at t={self.time}: "
+            f"{exc}{self._log_text()}"
+        ) from exc
 
     def _terminated_at_2(self, exc: Exception) -> float | None:
         """The time an FMI 2.0 FMU stopped at, if its failed doStep is a request to terminate
@@ -623,7 +779,7 @@ class FMUBlock:
         if self._fmu is not None:
             for snapshot in list(self._snapshots):
                 snapshot.free()  # while the instance is alive
-            fmu, self._fmu = self._fmu, None
+            fmu, self._fmu, self._plan = self._fmu, None, None
             for call in (fmu.terminate, fmu.freeInstance) if terminate else (fmu.freeInstance,):
                 try:
                     call()

@@ -22,10 +22,11 @@ naming the variable and time.
 
 from __future__ import annotations
 
+import ctypes
 import math
 import time as wallclock
 from collections.abc import Callable, Collection, Iterable, Mapping, Sequence
-from typing import Any, TypeAlias
+from typing import TYPE_CHECKING, Any, TypeAlias
 
 import numpy as np
 import pandas as pd
@@ -34,6 +35,9 @@ from .block import Value
 from .errors import ConfigError, SimulationError, StopRequested
 from .recording import Recorder
 from .system import System, VariableRef
+
+if TYPE_CHECKING:
+    from .fmu import SteppingPlan
 
 ALGORITHMS = ("jacobi", "gauss-seidel")
 
@@ -379,8 +383,11 @@ class Master:
         recorder: Recorder,
         progress: Callable[[int, int], object] | None,
     ) -> None:
+        fmus = _FMULoop.build(self, keys)  # None: stepped through the block protocol
+        if fmus is not None:
+            n_steps = fmus.run(n_steps, recorder, progress)
         report_every = max(1, n_steps // 1000) if progress else n_steps + 1
-        for k in range(1, n_steps + 1):
+        for k in range(1, n_steps + 1 if fmus is None else 0):
             self.step()
             if self.stopped_by is not None:
                 n_steps = k
@@ -492,3 +499,261 @@ class Master:
             if values
             else np.empty((n, 0))
         )
+
+
+class _FMUPort:
+    """One FMU of an :class:`_FMULoop`: its connected inputs written from the loop's array
+    (``links``: input index, source index, factor, offset), then its step (:attr:`step`),
+    its outputs read (:attr:`read`), or both (:attr:`advance`), or a refresh after the
+    step (:attr:`refresh`: inputs written, outputs read)."""
+
+    def __init__(
+        self,
+        master: Master,
+        name: str,
+        plan: SteppingPlan,
+        read: Callable[[], None],
+        inputs: Sequence[str],
+        links: Sequence[tuple[int, int, float, float]],
+        state: Any,
+    ) -> None:
+        self.master, self.name, self.plan, self.read = master, name, plan, read
+        self.inputs, self.values = list(inputs), np.zeros(len(inputs))
+        self._state = state  # a ctypes view of the loop's array: its items are Python floats
+        # plain copies and converted ones (cosim.units' factor and offset), kept apart
+        self._copies = [(i, j) for i, j, f, o in links if (f, o) == (1.0, 0.0)]
+        self._converted = [link for link in links if (link[2], link[3]) != (1.0, 0.0)]
+        self.step, self.advance, self.refresh = self._calls()
+
+    def _calls(
+        self,
+    ) -> tuple[Callable[[float, float], None], Callable[[float, float], None], Callable[[], None]]:
+        do_step, read, master = self.plan.do_step, self.read, self.master
+        write = self._writer()
+        # closures, not methods: a step of a lone FMU is a few hundred nanoseconds of Python
+
+        def step(t: float, h: float) -> None:
+            if write is not None:
+                write()
+            try:
+                do_step(t, h)
+            except StopRequested as request:  # the others finish this step; the run ends after
+                master.stopped_by = master.stopped_by or request
+
+        def advance(t: float, h: float) -> None:
+            step(t, h)
+            read()
+
+        def advance_alone(t: float, h: float) -> None:  # no input
+            try:
+                do_step(t, h)
+            except StopRequested as request:
+                master.stopped_by = master.stopped_by or request
+            read()
+
+        def refresh() -> None:
+            if write is not None:
+                write()
+            read()
+
+        return step, advance if write is not None else advance_alone, refresh
+
+    def _writer(self) -> Callable[[], None] | None:
+        """The inputs' transfer from the loop's array to the FMU, None without inputs."""
+        if not self.inputs:
+            return None
+        put = self.plan.writer(self.inputs, self.values)
+        state, copies, converted = self._state, self._copies, self._converted
+        inputs = (ctypes.c_double * len(self.inputs)).from_buffer(self.values.data)
+        master, name = self.master, self.name
+
+        def write() -> None:
+            for i, j in copies:
+                inputs[i] = state[j]
+            for i, j, factor, offset in converted:
+                value = inputs[i] = state[j] * factor + offset
+                if not math.isfinite(value) and math.isfinite(state[j]):
+                    master._active = name  # as NumPy's overflow in Master._gather
+                    raise FloatingPointError("overflow encountered in multiply")
+            put()
+
+        return write
+
+
+class _FMULoop:
+    """:meth:`Master.step` for a system of FMUs alone, through their direct FMI calls
+    (:class:`cosim.fmu.SteppingPlan`) set up once per run: every FMU's float64 outputs read
+    into one array (and the recorded float64 locals after them), inputs written from it
+    (unit conversions as factor and offset), the finite check one sum over the outputs (the
+    master's own check searches them only when the sum exceeds the smallest limit), and the
+    recorded rows handed to the recording a block of steps at a time.  :meth:`build` gives
+    None for any other system (another block, an iterated group, a batch, a connected or
+    recorded variable or a Float32 output that is not float64): the master then steps it
+    through the block protocol, with the same results."""
+
+    CHUNK = 1024  # steps per call of the compiled recording
+
+    def __init__(self, master: Master, keys: Sequence[RecordKey]) -> None:
+        self.master, self.keys = master, keys
+        self.ports: dict[str, _FMUPort] = {}
+
+    @classmethod
+    def build(cls, master: Master, keys: Sequence[RecordKey]) -> _FMULoop | None:
+        from .fmu import FMUBlock, SteppingPlan
+
+        system = master.system
+        comps = system.components
+        if (
+            system.batch_shape
+            or type(master).step is not Master.step
+            or not all(isinstance(u, str) for u in master.units)
+            or not all(type(b) is FMUBlock for b in comps.values())
+        ):
+            return None
+        fmus: dict[str, FMUBlock] = comps  # type: ignore[assignment]  # checked above
+        float64 = SteppingPlan.FLOAT64
+        wanted = {(c, v) for c, v, _ in keys} | {src for src in system.source_of.values()}
+        outputs: dict[str, list[str]] = {}
+        for name, fmu in fmus.items():
+            outputs[name] = [v for v in fmu.names("output") if fmu.fmi_type(v) in float64]
+            for v in fmu.names("output"):
+                kind = fmu.fmi_type(v)
+                if kind not in float64 and (kind == "Float32" or (name, v) in wanted):
+                    return None
+        for c, v in system.source_of:
+            if fmus[c].fmi_type(v) not in float64:
+                return None
+        if any((c, v) in master._exact or fmus[c].fmi_type(v) not in float64 for c, v, _ in keys):
+            return None
+        observed = {
+            c: list(dict.fromkeys(v for c2, v, kind in keys if kind == "observed" and c2 == c))
+            for c in fmus
+        }
+        return cls(master, keys)._layout(fmus, outputs, observed)
+
+    def _layout(
+        self,
+        fmus: Mapping[str, Any],
+        outputs: Mapping[str, list[str]],
+        observed: Mapping[str, list[str]],
+    ) -> _FMULoop:
+        """The array of the values read: every FMU's outputs, then the observed locals."""
+        m = self.master
+        order = [(n, v) for n in fmus for v in outputs[n]]
+        self.n_outputs = len(order)
+        order += [(n, v) for n in fmus for v in observed[n]]
+        self.index = {ref: i for i, ref in enumerate(order)}
+        self.state = np.zeros(len(order))  # the outputs at the start: the master's values
+        self.state[: self.n_outputs] = [float(m.values[ref]) for ref in order[: self.n_outputs]]
+        self._state = (ctypes.c_double * len(order)).from_buffer(self.state.data)
+        self._outputs = (ctypes.c_double * self.n_outputs).from_buffer(self.state.data)
+
+        def span(refs: list[tuple[str, str]]) -> Any:
+            at = self.index[refs[0]] if refs else 0
+            return self.state[at : at + len(refs)]
+
+        self.observers = []
+        for name, fmu in fmus.items():
+            plan = fmu.stepping_plan()
+            names = outputs[name]
+            read = plan.reader(names, span([(name, v) for v in names])) if names else _nothing
+            links = [
+                (i, self.index[src], *m._conversion_of.get((name, var), (1.0, 0.0)))
+                for i, (var, src) in enumerate(m._inputs_of[name])
+            ]
+            inputs = [var for var, _ in m._inputs_of[name]]
+            self.ports[name] = _FMUPort(m, name, plan, read, inputs, links, self._state)
+            if observed[name]:
+                refs = [(name, v) for v in observed[name]]
+                self.observers.append(plan.reader(observed[name], span(refs)))
+        self._columns()
+        return self
+
+    def _columns(self) -> None:
+        """Each recorded column from the array: an index, a factor and an offset (a
+        connected input: its source converted), or a constant (an unconnected input)."""
+        m, comps = self.master, self.master.system.components
+        self.columns, self.factors, self.offsets = [], [], []
+        self.constants: dict[int, float] = {}
+        for col, (c, v, kind) in enumerate(self.keys):
+            if kind == "input" and (c, v) not in m.system.source_of:
+                self.constants[col] = float(np.array([comps[c].inputs[v]], dtype=float)[0])
+            ref = m.system.source_of.get((c, v), (c, v)) if kind == "input" else (c, v)
+            factor, offset = m._conversion_of.get((c, v), (1.0, 0.0))
+            self.columns.append(self.index.get(ref, 0))
+            self.factors.append(factor)
+            self.offsets.append(offset)
+
+    def run(
+        self,
+        n_steps: int,
+        recorder: Recorder,
+        progress: Callable[[int, int], object] | None,
+    ) -> int:
+        """Step ``n_steps`` (fewer when a block asks to stop); the steps done."""
+        m, h, t0, ports = self.master, self.master.h, self.master.t0, self.ports
+        if m.algorithm == "jacobi":  # all step on the outputs at t, then all are read
+            stepping = [ports[n].step for n in m.units if isinstance(n, str)]
+            reading = [ports[n].read for n in m.units if isinstance(n, str)]
+        else:
+            stepping = [ports[n].advance for n in m.units if isinstance(n, str)]
+            reading = []
+        refreshing = [ports[n].refresh for n in m.system.feedthrough_order]
+        outputs, limit, state, observers = (
+            self._outputs,
+            m._smallest_limit,
+            self.state,
+            self.observers,
+        )
+        chunk = np.empty((self.CHUNK, len(state))) if self.keys else None
+        report_every = max(1, n_steps // 1000) if progress else n_steps + 1
+        done = 0  # steps recorded
+        try:
+            for k in range(1, n_steps + 1):
+                t = t0 + (k - 1) * h
+                for step in stepping:
+                    step(t, h)
+                for read in reading:
+                    read()
+                for refresh in refreshing:
+                    refresh()
+                m.steps, m.time = k, t0 + k * h
+                if not sum(map(abs, outputs)) <= limit:  # False for NaN
+                    self._search()
+                if m.stopped_by is not None:
+                    n_steps = k
+                    recorder.end_at(k)  # this step is the last row
+                if chunk is not None:
+                    for observe in observers:
+                        observe()
+                    chunk[k - 1 - done] = state
+                    if k - done == self.CHUNK or k == n_steps:
+                        self._flush(recorder, done + 1, chunk[: k - done])
+                        done = k
+                if progress and (k % report_every == 0 or k == n_steps):
+                    progress(k, n_steps)
+                if m.stopped_by is not None:
+                    break
+        finally:
+            for port in ports.values():
+                port.plan.hold(port.inputs, port.values)
+        for name in ports:  # master.values as the block protocol leaves them
+            m._read(name)
+        return n_steps
+
+    def _search(self) -> None:
+        """The master's own finite check (naming the variable and its limit), on fresh values."""
+        for name in self.ports:
+            self.master._read(name)
+        self.master._check_finite()
+
+    def _flush(self, recorder: Recorder, k_first: int, rows: np.ndarray) -> None:
+        samples = rows[:, self.columns] * self.factors + self.offsets
+        for col, value in self.constants.items():
+            samples[:, col] = value
+        ts = self.master.t0 + np.arange(k_first, k_first + len(rows)) * self.master.h
+        recorder.add_steps(k_first, ts, samples)
+
+
+def _nothing() -> None:
+    """A reader of no variables."""
