@@ -15,7 +15,9 @@ Between rows, at the block's time t [s], with rows k, k+1 the ones around t
 * at a repeated time stamp the last row of that time holds from that time on (the value
   after the event); just before it, the rows before the event apply;
 * a time within 1e-9 (relative, as FMPy's ``isclose``) of a row's time counts as that time;
-* before the first row and after the last one the end values are held (no extrapolation).
+* before the first row and after the last one the end values are held (no extrapolation);
+  a time stamp repeated at the very first row is an event too (FMPy's ``Input`` keeps the
+  first of those rows at that time, the only place the two differ).
 
 A column is discrete (held) when the scenario names it in ``discrete``, when every cell is
 ``true`` / ``false``, or when an input it feeds is discrete (an FMU's Integer, Boolean,
