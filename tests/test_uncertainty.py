@@ -249,3 +249,9 @@ def test_budget_uncertainty_needs_two_points(tmp_path):
     args = ["budget", BUDGET_CHAIN, "--profile", "park:10", "--out", str(out)]
     assert main([*args, "--uncertainty", "1"]) == 2
     assert not out.exists()
+
+
+def test_nothing_to_sample_is_refused_before_the_run(tmp_path, capsys):
+    out = tmp_path / "none"
+    assert main(["run", "--out", str(out), "--uncertainty", "4"]) == 2  # the default: no EST
+    assert "--range" in capsys.readouterr().err and not out.exists()

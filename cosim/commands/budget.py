@@ -97,7 +97,7 @@ def command(args) -> int:
         raise ConfigError(f"--step must be > 0 s, got {args.step}")
     out = args.out or Path("results") / f"{scenario.name}_budget"
     check_output_folder(out)
-    check_uncertainty_options(args)
+    check_uncertainty_options(args, scenario)
     table, series = run_budget(
         scenario,
         phases,

@@ -159,15 +159,23 @@ def add_uncertainty_options(parser):
     )
 
 
-def check_uncertainty_options(args):
-    """``--uncertainty`` / ``--range`` errors before the run, not after it."""
-    from ..uncertainty import parse_ranges
+def check_uncertainty_options(args, scenario):
+    """``--uncertainty`` / ``--range`` errors before the run, not after it: the options, and
+    that the scenario has something to sample."""
+    from ..uncertainty import parse_ranges, study_parameters
 
     if args.uncertainty is None and args.range:
         raise ConfigError("--range is used by --uncertainty N; give --uncertainty too")
     if args.uncertainty is not None and args.uncertainty < 2:
         raise ConfigError(f"--uncertainty needs at least 2 points, got {args.uncertainty}")
     parse_ranges(args.range)
+    if args.uncertainty is not None and not study_parameters(
+        scenario, args.range, parse_set(args.set, scenario)
+    ):
+        raise ConfigError(
+            f"--uncertainty: {scenario.name} has no estimated (EST) parameter at its default "
+            "value to sample; name parameters with --range COMPONENT.PARAM=LOW:HIGH"
+        )
 
 
 def with_engine_options(scenario, args):

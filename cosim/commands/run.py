@@ -102,7 +102,7 @@ def _command(args, stack) -> int:
         scenario = dataclasses.replace(scenario, duration_s=args.duration)
     out = args.out or Path("results") / scenario.name
     check_output_folder(out)  # before hours of simulation, not after
-    check_uncertainty_options(args)
+    check_uncertainty_options(args, scenario)
     with progress_bar(f"{scenario.name}", "step") as progress:
         result = run(
             scenario,
