@@ -1,9 +1,11 @@
-"""Gear train between the pendulum's transducer shaft and the generator.
+"""Gear train between the pendulum's transducer shaft and the generator, with optional backlash.
 
 The source's future work proposes "a gear train ... to increase the output rotation speed from
-the pendulum" (thesis, "Future works").  A rigid gear of ratio n (output turns per input turn)
-and efficiency eta, on the input side (port ``input``) a driving shaft, on the output side
-(port ``output``) a driven one, the generator's.  SI units; speeds relative to the housing::
+the pendulum" (thesis, "Future works").  A gear of ratio n (output turns per input turn) and
+efficiency eta, on the input side (port ``input``) a driving shaft, on the output side (port
+``output``) a driven one, the generator's.  SI units; speeds relative to the housing.
+
+Rigid gear (``backlash_rad`` b = 0, the default)::
 
     w_out = n w_in                                                  [rad/s]
     tau_in = n tau_out / eta    if tau_out w_out >= 0 (input drives output)   [N m]
@@ -16,7 +18,7 @@ inertia.  The loss is eta's share of the power that crosses the mesh, in whichev
 it flows, so it is never negative: (1/eta - 1) P_out forward, (1 - eta) |P_out| backward.
 
 Assumptions: a constant efficiency (no load-independent drag torque, no speed dependence;
-the default 0.9 is an assumption, not a value of the source); rigid teeth, no backlash; the
+the default 0.9 is an assumption, not a value of the source); rigid teeth; the
 gear's and rotor's inertia reflected as one inertia on the input shaft.  The driving pendulum
 carries that inertia as a body turning with its joint (``shaft_inertia_kgm2``, pendulum/base.py):
 so the rotor's rotation with the rim is counted once instead of n times, an error of
@@ -24,22 +26,71 @@ J_out (n^2 - n) theta'' in the joint torque (1.18e-7 kg m2 x 20 x 10 rad/s^2 ~ 2
 n = 5 in a hard WLTC acceleration, against the pendulum's m g r = 2e-3 N m); with n = 1 use the
 pendulum's own ``gear_ratio`` for the exact form.
 
+Backlash (b > 0): the teeth have a free play of b [rad, measured at the input shaft], a dead
+band |phi| <= b/2 of the lash angle phi = theta_in - theta_out / n [rad] (0: mid-gap, where a
+run starts, the rotor at rest).  The output side (output gear and rotor, inertia
+J = J_gear,out + J_out [kg m2]) is then a body of its own, integrated here; the driving shaft
+carries only J_gear,in.  Inside the band no torque crosses the mesh; beyond it a flank
+sigma = sign(phi) is in contact, a stiff one-sided spring-damper (Kelvin-Voigt) on the
+penetration s = |phi| - b/2 [rad]::
+
+    T = sigma max(0, k_c s + c_c s')     contact torque on the input shaft (against the drive) [N m]
+    c_c = 2 zeta sqrt(k_c n^2 J)         contact damping [N m s/rad], zeta = contact_damping_ratio
+    phi' = w_in - w_out / n              J w_out' = eta_f T / n - tau_g(w_out)
+    tau_in = T,   d_in = c_c in contact (else 0),   J_in = J_gear,in
+
+k_c [N m/rad, at the input shaft] the mesh's contact stiffness; the flank never pulls (the
+max), so it lets go when k_c s + c_c s' falls to 0, and an overlap left then relaxes with no
+torque, its elastic energy lost.  Against a driver at a held speed, an undamped contact
+(zeta = 0) lasts pi / omega_c, omega_c = sqrt(eta k_c / (n^2 J)), and returns the rotor at the
+relative speed it came in with (restitution 1); with zeta > 0 less (restitution below
+exp(-pi zeta / sqrt(1 - zeta^2)) because of the flank's letting go early).  eta_f = eta when the
+input drives the output through the flank (sigma w_out >= 0), else 1/eta, decided at every
+sub-step's start.  The generator's torque is linearised over the macro step as the pendulum does
+it, tau_g(w) = tau_out + d_out (w - w0), w0 the speed it was given.  Over a macro step the input
+speed is held; the output side is integrated by RK4 on sub-steps of at most ``RATE_STEP`` over
+its fastest rate (omega_c, c_c / (n^2 J eta), |d_out| / J), and every touch-down and
+lift-off is located inside its sub-step by regula falsi (Illinois) on the RK4 step's length, so
+each piece has a smooth right-hand side and the ledger closes to the RK4's error
+(tests/test_transmission.py).
+
+The contact couples the pendulum and the rotor through torques held over the macro step
+(explicit coupling of a spring), so the contact mode, at least omega_c, must be resolved by the
+macro step: the run's step check (:meth:`GearTrain.step_check`) compares its period with the
+macro step.  That bounds k_c far below a real mesh's stiffness (the default 0.2 N m/rad, at
+5:1 on the 16N78, gives omega_c ~ 260 rad/s, 24 macro steps of 1 ms per period, and a static
+deflection ~ 5e-3 rad under 1e-3 N m): illustrative, as are b and zeta (the source gives no
+gear).
+
 Ledger (inputs held over the step, as the generator holds its speed)::
 
-    E_port_input  += tau_in w_in h        E_port_output -= tau_out w_out h
-    E_loss_gear   += tau_in w_in h - tau_out w_out h                         [J]
+    E_port_input  += tau_in w_in h        E_port_output -= tau_out w_out h     rigid      [J]
+    E_loss_gear   += tau_in w_in h - tau_out w_out h
+    E_port_input = int T w_in dt          E_port_output = -int tau_g w_out dt   backlash
+    E_loss_gear = int (1 - eta_f) T w_out / n dt
+    E_loss_contact = int (T phi' - d/dt(k_c s+^2 / 2)) dt  (c_c s'^2 in contact)
+    E_stored_contact = k_c s+^2 / 2       E_stored_rotor = J w_out^2 / 2     (0 when rigid)
 """
 
 from __future__ import annotations
 
+import math
+
+import numpy as np
 from numba import njit
 
 from ...block import energy, inp, out, param
+from ...errors import ConfigError
 from ...kernel import Kernel, KernelBlock
 
-RATIO, EFFICIENCY, J_IN, J_OUT = range(4)
+RATE_STEP = 0.02  # RK4 sub-step x fastest rate of the output side: local error ~ 1e-10
+LOCATE_TOL = 1e-13  # regula falsi stops within this x (b + |phi|) of a touch-down / lift-off
+MAX_LOCATE = 100
+MAX_PIECES = 1000  # pieces of one macro step before events are no longer located (grazing)
+
+RATIO, EFFICIENCY, J_IN, J_OUT, BACKLASH, K_C, ZETA = range(7)
 W_IN, TAU_OUT, D_OUT, INERTIA_OUT = range(4)
-E_IN, E_OUT, E_LOSS = range(3)
+E_IN, E_OUT, E_LOSS, PHI, W, E_CONTACT = range(6)
 
 
 @njit(cache=True)
@@ -50,18 +101,161 @@ def _efficiency_factor(p, u):
 
 
 @njit(cache=True)
+def _contact_damping(p, inertia):
+    """c_c = 2 zeta sqrt(k_c n^2 J) [N m s/rad]."""
+    return 2.0 * p[ZETA] * math.sqrt(p[K_C] * p[RATIO] * p[RATIO] * inertia)
+
+
+@njit(cache=True)
+def _flank(p, phi, rel, c):
+    """The flank in contact: +1 driving, -1 reverse, 0 none (inside the band, or letting go:
+    k_c s + c_c s' <= 0); ``rel`` = phi' [rad/s]."""
+    half = 0.5 * p[BACKLASH]
+    sigma = 1.0 if phi > half else (-1.0 if phi < -half else 0.0)
+    if sigma != 0.0 and p[K_C] * (sigma * phi - half) + c * sigma * rel <= 0.0:
+        return 0.0
+    return sigma
+
+
+@njit(cache=True)
+def _contact_torque(p, phi, rel, c):
+    """T [N m] on the input shaft, the clipped law of the module docstring."""
+    sigma = _flank(p, phi, rel, c)
+    if sigma == 0.0:
+        return 0.0
+    return sigma * (p[K_C] * (sigma * phi - 0.5 * p[BACKLASH])) + c * rel
+
+
+@njit(cache=True)
+def _overlap(p, phi):
+    """s+ = max(|phi| - b/2, 0) [rad]."""
+    return max(abs(phi) - 0.5 * p[BACKLASH], 0.0)
+
+
+@njit(cache=True)
+def _rates(p, y, sigma, eta_f, w_in, c, tau0, d, w0, inertia):
+    """d/dt of y = (phi, w, E_in, E_out, E_gear, E_contact) with flank ``sigma`` held (its law
+    unclipped: the smooth extension between located events)."""
+    n = p[RATIO]
+    phi, w = y[0], y[1]
+    rel = w_in - w / n
+    if sigma != 0.0:
+        torque = sigma * p[K_C] * (sigma * phi - 0.5 * p[BACKLASH]) + c * rel
+        contact_loss = c * rel * rel
+    else:  # free; an overlap left by a lift-off relaxes with no torque, its energy lost
+        torque = 0.0
+        contact_loss = -p[K_C] * _overlap(p, phi) * (1.0 if phi > 0.0 else -1.0) * rel
+    tau_g = tau0 + d * (w - w0)
+    return (
+        rel,
+        (eta_f * torque / n - tau_g) / inertia,
+        torque * w_in,
+        -tau_g * w,
+        (1.0 - eta_f) * torque * w / n,
+        contact_loss,
+    )
+
+
+@njit(cache=True)
+def _axpy(y, a, k):
+    """y + a k for 6-tuples."""
+    return (
+        y[0] + a * k[0],
+        y[1] + a * k[1],
+        y[2] + a * k[2],
+        y[3] + a * k[3],
+        y[4] + a * k[4],
+        y[5] + a * k[5],
+    )
+
+
+@njit(cache=True)
+def _rk4(p, y, dt, sigma, eta_f, w_in, c, tau0, d, w0, inertia):
+    """One classical RK4 step of the output side from y (a 6-tuple, :func:`_rates`)."""
+    k1 = _rates(p, y, sigma, eta_f, w_in, c, tau0, d, w0, inertia)
+    k2 = _rates(p, _axpy(y, 0.5 * dt, k1), sigma, eta_f, w_in, c, tau0, d, w0, inertia)
+    k3 = _rates(p, _axpy(y, 0.5 * dt, k2), sigma, eta_f, w_in, c, tau0, d, w0, inertia)
+    k4 = _rates(p, _axpy(y, dt, k3), sigma, eta_f, w_in, c, tau0, d, w0, inertia)
+    mean = _axpy(_axpy(k1, 2.0, k2), 2.0, k3)
+    return _axpy(y, dt / 6.0, _axpy(mean, 1.0, k4))
+
+
+@njit(cache=True)
+def _event(p, y, sigma, w_in, c):
+    """> 0 while the piece's flank state holds, crossing 0 at its event [rad]: in contact the
+    contact force over k_c (lift-off); free, minus the larger of min(s, s + c_c s' / k_c) over
+    both flanks (touch-down)."""
+    half, rel, ratio = 0.5 * p[BACKLASH], w_in - y[1] / p[RATIO], c / p[K_C]
+    if sigma != 0.0:
+        return sigma * y[0] - half + ratio * sigma * rel
+    drive = min(y[0] - half, y[0] - half + ratio * rel)
+    back = min(-y[0] - half, -y[0] - half - ratio * rel)
+    return -max(drive, back)
+
+
+@njit(cache=True)
+def _locate(p, y, dt, sigma, eta_f, w_in, c, tau0, d, w0, inertia):
+    """The RK4 step length in (0, dt] at which the piece's event function crosses 0 (Illinois
+    regula falsi, f(0) > 0 >= f(dt)), and the state there, just past the event."""
+    lo, f_lo, hi = 0.0, _event(p, y, sigma, w_in, c), dt
+    end = _rk4(p, y, hi, sigma, eta_f, w_in, c, tau0, d, w0, inertia)
+    f_hi = _event(p, end, sigma, w_in, c)
+    tol = LOCATE_TOL * (p[BACKLASH] + abs(y[0]))
+    side = 0
+    for _ in range(MAX_LOCATE):
+        if abs(f_hi) <= tol or f_lo - f_hi == 0.0:
+            break
+        s = (lo * f_hi - hi * f_lo) / (f_hi - f_lo)
+        trial = _rk4(p, y, s, sigma, eta_f, w_in, c, tau0, d, w0, inertia)
+        f = _event(p, trial, sigma, w_in, c)
+        if f > 0.0:
+            lo, f_lo = s, f
+            if side == 1:
+                f_hi *= 0.5
+            side = 1
+        else:
+            hi, f_hi, end = s, f, trial
+            if side == -1:
+                f_lo *= 0.5
+            side = -1
+    return hi, end
+
+
+@njit(cache=True)
 def _outputs(p, x, u, y):
     n = p[RATIO]
-    factor = _efficiency_factor(p, u)
-    y[0] = n * u[TAU_OUT] * factor  # input_torque_Nm
-    y[1] = n * n * u[D_OUT] * factor  # input_damping_Nms_per_rad
-    y[2] = p[J_IN] + n * n * (p[J_OUT] + u[INERTIA_OUT])  # input_inertia_kgm2
-    y[3] = n * u[W_IN]  # output_speed_rad_s
-    y[4], y[5], y[6] = x[E_IN], x[E_OUT], x[E_LOSS]
+    if p[BACKLASH] == 0.0:
+        factor = _efficiency_factor(p, u)
+        y[0] = n * u[TAU_OUT] * factor  # input_torque_Nm
+        y[1] = n * n * u[D_OUT] * factor  # input_damping_Nms_per_rad
+        y[2] = p[J_IN] + n * n * (p[J_OUT] + u[INERTIA_OUT])  # input_inertia_kgm2
+        y[3] = n * u[W_IN]  # output_speed_rad_s
+        y[10], y[11] = 0.0, 1.0  # lash_angle_rad, contact_flank: always engaged
+    else:
+        c = _contact_damping(p, p[J_OUT] + u[INERTIA_OUT])
+        rel = u[W_IN] - x[W] / n
+        sigma = _flank(p, x[PHI], rel, c)
+        y[0] = _contact_torque(p, x[PHI], rel, c)
+        y[1] = c if sigma != 0.0 else 0.0
+        y[2] = p[J_IN]
+        y[3] = x[W]
+        y[10], y[11] = x[PHI], sigma
+    y[4], y[5], y[6], y[7] = x[E_IN], x[E_OUT], x[E_LOSS], x[E_CONTACT]
+    s = _overlap(p, x[PHI])
+    y[8] = 0.5 * p[K_C] * s * s  # E_stored_contact_J
+    y[9] = 0.5 * (p[J_OUT] + u[INERTIA_OUT]) * x[W] * x[W]  # E_stored_rotor_J
 
 
 @njit(cache=True)
 def _advance(p, x, u, t, h):
+    if p[BACKLASH] == 0.0:
+        _advance_rigid(p, x, u, h)
+    else:
+        _advance_backlash(p, x, u, h)
+
+
+@njit(cache=True)
+def _advance_rigid(p, x, u, h):
     n = p[RATIO]
     p_in = n * u[TAU_OUT] * _efficiency_factor(p, u) * u[W_IN]  # [W]
     p_out = u[TAU_OUT] * n * u[W_IN]
@@ -70,8 +264,41 @@ def _advance(p, x, u, t, h):
     x[E_LOSS] += (p_in - p_out) * h
 
 
+@njit(cache=True)
+def _advance_backlash(p, x, u, h):
+    n, inertia = p[RATIO], p[J_OUT] + u[INERTIA_OUT]
+    if not inertia > 0.0:  # a massless output side has no motion of its own: fail the run
+        x[W] = math.nan
+        return
+    w_in, tau0, d, w0 = u[W_IN], u[TAU_OUT], u[D_OUT], x[W]
+    c = _contact_damping(p, inertia)
+    eta = p[EFFICIENCY]
+    rate = max(
+        math.sqrt(p[K_C] / (eta * n * n * inertia)), c / (eta * n * n * inertia), abs(d) / inertia
+    )
+    dt_max = min(h, RATE_STEP / rate)
+    y = (x[PHI], x[W], x[E_IN], x[E_OUT], x[E_LOSS], x[E_CONTACT])
+    s, pieces, forced = 0.0, 0, math.nan
+    while h - s > 1e-12 * h:
+        pieces += 1
+        # after a located event its new flank state (the state is at the event, to the
+        # location's tolerance, where re-deriving it could give the old one back)
+        sigma = forced if not math.isnan(forced) else _flank(p, y[0], w_in - y[1] / n, c)
+        forced = math.nan
+        eta_f = eta if sigma * y[1] >= 0.0 else 1.0 / eta
+        dt = min(dt_max, h - s)
+        end = _rk4(p, y, dt, sigma, eta_f, w_in, c, tau0, d, w0, inertia)
+        crossed = _event(p, end, sigma, w_in, c) <= 0.0 <= _event(p, y, sigma, w_in, c)
+        if crossed and pieces <= MAX_PIECES:  # past that, a grazing contact: plain sub-steps
+            dt, end = _locate(p, y, dt, sigma, eta_f, w_in, c, tau0, d, w0, inertia)
+            forced = 0.0 if sigma != 0.0 else (1.0 if end[0] > 0.0 else -1.0)
+        y = end
+        s += dt
+    x[PHI], x[W], x[E_IN], x[E_OUT], x[E_LOSS], x[E_CONTACT] = y
+
+
 class GearTrain(KernelBlock):
-    """Rigid gear train of ratio n and efficiency eta (see the module docstring)."""
+    """Gear train of ratio n and efficiency eta, rigid or with backlash (module docstring)."""
 
     variables = (
         param("ratio", 5.0, "1", "gear ratio n: output (generator) turns per input turn"),
@@ -83,6 +310,25 @@ class GearTrain(KernelBlock):
         ),
         param("input_gear_inertia_kgm2", 0.0, "kg.m2", "gear inertia turning with the input"),
         param("output_gear_inertia_kgm2", 0.0, "kg.m2", "gear inertia turning with the output"),
+        param(
+            "backlash_rad",
+            0.0,
+            "rad",
+            "free play b at the input shaft (dead band +-b/2); 0: rigid teeth",
+        ),
+        param(
+            "contact_stiffness_Nm_per_rad",
+            0.2,
+            "N.m/rad",
+            "tooth contact stiffness k_c at the input shaft, with backlash (illustrative: "
+            "bounded by the macro step, see the step check)",
+        ),
+        param(
+            "contact_damping_ratio",
+            0.5,
+            "1",
+            "tooth contact damping zeta: c_c = 2 zeta sqrt(k_c n^2 J), with backlash",
+        ),
         inp("input_speed_rad_s", "rad/s", "input shaft speed (the pendulum's shaft speed)"),
         inp("output_torque_Nm", "N.m", "torque the output shaft's load exerts against it"),
         inp("output_damping_Nms_per_rad", "N.m.s/rad", "d(output torque)/d(output speed)"),
@@ -91,13 +337,18 @@ class GearTrain(KernelBlock):
             "input_torque_Nm",
             "N.m",
             "torque the input shaft exerts against its drive",
-            ("input_speed_rad_s", "output_torque_Nm"),
+            ("input_speed_rad_s", "output_torque_Nm", "output_inertia_kgm2"),
         ),
         out(
             "input_damping_Nms_per_rad",
             "N.m.s/rad",
             "d(input torque)/d(input speed) (interface Jacobian)",
-            ("input_speed_rad_s", "output_torque_Nm", "output_damping_Nms_per_rad"),
+            (
+                "input_speed_rad_s",
+                "output_torque_Nm",
+                "output_damping_Nms_per_rad",
+                "output_inertia_kgm2",
+            ),
         ),
         out(
             "input_inertia_kgm2",
@@ -105,23 +356,88 @@ class GearTrain(KernelBlock):
             "inertia reflected to the input shaft",
             ("output_inertia_kgm2",),
         ),
-        out("output_speed_rad_s", "rad/s", "output shaft speed n w_in", ("input_speed_rad_s",)),
+        out(
+            "output_speed_rad_s",
+            "rad/s",
+            "output shaft speed (n w_in when rigid)",
+            ("input_speed_rad_s",),
+        ),
         energy("port", "input", "mechanical work received at the input shaft"),
         energy("port", "output", "mechanical work received at the output shaft (negative)"),
         energy("loss", "gear", "mesh loss (1 - eta share of the power through the mesh)"),
+        energy("loss", "contact", "tooth contact damping loss (backlash)"),
+        energy("stored", "contact", "elastic energy of the tooth contact (backlash)"),
+        out(
+            "E_stored_rotor_J",
+            "J",
+            "kinetic energy of the output side 1/2 J w_out^2 (backlash; 0 when rigid: the "
+            "driving shaft carries the rotor)",
+            ("output_inertia_kgm2",),
+        ),
+        out("lash_angle_rad", "rad", "lash angle phi = theta_in - theta_out / n (0: mid-gap)"),
+        out(
+            "contact_flank",
+            "1",
+            "+1 driving flank, -1 reverse flank, 0 free (rigid: 1)",
+            ("input_speed_rad_s", "output_inertia_kgm2"),
+        ),
     )
     kernel = Kernel(_outputs, _advance)
-    state_names = ("E_input", "E_output", "E_gear")
+    state_names = ("E_input", "E_output", "E_gear", "phi", "w_out", "E_contact")
 
     def validate_parameters(self):
-        self.require_positive("ratio", "efficiency")
-        self.require_non_negative("input_gear_inertia_kgm2", "output_gear_inertia_kgm2")
+        self.require_positive("ratio", "efficiency", "contact_stiffness_Nm_per_rad")
+        self.require_non_negative(
+            "input_gear_inertia_kgm2",
+            "output_gear_inertia_kgm2",
+            "backlash_rad",
+            "contact_damping_ratio",
+        )
         if not (self.params["efficiency"] <= 1.0).all():
-            from ...errors import ConfigError
-
             raise ConfigError(
                 f"{self.name}.efficiency must be in (0, 1], got {self.params['efficiency']}"
             )
+        if not (np.isfinite(self.params["backlash_rad"])).all():
+            raise ConfigError(
+                f"{self.name}.backlash_rad must be finite, got {self.params['backlash_rad']}"
+            )
 
     def kernel_initial_state(self):
-        return [0.0, 0.0, 0.0]
+        return [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+
+    @property
+    def metric_variables(self) -> tuple[str, ...]:
+        """Recorded by default with backlash: the rotor inertia (for the step check) and the
+        flank in contact."""
+        if np.all(self.params["backlash_rad"] == 0.0):
+            return ()
+        return ("output_inertia_kgm2", "contact_flank")
+
+    def step_check(self, statistics, macro_step_s: float) -> dict | None:
+        """With backlash, how finely the macro step resolves the tooth contact's mode, which
+        couples the rotor and the driving shaft across macro steps: omega_c =
+        sqrt(eta k_c / (n^2 J)), a lower bound of the coupled mode (the driving shaft's own
+        inertia raises it).  None when rigid or for a batch."""
+        if self.batch_shape or float(self.params["backlash_rad"]) == 0.0:
+            return None
+        if "output_inertia_kgm2" not in statistics.index:
+            return None
+        p = {k: float(v) for k, v in self.params.items() if np.ndim(v) == 0}
+        rotor = float(statistics.loc["output_inertia_kgm2", "max"])
+        inertia = p["ratio"] ** 2 * (p["output_gear_inertia_kgm2"] + rotor)
+        if not inertia > 0.0:
+            return None
+        omega = math.sqrt(p["efficiency"] * p["contact_stiffness_Nm_per_rad"] / inertia)
+        period = 2.0 * math.pi / omega
+        stiffness = inertia * (2.0 * math.pi / (20.0 * macro_step_s)) ** 2 / p["efficiency"]
+        return {
+            "component": self.name,
+            "what": "tooth contact mode (backlash), coupled across the macro step",
+            "period_s": period,
+            "integration_step_s": macro_step_s,
+            "steps_per_period": period / macro_step_s,
+            "remedy": (
+                f"--step {period / 20:.2g} or --set "
+                f"{self.name}.contact_stiffness_Nm_per_rad={stiffness:.2g}"
+            ),
+        }
