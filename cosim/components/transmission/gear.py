@@ -58,9 +58,9 @@ The contact couples the pendulum and the rotor through torques held over the mac
 (explicit coupling of a spring), so the contact mode, at least omega_c, must be resolved by the
 macro step: the run's step check (:meth:`GearTrain.step_check`) compares its period with the
 macro step.  That bounds k_c far below a real mesh's stiffness (the default 0.2 N m/rad, at
-5:1 on the 16N78, gives omega_c ~ 260 rad/s, 24 macro steps of 1 ms per period, and a static
-deflection ~ 5e-3 rad under 1e-3 N m): illustrative, as are b and zeta (the source gives no
-gear).
+5:1 and eta 0.9 on the 16N78, gives omega_c ~ 250 rad/s, 25 macro steps of 1 ms per period,
+and a static deflection ~ 5e-3 rad under 1e-3 N m): illustrative, as are b and zeta (the
+source gives no gear).  See also docs/physics.md §Transmissions.
 
 Ledger (inputs held over the step, as the generator holds its speed)::
 
