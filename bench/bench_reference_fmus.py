@@ -4,9 +4,17 @@ For every Reference FMU in ``tests/data/reference-fmus`` (FMI 2.0 and 3.0): whet
 loads it (or the reason it refuses it), the largest difference of its outputs from the
 published ``reference/<Model>_out.csv`` and from FMPy's ``simulate_fmu`` at the same step,
 and the wall time of a whole run (load, instantiate, step, record) in cosim against FMPy's,
-measured in this run, best of ``--repeat`` each.  Run by hand::
+measured in this run, best of ``--repeat`` each.
 
-    .venv/bin/python bench/bench_reference_fmus.py [--repeat 3] [--markdown]
+Then the cost per step of each, side by side: every model that loads runs ``--steps`` macro
+steps (default 1e5, the step its horizon / steps, so that a model ending early, Stair, still
+ends by request) and 10 steps, in cosim (a scenario file, as ``tpms-cosim run``) and in
+FMPy's ``simulate_fmu`` (output at every step, as cosim's rows), interleaved, best of
+``--repeat``.  Per step = (long wall - short wall) / (long steps - short steps); the fixed
+cost of a run = the short wall less its steps (load, validation, extract, instantiate,
+initialize, results, clean-up).  Run by hand::
+
+    .venv/bin/python bench/bench_reference_fmus.py [--repeat 3] [--steps 100000] [--markdown]
 """
 
 from __future__ import annotations
@@ -133,9 +141,57 @@ def row(version: int, model: str, repeat: int, folder: Path) -> dict[str, object
     }
 
 
+SHORT = 10  # steps of the short run, which measures the fixed cost
+
+
+def steps_done(result: pd.DataFrame) -> int:
+    """Macro steps a run made: its rows less the start (one a step)."""
+    return len(result.index) - 1
+
+
+def per_step_row(version: int, model: str, n_steps: int, repeat: int, folder: Path):
+    """Cost per step and fixed cost of a run, cosim and FMPy; None if cosim refuses it."""
+    path = DATA / f"fmi{version}" / f"{model}.fmu"
+    try:
+        FMUBlock(path)
+    except (CosimError, OSError):
+        return None
+    _, stop = experiment(path, published(model))
+    h = stop / n_steps
+    runs = {
+        ("cosim", "short"): lambda: cosim_run(path, h, SHORT * h, folder),
+        ("fmpy", "short"): lambda: fmpy_run(path, h, SHORT * h),
+        ("cosim", "long"): lambda: cosim_run(path, h, stop, folder),
+        ("fmpy", "long"): lambda: fmpy_run(path, h, stop),
+    }
+    runs[("cosim", "short")]()  # once untimed: compiled recording loaded
+    best: dict[tuple[str, str], float] = {}
+    steps: dict[tuple[str, str], int] = {}
+    for _ in range(repeat):  # interleaved: a busy machine slows both alike
+        for key, call in runs.items():
+            start = time.perf_counter()
+            steps[key] = steps_done(call())
+            best[key] = min(best.get(key, np.inf), time.perf_counter() - start)
+    out: dict[str, object] = {
+        "FMI": f"{version}.0",
+        "model": model,
+        "steps": steps["cosim", "long"],
+    }
+    for who in ("cosim", "fmpy"):
+        long_, short = (who, "long"), (who, "short")
+        each = (best[long_] - best[short]) / (steps[long_] - steps[short])
+        out[f"{who} us/step"] = each * 1e6
+        out[f"{who} fixed ms"] = (best[short] - steps[short] * each) * 1e3
+        out[f"{who} long s"] = best[long_]
+    out["per step cosim / FMPy"] = out["cosim us/step"] / out["fmpy us/step"]
+    out["fixed cosim / FMPy"] = out["cosim fixed ms"] / out["fmpy fixed ms"]
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--steps", type=int, default=100_000, help="0: no per-step table")
     parser.add_argument("--markdown", action="store_true", help="a Markdown table")
     args = parser.parse_args()
     warnings.simplefilter("ignore")
@@ -150,6 +206,30 @@ def main() -> None:
     print(
         "\nn/a vs reference: no published file of the model's own outputs "
         "(Roberts_out.csv holds BouncingBall's h, v)."
+    )
+    if args.steps <= SHORT:
+        return
+    with tempfile.TemporaryDirectory() as folder:
+        found = [
+            per_step_row(v, m, args.steps, args.repeat, Path(folder))
+            for v in (2, 3)
+            for m in MODELS
+        ]
+    costs = pd.DataFrame([r for r in found if r is not None])
+    print(f"\nper step ({args.steps} steps of horizon / {args.steps}) and fixed cost per run:")
+    print(
+        costs.to_markdown(index=False, floatfmt=".3g")
+        if args.markdown
+        else costs.to_string(index=False, float_format="{:.3g}".format)
+    )
+    met = costs["per step cosim / FMPy"] <= 1.0
+    print(
+        f"\ncosim per step <= FMPy's: {int(met.sum())} of {len(costs)}"
+        + (
+            ""
+            if met.all()
+            else f" (not: {', '.join(costs.loc[~met, 'FMI'] + ' ' + costs.loc[~met, 'model'])})"
+        )
     )
 
 

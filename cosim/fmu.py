@@ -37,6 +37,7 @@ uses: ``names``, ``variable``, ``output_dependencies``, ``ledger_names``,
 
 from __future__ import annotations
 
+import ctypes
 import importlib
 import itertools
 import math
@@ -110,6 +111,26 @@ _INT_RANGES = {
 }
 _INT_RANGES["Integer"] = _INT_RANGES["Int32"]
 _TEXT_TYPES: dict[str, type[str] | type[bytes]] = {"String": str, "Binary": bytes}  # kept as is
+# the types float64 holds every value of exactly (integers up to 32 bits, Booleans), per FMI
+# version, with the C type of a value (SteppingPlan's readers)
+_EXACT_IN_FLOAT64: dict[int, dict[str, Any]] = {
+    2: {
+        "Real": ctypes.c_double,
+        "Integer": ctypes.c_int,
+        "Enumeration": ctypes.c_int,
+        "Boolean": ctypes.c_int,
+    },
+    3: {
+        "Float64": ctypes.c_double,
+        "Float32": ctypes.c_float,
+        "Boolean": ctypes.c_bool,
+        **{
+            f"{sign}Int{bits}": getattr(ctypes, f"c_{sign.lower()}int{bits}")
+            for sign in ("", "U")
+            for bits in (8, 16, 32)
+        },
+    },
+}
 
 
 def _kind(fmi_type: str) -> str:
@@ -220,45 +241,97 @@ class SteppingPlan:
 
         return do_step
 
-    def _transfer(
-        self, what: str, names: Sequence[str], buffer: npt.NDArray[np.float64]
-    ) -> tuple[Any, ...]:
-        """The C function, value references and a ctypes view of ``buffer`` for
-        ``names`` (float64 variables, :data:`FLOAT64`)."""
-        from ctypes import POINTER, c_double, c_size_t, c_uint
+    def _transfer(self, what: str, fmi_type: str, names: Sequence[str]) -> tuple[Any, ...]:
+        """The C get / set function of ``fmi_type``, its name, the value references of
+        ``names``, the ctypes type of a value and the counts (nValueReferences, nValues)."""
+        from ctypes import POINTER, c_size_t, c_uint
 
         block = self.block()
         assert block is not None  # the caller holds it
-        variables = [block._readable[n] for n in names]
-        wrong = [v.name for v in variables if v.type not in self.FLOAT64]
-        if wrong or buffer.shape != (len(names),) or buffer.dtype != np.float64:
-            raise ValueError(f"{self.name}: cannot {what} {wrong or names} as float64")
-        name = ("Get" if what == "read" else "Set") + ("Float64" if self._v3 else "Real")
-        argtypes = [POINTER(c_uint), c_size_t, POINTER(c_double)] + ([c_size_t] * self._v3)
-        references = (c_uint * len(names))(*(v.valueReference for v in variables))
-        view = (c_double * len(names)).from_buffer(buffer.data)
+        accessor = _ACCESSORS[block.fmi_version][fmi_type]
+        c_type = _EXACT_IN_FLOAT64[block.fmi_version].get(fmi_type)
+        if c_type is None or (what == "Set" and fmi_type not in self.FLOAT64):
+            raise ValueError(f"{self.name}: cannot {what.lower()} {fmi_type} {names} as float64")
+        argtypes = [POINTER(c_uint), c_size_t, POINTER(c_type)] + [c_size_t] * self._v3
+        references = (c_uint * len(names))(*(block._readable[n].valueReference for n in names))
+        function = self._function(what + accessor, *argtypes)
         sizes = (len(names),) * (2 if self._v3 else 1)  # nValueReferences (, nValues)
-        return self._function(name, *argtypes), f"fmi{2 + self._v3}{name}", references, view, sizes
+        return function, f"fmi{2 + self._v3}{what}{accessor}", references, c_type, sizes
 
-    def reader(self, names: Sequence[str], into: npt.NDArray[np.float64]) -> Callable[[], None]:
-        """A call that reads the float64 variables ``names`` into the array ``into`` (C
-        contiguous, one element each)."""
-        get, function, references, view, (n, *more) = self._transfer("read", names, into)
+    def reader(
+        self,
+        names: Sequence[str],
+        into: npt.NDArray[np.float64],
+        at: Sequence[int] | None = None,
+    ) -> Callable[[], None]:
+        """A call that reads the variables ``names`` into the float64 array ``into`` (C
+        contiguous), ``names[i]`` into ``into[at[i]]`` (default: ``into[i]``): floats,
+        Booleans (0.0 / 1.0) and integers of up to 32 bits (:meth:`FMUBlock.float_exact`);
+        float64 ones straight into ``into`` when their places follow each other."""
+        from ctypes import c_double
+
+        at = list(range(len(names))) if at is None else list(at)
+        block = self.block()
+        assert block is not None  # the caller holds it
+        groups: dict[str, list[tuple[str, int]]] = {}
+        for name, i in zip(names, at):
+            groups.setdefault(block.fmi_type(name), []).append((name, i))
+        whole = (c_double * into.size).from_buffer(into.data)
+        calls = []
+        for fmi_type, members in groups.items():
+            group = [n for n, _ in members]
+            get, function, references, c_type, sizes = self._transfer("Get", fmi_type, group)
+            first, places = members[0][1], [i for _, i in members]
+            direct = c_type is c_double and places == list(range(first, first + len(group)))
+            buffer = (c_double * len(group)).from_buffer(into.data, 8 * first) if direct else None
+            calls.append((get, function, group, references, sizes, buffer, c_type, places))
+        return self._read_calls(calls, whole)
+
+    def _read_calls(self, calls: list[tuple[Any, ...]], whole: Any) -> Callable[[], None]:
+        """One call of the C getters: straight into the array, or by a typed array copied."""
         c, ref = self._c, self.block
+        direct = [
+            (get, refs, sizes[0], buf, sizes[1:], function, group)
+            for get, function, group, refs, sizes, buf, _, _ in calls
+            if buf is not None
+        ]
+        copied = [
+            (get, refs, sizes[0], (t * len(p))(), sizes[1:], function, group, p)
+            for get, function, group, refs, sizes, buf, t, p in calls
+            if buf is None
+        ]
+
+        def failed(function: str, group: Sequence[str], status: int) -> None:
+            block = ref()
+            assert block is not None  # the caller holds it
+            block._call_failed("reading outputs", group, function, status)
 
         def read() -> None:
-            status = get(c, references, n, view, *more)
-            if status > _WARNING:
-                block = ref()
-                assert block is not None  # the caller holds it
-                block._call_failed("reading outputs", names, function, status)
+            for get, references, n, values, more, function, group in direct:
+                status = get(c, references, n, values, *more)
+                if status > _WARNING:
+                    failed(function, group, status)
+            for get, references, n, values, more, function, group, places in copied:
+                status = get(c, references, n, values, *more)
+                if status > _WARNING:
+                    failed(function, group, status)
+                for i, value in zip(places, values):
+                    whole[i] = value
 
         return read
 
     def writer(self, names: Sequence[str], source: npt.NDArray[np.float64]) -> Callable[[], None]:
         """A call that writes the array ``source`` to the float64 inputs ``names``; what
         the block shows as its inputs is set by :meth:`hold`."""
-        put, function, references, view, (n, *more) = self._transfer("write", names, source)
+        from ctypes import c_double
+
+        block = self.block()
+        assert block is not None  # the caller holds it
+        types = {block.fmi_type(n) for n in names}
+        if len(types) != 1 or source.shape != (len(names),) or source.dtype != np.float64:
+            raise ValueError(f"{self.name}: cannot write {names} from a float64 array")
+        put, function, references, _, (n, *more) = self._transfer("Set", types.pop(), names)
+        view = (c_double * n).from_buffer(source.data)
         c, ref = self._c, self.block
 
         def write() -> None:
@@ -463,6 +536,11 @@ class FMUBlock:
                 f"valid: {', '.join(sorted(self._readable))}"
             )
         return self._read(names)
+
+    def float_exact(self, name: str) -> bool:
+        """Whether float64 holds every value of variable ``name`` exactly: floats, Booleans
+        and integers of up to 32 bits (a :class:`SteppingPlan` reads them as float64)."""
+        return self.fmi_type(name) in _EXACT_IN_FLOAT64[self.fmi_version]
 
     def fmi_type(self, name: str) -> str:
         """The FMI type (``Real``, ``Float64``, ``Int64``, ``String``, ...) of ``name``, any

@@ -611,19 +611,16 @@ class _FMULoop:
         ):
             return None
         fmus: dict[str, FMUBlock] = comps  # type: ignore[assignment]  # checked above
-        float64 = SteppingPlan.FLOAT64
-        wanted = {(c, v) for c, v, _ in keys} | {src for src in system.source_of.values()}
-        outputs: dict[str, list[str]] = {}
+        wanted = {(c, v) for c, v, _ in keys} | set(system.source_of.values())
+        outputs: dict[str, list[str]] = {}  # read at every step
         for name, fmu in fmus.items():
-            outputs[name] = [v for v in fmu.names("output") if fmu.fmi_type(v) in float64]
-            for v in fmu.names("output"):
-                kind = fmu.fmi_type(v)
-                if kind not in float64 and (kind == "Float32" or (name, v) in wanted):
-                    return None
-        for c, v in system.source_of:
-            if fmus[c].fmi_type(v) not in float64:
-                return None
-        if any((c, v) in master._exact or fmus[c].fmi_type(v) not in float64 for c, v, _ in keys):
+            outputs[name] = [v for v in fmu.names("output") if fmu.float_exact(v)]
+            if any((name, v) in wanted for v in fmu.names("output") if not fmu.float_exact(v)):
+                return None  # a 64-bit integer, text: through the block protocol
+        float64 = SteppingPlan.FLOAT64
+        if any(fmus[c].fmi_type(v) not in float64 for c, v in system.source_of):
+            return None  # an integer input: rounded and range-checked by FMUBlock.set_inputs
+        if not all(fmus[c].float_exact(v) for c, v, _ in keys):
             return None
         observed = {
             c: list(dict.fromkeys(v for c2, v, kind in keys if kind == "observed" and c2 == c))
@@ -637,26 +634,24 @@ class _FMULoop:
         outputs: Mapping[str, list[str]],
         observed: Mapping[str, list[str]],
     ) -> _FMULoop:
-        """The array of the values read: every FMU's outputs, then the observed locals."""
+        """The array of the values read: every FMU's outputs that the finite check covers
+        (not the exact integers), then the other outputs, then the observed locals."""
         m = self.master
-        order = [(n, v) for n in fmus for v in outputs[n]]
-        self.n_outputs = len(order)
+        refs = [(n, v) for n in fmus for v in outputs[n]]
+        order = [ref for ref in refs if ref not in m._exact]
+        self.n_outputs = len(order)  # checked
+        order += [ref for ref in refs if ref in m._exact]
+        self.state = np.zeros(len(order) + sum(map(len, observed.values())))
+        self.state[: len(order)] = [float(m.values[ref]) for ref in order]  # at the start
         order += [(n, v) for n in fmus for v in observed[n]]
         self.index = {ref: i for i, ref in enumerate(order)}
-        self.state = np.zeros(len(order))  # the outputs at the start: the master's values
-        self.state[: self.n_outputs] = [float(m.values[ref]) for ref in order[: self.n_outputs]]
         self._state = (ctypes.c_double * len(order)).from_buffer(self.state.data)
         self._outputs = (ctypes.c_double * self.n_outputs).from_buffer(self.state.data)
-
-        def span(refs: list[tuple[str, str]]) -> Any:
-            at = self.index[refs[0]] if refs else 0
-            return self.state[at : at + len(refs)]
-
         self.observers = []
         for name, fmu in fmus.items():
-            plan = fmu.stepping_plan()
-            names = outputs[name]
-            read = plan.reader(names, span([(name, v) for v in names])) if names else _nothing
+            plan, names = fmu.stepping_plan(), outputs[name]
+            at = [self.index[(name, v)] for v in names]
+            read = plan.reader(names, self.state, at) if names else _nothing
             links = [
                 (i, self.index[src], *m._conversion_of.get((name, var), (1.0, 0.0)))
                 for i, (var, src) in enumerate(m._inputs_of[name])
@@ -664,8 +659,8 @@ class _FMULoop:
             inputs = [var for var, _ in m._inputs_of[name]]
             self.ports[name] = _FMUPort(m, name, plan, read, inputs, links, self._state)
             if observed[name]:
-                refs = [(name, v) for v in observed[name]]
-                self.observers.append(plan.reader(observed[name], span(refs)))
+                at = [self.index[(name, v)] for v in observed[name]]
+                self.observers.append(plan.reader(observed[name], self.state, at))
         self._columns()
         return self
 
@@ -739,6 +734,9 @@ class _FMULoop:
                 port.plan.hold(port.inputs, port.values)
         for name in ports:  # master.values as the block protocol leaves them
             m._read(name)
+        if m._exact_columns:  # the recorded integers, exact in float64 (up to 32 bits)
+            m._exact_rows = recorder.rows[0][:, m._exact_columns].astype(np.int64).tolist()
+            m._exact_latest = None
         return n_steps
 
     def _search(self) -> None:
