@@ -171,19 +171,28 @@ class Scenario:
         replaced by FMUs built from the same classes into ``folder``, with the same
         parameters (an FMU of a ``cosim`` block knows its class' parameter sets;
         other blocks' sets are expanded into plain parameters).  ``'all'`` leaves
-        components that already are FMUs as they are."""
+        components that already are FMUs, and blocks that declare ``exportable_as_fmu =
+        False`` (a table source), as they are."""
         from .export.fmu import build_fmu
         from .fmu import borrows_from
 
-        names = [
+        chosen = [
             n
             for n, spec in self.components.items()
             if (not spec["type"].endswith(".fmu") if names == "all" else n in names)
         ]
+        classes = {n: resolve_class(self.components[n]["type"], self.base_dir) for n in chosen}
+        fixed = [n for n in chosen if getattr(classes[n], "exportable_as_fmu", True)]
+        if names != "all" and len(fixed) < len(chosen):
+            stay = ", ".join(n for n in chosen if n not in fixed)
+            raise ConfigError(
+                f"--as-fmu: {stay} cannot be an FMU (its variables come from its input file, "
+                "an FMU's are fixed); it stays in process with 'all'"
+            )
         components = copy.deepcopy(self.components)
-        for name in names:
+        for name in fixed:
             spec = components[name]
-            block_class = resolve_class(spec["type"], self.base_dir)
+            block_class = classes[name]
             path = build_fmu(
                 block_class, folder, fmi_version=fmi_version, name=f"{name}_fmi{fmi_version}"
             )

@@ -15,6 +15,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from cosim.cli import main
 from cosim.components.source.table import TableSource
 from cosim.errors import ConfigError
 from cosim.run import run
@@ -385,3 +386,15 @@ def test_table_file_is_relative_to_the_file_that_writes_it(tmp_path):
     )
     block = load_scenario(str(main)).build().components["src"]
     assert block.table.path == (parts / "in.csv").resolve()
+
+
+def test_as_fmu_leaves_the_table_in_process(tmp_path):
+    """``--as-fmu all`` exports what can be an FMU and keeps the table source in process,
+    with the same outputs; naming the table source is a one-line error."""
+    scenario_file = str(DATA / "feedthrough_table.toml")
+    assert main(["run", scenario_file, "--out", str(tmp_path / "a")]) == 0
+    assert main(["run", scenario_file, "--as-fmu", "all", "--out", str(tmp_path / "b")]) == 0
+    plain, fmus = (pd.read_csv(tmp_path / f / "timeseries.csv", index_col=0) for f in ("a", "b"))
+    pd.testing.assert_frame_equal(plain, fmus)
+    refused = cli("run", scenario_file, "--as-fmu", "inputs", "--out", tmp_path / "o")
+    assert refused.returncode == 2 and "inputs cannot be an FMU" in refused.stderr

@@ -230,6 +230,7 @@ class TableSource(KernelBlock):
 
     kernel = Kernel(_outputs, _advance)
     state_names = ("t", "row", "start_s")
+    exportable_as_fmu = False  # its outputs are its file's columns: no fixed FMU interface
     text_parameters = {
         "table_file": "CSV file of the signals: a time column [s], then one column per output",
         "discrete": "columns held between rows instead of interpolated (a list, or names "
