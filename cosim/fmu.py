@@ -186,6 +186,7 @@ class SteppingPlan:
         # as it is unreferenced, as FMI 2.0 logging's routing by weak reference allows
         self.block = weakref.ref(block)
         self.name, self._c, self._dll = block.name, fmu.component, fmu.dll
+        self.typed_readers: dict[tuple[str, ...], Callable[[], list[Any]]] = {}  # FMUBlock's
         self._v3 = block.fmi_version == 3
         self.do_step: Callable[[float, float], None] = (
             self._stepper_3() if self._v3 else self._stepper_2()
@@ -475,6 +476,7 @@ class FMUBlock:
             if v.causality in _OBSERVABLE and v.type in accessors and not v.dimensions
         }
         self._readable = {**self._mv, **self._observed}
+        self._output_names = self.names("output")
         self.unit_definitions = units.fmi_definitions(md, self.path.name)  # connections' units
         self.exact: dict[str, str] = {  # the variables not held as float64: their kind
             n: _kind(v.type) for n, v in self._readable.items() if _kind(v.type) != "float"
@@ -664,9 +666,12 @@ class FMUBlock:
     def get_outputs(self, names: Iterable[str] | None = None) -> dict[str, Any]:
         """The outputs: NumPy 0-d arrays (float64; int64 / uint64 for integers, exact),
         ``str`` and ``bytes`` for FMI String and Binary."""
-        wanted = self.names("output") if names is None else list(names)
-        for n in wanted:
-            self._check(n, "output")
+        if names is None:
+            wanted = self._output_names
+        else:
+            wanted = list(names)
+            for n in wanted:
+                self._check(n, "output")
         return dict(zip(wanted, self._read(wanted)))
 
     # -- life cycle --------------------------------------------------------
@@ -909,22 +914,61 @@ class FMUBlock:
             ) from exc
 
     def _read(self, names: Sequence[str]) -> list[Any]:
-        fmu = self._require("get_outputs")
-        values: dict[str, Any] = {}
+        plan = self.stepping_plan("get_outputs")
+        key = tuple(names)
+        read = plan.typed_readers.get(key)
+        if read is None:
+            read = plan.typed_readers[key] = self._typed_reader(plan, key)
         try:
-            for accessor, group in self._grouped(names).items():
-                vrs = [self._readable[n].valueReference for n in group]
-                raw = getattr(fmu, "get" + accessor)(vrs)
-                convert = _CONVERT[_kind(self._readable[group[0]].type)]
-                if accessor == "String" and self.fmi_version == 2:  # FMPy's FMI 2.0: bytes
-                    raw = [b.decode("utf-8", "replace") if b is not None else "" for b in raw]
-                values.update(zip(group, map(convert, raw)))
+            return read()
+        except SimulationError:
+            raise
         except Exception as exc:
             raise SimulationError(
                 f"FMU {self.name!r}: reading outputs failed at t={self.time}: "
                 f"{exc}{self._log_text()}"
             ) from exc
-        return [values[n] for n in names]
+
+    def _typed_reader(self, plan: SteppingPlan, names: Sequence[str]) -> Callable[[], list[Any]]:
+        """A call giving the values of ``names`` of their own types (:attr:`exact`), set up
+        once: those float64 holds exactly through the plan's direct reader, the others
+        (64-bit integers, text) through FMPy's getters."""
+        direct = [i for i, n in enumerate(names) if self.float_exact(n)]
+        buffer = np.empty(len(direct))
+        read_direct = plan.reader([names[i] for i in direct], buffer) if direct else None
+        converters = [
+            np.asarray if _kind(self._readable[names[i]].type) == "float" else _as_int64
+            for i in direct
+        ]
+        by_accessor: dict[str, list[int]] = {}
+        for i, n in enumerate(names):
+            if not self.float_exact(n):
+                accessor = _ACCESSORS[self.fmi_version][self._readable[n].type]
+                by_accessor.setdefault(accessor, []).append(i)
+        others = []
+        for accessor, places in by_accessor.items():
+            getter = getattr(self._fmu, "get" + accessor)
+            references = [self._readable[names[i]].valueReference for i in places]
+            convert = _CONVERT[_kind(self._readable[names[places[0]]].type)]
+            decode = accessor == "String" and self.fmi_version == 2  # FMPy's FMI 2.0: bytes
+            others.append((getter, references, places, convert, decode))
+        size = len(names)
+
+        def read() -> list[Any]:
+            values: list[Any] = [None] * size
+            if read_direct is not None:
+                read_direct()
+                for i, convert, value in zip(direct, converters, buffer.tolist()):
+                    values[i] = convert(value)
+            for getter, references, places, convert, decode in others:
+                raw = getter(references)
+                if decode:
+                    raw = [b.decode("utf-8", "replace") if b is not None else "" for b in raw]
+                for i, value in zip(places, raw):
+                    values[i] = convert(value)
+            return values
+
+        return read
 
     def _log_message_3(
         self, env: object, status: int, category: object, message: bytes | None
@@ -1021,6 +1065,11 @@ _CONVERT: dict[str, Any] = {
     "str": str,
     "bytes": bytes,
 }
+
+
+def _as_int64(value: float) -> npt.NDArray[np.int64]:
+    """An integer read as float64 (exact up to 32 bits), as an int64 0-d array."""
+    return np.asarray(int(value), dtype=np.int64)
 
 
 def _start(v: Any) -> Any:
