@@ -192,11 +192,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--steps", type=int, default=100_000, help="0: no per-step table")
+    parser.add_argument("--models", nargs="*", default=MODELS, help="default: all")
     parser.add_argument("--markdown", action="store_true", help="a Markdown table")
     args = parser.parse_args()
     warnings.simplefilter("ignore")
     with tempfile.TemporaryDirectory() as folder:
-        rows = [row(v, m, args.repeat, Path(folder)) for v in (2, 3) for m in MODELS]
+        rows = [row(v, m, args.repeat, Path(folder)) for v in (2, 3) for m in args.models]
     table = pd.DataFrame(rows).fillna("")
     for column in ("max |diff| vs reference", "max |diff| vs FMPy"):
         table[column] = ["n/a" if x is None or x == "" else f"{x:.2g}" for x in table[column]]
@@ -213,7 +214,7 @@ def main() -> None:
         found = [
             per_step_row(v, m, args.steps, args.repeat, Path(folder))
             for v in (2, 3)
-            for m in MODELS
+            for m in args.models
         ]
     costs = pd.DataFrame([r for r in found if r is not None])
     print(f"\nper step ({args.steps} steps of horizon / {args.steps}) and fixed cost per run:")

@@ -596,6 +596,7 @@ class _FMULoop:
     def __init__(self, master: Master, keys: Sequence[RecordKey]) -> None:
         self.master, self.keys = master, keys
         self.ports: dict[str, _FMUPort] = {}
+        self.latest: dict[VariableRef, tuple[list[Any], int]] = {}  # (values, position)
 
     @classmethod
     def build(cls, master: Master, keys: Sequence[RecordKey]) -> _FMULoop | None:
@@ -611,39 +612,45 @@ class _FMULoop:
         ):
             return None
         fmus: dict[str, FMUBlock] = comps  # type: ignore[assignment]  # checked above
-        wanted = {(c, v) for c, v, _ in keys} | set(system.source_of.values())
-        outputs: dict[str, list[str]] = {}  # read at every step
-        for name, fmu in fmus.items():
-            outputs[name] = [v for v in fmu.names("output") if fmu.float_exact(v)]
-            if any((name, v) in wanted for v in fmu.names("output") if not fmu.float_exact(v)):
-                return None  # a 64-bit integer, text: through the block protocol
-        float64 = SteppingPlan.FLOAT64
-        if any(fmus[c].fmi_type(v) not in float64 for c, v in system.source_of):
+        sources = set(system.source_of.values())
+        if any(not fmus[c].float_exact(v) for c, v in sources):
+            return None  # a 64-bit integer or text connected: through the block protocol
+        if any(fmus[c].fmi_type(v) not in SteppingPlan.FLOAT64 for c, v in system.source_of):
             return None  # an integer input: rounded and range-checked by FMUBlock.set_inputs
-        if not all(fmus[c].float_exact(v) for c, v, _ in keys):
-            return None
-        observed = {
-            c: list(dict.fromkeys(v for c2, v, kind in keys if kind == "observed" and c2 == c))
-            for c in fmus
+        outputs = {n: [v for v in b.names("output") if b.float_exact(v)] for n, b in fmus.items()}
+        sampled = [(c, v) for c, v, kind in keys if kind in ("output", "observed")]
+        observed = {  # read when sampled: the recorded float64-exact locals
+            n: list(dict.fromkeys(v for c, v, kind in keys if kind == "observed" and c == n))
+            for n in fmus
         }
-        return cls(master, keys)._layout(fmus, outputs, observed)
+        others = {  # read when sampled through the block protocol: 64-bit integers, text
+            n: list(dict.fromkeys(v for c, v in sampled if c == n and not fmus[n].float_exact(v)))
+            for n in fmus
+        }
+        for n, names in observed.items():
+            observed[n] = [v for v in names if fmus[n].float_exact(v)]
+        return cls(master, keys)._layout(fmus, outputs, observed, others)
 
     def _layout(
         self,
         fmus: Mapping[str, Any],
         outputs: Mapping[str, list[str]],
         observed: Mapping[str, list[str]],
+        others: Mapping[str, list[str]],
     ) -> _FMULoop:
         """The array of the values read: every FMU's outputs that the finite check covers
-        (not the exact integers), then the other outputs, then the observed locals."""
+        (not the exact integers), then the other outputs, then the observed locals, then
+        the float64 copies of recorded 64-bit integers and text (NaN)."""
         m = self.master
         refs = [(n, v) for n in fmus for v in outputs[n]]
         order = [ref for ref in refs if ref not in m._exact]
         self.n_outputs = len(order)  # checked
         order += [ref for ref in refs if ref in m._exact]
-        self.state = np.zeros(len(order) + sum(map(len, observed.values())))
-        self.state[: len(order)] = [float(m.values[ref]) for ref in order]  # at the start
+        starts = [float(m.values[ref]) for ref in order]  # the outputs at the start
         order += [(n, v) for n in fmus for v in observed[n]]
+        order += [(n, v) for n in fmus for v in others[n]]
+        self.state = np.zeros(len(order))
+        self.state[: len(starts)] = starts
         self.index = {ref: i for i, ref in enumerate(order)}
         self._state = (ctypes.c_double * len(order)).from_buffer(self.state.data)
         self._outputs = (ctypes.c_double * self.n_outputs).from_buffer(self.state.data)
@@ -661,8 +668,26 @@ class _FMULoop:
             if observed[name]:
                 at = [self.index[(name, v)] for v in observed[name]]
                 self.observers.append(plan.reader(observed[name], self.state, at))
+            if others[name]:
+                self.observers.append(self._sampler(name, fmu, others[name]))
         self._columns()
         return self
+
+    def _sampler(self, name: str, fmu: Any, names: list[str]) -> Callable[[], None]:
+        """A read of ``names`` (64-bit integers, text) through the block protocol, their
+        float64 copies into the array (text as NaN), the values kept for the exact rows."""
+        state, places = self._state, [self.index[(name, v)] for v in names]
+        texts = [fmu.exact.get(v) in ("str", "bytes") for v in names]
+        latest: list[Any] = []  # the values of the last sample
+        for position, v in enumerate(names):
+            self.latest[(name, v)] = (latest, position)
+
+        def sample() -> None:
+            latest[:] = fmu._read(names)  # names checked when recording starts
+            for i, text, value in zip(places, texts, latest):
+                state[i] = math.nan if text else float(value)
+
+        return sample
 
     def _columns(self) -> None:
         """Each recorded column from the array: an index, a factor and an offset (a
@@ -672,12 +697,25 @@ class _FMULoop:
         self.constants: dict[int, float] = {}
         for col, (c, v, kind) in enumerate(self.keys):
             if kind == "input" and (c, v) not in m.system.source_of:
-                self.constants[col] = float(np.array([comps[c].inputs[v]], dtype=float)[0])
+                value = comps[c].inputs[v]
+                text = isinstance(value, (str, bytes))
+                self.constants[col] = math.nan if text else float(np.asarray(value, dtype=float))
             ref = m.system.source_of.get((c, v), (c, v)) if kind == "input" else (c, v)
             factor, offset = m._conversion_of.get((c, v), (1.0, 0.0))
             self.columns.append(self.index.get(ref, 0))
             self.factors.append(factor)
             self.offsets.append(offset)
+        # the exact recorded columns (Master._keep_exact): a 64-bit integer's or a text's
+        # value kept at each row, an integer of up to 32 bits from its float64 row after the
+        # run, an unconnected input's constant
+        self.kept: list[list[Any]] = []  # per exact column kept at each row: its values
+        self.captures: list[tuple[list[Any], list[Any], int]] = []  # (kept, values, position)
+        for slot, col in enumerate(m._exact_columns):
+            c, v, _ = self.keys[col]
+            kept = [m._exact_rows[0][slot]] if (c, v) in self.latest else []
+            self.kept.append(kept)
+            if (c, v) in self.latest:
+                self.captures.append((kept, *self.latest[(c, v)]))
 
     def run(
         self,
@@ -701,6 +739,7 @@ class _FMULoop:
             self.observers,
         )
         chunk = np.empty((self.CHUNK, len(state))) if self.keys else None
+        captures, every = self.captures, m._record_every
         report_every = max(1, n_steps // 1000) if progress else n_steps + 1
         done = 0  # steps recorded
         try:
@@ -722,6 +761,9 @@ class _FMULoop:
                     for observe in observers:
                         observe()
                     chunk[k - 1 - done] = state
+                    if captures and (k % every == 0 or k == n_steps):  # a row's exact values
+                        for kept, values, position in captures:
+                            kept.append(values[position])
                     if k - done == self.CHUNK or k == n_steps:
                         self._flush(recorder, done + 1, chunk[: k - done])
                         done = k
@@ -734,10 +776,22 @@ class _FMULoop:
                 port.plan.hold(port.inputs, port.values)
         for name in ports:  # master.values as the block protocol leaves them
             m._read(name)
-        if m._exact_columns:  # the recorded integers, exact in float64 (up to 32 bits)
-            m._exact_rows = recorder.rows[0][:, m._exact_columns].astype(np.int64).tolist()
-            m._exact_latest = None
+        if m._exact_columns:
+            self._exact_rows(recorder)
         return n_steps
+
+    def _exact_rows(self, recorder: Recorder) -> None:
+        """The master's exact rows (:meth:`Master._put_exact`) of this run's recording."""
+        m, rows = self.master, recorder.rows[0]
+        columns = []
+        for kept, col in zip(self.kept, m._exact_columns):
+            if kept:  # kept at each row
+                columns.append(kept)
+            elif col in self.constants:  # an unconnected input
+                columns.append([m._exact_rows[0][len(columns)]] * len(rows))
+            else:  # an integer exact in float64 (up to 32 bits)
+                columns.append(rows[:, col].astype(np.int64).tolist())
+        m._exact_rows, m._exact_latest = [list(row) for row in zip(*columns)], None
 
     def _search(self) -> None:
         """The master's own finite check (naming the variable and its limit), on fresh values."""

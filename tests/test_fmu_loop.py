@@ -116,6 +116,42 @@ def test_reference_fmu_alone_same_as_through_the_block_protocol(model, version, 
         assert "at t = 9 s" in loop["stopped_by"] and loop["steps"] == 900
 
 
+EXTREMES = {  # Feedthrough's inputs, held: its outputs give them back
+    "Int32_input": -(2**31),
+    "Int64_input": 2**63 - 1,
+    "UInt64_input": 2**64 - 1,
+    "UInt32_input": 2**32 - 1,
+    "Boolean_input": True,
+    "String_input": "héllo",
+    "Binary_input": b"\x00\xff",
+    "Float64_continuous_input": -0.1,
+}
+
+
+@pytest.mark.parametrize("version", (2, 3))
+@pytest.mark.parametrize("every", (1, 7))
+def test_every_type_recorded_exactly_as_through_the_block_protocol(version, every):
+    """Feedthrough's outputs of every type (64-bit integers and text read through the block
+    protocol at each sample, the rest directly) and its inputs, unconnected, recorded."""
+
+    def make():
+        block = FMUBlock(fmu("Feedthrough", version), "m")
+        block.set_inputs({k: v for k, v in EXTREMES.items() if k in block.names("input")})
+        return Master(System({"m": block}, []), 0.01)
+
+    block = make().system.components["m"]
+    record = [f"m.{v}" for v in (*block.names("output"), *block.names("input"))]
+    loop, protocol = run_both(make, 1.0, record, every)
+    assert_same(loop, protocol)
+    last = loop["series"].iloc[-1]
+    for name, value in EXTREMES.items():
+        if name in block.names("input"):
+            output = name.replace("_input", "_output")
+            expected = value.hex() if isinstance(value, bytes) else value
+            assert last[f"m.{output}"] == expected and last[f"m.{name}"] == expected, name
+    assert loop["series"]["m.Int64_output" if version == 3 else "m.Int32_output"].dtype == np.int64
+
+
 @pytest.mark.parametrize("version", (2, 3))
 def test_a_stop_without_recording(version):
     loop, protocol = run_both(alone("Stair", version), 12.0, [])
