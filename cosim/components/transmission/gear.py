@@ -60,7 +60,14 @@ macro step: the run's step check (:meth:`GearTrain.step_check`) compares its per
 macro step.  That bounds k_c far below a real mesh's stiffness (the default 0.2 N m/rad, at
 5:1 and eta 0.9 on the 16N78, gives omega_c ~ 250 rad/s, 25 macro steps of 1 ms per period,
 and a static deflection ~ 5e-3 rad under 1e-3 N m): illustrative, as are b and zeta (the
-source gives no gear).  See also docs/physics.md §Transmissions.
+source gives no gear).  That check is a lower bound: the contact torque held over a macro step
+also lags the driving shaft's own deceleration in an impact, an error first order in the step
+that a light driver makes large.  With the WLTC chain's double pendulum
+(transmission_gear_wltc.toml, b = 1 deg, the defaults) the first 20 s have an energy residual
+of -88 % at 1 ms (the run fails its energy check; the bond to the pendulum makes 17 mJ), -1.5 %
+at 0.25 ms and -0.8 % at 0.1 ms, harvesting 1.69, 0.347 and 0.344 mJ: with backlash the run's
+energy residual is the guard, and the step is reduced until it passes.  See also
+docs/physics.md §Transmissions.
 
 Ledger (inputs held over the step, as the generator holds its speed)::
 
