@@ -274,13 +274,15 @@ class SteppingPlan:
         at = list(range(len(names))) if at is None else list(at)
         block = self.block()
         assert block is not None  # the caller holds it
-        groups: dict[str, list[tuple[str, int]]] = {}
+        groups: dict[str, list[tuple[str, int]]] = {}  # by C getter (FMI 2.0 Enumeration: Integer)
         for name, i in zip(names, at):
-            groups.setdefault(block.fmi_type(name), []).append((name, i))
+            accessor = _ACCESSORS[block.fmi_version][block.fmi_type(name)]
+            groups.setdefault(accessor, []).append((name, i))
         whole = (c_double * into.size).from_buffer(into.data)
         calls = []
-        for fmi_type, members in groups.items():
+        for members in groups.values():
             group = [n for n, _ in members]
+            fmi_type = block.fmi_type(group[0])
             get, function, references, c_type, sizes = self._transfer("Get", fmi_type, group)
             first, places = members[0][1], [i for _, i in members]
             direct = c_type is c_double and places == list(range(first, first + len(group)))
@@ -290,36 +292,53 @@ class SteppingPlan:
 
     def _read_calls(self, calls: list[tuple[Any, ...]], whole: Any) -> Callable[[], None]:
         """One call of the C getters: straight into the array, or by a typed array copied."""
-        c, ref = self._c, self.block
-        direct = [
-            (get, refs, sizes[0], buf, sizes[1:], function, group)
-            for get, function, group, refs, sizes, buf, _, _ in calls
-            if buf is not None
-        ]
-        copied = [
-            (get, refs, sizes[0], (t * len(p))(), sizes[1:], function, group, p)
-            for get, function, group, refs, sizes, buf, t, p in calls
-            if buf is None
-        ]
+        reads = [self._read_call(whole, *call) for call in calls]
+        if len(reads) == 1:
+            return reads[0]
 
-        def failed(function: str, group: Sequence[str], status: int) -> None:
+        def read() -> None:
+            for read_group in reads:
+                read_group()
+
+        return read
+
+    def _read_call(
+        self,
+        whole: Any,
+        get: Any,
+        function: str,
+        group: Sequence[str],
+        references: Any,
+        sizes: tuple[int, ...],
+        buffer: Any,
+        c_type: Any,
+        places: list[int],
+    ) -> Callable[[], None]:
+        c, ref, n, more = self._c, self.block, sizes[0], sizes[1:]
+
+        def failed(status: int) -> None:
             block = ref()
             assert block is not None  # the caller holds it
             block._call_failed("reading outputs", group, function, status)
 
-        def read() -> None:
-            for get, references, n, values, more, function, group in direct:
-                status = get(c, references, n, values, *more)
-                if status > _WARNING:
-                    failed(function, group, status)
-            for get, references, n, values, more, function, group, places in copied:
-                status = get(c, references, n, values, *more)
-                if status > _WARNING:
-                    failed(function, group, status)
-                for i, value in zip(places, values):
-                    whole[i] = value
+        if buffer is not None:  # float64, in place
 
-        return read
+            def read_direct() -> None:
+                status = get(c, references, n, buffer, *more)
+                if status > _WARNING:
+                    failed(status)
+
+            return read_direct
+        values = (c_type * n)()
+
+        def read_copied() -> None:
+            status = get(c, references, n, values, *more)
+            if status > _WARNING:
+                failed(status)
+            for i, value in zip(places, values):
+                whole[i] = value
+
+        return read_copied
 
     def writer(self, names: Sequence[str], source: npt.NDArray[np.float64]) -> Callable[[], None]:
         """A call that writes the array ``source`` to the float64 inputs ``names``; what

@@ -97,6 +97,7 @@ class Master:
         self._exact_rows: list[list[object]] = []
         self._exact_latest: list[object] | None = None
         self._exact_samples = 0
+        self._exact_kept: list[Any] | None = None  # or the exact recorded values by column
         self._observed: dict[str, list[str]] = {}  # recorded variables read from blocks
         self._record_every = 1
         self._exact = {
@@ -345,6 +346,7 @@ class Master:
                     i for i, (c, v, _) in enumerate(keys) if (c, v) in self._exact
                 ]
                 self._exact_rows, self._exact_latest, self._exact_samples = [], None, 0
+                self._exact_kept = None
                 recorder.start(self.time, self._samples(keys))
                 start = wallclock.perf_counter()
                 self._run_steps(n_steps, keys, recorder, progress)
@@ -432,15 +434,18 @@ class Master:
     def _put_exact(self, keys: Sequence[RecordKey], series: pd.DataFrame) -> None:
         """Replace the float64 copies of the exact columns by their values (one per row)."""
         rows = self._exact_rows + ([self._exact_latest] if self._exact_latest is not None else [])
+        columns = self._exact_kept  # the FMU loop's, one per column
+        if columns is None:
+            columns = [[row[j] for row in rows] for j in range(len(self._exact_columns))]
         for j, i in enumerate(self._exact_columns):
             c, v, _ = keys[i]
-            values = [x.hex() if isinstance(x, bytes) else x for x in (row[j] for row in rows)]
             kind = self._exact[(c, v)]
-            series[f"{c}.{v}"] = (
-                np.array(values, dtype=np.int64 if kind == "int" else np.uint64)
-                if kind in ("int", "uint64")
-                else pd.Series(values, index=series.index, dtype=object)
-            )
+            if kind in ("int", "uint64"):
+                dtype = np.int64 if kind == "int" else np.uint64
+                series[f"{c}.{v}"] = np.array(columns[j], dtype=dtype)
+            else:
+                values = [x.hex() if isinstance(x, bytes) else x for x in columns[j]]
+                series[f"{c}.{v}"] = pd.Series(values, index=series.index, dtype=object)
 
     def _observed_by_block(self, keys: Sequence[RecordKey]) -> dict[str, list[str]]:
         """The recorded variables read from their blocks (an FMU's locals), by block."""
@@ -731,7 +736,8 @@ class _FMULoop:
         else:
             stepping = [ports[n].advance for n in m.units if isinstance(n, str)]
             reading = []
-        refreshing = [ports[n].refresh for n in m.system.feedthrough_order]
+        # an FMU without connected inputs has nothing to refresh: its outputs stand
+        refreshing = [ports[n].refresh for n in m.system.feedthrough_order if ports[n].inputs]
         outputs, limit, state, observers = (
             self._outputs,
             m._smallest_limit,
@@ -739,7 +745,7 @@ class _FMULoop:
             self.observers,
         )
         chunk = np.empty((self.CHUNK, len(state))) if self.keys else None
-        captures, every = self.captures, m._record_every
+        captures, every, checked = self.captures, m._record_every, self.n_outputs > 0
         report_every = max(1, n_steps // 1000) if progress else n_steps + 1
         done = 0  # steps recorded
         try:
@@ -752,7 +758,7 @@ class _FMULoop:
                 for refresh in refreshing:
                     refresh()
                 m.steps, m.time = k, t0 + k * h
-                if not sum(map(abs, outputs)) <= limit:  # False for NaN
+                if checked and not sum(map(abs, outputs)) <= limit:  # False for NaN
                     self._search()
                 if m.stopped_by is not None:
                     n_steps = k
@@ -781,7 +787,7 @@ class _FMULoop:
         return n_steps
 
     def _exact_rows(self, recorder: Recorder) -> None:
-        """The master's exact rows (:meth:`Master._put_exact`) of this run's recording."""
+        """The exact recorded values of this run by column (:meth:`Master._put_exact`)."""
         m, rows = self.master, recorder.rows[0]
         columns = []
         for kept, col in zip(self.kept, m._exact_columns):
@@ -790,8 +796,8 @@ class _FMULoop:
             elif col in self.constants:  # an unconnected input
                 columns.append([m._exact_rows[0][len(columns)]] * len(rows))
             else:  # an integer exact in float64 (up to 32 bits)
-                columns.append(rows[:, col].astype(np.int64).tolist())
-        m._exact_rows, m._exact_latest = [list(row) for row in zip(*columns)], None
+                columns.append(rows[:, col].astype(np.int64))
+        m._exact_kept = columns
 
     def _search(self) -> None:
         """The master's own finite check (naming the variable and its limit), on fresh values."""
