@@ -412,14 +412,6 @@ class GearTrain(KernelBlock):
     def kernel_initial_state(self):
         return [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
 
-    @property
-    def metric_variables(self) -> tuple[str, ...]:
-        """Recorded by default with backlash: the rotor inertia (for the step check) and the
-        flank in contact."""
-        if np.all(self.params["backlash_rad"] == 0.0):
-            return ()
-        return ("output_inertia_kgm2", "contact_flank")
-
     def step_check(self, statistics, macro_step_s: float) -> dict | None:
         """With backlash, how finely the macro step resolves the tooth contact's mode, which
         couples the rotor and the driving shaft across macro steps: omega_c =
@@ -427,10 +419,11 @@ class GearTrain(KernelBlock):
         inertia raises it).  None when rigid or for a batch."""
         if self.batch_shape or float(self.params["backlash_rad"]) == 0.0:
             return None
-        if "output_inertia_kgm2" not in statistics.index:
-            return None
         p = {k: float(v) for k, v in self.params.items() if np.ndim(v) == 0}
-        rotor = float(statistics.loc["output_inertia_kgm2", "max"])
+        if "output_inertia_kgm2" in statistics.index:
+            rotor = float(statistics.loc["output_inertia_kgm2", "max"])
+        else:  # the generator's rotor inertia, as handed back at the run's end
+            rotor = float(self.inputs.get("output_inertia_kgm2", 0.0))
         inertia = p["ratio"] ** 2 * (p["output_gear_inertia_kgm2"] + rotor)
         if not inertia > 0.0:
             return None
