@@ -62,11 +62,13 @@ macro step.  That bounds k_c far below a real mesh's stiffness (the default 0.2 
 and a static deflection ~ 5e-3 rad under 1e-3 N m): illustrative, as are b and zeta (the
 source gives no gear).  That check is a lower bound: the contact torque held over a macro step
 also lags the driving shaft's own deceleration in an impact, an error first order in the step
-that a light driver makes large.  With the WLTC chain's double pendulum
-(transmission_gear_wltc.toml, b = 1 deg, the defaults) the first 20 s have an energy residual
-of -88 % at 1 ms (the run fails its energy check; the bond to the pendulum makes 17 mJ), -1.5 %
-at 0.25 ms and -0.8 % at 0.1 ms, harvesting 1.69, 0.347 and 0.344 mJ: with backlash the run's
-energy residual is the guard, and the step is reduced until it passes.  See also
+that a light driver makes large, so with backlash the run's energy residual is the guard.  Give
+the input gear an inertia: the rigid gear's reflected rotor is no longer on the driving shaft,
+and the WLTC chain's double pendulum (transmission_gear_wltc.toml, b = 1 deg, the defaults)
+with a massless input side runs ~25x slower and its first 20 s have an energy residual of
+-88 % at 1 ms (the bond to the pendulum makes 17 mJ).  With ``input_gear_inertia_kgm2`` =
+1.18e-7 kg m2 (about the rotor's) its first 60 s harvest 0.363, 0.328, 0.338, 0.330 mJ at 1,
+0.5, 0.25, 0.1 ms (residual -1.2, -1.0, -0.39, -0.04 %), against 1.017 mJ rigid.  See also
 docs/physics.md §Transmissions.
 
 Ledger (inputs held over the step, as the generator holds its speed)::
