@@ -163,12 +163,9 @@ def uncertainty_parts(study, nominal: dict) -> list[str]:
     parameters that matter most for it, and the estimates that carry a budget term."""
     parts = [
         "<h2>Uncertainty</h2>",
-        f"<p>{len(study.samples)} Latin-hypercube points (seed {study.seed}) over "
-        f"{len(study.parameters)} parameters, each within its range: "
-        + html.escape(
-            ", ".join(f"{p.key} {p.low:g}..{p.high:g} {p.unit}".rstrip() for p in study.parameters)
-        )
-        + ".</p>",
+        f"<p>{len(study.samples)} Latin-hypercube points (seed {study.seed}) over the "
+        f"ranges of {len(study.parameters)} parameters:</p>",
+        _sampled_table(study.parameters),
         *(
             f"<p><b>{html.escape(SURVIVAL_LABELS[k].capitalize())}</b> at {share:.0%} of the "
             "points.</p>"
@@ -198,6 +195,16 @@ def uncertainty_parts(study, nominal: dict) -> list[str]:
         ]
     parts.append(_carried_table(study.swings))
     return parts
+
+
+def _sampled_table(parameters) -> str:
+    """The sampled parameters, each range in one auto-scaled unit, and how it is sampled."""
+    rows = []
+    for p in parameters:
+        factor, shown = scale([p.low, p.high], p.unit)
+        sampling = "log-uniform" if p.log_uniform else "uniform"
+        rows.append((p.key, number(p.low, factor), number(p.high, factor), shown, sampling))
+    return _table(rows, ["parameter", "low", "high", "unit", "sampled"], ["low", "high"])
 
 
 def _carried_table(swings) -> str:

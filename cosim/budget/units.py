@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-PREFIXES = ((1e3, "k"), (1.0, ""), (1e-3, "m"), (1e-6, "µ"), (1e-9, "n"))
+PREFIXES = ((1e6, "M"), (1e3, "k"), (1.0, ""), (1e-3, "m"), (1e-6, "µ"), (1e-9, "n"))
 PREFIXABLE = {"J", "W", "V", "A", "F", "C", "Ohm", "Hz", "H"}
 """Units that take any prefix; seconds and metres take only those below one (ms, mm)."""
 SMALL_ONLY = {"s", "m"}
@@ -91,7 +91,7 @@ def _allowed(unit: str):
     if head in PREFIXABLE:
         return PREFIXES
     if head in SMALL_ONLY:
-        return PREFIXES[1:]
+        return tuple(p for p in PREFIXES if p[0] <= 1.0)
     return ()
 
 
