@@ -514,6 +514,7 @@ class FMUBlock:
         self._log: deque[tuple[int, str]] = deque(maxlen=20)  # (FMI status, message)
         self._errors_logged = 0  # messages of status error or fatal, since loading
         self._log_file: IO[str] | None = None  # every message, with ``logging``
+        self._log_path = ""  # the file's
         self._callbacks: object = None
 
     # -- declarations ----------------------------------------------------
@@ -1008,12 +1009,15 @@ class FMUBlock:
         if self.logging:
             handle, name = tempfile.mkstemp(prefix=f"cosim-{self.name}-", suffix=".log")
             self._log_file = os.fdopen(handle, "w", encoding="utf-8")
+            # by its path: the file object's name is the descriptor, which a copy from it
+            # would close under it (and a later close, reused, someone else's)
+            self._log_path = name
 
     def _close_log_file(self) -> None:
         if self._log_file is not None:
-            self._log_file.close()
-            os.unlink(self._log_file.name)
-            self._log_file = None
+            log_file, self._log_file = self._log_file, None
+            log_file.close()
+            os.unlink(self._log_path)
 
     def write_log(self, folder: Path) -> Path | None:
         """Copy the FMU's log messages of this run (with ``logging`` on) to
@@ -1022,7 +1026,7 @@ class FMUBlock:
             return None
         self._log_file.flush()
         target = folder / f"{self.name}.log"
-        shutil.copyfile(self._log_file.name, target)
+        shutil.copyfile(self._log_path, target)
         return target
 
     def _callbacks_2(self) -> Any:

@@ -8,6 +8,7 @@ tests/test_reference_fmus.py.)"""
 from __future__ import annotations
 
 import contextlib
+import gc
 import platform
 import sys
 import warnings
@@ -249,3 +250,20 @@ def test_a_block_is_freed_when_unreferenced():
     gone = weakref.ref(block)
     del block
     assert gone() is None
+
+
+@pytest.mark.parametrize("version", (2, 3))
+def test_the_log_file_survives_its_copy_and_goes_with_the_block(version, tmp_path):
+    """write_log copies the log by its path: the descriptor stays the block's (a copy through
+    it closed it, and the block's own close later closed whichever file had the number)."""
+    block = FMUBlock(fmu("Feedthrough", version), "ft", logging=True)
+    block.initialize(0.0)
+    path = Path(block._log_path)
+    block.do_step(0.0, 0.5)
+    block._logged(3, b"first")
+    assert "first" in block.write_log(tmp_path).read_text()
+    block._logged(3, b"second")  # still writable
+    assert "second" in block.write_log(tmp_path).read_text()
+    del block
+    gc.collect()
+    assert not path.exists()  # the temporary file goes with the block
