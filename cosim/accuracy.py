@@ -15,6 +15,10 @@ its integration steps fit in its fastest period over the run (``Block.step_check
 the pendulum's radial mode at the run's top wheel speed); fewer than
 :data:`MIN_STEPS_PER_PERIOD` is a warning that names the block and the remedy.  (The
 generator's RL circuit and the electrical blocks are integrated exactly: no limit.)
+
+Ratings: a block whose law holds only within a rated range says when the run left it
+(``Block.rating_check``: the supercapacitor charged above its rated voltage); that is a
+warning too, since the figures past that point are not a real part's.
 """
 
 from __future__ import annotations
@@ -48,9 +52,13 @@ class Accuracy:
         }
 
 
-def assess(balance, step_s: float, step_checks=()) -> Accuracy:
-    """The accuracy of a finished run from its energy balance and its blocks' step checks."""
+def assess(balance, step_s: float, step_checks=(), ratings=()) -> Accuracy:
+    """The accuracy of a finished run from its energy balance, its blocks' step checks and
+    the messages of the ratings it exceeded."""
     accuracy = _residual(balance, step_s)
+    for message in ratings:
+        accuracy.messages.append(message)
+        accuracy.status = "warn" if accuracy.status == "ok" else accuracy.status
     accuracy.step_checks = list(step_checks)
     for check in step_checks:
         if check["steps_per_period"] < MIN_STEPS_PER_PERIOD:

@@ -56,13 +56,14 @@ class RunResult:
         default_factory=list
     )  # the blocks' step adequacy (cosim.accuracy)
     stopped_by: dict[str, Any] | None = None  # a block that ended the run early: who, when, why
+    ratings: list[str] = dataclasses.field(default_factory=list)  # ratings the run exceeded
 
     @property
     def accuracy(self) -> Accuracy:
         """The run's own accuracy check (:mod:`cosim.accuracy`)."""
         from .accuracy import assess
 
-        return assess(self.balance, self.macro_step_s, self.step_checks)
+        return assess(self.balance, self.macro_step_s, self.step_checks, self.ratings)
 
     def final_states(self, names: Iterable[str]) -> dict[str, Any]:
         """Snapshots of the named components at the end of the run."""
@@ -297,6 +298,7 @@ def _result(
         recording,
         step_checks(system, recording.statistics, master.h),
         master.stopped_by.as_dict() if master.stopped_by else None,
+        rating_checks(system, recording.statistics, variant),
     )
 
 
@@ -305,13 +307,29 @@ def step_checks(system: System, statistics: pd.DataFrame, step_s: float) -> list
     checks = []
     for name, comp in system.components.items():
         if hasattr(comp, "step_check"):
-            prefix = f"{name}."
-            own = statistics[[i.startswith(prefix) for i in statistics.index]]
-            own = own.set_axis([i.removeprefix(prefix) for i in own.index], axis=0)
-            check = comp.step_check(own, step_s)
+            check = comp.step_check(own_statistics(statistics, name), step_s)
             if check:
                 checks.append(check)
     return checks
+
+
+def rating_checks(system: System, statistics: pd.DataFrame, variant: int | None) -> list[str]:
+    """What the blocks say of the ratings the run (its ``variant`` in a batch) exceeded
+    (``rating_check``, e.g. a supercapacitor above its rated voltage)."""
+    found = []
+    for name, comp in system.components.items():
+        if hasattr(comp, "rating_check"):
+            message = comp.rating_check(own_statistics(statistics, name), variant)
+            if message:
+                found.append(message)
+    return found
+
+
+def own_statistics(statistics: pd.DataFrame, name: str) -> pd.DataFrame:
+    """The rows of component ``name`` in a run's statistics, by variable name."""
+    prefix = f"{name}."
+    own = statistics[[i.startswith(prefix) for i in statistics.index]]
+    return own.set_axis([i.removeprefix(prefix) for i in own.index], axis=0)
 
 
 def parameter_rows(

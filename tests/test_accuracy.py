@@ -3,6 +3,7 @@ the numbers can be trusted (the cases of the trustworthy-runs issue)."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -129,3 +130,27 @@ def test_a_budget_with_an_inaccurate_phase_fails_unless_accepted(tmp_path, capsy
     assert main([*args, "--accept-inaccurate"]) == 0
     assert "WARNING: budget phase 0 (us06)" in capsys.readouterr().err
     assert (tmp_path / "b" / "phases.csv").read_text().count("fail") == 1
+
+
+CHAIN = "scenarios/chain_bridge_supercap_tpms.toml"
+
+
+@pytest.mark.parametrize("rated_V, warns", [(5.5, False), (2.45, True)])
+def test_a_supercapacitor_above_its_rated_voltage_is_a_warning(tmp_path, capsys, rated_V, warns):
+    """The chain's store starts at 2.5 V: rated 2.45 V, the run says it left the rating (exit
+    0, a warning naming the part and both voltages, in summary.json too); rated 5.5 V, not."""
+    from cosim.run import run
+
+    sc = scenario.load(CHAIN)
+    result = run(dataclasses.replace(sc, duration_s=0.2), {"storage.rated_voltage_V": rated_V})
+    highest = float(result.recording.statistics.loc["storage.voltage_V", "max"])
+    assert highest == pytest.approx(2.5, abs=1e-3)
+    assert bool(result.ratings) is warns
+    if warns:
+        assert result.accuracy.status == "warn"
+        assert f"storage: charged to {highest:.3g} V, above its rated 2.45 V" in result.ratings[0]
+    args = ["run", CHAIN, "--duration", "0.2", "--set", f"storage.rated_voltage_V={rated_V}"]
+    assert main([*args, "--out", str(tmp_path / "o")]) == 0
+    messages = json.loads((tmp_path / "o" / "summary.json").read_text())["accuracy"]["messages"]
+    assert any("above its rated" in m for m in messages) is warns
+    assert ("above its rated" in capsys.readouterr().err) is warns

@@ -25,6 +25,7 @@ their linear and exponential shapes between the anchor points are EST.
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
 
 from ...block import energy, param
@@ -113,6 +114,24 @@ class Supercapacitor(Capacitor):
     )
     kernel = Kernel(_outputs, _advance)
     PARTS = (C_T, ESR_T, G_T)
+
+    def rating_check(self, statistics, variant: int | None = None) -> str | None:
+        """A run that charged the part above its rated voltage says so: past it a real EDLC
+        ages fast or fails (a charger's overvoltage protection would have stopped it), so the
+        storage figures after that point are not a real part's.  ``statistics``: this block's
+        recorded columns (:class:`cosim.recording.Recording`)."""
+        if "voltage_V" not in statistics.index:
+            return None
+        rated = np.ravel(np.asarray(self.params["rated_voltage_V"], dtype=float))
+        rated_V = float(rated[variant if variant is not None and rated.size > 1 else 0])
+        highest_V = float(statistics.loc["voltage_V", "max"])
+        if highest_V <= rated_V * (1 + 1e-9):
+            return None
+        return (
+            f"{self.name}: charged to {highest_V:.3g} V, above its rated {rated_V:.3g} V: nothing "
+            "in this chain limits the storage voltage, so the figures past that point are not a "
+            "real part's (add an overvoltage limit, e.g. a PMIC, or a larger storage)"
+        )
 
     def validate_parameters(self):
         self.require_positive("capacitance_F", "rated_voltage_V")
