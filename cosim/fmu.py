@@ -259,6 +259,63 @@ class SteppingPlan:
         sizes = (len(names),) * (2 if self._v3 else 1)  # nValueReferences (, nValues)
         return function, f"fmi{2 + self._v3}{what}{accessor}", references, c_type, sizes
 
+    def getter(self, accessor: str, names: Sequence[str]) -> Callable[[], list[Any]]:
+        """A call giving the values of ``names`` (of one FMI accessor: a 64-bit integer or
+        text type, or any other) as FMPy's ``get<accessor>`` gives them: ints, FMI 2.0
+        strings as bytes (None for a null), FMI 3.0 strings decoded, binaries as bytes."""
+        from ctypes import POINTER, c_char_p, c_int64, c_size_t, c_uint, c_uint8, c_uint64
+
+        block = self.block()
+        assert block is not None  # the caller holds it
+        c_types: dict[str, Any] = {"Int64": c_int64, "UInt64": c_uint64, "String": c_char_p}
+        if accessor not in ("Int64", "UInt64", "String", "Binary") or (
+            not self._v3 and accessor != "String"
+        ):
+            fmpy_get = getattr(block._fmu, "get" + accessor)
+            references_list = [block._readable[n].valueReference for n in names]
+            return lambda: list(fmpy_get(references_list))
+        n, c, ref = len(names), self._c, self.block
+        references = (c_uint * n)(*(block._readable[name].valueReference for name in names))
+        function = f"fmi{2 + self._v3}Get{accessor}"
+
+        def failed(status: int) -> None:
+            failing = ref()
+            assert failing is not None  # the caller holds it
+            failing._call_failed("reading outputs", names, function, status)
+
+        if accessor == "Binary":  # (..., valueSizes, values, nValues)
+            pointer = POINTER(c_uint8)
+            get = self._function(
+                "GetBinary",
+                POINTER(c_uint),
+                c_size_t,
+                POINTER(c_size_t),
+                POINTER(pointer),
+                c_size_t,
+            )
+            sizes, pointers = (c_size_t * n)(), (pointer * n)()
+
+            def binary() -> list[Any]:
+                status = get(c, references, n, sizes, pointers, n)
+                if status > _WARNING:
+                    failed(status)
+                return [ctypes.string_at(p, m) if p else None for p, m in zip(pointers, sizes)]
+
+            return binary
+        c_type = c_types[accessor]
+        argtypes = [POINTER(c_uint), c_size_t, POINTER(c_type)] + [c_size_t] * self._v3
+        get, values = self._function("Get" + accessor, *argtypes), (c_type * n)()
+        more = (n,) if self._v3 else ()
+        decode = self._v3 and accessor == "String"  # FMPy's FMI 3.0 decodes, its 2.0 not
+
+        def typed() -> list[Any]:
+            status = get(c, references, n, values, *more)
+            if status > _WARNING:
+                failed(status)
+            return [b.decode("utf-8") for b in values] if decode else list(values)
+
+        return typed
+
     def reader(
         self,
         names: Sequence[str],
@@ -967,11 +1024,10 @@ class FMUBlock:
                 by_accessor.setdefault(accessor, []).append(i)
         others = []
         for accessor, places in by_accessor.items():
-            getter = getattr(self._fmu, "get" + accessor)
-            references = [self._readable[names[i]].valueReference for i in places]
+            getter = plan.getter(accessor, [names[i] for i in places])
             convert = _CONVERT[_kind(self._readable[names[places[0]]].type)]
             decode = accessor == "String" and self.fmi_version == 2  # FMPy's FMI 2.0: bytes
-            others.append((getter, references, places, convert, decode))
+            others.append((getter, places, convert, decode))
         size = len(names)
 
         def read() -> list[Any]:
@@ -980,8 +1036,8 @@ class FMUBlock:
                 read_direct()
                 for i, convert, value in zip(direct, converters, buffer.tolist()):
                     values[i] = convert(value)
-            for getter, references, places, convert, decode in others:
-                raw = getter(references)
+            for getter, places, convert, decode in others:
+                raw = getter()
                 if decode:
                     raw = [b.decode("utf-8", "replace") if b is not None else "" for b in raw]
                 for i, value in zip(places, raw):

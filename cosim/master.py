@@ -654,7 +654,7 @@ class _FMULoop:
         starts = [float(m.values[ref]) for ref in order]  # the outputs at the start
         order += [(n, v) for n in fmus for v in observed[n]]
         order += [(n, v) for n in fmus for v in others[n]]
-        self.state = np.zeros(len(order))
+        self.state = np.zeros(max(1, len(order)))  # a column to index when only constants
         self.state[: len(starts)] = starts
         self.index = {ref: i for i, ref in enumerate(order)}
         self._state = (ctypes.c_double * len(order)).from_buffer(self.state.data)
