@@ -198,6 +198,7 @@ def test_autonomy_figures_from_a_known_ledger():
     assert out["energy_surplus_per_hour_J"] == pytest.approx(-54.0)
     assert out["break_even_storage_input_power_W"] == pytest.approx(0.045)
     assert out["mean_storage_input_power_W"] == pytest.approx(0.03)
+    assert out["harvested_energy_per_km_J"] == pytest.approx(5.0)  # with a node too
     no_node = autonomy_metrics(
         table, {"harvested_electrical_J": 5.0}, series, ["wheel", "generator", "load"], 100.0
     )

@@ -13,7 +13,7 @@ With a sensor node in the chain (its metrics carry ``tpms_frames_due``):
   surplus / T; negative when, say, a diode bridge's reverse leakage drains the
   storage faster than the harvest fills it).
 
-Without a node: ``harvested_energy_per_km_J`` (the harvest at the generator
+With or without a node: ``harvested_energy_per_km_J`` (the harvest at the generator
 terminals over the distance driven).  The distance is the integral of the
 recorded ``wheel.vehicle_speed_kmh`` (trapezoidal).
 """
@@ -44,9 +44,9 @@ def autonomy_metrics(table, metrics: dict, series, order, duration_s: float) -> 
         return out
     downstream = set(order[order.index("generator") + 1 :])
     rows = table[table.component.isin(downstream)]
+    if "harvested_electrical_J" in metrics and km:
+        out["harvested_energy_per_km_J"] = metrics["harvested_electrical_J"] / km
     if "tpms_frames_due" not in metrics:
-        if "harvested_electrical_J" in metrics and km:
-            out["harvested_energy_per_km_J"] = metrics["harvested_electrical_J"] / km
         return out
     node = rows[rows.kind == "delivered"]
     stored = float(rows[rows.kind == "stored"].energy_J.sum())
