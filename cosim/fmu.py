@@ -186,7 +186,7 @@ class SteppingPlan:
         # as it is unreferenced, as FMI 2.0 logging's routing by weak reference allows
         self.block = weakref.ref(block)
         self.name, self._c, self._dll = block.name, fmu.component, fmu.dll
-        self.typed_readers: dict[tuple[str, ...], Callable[[], list[Any]]] = {}  # FMUBlock's
+        self.typed_readers: dict[tuple[Any, ...], Callable[[], list[Any]]] = {}  # FMUBlock's
         self._v3 = block.fmi_version == 3
         self.do_step: Callable[[float, float], None] = (
             self._stepper_3() if self._v3 else self._stepper_2()
@@ -395,7 +395,15 @@ class SteppingPlan:
             for i, value in zip(places, values):
                 whole[i] = value
 
-        return read_copied
+        place = places[0]
+
+        def read_one() -> None:  # the common case, without the loop
+            status = get(c, references, 1, values, *more)
+            if status > _WARNING:
+                failed(status)
+            whole[place] = values[0]
+
+        return read_one if n == 1 else read_copied
 
     def writer(self, names: Sequence[str], source: npt.NDArray[np.float64]) -> Callable[[], None]:
         """A call that writes the array ``source`` to the float64 inputs ``names``; what
@@ -990,12 +998,14 @@ class FMUBlock:
                 f"{exc}{self._log_text()}"
             ) from exc
 
-    def _read(self, names: Sequence[str]) -> list[Any]:
+    def _read(self, names: Sequence[str], arrays: bool = True) -> list[Any]:
+        """The values of ``names``: NumPy 0-d arrays (float64, exact int64 / uint64), ``str``
+        and ``bytes``; with ``arrays=False`` Python floats and ints in place of the arrays."""
         plan = self.stepping_plan("get_outputs")
-        key = tuple(names)
+        key = (*names, arrays)
         read = plan.typed_readers.get(key)
         if read is None:
-            read = plan.typed_readers[key] = self._typed_reader(plan, key)
+            read = plan.typed_readers[key] = self._typed_reader(plan, tuple(names), arrays)
         try:
             return read()
         except SimulationError:
@@ -1006,15 +1016,22 @@ class FMUBlock:
                 f"{exc}{self._log_text()}"
             ) from exc
 
-    def _typed_reader(self, plan: SteppingPlan, names: Sequence[str]) -> Callable[[], list[Any]]:
+    def _typed_reader(
+        self, plan: SteppingPlan, names: Sequence[str], arrays: bool
+    ) -> Callable[[], list[Any]]:
         """A call giving the values of ``names`` of their own types (:attr:`exact`), set up
         once: those float64 holds exactly through the plan's direct reader, the others
-        (64-bit integers, text) through FMPy's getters."""
+        (64-bit integers, text) through its getters (:meth:`_read`)."""
         direct = [i for i, n in enumerate(names) if self.float_exact(n)]
         buffer = np.empty(len(direct))
         read_direct = plan.reader([names[i] for i in direct], buffer) if direct else None
+        floats: Callable[[float], Any] = np.asarray if arrays else float
         converters = [
-            np.asarray if _kind(self._readable[names[i]].type) == "float" else _as_int64
+            floats
+            if _kind(self._readable[names[i]].type) == "float"
+            else _as_int64
+            if arrays
+            else int
             for i in direct
         ]
         by_accessor: dict[str, list[int]] = {}
@@ -1025,7 +1042,8 @@ class FMUBlock:
         others = []
         for accessor, places in by_accessor.items():
             getter = plan.getter(accessor, [names[i] for i in places])
-            convert = _CONVERT[_kind(self._readable[names[places[0]]].type)]
+            kind = _kind(self._readable[names[places[0]]].type)
+            convert = _CONVERT[kind] if arrays or kind not in ("int", "uint64") else int
             decode = accessor == "String" and self.fmi_version == 2  # FMPy's FMI 2.0: bytes
             others.append((getter, places, convert, decode))
         size = len(names)

@@ -688,7 +688,7 @@ class _FMULoop:
             self.latest[(name, v)] = (latest, position)
 
         def sample() -> None:
-            latest[:] = fmu._read(names)  # names checked when recording starts
+            latest[:] = fmu._read(names, arrays=False)  # names checked when recording starts
             for i, text, value in zip(places, texts, latest):
                 state[i] = math.nan if text else float(value)
 
