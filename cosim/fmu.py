@@ -33,6 +33,10 @@ uses: ``names``, ``variable``, ``output_dependencies``, ``ledger_names``,
   run's summary and report are the same with the block in-process or as an FMU.
 * A failed FMI call raises :class:`~cosim.errors.SimulationError` naming the
   FMU and the time, with the FMU's last log messages.
+* Per step, FMPy only loads and instantiates: :class:`SteppingPlan` holds the instance's
+  own ctypes calls (doStep, get / set with value-reference and value arrays made once),
+  which ``do_step``, ``get_outputs`` and the master's loop for a system of FMUs alone
+  (:mod:`cosim.master`) use.
 """
 
 from __future__ import annotations
@@ -1001,20 +1005,38 @@ class FMUBlock:
     def _read(self, names: Sequence[str], arrays: bool = True) -> list[Any]:
         """The values of ``names``: NumPy 0-d arrays (float64, exact int64 / uint64), ``str``
         and ``bytes``; with ``arrays=False`` Python floats and ints in place of the arrays."""
+        return self._reader(names, arrays)()
+
+    def _reader(self, names: Sequence[str], arrays: bool = True) -> Callable[[], list[Any]]:
+        """The call :meth:`_read` makes, set up once per instance and set of names."""
         plan = self.stepping_plan("get_outputs")
         key = (*names, arrays)
         read = plan.typed_readers.get(key)
         if read is None:
-            read = plan.typed_readers[key] = self._typed_reader(plan, tuple(names), arrays)
-        try:
-            return read()
-        except SimulationError:
-            raise
-        except Exception as exc:
-            raise SimulationError(
-                f"FMU {self.name!r}: reading outputs failed at t={self.time}: "
-                f"{exc}{self._log_text()}"
-            ) from exc
+            read = plan.typed_readers[key] = self._failing_as_simulation_error(
+                self._typed_reader(plan, tuple(names), arrays)
+            )
+        return read
+
+    def _failing_as_simulation_error(
+        self, read: Callable[[], list[Any]]
+    ) -> Callable[[], list[Any]]:
+        ref = weakref.ref(self)  # the plan keeps the call: no cycle through the block
+
+        def checked() -> list[Any]:
+            try:
+                return read()
+            except SimulationError:
+                raise
+            except Exception as exc:
+                block = ref()
+                assert block is not None  # the caller holds it
+                raise SimulationError(
+                    f"FMU {block.name!r}: reading outputs failed at t={block.time}: "
+                    f"{exc}{block._log_text()}"
+                ) from exc
+
+        return checked
 
     def _typed_reader(
         self, plan: SteppingPlan, names: Sequence[str], arrays: bool

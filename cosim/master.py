@@ -385,11 +385,29 @@ class Master:
         recorder: Recorder,
         progress: Callable[[int, int], object] | None,
     ) -> None:
-        fmus = _FMULoop.build(self, keys)  # None: stepped through the block protocol
+        fmus = _FMULoop.build(self, keys)  # a system of FMUs alone: their direct calls
         if fmus is not None:
             n_steps = fmus.run(n_steps, recorder, progress)
+        else:
+            n_steps = self._step_blocks(n_steps, keys, recorder, progress)
+        if not keys:  # the rows' times
+            recorder.times[:, 1:] = (
+                self.t0
+                + np.minimum(np.arange(1, recorder.times.shape[1]) * recorder.every, n_steps)
+                * self.h
+            )
+
+    def _step_blocks(
+        self,
+        n_steps: int,
+        keys: Sequence[RecordKey],
+        recorder: Recorder,
+        progress: Callable[[int, int], object] | None,
+    ) -> int:
+        """Step through the block protocol (:meth:`step`); the steps done (fewer when a
+        block asks to stop)."""
         report_every = max(1, n_steps // 1000) if progress else n_steps + 1
-        for k in range(1, n_steps + 1 if fmus is None else 0):
+        for k in range(1, n_steps + 1):
             self.step()
             if self.stopped_by is not None:
                 n_steps = k
@@ -400,12 +418,7 @@ class Master:
                 progress(k, n_steps)
             if self.stopped_by is not None:
                 break
-        if not keys:  # the rows' times
-            recorder.times[:, 1:] = (
-                self.t0
-                + np.minimum(np.arange(1, recorder.times.shape[1]) * recorder.every, n_steps)
-                * self.h
-            )
+        return n_steps
 
     def _record_key(self, ref: str) -> RecordKey:
         comp, _, var = ref.partition(".")
@@ -587,14 +600,16 @@ class _FMUPort:
 
 class _FMULoop:
     """:meth:`Master.step` for a system of FMUs alone, through their direct FMI calls
-    (:class:`cosim.fmu.SteppingPlan`) set up once per run: every FMU's float64 outputs read
-    into one array (and the recorded float64 locals after them), inputs written from it
-    (unit conversions as factor and offset), the finite check one sum over the outputs (the
-    master's own check searches them only when the sum exceeds the smallest limit), and the
-    recorded rows handed to the recording a block of steps at a time.  :meth:`build` gives
-    None for any other system (another block, an iterated group, a batch, a connected or
-    recorded variable or a Float32 output that is not float64): the master then steps it
-    through the block protocol, with the same results."""
+    (:class:`cosim.fmu.SteppingPlan`) set up once per run: every FMU's outputs that float64
+    holds exactly (floats, Booleans, integers up to 32 bits) read into one array, and the
+    recorded locals after them; inputs written from it (unit conversions as factor and
+    offset); the finite check one sum over the float outputs (the master's own check
+    searches them only when the sum exceeds the smallest limit); the recorded rows handed to
+    the recording a block of steps at a time; recorded 64-bit integers and text read at each
+    sample and kept exact at each row.  Same results as the block protocol.  :meth:`build`
+    gives None for any other system (another kind of block, an iterated group, a batch, a
+    connection of anything but float64 inputs from outputs float64 holds): the master then
+    steps it through the block protocol."""
 
     CHUNK = 1024  # steps per call of the compiled recording
 
@@ -686,9 +701,10 @@ class _FMULoop:
         latest: list[Any] = []  # the values of the last sample
         for position, v in enumerate(names):
             self.latest[(name, v)] = (latest, position)
+        read = fmu._reader(names, arrays=False)  # names checked when recording started
 
         def sample() -> None:
-            latest[:] = fmu._read(names, arrays=False)  # names checked when recording starts
+            latest[:] = read()
             for i, text, value in zip(places, texts, latest):
                 state[i] = math.nan if text else float(value)
 

@@ -241,12 +241,15 @@ def test_a_failed_step_names_fmu_time_and_status(version):
 
 
 def test_a_block_is_freed_when_unreferenced():
-    """Its stepping plan holds it weakly: an initialized FMI 2.0 block (whose logging is routed
-    by weak reference) goes, and terminates its instance, without the garbage collector."""
+    """Its stepping plan and readers hold it weakly: an initialized FMI 2.0 block (whose
+    logging is routed by weak reference), stepped and run, goes, and terminates its instance,
+    without the garbage collector."""
     with warnings.catch_warnings():
         block = FMUBlock(fmu("VanDerPol", 2), "m")
     block.initialize(0.0)
     block.do_step(0.0, 0.01)
+    block.get_outputs()  # its readers, kept by the plan
+    Master(System({"m": block}, []), 0.01).run(0.05, record=["m.x0", "m.mu"])
     gone = weakref.ref(block)
     del block
     assert gone() is None
