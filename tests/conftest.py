@@ -11,6 +11,7 @@
 import dataclasses
 import hashlib
 import importlib.resources
+import platform
 import re
 import sys
 import tomllib
@@ -24,6 +25,17 @@ ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_TOML = (importlib.resources.files("cosim.scenarios") / "thesis_transient.toml").read_text()
 """The built-in default scenario (thesis_transient), as text."""
 FMI_VERSIONS = (3, 2)
+REFERENCE_FMUS = ROOT / "tests" / "data" / "reference-fmus"
+"""The FMI project's Reference FMUs copied here with their license (SOURCES.md)."""
+needs_reference_binaries = pytest.mark.skipif(
+    (sys.platform, platform.machine()) != ("linux", "x86_64"),
+    reason="the Reference FMUs here hold x86_64-linux binaries only",
+)
+
+
+def reference_fmu(model: str, version: int) -> Path:
+    """The Reference FMU ``model`` of FMI ``version`` (2 or 3)."""
+    return REFERENCE_FMUS / f"fmi{version}" / f"{model}.fmu"
 
 
 def with_duration(text: str, duration_s) -> str:

@@ -9,8 +9,6 @@ from __future__ import annotations
 
 import contextlib
 import gc
-import platform
-import sys
 import warnings
 import weakref
 from pathlib import Path
@@ -18,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import REFERENCE_FMUS, needs_reference_binaries, reference_fmu
 
 pytest.importorskip("fmpy")
 
@@ -27,15 +26,9 @@ from cosim.fmu import FMUBlock  # noqa: E402
 from cosim.master import Master  # noqa: E402
 from cosim.system import System  # noqa: E402
 
-DATA = Path(__file__).parent / "data" / "reference-fmus"
-pytestmark = pytest.mark.skipif(
-    (sys.platform, platform.machine()) != ("linux", "x86_64"),
-    reason="the Reference FMUs here hold x86_64-linux binaries only",
-)
-
-
-def fmu(model: str, version: int) -> Path:
-    return DATA / f"fmi{version}" / f"{model}.fmu"
+DATA = REFERENCE_FMUS
+fmu = reference_fmu
+pytestmark = needs_reference_binaries
 
 
 @contextlib.contextmanager

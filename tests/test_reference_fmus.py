@@ -7,7 +7,6 @@ from __future__ import annotations
 import gc
 import importlib.util
 import json
-import platform
 import re
 import subprocess
 import sys
@@ -17,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import REFERENCE_FMUS, needs_reference_binaries, reference_fmu
 
 fmpy = pytest.importorskip("fmpy")
 from fmpy.fmi1 import FMICallException  # noqa: E402
@@ -26,15 +26,9 @@ from cosim.fmu import FMUBlock  # noqa: E402
 from cosim.run import run  # noqa: E402
 from cosim.scenario import load as load_scenario  # noqa: E402
 
-DATA = Path(__file__).parent / "data" / "reference-fmus"
-pytestmark = pytest.mark.skipif(
-    (sys.platform, platform.machine()) != ("linux", "x86_64"),
-    reason="the Reference FMUs here hold x86_64-linux binaries only",
-)
-
-
-def fmu(model: str, version: int) -> Path:
-    return DATA / f"fmi{version}" / f"{model}.fmu"
+DATA = REFERENCE_FMUS
+fmu = reference_fmu
+pytestmark = needs_reference_binaries
 
 
 def write_scenario(

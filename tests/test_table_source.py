@@ -6,7 +6,6 @@ and with what the FMI project publishes for Feedthrough."""
 from __future__ import annotations
 
 import json
-import platform
 import subprocess
 import sys
 from pathlib import Path
@@ -14,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import REFERENCE_FMUS, needs_reference_binaries
 
 from cosim.cli import main
 from cosim.components.source.table import TableSource
@@ -21,11 +21,8 @@ from cosim.errors import ConfigError
 from cosim.run import run
 from cosim.scenario import load as load_scenario
 
-DATA = Path(__file__).parent / "data" / "reference-fmus"
-FMUS_RUN_HERE = (sys.platform, platform.machine()) == ("linux", "x86_64")
-needs_fmus = pytest.mark.skipif(
-    not FMUS_RUN_HERE, reason="the Reference FMUs here hold x86_64-linux binaries only"
-)
+DATA = REFERENCE_FMUS
+needs_fmus = needs_reference_binaries
 
 
 def table(tmp_path: Path, text: str, name: str = "in.csv") -> Path:
