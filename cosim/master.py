@@ -711,10 +711,12 @@ class _FMULoop:
         return sample
 
     def _columns(self) -> None:
-        """Each recorded column from the array: an index, a factor and an offset (a
-        connected input: its source converted), or a constant (an unconnected input)."""
+        """Each recorded column from the array: an index (a connected input: its source's,
+        with a factor and an offset if converted), or a constant (an unconnected input)."""
         m, comps = self.master, self.master.system.components
-        self.columns, self.factors, self.offsets = [], [], []
+        self.columns: list[int] = []
+        # the converted columns only: x * 1.0 + 0.0 would record an output's -0.0 as 0.0
+        self.converted: list[tuple[int, float, float]] = []  # (column, factor, offset)
         self.constants: dict[int, float] = {}
         for col, (c, v, kind) in enumerate(self.keys):
             if kind == "input" and (c, v) not in m.system.source_of:
@@ -722,10 +724,9 @@ class _FMULoop:
                 text = isinstance(value, (str, bytes))
                 self.constants[col] = math.nan if text else float(np.asarray(value, dtype=float))
             ref = m.system.source_of.get((c, v), (c, v)) if kind == "input" else (c, v)
-            factor, offset = m._conversion_of.get((c, v), (1.0, 0.0))
             self.columns.append(self.index.get(ref, 0))
-            self.factors.append(factor)
-            self.offsets.append(offset)
+            if kind == "input" and (c, v) in m._conversion_of:
+                self.converted.append((col, *m._conversion_of[(c, v)]))
         # the exact recorded columns (Master._keep_exact): a 64-bit integer's or a text's
         # value kept at each row, an integer of up to 32 bits from its float64 row after the
         # run, an unconnected input's constant
@@ -822,7 +823,9 @@ class _FMULoop:
         self.master._check_finite()
 
     def _flush(self, recorder: Recorder, k_first: int, rows: np.ndarray) -> None:
-        samples = rows[:, self.columns] * self.factors + self.offsets
+        samples = rows[:, self.columns]
+        for col, factor, offset in self.converted:  # as Master._converted_input
+            samples[:, col] = samples[:, col] * factor + offset
         for col, value in self.constants.items():
             samples[:, col] = value
         ts = self.master.t0 + np.arange(k_first, k_first + len(rows)) * self.master.h

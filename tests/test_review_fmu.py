@@ -1,0 +1,80 @@
+"""Review of the FMU loop (cosim.master._FMULoop) against the block protocol: cases
+tests/test_fmu_loop.py does not cover."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+from conftest import needs_reference_binaries, reference_fmu
+from test_fmu_loop import assert_same, run_both, stepping
+
+pytest.importorskip("fmpy")
+
+from cosim.fmu import FMUBlock  # noqa: E402
+from cosim.master import Master  # noqa: E402
+from cosim.system import System  # noqa: E402
+
+pytestmark = needs_reference_binaries
+
+
+def stair_into_feedthrough(version: int, algorithm: str):
+    def make():
+        blocks = {
+            "s": FMUBlock(reference_fmu("Stair", version), "s"),
+            "f": FMUBlock(reference_fmu("Feedthrough", version), "f"),
+        }
+        counter = next(iter(blocks["s"].names("output")))
+        system = System(blocks, [f"s.{counter} -> f.Float64_continuous_input"])
+        return Master(system, 0.01, algorithm)
+
+    return make
+
+
+@pytest.mark.parametrize("version", (2, 3))
+@pytest.mark.parametrize("algorithm", ("jacobi", "gauss-seidel"))
+def test_stop_of_one_of_two_and_an_integer_into_a_float(version, algorithm):
+    """Stair's integer counter into Feedthrough's Float64 input: Stair stops at 9 s, the other
+    FMU finishes that step; rows every 7 steps (900 is not a multiple)."""
+    make = stair_into_feedthrough(version, algorithm)
+    counter = next(iter(make().system.components["s"].names("output")))
+    record = [f"s.{counter}", "f.Float64_continuous_input", "f.Float64_continuous_output"]
+    loop, protocol = run_both(make, 12.0, record, every=7)
+    assert_same(loop, protocol)
+
+
+@pytest.mark.parametrize("version", (2, 3))
+def test_a_negative_zero_recorded_as_it_is(version):
+    """Feedthrough given -0.0 gives it back: recorded with its sign (the loop recorded every
+    column as x * 1.0 + 0.0, which is +0.0), as through the block protocol."""
+
+    def make():
+        block = FMUBlock(reference_fmu("Feedthrough", version), "m")
+        block.set_inputs({"Float64_continuous_input": -0.0})
+        return Master(System({"m": block}, []), 0.01)
+
+    record = ["m.Float64_continuous_output", "m.Float64_continuous_input"]
+    loop, protocol = run_both(make, 0.05, record)
+    assert_same(loop, protocol)
+    for column in record:
+        assert np.signbit(protocol["series"][column]).all()
+        assert np.signbit(loop["series"][column]).all(), column
+
+
+@pytest.mark.parametrize("version", (2, 3))
+def test_from_a_later_start_time(version):
+    """run(t0=2.5): the loop's clock t0 + k h, as the master's."""
+
+    def make():
+        block = FMUBlock(reference_fmu("VanDerPol", version), "m")
+        return Master(System({"m": block}, []), 0.01)
+
+    loops = []
+    for loop in (True, False):
+        master = make()
+        with stepping(loop) as taken:
+            series = master.run(1.0, record=["m.x0", "m.x1"], record_every=3, t0=2.5)
+        assert taken == [loop]
+        loops.append((series, master.time, master.steps))
+    pd.testing.assert_frame_equal(loops[0][0], loops[1][0], check_exact=True)
+    assert loops[0][1:] == loops[1][1:]
