@@ -149,6 +149,7 @@ class Master:
     def _gather(self, name: str) -> dict[str, Value]:
         values = {var: self.values[src] for var, src in self._inputs_of[name]}
         for var, (factor, offset) in self._conversions.get(name, ()):  # to the input's unit
+            self._active = name  # named if the conversion overflows
             values[var] = values[var] * factor + offset
         return values
 
@@ -292,9 +293,9 @@ class Master:
                     self._advance(unit, t, h)
                 else:
                     self._step_group(unit, t, h)
+        self._refresh_feedthrough()  # still this step: an error in it is "in the step from t"
         self.steps += 1
         self.time = self.t0 + self.steps * h  # no round-off drift from summing h
-        self._refresh_feedthrough()
         self._check_finite()
 
     def run(

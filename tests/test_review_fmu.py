@@ -3,6 +3,8 @@ tests/test_fmu_loop.py does not cover."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -11,6 +13,7 @@ from test_fmu_loop import assert_same, run_both, stepping
 
 pytest.importorskip("fmpy")
 
+from cosim.errors import SimulationError  # noqa: E402
 from cosim.fmu import FMUBlock  # noqa: E402
 from cosim.master import Master  # noqa: E402
 from cosim.system import System  # noqa: E402
@@ -78,3 +81,31 @@ def test_from_a_later_start_time(version):
         loops.append((series, master.time, master.steps))
     pd.testing.assert_frame_equal(loops[0][0], loops[1][0], check_exact=True)
     assert loops[0][1:] == loops[1][1:]
+
+
+@pytest.mark.parametrize("version", (2, 3))
+@pytest.mark.parametrize("algorithm", ("jacobi", "gauss-seidel"))
+def test_an_overflowing_conversion_names_its_input_and_step(version, algorithm):
+    """Dahlquist with k = -1 (x = 1.1 ** (t / 0.1 s), explicit Euler of its own 0.1 s step)
+    into Feedthrough through a factor 1e308: x = 1.1 ** 7 > 1.8 overflows it, in the step
+    from 0.6 s, at f's input.  Through the block protocol the refresh after the step told
+    0.7 s (Jacobi) and named d (Gauss-Seidel, the last block read)."""
+
+    def make():
+        blocks = {
+            "d": FMUBlock(reference_fmu("Dahlquist", version), "d"),
+            "f": FMUBlock(reference_fmu("Feedthrough", version), "f"),
+        }
+        blocks["d"].set_parameters({"k": -1.0})
+        system = System(blocks, ["d.x -> f.Float64_continuous_input"])
+        system.conversions[("f", "Float64_continuous_input")] = (1e308, 0.0)
+        limits = {"f.Float64_continuous_output": math.inf}
+        return Master(system, 0.1, algorithm, limits=limits)
+
+    for loop in (True, False):
+        with stepping(loop) as taken, pytest.raises(SimulationError) as failed:
+            make().run(1.0, record=["f.Float64_continuous_input"])
+        assert taken == [loop]
+        assert str(failed.value) == (
+            "f: FloatingPointError (overflow encountered in multiply) in the step from t = 0.6 s"
+        )
