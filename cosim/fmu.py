@@ -796,7 +796,7 @@ class FMUBlock:
             # only with loggingOn; another tool's FMU may log every step (off unless asked)
             logging_on = self.logging or not self._foreign
             if self.fmi_version == 3:
-                fmu.instantiate(loggingOn=logging_on, logMessage=self._log_message_3)
+                fmu.instantiate(loggingOn=logging_on, logMessage=_fmi3_logger(self))
             else:
                 fmu.instantiate(callbacks=self._callbacks_2(), loggingOn=logging_on)
         except Exception as exc:
@@ -1086,11 +1086,6 @@ class FMUBlock:
 
         return read
 
-    def _log_message_3(
-        self, env: object, status: int, category: object, message: bytes | None
-    ) -> None:
-        self._logged(int(status), message)
-
     def _logged(self, status: int, message: bytes | None) -> None:
         text = message.decode("utf-8", "replace") if message else ""
         self._errors_logged += status >= _ERROR
@@ -1175,6 +1170,20 @@ def _route_fmi2_message(
     block = _FMI2_LOG_TARGETS.get(env or 0)
     if block is not None:
         block._logged(int(status), message)
+
+
+def _fmi3_logger(block: FMUBlock) -> Callable[[object, int, object, bytes | None], None]:
+    """An FMI 3.0 logMessage callback to ``block``, held weakly: FMPy keeps the callback on
+    its instance, which the block owns (a bound method made a cycle only the garbage collector
+    freed, the instance and its files with it); messages after the block is gone are dropped."""
+    ref = weakref.ref(block)
+
+    def log_message(env: object, status: int, category: object, message: bytes | None) -> None:
+        target = ref()
+        if target is not None:
+            target._logged(int(status), message)
+
+    return log_message
 
 
 _CONVERT: dict[str, Any] = {

@@ -3,7 +3,9 @@ tests/test_fmu_loop.py does not cover."""
 
 from __future__ import annotations
 
+import gc
 import math
+import weakref
 
 import numpy as np
 import pandas as pd
@@ -109,3 +111,25 @@ def test_an_overflowing_conversion_names_its_input_and_step(version, algorithm):
         assert str(failed.value) == (
             "f: FloatingPointError (overflow encountered in multiply) in the step from t = 0.6 s"
         )
+
+
+def test_an_fmi3_block_is_freed_when_unreferenced():
+    """As test_fmu_loop's FMI 2.0 case: an FMI 3.0 block run and stepped, its 64-bit and text
+    outputs read, goes without the garbage collector (FMPy kept its log callback, a bound
+    method of the block: a cycle only the collector broke), and its log still reaches it."""
+    block = FMUBlock(reference_fmu("Feedthrough", 3), "m", logging=True)
+    record = ["m.Float64_continuous_output", "m.Int64_output", "m.String_output"]
+    Master(System({"m": block}, []), 0.01).run(0.05, record=record)
+    block.do_step(0.05, 0.01)
+    with pytest.raises(SimulationError, match="doStep failed"):
+        block.do_step(0.0, 0.01)  # the wrong time: the FMU logs an error
+    assert block._errors_logged >= 1
+    gone = weakref.ref(block)
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        del block
+        assert gone() is None
+    finally:
+        if enabled:
+            gc.enable()
