@@ -158,9 +158,11 @@ def test_feedthrough_from_the_published_input_table(version, tmp_path):
     the FMI project's fmusim tests assert for that file, FMPy's run with the same input, and
     the published Feedthrough_out.csv for the outputs the table does not feed.
 
-    For its step from t the FMU is given the table at t by both; FMPy records the outputs at
-    t + h as the step left them (fed the input of t), cosim after refreshing the FMU's
-    direct feedthrough with the input at t + h: cosim's row k is FMPy's row k + 1."""
+    FMPy records the outputs at t + h as its step from t left them (fed the input of t),
+    cosim after refreshing the FMU's direct feedthrough with the input at t + h: cosim's row
+    k is FMPy's row k + 1.  (Feedthrough has no state, so this does not show which input its
+    step from t was given: under the scenario default, Gauss-Seidel, the table is stepped
+    first and hands the FMU its value at t + h; FMPy, and cosim under Jacobi, the value at t.)"""
     csv, stop, h = DATA / "Feedthrough_in.csv", 5.0, 0.1
     series = run(load_scenario(feedthrough_scenario(tmp_path, version, csv, stop, h))).series
     t = series.index.to_numpy()
