@@ -397,3 +397,26 @@ def test_as_fmu_leaves_the_table_in_process(tmp_path):
     pd.testing.assert_frame_equal(plain, fmus)
     refused = cli("run", scenario_file, "--as-fmu", "inputs", "--out", tmp_path / "o")
     assert refused.returncode == 2 and "inputs cannot be an FMU" in refused.stderr
+
+
+@pytest.mark.parametrize(
+    "algorithm, expected",
+    # x(1) = sum of h u over the four steps from 0, 0.25, 0.5, 0.75 of u = t
+    [
+        ("jacobi", 0.25 * (0.0 + 0.25 + 0.5 + 0.75)),
+        ("gauss-seidel", 0.25 * (0.25 + 0.5 + 0.75 + 1.0)),
+    ],
+)
+def test_what_a_stateful_consumer_gets_under_each_algorithm(tmp_path, algorithm, expected):
+    """Jacobi hands a consumer the table at the start of its step (the FMI cross-check's and
+    FMPy's convention); Gauss-Seidel steps the source first, so the consumer's step from t
+    gets the table at t + h (docs/fmus.md says which to use)."""
+    from test_master import Integrator
+
+    from cosim.master import Master
+    from cosim.system import System
+
+    source = TableSource("inputs", {"table_file": str(table(tmp_path, "time,u\n0,0\n1,1\n"))})
+    system = System({"inputs": source, "x": Integrator("x")}, ["inputs.u -> x.u"])
+    series = Master(system, 0.25, algorithm).run(1.0, record=["x.y"])
+    assert series["x.y"].iloc[-1] == pytest.approx(expected, rel=1e-12)
