@@ -188,6 +188,19 @@ def per_step_row(version: int, model: str, n_steps: int, repeat: int, folder: Pa
     return out
 
 
+def markdown(table: pd.DataFrame) -> str:
+    """``table`` as a Markdown table, numbers to 3 significant digits (no tabulate needed)."""
+
+    def cell(value) -> str:
+        return f"{value:.3g}" if isinstance(value, float) else str(value)
+
+    lines = ["| " + " | ".join(map(str, table.columns)) + " |", "|" + "---|" * table.shape[1]]
+    lines += [
+        "| " + " | ".join(cell(v) for v in row) + " |" for row in table.itertuples(index=False)
+    ]
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3)
@@ -203,7 +216,7 @@ def main() -> None:
         table[column] = ["n/a" if x is None or x == "" else f"{x:.2g}" for x in table[column]]
     for column in ("cosim_s", "fmpy_s", "cosim / FMPy"):
         table[column] = [f"{x:.3g}" if isinstance(x, float) else x for x in table[column]]
-    print(table.to_markdown(index=False) if args.markdown else table.to_string(index=False))
+    print(markdown(table) if args.markdown else table.to_string(index=False))
     print(
         "\nn/a vs reference: no published file of the model's own outputs "
         "(Roberts_out.csv holds BouncingBall's h, v)."
@@ -219,7 +232,7 @@ def main() -> None:
     costs = pd.DataFrame([r for r in found if r is not None])
     print(f"\nper step ({args.steps} steps of horizon / {args.steps}) and fixed cost per run:")
     print(
-        costs.to_markdown(index=False, floatfmt=".3g")
+        markdown(costs)
         if args.markdown
         else costs.to_string(index=False, float_format="{:.3g}".format)
     )
