@@ -255,3 +255,11 @@ def test_nothing_to_sample_is_refused_before_the_run(tmp_path, capsys):
     out = tmp_path / "none"
     assert main(["run", "--out", str(out), "--uncertainty", "4"]) == 2  # the default: no EST
     assert "--range" in capsys.readouterr().err and not out.exists()
+
+
+def test_a_report_without_a_study_says_how_to_find_the_carrying_estimates(tmp_path):
+    out = tmp_path / "plain"
+    chain = "scenarios/chain_active_supercap_tpms.toml"
+    assert main(["run", chain, "--duration", "0.2", "--out", str(out)]) == 0
+    page = (out / "report.html").read_text()
+    assert "--uncertainty N samples them" in page and "<h2>Uncertainty</h2>" not in page

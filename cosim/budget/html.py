@@ -197,6 +197,19 @@ def uncertainty_parts(study, nominal: dict) -> list[str]:
     return parts
 
 
+def _estimates_note(parameters) -> list[str]:
+    """Without a study: how to learn which of the run's estimates carry its budget."""
+    if not any(" EST " in f" {row[4]}" for row in parameters):
+        return []
+    return [
+        _note(
+            "Values tagged EST are estimates with a plausible range: tpms-cosim run "
+            "--uncertainty N samples them and lists those that carry more than "
+            f"{CARRY_SHARE:.0%} of a budget term."
+        )
+    ]
+
+
 def _sampled_table(parameters) -> str:
     """The sampled parameters, each range in one auto-scaled unit, and how it is sampled."""
     rows = []
@@ -464,6 +477,7 @@ def run_report(result, study=None) -> str:
     parts += [
         *(uncertainty_parts(study, s["metrics"]) if study else []),
         "<h2>Parameters</h2>",
+        *([] if study else _estimates_note(result.parameters)),
         parameters_table(
             result.parameters,
             carried_terms(study.swings) if study and study.swings is not None else None,
