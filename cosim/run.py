@@ -304,25 +304,24 @@ def _result(
 
 def step_checks(system: System, statistics: pd.DataFrame, step_s: float) -> list[dict[str, Any]]:
     """The blocks' own step-adequacy figures (``step_check``) from the run's statistics."""
-    checks = []
-    for name, comp in system.components.items():
-        if hasattr(comp, "step_check"):
-            check = comp.step_check(own_statistics(statistics, name), step_s)
-            if check:
-                checks.append(check)
-    return checks
+    return _ask_blocks(system, statistics, "step_check", step_s)
 
 
 def rating_checks(system: System, statistics: pd.DataFrame, variant: int | None) -> list[str]:
     """What the blocks say of the ratings the run (its ``variant`` in a batch) exceeded
     (``rating_check``, e.g. a supercapacitor above its rated voltage)."""
-    found = []
+    return _ask_blocks(system, statistics, "rating_check", variant)
+
+
+def _ask_blocks(system: System, statistics: pd.DataFrame, method: str, *args: Any) -> list[Any]:
+    """The answers of the blocks that have ``method(own statistics, *args)``, None left out."""
+    answers = []
     for name, comp in system.components.items():
-        if hasattr(comp, "rating_check"):
-            message = comp.rating_check(own_statistics(statistics, name), variant)
-            if message:
-                found.append(message)
-    return found
+        if hasattr(comp, method):
+            answer = getattr(comp, method)(own_statistics(statistics, name), *args)
+            if answer:
+                answers.append(answer)
+    return answers
 
 
 def own_statistics(statistics: pd.DataFrame, name: str) -> pd.DataFrame:

@@ -388,8 +388,8 @@ def test_table_file_is_relative_to_the_file_that_writes_it(tmp_path):
 
 
 def test_as_fmu_leaves_the_table_in_process(tmp_path):
-    """``--as-fmu all`` exports what can be an FMU and keeps the table source in process,
-    with the same outputs; naming the table source is a one-line error."""
+    """``--as-fmu all`` keeps the table source in process (it used to try to export it and
+    fail): the run is the plain one; naming the table source is a one-line error."""
     scenario_file = str(DATA / "feedthrough_table.toml")
     assert main(["run", scenario_file, "--out", str(tmp_path / "a")]) == 0
     assert main(["run", scenario_file, "--as-fmu", "all", "--out", str(tmp_path / "b")]) == 0

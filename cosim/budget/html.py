@@ -20,7 +20,7 @@ import numpy as np
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from ..uncertainty import CARRY_SHARE, SURVIVAL_LABELS  # noqa: E402
+from ..uncertainty import CARRY_SHARE, SURVIVAL_LABELS, estimated_parameters  # noqa: E402
 from . import figures  # noqa: E402
 from .sankey import plot_sankey  # noqa: E402
 from .units import metric_label, number, quantity, scale  # noqa: E402
@@ -197,9 +197,10 @@ def uncertainty_parts(study, nominal: dict) -> list[str]:
     return parts
 
 
-def _estimates_note(parameters) -> list[str]:
-    """Without a study: how to learn which of the run's estimates carry its budget."""
-    if not any(" EST " in f" {row[4]}" for row in parameters):
+def _estimates_note(result) -> list[str]:
+    """Without a study: how to learn which of the run's estimates carry its budget (when
+    it has estimates that ``--uncertainty`` would sample)."""
+    if result.system is None or not estimated_parameters(result.system, result.scenario):
         return []
     return [
         _note(
@@ -477,7 +478,7 @@ def run_report(result, study=None) -> str:
     parts += [
         *(uncertainty_parts(study, s["metrics"]) if study else []),
         "<h2>Parameters</h2>",
-        *([] if study else _estimates_note(result.parameters)),
+        *([] if study else _estimates_note(result)),
         parameters_table(
             result.parameters,
             carried_terms(study.swings) if study and study.swings is not None else None,
