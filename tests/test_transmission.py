@@ -13,6 +13,7 @@ from scipy.integrate import solve_ivp
 from test_engine_equality import assert_same, every_output
 
 from cosim import scenario
+from cosim.components.pendulum.double import DoublePendulum
 from cosim.components.transmission.freewheel import FreewheelSpring
 from cosim.components.transmission.gear import GearTrain
 from cosim.errors import ConfigError
@@ -168,8 +169,9 @@ def drive(b, h, n, power=POWER):
 
 def reference(t_end, power=POWER, n=1.0):
     """The same mechanism by scipy's solve_ivp (DOP853, event location), from the start: the
-    driver's work starts with the second step (the first one sets the block's reference)."""
-    t, theta, w, releases, h0 = 1e-3, THETA_LOCK, 0.0, 0, 1e-3
+    driver's work winds from the third step (the first one sets the block's reference; in the
+    second the clutch, free at the start, catches the shaft turning forward, its work a loss)."""
+    t, theta, w, releases, h0 = 1e-3, THETA_LOCK, 0.0, 0, 2e-3
 
     def locked(_, y):
         return [power / (K * y[0]), -DAMPER * y[1] / ROTOR]
@@ -222,8 +224,8 @@ def test_spring_energy_at_release_is_half_k_theta_release_squared():
 
 
 def test_freewheel_ledger_closes_through_releases():
-    """port in + port out = change of spring + rotor energy, to <= 1e-9 of the work put in, at
-    every step through two releases and locks."""
+    """port in + port out = change of spring + rotor energy + clutch loss, to <= 1e-9 of the
+    work put in, at every step through two releases and locks."""
     b = freewheel()
     start = b.get_outputs()
     history = drive(b, 1e-3, 4000)
@@ -236,6 +238,7 @@ def test_freewheel_ledger_closes_through_releases():
             + out["E_port_output_J"]
             - (out["E_stored_spring_J"] - start["E_stored_spring_J"])
             - out["E_stored_rotor_J"]
+            - out["E_loss_clutch_J"]
         )
         worst = max(worst, abs(residual))
     assert worst <= 1e-9 * history[-1][1]["E_port_input_J"]
@@ -283,3 +286,140 @@ def test_freewheel_system_is_the_same_on_both_engines(tmp_path):
     compiled = run(sc, record=every_output(sc), engine="compiled")
     assert python.series["transmission.release_count"].iloc[-1] >= 1
     assert_same(python, compiled)
+
+
+# -- freewheel on the double pendulum: the clutch's stick phases against an event-located solution
+SPIN, ALPHA0, C2, T_WIND = 30.0, 0.3, 1e-6, 2.0  # rad/s, rad, N m s/rad, s
+DOUBLE = {"alpha0_rad": ALPHA0, "second_damping_Nms_per_rad": C2, "max_substep_s": 1.5e-4}
+NO_RELEASE = {
+    "spring_stiffness_Nm_per_rad": K,
+    "release_angle_rad": 1e4,
+    "lock_angle_rad": THETA_LOCK,
+    "initial_wound_angle_rad": THETA_LOCK,
+    "arbor_inertia_kgm2": ROTOR,
+}
+
+
+def wind_double_pendulum(h):
+    """The WLTC chain's double pendulum on a rim turning at SPIN, winding the spring from its
+    set-up through the clutch (no release), the two blocks stepped Gauss-Seidel by h as the
+    master does: the freewheel's outputs at the end."""
+    p, f = DoublePendulum("pendulum", DOUBLE), block(FreewheelSpring, **NO_RELEASE)
+    p.initialize(0.0)
+    for i in range(round(T_WIND / h)):
+        t, out = i * h, f.get_outputs()
+        p.set_inputs(
+            {
+                "wheel_angle_rad": SPIN * t,
+                "wheel_speed_rad_s": SPIN,
+                "wheel_accel_rad_s2": 0.0,
+                "shaft_torque_Nm": out["input_torque_Nm"],
+                "shaft_damping_Nms_per_rad": out["input_damping_Nms_per_rad"],
+                "shaft_inertia_kgm2": out["input_inertia_kgm2"],
+            }
+        )
+        p.do_step(t, h)
+        shaft = p.get_outputs()
+        f.set_inputs(
+            {
+                "input_speed_rad_s": shaft["shaft_speed_rad_s"],
+                "input_work_J": shaft["E_port_shaft_J"],
+                "output_torque_Nm": 0.0,
+                "output_damping_Nms_per_rad": 0.0,
+                "output_inertia_kgm2": ROTOR,
+            }
+        )
+        f.do_step(t, h)
+    return f.get_outputs()
+
+
+def wound_reference():
+    """The same chain by solve_ivp (DOP853, events located), with the clutch exact: slipping
+    forward (torque k theta on joint 0, theta' = q0') until q0' = 0; free (no torque) until q0'
+    comes back through 0; stuck (q0' = q0'' = 0, q1'' = F1 / M11 from row 1, the clutch holding
+    tau_h = F0 - M01 q1'' from row 0) while 0 <= tau_h <= k theta, slipping the way tau_h
+    leaves that band.  The equations of motion M q'' = F are the pendulum's derivation
+    (evaluate_model, joint 1's viscous torque added).  Returns (spring energy wound [J],
+    stick phases)."""
+    p = DoublePendulum("pendulum", DOUBLE)
+    p.initialize(0.0)
+    p.set_inputs({"shaft_inertia_kgm2": ROTOR})
+
+    def model(t, y, tau):
+        kinematics = (SPIN * t, SPIN, 0.0, 0.0, 0.0)
+        return p.evaluate_model(y[0:2], y[2:4], kinematics, [-tau, -C2 * y[3]])[:2]
+
+    def slipping(t, y):
+        acc = np.linalg.solve(*model(t, y, K * y[4]))
+        return [y[2], y[3], acc[0], acc[1], y[2]]
+
+    def free(t, y):
+        acc = np.linalg.solve(*model(t, y, 0.0))
+        return [y[2], y[3], acc[0], acc[1], 0.0]
+
+    def held(t, y):
+        m, f = model(t, [y[0], y[1], 0.0, y[3]], 0.0)
+        acc1 = f[1] / m[1, 1]
+        return acc1, f[0] - m[0, 1] * acc1
+
+    def stuck(t, y):
+        return [0.0, y[3], 0.0, held(t, y)[0], 0.0]
+
+    def stops(_, y):
+        return y[2]
+
+    def lets_go_back(t, y):
+        return held(t, y)[1]
+
+    def slips_on(t, y):
+        return held(t, y)[1] - K * y[4]
+
+    for event in (stops, lets_go_back, slips_on):
+        event.terminal = True
+    lets_go_back.direction, slips_on.direction = -1, 1
+
+    def mode_at(t, y):
+        tau = held(t, y)[1]
+        return slipping if tau > K * y[4] else free if tau < 0.0 else stuck
+
+    t, y, phases = 0.0, [ALPHA0, 0.0, 0.0, 0.0, THETA_LOCK], 0
+    mode = mode_at(t, y)
+    while True:
+        if mode is stuck:
+            events = [lets_go_back, slips_on]
+        else:
+            stops.direction = -1 if mode is slipping else 1
+            events = [stops]
+        sol = solve_ivp(
+            mode, (t, T_WIND), y, method="DOP853", rtol=1e-11, atol=1e-13, events=events
+        )
+        t, y = sol.t[-1], list(sol.y[:, -1])
+        if sol.status != 1:
+            return 0.5 * K * (y[4] ** 2 - THETA_LOCK**2), phases
+        if mode is stuck:
+            mode = free if len(sol.t_events[0]) else slipping
+        else:
+            y[2] = 0.0
+            mode = mode_at(t, y)
+            phases += mode is stuck
+
+
+def test_freewheel_on_the_double_pendulum_converges_to_the_event_located_stick_slip():
+    """The clutch stops the light joint (its effective inertia ~1e-7 kg m2 with the elbow free)
+    dozens of times in 2 s.  Held over the step, its torque chattered through each stick phase
+    and, at 1 ms, wound 6.9 % too little, and 0.6 % too much at 0.5 to 0.125 ms (the wrong limit);
+    with the stick as its own mode (tau = D w) the spring's wound energy is within 1 % of the
+    exact solution at 1 ms (measured -0.52 %) and 0.1 % at 0.25 ms (-0.05 %), it changes by
+    less than 1 % from 1 to 0.25 ms (the issue's criterion), the stick's loss is under 1 % of
+    the port's work, and port in = spring wound + clutch loss (the rotor never turns)."""
+    exact, phases = wound_reference()
+    assert phases >= 20
+    wound = {}
+    for h in (1e-3, 2.5e-4):
+        out = wind_double_pendulum(h)
+        wound[h] = out["E_stored_spring_J"] - 0.5 * K * THETA_LOCK**2
+        assert out["E_loss_clutch_J"] < 1e-2 * out["E_port_input_J"]
+        assert out["E_port_input_J"] == pytest.approx(wound[h] + out["E_loss_clutch_J"], rel=1e-12)
+    assert wound[1e-3] == pytest.approx(exact, rel=1e-2)
+    assert wound[2.5e-4] == pytest.approx(exact, rel=1e-3)
+    assert abs(wound[1e-3] / wound[2.5e-4] - 1.0) < 1e-2

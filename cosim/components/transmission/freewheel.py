@@ -13,8 +13,11 @@ barrel again and the generator's rotor runs on through an overrunning clutch.  S
 and speeds relative to the housing (the rim)::
 
     theta  wound angle (arbor - barrel) [rad]       w  generator rotor speed [rad/s]
-    tau_in = c k theta    torque on the driving shaft, c = 1 while the clutch drives (w_in > 0;
-                          two-way: c = sign(w_in)), else 0                         [N m]
+    tau_in                torque of the clutch on the driving shaft, by its mode:  [N m]
+        slipping forward (w_in > 0)      tau_in = k theta  (two-way, backward: -k theta)
+        free (one-way, w_in < 0)         tau_in = 0
+        stuck (w_in = 0)                 |tau_in| <= k theta, two-way; 0 <= tau_in <= k theta,
+                                         one-way: whatever holds the shaft at rest
     P_in   power the driving shaft puts into the arbor over the step                 [W]
     locked:    d(k theta^2 / 2)/dt = P_in               J w' = -tau_g(w)
     released:  theta' = P_in / (k theta) - w / n        J w' = k theta / n - tau_g(w)
@@ -30,21 +33,44 @@ shaft carries).  A release delivers 1/2 k (theta_rel^2 - theta_lock^2) from the 
 Coupling at the input: the winding is the work the driving shaft did, not its angle.  Input
 ``input_work_J`` is the driver's own port energy (the pendulum's ``E_port_shaft_J``), so
 P_in = -(its change over the step) / h (under Gauss-Seidel, where the pendulum steps first,
-the step's own work; under Jacobi the previous step's).  The clutch's state c over a step is
-decided from the shaft's latest speed when the previous step ended, a state, so the torque the
-shaft is given and the winding agree.  The light pendulum (m r^2 = 4e-6 kg m2) is decelerated
-by the spring's torque (~1e-3 N m) at ~300 rad/s^2: a winding from the held speed (w_in h) or
-from the shaft's turn at a held torque made the bond create energy (on WLTC 1.2 and 0.4 times
-the drive's work), the shaft reversing inside a step while the clutch still drives.  Booking the
-work conserves energy across the bond (what NEPCE-type energy-preserving coupling corrects for;
-Benedikt et al., Math. Comput. Model. Dyn. Syst. 19 (2013) 451); the co-simulation's error is
-then in the wound angle: where the shaft reverses inside a step, the held torque unwinds the
-spring by that backward turn (~1e-4 rad a swing) instead of the pawl holding it, and where it
-turns forward inside a step the clutch engages a step late.  Both are first order in the macro
-step: transmission_freewheel_wltc.toml's harvest goes 227, 299, 337, 338.5, 331 mJ at 1, 0.5,
-0.25, 0.125, 0.0625 ms (within 2 % from 0.25 ms on), so that scenario runs at 0.25 ms.  (The
-exact form would put the clutch inside the pendulum's integrator, as its joint spring is: not
-done.)
+the step's own work; under Jacobi the previous step's).  The clutch's mode over a step is
+decided when the previous step ended, a state, so the torque the shaft is given and the winding
+agree.  Booking the work conserves energy across the bond (what NEPCE-type energy-preserving
+coupling corrects for; Benedikt et al., Math. Comput. Model. Dyn. Syst. 19 (2013) 451).
+
+The stick phase. The one-way clutch is a Coulomb element with the band [0, k theta] (two-way:
+[-k theta, k theta]): while the shaft's driving torque lies in the band the shaft stays at rest
+(Filippov's sliding solution; Leine & Nijmeijer, *Dynamics and Bifurcations of Non-Smooth
+Mechanical Systems*, Springer 2004, ch. 2-3). The double pendulum's joint is light (effective
+inertia 1/(M^-1)_00 ~ 1.3e-7 kg m2 with the elbow free), so a held k theta = 0.3-1.3e-3 N m
+changes its speed by 2-10 rad/s in a 1 ms step: with only the two slipping modes, the clutch
+chattered through every stick phase, each engaged step reversing the shaft and unwinding the
+spring (on the first 120 s of transmission_freewheel_wltc.toml, 23 000 one-step engagements at 1
+ms; 15.2 mJ of unwinding against 65.9 mJ wound), and the wound work went 50.67, 57.20, 57.63,
+57.24 mJ at 1, 0.5, 0.25, 0.125 ms, converging to a wrong limit. Here the stick is a mode of its
+own, held over the step as a stiff viscous lock tau_in = D w_in (the ``input_torque_Nm`` D
+w_hold and ``input_damping_Nms_per_rad`` D, the pendulum's linearisation tau0 + d (w - w_hold)
+being then exactly D w), D = k theta_rel / ``stick_creep_speed_rad_s``: Karnopp's idea of a
+stick band in speed (Karnopp, J. Dyn. Syst. Meas. Control 107 (1985) 100), its torque found by
+the driver's own integrator (the pendulum takes its L-stable Radau IIA for the stiff D). The
+mode is switched where a step ends, from the shaft's speed w there and the torque the lock held,
+D w::
+
+    slipping forward, w <= 0 (reversed inside the step)   -> stuck
+    free, w > 0 (it turned forward inside the step)       -> stuck
+    stuck, D w > k theta                                  -> slipping forward
+    stuck, D w < 0 (one-way; two-way: < -k theta)         -> free (two-way: slipping backward)
+
+so each stick is entered and left once, a step late at most, instead of chattered through.  The
+lock's work, int D w^2 dt (the shaft's residual speed caught, and its creep at tau/D), winds
+nothing: ``E_loss_clutch_J``, the port's work in a stuck step.  It goes to 0 with the step and
+the creep speed (0.02 mJ of 55 mJ on WLTC's first 120 s).  Against the exact event-located
+stick-slip of the double pendulum (tests/test_transmission.py, 2 s at 30 rad/s, 38 sticks) the
+spring's wound energy is -0.52 % off at 1 ms and -0.05 % at 0.25 ms (chattered: -6.9 % and
++0.6 %); on WLTC's first 120 s it is 54.99, 54.98, 54.99, 54.99 mJ at 1, 0.5, 0.25, 0.125 ms.
+A shaft reversing inside a slipping step still unwinds the spring by its backward turn, once
+per stick (second order in the step).  (With the pendulum's ``bearing_friction_radius_m`` > 0
+its located bearing stick takes RK4 sub-steps fine enough for D: slow, not measured.)
 
 Events inside a macro step (the inputs held over it): while locked, the stored energy is linear
 in time, so the release instant is exact, t* = (k theta_rel^2 / 2 - k theta^2 / 2) / P_in, and
@@ -77,17 +103,35 @@ RATE_STEP = 0.01  # RK4 sub-step x fastest rate while released: local error ~ 1e
 LOCATE_TOL = 1e-14  # regula falsi stops when theta is within this x theta_rel of theta_lock
 MAX_LOCATE = 100
 
-K, THETA_REL, THETA_LOCK, RATIO, J_GEAR, J_ARBOR, TWO_WAY, THETA0 = range(8)
+K, THETA_REL, THETA_LOCK, RATIO, J_GEAR, J_ARBOR, TWO_WAY, THETA0, CREEP = range(9)
 W_IN, WORK_IN, TAU_OUT, D_OUT, INERTIA_OUT = range(5)
-TH, W, RELEASED, COUNT, E_LAST, E_IN, E_OUT, WORK_REF, ENGAGED = range(9)
+TH, W, RELEASED, COUNT, E_LAST, E_IN, E_OUT, WORK_REF, CLUTCH, W_HOLD, E_CLUTCH = range(11)
+FREE, FORWARD, BACKWARD, STUCK = 0.0, 1.0, -1.0, 2.0  # the clutch's modes (x[CLUTCH])
 
 
 @njit(cache=True)
-def _engaged(p, w_in):
-    """+1 while the clutch drives the arbor forward, -1 backward (two-way), 0 while it slips."""
-    if w_in > 0.0:
-        return 1.0
-    return -1.0 if w_in < 0.0 and p[TWO_WAY] != 0.0 else 0.0
+def _stick_damping(p):
+    """D [N m s/rad]: the stuck clutch carries its largest torque k theta_rel at the creep speed."""
+    return p[K] * p[THETA_REL] / p[CREEP]
+
+
+@njit(cache=True)
+def _next_mode(p, mode, w_in, theta):
+    """The clutch's mode over the next step, from its mode over this one and the shaft's speed
+    w_in where this one ended (the spring's torque k theta there the clutch's limit)."""
+    two_way = p[TWO_WAY] != 0.0
+    if mode == STUCK:
+        hold, limit = _stick_damping(p) * w_in, p[K] * theta  # the torque it held at the end
+        if hold > limit:
+            return FORWARD
+        if two_way and hold < -limit:
+            return BACKWARD
+        return FREE if hold < 0.0 and not two_way else STUCK
+    if mode == FORWARD:
+        return FORWARD if w_in > 0.0 else STUCK  # reversed inside the step: the clutch catches
+    if mode == BACKWARD:
+        return BACKWARD if w_in < 0.0 else STUCK
+    return STUCK if w_in > 0.0 or (two_way and w_in < 0.0) else FREE  # turned forward: caught
 
 
 @njit(cache=True)
@@ -165,8 +209,12 @@ def _locate_lock(p, y, dt, power, tau0, d, w0, inertia):
 
 @njit(cache=True)
 def _outputs(p, x, u, y):
-    y[0] = x[ENGAGED] * p[K] * x[TH]  # input_torque_Nm
-    y[1] = 0.0  # input_damping_Nms_per_rad
+    if x[CLUTCH] == STUCK:  # tau = D w: tau0 = D w_hold, w_hold the shaft's speed at the start
+        y[0] = _stick_damping(p) * x[W_HOLD]  # input_torque_Nm
+        y[1] = _stick_damping(p)  # input_damping_Nms_per_rad
+    else:
+        y[0] = x[CLUTCH] * p[K] * x[TH]
+        y[1] = 0.0
     y[2] = p[J_ARBOR]  # input_inertia_kgm2
     y[3] = x[W]  # output_speed_rad_s
     y[4] = x[TH]  # wound_angle_rad
@@ -177,6 +225,8 @@ def _outputs(p, x, u, y):
     y[9] = x[E_OUT]  # E_port_output_J
     y[10] = 0.5 * p[K] * x[TH] * x[TH]  # E_stored_spring_J
     y[11] = 0.5 * (u[INERTIA_OUT] + p[J_GEAR]) * x[W] * x[W]  # E_stored_rotor_J
+    y[12] = x[E_CLUTCH]  # E_loss_clutch_J
+    y[13] = 1.0 if x[CLUTCH] == STUCK else 0.0  # clutch_stuck
 
 
 @njit(cache=True)
@@ -185,7 +235,10 @@ def _advance(p, x, u, t, h):
         x[WORK_REF] = u[WORK_IN]
     power = -(u[WORK_IN] - x[WORK_REF]) / h  # what the driving shaft did on the arbor [W]
     x[WORK_REF] = u[WORK_IN]
-    x[ENGAGED] = _engaged(p, u[W_IN])  # for the next step, from the latest shaft speed
+    if x[CLUTCH] == STUCK:  # received at the port, but the stick's D w^2 winds nothing: a loss
+        x[E_IN] += power * h
+        x[E_CLUTCH] += power * h
+        power = 0.0
     tau0, d, inertia = u[TAU_OUT], u[D_OUT], u[INERTIA_OUT] + p[J_GEAR]
     if not inertia > 0.0:  # a massless rotor has no motion of its own here: fail the run
         x[W] = math.nan
@@ -228,6 +281,8 @@ def _advance(p, x, u, t, h):
             if x[RELEASED] == 0.0:
                 x[TH] = p[THETA_LOCK]  # the lock point, to the location's tolerance
             s += dt
+    x[CLUTCH] = _next_mode(p, x[CLUTCH], u[W_IN], x[TH])  # for the next step
+    x[W_HOLD] = u[W_IN]
 
 
 class FreewheelSpring(KernelBlock):
@@ -257,6 +312,13 @@ class FreewheelSpring(KernelBlock):
             "rad",
             "wound angle at t0 (at least the lock angle)",
         ),
+        param(
+            "stick_creep_speed_rad_s",
+            1e-3,
+            "rad/s",
+            "shaft speed at which the stuck clutch carries k theta_rel (its lock D = k theta_rel "
+            "/ this, a regularisation: smaller is stiffer)",
+        ),
         inp("input_speed_rad_s", "rad/s", "driving shaft speed (the pendulum's shaft speed)"),
         inp(
             "input_work_J",
@@ -283,6 +345,8 @@ class FreewheelSpring(KernelBlock):
             "rotor kinetic energy 1/2 J w^2",
             ("output_inertia_kgm2",),
         ),
+        energy("loss", "clutch", "work the stuck clutch's regularisation D w took (winds nothing)"),
+        out("clutch_stuck", "1", "1 while the clutch holds the shaft at rest (tau = D w)"),
     )
     kernel = Kernel(_outputs, _advance)
     state_names = (
@@ -294,12 +358,18 @@ class FreewheelSpring(KernelBlock):
         "E_input",
         "E_output",
         "work_ref",
-        "engaged",
+        "clutch",
+        "w_hold",
+        "E_clutch",
     )
 
     def validate_parameters(self):
         self.require_positive(
-            "spring_stiffness_Nm_per_rad", "release_angle_rad", "lock_angle_rad", "output_ratio"
+            "spring_stiffness_Nm_per_rad",
+            "release_angle_rad",
+            "lock_angle_rad",
+            "output_ratio",
+            "stick_creep_speed_rad_s",
         )
         self.require_non_negative(
             "output_gear_inertia_kgm2",
@@ -322,4 +392,4 @@ class FreewheelSpring(KernelBlock):
 
     def kernel_initial_state(self):
         start = self.params["initial_wound_angle_rad"]
-        return [start, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, math.nan, 0.0]
+        return [start, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, math.nan, FREE, 0.0, 0.0]
