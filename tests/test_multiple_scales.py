@@ -239,3 +239,33 @@ def test_long_time_decay_is_the_zero_solutions_slow_eigenvalue(speed):
     predicted = chapter4.predicted_growth_rate(design, speed)
     assert predicted < 0
     assert simulated == pytest.approx(predicted, rel=0.05)
+
+
+def test_decay_at_240_rad_s_is_the_mixture_of_the_two_eigen_components():
+    """At 240 rad/s (sigma2 = 0) the zero solution's A2 has two real eigenvalues, -mu2 -+ |P2|
+    (-0.115 and -0.028 1/s), along orthogonal directions of the complex A2 plane, so its
+    envelope is their quadrature sum, |a2|^2 = f e^{2 l_fast t} + s e^{2 l_slow t}.  The seed
+    puts 28 times more amplitude in the fast one, which dominates until ~38 s (ln 28 / 0.087 1/s):
+    this is why the co-simulated decay over 20-40 s (-0.095 1/s) is neither eigenvalue.  With the
+    modulation equations' two eigenvalues and two fitted weights (both > 0) the law follows the
+    co-simulated envelope within 3 % over 2-40 s and its 20-40 s rate within 2 % (measured:
+    1.4 % and 0.4 %)."""
+    speed = 240.0
+    design = chapter4.resonant_design()
+    m = ms.modulation(design, speed, "second", "consistent")
+    rates = np.sort(np.linalg.eigvals(m.jacobian(np.zeros(4))).real)[2:]  # the A2 pair
+    assert rates == pytest.approx([-m.mu2 - abs(m.param2), -m.mu2 + abs(m.param2)], rel=1e-3)
+    sim = chapter4.simulate(design, speed, 40.0, seed_rad=1e-2)
+    centres, amplitude = chapter4.envelope(sim.t, sim.beta, speed / 2, 8 * np.pi / speed)
+    inside = centres >= 2.0
+    t, a = centres[inside], amplitude[inside]
+    basis = np.exp(2 * np.outer(t, rates))
+    weights = np.linalg.lstsq(basis / a[:, None] ** 2, np.ones_like(t), rcond=None)[0]
+    assert np.all(weights > 0)
+    law = np.sqrt(basis @ weights)
+    assert law == pytest.approx(a, rel=0.03)
+    late = t >= 20.0
+    simulated = np.polyfit(t[late], np.log(a[late]), 1)[0]
+    assert rates[0] < simulated < rates[1]
+    assert np.polyfit(t[late], np.log(law[late]), 1)[0] == pytest.approx(simulated, rel=0.02)
+    assert weights[0] > 100 * weights[1]  # the fast one's energy share at the start: > 99 %
