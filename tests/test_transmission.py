@@ -300,11 +300,12 @@ NO_RELEASE = {
 }
 
 
-def wind_double_pendulum(h):
+def wind_double_pendulum(h, two_way):
     """The WLTC chain's double pendulum on a rim turning at SPIN, winding the spring from its
     set-up through the clutch (no release), the two blocks stepped Gauss-Seidel by h as the
     master does: the freewheel's outputs at the end."""
-    p, f = DoublePendulum("pendulum", DOUBLE), block(FreewheelSpring, **NO_RELEASE)
+    p = DoublePendulum("pendulum", DOUBLE)
+    f = block(FreewheelSpring, **NO_RELEASE, two_way=float(two_way))
     p.initialize(0.0)
     for i in range(round(T_WIND / h)):
         t, out = i * h, f.get_outputs()
@@ -333,29 +334,32 @@ def wind_double_pendulum(h):
     return f.get_outputs()
 
 
-def wound_reference():
+def wound_reference(two_way):
     """The same chain by solve_ivp (DOP853, events located), with the clutch exact: slipping
-    forward (torque k theta on joint 0, theta' = q0') until q0' = 0; free (no torque) until q0'
-    comes back through 0; stuck (q0' = q0'' = 0, q1'' = F1 / M11 from row 1, the clutch holding
-    tau_h = F0 - M01 q1'' from row 0) while 0 <= tau_h <= k theta, slipping the way tau_h
-    leaves that band.  The equations of motion M q'' = F are the pendulum's derivation
-    (evaluate_model, joint 1's viscous torque added).  Returns (spring energy wound [J],
-    stick phases)."""
+    forward (torque k theta on joint 0, theta' = q0') until q0' = 0; turning back free (no
+    torque; two-way: slipping backward, torque -k theta, theta' = -q0') until q0' comes back
+    through 0; stuck (q0' = q0'' = 0, q1'' = F1 / M11 from row 1, the clutch holding
+    tau_h = F0 - M01 q1'' from row 0) while tau_h is inside the band [0, k theta] (two-way:
+    [-k theta, k theta]), slipping the way tau_h leaves it.  The equations of motion M q'' = F
+    are the pendulum's derivation (evaluate_model, joint 1's viscous torque added).  Returns
+    (spring energy wound [J], stick phases)."""
     p = DoublePendulum("pendulum", DOUBLE)
     p.initialize(0.0)
     p.set_inputs({"shaft_inertia_kgm2": ROTOR})
+    back = -1.0 if two_way else 0.0  # the clutch's torque / (k theta) while the shaft turns back
 
     def model(t, y, tau):
         kinematics = (SPIN * t, SPIN, 0.0, 0.0, 0.0)
         return p.evaluate_model(y[0:2], y[2:4], kinematics, [-tau, -C2 * y[3]])[:2]
 
-    def slipping(t, y):
-        acc = np.linalg.solve(*model(t, y, K * y[4]))
-        return [y[2], y[3], acc[0], acc[1], y[2]]
+    def slipping(c):
+        def rates(t, y):
+            acc = np.linalg.solve(*model(t, y, c * K * y[4]))
+            return [y[2], y[3], acc[0], acc[1], c * y[2]]
 
-    def free(t, y):
-        acc = np.linalg.solve(*model(t, y, 0.0))
-        return [y[2], y[3], acc[0], acc[1], 0.0]
+        return rates
+
+    forward, backward = slipping(1.0), slipping(back)
 
     def held(t, y):
         m, f = model(t, [y[0], y[1], 0.0, y[3]], 0.0)
@@ -369,7 +373,7 @@ def wound_reference():
         return y[2]
 
     def lets_go_back(t, y):
-        return held(t, y)[1]
+        return held(t, y)[1] - back * K * y[4]
 
     def slips_on(t, y):
         return held(t, y)[1] - K * y[4]
@@ -380,7 +384,7 @@ def wound_reference():
 
     def mode_at(t, y):
         tau = held(t, y)[1]
-        return slipping if tau > K * y[4] else free if tau < 0.0 else stuck
+        return forward if tau > K * y[4] else backward if tau < back * K * y[4] else stuck
 
     t, y, phases = 0.0, [ALPHA0, 0.0, 0.0, 0.0, THETA_LOCK], 0
     mode = mode_at(t, y)
@@ -388,7 +392,7 @@ def wound_reference():
         if mode is stuck:
             events = [lets_go_back, slips_on]
         else:
-            stops.direction = -1 if mode is slipping else 1
+            stops.direction = -1 if mode is forward else 1
             events = [stops]
         sol = solve_ivp(
             mode, (t, T_WIND), y, method="DOP853", rtol=1e-11, atol=1e-13, events=events
@@ -397,26 +401,28 @@ def wound_reference():
         if sol.status != 1:
             return 0.5 * K * (y[4] ** 2 - THETA_LOCK**2), phases
         if mode is stuck:
-            mode = free if len(sol.t_events[0]) else slipping
+            mode = backward if len(sol.t_events[0]) else forward
         else:
             y[2] = 0.0
             mode = mode_at(t, y)
             phases += mode is stuck
 
 
-def test_freewheel_on_the_double_pendulum_converges_to_the_event_located_stick_slip():
+@pytest.mark.parametrize("two_way", [False, True])
+def test_freewheel_on_the_double_pendulum_converges_to_the_event_located_stick_slip(two_way):
     """The clutch stops the light joint (its effective inertia ~1e-7 kg m2 with the elbow free)
     dozens of times in 2 s.  Held over the step, its torque chattered through each stick phase
-    and, at 1 ms, wound 6.9 % too little, and 0.6 % too much at 0.5 to 0.125 ms (the wrong limit);
-    with the stick as its own mode (tau = D w) the spring's wound energy is within 1 % of the
-    exact solution at 1 ms (measured -0.52 %) and 0.1 % at 0.25 ms (-0.05 %), it changes by
-    less than 1 % from 1 to 0.25 ms (the issue's criterion), the stick's loss is under 1 % of
-    the port's work, and port in = spring wound + clutch loss (the rotor never turns)."""
-    exact, phases = wound_reference()
+    and, one-way at 1 ms, wound 6.9 % too little, and 0.6 % too much at 0.5 to 0.125 ms (the
+    wrong limit); with the stick as its own mode (tau = D w) the spring's wound energy is within
+    1 % of the exact solution at 1 ms and 0.1 % at 0.25 ms (measured one-way -0.52 % and -0.05 %,
+    two-way -0.19 % and -0.02 %), it changes by less than 1 % from 1 to 0.25 ms (the issue's
+    criterion), the stick's loss is under 1 % of the port's work, and port in = spring wound +
+    clutch loss (the rotor never turns)."""
+    exact, phases = wound_reference(two_way)
     assert phases >= 20
     wound = {}
     for h in (1e-3, 2.5e-4):
-        out = wind_double_pendulum(h)
+        out = wind_double_pendulum(h, two_way)
         wound[h] = out["E_stored_spring_J"] - 0.5 * K * THETA_LOCK**2
         assert out["E_loss_clutch_J"] < 1e-2 * out["E_port_input_J"]
         assert out["E_port_input_J"] == pytest.approx(wound[h] + out["E_loss_clutch_J"], rel=1e-12)

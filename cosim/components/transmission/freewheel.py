@@ -67,7 +67,8 @@ nothing: ``E_loss_clutch_J``, the port's work in a stuck step.  It goes to 0 wit
 the creep speed (0.02 mJ of 55 mJ on WLTC's first 120 s).  Against the exact event-located
 stick-slip of the double pendulum (tests/test_transmission.py, 2 s at 30 rad/s, 38 sticks) the
 spring's wound energy is -0.52 % off at 1 ms and -0.05 % at 0.25 ms (chattered: -6.9 % and
-+0.6 %); on WLTC's first 120 s it is 54.99, 54.98, 54.99, 54.99 mJ at 1, 0.5, 0.25, 0.125 ms.
++0.6 %; two-way, 34 sticks: -0.19 % and -0.02 %); on WLTC's first 120 s it is 54.99, 54.98,
+54.99, 54.99 mJ at 1, 0.5, 0.25, 0.125 ms.
 A shaft reversing inside a slipping step still unwinds the spring by its backward turn, once
 per stick (second order in the step).  (With the pendulum's ``bearing_friction_radius_m`` > 0
 its located bearing stick takes RK4 sub-steps fine enough for D: slow, not measured.)
