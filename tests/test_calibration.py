@@ -2,7 +2,8 @@
 
 * the shipped tables read through the one reader, with their source and floor;
 * the hanging start of the half-sine conditions is the pendulum's equilibrium at rest;
-* identifiability: the fit recovers a pivot radius it was given, from data the model made with it;
+* identifiability: the fit recovers a pivot radius it was given, from data the model made with it,
+  from one table and from two tables fitted jointly on their own scenarios;
 * the calibrated bench scenarios stay in the band docs/calibration.md states for both tables;
 * user errors of ``tpms-cosim calibrate`` are one line, exit 2, nothing written.
 """
@@ -16,7 +17,7 @@ import numpy as np
 import pytest
 
 from cosim import scenario
-from cosim.calibration import FreeParameter, bench_table, calibrate
+from cosim.calibration import Dataset, FreeParameter, bench_table, calibrate, calibrate_tables
 from cosim.calibration.data import hanging_alpha0_rad
 from cosim.cli import main
 from cosim.errors import ConfigError
@@ -93,6 +94,50 @@ def test_the_fit_recovers_a_radius_from_data_the_model_made(synthetic_table):
     assert fit.rms_log_residual < 0.06  # the +-5 % scatter, not more
 
 
+SECOND_DAMPING = "pendulum.second_damping_Nms_per_rad"  # the double pendulum's elbow only
+
+
+@pytest.fixture(scope="module")
+def synthetic_half_sine(tmp_path_factory):
+    """Two rows of Table 3.8's conditions (theta = 0, pi) as the double bench under the
+    half-sine drive gives them with TRUE_RADIUS_M and an elbow damping the simple pendulum
+    does not have, times +-4 %."""
+    sc = scenario.load(str(HALF_SINE))
+    conditions = bench_table("double_halfsine").conditions()[::2]
+    truth = {"pendulum.pivot_radius_m": TRUE_RADIUS_M, SECOND_DAMPING: 2e-6}
+    results = run_batch(sc, [{**truth, **c} for c in conditions])
+    lines = ["initial_disk_angle_rad,v_out_max_V,v_out_min_V,delta_v_out_V,v_out_rms_V"]
+    for c, r, k in zip(conditions, results, [1.04, 0.96]):
+        rms = r.metrics["generator_terminal_voltage_rms_V"] * k
+        lines.append(f"{c['wheel.initial_angle_rad']},1,-1,2,{rms}")
+    path = tmp_path_factory.mktemp("synthetic") / "half_sine.csv"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_a_joint_fit_recovers_a_shared_radius_from_two_tables(synthetic_table, synthetic_half_sine):
+    """Table 3.5's kind on the simple bench and Table 3.8's on the double bench share the
+    pivot radius; the elbow damping (fixed) exists on the double only and is applied there."""
+    key = "pendulum.pivot_radius_m"
+    data = [
+        Dataset(scenario.load(str(UNCALIBRATED)), bench_table(str(synthetic_table))),
+        Dataset(scenario.load(str(HALF_SINE)), bench_table(str(synthetic_half_sine))),
+    ]
+    fit = calibrate_tables(
+        data,
+        [FreeParameter(key, 0.15, 0.25)],
+        grid_points=3,
+        max_evaluations=8,
+        fixed={SECOND_DAMPING: 2e-6},
+    )
+    assert list(fit.rows["table"]) == ["simple_constant_speed"] * 3 + ["double_halfsine"] * 2
+    low, high = fit.intervals[key]
+    assert fit.values[key] == pytest.approx(TRUE_RADIUS_M, rel=0.03)
+    assert low < TRUE_RADIUS_M < high and fit.pinned(key)
+    assert fit.rms_log_residual < 0.06  # the +-5 % scatter, not more
+    assert all(f"{d.table.source} on {d.scenario.name}" in fit.reference() for d in data)
+
+
 # The band docs/calibration.md states for the calibrated bench scenarios (model / measured):
 # Table 3.5's readings above its floor, and Table 3.8 (held out of the fit).
 BAND_TABLE_3_5 = (0.2, 1.3)
@@ -134,6 +179,32 @@ def test_the_calibrated_bench_stays_in_the_stated_band():
         (["--data", "table_3_9", "--free", "pendulum.damping_Nms_per_rad=0:1"], "table_3_9"),
         (["--data", "simple_constant_speed", "--free", "pendulum.nope=0:1"], "pendulum.nope"),
         (["--data", "simple_constant_speed", "--free", "wheel.speed_rpm=0:1"], "test condition"),
+        (
+            ["--data", "double_halfsine=", "--free", "pendulum.damping_Nms_per_rad=0:1"],
+            "TABLE=SCENARIO",
+        ),
+        (
+            [
+                "--data",
+                "double_halfsine=nowhere.toml",
+                "--free",
+                "pendulum.damping_Nms_per_rad=0:1",
+            ],
+            "nowhere.toml",
+        ),
+        (
+            [
+                *("--data", "simple_constant_speed", "--data", "simple_constant_speed"),
+                *("--free", "pendulum.damping_Nms_per_rad=0:1"),
+            ],
+            "named twice",
+        ),
+        (
+            [
+                *("--data", "simple_constant_speed", "--free", f"{SECOND_DAMPING}=0:1"),
+            ],
+            SECOND_DAMPING,
+        ),
     ],
 )
 def test_calibrate_refuses_bad_input_in_one_line(argv, expected, tmp_path, capsys):

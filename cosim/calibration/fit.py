@@ -12,8 +12,14 @@ regime that differs from the measured one (SV / AP / SR) is not differentiable, 
 out of the least squares: it chooses the start among a coarse grid (each mismatch costs 1,
 the cost of a factor e in voltage) and is reported per row.
 
-Every evaluation is a batch: the point and its finite-difference neighbours, each at every
-row of the table, are one :func:`cosim.run.run_batch` call on the compiled engine.
+Several tables can be fitted at once (:func:`calibrate_tables`), each on its own scenario
+(e.g. Table 3.5 on the simple bench at constant speed, Table 3.8 on the double bench under the
+half-sine drive): their residuals are stacked into one least squares, and only the free
+parameters are shared.  A free or fixed parameter is applied to every scenario that has it
+(the double pendulum's second joint exists in one of them only) and must exist in one at least.
+
+Every evaluation is a batch per table: the point and its finite-difference neighbours, each at
+every row of the table, are one :func:`cosim.run.run_batch` call on the compiled engine.
 
 Confidence intervals are the linearised ones: covariance s^2 (J^T J)^-1 with
 s^2 = sum r^2 / (m - k) (m rows, k parameters), J the Jacobian in the fitted (log or linear)
@@ -30,6 +36,7 @@ import math
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -86,13 +93,23 @@ class FreeParameter:
         return self.to_fit(self.low), self.to_fit(self.high)
 
 
+@dataclass(frozen=True)
+class Dataset:
+    """A table and the scenario (a loaded :class:`cosim.scenario.Scenario`) whose runs
+    reproduce its rows."""
+
+    scenario: Any
+    table: BenchTable
+
+
 @dataclass
 class Calibration:
     """A fit's outcome: values with 95 % intervals (in each parameter's unit), the residual
-    per row (``rows``), the table and the scenario it was fitted on, and what it cost."""
+    per row of every table (``rows``, its column ``table`` names the table), the tables and
+    the scenarios they were fitted on (``data``: (scenario name, table) pairs), and what it
+    cost."""
 
-    scenario: str
-    table: BenchTable
+    data: list[tuple[str, BenchTable]]
     free: list[FreeParameter]
     values: dict[str, float]
     intervals: dict[str, tuple[float, float]]
@@ -126,10 +143,21 @@ class Calibration:
         bound = next(p for p in self.free if p.key == key)
         return bound.low < low and high < bound.high
 
+    def table_rows(
+        self, frame: pd.DataFrame | None = None
+    ) -> list[tuple[BenchTable, pd.DataFrame]]:
+        """Per table, its rows of ``frame`` (default: the fitted ``rows``)."""
+        frame = self.rows if frame is None else frame
+        return [
+            (table, frame[frame["table"] == table.name].reset_index(drop=True))
+            for _, table in self.data
+        ]
+
     def reference(self) -> str:
         """The provenance text of a fitted value: the data and the fit's residual."""
+        fitted = " and ".join(f"{table.source} on {name}" for name, table in self.data)
         return (
-            f"fitted to {self.table.source} on {self.scenario} (rms log residual "
+            f"fitted to {fitted} (rms log residual "
             f"{self.rms_log_residual:.3g}, {self.regime_mismatches} regime mismatch(es))"
         )
 
@@ -148,12 +176,32 @@ def calibrate(
     ``grid_points`` values per parameter form the coarse start grid (evaluated as one
     batch); ``max_evaluations`` bounds the least-squares evaluations (each a batch of
     1 + len(free) points at every row); ``fixed``: overrides applied to every run."""
+    return calibrate_tables(
+        [Dataset(scenario, table)], free, grid_points, max_evaluations, step_s, fixed
+    )
+
+
+def calibrate_tables(
+    data: Sequence[Dataset],
+    free: Sequence[FreeParameter],
+    grid_points: int = 3,
+    max_evaluations: int = 12,
+    step_s: float | None = None,
+    fixed: Mapping[str, float] | None = None,
+) -> Calibration:
+    """Fit ``free`` so that every dataset's scenario reproduces its table, jointly (one least
+    squares over all their rows; arguments as :func:`calibrate`)."""
     free = list(free)
     if not free:
         raise ConfigError("calibrate: name at least one free parameter (--free C.P=LOW:HIGH)")
-    problem = _Problem(scenario, table, free, step_s, dict(fixed or {}))
+    if not data:
+        raise ConfigError("calibrate: name at least one table (--data TABLE)")
+    names = [d.table.name for d in data]
+    if len(set(names)) < len(names):
+        raise ConfigError(f"calibrate: a table is named twice ({', '.join(names)})")
+    problem = _Joint(data, free, step_s, dict(fixed or {}))
     started = time.perf_counter()
-    before = problem.rows(problem.evaluate([problem.scenario_values()])[0])
+    before = problem.rows(problem.evaluate([{}])[0])  # each scenario at its own values
     z0 = problem.best_start(grid_points)
     fit = least_squares(
         problem.residuals,
@@ -169,8 +217,7 @@ def calibrate(
     best = int(np.argmin([problem.cost(rows) for rows in evaluated]))
     z, rows, values = candidates[best], evaluated[best], problem.point(candidates[best])
     return Calibration(
-        scenario=scenario.name,
-        table=table,
+        data=[(d.scenario.name, d.table) for d in data],
         free=free,
         values=values,
         intervals=_intervals(free, z, problem.jacobian(z), rows["residual"].to_numpy()),
@@ -186,17 +233,32 @@ def calibrate(
 def compare(scenario, table: BenchTable, overrides: Mapping[str, float] | None = None):
     """The rows of ``table`` beside what ``scenario`` (with ``overrides``) gives at each: the
     model's value, its ratio and log residual to the reading, and both regimes."""
-    problem = _Problem(scenario, table, [], None, dict(overrides or {}))
+    overrides = dict(overrides or {})
+    problem = _Problem(scenario, table, set(overrides), None, overrides)
     return problem.rows(problem.evaluate([{}])[0])
 
 
-class _Problem:
-    """The model evaluated at parameter points, as batches of compiled runs."""
+def _parameters_of(scenario, keys: Sequence[str]) -> set[str]:
+    """The ``component.parameter`` keys that ``scenario`` has."""
+    components = scenario.build().components
+    return {
+        key
+        for key in keys
+        if key.partition(".")[0] in components
+        and key.partition(".")[2] in components[key.partition(".")[0]].params
+    }
 
-    def __init__(self, scenario, table: BenchTable, free: list[FreeParameter], step_s, fixed):
-        self.scenario, self.table, self.free, self.step_s = scenario, table, free, step_s
-        self.conditions = [{**fixed, **row} for row in table.conditions()]
-        clash = {p.key for p in free} & set(self.conditions[0])
+
+class _Problem:
+    """One table's model evaluated at parameter points, as batches of compiled runs.
+    ``keys``: the free and fixed parameters this scenario has (the others are not applied)."""
+
+    def __init__(self, scenario, table: BenchTable, keys: set[str], step_s, fixed):
+        self.scenario, self.table, self.keys, self.step_s = scenario, table, keys, step_s
+        self.conditions = [
+            {**{k: v for k, v in fixed.items() if k in keys}, **row} for row in table.conditions()
+        ]
+        clash = (keys - set(fixed)) & set(self.conditions[0])
         if clash:
             raise ConfigError(
                 f"calibrate: {', '.join(sorted(clash))} is set by each row of {table.name} "
@@ -206,25 +268,16 @@ class _Problem:
         self.censored = np.array(table.censored())
         self.regimes = table.regimes()
         self.runs = 0
-        self._cache: dict[tuple[float, ...], tuple[np.ndarray, np.ndarray]] = {}
-
-    def scenario_values(self) -> dict[str, float]:
-        system = self.scenario.build()
-        values = {}
-        for p in self.free:
-            name, _, par = p.key.partition(".")
-            if name not in system.components or par not in system.components[name].params:
-                raise ConfigError(
-                    f"--free {p.key}: {self.scenario.name} has no such component parameter"
-                )
-            values[p.key] = float(np.asarray(system.components[name].params[par]))
-        return values
 
     def evaluate(self, points: Sequence[dict[str, float]]) -> list[pd.DataFrame]:
         """Per point: the model's metric and regime at every row of the table."""
         from ..run import run_batch
 
-        variants = [{**point, **row} for point in points for row in self.conditions]
+        variants = [
+            {**{k: v for k, v in point.items() if k in self.keys}, **row}
+            for point in points
+            for row in self.conditions
+        ]
         results = run_batch(self.scenario, variants, step_s=self.step_s, engine="auto")
         self.runs += len(variants)
         n = len(self.conditions)
@@ -244,6 +297,7 @@ class _Problem:
         """The table's rows beside the model's values, with their residuals."""
         frame = pd.DataFrame(
             {
+                "table": self.table.name,
                 "condition": [self.table.label(i) for i in range(len(self.measured))],
                 "measured_V": self.measured,
                 "model_V": evaluated["model"].to_numpy(),
@@ -251,7 +305,7 @@ class _Problem:
             }
         )
         frame["ratio"] = frame["model_V"] / frame["measured_V"]
-        frame["residual"] = self._residual(frame["model_V"].to_numpy())
+        frame["residual"] = self.residual(frame["model_V"].to_numpy())
         frame["measured_regime"] = self.regimes or ""
         frame["model_regime"] = evaluated["model_regime"].to_numpy()
         frame["regime_match"] = (
@@ -259,13 +313,50 @@ class _Problem:
         )
         return frame
 
-    def _residual(self, model: np.ndarray) -> np.ndarray:
+    def residual(self, model: np.ndarray) -> np.ndarray:
+        """Per row, the log residual of the model's values ``model`` [V]."""
         # a swing that sticks for good gives 0 V: below any floor, and far below a reading
         model = np.maximum(model, SMALLEST_V)
         floor = self.table.floor_V or 0.0
         free_rows = np.log(model / self.measured)
         bounded = np.maximum(0.0, np.log(model / floor)) if floor else free_rows
         return np.where(self.censored, bounded, free_rows)
+
+
+class _Joint:
+    """Every table's :class:`_Problem`, with the free parameters shared: residuals, rows and
+    regimes stacked in the order of the datasets."""
+
+    def __init__(self, data: Sequence[Dataset], free: list[FreeParameter], step_s, fixed):
+        self.free = free
+        keys = [p.key for p in free] + list(fixed)
+        has = [_parameters_of(d.scenario, keys) for d in data]
+        for key in keys:
+            if not any(key in h for h in has):
+                option = "--free" if key in {p.key for p in free} else "--set"
+                where = ", ".join(d.scenario.name for d in data)
+                raise ConfigError(f"{option} {key}: {where} has no such component parameter")
+        self.problems = [_Problem(d.scenario, d.table, h, step_s, fixed) for d, h in zip(data, has)]
+        self._cache: dict[tuple[float, ...], tuple[np.ndarray, np.ndarray]] = {}
+
+    @property
+    def runs(self) -> int:
+        return sum(p.runs for p in self.problems)
+
+    def evaluate(self, points: Sequence[dict[str, float]]) -> list[list[pd.DataFrame]]:
+        """Per point, per table: the model's metric and regime at every row (one batch per
+        table)."""
+        per_table = [problem.evaluate(points) for problem in self.problems]
+        return [list(evaluated) for evaluated in zip(*per_table)]
+
+    def rows(self, evaluated: list[pd.DataFrame]) -> pd.DataFrame:
+        """Every table's rows beside the model's values, stacked."""
+        return pd.concat([p.rows(e) for p, e in zip(self.problems, evaluated)], ignore_index=True)
+
+    def _residual(self, evaluated: list[pd.DataFrame]) -> np.ndarray:
+        return np.concatenate(
+            [p.residual(e["model"].to_numpy()) for p, e in zip(self.problems, evaluated)]
+        )
 
     def point(self, z: Sequence[float]) -> dict[str, float]:
         return {p.key: p.from_fit(float(zi)) for p, zi in zip(self.free, z)}
@@ -294,7 +385,7 @@ class _Problem:
             ]
             points = [z] + [z + np.eye(len(z))[j] * s for j, s in enumerate(steps)]
             evaluated = self.evaluate([self.point(p) for p in points])
-            residuals = [self._residual(e["model"].to_numpy()) for e in evaluated]
+            residuals = [self._residual(e) for e in evaluated]
             jac = np.column_stack([(r - residuals[0]) / s for r, s in zip(residuals[1:], steps)])
             self._cache[key] = residuals[0], jac
         return self._cache[key]

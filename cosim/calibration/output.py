@@ -15,25 +15,32 @@ PART_NAME = "calibrated.toml"
 
 
 def write(calibration: Calibration, folder: Path) -> None:
-    """``calibration.json``, ``calibrated.toml`` and ``validation.png`` in ``folder``."""
+    """``calibration.json``, ``calibrated.toml`` and ``validation.png`` (a panel per table)
+    in ``folder``."""
     (folder / "calibration.json").write_text(json.dumps(summary(calibration), indent=2) + "\n")
     (folder / PART_NAME).write_text(scenario_part(calibration))
-    plot(
-        calibration.table,
-        calibration.rows,
-        folder / "validation.png",
-        before=calibration.before,
-        note=f"rms log residual {calibration.rms_log_residual:.2f}",
-    )
+    note = f"rms log residual {calibration.rms_log_residual:.2f}"
+    before = calibration.table_rows(calibration.before) if calibration.before is not None else None
+    panels = [
+        (table, rows, before[i][1] if before else None, note)
+        for i, (table, rows) in enumerate(calibration.table_rows())
+    ]
+    _figure(panels, folder / "validation.png", ("model, calibrated", "model, before"))
 
 
 def summary(calibration: Calibration) -> dict:
     """The fit as plain data: values, 95 % intervals, residual per row, cost."""
     return {
-        "scenario": calibration.scenario,
-        "data": calibration.table.source,
-        "metric": calibration.table.metric,
-        "floor_V": calibration.table.floor_V,
+        "data": [
+            {
+                "scenario": name,
+                "table": table.name,
+                "source": table.source,
+                "metric": table.metric,
+                "floor_V": table.floor_V,
+            }
+            for name, table in calibration.data
+        ],
         "free": {
             p.key: {
                 "low": p.low,
@@ -108,13 +115,27 @@ def plot(
     :func:`cosim.calibration.fit.compare` gives them, ``before``: another model's), the
     model's regime written beside its points (with the bench's where they differ) and the
     censored readings drawn as upper bounds."""
+    _figure([(table, rows, before, note)], path, labels)
+
+
+def _figure(panels, path: Path, labels: tuple[str, str]) -> None:
+    """One :func:`_panel` per (table, rows, before, note) of ``panels``, stacked."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    fig, axes = plt.subplots(
+        len(panels), 1, figsize=(8, 4.8 * len(panels)), constrained_layout=True, squeeze=False
+    )
+    for ax, (table, rows, before, note) in zip(axes[:, 0], panels):
+        _panel(ax, table, rows, before, note, labels)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _panel(ax, table: BenchTable, rows: pd.DataFrame, before, note: str, labels) -> None:
     x = list(range(len(rows)))
-    fig, ax = plt.subplots(figsize=(8, 4.8), constrained_layout=True)
     value = ~rows["censored"].to_numpy()
     ax.plot([i for i in x if value[i]], rows["measured_V"][value], "ks", label="measured")
     if not value.all():
@@ -149,5 +170,3 @@ def plot(
     ax.set_title(f"{table.source}\n{note}" if note else table.source)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize="small")
-    fig.savefig(path, dpi=120)
-    plt.close(fig)

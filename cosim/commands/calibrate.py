@@ -1,11 +1,14 @@
-"""``tpms-cosim calibrate SCENARIO --data TABLE --free C.P=LOW:HIGH ... [--grid N]
-[--max-evaluations N] [--set C.P=V ...] [--out DIR]``: fit free parameters to bench data.
+"""``tpms-cosim calibrate SCENARIO --data TABLE[=SCENARIO2] ... --free C.P=LOW:HIGH ...
+[--grid N] [--max-evaluations N] [--set C.P=V ...] [--out DIR]``: fit free parameters to
+bench data.
 
 ``TABLE`` is a shipped bench table (``simple_constant_speed``: thesis Table 3.5;
-``double_halfsine``: Table 3.8) or a CSV file with the same columns.  The fit
-(:func:`cosim.calibration.calibrate`) writes ``calibration.json`` (values, 95 % intervals,
-residual per row), ``calibrated.toml`` (a scenario part with the values and their CAL
-sources) and ``validation.png``; it prints the rows and the fitted values.
+``double_halfsine``: Table 3.8) or a CSV file with the same columns.  Repeated, the tables
+are fitted jointly (:func:`cosim.calibration.calibrate_tables`), the free parameters shared;
+each table is reproduced by ``SCENARIO2`` when given after ``=``, else by ``SCENARIO``.  The
+fit writes ``calibration.json`` (values, 95 % intervals, residual per row),
+``calibrated.toml`` (a scenario part with the values and their CAL sources) and
+``validation.png`` (a panel per table); it prints the rows and the fitted values.
 """
 
 from __future__ import annotations
@@ -32,10 +35,12 @@ def register(sub):
     cal.add_argument("scenario", help="scenario TOML file of the bench test")
     cal.add_argument(
         "--data",
+        action="append",
         required=True,
-        metavar="TABLE",
+        metavar="TABLE[=SCENARIO]",
         help="simple_constant_speed (thesis Table 3.5), double_halfsine (Table 3.8), or a CSV "
-        "file with the columns of one of them",
+        "file with the columns of one of them; =SCENARIO: the scenario that reproduces it "
+        "(default: the positional one); repeat to fit several tables jointly",
     )
     cal.add_argument(
         "--free",
@@ -59,7 +64,7 @@ def register(sub):
 
 
 def command(args) -> int:
-    from ..calibration import FreeParameter, bench_table, calibrate
+    from ..calibration import FreeParameter, calibrate_tables
     from ..calibration.output import write
 
     for option in ("grid", "max_evaluations"):
@@ -69,11 +74,11 @@ def command(args) -> int:
             )
     scenario = with_engine_options(scenarios.load(args.scenario), args)
     fixed = parse_set(args.set)
-    table = bench_table(args.data)
+    data = [_dataset(item, scenario, args) for item in args.data]
     free = [FreeParameter.parse(item) for item in args.free]
     out = args.out or Path("results") / f"calibrate_{path_component(scenario.name)}"
     check_output_folder(out)  # refused now, not after the fit
-    result = calibrate(scenario, table, free, args.grid, args.max_evaluations, fixed=fixed)
+    result = calibrate_tables(data, free, args.grid, args.max_evaluations, fixed=fixed)
     write_atomically(out, lambda folder: write(result, folder))
     print(result.rows.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
     for p in free:
@@ -96,3 +101,14 @@ def command(args) -> int:
         )
         return 3
     return 0
+
+
+def _dataset(item: str, default, args):
+    """``TABLE`` or ``TABLE=SCENARIO`` -> a Dataset (the default scenario when none)."""
+    from ..calibration import Dataset, bench_table
+
+    name, eq, path = item.partition("=")
+    if eq and not path:
+        raise ConfigError(f"--data {item}: expected TABLE or TABLE=SCENARIO")
+    scenario = with_engine_options(scenarios.load(path), args) if eq else default
+    return Dataset(scenario, bench_table(name))
