@@ -101,7 +101,7 @@ def bench_simple_parts(q, p, a):
     m, inertia, d, hole = rods(p)
     return [
         (m, inertia, a + d * planar(q[0]), q[0]),
-        (p["tip_mass_kg"], 0.0, a + hole * planar(q[0]), 0.0),
+        (p["tip_mass_kg"], 0.0, a + (hole + p["tip_offset_m"]) * planar(q[0]), 0.0),
     ]
 
 
@@ -111,7 +111,7 @@ def bench_double_parts(q, p, a):
     return [
         *bench_simple_parts(q, p, a)[:1],
         (m, inertia, elbow + d * planar(q[0] + q[1]), q[0] + q[1]),
-        (p["tip_mass_kg"], 0.0, elbow + hole * planar(q[0] + q[1]), 0.0),
+        (p["tip_mass_kg"], 0.0, elbow + (hole + p["tip_offset_m"]) * planar(q[0] + q[1]), 0.0),
     ]
 
 
@@ -127,7 +127,7 @@ def bench_rott_parts(q, p, a):
             0.0,
         ),
         (m, inertia, joint + d * planar(q[0] + q[1]), q[0] + q[1]),
-        (p["tip_mass_kg"], 0.0, joint + hole * planar(q[0] + q[1]), 0.0),
+        (p["tip_mass_kg"], 0.0, joint + (hole + p["tip_offset_m"]) * planar(q[0] + q[1]), 0.0),
     ]
 
 
@@ -291,9 +291,12 @@ HANGING = {
 }
 
 
+BENCH_TIP = {"tip_offset_m": 4e-3}  # off the far hole: the hand geometry checks the offset
+
+
 @pytest.mark.parametrize("cls", list(DESIGN_PARTS))
 def test_derived_linearisation_matches_the_hand_geometry(cls):
-    p = block(cls)
+    p = block(cls, **(BENCH_TIP if "tip_offset_m" in cls("x", {}).params else {}))
     q = HANGING[cls] if cls is not RigidRottPendulum else fsolve_hanging(p)
     assert linearised_frequencies(p, 0.0, q, gravity=True) == pytest.approx(
         Hand(cls, values(p)).frequencies(q), rel=1e-5
@@ -364,6 +367,30 @@ def test_bench_simple_pendulum_is_the_compound_pendulum():
     assert linearised_frequencies(p, 0.0, [HANG], gravity=True)[0] == pytest.approx(
         closed, rel=1e-6
     )
+
+
+# thesis Tables 3.2 (rod on the shaft, 59 ohm) and 3.3 (second rod, the first held): tip mass
+# [kg] -> measured natural frequency [Hz]
+TABLE_3_2_HZ = {0.0: 2.57, 6.577e-3: 2.50, 12.440e-3: 2.49}
+TABLE_3_3_HZ = {0.0: 2.93, 6.577e-3: 2.70, 12.440e-3: 2.69}
+BENCH_SHAFT_KGM2 = 3.1e-6  # scenarios/bench_constant_simple_uncalibrated.toml: the shaft line
+
+
+@pytest.mark.parametrize(
+    ("table", "shaft_kgm2"), [(TABLE_3_2_HZ, BENCH_SHAFT_KGM2), (TABLE_3_3_HZ, 0)]
+)
+def test_the_bench_geometry_gives_the_measured_natural_frequencies(table, shaft_kgm2):
+    """The bench scenarios' tip at the rod's end and shaft-line inertia reproduce the
+    frequencies the thesis measured within 2.2 %; the tip at the far hole with the rotor's
+    datasheet 1.18 g cm2 alone gives 2.84 Hz against 2.50 Hz (docs/calibration.md)."""
+    for mass, measured in table.items():
+        p = block(BenchSimplePendulum, tip_mass_kg=mass or 1e-9, tip_offset_m=6.5e-3)
+        p.set_inputs({"shaft_inertia_kgm2": np.asarray(shaft_kgm2, dtype=float)})
+        hz = linearised_frequencies(p, 0.0, [HANG], gravity=True)[0] / (2 * np.pi)
+        assert hz == pytest.approx(measured, rel=0.022), (mass, hz)
+    p = block(BenchSimplePendulum, tip_mass_kg=6.577e-3)
+    p.set_inputs({"shaft_inertia_kgm2": np.asarray(1.18e-8)})
+    assert linearised_frequencies(p, 0.0, [HANG], gravity=True)[0] / (2 * np.pi) > 2.8
 
 
 def test_bench_rott_partial_frequencies_are_two_to_one():

@@ -113,17 +113,18 @@ def test_a_beating_response_never_settles_and_says_so():
 
 # -- the bench at steady state -------------------------------------------------------------------
 def test_629_rpm_is_measured_after_its_start_up_transient(at_629):
-    """The free radial mode excited at start-up decays over ~10 s: the fixed window from 6 s
-    saw 0.30 V peak-to-peak, the settled cycles about 0.029 V."""
+    """The free radial mode excited at start-up decays over ~13 s: the fixed window from 6 s
+    saw 0.30 V peak-to-peak, the settled cycles about 0.03 V.  (The decay time is 2 I_A / c:
+    it was ~9.5 s before the bench's shaft line and tip position raised I_A by 38 %.)"""
     m, v = at_629.metrics, at_629.series[VOLTAGE]
     assert np.ptp(v.loc[6.0:]) > 0.25  # what the fixed window reported
     assert m["settled"] and m["pendulum_regime"] == "SR"
-    assert 8.0 < m["settling_time_s"] < 11.0
+    assert 11.0 < m["settling_time_s"] < 14.5
     assert m["generator_terminal_voltage_pp_V"] < 0.05
     assert m["generator_terminal_voltage_pp_V"] == pytest.approx(
         np.ptp(v.loc[m["settling_time_s"] :])
     )
-    last_second = np.ptp(v.loc[11.0:])
+    last_second = np.ptp(v.loc[v.index[-1] - 1.0 :])
     assert m["generator_terminal_voltage_pp_V"] == pytest.approx(last_second, rel=0.1)
     assert m["startup_generator_terminal_voltage_pp_V"] == pytest.approx(
         np.ptp(v.loc[: m["settling_time_s"]])
@@ -184,7 +185,7 @@ def test_a_run_that_never_settles_says_so_in_a_warning_and_the_summary(tmp_path,
 def test_sweep_rows_carry_the_settled_flag_and_time(bench):
     short = dataclasses.replace(bench, analysis={**bench.analysis, "until_settled_max_s": 24.0})
     settled = sweep.run_one(short, {"wheel.speed_rpm": 629.0})
-    assert settled["settled"] is True and settled["settling_time_s"] == pytest.approx(9.5, abs=0.3)
+    assert settled["settled"] is True and settled["settling_time_s"] == pytest.approx(12.9, abs=0.4)
     assert settled["startup_generator_terminal_voltage_pp_V"] > 2.0
     unsettled = sweep.run_one(short, {"wheel.speed_rpm": 75.0})
     assert unsettled["settled"] is False and math.isnan(unsettled["settling_time_s"])

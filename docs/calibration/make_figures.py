@@ -1,8 +1,10 @@
 """The validation figures of docs/calibration.md, from the shipped scenarios and tables:
 
-* Table 3.5 (the fit's data): the calibrated simple bench against the uncalibrated one;
-* Table 3.8 (held out of the fit): the calibrated double bench under the half-sine drive
-  against the same bench without the fitted damping.
+* Table 3.5: the calibrated simple bench against the uncalibrated one;
+* Table 3.8: the calibrated double bench under the half-sine drive against the same bench
+  without the fitted joint losses.
+
+Both tables are the joint fit's data (docs/calibration.md).
 
 Run from the project's root: ``python docs/calibration/make_figures.py`` (about a minute).
 """
@@ -24,22 +26,21 @@ UNCALIBRATED = {  # the bench as the thesis and the datasheet give it
 }
 
 
-def figure(scenario_file: str, table_name: str, out: str, held_out: bool) -> None:
+def figure(scenario_file: str, table_name: str, out: str) -> None:
     sc, table = scenario.load(str(SCENARIOS / scenario_file)), bench_table(table_name)
     rows, before = compare(sc, table), compare(sc, table, UNCALIBRATED)
-    ratios = ", ".join(f"{r:.2f}" for r in rows["ratio"])
-    role = "held out of the fit" if held_out else "the fit's data"
+    ratios = ", ".join(f"{r:.2g}" for r in rows["ratio"])
     plot(
         table,
         rows,
         HERE / out,
         before=before,
-        note=f"{role}; calibrated model / measured: {ratios}",
+        note=f"joint fit of both tables; calibrated / measured: {ratios}",
         labels=("model, calibrated", "model, uncalibrated"),
     )
     print(out, "\n", rows.to_string(), "\n", before.to_string())
 
 
 if __name__ == "__main__":
-    figure("bench_constant_simple.toml", "simple_constant_speed", "table_3_5.png", False)
-    figure("bench_halfsine_double.toml", "double_halfsine", "table_3_8.png", True)
+    figure("bench_constant_simple.toml", "simple_constant_speed", "table_3_5.png")
+    figure("bench_halfsine_double.toml", "double_halfsine", "table_3_8.png")

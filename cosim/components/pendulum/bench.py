@@ -4,19 +4,22 @@ Each rod is a 47 x 13 x 4 mm steel bar (density 7850 kg/m3, mass
 rho*L*w*t = 19.2 g) pierced by a joint hole on its axis at e = 6.5 mm from
 each end (EST: the thesis gives no hole position); a rod turning about a
 hole has its centre at L/2 - e along the rod and the inertia
-m (L^2 + w^2)/12 about it.  The 5.8 g tip mass is a point mass at the far
-hole (L - 2e from the joint).  The generator rotor (and its friction, through
+m (L^2 + w^2)/12 about it.  The 5.8 g tip mass is a point mass at
+``tip_offset_m`` beyond the far hole (L - 2e + o from the joint; o = 0 by default, e on the
+bench: at the rod's end).  The generator rotor (and its friction, through
 the generator block) sits on the transducer joint A at OA = R*x1 on the disk,
 R = 0.19 m by default (docs/physics.md §Test bench).  Coordinates are relative: alpha [rad]
 of the first link from the radial axis x1, beta [rad] of the second link from
 the first.  Equations: Lagrange's, from :mod:`.derive` (sympy.physics.mechanics).
 
-* :class:`BenchSimplePendulum`: one rod on the shaft, tip mass at its far hole.
-  Hanging at rest: omega^2 = g (m_rod (L/2 - e) + m_tip (L - 2e)) / I_A with
-  I_A = m_rod ((L^2 + w^2)/12 + (L/2 - e)^2) + m_tip (L - 2e)^2 + J: 2.8 Hz for
-  J = 1.18 g cm2 (measured 2.50 Hz with a 6.6 g mass, 59 ohm, thesis Table 3.2).
+* :class:`BenchSimplePendulum`: one rod on the shaft, tip mass beyond its far hole.
+  Hanging at rest: omega^2 = g (m_rod (L/2 - e) + m_tip l_t) / I_A with l_t = L - 2e + o and
+  I_A = m_rod ((L^2 + w^2)/12 + (L/2 - e)^2) + m_tip l_t^2 + J: 2.84 Hz with a 6.6 g mass at
+  o = 0 and the rotor's J = 1.18 g cm2, against 2.50 Hz measured (59 ohm, thesis Table 3.2).
+  The bench scenarios' o = e and J = 31 g cm2 (the shaft line) give Tables 3.2 and 3.3
+  (the second rod alone) within 2.2 % (docs/calibration.md).
 * :class:`BenchDoublePendulum`: two rods in series (the second pivots at the
-  first one's far hole), tip mass at the second rod's far hole.
+  first one's far hole), tip mass beyond the second rod's far hole.
 * :class:`BenchRottPendulum`: link 1 is a rod across the shaft, centred on A
   along y2, with the joint B at its hole b = L/2 - e along +y2 and, as the
   L-rod's leg, a counterweight m_cw at -b*y2 + h*x2; link 2 is a rod hanging
@@ -55,6 +58,7 @@ ROD_SYMBOLS = {
     "d": "rod_centre_m",
     "l": "hole_spacing_m",
     "m_t": "tip_mass_kg",
+    "o_t": "tip_offset_m",
 }
 ROD_PARAMETERS = (
     *with_defaults(COMMON_PARAMETERS, pivot_radius_m=0.19),
@@ -69,6 +73,13 @@ ROD_PARAMETERS = (
         "kg",
         "tip mass at the last rod's far hole (docs/physics.md §Bench pendulums)",
     ),
+    param(
+        "tip_offset_m",
+        0.0,
+        "m",
+        "tip mass centre beyond the last rod's far hole, along the rod (the bench's: at the "
+        "rod's end, e; docs/calibration.md)",
+    ),
     TRANSDUCER_DAMPING,
 )
 ROD_POSITIVE = (
@@ -79,6 +90,11 @@ ROD_POSITIVE = (
     "tip_mass_kg",
 )
 INTERFACE = (*KINEMATIC_VARIABLES, *SHAFT_VARIABLES, *LEDGER_VARIABLES)
+
+
+def tip(frame, far, p):
+    """The tip mass, ``tip_offset_m`` beyond the far hole ``far`` of a rod along ``frame.x``."""
+    return me.Particle("tip", far.locatenew("tip_centre", p["o_t"] * frame.x), p["m_t"])
 
 
 def rod(name, frame, hole, p, centre_offset=None):
@@ -120,7 +136,7 @@ class BenchSimplePendulum(RodPendulum, RimPendulum):
     def bodies(rim, pivot, q, p):
         link = rim.orientnew("rod1", "Axis", (q[0], rim.z))
         body, far = rod("rod1", link, pivot, p)
-        return [body, me.Particle("tip", far, p["m_t"]), shaft_rotor(rim, rim.z, pivot, q[0], p)]
+        return [body, tip(link, far, p), shaft_rotor(rim, rim.z, pivot, q[0], p)]
 
     @staticmethod
     def torque_forcelist(rim, q, tq):
@@ -147,7 +163,7 @@ class BenchDoublePendulum(RodPendulum, ChainPendulum):
         return [
             rod1,
             rod2,
-            me.Particle("tip", far, p["m_t"]),
+            tip(link2, far, p),
             shaft_rotor(rim, rim.z, pivot, q[0], p),
         ]
 
@@ -188,6 +204,6 @@ class BenchRottPendulum(RodPendulum, ChainPendulum):
             rod1,
             me.Particle("counterweight", counterweight, p["m_cw"]),
             rod2,
-            me.Particle("tip", far, p["m_t"]),
+            tip(link2, far, p),
             shaft_rotor(rim, rim.z, pivot, q[0], p),
         ]
