@@ -393,13 +393,23 @@ def test_the_bench_geometry_gives_the_measured_natural_frequencies(table, shaft_
     assert linearised_frequencies(p, 0.0, [HANG], gravity=True)[0] / (2 * np.pi) > 2.8
 
 
-def test_bench_rott_partial_frequencies_are_two_to_one():
-    """Rott's definition (thesis ch. 3.3.2.3): link 2 alone, link 1 with link 2 lumped at B."""
-    p = values(block(BenchRottPendulum))
+@pytest.mark.parametrize("shaft_line", [False, True])
+def test_bench_rott_partial_frequencies_are_two_to_one(shaft_line):
+    """Rott's definition (thesis ch. 3.3.2.3): link 2 alone, link 1 with link 2 lumped at B;
+    the block's defaults with the rotor alone, the bench scenario's with its shaft line."""
+    if shaft_line:
+        system = scenario.load("scenarios/bench_constant_rott.toml").build()
+        p = {k: float(v) for k, v in system.components["pendulum"].params.items()}
+        shaft = float(system.components["generator"].params["rotor_inertia_kgm2"])
+        assert shaft == BENCH_SHAFT_KGM2
+    else:
+        p, shaft = values(block(BenchRottPendulum)), 0.0
     m, inertia, d, hole = rods(p)
     tip, cw, drop = p["tip_mass_kg"], p["counterweight_mass_kg"], p["counterweight_drop_m"]
-    small = np.sqrt(9.81 * (m * d + tip * hole) / (inertia + m * d * d + tip * hole * hole))
-    large = np.sqrt(9.81 * cw * drop / (inertia + (m + tip) * d * d + cw * (d * d + drop * drop)))
+    lt = hole + p["tip_offset_m"]
+    small = np.sqrt(9.81 * (m * d + tip * lt) / (inertia + m * d * d + tip * lt * lt))
+    lumped = inertia + (m + tip) * d * d + cw * (d * d + drop * drop) + shaft
+    large = np.sqrt(9.81 * cw * drop / lumped)
     assert small / large == pytest.approx(2.0, rel=1e-3)
 
 
