@@ -11,6 +11,7 @@ port minus what the other side received.  ``residual`` is what is left after
 that: the blocks' own integration error.  The relative residual divides by
 the energy the run drew on (input plus energy released from storage), so a
 parked run living on its supercapacitor is judged on what it used.
+:func:`table` lays the balance out along the chain, one row per term.
 """
 
 from __future__ import annotations
@@ -109,3 +110,42 @@ def balance(system, start: dict, end: dict) -> Balance:
         total("delivered"),
         float(coupling["energy_J"].sum()),
     )
+
+
+TABLE_COLUMNS = ["component", "kind", "mechanism", "energy_J", "share"]
+
+
+def table(balance: Balance, order) -> pd.DataFrame:
+    """The ledger as one table along the chain (upstream component first).
+
+    Rows: every non-port ledger term of every component (kind ``in``, ``loss``,
+    ``stored`` = change over the run, ``delivered``), then one row per power bond
+    with the energy its coupling destroyed (kind ``coupling``), then the
+    ``residual`` the blocks' own integration left.  ``share`` is the fraction of
+    the total input.  By construction the rows after the inputs sum to the input.
+    ``order``: component names upstream first."""
+    rank = {name: k for k, name in enumerate(order)}
+    terms = balance.terms[balance.terms.kind != "port"].copy()
+    terms["rank"] = terms.component.map(rank).fillna(len(rank))
+    terms = terms.sort_values(["rank"], kind="stable").drop(columns="rank")
+    coupling = pd.DataFrame(
+        {
+            "component": balance.coupling.bond,
+            "kind": "coupling",
+            "mechanism": "interface",
+            "energy_J": balance.coupling.energy_J,
+        }
+    )
+    residual = pd.DataFrame(
+        [
+            {
+                "component": "(all blocks)",
+                "kind": "residual",
+                "mechanism": "integration",
+                "energy_J": balance.residual_J - balance.coupling_J,
+            }
+        ]
+    )
+    rows = pd.concat([terms, coupling, residual], ignore_index=True)
+    rows["share"] = rows.energy_J / balance.input_J if balance.input_J else float("nan")
+    return rows[TABLE_COLUMNS]

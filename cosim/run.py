@@ -13,8 +13,7 @@ import numpy.typing as npt
 import pandas as pd
 
 from . import ledger, metrics, regime
-from .budget.autonomy import autonomy_metrics
-from .budget.table import ledger_table
+from .autonomy import autonomy_metrics
 from .errors import ConfigError
 from .master import Master
 from .provenance import calibrated_sources
@@ -47,7 +46,7 @@ class RunResult:
     metrics: dict[str, Any]
     steps: int
     wall_time_s: float  # of the whole run (a batch: of all its variants)
-    ledger: pd.DataFrame  # the balance along the chain (cosim.budget.table)
+    ledger: pd.DataFrame  # the balance along the chain (cosim.ledger.table)
     parameters: list[ParameterRow]
     system: System | None = None  # the simulated System, in its final state
     variant: int | None = None  # the result's index in a batch (run_batch), else None
@@ -283,7 +282,7 @@ def _result(
         **metrics.component_metrics(system, series),
         **regime.window_metrics(rows, low, high, scenario.analysis),
     }
-    table = ledger_table(balance, system.stepping_order)
+    table = ledger.table(balance, system.stepping_order)
     figures.update(
         autonomy_metrics(
             table,

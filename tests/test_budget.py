@@ -174,7 +174,7 @@ def test_report_of_a_folder_without_results_is_a_user_error(tmp_path, capsys):
 
 
 def test_autonomy_figures_from_a_known_ledger():
-    from cosim.budget.autonomy import autonomy_metrics
+    from cosim.autonomy import autonomy_metrics
 
     rows = [
         ("pendulum", "in", "drive", 10.0),

@@ -1,6 +1,6 @@
 """The answer at the top of every report: does the node live on the harvest?
 
-From a run's autonomy metrics (:mod:`cosim.budget.autonomy`) and its parameters:
+From a run's autonomy metrics (:mod:`cosim.autonomy`) and its parameters:
 
 * the node is *energy-autonomous* when it never browned out and the storage ended
   the run with at least the energy it started with (``energy_surplus_J >= 0``): the

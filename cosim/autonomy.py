@@ -42,7 +42,7 @@ def _per(value, divisor):
 def autonomy_metrics(
     table, metrics: dict, series, order, duration_s: float, players: dict[str, str] | None = None
 ) -> dict:
-    """``table``: the ledger table (cosim.budget.table); ``order``: stepping order;
+    """``table``: the ledger table (:func:`cosim.ledger.table`); ``order``: stepping order;
     ``players``: per role the component playing it (:func:`cosim.metrics.players`; default:
     the instances named after their role)."""
     generator = (players or {}).get("generator", "generator")
