@@ -26,10 +26,10 @@ process, to round-off.
 A run that fails (or whose energy check says it is inaccurate, unless accepted)
 costs ``PENALTY``, so the search moves away from it; every evaluation is kept in
 the history.  Around the optimum each parameter is moved by +-``sensitivity``
-(relative) with the others held, and when the proof mass ``pendulum.mass_kg``
-is varied, the evaluations that no lighter one beats form the Pareto front of
-the objective against the mass.  The scenario's own values are evaluated too
-(the baseline), so the gain of the optimum over them is known.
+(relative) with the others held, and when the proof mass (``mass_kg`` of the component
+of role ``pendulum``, :func:`mass_key`) is varied, the evaluations that no lighter one
+beats form the Pareto front of the objective against the mass.  The scenario's own values
+are evaluated too (the baseline), so the gain of the optimum over them is known.
 """
 
 from __future__ import annotations
@@ -52,9 +52,17 @@ from .scenario import Scenario
 
 PENALTY = 1e30
 """Cost of a failed or rejected evaluation (on the minimised scale)."""
-MASS_KEY = "pendulum.mass_kg"
-"""The proof mass: varying it gives a Pareto front of the objective against it."""
+MASS = "mass_kg"
+"""The proof mass, the pendulum's parameter: varying it gives a Pareto front of the objective
+against it."""
 METHODS = ("auto", "bounded", "differential-evolution")
+
+
+def mass_key(scenario) -> str | None:
+    """``'<pendulum>.mass_kg'``: the proof mass of the scenario's pendulum (the component of
+    role ``pendulum``, whatever its instance is called); None without one."""
+    pendulums = [n for n in scenario.components if scenario.role_of(n) == "pendulum"]
+    return f"{pendulums[0]}.{MASS}" if pendulums else None
 
 
 def parse_bounds(items: Sequence[str]) -> dict[str, tuple[float, float]]:
@@ -226,6 +234,7 @@ class Study:
     history: pd.DataFrame
     sensitivity: pd.DataFrame
     pareto: pd.DataFrame | None
+    mass_key: str | None = None  # the proof mass's key (:func:`mass_key`), the Pareto's axis
 
     @property
     def gain(self) -> float | None:
@@ -373,6 +382,7 @@ def optimize(
         raise ConfigError(f"--method {method!r}: expected one of {', '.join(METHODS)}")
     parsed = [Constraint.parse(c) for c in constraints]
     keys = list(bounds)
+    mass = mass_key(scenario)
     scenario_names = set(keys) | {n for c in parsed for n in c.names()}
     fixed = scenario_values(scenario, scenario_names)  # names checked before any run
     scenarios = [scenario.with_profile(p, profile_options) for p in profiles] or [scenario]
@@ -420,7 +430,8 @@ def optimize(
             baseline_value,
             history,
             sensitivity_table,
-            _pareto(history, objective, maximize) if MASS_KEY in keys else None,
+            _pareto(history, objective, maximize, mass) if mass in keys else None,
+            mass,
         )
 
 
@@ -528,10 +539,11 @@ def _sensitivity(study: _Objective, optimum, step, best_value, bounds) -> pd.Dat
     )
 
 
-def _pareto(history: pd.DataFrame, objective: str, maximize: bool) -> pd.DataFrame:
-    """The feasible evaluations that no lighter (or equal-mass) one beats on the objective."""
+def _pareto(history: pd.DataFrame, objective: str, maximize: bool, mass: str) -> pd.DataFrame:
+    """The feasible evaluations that no lighter (or equal-mass) one beats on the objective
+    (``mass``: the history's column of the proof mass)."""
     rows = history[history.feasible & np.isfinite(history[objective])]
-    rows = rows.sort_values(MASS_KEY, kind="stable")
+    rows = rows.sort_values(mass, kind="stable")
     sign = 1.0 if maximize else -1.0
     best, keep = -np.inf, []
     for index, value in zip(rows.index, sign * rows[objective].to_numpy()):
@@ -576,8 +588,9 @@ def write_plot(study: Study, path) -> None:
     axes[1].tick_params(axis="y", labelsize=7)
     if study.pareto is not None:
         everything = study.history[study.history.feasible]
-        axes[2].plot(everything[MASS_KEY], everything[study.objective], ".", alpha=0.3)
-        axes[2].plot(study.pareto[MASS_KEY], study.pareto[study.objective], "o-", label="Pareto")
+        mass = study.mass_key
+        axes[2].plot(everything[mass], everything[study.objective], ".", alpha=0.3)
+        axes[2].plot(study.pareto[mass], study.pareto[study.objective], "o-", label="Pareto")
         axes[2].set(xlabel="proof mass [kg]", ylabel=study.objective, title="Pareto front")
         axes[2].legend(fontsize=8)
     fig.tight_layout()

@@ -443,16 +443,16 @@ def test_the_energy_figure_integrates_to_the_ledger_harvest():
 
     scenario = shortened(SCENARIOS / "thesis_transient.toml", 3.0)
     result = run(scenario)
-    km, energy = figures.energy_along_distance(result.series)
+    km, energy = figures.energy_along_distance(figures.in_roles(result)[0])
     harvested = result.metrics["harvested_electrical_J"]
     assert energy[-1] == pytest.approx(harvested, rel=1e-12)  # the recorded ledger output
     assert km[-1] == pytest.approx(result.metrics["distance_km"], rel=1e-12)
     # a row every 50 steps: the ledger output keeps it exact, the samples alone do not
-    sparse = run(dataclasses.replace(scenario, record_interval_s=0.05))
-    assert figures.harvested_energy(sparse.series)[-1] == pytest.approx(harvested, rel=1e-12)
-    sampled = figures.harvested_energy(sparse.series.drop(columns=figures.ENERGY))
+    sparse = figures.in_roles(run(dataclasses.replace(scenario, record_interval_s=0.05)))[0]
+    assert figures.harvested_energy(sparse)[-1] == pytest.approx(harvested, rel=1e-12)
+    sampled = figures.harvested_energy(sparse.drop(columns=figures.ENERGY))
     assert abs(sampled[-1] / harvested - 1) > 1e-3
-    windows = figures.windowed_power(sparse.series, 0.5)
+    windows = figures.windowed_power(sparse, 0.5)
     assert (windows.power_W * 0.5).sum() == pytest.approx(harvested, rel=1e-12)
 
 

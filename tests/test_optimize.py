@@ -18,7 +18,7 @@ import pytest
 
 from cosim import scenario
 from cosim.cli import main
-from cosim.optimize import MASS_KEY, Constraint, _pareto, optimize, scenario_values
+from cosim.optimize import Constraint, _pareto, optimize, scenario_values
 
 SHAFT_SPEED_RAD_S = 300.0
 DC_SCENARIO = f"""
@@ -142,13 +142,13 @@ def test_constraint_expressions():
 def test_pareto_front_keeps_what_no_lighter_design_beats():
     history = pd.DataFrame(
         {
-            MASS_KEY: [0.01, 0.02, 0.015, 0.03, 0.025],
+            "pend.mass_kg": [0.01, 0.02, 0.015, 0.03, 0.025],
             "energy": [1.0, 3.0, 0.5, 2.5, 4.0],
             "feasible": [True, True, True, True, False],
         }
     )
-    front = _pareto(history, "energy", maximize=True)
-    assert front[MASS_KEY].tolist() == [0.01, 0.02]  # 0.025 is infeasible, 0.03 is beaten
+    front = _pareto(history, "energy", maximize=True, mass="pend.mass_kg")
+    assert front["pend.mass_kg"].tolist() == [0.01, 0.02]  # 0.025 is infeasible, 0.03 is beaten
 
 
 def test_dask_workers_give_the_search_of_one_process(dc):

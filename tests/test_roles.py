@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from cosim import scenario
@@ -17,7 +18,7 @@ RENAMES = {"generator": "gen", "pendulum": "pend", "wheel": "drv"}
 
 
 def renamed(sc: scenario.Scenario, names: dict[str, str]) -> scenario.Scenario:
-    """``sc`` with its instances renamed, in its components and connections."""
+    """``sc`` with its instances renamed, in its components, connections and records."""
 
     def end(text: str) -> str:
         comp, dot, var = text.strip().partition(".")
@@ -27,6 +28,7 @@ def renamed(sc: scenario.Scenario, names: dict[str, str]) -> scenario.Scenario:
         sc,
         components={names.get(n, n): spec for n, spec in sc.components.items()},
         connections=[" -> ".join(end(side) for side in c.split("->")) for c in sc.connections],
+        record=[end(key) for key in sc.record],
     )
 
 
@@ -87,3 +89,69 @@ def test_a_renamed_generator_keeps_the_autonomy_metrics():
     for key in ("energy_surplus_J", "node_energy_J", "break_even_storage_input_power_W"):
         assert key in a.metrics, key
         assert b.metrics[key] == pytest.approx(a.metrics[key], rel=1e-12), key
+
+
+def renamed_chain(names: dict[str, str]) -> tuple[scenario.Scenario, scenario.Scenario]:
+    """The bridge chain (2 s) and the same with ``names``, its iterated group renamed too."""
+    sc = dataclasses.replace(scenario.load(CHAIN), duration_s=2.0)
+    other = renamed(sc, names)
+    iterate = [[names.get(n, n) for n in g] for g in sc.coupling.get("iterate", [])]
+    return sc, dataclasses.replace(other, coupling={**sc.coupling, "iterate": iterate})
+
+
+def test_a_renamed_chain_draws_the_same_report_figures():
+    """The run report's drive, harvest and storage figures find the drive, the generator
+    and the storage by role: renamed, the same pictures (bit for bit where no label names
+    an instance)."""
+    from cosim.budget.html import node_view, run_figures
+
+    sc, other = renamed_chain({"generator": "gen", "wheel": "drv", "storage": "store"})
+    a, b = run(sc), run(other)
+    figures_a, figures_b = ({k: uri for k, uri, _ in run_figures(r)} for r in (a, b))
+    drawn = ("speed_power", "storage", "power_vs_speed", "energy_per_km", "sankey")
+    assert all(figures_a[k] and figures_b[k] for k in drawn), figures_b
+    for key in ("speed_power", "power_vs_speed", "energy_per_km"):
+        assert figures_b[key] == figures_a[key], key
+    assert node_view(b)[0] == "store.voltage_V"
+
+
+def test_a_renamed_storage_keeps_the_budget_verdict(tmp_path):
+    """The budget follows the storage's voltage by role: its lowest and last values, the
+    verdict and the report's storage figure survive renaming it (and the generator, drive)."""
+    from cosim.budget.budget_report import budget_report
+    from cosim.budget.chain import parse_phases, run_budget
+    from cosim.commands.budget import budget_verdict
+
+    profile = tmp_path / "hop.csv"
+    profile.write_text("time_s,speed_kmh\n0,0\n2,40\n3,0\n")
+    sc, other = renamed_chain({"generator": "gen", "wheel": "drv", "storage": "store"})
+    phases = parse_phases([str(profile), "park:20"])
+    (ta, sa), (tb, sb) = (run_budget(s, phases, park_step_s=0.5) for s in (sc, other))
+    assert tb.attrs["storage_voltage"] == "store.voltage_V"
+    np.testing.assert_array_equal(tb.storage_min_voltage_V, ta.storage_min_voltage_V)
+    verdict = budget_verdict(tb, sb)
+    assert verdict == budget_verdict(ta, sa) and "storage_voltage_min_V" in verdict
+    assert 'data-figure="budget_storage"' in budget_report("b", tb, sb, verdict)
+
+
+SIMPLE = str(Path(__file__).resolve().parents[1] / "scenarios" / "thesis_transient_simple.toml")
+
+
+def test_a_renamed_pendulum_keeps_the_pareto_front():
+    """The proof mass is the pendulum's, whatever it is called."""
+    from cosim.optimize import mass_key, optimize
+
+    sc = dataclasses.replace(scenario.load(SIMPLE), duration_s=0.2)
+    other = renamed(sc, {"pendulum": "pend"})
+    assert (mass_key(sc), mass_key(other)) == ("pendulum.mass_kg", "pend.mass_kg")
+    study = optimize(
+        other,
+        {"pend.mass_kg": (0.005, 0.02)},
+        "transducer_speed_rms_rad_s",
+        method="bounded",
+        max_generations=1,
+        population=4,
+        accept_inaccurate=True,
+    )
+    assert study.pareto is not None and len(study.pareto) >= 1
+    assert study.mass_key == "pend.mass_kg" and study.pareto["pend.mass_kg"].is_monotonic_increasing

@@ -103,7 +103,8 @@ def phase_table(table) -> str:
 
 
 def _storage_part(table, series, parameters) -> list[str]:
-    column = next((c for c in series.columns if c.endswith("storage.voltage_V")), None)
+    column = table.attrs.get("storage_voltage")
+    column = column if column in series else None
     node = next((c for c, p, *_ in parameters if p == "brownout_voltage_V"), None)
     if column is None:
         return [_note("Storage voltage: not drawn, the budget recorded no storage voltage.")]

@@ -119,7 +119,9 @@ def run_budget(
     step_s: float | None = None,
 ):
     """Run the phases in sequence; returns (phase table, concatenated series), the table's
-    ``attrs["parameters"]`` the last phase's parameter rows (the node's thresholds).
+    ``attrs["parameters"]`` the last phase's parameter rows (the node's thresholds),
+    ``attrs["storage_voltage"]`` the series' column of the storage's voltage (the component
+    of role ``storage``; None without one).
     ``overrides`` (``--set``) apply in every phase to the components it has; ``step_s``
     replaces the drives' macro step (parking keeps ``park_step_s``).
     ``progress(label)``, if given, is a context manager yielding each phase's
@@ -128,6 +130,7 @@ def run_budget(
     from ..run import run
 
     keep = electrical_side(scenario)
+    voltage = storage_voltage(scenario.build())
     states, t0, rows, pieces = None, 0.0, [], []
     rows_per_phase = max(100, DEFAULT_MAX_ROWS // len(phases))  # the whole budget: ~1e5 rows
     for k, phase in enumerate(phases):
@@ -169,7 +172,7 @@ def run_budget(
                 "macro_step_s": sc.macro_step_s,
                 "wall_time_s": result.wall_time_s,
                 **_scalars(result.metrics),
-                **_minima(result.recording.statistics),
+                **_minima(result.recording.statistics, voltage),
                 **_accuracy(result.accuracy),
             }
         )
@@ -177,6 +180,7 @@ def run_budget(
         t0 += sc.duration_s
     table = pd.DataFrame(rows)
     table.attrs["parameters"] = result.parameters  # the last phase's: the node's thresholds
+    table.attrs["storage_voltage"] = voltage
     return table, pd.concat(pieces)
 
 
@@ -198,10 +202,17 @@ def _accuracy(accuracy):
     }
 
 
-def _minima(stats):
+def storage_voltage(system: System) -> str | None:
+    """The recorded key of the storage's voltage (the component of role ``storage``)."""
+    storages = system.by_role("storage")
+    return f"{storages[0]}.voltage_V" if storages else None
+
+
+def _minima(stats, column: str | None):
     """The storage voltage's minimum over every step of a phase [V] (rows are sampled)."""
-    column = next((c for c in stats.index if c.endswith("storage.voltage_V")), None)
-    return {"storage_min_voltage_V": float(stats.loc[column, "min"])} if column else {}
+    if column not in stats.index:
+        return {}
+    return {"storage_min_voltage_V": float(stats.loc[column, "min"])}
 
 
 def _scalars(metrics):

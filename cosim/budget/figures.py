@@ -13,6 +13,9 @@ envelopes (``low`` / ``high``: the minimum and maximum over each row's interval,
 harvested power is the generator's terminal voltage times its current at each recorded row;
 energies and mean powers come from the generator's recorded ledger output (exact between
 rows), else from the trapezoid integral of those samples.
+
+The chain's columns are read in role terms (:func:`cosim.metrics.in_role_terms`):
+``drive.vehicle_speed_kmh`` is the drive's vehicle speed whatever the instance is called.
 """
 
 from __future__ import annotations
@@ -20,10 +23,11 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from ..metrics import in_role_terms, role_keys
 from .units import axis_label, quantity
 
 MAX_POINTS = 20_000
-SPEED = "wheel.vehicle_speed_kmh"
+SPEED = "drive.vehicle_speed_kmh"  # role terms (cosim.metrics.role_keys)
 VOLTAGE, CURRENT = "generator.terminal_voltage_V", "generator.terminal_current_A"
 ENERGY = "generator.E_port_terminal_J"
 """The generator's ledger output (energy into its terminals): recorded, it makes every
@@ -31,6 +35,16 @@ harvested energy and mean power exact whatever the recording interval."""
 POWER_COLOUR, SPEED_COLOUR = "C3", "C0"
 STEADY_KMH = 1.0
 """A window is steady when its vehicle speed spans at most this [km/h]."""
+
+
+def in_roles(result) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
+    """A run's series and its recorded envelopes (low, high; the series itself when it has
+    none) with the chain's columns in role terms, as this module's figures read them."""
+    rec = result.recording
+    frames = (result.series, rec.minimum, rec.maximum) if rec is not None else (result.series,) * 3
+    roles = role_keys(result.system, result.series.columns) if result.system else {}
+    series, low, high = (in_role_terms(f, roles) for f in frames)
+    return series, low, high
 
 
 def merged(times, low, high, max_points=MAX_POINTS):

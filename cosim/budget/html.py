@@ -302,7 +302,8 @@ def node_view(result):
         return None
     connections = getattr(result.system, "connections", ())
     feeds = [c.src[0] for c in connections if c.dst == (node, "supply_source_voltage_V")]
-    column = f"{feeds[0] if feeds else 'storage'}.voltage_V"
+    storage = feeds or (result.system.by_role("storage") if result.system is not None else [])
+    column = f"{storage[0]}.voltage_V" if storage else None
     if column not in result.series:
         return None
     return column, node_thresholds(result.parameters, node), node
@@ -324,14 +325,17 @@ def node_thresholds(parameters, node: str) -> list[tuple[str, float]]:
 
 
 def run_figures(result) -> list[tuple[str, str | None, str]]:
-    """``[(key, data URI or None, caption or the note why it is left out)]`` in FIGURES order."""
-    series, rec = result.series, result.recording
-    low, high = (rec.minimum, rec.maximum) if rec is not None else (series, series)
+    """``[(key, data URI or None, caption or the note why it is left out)]`` in FIGURES order.
+    The chain's figures read the series in role terms (:mod:`cosim.budget.figures`), the
+    storage's its instance's column (:func:`node_view`)."""
+    rec = result.recording
+    low, high = (rec.minimum, rec.maximum) if rec is not None else (result.series,) * 2
+    series, role_low, role_high = figures.in_roles(result)
     if figures.harvested_power(series) is not None and figures.SPEED in series:
         driven = [
-            speed_power_figure(series, low, high),
+            speed_power_figure(series, role_low, role_high),
             storage_figure(result, low, high),
-            power_vs_speed_figure(series, low, high),
+            power_vs_speed_figure(series, role_low, role_high),
             energy_per_km_figure(series),
         ]
     else:

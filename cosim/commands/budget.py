@@ -42,7 +42,8 @@ def register(sub):
         "budget", help="chain driving profiles and parking times and follow the storage"
     )
     cmd.add_argument(
-        "scenario", help="scenario TOML file or built-in name (with a wheel named 'wheel')"
+        "scenario",
+        help="scenario TOML file or built-in name (with a drive: a component of role 'drive')",
     )
     cmd.add_argument(
         "--profile",
@@ -220,7 +221,8 @@ def check_phases(table, args, what: str = "budget phase", warned: set | None = N
 def budget_verdict(table, series) -> dict:
     """Alive across the sequence: no brown-out time accumulated in any phase."""
     last = table.iloc[-1]
-    voltage = next((c for c in series.columns if c.endswith("storage.voltage_V")), None)
+    voltage = table.attrs.get("storage_voltage")
+    voltage = voltage if voltage in series else None
     verdict = {
         "phases": len(table),
         "simulated_time_s": float(table.duration_s.sum()),
@@ -263,10 +265,10 @@ def _write(folder, table, series, verdict, study=None, name="budget"):
     if study:
         study.samples.join(study.outcomes).to_csv(folder / "uncertainty.csv", index_label="point")
         (folder / "uncertainty.json").write_text(json.dumps(summary(study), indent=2))
-    voltage = [c for c in series.columns if c.endswith("storage.voltage_V")]
-    if voltage:
+    voltage = table.attrs.get("storage_voltage")
+    if voltage in series:
         fig, ax = plt.subplots(figsize=(9, 3.2))
-        ax.plot(series.index / 3600.0, series[voltage[0]], lw=0.7)
+        ax.plot(series.index / 3600.0, series[voltage], lw=0.7)
         for start in table.start_s.iloc[1:]:
             ax.axvline(start / 3600.0, color="0.7", lw=0.6)
         ax.set_xlabel("time [h]")

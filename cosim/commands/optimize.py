@@ -3,8 +3,8 @@
 [--batch N] [--scheduler ADDRESS] [--out DIR]``.
 
 Writes ``optimize.json`` (optimum, baseline, gain, settings), ``history.csv``
-(every evaluation), ``sensitivity.csv``, ``pareto.csv`` (when ``pendulum.mass_kg``
-varies) and ``optimize.png`` (:mod:`cosim.optimize`).
+(every evaluation), ``sensitivity.csv``, ``pareto.csv`` (when the pendulum's
+``mass_kg`` varies) and ``optimize.png`` (:mod:`cosim.optimize`).
 """
 
 from __future__ import annotations
