@@ -1,5 +1,7 @@
-"""The compiled engine equals the Python master on every shipped scenario: every output of
-every component, every ledger term, the metrics (the same kernels, the same stepping)."""
+"""Three engines, one macro step (cosim.plan): the compiled engine and every component
+exported as an FMU (stepped by the FMU loop, ``cosim.master._FMULoop``, or through the block
+protocol where the loop does not go) equal the Python master on every shipped scenario: every
+output of every component, every ledger term, the metrics."""
 
 from __future__ import annotations
 
@@ -9,7 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from cosim import master as master_module
 from cosim import scenario
+from cosim.errors import ConfigError, SimulationError
 from cosim.run import run, run_batch
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -27,17 +31,20 @@ def every_output(sc):
     return [f"{n}.{v}" for n, c in system.components.items() for v in c.names("output")]
 
 
-def assert_same(python, compiled):
+def assert_same(python, compiled, tolerance=TOLERANCE):
     a, b = python.series, compiled.series
     assert list(a.columns) == list(b.columns) and np.array_equal(a.index, b.index)
     scale = np.maximum(np.abs(a.to_numpy()).max(axis=0), 1e-300)
     worst = (np.abs(a.to_numpy() - b.to_numpy()).max(axis=0) / scale).max()
-    assert worst <= TOLERANCE, worst
+    assert worst <= tolerance, worst
     ta, tb = python.balance.terms.energy_J.to_numpy(), compiled.balance.terms.energy_J.to_numpy()
-    np.testing.assert_allclose(tb, ta, rtol=TOLERANCE, atol=TOLERANCE * np.abs(ta).max())
+    np.testing.assert_allclose(tb, ta, rtol=tolerance, atol=tolerance * np.abs(ta).max())
+    assert compiled.metrics.keys() == python.metrics.keys()
     for key, value in python.metrics.items():
         if isinstance(value, float):
-            assert compiled.metrics[key] == pytest.approx(value, rel=TOLERANCE, abs=1e-300), key
+            assert compiled.metrics[key] == pytest.approx(
+                value, rel=tolerance, abs=1e-300, nan_ok=True
+            ), key
         else:
             assert compiled.metrics[key] == value, key
 
@@ -54,6 +61,48 @@ def test_compiled_equals_python_on_every_shipped_scenario(name):
     assert_same(python, compiled)
 
 
+FMU_FAILS = {  # found by this test, not fixed yet
+    **{
+        name: pytest.mark.xfail(
+            raises=SimulationError,
+            strict=True,
+            reason="continuing until settled re-initializes the FMUs: their states are lost",
+        )
+        for name in SCENARIOS
+        if name.startswith("bench_constant")
+    },
+    "thesis_transient_elastic": pytest.mark.xfail(
+        raises=ConfigError,
+        strict=True,
+        reason="the elastic joint's FMU declares a start of -inf, which FMI 3.0 does not allow",
+    ),
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "name", [pytest.param(n, marks=FMU_FAILS[n]) if n in FMU_FAILS else n for n in SCENARIOS]
+)
+def test_fmus_equal_python_on_every_shipped_scenario(name, tmp_path, monkeypatch):
+    """Every component an FMU of its own class (``run --as-fmu all``): bit for bit the
+    Python master.  A system of FMUs alone takes the FMU loop, unless it iterates a coupled
+    group (the electrical chains): then the master steps the FMUs through the block protocol."""
+    sc = short(name)
+    python = run(sc, record=every_output(sc), engine="python")
+    fmus = sc.with_fmus("all", tmp_path)
+    build, taken = master_module._FMULoop.build, []
+
+    def spy(master, keys):
+        loop = build(master, keys)
+        taken.append(loop is not None)
+        return loop
+
+    monkeypatch.setattr(master_module._FMULoop, "build", spy)
+    through_fmus = run(fmus, record=every_output(sc), engine="auto")
+    assert through_fmus.engine == "python" and set(taken) == {not sc.coupling.get("iterate")}
+    assert_same(python, through_fmus, tolerance=0.0)
+
+
 def test_compiled_batch_equals_python_batch():
     sc = short("chain_active_supercap_tpms")
     variants = [
@@ -67,7 +116,5 @@ def test_compiled_batch_equals_python_batch():
 
 
 def test_forcing_the_compiled_engine_on_a_python_block_is_an_error():
-    from cosim.errors import ConfigError
-
     with pytest.raises(ConfigError, match="--engine compiled: load has no compiled kernel"):
         run(short("chain_active_supercap_user"), engine="compiled")

@@ -1,5 +1,5 @@
-"""The macro step as data (cosim.plan): the Python master and the compiled engine follow
-one plan, unit conversions on connections included."""
+"""The macro step as data (cosim.plan): the Python master, the compiled engine and the FMU
+loop follow one plan, unit conversions on connections included."""
 
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ from kernel_blocks import (
     KSineMillivolt,
 )
 
+from cosim import master as master_module
 from cosim.engine import CompiledMaster
 from cosim.master import Master
 from cosim.plan import Iterate, Read, Step, Write, make_plan
@@ -85,3 +86,89 @@ def test_a_compiled_iterate_group_converges_on_converted_inputs(algorithm):
     assert ip == ic > 10 * n
     # backward Euler of x' = -a x
     np.testing.assert_allclose(xc[1:, 0], x0 / (1 + a * h) ** np.arange(1, n + 1), rtol=1e-11)
+
+
+@pytest.fixture(scope="module")
+def converting_fmus(tmp_path_factory):
+    """The converting test blocks exported as FMUs (FMI 2.0 and 3.0): {(name, version): path}."""
+    pytest.importorskip("fmpy")
+    from cosim.export.fmu import build_fmu
+
+    classes = {
+        "i": KIntegratorKelvin,
+        "g": KGainVoltToCelsius,
+        "s": KSineMillivolt,
+        "plant": KIntegratorMillivolt,
+        "ctrl": KSampledGainVolt,
+    }
+    root = tmp_path_factory.mktemp("converting_fmus")
+    return {
+        (name, v): build_fmu(cls, root / f"fmi{v}", fmi_version=v, name=f"{name}_v{v}")
+        for name, cls in classes.items()
+        for v in (2, 3)
+    }
+
+
+def as_fmus(system, paths, version):
+    """``system`` with every block replaced by its FMU, parameters and connections kept
+    (the units and so the conversions come from the FMUs' own unit definitions)."""
+    from cosim.fmu import FMUBlock
+
+    blocks = {}
+    for name, block in system.components.items():
+        blocks[name] = FMUBlock(paths[name, version], name)
+        blocks[name].set_parameters(dict(block.params))
+    fmus = System(blocks, [str(c) for c in system.connections])
+    assert fmus.conversions == system.conversions
+    return fmus
+
+
+def loops_taken(monkeypatch):
+    """The list of whether each run took the FMU loop."""
+    build, taken = master_module._FMULoop.build, []
+
+    def spy(master, keys):
+        loop = build(master, keys)
+        taken.append(loop is not None)
+        return loop
+
+    monkeypatch.setattr(master_module._FMULoop, "build", spy)
+    return taken
+
+
+@pytest.mark.parametrize("version", (2, 3))
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_the_fmu_loop_converts_units_as_the_other_engines(
+    algorithm, version, converting_fmus, monkeypatch
+):
+    """The converting chain as FMUs, stepped by the FMU loop: the Python master's rows bit
+    for bit (and so the compiled engine's, above)."""
+    h, n, record = 0.01, 100, ["i.y", "i.u", "g.u", "g.y", "s.y"]
+    python = Master(converting_chain(), h, algorithm).run(n * h, record=record)
+    compiled = CompiledMaster(converting_chain(), h, algorithm).run(n * h, record=record)
+    taken = loops_taken(monkeypatch)
+    fmus = as_fmus(converting_chain(), converting_fmus, version)
+    through_fmus = Master(fmus, h, algorithm).run(n * h, record=record)
+    assert taken == [True]
+    np.testing.assert_array_equal(through_fmus.to_numpy(), python.to_numpy())
+    np.testing.assert_array_equal(through_fmus.to_numpy(), compiled.to_numpy())
+    np.testing.assert_allclose(through_fmus["i.u"], through_fmus["g.y"] + 273.15, rtol=1e-15)
+
+
+@pytest.mark.parametrize("version", (2, 3))
+def test_an_iterated_pair_of_fmus_converges_as_the_other_engines(
+    version, converting_fmus, monkeypatch
+):
+    """The converting feedback pair as FMUs: an iterated group, which the FMU loop leaves to
+    the block protocol; the same iterations and values as the Python master."""
+    a, h, x0, n = 2.0, 0.1, 1.5, 30
+    options = dict(iterate=[["plant", "ctrl"]], tolerance=1e-13)
+    python = Master(converting_feedback(a, x0), h, "gauss-seidel", **options)
+    expected = python.run(n * h, record=["plant.y", "ctrl.u"]).to_numpy()
+    taken = loops_taken(monkeypatch)
+    fmus = Master(
+        as_fmus(converting_feedback(a, x0), converting_fmus, version), h, "gauss-seidel", **options
+    )
+    series = fmus.run(n * h, record=["plant.y", "ctrl.u"])
+    np.testing.assert_array_equal(series.to_numpy(), expected)
+    assert taken == [False] and fmus.iterations == python.iterations > 10 * n
