@@ -71,11 +71,6 @@ FMU_FAILS = {  # found by this test, not fixed yet
         for name in SCENARIOS
         if name.startswith("bench_constant")
     },
-    "thesis_transient_elastic": pytest.mark.xfail(
-        raises=ConfigError,
-        strict=True,
-        reason="the elastic joint's FMU declares a start of -inf, which FMI 3.0 does not allow",
-    ),
 }
 
 

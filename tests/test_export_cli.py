@@ -46,6 +46,25 @@ def test_export_all_builds_valid_fmus(exported, v):
         assert md.fmiVersion.startswith(f"{v}.") and md.coSimulation is not None
 
 
+def test_the_catalogue_is_every_shipped_block():
+    """``--all`` exports every block of cosim.components (found, not listed) but the table
+    source, whose variables come from its file; every short name names a shipped block."""
+    from cosim.components.source.table import TableSource
+    from cosim.export.fmu import SHORT_NAMES, shipped_blocks
+
+    shipped = shipped_blocks()
+    assert set(SHORT_NAMES) <= set(shipped)
+    assert set(COMPONENTS.values()) == set(shipped.values()) - {TableSource}
+    for kind in (
+        "road.quarter_car:QuarterCarRoad",
+        "transmission.gear:GearTrain",
+        "transmission.freewheel:FreewheelSpring",
+        "pendulum.elastic:ElasticSimplePendulum",
+    ):
+        assert COMPONENTS[SHORT_NAMES[kind]] is shipped[kind]
+    assert "pendulum.base:RimPendulum" not in shipped  # a base class, no variables of its own
+
+
 def test_export_errors_are_one_line(capsys, tmp_path):
     assert main(["export-fmu", "--out", str(tmp_path)]) == 2
     assert main(["export-fmu", "nope", "--out", str(tmp_path)]) == 2

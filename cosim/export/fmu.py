@@ -48,6 +48,7 @@ from __future__ import annotations
 import copy
 import importlib
 import math
+import pkgutil
 import re
 import shutil
 import sys
@@ -63,61 +64,74 @@ from ..block import Block
 from ..errors import ConfigError
 from ..fmu import ANNOTATION_TOOL
 
+SHORT_NAMES = {  # type (as a scenario spells it) -> name, along the chain
+    "wheel.vehicle:AnalyticVehicleDrive": "wheel",
+    "wheel.bench:BenchDrive": "bench_wheel",
+    "wheel.profile:ProfileDrive": "profile_wheel",
+    "road.quarter_car:QuarterCarRoad": "road",
+    "pendulum.simple:SimplePendulum": "pendulum",
+    "pendulum.double:DoublePendulum": "double_pendulum",
+    "pendulum.tilted:TiltedPendulum": "tilted_pendulum",
+    "pendulum.rott:RottPendulum": "rott_pendulum",
+    "pendulum.rigid_rott:RigidRottPendulum": "rigid_rott_pendulum",
+    "pendulum.elastic:ElasticSimplePendulum": "elastic_pendulum",
+    "pendulum.elastic:ElasticDoublePendulum": "elastic_double_pendulum",
+    "pendulum.bench:BenchSimplePendulum": "bench_simple_pendulum",
+    "pendulum.bench:BenchDoublePendulum": "bench_double_pendulum",
+    "pendulum.bench:BenchRottPendulum": "bench_rott_pendulum",
+    "transmission.gear:GearTrain": "gear",
+    "transmission.freewheel:FreewheelSpring": "freewheel",
+    "generator:DCGenerator": "generator",
+    "electrical.resistor:Resistor": "load",
+    "electrical.schottky_bridge:SchottkyBridge": "schottky_bridge",
+    "electrical.active_rectifier:ActiveRectifier": "active_rectifier",
+    "electrical.supplied_active_rectifier:SuppliedActiveRectifier": "supplied_active_rectifier",
+    "electrical.pmic:HarvestingPMIC": "pmic",
+    "electrical.pmic:BoostChargerPMIC": "boost_charger_pmic",
+    "electrical.capacitor:Capacitor": "capacitor",
+    "electrical.supercapacitor:Supercapacitor": "supercapacitor",
+    "electrical.thin_film_cell:ThinFilmCell": "thin_film_cell",
+    "electrical.tpms_node:TPMSNode": "tpms_node",
+}
+"""The short names ``export-fmu NAME`` takes; a shipped block without one is named by its
+type (``'transmission.gear:GearTrain'``)."""
+
+
+def shipped_blocks() -> dict[str, type[Block]]:
+    """Every block ``cosim.components`` ships, by its type as a scenario spells it: each
+    public Block subclass of its modules that declares variables (a base class such as
+    ``RimPendulum`` declares none: it is not a block of its own)."""
+    package = importlib.import_module("cosim.components")
+    classes: list[type[Block]] = []
+    for info in pkgutil.walk_packages(package.__path__, f"{package.__name__}."):
+        module = importlib.import_module(info.name)
+        classes += [
+            c
+            for name, c in vars(module).items()
+            if isinstance(c, type)
+            and issubclass(c, Block)
+            and c.__module__ == module.__name__
+            and not name.startswith("_")
+            and c.variables
+        ]
+    prefix = f"{package.__name__}."
+    return {f"{c.__module__.removeprefix(prefix)}:{c.__qualname__}": c for c in classes}
+
 
 def _components() -> dict[str, type[Block]]:
     """Blocks that ``tpms-cosim export-fmu --all`` exports (name -> Block subclass): every
-    shipped component, along the chain; add new ones here.
+    shipped block (:func:`shipped_blocks`) that can be an FMU (not ``exportable_as_fmu =
+    False``: a table source), by its short name (:data:`SHORT_NAMES`, along the chain) or
+    its type, so that a new block is exported without being listed.
 
     Imported on first access of ``COMPONENTS`` (not at module import): an FMU's
     slave imports this module, and must import only its own block's dependencies.
     """
-    from ..components import generator
-    from ..components.electrical import (
-        active_rectifier,
-        capacitor,
-        pmic,
-        resistor,
-        schottky_bridge,
-        supercapacitor,
-        supplied_active_rectifier,
-        thin_film_cell,
-        tpms_node,
-    )
-    from ..components.pendulum import bench as bench_pendulum
-    from ..components.pendulum import (
-        double,
-        rigid_rott,
-        rott,
-        simple,
-        tilted,
-    )
-    from ..components.wheel import bench as bench_wheel
-    from ..components.wheel import profile, vehicle
-
-    return {
-        "wheel": vehicle.AnalyticVehicleDrive,
-        "bench_wheel": bench_wheel.BenchDrive,
-        "profile_wheel": profile.ProfileDrive,
-        "pendulum": simple.SimplePendulum,
-        "double_pendulum": double.DoublePendulum,
-        "tilted_pendulum": tilted.TiltedPendulum,
-        "rott_pendulum": rott.RottPendulum,
-        "rigid_rott_pendulum": rigid_rott.RigidRottPendulum,
-        "bench_simple_pendulum": bench_pendulum.BenchSimplePendulum,
-        "bench_double_pendulum": bench_pendulum.BenchDoublePendulum,
-        "bench_rott_pendulum": bench_pendulum.BenchRottPendulum,
-        "generator": generator.DCGenerator,
-        "load": resistor.Resistor,
-        "schottky_bridge": schottky_bridge.SchottkyBridge,
-        "active_rectifier": active_rectifier.ActiveRectifier,
-        "supplied_active_rectifier": supplied_active_rectifier.SuppliedActiveRectifier,
-        "pmic": pmic.HarvestingPMIC,
-        "boost_charger_pmic": pmic.BoostChargerPMIC,
-        "capacitor": capacitor.Capacitor,
-        "supercapacitor": supercapacitor.Supercapacitor,
-        "thin_film_cell": thin_film_cell.ThinFilmCell,
-        "tpms_node": tpms_node.TPMSNode,
+    blocks = {
+        kind: c for kind, c in shipped_blocks().items() if getattr(c, "exportable_as_fmu", True)
     }
+    named = {name: blocks.pop(kind) for kind, name in SHORT_NAMES.items() if kind in blocks}
+    return {**named, **dict(sorted(blocks.items()))}
 
 
 def __getattr__(name):  # PEP 562: ``COMPONENTS`` is built lazily, then cached
@@ -421,6 +435,15 @@ def _annotate_block_class(root: Element, slave: BlockSlave):
     root.insert(list(root).index(root.find("ModelVariables")), vendor)
 
 
+def _xsd_double(value) -> str:
+    """``value`` as an XML Schema double, exact (pythonfmu writes %.16g): ``repr``, but the
+    infinities spelled ``INF`` / ``-INF`` (an unbounded end stop's start)."""
+    value = float(value)
+    if math.isinf(value):
+        return "INF" if value > 0 else "-INF"
+    return repr(value)
+
+
 def _complete_model_description(root: Element, slave: BlockSlave):
     """Add exact starts, output dependencies and (FMI 2.0) units / InitialUnknowns."""
     declared = {v.name: v for v in slave.block.variables}
@@ -432,7 +455,7 @@ def _complete_model_description(root: Element, slave: BlockSlave):
         for element in root.find("ModelVariables"):
             var = declared.get(element.get("name"))
             if var is not None and var.causality != "output" and var.start is not None:
-                element.set("start", repr(float(var.start)))  # exact; pythonfmu3 writes %.16g
+                element.set("start", _xsd_double(var.start))
         for element in structure.findall("Output"):
             deps = declared[name_of[element.get("valueReference")]].depends_on
             element.set("dependencies", " ".join(str(vr[d]) for d in deps))
@@ -453,7 +476,7 @@ def _complete_model_description(root: Element, slave: BlockSlave):
         if _fmi_unit(var.unit):
             real.set("unit", var.unit)
         if var.causality != "output" and var.start is not None:
-            real.set("start", repr(float(var.start)))  # exact; pythonfmu writes %.16g
+            real.set("start", _xsd_double(var.start))
     units = sorted({v.unit for v in declared.values() if _fmi_unit(v.unit)})
     if units:
         definitions = Element("UnitDefinitions")
