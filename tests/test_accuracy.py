@@ -48,6 +48,7 @@ def test_a_diverging_coarse_run_fails_instead_of_reporting_kilojoules(tmp_path, 
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow
 def test_a_weak_jacobi_coupling_fails_and_can_be_accepted(tmp_path, capsys):
     args = (
         "--duration",
@@ -69,6 +70,7 @@ def test_a_weak_jacobi_coupling_fails_and_can_be_accepted(tmp_path, capsys):
     )
 
 
+@pytest.mark.slow
 def test_an_unresolved_radial_mode_warns_naming_the_pendulum_and_the_remedy(tmp_path, capsys):
     """400 km/h at the default 1 ms step (0.5 ms sub-steps): the radial mode's period is ~6 ms."""
     code, err = cli(capsys, tmp_path, "--duration", "8", "--set", "wheel.cruise_speed_kmh=400")
@@ -86,6 +88,7 @@ def test_an_unresolved_radial_mode_warns_naming_the_pendulum_and_the_remedy(tmp_
     )  # the ledger alone would not have told
 
 
+@pytest.mark.slow
 def test_the_default_run_is_accurate_and_its_check_is_the_closed_form(tmp_path, capsys):
     code, err = cli(capsys, tmp_path)
     assert code == 0 and "WARNING" not in err
@@ -138,6 +141,7 @@ def test_a_budget_with_an_inaccurate_phase_fails_unless_accepted(tmp_path, capsy
 CHAIN = "scenarios/chain_bridge_supercap_tpms.toml"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("rated_V, warns", [(5.5, False), (2.45, True)])
 def test_a_supercapacitor_above_its_rated_voltage_is_a_warning(tmp_path, capsys, rated_V, warns):
     """The chain's store starts at 2.5 V: rated 2.45 V, the run says it left the rating (exit

@@ -908,6 +908,7 @@ SUBPROCESS = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", SUBPROCESS)
 def test_bad_input_as_a_subprocess(name, in_tmp):
     function, expected, _ = CASES[name]
@@ -930,6 +931,7 @@ def test_bad_input_as_a_subprocess(name, in_tmp):
 # -- a text parameter on every command that simulates -------------------------------------
 
 
+@pytest.mark.slow
 def test_a_road_class_set_on_a_sweep_reaches_every_point(in_tmp):
     """On a smooth road (``--set road.road_class=smooth``) the road scenario is the thesis
     transient: a batched sweep of both gives the same harvested energy, and no hub shaking."""
@@ -944,6 +946,7 @@ def test_a_road_class_set_on_a_sweep_reaches_every_point(in_tmp):
     assert (road["harvested_electrical_J"] == flat["harvested_electrical_J"]).all()
 
 
+@pytest.mark.slow
 def test_a_road_class_set_on_an_uncertainty_study_reaches_every_point(in_tmp):
     """On a smooth road the sampled quarter-car parameters cannot matter: every point
     harvests exactly what the nominal run does (on class C, the default, they differ)."""

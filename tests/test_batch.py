@@ -80,6 +80,7 @@ def test_batch_errors():
         run_batch(wltc, [{"wheel.mass_kg": 1000.0}, {"wheel.mass_kg": 1500.0}])
 
 
+@pytest.mark.slow
 def test_batched_sweep_equals_the_single_runs_and_isolates_failures():
     sc = shortened("thesis_transient", 0.2)
     vary = {"load.resistance_ohm": [10.0, -1.0, 59.0, 200.0, 1e3]}

@@ -112,6 +112,7 @@ def chromium_text(html_file: Path, tmp_path) -> str:
     return done.stdout
 
 
+@pytest.mark.slow
 def test_run_report_renders_in_headless_chromium(tmp_path):
     short_toml(tmp_path / "short.toml", 0.5, ROOT / "scenarios" / "thesis_transient.toml")
     assert main(["run", str(tmp_path / "short.toml"), "--out", str(tmp_path / "run")]) == 0
@@ -137,6 +138,7 @@ def test_run_report_renders_in_headless_chromium(tmp_path):
     assert "http://" not in raw and "https://" not in raw  # self-contained
 
 
+@pytest.mark.slow
 def test_comparison_report_lists_every_run(tmp_path):
     short_toml(tmp_path / "short.toml", 0.3, ROOT / "scenarios" / "thesis_transient.toml")
     outs = []

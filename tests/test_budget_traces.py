@@ -34,6 +34,7 @@ def traces_run(tmp_path_factory):
     return tmp, folder, out
 
 
+@pytest.mark.slow
 def test_each_row_is_the_budget_of_its_trace_alone(traces_run):
     tmp, folder, out = traces_run
     table = pd.read_csv(out / "traces.csv")

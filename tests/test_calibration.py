@@ -23,6 +23,8 @@ from cosim.errors import ConfigError
 from cosim.run import run_batch, value_origin
 from cosim.uncertainty import estimated_parameters
 
+pytestmark = pytest.mark.slow  # fits the bench calibration
+
 ROOT = Path(__file__).resolve().parents[1]
 SIMPLE = ROOT / "scenarios" / "bench_constant_simple.toml"
 UNCALIBRATED = ROOT / "scenarios" / "bench_constant_simple_uncalibrated.toml"

@@ -79,6 +79,7 @@ def default_run(tmp_path_factory):
     return folder, out
 
 
+@pytest.mark.slow
 def test_outputs_and_no_leftovers(default_run):
     folder, out = default_run
     assert sorted(p.name for p in out.iterdir()) == [
@@ -188,6 +189,7 @@ def test_summary_metrics_match_the_time_series(default_run):
     np.testing.assert_allclose(v, 59.0 * i, rtol=1e-9, atol=0)
 
 
+@pytest.mark.slow
 def test_set_overrides_a_parameter(tmp_path):
     out = tmp_path / "out200"
     assert run_cli(short_scenario(tmp_path), "--out", out, "--set", "load.resistance_ohm=200") == 0
@@ -201,6 +203,7 @@ def test_set_overrides_a_parameter(tmp_path):
     np.testing.assert_allclose(v[nonzero] / i[nonzero], 200.0, rtol=1e-9)
 
 
+@pytest.mark.slow
 def test_step_and_algorithm_options(tmp_path):
     out = tmp_path / "jac"
     assert (
@@ -214,6 +217,7 @@ def test_step_and_algorithm_options(tmp_path):
     np.testing.assert_allclose(np.diff(series.index.to_numpy()), 5e-4, rtol=1e-9)
 
 
+@pytest.mark.slow
 def test_existing_results_folder_is_replaced_a_users_folder_is_not(tmp_path):
     out = tmp_path / "out"
     out.mkdir()
@@ -341,6 +345,7 @@ def test_divergence_exits_3_in_process(tmp_path, capsys):
     assert set(tmp_path.iterdir()) == before
 
 
+@pytest.mark.slow
 def test_divergence_exits_3_as_a_subprocess(tmp_path):
     scen = blowup_scenario(tmp_path)
     before = set(tmp_path.iterdir())
@@ -360,6 +365,7 @@ def test_divergence_exits_3_as_a_subprocess(tmp_path):
     assert not (tmp_path / "results").exists()
 
 
+@pytest.mark.slow
 def test_user_error_exits_2_as_a_subprocess(tmp_path):
     proc = subprocess.run(
         [sys.executable, "-m", "cosim", "run", str(tmp_path / "missing.toml")],
@@ -376,6 +382,7 @@ def test_user_error_exits_2_as_a_subprocess(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_progress_bar_only_on_a_terminal(tmp_path, capsys, monkeypatch):
     """A long run shows a tqdm bar on stderr when stderr is a terminal; logs get none."""
     scenario = tmp_path / "short.toml"
@@ -388,6 +395,7 @@ def test_progress_bar_only_on_a_terminal(tmp_path, capsys, monkeypatch):
     assert "thesis_transient" in err and "step" in err
 
 
+@pytest.mark.slow
 def test_set_override_is_reported_as_command_line(tmp_path):
     """The parameter table and summary.json name the command line as the override's origin,
     not the parameter set the value replaced."""
@@ -405,6 +413,7 @@ def test_set_override_is_reported_as_command_line(tmp_path):
     assert "command line" in html and "override (--set" not in html
 
 
+@pytest.mark.slow
 def test_set_takes_the_words_a_scenario_file_takes(tmp_path):
     """--set load.resistance_ohm=short is the scenario file's "short": no current reaches the
     load, and the harvest shows as 0, not -0."""
@@ -417,6 +426,7 @@ def test_set_takes_the_words_a_scenario_file_takes(tmp_path):
     assert "-0 " not in (out / "report.html").read_text()
 
 
+@pytest.mark.slow
 def test_output_into_a_closed_pipe_is_not_a_traceback():
     """``tpms-cosim profile ... | head -1``: the reader leaves, cosim exits quietly."""
     shell = f"{sys.executable} -m cosim profile wltc_class3b | head -1"

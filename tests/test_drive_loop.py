@@ -236,6 +236,7 @@ def test_profile_wheel_kinematics_are_consistent():
     assert np.all(out["hub_velocity_y_m_s"] == 0) and np.all(out["hub_accel_y_m_s2"] == 0)
 
 
+@pytest.mark.slow
 def test_profile_wheel_acceleration_is_smooth_on_a_gps_trace():
     """No differentiation noise: the jerk stays within what the force lag allows,
     (a_drive + a_brake) / tau, while the raw GPS speed differentiates to far more."""
@@ -328,6 +329,7 @@ def test_with_profile_replaces_the_wheel_and_rounds_the_duration(short_profile):
     assert coarse.duration_s == pytest.approx(1.8)
 
 
+@pytest.mark.slow
 def test_run_with_profile_writes_the_profile_metrics(short_profile, tmp_path):
     out = tmp_path / "out"
     assert main(["run", "--profile", str(short_profile), "--out", str(out), "--step", "0.002"]) == 0

@@ -16,6 +16,8 @@ from cosim import scenario
 from cosim.errors import ConfigError, SimulationError
 from cosim.run import run, run_batch
 
+pytestmark = pytest.mark.slow  # a compiled loop per shipped scenario, FMUs of every one
+
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = sorted(p.stem for p in (ROOT / "scenarios").glob("*.toml"))
 TOLERANCE = 1e-9  # relative to each column's largest magnitude

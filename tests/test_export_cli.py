@@ -18,6 +18,8 @@ from cosim.export.fmu import COMPONENTS
 from cosim.fmu import FMUBlock
 from cosim.run import run
 
+pytestmark = pytest.mark.slow  # builds every block as an FMU, twice
+
 VERSIONS = (3, 2)
 H = 1e-3
 N_STEPS = 60

@@ -71,6 +71,7 @@ def test_the_pixel_count_finds_nothing_on_empty_axes():
     plt.close(fig)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("rows", [2_001, 1_800_001], ids=["20 s", "1800 s"])
 def test_speed_and_power_are_visible_at_any_run_length(rows):
     """The default 20 s run and a 1800 s run at 1 ms rows: speed (blue) and harvested power
@@ -286,6 +287,7 @@ def chain_runs():
     }
 
 
+@pytest.mark.slow
 def test_a_run_without_storage_leaves_its_figure_out_with_a_note():
     from conftest import shortened
 
@@ -327,6 +329,7 @@ def test_the_storage_figure_reads_the_thresholds_from_the_parameters(chain_runs)
     ]
 
 
+@pytest.mark.slow
 def test_report_compares_two_rectifiers_side_by_side(tmp_path):
     """``tpms-cosim report DIR DIR`` of 2 s of the bridge chain and of the active one."""
     import json

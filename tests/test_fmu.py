@@ -89,6 +89,7 @@ def assert_rows_equal(fmu_rows, block_rows):
 
 
 # -- modelDescription ----------------------------------------------------------
+@pytest.mark.slow
 @pytest.mark.parametrize("key", ["generator", "load", "wheel"])
 @pytest.mark.parametrize("v", VERSIONS)
 def test_fmu_validates(fmus, key, v):
@@ -352,6 +353,7 @@ def test_bad_parameter_fails_initialize(fmus, v):
 
 
 # -- the FMU alone ---------------------------------------------------------------
+@pytest.mark.slow
 def test_wheel_fmu_alone_matches_closed_form(fmus, tmp_path):
     """fmpy.simulate_fmu in a fresh Python where only the FMU's bundled cosim is importable."""
     script = tmp_path / "simulate.py"

@@ -4,6 +4,10 @@ run's other checks (a step-check warning is not the ledger's)."""
 import importlib.util
 from pathlib import Path
 
+import pytest
+
+pytestmark = pytest.mark.slow  # runs every shipped scenario
+
 ROOT = Path(__file__).resolve().parents[1]
 SPEC = importlib.util.spec_from_file_location("make_gallery", ROOT / "docs/gallery/make_gallery.py")
 assert SPEC is not None and SPEC.loader is not None

@@ -27,6 +27,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.slow  # runs the guides' commands
+
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
 PHYSICS = DOCS / "physics.md"

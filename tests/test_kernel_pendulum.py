@@ -117,6 +117,7 @@ def test_each_variant_of_a_batch_is_the_single_block(cls):
         assert batch.get_outputs()["E_stored_kinetic_J"][k] == s.get_outputs()["E_stored_kinetic_J"]
 
 
+@pytest.mark.slow
 def test_kernel_layout_and_generated_module():
     p = DoublePendulum("pendulum")
     p.initialize(0.0)
@@ -138,6 +139,7 @@ def test_kernel_layout_and_generated_module():
     assert RigidRottPendulum.compiled().JOINT_MAP == ((1.0, -1.0), (0.0, 1.0))
 
 
+@pytest.mark.slow
 def test_a_warm_process_neither_derives_nor_imports_sympy():
     DoublePendulum.compiled()  # the cache is warm now
     code = (

@@ -353,6 +353,7 @@ def test_load_switch_open_skips_the_schedule_and_counts_the_frames_due():
 # -- the compiled engine ---------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("storage", STORAGES)
 def test_compiled_engine_equals_the_python_master(storage):
     runs = []
@@ -366,6 +367,7 @@ def test_compiled_engine_equals_the_python_master(storage):
     assert a["node.frames_due"].iloc[-1] > 0 and a["node.brownout_time_s"].iloc[-1] > 0
 
 
+@pytest.mark.slow
 def test_compiled_batch_equals_the_python_batch():
     runs = []
     for cls in (Master, CompiledMaster):

@@ -39,6 +39,8 @@ from cosim import scenario as scenarios
 from cosim.export.ssp import open_ssp, write_ssp
 from cosim.master import Master
 
+pytestmark = pytest.mark.slow  # the libcosim runs
+
 ELECTRICAL = Path(__file__).resolve().parents[1] / "scenarios" / "chain_active_supercap_tpms.toml"
 DURATION = 0.2
 H = 1e-3

@@ -215,6 +215,7 @@ def electrical_case(rect_name, storage_name):
     return co, ref
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("storage", STORAGES)
 @pytest.mark.parametrize("rectifier", RECTIFIERS)
 def test_rectifier_with_storage_matches_the_reference(rectifier, storage):

@@ -26,6 +26,7 @@ WITH_NONZERO_POINTS = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case, parameters, design", WITH_NONZERO_POINTS)
 def test_fixed_points_satisfy_the_modulation_equations(case, parameters, design):
     m = ms.modulation(design, 55.0, case, parameters, sigma1=-1.0, sigma2=0.5)

@@ -72,6 +72,7 @@ def test_bounded_search_finds_the_matched_load(dc):
     assert (study.sensitivity.change_percent < 0).all()  # a maximum: both sides lower
 
 
+@pytest.mark.slow
 def test_evolution_respects_bounds_and_constraint(dc):
     sc = scenario.load(str(dc))
     study = optimize(
@@ -151,6 +152,7 @@ def test_pareto_front_keeps_what_no_lighter_design_beats():
     assert front["pend.mass_kg"].tolist() == [0.01, 0.02]  # 0.025 is infeasible, 0.03 is beaten
 
 
+@pytest.mark.slow
 def test_dask_workers_give_the_search_of_one_process(dc):
     """The same seeded evolution on two Dask workers (tasks of 5 variants) evaluates the same
     points to the same values as in process: the workers change where, not what."""

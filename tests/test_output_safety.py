@@ -77,6 +77,7 @@ def test_a_folder_cosim_did_not_write_is_refused_before_simulating(
     refused(capsys, [command, "tiny.toml", *extra, "--out", out], user_tree, expected)
 
 
+@pytest.mark.slow
 def test_a_results_folder_is_replaced_but_not_once_a_user_added_a_file(user_tree, capsys):
     assert main(["run", "tiny.toml", "--out", "res"]) == 0
     assert (user_tree / "res" / MANIFEST).is_file()
@@ -100,6 +101,7 @@ def test_a_read_only_parent_is_refused_before_simulating(user_tree, capsys):
         locked.chmod(0o755)
 
 
+@pytest.mark.slow
 def test_single_file_outputs_never_overwrite_a_users_file(user_tree, capsys):
     refused(capsys, ["report", "mydata", "--out", "notes.txt"], user_tree, "not written by cosim")
     refused(
@@ -151,6 +153,7 @@ def test_a_file_cosim_wrote_is_refused_once_someone_changed_it(user_tree, capsys
     refused(capsys, ["profile", "wltc_class3b", "--plot", "speed.png"], user_tree, "changed since")
 
 
+@pytest.mark.slow
 def test_a_results_folder_whose_file_was_edited_is_refused(user_tree, capsys):
     assert main(["run", "tiny.toml", "--out", "res"]) == 0
     with open(user_tree / "res" / "summary.json", "a") as handle:
@@ -159,6 +162,7 @@ def test_a_results_folder_whose_file_was_edited_is_refused(user_tree, capsys):
     refused(capsys, ["run", "tiny.toml", "--out", "res"], user_tree, "changed since")
 
 
+@pytest.mark.slow
 def test_the_scenario_name_is_one_path_component(user_tree, capsys):
     """A scenario named ``../../x`` (or ``/``, or with a newline) writes under results/."""
     text = (user_tree / "tiny.toml").read_text()
@@ -263,6 +267,7 @@ def results(tmp_path, monkeypatch):
     return work
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("stop", [signal.SIGTERM, signal.SIGHUP])
 def test_sigterm_and_sighup_stop_cleanly_and_keep_the_old_results(stop, results, tmp_path, capsys):
     before = tree_hashes(results)
@@ -275,6 +280,7 @@ def test_sigterm_and_sighup_stop_cleanly_and_keep_the_old_results(stop, results,
     assert tree_hashes(results) == before
 
 
+@pytest.mark.slow
 def test_sigkill_debris_is_removed_by_the_next_run_which_says_so(results, tmp_path, capsys):
     before, old_results = tree_hashes(results), tree_hashes(results / "res")
     proc, _ = hold(tmp_path, results, "run", "tiny.toml", "--out", "res")
@@ -288,6 +294,7 @@ def test_sigkill_debris_is_removed_by_the_next_run_which_says_so(results, tmp_pa
     assert not [p for p in results.iterdir() if p.name.startswith(".")]
 
 
+@pytest.mark.slow
 def test_two_runs_on_one_out_give_one_result_and_one_refusal(results, tmp_path, capsys):
     proc, _ = hold(tmp_path, results, "run", "tiny.toml", "--out", "res")
     try:
@@ -305,6 +312,7 @@ def test_two_runs_on_one_out_give_one_result_and_one_refusal(results, tmp_path, 
 # -- the system says no: one line, exit 2, the previous results kept --------------------------
 
 
+@pytest.mark.slow
 def test_a_full_disk_while_writing_keeps_the_old_results(results, capsys, monkeypatch):
     import errno
 
@@ -335,6 +343,7 @@ def cli(cwd: Path, *argv, env=None, **kwargs) -> subprocess.CompletedProcess:
     )
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not Path("/dev/full").exists(), reason="no /dev/full")
 def test_stdout_to_a_full_device_is_one_line_exit_2(tmp_path):
     with open("/dev/full", "w") as full:
@@ -343,6 +352,7 @@ def test_stdout_to_a_full_device_is_one_line_exit_2(tmp_path):
     assert proc.stderr == "tpms-cosim: error: output: No space left on device\n"
 
 
+@pytest.mark.slow
 def test_an_unusable_cache_folder_is_one_line(user_tree):
     """A cache folder under a file (as a read-only or odd $HOME gives): one line, before
     anything is compiled, nothing written."""
@@ -355,6 +365,7 @@ def test_an_unusable_cache_folder_is_one_line(user_tree):
     assert tree_hashes(user_tree) == before
 
 
+@pytest.mark.slow
 def test_a_damaged_compile_cache_is_named_with_its_remedy(tmp_path):
     """numba's compiled code in the cache folder, overwritten with garbage: every run would
     fail with a traceback; it is one line that names the folder, and deleting it helps."""
@@ -402,6 +413,7 @@ def sweeping(folder: Path) -> subprocess.Popen:
     return proc
 
 
+@pytest.mark.slow
 def test_a_second_sweep_on_one_out_is_refused_and_sigterm_keeps_the_rows(
     tmp_path, capsys, monkeypatch
 ):
@@ -423,6 +435,7 @@ def test_a_second_sweep_on_one_out_is_refused_and_sigterm_keeps_the_rows(
     assert len(lines) == kept + 1 and all(json.loads(line) for line in lines)
 
 
+@pytest.mark.slow
 def test_ctrl_c_in_a_terminal_during_a_sweep_is_one_line_and_keeps_the_rows(tmp_path):
     """Ctrl-C goes to the terminal's whole process group, Dask's workers too: one line,
     exit 130, the finished rows kept for --resume, no output folder, nothing else left."""
@@ -435,6 +448,7 @@ def test_ctrl_c_in_a_terminal_during_a_sweep_is_one_line_and_keeps_the_rows(tmp_
     assert sorted(p.name for p in tmp_path.iterdir()) == ["sw.partial.jsonl", "tiny.toml"]
 
 
+@pytest.mark.slow
 def test_a_sweep_whose_external_workers_all_died_stops_with_exit_3(tmp_path, capsys, monkeypatch):
     """An external Dask cluster (real scheduler and worker processes) whose only worker is
     killed mid-sweep: the sweep waited for a worker forever; now it gives up after the

@@ -258,6 +258,7 @@ def test_chain_energy_balance(name):
     assert energy["pmic.E_port_input_J"] == pytest.approx(-energy["rectifier.E_port_dc_J"])
 
 
+@pytest.mark.slow
 def test_an_fmu_rectifier_drives_the_pmic_as_the_block_does(tmp_path):
     """The front end may be an FMU: the BAT54 bridge exported as one, in front of the PMIC,
     gives the block's energies (python master for both)."""

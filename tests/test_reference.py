@@ -13,6 +13,7 @@ def default():
     return scenario.load(None)
 
 
+@pytest.mark.slow
 def test_default_scenario_matches_the_monolithic_reference(default):
     result = run(default)
     _, reference = thesis_chain(scenario_params(default.build()), default.duration_s)

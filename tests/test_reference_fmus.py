@@ -87,6 +87,7 @@ def test_stair_stops_by_request_as_fmpy_does(version, tmp_path):
     assert result.summary()["stopped_by"]["time_s"] == pytest.approx(9.0)
 
 
+@pytest.mark.slow
 def test_stair_stop_through_the_cli(tmp_path):
     out = tmp_path / "out"
     done = cli(
@@ -157,6 +158,7 @@ def test_locals_and_parameters_are_recordable(version, tmp_path):
     assert series["dahlquist.x"].iloc[-1] < series["dahlquist.x"].iloc[0] == 1.0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("version", (2, 3))
 def test_fmu_without_outputs_records_its_locals_by_default(version, tmp_path):
     """No outputs, no ``record``: the CLI's timeseries.csv holds the FMU's locals, equal to
@@ -176,6 +178,7 @@ def test_fmu_without_outputs_records_its_locals_by_default(version, tmp_path):
     np.testing.assert_allclose(table["dahlquist.x"], expected["x"], rtol=1e-12)
 
 
+@pytest.mark.slow
 def test_third_party_fmu_records_its_outputs_by_default(tmp_path):
     done = cli("run", write_scenario(tmp_path, "VanDerPol", 3, 0.1, 2.0), "--out", tmp_path / "o")
     assert done.returncode == 0, done.stderr
@@ -183,6 +186,7 @@ def test_third_party_fmu_records_its_outputs_by_default(tmp_path):
     assert list(table.columns) == ["vanderpol.x0", "vanderpol.x1"]
 
 
+@pytest.mark.slow
 def test_unknown_recorded_name_is_a_config_error(tmp_path):
     done = cli("run", write_scenario(tmp_path, "Dahlquist", 3, 0.1, 1.0, record=("nope",)))
     assert done.returncode == 2
@@ -228,6 +232,7 @@ def test_log_messages_go_to_the_log_file(version, tmp_path):
     assert quiet.write_log(tmp_path / "nothing") is None
 
 
+@pytest.mark.slow
 def test_scenario_logging_writes_a_log_file_in_the_results(tmp_path):
     for logging, expected in (("logging = true", True), ("", False)):
         out = tmp_path / f"out{expected}"
@@ -238,6 +243,7 @@ def test_scenario_logging_writes_a_log_file_in_the_results(tmp_path):
         assert (out / "bouncingball.log").exists() is expected
 
 
+@pytest.mark.slow
 def test_fmu_options_are_checked(tmp_path):
     done = cli("run", write_scenario(tmp_path, "Dahlquist", 3, 0.1, 1.0, "logging = 1"))
     assert done.returncode == 2 and "logging must be true or false, got 1" in done.stderr
@@ -255,6 +261,7 @@ def moved_binaries(model: str, version: int, folder: Path) -> Path:
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("version", (2, 3))
 def test_platform_is_checked_at_load(version, tmp_path):
     moved = moved_binaries("Dahlquist", version, tmp_path)
@@ -275,6 +282,7 @@ def parameter_made_continuous(text: str) -> str:
     return re.sub(r'(name="k"[^>]*)variability="fixed"', r'\1variability="continuous"', text)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("version", (2, 3))
 def test_invalid_model_description_runs_when_asked(version, tmp_path):
     broken = rewritten("Dahlquist", version, tmp_path, parameter_made_continuous)
@@ -410,6 +418,7 @@ def test_feedthrough_types_exact_through_a_run(version, chained, tmp_path):
         assert series[f"{last}.Int64_output"].dtype == np.int64
 
 
+@pytest.mark.slow
 def test_feedthrough_types_exact_in_the_cli_timeseries(tmp_path):
     done = cli("run", feedthrough_scenario(tmp_path, 3, True), "--out", tmp_path / "o")
     assert done.returncode == 0, done.stderr
@@ -636,6 +645,7 @@ def test_reference_fmu_matches_fmpy_and_the_published_results(model, version, tm
         assert_same(a[name], b[name], 1e-12, f"{model} FMI {version} {name} vs published")
 
 
+@pytest.mark.slow
 def test_fmu_error_is_exit_3_naming_fmu_time_status_and_log(tmp_path):
     """Stair's counter (1, 2, 3 ... each second) drives Feedthrough's Enumeration input,
     whose legal values are 1 and 2: the counter's 3 of t = 2 s is refused as the input of

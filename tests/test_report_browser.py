@@ -20,6 +20,8 @@ from test_report_pixels import chromium
 
 from cosim.cli import main
 
+pytestmark = pytest.mark.slow  # renders reports in headless Chromium
+
 ROOT = Path(__file__).resolve().parents[1]
 CHAIN = str(ROOT / "scenarios" / "chain_bridge_supercap_tpms.toml")
 SCREENS = [(1400, 900), (420, 900)]  # width, height [CSS px]

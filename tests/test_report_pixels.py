@@ -22,6 +22,8 @@ import pytest
 from cosim.budget.html import FIGURES
 from cosim.cli import main
 
+pytestmark = pytest.mark.slow  # renders reports in headless Chromium
+
 ROOT = Path(__file__).resolve().parents[1]
 WINDOW = (1200, 8000)  # the screenshot is of the viewport: the report down to its tables
 IMG = re.compile(r'<img data-figure="(\w+)"[^>]*src="data:image/png;base64,([^"]+)"')

@@ -285,6 +285,7 @@ def bouncing_reference():
     return reference_bouncing_car(p, x, BOUNCING_ROAD["speed_m_s"], 2.0)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("step_s", [1e-3, 2.5e-4])
 def test_lift_off_and_touch_down_are_located_inside_the_step(step_s, bouncing_reference):
     """A 20 mm sine road at the wheel hop (11 Hz at 20 m/s) throws the wheel off every
@@ -383,6 +384,7 @@ def closed_form_load_power(sc, speed_m_s):
     return load * np.trapezoid(np.abs(current) ** 2 * forcing, f)
 
 
+@pytest.mark.slow
 def test_pendulum_harvest_under_road_noise_is_the_linear_random_vibration_closed_form():
     """Class A at 50 km/h (pendulum amplitude ~0.05 rad RMS: linear): the mean power in the
     load over one period of the road (236 s, where each of the profile's lines gives its

@@ -99,6 +99,7 @@ def renamed_chain(names: dict[str, str]) -> tuple[scenario.Scenario, scenario.Sc
     return sc, dataclasses.replace(other, coupling={**sc.coupling, "iterate": iterate})
 
 
+@pytest.mark.slow
 def test_a_renamed_chain_draws_the_same_report_figures():
     """The run report's drive, harvest and storage figures find the drive, the generator
     and the storage by role: renamed, the same pictures (bit for bit where no label names

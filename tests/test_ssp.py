@@ -130,6 +130,7 @@ def test_ssp_round_trip_runs_like_the_scenario(ssp, in_process):
     )
 
 
+@pytest.mark.slow
 def test_text_parameters_and_the_electrical_chain_round_trip(tmp_path):
     """The WLTC budget with the PMIC: the profile wheel's text parameter is an ssc:String
     connector with an ssv:String value, the named parameter sets are expanded; the SSD
@@ -164,6 +165,7 @@ def assert_same_run(series, reference, rtol=1e-9):
         assert np.max(np.abs(series[c] - reference[c])) <= rtol * np.max(np.abs(reference[c])), c
 
 
+@pytest.mark.slow
 def test_cli_runs_an_ssp(ssp, in_process, tmp_path):
     assert main(["run", str(ssp[0]), "--out", str(tmp_path / "out")]) == 0
     assert_same_run(

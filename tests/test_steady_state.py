@@ -16,6 +16,8 @@ from cosim.components.wheel.bench import RPM
 from cosim.errors import ConfigError
 from cosim.run import run
 
+pytestmark = pytest.mark.slow  # steady-state sweeps up and down
+
 BENCH = "scenarios/bench_constant_simple_uncalibrated.toml"  # the machinery, not the fit
 VOLTAGE = "generator.terminal_voltage_V"
 

@@ -14,6 +14,8 @@ from cosim import sweep
 from cosim.cli import main
 from cosim.errors import ConfigError
 
+pytestmark = pytest.mark.slow  # sweeps, on Dask clusters too
+
 SCENARIO = "scenarios/thesis_transient_simple.toml"
 
 

@@ -258,6 +258,7 @@ def cli(*args: str | Path) -> subprocess.CompletedProcess[str]:
     )
 
 
+@pytest.mark.slow
 @needs_fmus
 def test_shipped_scenario_through_the_cli(tmp_path):
     """tests/data/reference-fmus/feedthrough_table.toml, its table path relative to it, run
@@ -362,6 +363,7 @@ def test_bad_tables_for_an_fmu(tmp_path):
         load_scenario(path).build()
 
 
+@pytest.mark.slow
 def test_cli_says_it_in_one_line(tmp_path):
     done = cli("run", source_scenario(tmp_path, "time,a\n0,1\n1,oops\n"), "--out", tmp_path / "o")
     assert done.returncode == 2
@@ -387,6 +389,7 @@ def test_table_file_is_relative_to_the_file_that_writes_it(tmp_path):
     assert block.table.path == (parts / "in.csv").resolve()
 
 
+@pytest.mark.slow
 def test_as_fmu_leaves_the_table_in_process(tmp_path):
     """``--as-fmu all`` keeps the table source in process (it used to try to export it and
     fail): the run is the plain one; naming the table source is a one-line error."""

@@ -220,6 +220,7 @@ def trace_system(initial_voltage_V, esr_ohm=0.0):
     return System(comps, ["speed -> node", "storage -> node", "node -> storage"])
 
 
+@pytest.mark.slow
 def test_compiled_engine_equals_the_python_master_on_the_trace():
     runs = []
     for cls in (Master, CompiledMaster):

@@ -25,6 +25,8 @@ from cosim.uncertainty import (
     study,
 )
 
+pytestmark = pytest.mark.slow  # sampled studies, many runs each
+
 A = UncertainParameter("toy.a", 1.0, 3.0, "1", "toy")
 B = UncertainParameter("toy.b", -2.0, 2.0, "1", "toy")
 
