@@ -29,6 +29,7 @@ from monolithic import chain_constants, fixed_step_chain, scenario_params, thesi
 
 from cosim import scenario  # noqa: E402
 from cosim.block import Block, inp, out  # noqa: E402
+from cosim.export.as_fmus import with_fmus  # noqa: E402
 from cosim.master import Master  # noqa: E402
 from cosim.run import run  # noqa: E402
 from cosim.system import System  # noqa: E402
@@ -122,7 +123,7 @@ def main():
     short.duration_s = args.fmu_seconds
     in_process_short = run(short).wall_time_s
     with tempfile.TemporaryDirectory() as tmp:
-        fmu_scenario = short.with_fmus("all", Path(tmp))
+        fmu_scenario = with_fmus(short, "all", Path(tmp))
         fmu_run = run(fmu_scenario)
     fmu_gap = abs(
         fmu_run.metrics["harvested_electrical_J"] / run(short).metrics["harvested_electrical_J"] - 1

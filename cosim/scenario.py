@@ -55,7 +55,6 @@ the key.
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import importlib
 import importlib.resources
@@ -63,7 +62,7 @@ import importlib.util
 import math
 import sys
 import tomllib
-from collections.abc import Iterable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import ModuleType
@@ -167,42 +166,6 @@ class Scenario:
     @property
     def base_dir(self) -> Path:
         return Path(self.source).parent
-
-    def with_fmus(self, names: Iterable[str], folder: Path, fmi_version: int = 3) -> Scenario:
-        """A copy in which the named in-process components (or ``'all'``) are
-        replaced by FMUs built from the same classes into ``folder``, with the same
-        parameters (an FMU of a ``cosim`` block knows its class' parameter sets;
-        other blocks' sets are expanded into plain parameters).  ``'all'`` leaves
-        components that already are FMUs, and blocks that declare ``exportable_as_fmu =
-        False`` (a table source), as they are."""
-        from .export.fmu import build_fmu
-        from .fmu import borrows_from
-
-        chosen = [
-            n
-            for n, spec in self.components.items()
-            if (not spec["type"].endswith(".fmu") if names == "all" else n in names)
-        ]
-        classes = {n: resolve_class(self.components[n]["type"], self.base_dir) for n in chosen}
-        fixed = [n for n in chosen if getattr(classes[n], "exportable_as_fmu", True)]
-        if names != "all" and len(fixed) < len(chosen):
-            stay = ", ".join(n for n in chosen if n not in fixed)
-            raise ConfigError(
-                f"--as-fmu: {stay} cannot be an FMU (its variables come from its input file, "
-                "an FMU's are fixed); it stays in process with 'all'"
-            )
-        components = copy.deepcopy(self.components)
-        for name in fixed:
-            spec = components[name]
-            block_class = classes[name]
-            path = build_fmu(
-                block_class, folder, fmi_version=fmi_version, name=f"{name}_fmi{fmi_version}"
-            )
-            if not borrows_from(block_class.__module__):  # its FMU will not know the sets
-                values = parameter_set_values(block_class, name, spec.pop("parameter_set", None))
-                spec["parameters"] = {**values, **spec.get("parameters", {})}
-            components[name] = {**spec, "type": str(path)}
-        return dataclasses.replace(self, components=components)
 
     def role_of(self, name: str) -> str | None:
         """Component ``name``'s role: its table's ``role``, else its class's (an FMU's

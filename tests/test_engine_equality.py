@@ -14,6 +14,7 @@ import pytest
 from cosim import master as master_module
 from cosim import scenario
 from cosim.errors import ConfigError, SimulationError
+from cosim.export.as_fmus import with_fmus
 from cosim.run import run, run_batch
 
 pytestmark = pytest.mark.slow  # a compiled loop per shipped scenario, FMUs of every one
@@ -86,7 +87,7 @@ def test_fmus_equal_python_on_every_shipped_scenario(name, tmp_path, monkeypatch
     group (the electrical chains): then the master steps the FMUs through the block protocol."""
     sc = short(name)
     python = run(sc, record=every_output(sc), engine="python")
-    fmus = sc.with_fmus("all", tmp_path)
+    fmus = with_fmus(sc, "all", tmp_path)
     build, taken = master_module._FMULoop.build, []
 
     def spy(master, keys):

@@ -14,6 +14,7 @@ from fmpy.validation import validate_fmu
 
 from cosim import scenario
 from cosim.cli import main
+from cosim.export.as_fmus import with_fmus
 from cosim.export.fmu import COMPONENTS
 from cosim.fmu import FMUBlock
 from cosim.run import run
@@ -231,7 +232,7 @@ def test_all_fmu_chain_runs_and_reports_like_the_blocks(tmp_path, name):
     classes the FMUs name, so the summary has the same metrics (0.2 s)."""
     chain = scenario.load(str(Path(__file__).resolve().parents[1] / "scenarios" / f"{name}.toml"))
     chain.duration_s = 0.2
-    blocks, fmus = (run(sc) for sc in (chain, chain.with_fmus("all", tmp_path)))
+    blocks, fmus = (run(sc) for sc in (chain, with_fmus(chain, "all", tmp_path)))
     assert all(isinstance(c, FMUBlock) for c in fmus.system.components.values())
     assert fmus.metrics.keys() == blocks.metrics.keys() and len(blocks.metrics) >= 8
     for key, value in blocks.metrics.items():

@@ -4,7 +4,6 @@ modules, runs below budgets, and no new cycle between rooms."""
 from import_graph import Import, climbs, cycles, imports, layers, room_imports
 
 KNOWN_ROOM_CYCLES = [
-    {"scenario", "export"},  # scenario builds FMUs on demand (lazy); export.ssp reads scenarios
     {"sweep", "budget"},  # sweep labels its plots with budget.units; budget.compare reads sweeps
 ]
 """Cycles between rooms left for now (none between modules): a new one fails the test."""

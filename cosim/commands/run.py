@@ -187,4 +187,6 @@ def as_fmus(scenario, spec: str, stack):
             f"components: {', '.join(scenario.components)}"
         )
     folder = stack.enter_context(scratch_folder("as-fmu"))
-    return scenario.with_fmus(names, folder)
+    from ..export.as_fmus import with_fmus
+
+    return with_fmus(scenario, names, folder)

@@ -1,7 +1,7 @@
 """Scenarios as SSP 1.0 archives (System Structure and Parameterization), out and in.
 
 :func:`write_ssp` builds every in-process component of a scenario as an FMU
-(:meth:`cosim.scenario.Scenario.with_fmus`) and writes a ``.ssp`` zip archive::
+(:func:`cosim.export.as_fmus.with_fmus`) and writes a ``.ssp`` zip archive::
 
     SystemStructure.ssd          the system (SSP 1.0 SystemStructureDescription)
     resources/<component>.fmu    one FMU per component
@@ -41,6 +41,7 @@ from ..errors import ConfigError
 from ..output import claim, scratch_folder
 from ..scenario import Scenario, parameter_set_values
 from ..system import System
+from .as_fmus import with_fmus
 from .fmu import si_unit
 
 NS = {
@@ -83,7 +84,7 @@ def write_ssp(scenario: Scenario, out, fmi_version: int = 3, option: str = "--ou
     out = Path(out)
     with claim(out, "file", option) as target:
         folder = target.temporary_folder()
-        fmus = scenario.with_fmus("all", folder, fmi_version)
+        fmus = with_fmus(scenario, "all", folder, fmi_version)
         system = fmus.build()
         sources = {name: f"resources/{name}.fmu" for name in system.components}
         root = _ssd(fmus, system, sources)
