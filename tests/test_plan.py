@@ -136,6 +136,7 @@ def loops_taken(monkeypatch):
     return taken
 
 
+@pytest.mark.slow  # builds ten FMUs
 @pytest.mark.parametrize("version", (2, 3))
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
 def test_the_fmu_loop_converts_units_as_the_other_engines(
@@ -155,6 +156,7 @@ def test_the_fmu_loop_converts_units_as_the_other_engines(
     np.testing.assert_allclose(through_fmus["i.u"], through_fmus["g.y"] + 273.15, rtol=1e-15)
 
 
+@pytest.mark.slow  # builds ten FMUs
 @pytest.mark.parametrize("version", (2, 3))
 def test_an_iterated_pair_of_fmus_converges_as_the_other_engines(
     version, converting_fmus, monkeypatch
