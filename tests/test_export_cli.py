@@ -14,9 +14,12 @@ from fmpy.validation import validate_fmu
 
 from cosim import scenario
 from cosim.cli import main
+from cosim.export.as_fmus import with_fmus
 from cosim.export.fmu import COMPONENTS
 from cosim.fmu import FMUBlock
 from cosim.run import run
+
+pytestmark = pytest.mark.slow  # builds every block as an FMU, twice
 
 VERSIONS = (3, 2)
 H = 1e-3
@@ -44,6 +47,25 @@ def test_export_all_builds_valid_fmus(exported, v):
         assert validate_fmu(str(path)) == [], name
         md = fmpy.read_model_description(str(path))
         assert md.fmiVersion.startswith(f"{v}.") and md.coSimulation is not None
+
+
+def test_the_catalogue_is_every_shipped_block():
+    """``--all`` exports every block of cosim.components (found, not listed) but the table
+    source, whose variables come from its file; every short name names a shipped block."""
+    from cosim.components.source.table import TableSource
+    from cosim.export.fmu import SHORT_NAMES, shipped_blocks
+
+    shipped = shipped_blocks()
+    assert set(SHORT_NAMES) <= set(shipped)
+    assert set(COMPONENTS.values()) == set(shipped.values()) - {TableSource}
+    for kind in (
+        "road.quarter_car:QuarterCarRoad",
+        "transmission.gear:GearTrain",
+        "transmission.freewheel:FreewheelSpring",
+        "pendulum.elastic:ElasticSimplePendulum",
+    ):
+        assert COMPONENTS[SHORT_NAMES[kind]] is shipped[kind]
+    assert "pendulum.base:RimPendulum" not in shipped  # a base class, no variables of its own
 
 
 def test_export_errors_are_one_line(capsys, tmp_path):
@@ -210,7 +232,7 @@ def test_all_fmu_chain_runs_and_reports_like_the_blocks(tmp_path, name):
     classes the FMUs name, so the summary has the same metrics (0.2 s)."""
     chain = scenario.load(str(Path(__file__).resolve().parents[1] / "scenarios" / f"{name}.toml"))
     chain.duration_s = 0.2
-    blocks, fmus = (run(sc) for sc in (chain, chain.with_fmus("all", tmp_path)))
+    blocks, fmus = (run(sc) for sc in (chain, with_fmus(chain, "all", tmp_path)))
     assert all(isinstance(c, FMUBlock) for c in fmus.system.components.values())
     assert fmus.metrics.keys() == blocks.metrics.keys() and len(blocks.metrics) >= 8
     for key, value in blocks.metrics.items():

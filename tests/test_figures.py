@@ -71,6 +71,7 @@ def test_the_pixel_count_finds_nothing_on_empty_axes():
     plt.close(fig)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("rows", [2_001, 1_800_001], ids=["20 s", "1800 s"])
 def test_speed_and_power_are_visible_at_any_run_length(rows):
     """The default 20 s run and a 1800 s run at 1 ms rows: speed (blue) and harvested power
@@ -286,6 +287,7 @@ def chain_runs():
     }
 
 
+@pytest.mark.slow
 def test_a_run_without_storage_leaves_its_figure_out_with_a_note():
     from conftest import shortened
 
@@ -327,6 +329,7 @@ def test_the_storage_figure_reads_the_thresholds_from_the_parameters(chain_runs)
     ]
 
 
+@pytest.mark.slow
 def test_report_compares_two_rectifiers_side_by_side(tmp_path):
     """``tpms-cosim report DIR DIR`` of 2 s of the bridge chain and of the active one."""
     import json
@@ -443,16 +446,16 @@ def test_the_energy_figure_integrates_to_the_ledger_harvest():
 
     scenario = shortened(SCENARIOS / "thesis_transient.toml", 3.0)
     result = run(scenario)
-    km, energy = figures.energy_along_distance(result.series)
+    km, energy = figures.energy_along_distance(figures.in_roles(result)[0])
     harvested = result.metrics["harvested_electrical_J"]
     assert energy[-1] == pytest.approx(harvested, rel=1e-12)  # the recorded ledger output
     assert km[-1] == pytest.approx(result.metrics["distance_km"], rel=1e-12)
     # a row every 50 steps: the ledger output keeps it exact, the samples alone do not
-    sparse = run(dataclasses.replace(scenario, record_interval_s=0.05))
-    assert figures.harvested_energy(sparse.series)[-1] == pytest.approx(harvested, rel=1e-12)
-    sampled = figures.harvested_energy(sparse.series.drop(columns=figures.ENERGY))
+    sparse = figures.in_roles(run(dataclasses.replace(scenario, record_interval_s=0.05)))[0]
+    assert figures.harvested_energy(sparse)[-1] == pytest.approx(harvested, rel=1e-12)
+    sampled = figures.harvested_energy(sparse.drop(columns=figures.ENERGY))
     assert abs(sampled[-1] / harvested - 1) > 1e-3
-    windows = figures.windowed_power(sparse.series, 0.5)
+    windows = figures.windowed_power(sparse, 0.5)
     assert (windows.power_W * 0.5).sum() == pytest.approx(harvested, rel=1e-12)
 
 

@@ -18,7 +18,7 @@ import pytest
 
 from cosim import scenario
 from cosim.cli import main
-from cosim.optimize import MASS_KEY, Constraint, _pareto, optimize, scenario_values
+from cosim.optimize import Constraint, _pareto, optimize, scenario_values
 
 SHAFT_SPEED_RAD_S = 300.0
 DC_SCENARIO = f"""
@@ -72,6 +72,7 @@ def test_bounded_search_finds_the_matched_load(dc):
     assert (study.sensitivity.change_percent < 0).all()  # a maximum: both sides lower
 
 
+@pytest.mark.slow
 def test_evolution_respects_bounds_and_constraint(dc):
     sc = scenario.load(str(dc))
     study = optimize(
@@ -142,15 +143,16 @@ def test_constraint_expressions():
 def test_pareto_front_keeps_what_no_lighter_design_beats():
     history = pd.DataFrame(
         {
-            MASS_KEY: [0.01, 0.02, 0.015, 0.03, 0.025],
+            "pend.mass_kg": [0.01, 0.02, 0.015, 0.03, 0.025],
             "energy": [1.0, 3.0, 0.5, 2.5, 4.0],
             "feasible": [True, True, True, True, False],
         }
     )
-    front = _pareto(history, "energy", maximize=True)
-    assert front[MASS_KEY].tolist() == [0.01, 0.02]  # 0.025 is infeasible, 0.03 is beaten
+    front = _pareto(history, "energy", maximize=True, mass="pend.mass_kg")
+    assert front["pend.mass_kg"].tolist() == [0.01, 0.02]  # 0.025 is infeasible, 0.03 is beaten
 
 
+@pytest.mark.slow
 def test_dask_workers_give_the_search_of_one_process(dc):
     """The same seeded evolution on two Dask workers (tasks of 5 variants) evaluates the same
     points to the same values as in process: the workers change where, not what."""
