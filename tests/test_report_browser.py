@@ -15,6 +15,7 @@ import re
 import subprocess
 from pathlib import Path
 
+import numpy as np
 import pytest
 from test_report_pixels import chromium
 
@@ -56,9 +57,10 @@ def reports(tmp_path_factory):
     }
 
 
-def measure(page: Path, width: int, height: int) -> dict:
-    wrapper = page.parent / f"probe_{page.stem}_{width}.html"
-    wrapper.write_text(PROBE.format(src=page.name, w=width, h=height))
+def measure(page: Path, width: int, height: int, probe: str = PROBE) -> dict:
+    """What ``probe`` (a wrapper page showing ``page`` in an iframe) wrote into its DOM."""
+    wrapper = page.parent / f"probe_{page.stem}_{width}_{abs(hash(probe))}.html"
+    wrapper.write_text(probe.format(src=page.name, w=width, h=height))
     flags = [
         "--headless",
         "--no-sandbox",
@@ -107,3 +109,42 @@ def test_no_request_leaves_the_machine(reports, kind):
     loads = re.findall(r'<(?:script|link|img|iframe|source)\b[^>]*(?:src|href)="([^"]+)"', text)
     assert not [u for u in loads if re.match(r"(?:https?:)?//", u)], loads
     assert not re.search(r"url\((['\"]?)(?:https?:)?//", text)  # nor from CSS
+
+
+ZOOM_PROBE = """<!doctype html><html><body style="margin:0">
+<iframe id="f" src="{src}" style="width:1200px;height:900px;border:0"></iframe><script>
+document.getElementById('f').addEventListener('load', function () {{
+  var d = this.contentDocument, w = this.contentWindow, tp = d.getElementById('tp');
+  var c = tp.querySelector('canvas'), r = c.getBoundingClientRect(), seen = {{}};
+  function range(name) {{ seen[name] = [+tp.dataset.x0, +tp.dataset.x1]; }}
+  var at = {{clientX: r.left + 64 + (r.width - 80) / 4, clientY: r.top + r.height / 2,
+            bubbles: true, cancelable: true}};
+  range('start');
+  c.dispatchEvent(new w.WheelEvent('wheel', Object.assign({{deltaY: -400}}, at)));
+  range('zoomed');
+  c.dispatchEvent(new w.PointerEvent('pointerdown', Object.assign({{pointerId: 1}}, at)));
+  at.clientX += 100;
+  c.dispatchEvent(new w.PointerEvent('pointermove', Object.assign({{pointerId: 1}}, at)));
+  c.dispatchEvent(new w.PointerEvent('pointerup', Object.assign({{pointerId: 1}}, at)));
+  range('panned');
+  c.dispatchEvent(new w.MouseEvent('dblclick', at));
+  range('reset');
+  seen.panels = tp.querySelectorAll('canvas').length;
+  document.body.setAttribute('data-probe', JSON.stringify(seen));
+}});
+</script></body></html>"""
+
+
+def test_the_time_plot_zooms_pans_and_resets(reports):
+    """A wheel step narrows the time axis about the pointer, a drag moves it by the dragged
+    share of the plot's width, a double click restores the whole run."""
+    seen = measure(reports["run"], 1200, 900, ZOOM_PROBE)
+    (a0, b0), (a1, b1), (a2, b2) = seen["start"], seen["zoomed"], seen["panned"]
+    assert seen["panels"] >= 4  # speed or power, storage, frames, transducer
+    assert a0 == 0 and b0 == pytest.approx(2.0, rel=1e-3)
+    factor = np.exp(-400 * 0.002)  # the script's zoom per wheel unit
+    assert b1 - a1 == pytest.approx((b0 - a0) * factor, rel=1e-9)
+    pointer = a0 + (b0 - a0) / 4  # the time under the pointer stays where it was
+    assert (pointer - a1) / (b1 - a1) == pytest.approx(0.25, rel=1e-6)
+    assert b2 - a2 == pytest.approx(b1 - a1, rel=1e-9) and a2 < a1  # dragged right: earlier
+    assert seen["reset"] == [a0, b0]

@@ -23,6 +23,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 from ..uncertainty import CARRY_SHARE, SURVIVAL_LABELS, estimated_parameters  # noqa: E402
 from . import figures  # noqa: E402
 from .sankey import plot_sankey  # noqa: E402
+from .timeplot import STYLE as TIME_PLOT_STYLE  # noqa: E402
+from .timeplot import time_plot  # noqa: E402
 from .units import metric_label, number, quantity, scale  # noqa: E402
 from .verdict import Verdict, accuracy_lines, node_verdict, survival_sentence  # noqa: E402
 
@@ -488,23 +490,8 @@ def run_report(result, study=None) -> str:
         "<h2>Metrics</h2>",
         metrics_table(s["metrics"]),
     ]
-    columns = list(result.series.columns)
-    if columns:
-        low, high = (
-            (result.recording.minimum, result.recording.maximum)
-            if result.recording is not None
-            else (None, None)
-        )
-        parts += [
-            "<h2>Time series</h2>",
-            _img(
-                figure_png(
-                    lambda fig: figures.plot_series(result.series, columns, fig, low, high),
-                    (9, 1.6 * len(columns)),
-                ),
-                "time series",
-            ),
-        ]
+    if plot := time_plot(result):
+        parts += ["<h2>Time series</h2>", plot]
     parts += [
         *(uncertainty_parts(study, s["metrics"]) if study else []),
         "<h2>Parameters</h2>",
@@ -516,7 +503,7 @@ def run_report(result, study=None) -> str:
         "<h2>Versions</h2>",
         _table(sorted(versions().items()), ["package", "version"]),
     ]
-    return page(s["scenario"], parts)
+    return page(s["scenario"], parts, TIME_PLOT_STYLE)
 
 
 def page(title, parts, style="") -> str:

@@ -65,6 +65,7 @@ SUFFIXES = (
     ("_rad_s", "rad/s"),
     ("_kmh", "km/h"),
     ("_km", "km"),
+    ("_rad", "rad"),
     ("_Nm", "N m"),
     ("_ohm", "Ohm"),
     ("_Hz", "Hz"),
