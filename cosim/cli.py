@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import gc
 import os
 import signal
 import sys
@@ -33,6 +34,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    """The command ``argv`` (default: this process's command line, which then exits)."""
     args = build_parser().parse_args(argv)
     with _stop_signals_raise():
         try:
@@ -40,6 +42,8 @@ def main(argv=None) -> int:
         finally:
             with _signals_ignored():  # a second signal does not cut the clean-up short
                 output.release_all()
+    if argv is None:  # the process ends here: its exit need not collect the heap (0.6 s)
+        gc.freeze()
     if code == 0 and _stdout_broken():  # ``> /dev/full``: the results went nowhere
         print("tpms-cosim: error: standard output: cannot write it", file=sys.stderr)
         return 2

@@ -69,10 +69,8 @@ def write_outputs(result, folder: Path, study=None):
 
 def plot_run(result, path: Path):
     """Transducer joint speed and generator terminal voltage against time, with their envelopes."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
     from .budget.figures import plot_series
 
@@ -83,8 +81,8 @@ def plot_run(result, path: Path):
     columns = [by_role[c] for c in wanted if c in by_role]
     if not columns:
         return
-    fig = plt.figure(figsize=(8, 2.6 * len(columns)))
+    fig = Figure(figsize=(8, 2.6 * len(columns)))
+    FigureCanvasAgg(fig)
     plot_series(series, columns, fig, recording.minimum, recording.maximum)
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.13, right=0.97, bottom=0.5 / fig.get_figheight(), top=0.97)
     fig.savefig(path, dpi=110)
-    plt.close(fig)

@@ -14,19 +14,17 @@ import io
 import platform
 from importlib import metadata
 
-import matplotlib
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-
-from ..uncertainty import CARRY_SHARE, SURVIVAL_LABELS, estimated_parameters  # noqa: E402
-from . import figures  # noqa: E402
-from .sankey import plot_sankey  # noqa: E402
-from .timeplot import STYLE as TIME_PLOT_STYLE  # noqa: E402
-from .timeplot import time_plot  # noqa: E402
-from .units import metric_label, number, quantity, scale  # noqa: E402
-from .verdict import Verdict, accuracy_lines, node_verdict, survival_sentence  # noqa: E402
+from ..uncertainty import CARRY_SHARE, SURVIVAL_LABELS, estimated_parameters
+from . import figures
+from .sankey import plot_sankey
+from .timeplot import STYLE as TIME_PLOT_STYLE
+from .timeplot import time_plot
+from .units import metric_label, number, quantity, scale
+from .verdict import Verdict, accuracy_lines, node_verdict, survival_sentence
 
 PACKAGES = ("cosim", "numpy", "scipy", "pandas", "sympy", "matplotlib", "control", "fmpy")
 STYLE = """body{font-family:sans-serif;max-width:1100px;margin:2em auto;color:#222}
@@ -49,13 +47,18 @@ FIGURES = {
 """The figures a run's report draws, by key, in order."""
 
 
-def figure_png(draw, size=(9, 4)) -> str:
-    """Render ``draw(fig)`` to a base64 PNG data URI."""
-    fig = plt.figure(figsize=size)
+def figure_png(draw, size=(9, 4), margins=None) -> str:
+    """Render ``draw(fig)`` to a base64 PNG data URI (Agg, without pyplot).  ``margins``
+    (:meth:`~matplotlib.figure.Figure.subplots_adjust`'s fractions of the figure) place the
+    axes at once; without them the image is cropped to what was drawn, which draws it twice."""
+    fig = Figure(figsize=size)
+    FigureCanvasAgg(fig)
     draw(fig)
+    if margins:
+        fig.subplots_adjust(**margins)
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=100, bbox_inches="tight", metadata={"Software": "cosim"})
-    plt.close(fig)
+    crop = None if margins else "tight"
+    fig.savefig(buf, format="png", dpi=100, bbox_inches=crop, metadata={"Software": "cosim"})
     return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode()
 
 
@@ -365,7 +368,11 @@ def run_figures(result) -> list[tuple[str, str | None, str]]:
 def speed_power_figure(series, low, high):
     return (
         "speed_power",
-        figure_png(lambda f: figures.plot_speed_and_power(series, f, low, high), (10, 4)),
+        figure_png(
+            lambda f: figures.plot_speed_and_power(series, f, low, high),
+            (10, 4),
+            {"left": 0.07, "right": 0.92, "bottom": 0.12, "top": 0.92},
+        ),
         "Vehicle speed (blue, left axis) and the harvested electrical power at the "
         "generator's terminals (right axis; red band: its recorded values, orange: its "
         "sliding mean).",
@@ -389,7 +396,7 @@ def storage_figure(result, low, high):
 
     return (
         "storage",
-        figure_png(draw, (10, 5.5)),
+        figure_png(draw, (10, 5.5), {"left": 0.08, "right": 0.98, "bottom": 0.09, "top": 0.94}),
         f"The storage voltage ({column}) against the node's thresholds, read from its "
         "parameters; a mark at every frame slot that fell due: sent or missed.",
     )
@@ -403,7 +410,9 @@ def power_vs_speed_figure(series, low, high):
     return (
         "power_vs_speed",
         figure_png(
-            lambda f: figures.plot_power_vs_speed(windows, f.add_subplot(111), window), (8, 4.5)
+            lambda f: figures.plot_power_vs_speed(windows, f.add_subplot(111), window),
+            (8, 4.5),
+            {"left": 0.1, "right": 0.97, "bottom": 0.11, "top": 0.93},
         ),
         f"The mean harvested power over consecutive {window:.3g} s windows against their mean "
         "speed: steady windows (the speed held) answer 'what does it harvest at this speed', "
@@ -417,7 +426,11 @@ def energy_per_km_figure(series):
         return ("energy_per_km", None, "Energy per km: not drawn, the vehicle did not move.")
     return (
         "energy_per_km",
-        figure_png(lambda f: figures.plot_energy_per_km(*along, f), (10, 3.8)),
+        figure_png(
+            lambda f: figures.plot_energy_per_km(*along, f),
+            (10, 3.8),
+            {"left": 0.07, "right": 0.98, "bottom": 0.13, "top": 0.92, "wspace": 0.25},
+        ),
         "The harvested energy against the distance driven (left) and per km over each "
         "stretch of the way (right).",
     )
