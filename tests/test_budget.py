@@ -133,7 +133,8 @@ def test_run_report_renders_in_headless_chromium(tmp_path):
     for raw_key in ("harvested_electrical_J", "sources_J", "coupling_J", "unexplained_J"):
         assert raw_key not in dom, raw_key  # raw keys stay in summary.json
     raw = report.read_text()
-    assert raw.count("<img") >= 5 and raw.count('src="data:image/png;base64,') == raw.count("<img")
+    assert raw.count("<img") >= 4 and raw.count('src="data:image/png;base64,') == raw.count("<img")
+    assert '<script type="application/json" id="tp-data">' in raw  # the time plot, inline
     assert "http://" not in raw and "https://" not in raw  # self-contained
 
 

@@ -104,6 +104,60 @@ def test_the_budget_surplus_is_the_storage_energy_change_over_all_phases(sequenc
     )
 
 
+def test_the_electrical_sankey_closes_on_the_ledger_of_every_phase(sequence):
+    """The budget's electrical Sankey (the phases' summed ledgers, from the generator's
+    terminals on): its inflow is what the generator delivered at its terminals plus what the
+    storage released (1/2 C V^2 from the recorded voltage), the node's flows are its energy
+    metric, and what goes in goes out but for a residual inside the ledger's threshold."""
+    from cosim.budget.budget_report import budget_electrical_ledger
+    from cosim.budget.sankey import sankey_flows
+
+    table, series, _, _ = sequence
+    ledger = budget_electrical_ledger(table)
+    flows = dict(zip(*sankey_flows(ledger, min_share=0.0)))
+    capacitance = next(v for _, p, v, *_ in table.attrs["parameters"] if p == "capacitance_F")
+    voltage = series["storage.voltage_V"]
+    released = -0.5 * capacitance * (voltage.iloc[-1] ** 2 - voltage.iloc[0] ** 2)
+    assert released > 0  # this budget drains the storage (test_storage_and_node_carry_over)
+    harvested = table.harvested_electrical_J.sum()  # the generator's own ledger output
+    assert flows["generator: terminals (harvested)"] == pytest.approx(harvested, rel=1e-3)
+    assert flows["storage: released (electric)"] == pytest.approx(released, rel=1e-4)
+    node = sum(-f for label, f in flows.items() if label.startswith("node: delivered"))
+    assert node == pytest.approx(table.node_energy_J.sum(), rel=1e-9)
+    inflow = harvested + released
+    residual = -flows["(electrical side): residual integration"]
+    assert abs(residual) < 1e-4 * inflow  # the ledger warns above 5e-3
+    assert sum(flows.values()) == pytest.approx(0.0, abs=1e-12 * inflow)
+    assert all(f < 0 for label, f in flows.items() if ": loss " in label)
+
+
+def test_the_electrical_ledger_of_a_harvesting_run_starts_at_the_generator_terminals():
+    """2 s of the PMIC chain: the electrical side takes in what left the generator's
+    terminals, less the coupling error at that bond, and every electrical loss and delivery
+    of the full ledger, nothing mechanical."""
+    from conftest import shortened
+
+    from cosim.budget.chain import electrical_side
+    from cosim.budget.sankey import electrical_ledger
+    from cosim.run import run
+
+    sc = shortened("scenarios/chain_pmic_supercap_tpms.toml", 2.0)
+    result = run(sc)
+    b = result.balance
+    ledger = electrical_ledger(b.terms, b.coupling, electrical_side(sc))
+    inflow = ledger.energy_J[ledger.kind == "in"].sum()
+    bond = dict(b.coupling.itertuples(index=False))["generator.terminal <-> pmic.terminal"]
+    assert result.metrics["harvested_electrical_J"] > 1e-4  # it harvests
+    assert inflow == pytest.approx(result.metrics["harvested_electrical_J"] - bond, rel=1e-9)
+    electrical = b.terms[b.terms.component.isin(["pmic", "storage", "node"])]
+    for kind in ("loss", "delivered"):
+        expected = electrical.energy_J[electrical.kind == kind].sum()
+        assert ledger.energy_J[ledger.kind == kind].sum() == pytest.approx(expected, rel=1e-12)
+    assert not {"wheel", "pendulum"} & set(ledger.component)  # nothing mechanical
+    residual = ledger.energy_J[ledger.kind == "residual"].iloc[0]
+    assert abs(residual) < 1e-4 * inflow
+
+
 def test_a_budget_names_each_accuracy_cause_once_with_its_phases():
     message = "pendulum: not resolved"
     table = pd.DataFrame(

@@ -12,6 +12,7 @@ from __future__ import annotations
 import html
 
 import numpy as np
+import pandas as pd
 
 from .html import (
     _accuracy,
@@ -20,11 +21,13 @@ from .html import (
     _table,
     banner,
     figure_png,
+    ledger_rows_table,
     node_thresholds,
     page,
     uncertainty_parts,
     versions,
 )
+from .sankey import electrical_ledger, plot_sankey
 from .units import number, scale
 from .verdict import (
     SECONDS_PER_HOUR,
@@ -74,6 +77,7 @@ def budget_report(name: str, table, series, summary: dict, study=None) -> str:
         f"<p>{len(table)} phases, {duration_text(seconds)} simulated in all.</p>",
         "<h2>Storage voltage</h2>",
         *_storage_part(table, series, parameters),
+        *_electrical_part(table),
         "<h2>Phases</h2>",
         phase_table(table),
         *_accuracy(accuracy),
@@ -119,6 +123,41 @@ def _storage_part(table, series, parameters) -> list[str]:
         "<p>The storage voltage over the whole budget against the node's and the PMIC's "
         "thresholds (read from the parameters). Blue bands: the drives; red bands: the node "
         "unpowered; red crosses: frames missed.</p>",
+    ]
+
+
+def budget_electrical_ledger(table):
+    """The electrical side's ledger over every phase (:func:`electrical_ledger` of the phases'
+    summed balances, ``table.attrs["ledger"]``), or None for a table without them."""
+    if "ledger" not in table.attrs:
+        return None
+    terms, coupling = table.attrs["ledger"]
+    return electrical_ledger(
+        pd.DataFrame(terms, columns=["component", "kind", "mechanism", "energy_J"]),
+        pd.DataFrame(coupling, columns=["bond", "energy_J"]),
+        table.attrs["electrical_side"],
+    )
+
+
+def _electrical_part(table) -> list[str]:
+    """Where the harvested joules went over the whole budget: a Sankey of the electrical
+    side's ledger and the ledger's rows."""
+    ledger = budget_electrical_ledger(table)
+    if ledger is None:
+        return []
+    inflow = ledger.energy_J[ledger.kind == "in"].to_numpy()
+    factor, unit = scale(inflow, "J")
+    uri = figure_png(
+        lambda fig: plot_sankey(ledger, fig.add_subplot(111), 1.0 / factor, unit), (10, 6)
+    )
+    return [
+        "<h2>Where the harvested energy went</h2>",
+        _img(uri, "Sankey of the electrical side's energy", "budget_electrical_sankey"),
+        "<p>The electrical side over every phase, from the generator's terminals on: what "
+        "entered it (the harvest, and what the storage released) on the left, every loss, "
+        "what was stored and what the node used leaving as arrows (flows under 2 % of the "
+        "inflow gathered). Its ledger:</p>",
+        ledger_rows_table(ledger),
     ]
 
 

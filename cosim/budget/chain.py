@@ -128,7 +128,7 @@ def run_budget(
     from ..run import run
 
     keep = electrical_side(scenario)
-    states, t0, rows, pieces = None, 0.0, [], []
+    states, t0, rows, pieces, balances = None, 0.0, [], [], []
     rows_per_phase = max(100, DEFAULT_MAX_ROWS // len(phases))  # the whole budget: ~1e5 rows
     for k, phase in enumerate(phases):
         if phase.kind == "drive":
@@ -174,10 +174,28 @@ def run_budget(
             }
         )
         pieces.append(series if not pieces else series.iloc[1:])
+        balances.append(result.balance)
         t0 += sc.duration_s
     table = pd.DataFrame(rows)
     table.attrs["parameters"] = result.parameters  # the last phase's: the node's thresholds
+    table.attrs["electrical_side"] = keep
+    table.attrs["ledger"] = summed_ledger(balances)
     return table, pd.concat(pieces)
+
+
+def summed_ledger(balances) -> tuple[list[tuple], list[tuple]]:
+    """(terms, coupling) of the phases' balances summed term by term: [(component, kind,
+    mechanism, energy_J)] and [(bond, energy_J)], in their first phase's order (plain lists:
+    a table's attrs are compared when it is copied)."""
+    terms = (
+        pd.concat([b.terms for b in balances])
+        .groupby(["component", "kind", "mechanism"], sort=False)["energy_J"]
+        .sum()
+    )
+    coupling = (
+        pd.concat([b.coupling for b in balances]).groupby("bond", sort=False)["energy_J"].sum()
+    )
+    return list(terms.reset_index().itertuples(index=False, name=None)), list(coupling.items())
 
 
 def _accuracy(accuracy):
