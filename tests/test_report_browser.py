@@ -115,6 +115,8 @@ ZOOM_PROBE = """<!doctype html><html><body style="margin:0">
 <iframe id="f" src="{src}" style="width:1200px;height:900px;border:0"></iframe><script>
 document.getElementById('f').addEventListener('load', function () {{
   var d = this.contentDocument, w = this.contentWindow, tp = d.getElementById('tp');
+  (function ready() {{ if (tp.dataset.x1) probe(); else setTimeout(ready, 20); }})();
+  function probe() {{  // once the plot has drawn (after the page's first paint)
   var c = tp.querySelector('canvas'), r = c.getBoundingClientRect(), seen = {{}};
   function range(name) {{ seen[name] = [+tp.dataset.x0, +tp.dataset.x1]; }}
   var at = {{clientX: r.left + 64 + (r.width - 80) / 4, clientY: r.top + r.height / 2,
@@ -131,6 +133,7 @@ document.getElementById('f').addEventListener('load', function () {{
   range('reset');
   seen.panels = tp.querySelectorAll('canvas').length;
   document.body.setAttribute('data-probe', JSON.stringify(seen));
+  }}
 }});
 </script></body></html>"""
 

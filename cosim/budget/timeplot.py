@@ -136,7 +136,7 @@ STYLE = (
 )
 """The plot's CSS, added to the report's style sheet."""
 
-SCRIPT = r"""(function(){
+SCRIPT = r"""(function(){function init(){
 var D=JSON.parse(document.getElementById('tp-data').textContent);
 function dec(e){if(!e)return null;var b=atob(e[0]),n=b.length>>1,o=new Float64Array(n),
 k=(e[2]-e[1])/65535;for(var i=0;i<n;i++)o[i]=e[1]+(b.charCodeAt(2*i)|b.charCodeAt(2*i+1)<<8)*k;
@@ -191,5 +191,7 @@ l.appendChild(k);l.appendChild(document.createTextNode(' '+s.label));others.appe
 var p=null;k.addEventListener('change',function(){if(k.checked){p=add(s);}else if(p){
 box.removeChild(p.c);panels.splice(panels.indexOf(p),1);p=null;}});});
 document.getElementById('tp-reset').addEventListener('click',function(){set(X0,X1);});
-window.addEventListener('resize',redraw);redraw();})();"""
-"""The plot's script (inline, once per page; no library)."""
+window.addEventListener('resize',redraw);redraw();}
+// after the page's first paint: the plot does not hold up the report's text
+requestAnimationFrame(function(){setTimeout(init,0);});})();"""
+"""The plot's script (inline, once per page; no library); it draws after the first paint."""
