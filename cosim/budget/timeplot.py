@@ -192,6 +192,7 @@ var p=null;k.addEventListener('change',function(){if(k.checked){p=add(s);}else i
 box.removeChild(p.c);panels.splice(panels.indexOf(p),1);p=null;}});});
 document.getElementById('tp-reset').addEventListener('click',function(){set(X0,X1);});
 window.addEventListener('resize',redraw);redraw();}
-// after the page's first paint: the plot does not hold up the report's text
-requestAnimationFrame(function(){setTimeout(init,0);});})();"""
-"""The plot's script (inline, once per page; no library); it draws after the first paint."""
+// in a task of its own: the parser goes on with the report's text first (no animation frame:
+// a screenshot or a hidden tab may never give one)
+setTimeout(init,0);})();"""
+"""The plot's script (inline, once per page; no library); it draws in a task of its own."""
