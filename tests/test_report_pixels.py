@@ -172,3 +172,36 @@ def test_a_blank_figure_would_fail_the_check(chain_report):
     top, left = locate(page, rgb(blank))
     seen = page[top : top + png.shape[0], left : left + png.shape[1]]
     assert key == "sankey" and coloured(inside_axes(seen)).sum() == 0
+
+
+def plot_panels(page: np.ndarray) -> list[float]:
+    """Per panel of a time plot in a screenshot (between the top and bottom lines of its
+    grey frame, a 1 px #888 line drawn over two rows at half strength): the share of the
+    frame's columns that hold curve pixels."""
+    flat = (page.max(axis=-1) - page.min(axis=-1)) <= 2
+    grey = flat & (np.abs(page[..., 0] - 195) <= 4)  # not the headings' #ccc rule
+    rows = np.flatnonzero(_longest_run(grey) > 0.5 * page.shape[1])
+    lines = [int(r) for k, r in enumerate(rows) if k == 0 or r > rows[k - 1] + 1]
+    cols = np.flatnonzero(grey[lines[0]]) if lines else []
+    return [
+        float(coloured(page[top + 2 : bottom - 1, cols[0] : cols[-1]]).any(axis=0).mean())
+        for top, bottom in zip(lines[::2], lines[1::2])
+    ]
+
+
+def test_the_time_plot_draws_every_panel_in_a_screenshot(chain_report):
+    """The report's interactive time plot as a screenshot shows it (no animation frame is
+    waited for): every curated panel framed, its curve across its whole width; without its
+    script, nothing."""
+    report, folder = chain_report
+    text = report.read_text()
+    start = text.index("<h2>Time series</h2>")
+    end = text.index("</script>", text.index("<script>(function", start)) + len("</script>")
+    head = text[: text.index("<body>") + len("<body>")]
+    (folder / "plot.html").write_text(head + text[start:end] + "</body></html>")
+    shown = text[start:end].count('"key":') - text[start:end].split('"others":')[1].count('"key":')
+    panels = plot_panels(screenshot(folder / "plot.html", folder))
+    assert shown >= 4 and len(panels) == shown and min(panels) > 0.95, (shown, panels)
+    script = text.index("<script>(function", start)
+    (folder / "plot_off.html").write_text(head + text[start:script] + "</body></html>")
+    assert plot_panels(screenshot(folder / "plot_off.html", folder)) == []
