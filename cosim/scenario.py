@@ -168,13 +168,17 @@ class Scenario:
     def base_dir(self) -> Path:
         return Path(self.source).parent
 
-    def with_fmus(self, names: Iterable[str], folder: Path, fmi_version: int = 3) -> Scenario:
+    def with_fmus(
+        self, names: Iterable[str], folder: Path, fmi_version: int = 3, standalone: bool = False
+    ) -> Scenario:
         """A copy in which the named in-process components (or ``'all'``) are
         replaced by FMUs built from the same classes into ``folder``, with the same
         parameters (an FMU of a ``cosim`` block knows its class' parameter sets;
         other blocks' sets are expanded into plain parameters).  ``'all'`` leaves
         components that already are FMUs, and blocks that declare ``exportable_as_fmu =
-        False`` (a table source), as they are."""
+        False`` (a table source), as they are.  ``standalone``: FMI 3.0 FMUs of the blocks'
+        compiled kernels, no Python inside (:mod:`cosim.export.standalone`), their
+        parameters baked from this scenario; a block without a kernel is refused."""
         from .export.fmu import build_fmu
         from .fmu import borrows_from
 
@@ -192,6 +196,10 @@ class Scenario:
                 "an FMU's are fixed); it stays in process with 'all'"
             )
         components = copy.deepcopy(self.components)
+        if standalone:
+            return dataclasses.replace(
+                self, components=self._standalone_fmus(components, fixed, folder)
+            )
         for name in fixed:
             spec = components[name]
             block_class = classes[name]
@@ -203,6 +211,19 @@ class Scenario:
                 spec["parameters"] = {**values, **spec.get("parameters", {})}
             components[name] = {**spec, "type": str(path)}
         return dataclasses.replace(self, components=components)
+
+    def _standalone_fmus(
+        self, components: dict[str, Any], names: list[str], folder: Path
+    ) -> dict[str, Any]:
+        from .export.standalone import build_standalone_fmu
+
+        system = self.build()
+        for name in names:
+            role = self.role_of(name)
+            path = build_standalone_fmu(system.components[name], folder, name=f"{name}_standalone")
+            spec = {k: v for k, v in components[name].items() if k == "inputs"}
+            components[name] = {**spec, "type": str(path), **({"role": role} if role else {})}
+        return components
 
     def role_of(self, name: str) -> str | None:
         """Component ``name``'s role: its table's ``role``, else its class's (an FMU's
