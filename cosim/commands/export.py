@@ -32,6 +32,17 @@ def register(sub):
         default=Path("fmus/build"),
         help="output folder; the FMUs go to OUT/fmi<version>/<Class>.fmu (default fmus/build)",
     )
+    fmu.add_argument(
+        "--standalone",
+        action="store_true",
+        help="FMI 3.0 FMUs of the blocks' compiled kernels, with no Python inside "
+        "(parameters baked at export; docs/fmus.md)",
+    )
+    fmu.add_argument(
+        "--scenario",
+        help="with --standalone: export this scenario's components with its parameters "
+        "(names select among them; default all)",
+    )
     fmu.set_defaults(func=export_fmu)
     ssp = sub.add_parser(
         "export-ssp", help="write a scenario as an SSP 1.0 archive with its components as FMUs"
@@ -49,8 +60,10 @@ def register(sub):
 
 
 def export_fmu(args) -> int:
-    from fmpy.validation import validate_fmu
-
+    if args.standalone:
+        return export_standalone(args)
+    if args.scenario:
+        raise ConfigError("--scenario needs --standalone (the Python route exports classes)")
     from ..export.fmu import COMPONENTS, build_fmu
 
     selected = selected_components(args.names, args.all, COMPONENTS)
@@ -63,14 +76,61 @@ def export_fmu(args) -> int:
         path = args.out / f"fmi{args.fmi}" / f"{block_class.__name__}.fmu"
         target = targets[path]
         built = build_fmu(block_class, target.temporary_folder(), fmi_version=args.fmi)
-        target.write_file(lambda tmp, built=built: os.replace(built, tmp))
-        found = validate_fmu(str(path))
-        problems += len(found)
-        print(
-            f"{name:12s} FMI {args.fmi}.0  {path}  "
-            + ("valid" if not found else "INVALID: " + "; ".join(found))
-        )
+        problems += _write_validated(target, path, built, f"{name:12s} FMI {args.fmi}.0")
     return 1 if problems else 0
+
+
+def export_standalone(args) -> int:
+    """``--standalone``: the blocks' kernels as FMUs without Python (cosim.export.standalone)."""
+    from ..export.fmu import COMPONENTS
+    from ..export.standalone import build_standalone_fmu, standalone_block
+
+    if args.fmi != 3:
+        raise ConfigError("--standalone builds FMI 3.0 FMUs; drop --fmi 2")
+    if args.scenario:
+        scenario = scenarios.load(args.scenario)
+        system = scenario.build()
+        unknown = [n for n in args.names if n not in system.components]
+        if unknown:
+            raise ConfigError(
+                f"--scenario {args.scenario}: no component {', '.join(unknown)}; "
+                f"components: {', '.join(system.components)}"
+            )
+        blocks = {n: system.components[n] for n in (args.names or system.components)}
+        file_names = {n: f"{n}_standalone" for n in blocks}
+        skipped = {}
+    else:
+        classes = selected_components(args.names, args.all, COMPONENTS)
+        blocks, skipped = {}, {}
+        for n, block_class in classes.items():
+            try:
+                blocks[n] = standalone_block(n, block_class)
+            except ConfigError as refused:
+                if not args.all:
+                    raise
+                skipped[n] = str(refused)
+        file_names = {n: type(b).__name__ for n, b in blocks.items()}
+    folder = args.out / "standalone"
+    targets = {n: claim(folder / f"{f}.fmu", "file") for n, f in file_names.items()}
+    problems = 0
+    for name, reason in skipped.items():
+        print(f"{name:12s} skipped: {reason}")
+    for name, block in blocks.items():
+        target = targets[name]
+        built = build_standalone_fmu(block, target.temporary_folder(), name=file_names[name])
+        problems += _write_validated(target, folder / built.name, built, f"{name:12s} standalone")
+    return 1 if problems else 0
+
+
+def _write_validated(target, path: Path, built: Path, label: str) -> int:
+    """Move the built FMU into its claimed place, validate it with FMPy, print one line;
+    the number of problems found."""
+    from fmpy.validation import validate_fmu
+
+    target.write_file(lambda tmp: os.replace(built, tmp))
+    found = validate_fmu(str(path))
+    print(f"{label}  {path}  " + ("valid" if not found else "INVALID: " + "; ".join(found)))
+    return len(found)
 
 
 def selected_components(names, everything: bool, components) -> dict:

@@ -45,7 +45,8 @@ from .fmu import DEFAULT_EXPERIMENT, _fmi_unit, _unit_element
 
 LIBM = frozenset(
     "acos asin atan atan2 cos cosh exp expm1 exp2 fabs floor ceil fmod hypot log log10 log1p "
-    "log2 pow sin sinh sqrt tan tanh round trunc erf erfc lgamma tgamma cbrt copysign".split()
+    "log2 pow sin sinh sqrt tan tanh round rint nearbyint trunc erf erfc lgamma tgamma cbrt "
+    "copysign fmin fmax sincos".split()
 )
 """The C library functions a kernel may call (everything else it needs is stubbed)."""
 
@@ -100,6 +101,22 @@ def build_standalone_fmu(
             archive.write(library, f"binaries/x86_64-linux/{name}.so")
         partial.replace(fmu)
     return fmu
+
+
+def standalone_block(name: str, block_class: type) -> KernelBlock:
+    """A default instance of ``block_class`` to export standalone; ConfigError (one line)
+    if it has no kernel or needs parameters that have no default (a profile drive's trace:
+    export it from a scenario, ``export-fmu --standalone --scenario FILE``)."""
+    if not (isinstance(block_class, type) and issubclass(block_class, KernelBlock)):
+        raise ConfigError(
+            f"{name}: {block_class.__name__} has no kernel; export it with the Python route"
+        )
+    block = block_class(name)
+    try:
+        block.initialize(0.0)
+    except ConfigError as needs:
+        raise ConfigError(f"{needs} (export it from a scenario: --scenario FILE)") from None
+    return block
 
 
 class _Layout:

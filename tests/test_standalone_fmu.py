@@ -1,0 +1,227 @@
+"""Standalone FMUs (cosim.export.standalone): a kernel block's compiled kernel behind a C FMI 3.0
+layer, no Python inside; checked by FMPy (validation, its own stepping), by the FMI project's
+C host fmusim in an empty environment, and by cosim's master on the default chain."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+fmpy = pytest.importorskip("fmpy")
+from fmpy import extract, read_model_description  # noqa: E402
+from fmpy.fmi3 import FMU3Slave  # noqa: E402
+from fmpy.validation import validate_fmu  # noqa: E402
+
+from cosim.errors import ConfigError  # noqa: E402
+from cosim.export.fmu import COMPONENTS  # noqa: E402
+from cosim.export.standalone import (  # noqa: E402
+    LIBM,
+    build_standalone_fmu,
+    runtime_dependencies,
+    standalone_block,
+)
+from cosim.run import run  # noqa: E402
+from cosim.scenario import load  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+# what a standalone FMU may take from the system: the C library's allocation, strings and
+# formatting, libm, and the toolchain's weak hooks
+LIBC = {"calloc", "malloc", "free", "strcmp", "strdup", "vsnprintf", "memcpy", "memset"}
+WEAK = {"_ITM_deregisterTMCloneTable", "_ITM_registerTMCloneTable", "__cxa_finalize",
+        "__gmon_start__"}  # fmt: skip
+SYSTEM_LIBRARIES = ("linux-vdso.so", "libc.so", "libm.so", "ld-linux")
+
+
+@pytest.fixture(scope="module")
+def default_run():
+    return run(load("thesis_transient"))
+
+
+@pytest.fixture(scope="module")
+def chain_fmus(tmp_path_factory):
+    """The default scenario with every component a standalone FMU (parameters baked)."""
+    return load("thesis_transient").with_fmus(
+        "all", tmp_path_factory.mktemp("chain"), standalone=True
+    )
+
+
+def library_of(fmu: Path, folder: Path) -> Path:
+    with zipfile.ZipFile(fmu) as archive:
+        archive.extractall(folder)
+    return next((folder / "binaries" / "x86_64-linux").glob("*.so"))
+
+
+def test_every_kernel_block_builds_valid_and_without_python(tmp_path):
+    """Every shipped kernel block (the profile drive from a scenario, with its trace baked):
+    FMPy's validation finds nothing, and the binary needs libc and libm only."""
+    built = []
+    for name, block_class in COMPONENTS.items():
+        if name == "profile_wheel":
+            with pytest.raises(ConfigError, match="no profile.*--scenario"):
+                standalone_block(name, block_class)
+            continue
+        built.append(build_standalone_fmu(standalone_block(name, block_class), tmp_path))
+    wheel = load(str(ROOT / "scenarios" / "wltc_budget.toml")).build().components["wheel"]
+    built.append(build_standalone_fmu(wheel, tmp_path, name="wltc_wheel"))
+    assert len(built) == len(COMPONENTS)
+    for fmu in built:
+        assert validate_fmu(str(fmu)) == [], fmu.name
+        libraries, undefined = runtime_dependencies(library_of(fmu, tmp_path / fmu.stem))
+        assert not any("python" in lib for lib in libraries), (fmu.name, libraries)
+        assert all(Path(lib).name.startswith(SYSTEM_LIBRARIES) for lib in libraries), libraries
+        names = {s.split("@")[0] for s in undefined}
+        assert names <= LIBC | LIBM | WEAK, (fmu.name, names - LIBC - LIBM - WEAK)
+
+
+def test_all_standalone_default_chain_reproduces_the_in_process_run(default_run, chain_fmus):
+    """cosim's master on the default chain made only of standalone FMUs: the harvest to 1e-6
+    (it is bit for bit: the same kernels, the same plan), every series both record to 1e-9 (an
+    FMU records its outputs only: no pendulum wheel angle)."""
+    assert all(spec["type"].endswith(".fmu") for spec in chain_fmus.components.values())
+    theirs = run(chain_fmus)
+    ours = default_run.metrics["harvested_electrical_J"]
+    assert theirs.metrics["harvested_electrical_J"] == pytest.approx(ours, rel=1e-6, abs=0)
+    common = [c for c in default_run.series.columns if c in theirs.series]
+    assert {"generator.terminal_voltage_V", "pendulum.shaft_speed_rad_s"} <= set(common)
+    for column in common:
+        a, b = default_run.series[column].to_numpy(), theirs.series[column].to_numpy()
+        scale = max(np.max(np.abs(a)), 1e-300)
+        assert np.max(np.abs(a - b)) <= 1e-9 * scale, column
+
+
+def generator_inputs(default_run) -> pd.DataFrame:
+    """The generator's inputs over the default scenario: its shaft speed, into 59 ohm."""
+    speed = default_run.series["pendulum.shaft_speed_rad_s"]
+    return pd.DataFrame(
+        {
+            "shaft_speed_rad_s": speed.to_numpy(),
+            "terminal_source_voltage_V": 0.0,
+            "terminal_resistance_ohm": 59.0,
+        },
+        index=speed.index,
+    )
+
+
+def in_process(block, inputs: pd.DataFrame) -> np.ndarray:
+    """Outputs of the in-process block at each row, fed that row's inputs, then stepped."""
+    block.initialize(0.0)
+    times, rows = inputs.index.to_numpy(), []
+    for k, t in enumerate(times):
+        block.set_inputs(inputs.iloc[k].to_dict())
+        rows.append(list(block.outputs().values()))
+        if k + 1 < len(times):
+            block.advance(t, times[k + 1] - t)
+    return np.array(rows)
+
+
+def assert_same(theirs: np.ndarray, ours: np.ndarray, names) -> None:
+    for j, name in enumerate(names):
+        scale = max(np.max(np.abs(ours[:, j])), 1e-300)
+        assert np.max(np.abs(theirs[:, j] - ours[:, j])) <= 1e-9 * scale, name
+
+
+def test_fmpy_steps_it_like_the_in_process_block(default_run, chain_fmus, tmp_path):
+    """FMPy's own FMI 3.0 stepping of the generator FMU over the default run's inputs, with a
+    rollback (get/set FMU state) in the middle, against the in-process block: 1e-9."""
+    fmu = chain_fmus.components["generator"]["type"]
+    inputs = generator_inputs(default_run).iloc[:4001]
+    description = read_model_description(fmu)
+    vr = {v.name: v.valueReference for v in description.modelVariables}
+    outputs = [v.name for v in description.modelVariables if v.causality == "output"]
+    slave = FMU3Slave(
+        guid=description.guid,
+        unzipDirectory=extract(fmu, unzipdir=tmp_path / "x"),
+        modelIdentifier=description.coSimulation.modelIdentifier,
+    )
+    slave.instantiate()
+    slave.enterInitializationMode(startTime=0.0)
+    slave.exitInitializationMode()
+    times, rows, saved = inputs.index.to_numpy(), [], None
+    for k, t in enumerate(times):
+        slave.setFloat64([vr[n] for n in inputs.columns], list(inputs.iloc[k]))
+        rows.append(slave.getFloat64([vr[n] for n in outputs]))
+        if k == 2000:  # step on, then come back: the rollback must be exact
+            saved = slave.getFMUState()
+            slave.doStep(t, 0.5)
+            slave.setFMUState(saved)
+        if k + 1 < len(times):
+            slave.doStep(t, times[k + 1] - t)
+    slave.freeFMUState(saved)
+    slave.terminate()
+    slave.freeInstance()
+    block = chain_fmus.build().components["generator"]  # its FMU, for the names' order
+    assert block.names("output") == outputs
+    assert_same(np.array(rows), in_process(COMPONENTS["generator"]("g"), inputs), outputs)
+
+
+def fmusim() -> Path | None:
+    """The FMI project's C host: $COSIM_FMUSIM (.ci/run builds it), else built here."""
+    if os.environ.get("COSIM_FMUSIM"):
+        return Path(os.environ["COSIM_FMUSIM"])
+    script = ROOT.parent / "shared" / "tools" / "build-fmusim.sh"
+    if not script.is_file():
+        return None
+    out = Path(os.environ.get("TMPDIR", "/tmp")) / f"cosim-fmusim-{os.getuid()}"
+    if not (out / "fmusim").is_file():
+        subprocess.run(["bash", str(script), str(out)], check=True, capture_output=True)
+    return out / "fmusim"
+
+
+def test_fmusim_runs_it_in_an_empty_environment(default_run, chain_fmus, tmp_path):
+    """fmusim (C, independent of FMPy and cosim) runs the generator FMU over the default
+    run's inputs with no environment at all (no PATH to a Python, no LD_LIBRARY_PATH); its
+    outputs match the in-process block to 1e-9."""
+    host = fmusim()
+    if host is None:
+        if os.environ.get("COSIM_REQUIRE_FMUSIM"):
+            pytest.fail("COSIM_REQUIRE_FMUSIM is set but fmusim is not available")
+        pytest.skip("fmusim not available (../shared/tools/build-fmusim.sh)")
+    fmu = Path(chain_fmus.components["generator"]["type"])
+    inputs = generator_inputs(default_run).iloc[:2001]
+    inputs.rename_axis("time").to_csv(tmp_path / "in.csv")
+    bare = tmp_path / "bin"  # fmusim removes its unpacked FMU with rm: the only program given
+    bare.mkdir()
+    os.symlink(shutil.which("rm"), bare / "rm")
+    subprocess.run(
+        ["env", "-i", f"PATH={bare}", str(host), "--interface-type", "cs",
+         "--input-file", "in.csv", "--output-interval", "0.001", "--stop-time", "2",
+         "--output-file", "out.csv", str(fmu)],
+        cwd=tmp_path, check=True, capture_output=True,
+    )  # fmt: skip
+    theirs = pd.read_csv(tmp_path / "out.csv", index_col=0)
+    ours = in_process(COMPONENTS["generator"]("g"), inputs)
+    # fmusim records after each step, with the inputs of its start: its row k + 1 is the
+    # state the in-process block reaches after k + 1 steps; compare the state-only outputs
+    declared = {v.name: v for v in COMPONENTS["generator"].variables}
+    state_only = [n for n in theirs.columns if not declared[n].depends_on]
+    columns = list(theirs.columns)
+    picked = [columns.index(n) for n in state_only]
+    assert len(theirs) == len(inputs)
+    assert_same(theirs.to_numpy()[1:, picked], ours[1:, picked], state_only)
+
+
+def test_a_failing_step_is_an_fmi_error(chain_fmus):
+    """A non-finite state (a NaN input) makes doStep return an error: cosim stops with one
+    that names the component, it never records the NaN."""
+    from cosim.errors import SimulationError
+
+    block = chain_fmus.build().components["generator"]
+    block.initialize(0.0)
+    block.set_inputs(
+        {"shaft_speed_rad_s": float("nan"), "terminal_source_voltage_V": 0.0,
+         "terminal_resistance_ohm": 59.0}
+    )  # fmt: skip
+    with pytest.raises(SimulationError, match="generator"):
+        block.do_step(0.0, 1e-3)
+
+
+def test_no_kernel_means_a_one_line_refusal():
+    with pytest.raises(ConfigError, match="no kernel"):
+        standalone_block("plain", type("Plain", (), {}))
