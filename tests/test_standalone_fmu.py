@@ -58,20 +58,37 @@ def library_of(fmu: Path, folder: Path) -> Path:
     return next((folder / "binaries" / "x86_64-linux").glob("*.so"))
 
 
+def kernel_blocks():
+    """Every shipped kernel block as a default instance, or from a scenario where it needs a
+    file (a profile drive's trace, a table source's CSV: baked into the FMU)."""
+    from cosim.components.pendulum.elastic import ElasticDoublePendulum, ElasticSimplePendulum
+    from cosim.components.road.quarter_car import QuarterCarRoad
+    from cosim.components.transmission.freewheel import FreewheelSpring
+    from cosim.components.transmission.gear import GearTrain
+
+    classes = {
+        **COMPONENTS,
+        "elastic_pendulum": ElasticSimplePendulum,
+        "elastic_double_pendulum": ElasticDoublePendulum,
+        "road": QuarterCarRoad,
+        "freewheel": FreewheelSpring,
+        "gear": GearTrain,
+    }
+    blocks = {n: standalone_block(n, c) for n, c in classes.items() if n != "profile_wheel"}
+    wltc = load(str(ROOT / "scenarios" / "wltc_budget.toml")).build()
+    blocks["profile_wheel"] = wltc.components["wheel"]
+    table = load(str(ROOT / "tests" / "data" / "reference-fmus" / "feedthrough_table.toml"))
+    blocks["table_source"] = table.build().components["inputs"]
+    return blocks
+
+
 def test_every_kernel_block_builds_valid_and_without_python(tmp_path):
-    """Every shipped kernel block (the profile drive from a scenario, with its trace baked):
-    FMPy's validation finds nothing, and the binary needs libc and libm only."""
-    built = []
-    for name, block_class in COMPONENTS.items():
-        if name == "profile_wheel":
-            with pytest.raises(ConfigError, match="no profile.*--scenario"):
-                standalone_block(name, block_class)
-            continue
-        built.append(build_standalone_fmu(standalone_block(name, block_class), tmp_path))
-    wheel = load(str(ROOT / "scenarios" / "wltc_budget.toml")).build().components["wheel"]
-    built.append(build_standalone_fmu(wheel, tmp_path, name="wltc_wheel"))
-    assert len(built) == len(COMPONENTS)
-    for fmu in built:
+    """Every shipped kernel block: FMPy's validation finds nothing, and the binary needs
+    libc and libm only (ldd, nm)."""
+    with pytest.raises(ConfigError, match="no profile.*--scenario"):
+        standalone_block("profile_wheel", COMPONENTS["profile_wheel"])
+    for name, block in kernel_blocks().items():
+        fmu = build_standalone_fmu(block, tmp_path, name=name)
         assert validate_fmu(str(fmu)) == [], fmu.name
         libraries, undefined = runtime_dependencies(library_of(fmu, tmp_path / fmu.stem))
         assert not any("python" in lib for lib in libraries), (fmu.name, libraries)

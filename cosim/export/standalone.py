@@ -113,6 +113,12 @@ def standalone_block(name: str, block_class: type) -> KernelBlock:
         )
     block = block_class(name)
     try:
+        block.kernel_for()
+    except AttributeError:  # a base class (BridgeRectifier, Storage): its subclasses have one
+        raise ConfigError(
+            f"{name}: {block_class.__name__} has no kernel of its own; export a subclass"
+        ) from None
+    try:
         block.initialize(0.0)
     except ConfigError as needs:
         raise ConfigError(f"{needs} (export it from a scenario: --scenario FILE)") from None
@@ -304,7 +310,9 @@ def _model_description(block, layout, name, token, experiment) -> bytes:
             "hasEventMode": "false",
         },
     )
-    units = sorted({v.unit for v in block.variables if _fmi_unit(v.unit)})
+    names = layout.parameters + layout.inputs + layout.outputs
+    declared = {n: block.variable(n) for n in names}  # the instance's: a table's columns
+    units = sorted({v.unit for v in declared.values() if _fmi_unit(v.unit)})
     if units:
         SubElement(root, "UnitDefinitions").extend(_unit_element(u) for u in units)
     categories = SubElement(root, "LogCategories")
@@ -335,7 +343,6 @@ def _model_description(block, layout, name, token, experiment) -> bytes:
             "description": "simulation time",
         },
     )
-    declared = {v.name: v for v in block.variables}
     for group, attrib in (
         (layout.parameters, {"causality": "local", "variability": "constant"}),
         (layout.inputs, {"causality": "input", "variability": "continuous"}),
