@@ -176,7 +176,7 @@ class Scenario:
         parameters (an FMU of a ``cosim`` block knows its class' parameter sets;
         other blocks' sets are expanded into plain parameters).  ``'all'`` leaves
         components that already are FMUs, and blocks that declare ``exportable_as_fmu =
-        False`` (a table source), as they are.  ``standalone``: FMI 3.0 FMUs of the blocks'
+        False`` (a table source), as they are.  ``standalone``: FMUs of the blocks'
         compiled kernels, no Python inside (:mod:`cosim.export.standalone`), their
         parameters baked from this scenario; a block without a kernel is refused."""
         from .export.fmu import build_fmu
@@ -198,7 +198,7 @@ class Scenario:
         components = copy.deepcopy(self.components)
         if standalone:
             return dataclasses.replace(
-                self, components=self._standalone_fmus(components, fixed, folder)
+                self, components=self._standalone_fmus(components, fixed, folder, fmi_version)
             )
         for name in fixed:
             spec = components[name]
@@ -213,14 +213,16 @@ class Scenario:
         return dataclasses.replace(self, components=components)
 
     def _standalone_fmus(
-        self, components: dict[str, Any], names: list[str], folder: Path
+        self, components: dict[str, Any], names: list[str], folder: Path, fmi_version: int
     ) -> dict[str, Any]:
         from .export.standalone import build_standalone_fmu
 
         system = self.build()
         for name in names:
             role = self.role_of(name)
-            path = build_standalone_fmu(system.components[name], folder, name=f"{name}_standalone")
+            path = build_standalone_fmu(
+                system.components[name], folder, f"{name}_standalone", fmi_version=fmi_version
+            )
             spec = {k: v for k, v in components[name].items() if k == "inputs"}
             components[name] = {**spec, "type": str(path), **({"role": role} if role else {})}
         return components

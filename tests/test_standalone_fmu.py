@@ -4,6 +4,7 @@ C host fmusim in an empty environment, and by cosim's master on the default chai
 
 from __future__ import annotations
 
+import itertools
 import os
 import shutil
 import subprocess
@@ -55,7 +56,7 @@ def chain_fmus(tmp_path_factory):
 def library_of(fmu: Path, folder: Path) -> Path:
     with zipfile.ZipFile(fmu) as archive:
         archive.extractall(folder)
-    return next((folder / "binaries" / "x86_64-linux").glob("*.so"))
+    return next((folder / "binaries").glob("*/*.so"))
 
 
 def kernel_blocks():
@@ -83,14 +84,15 @@ def kernel_blocks():
 
 
 def test_every_kernel_block_builds_valid_and_without_python(tmp_path):
-    """Every shipped kernel block: FMPy's validation finds nothing, and the binary needs
-    libc and libm only (ldd, nm)."""
+    """Every shipped kernel block, FMI 3.0 and 2.0: FMPy's validation finds nothing, and the
+    binary needs libc and libm only (ldd, nm)."""
     with pytest.raises(ConfigError, match="no profile.*--scenario"):
         standalone_block("profile_wheel", COMPONENTS["profile_wheel"])
-    for name, block in kernel_blocks().items():
-        fmu = build_standalone_fmu(block, tmp_path, name=name)
+    for (name, block), version in itertools.product(kernel_blocks().items(), (3, 2)):
+        fmu = build_standalone_fmu(block, tmp_path / f"fmi{version}", name, fmi_version=version)
         assert validate_fmu(str(fmu)) == [], fmu.name
-        libraries, undefined = runtime_dependencies(library_of(fmu, tmp_path / fmu.stem))
+        unpacked = library_of(fmu, tmp_path / f"{fmu.stem}{version}")
+        libraries, undefined = runtime_dependencies(unpacked)
         assert not any("python" in lib for lib in libraries), (fmu.name, libraries)
         assert all(Path(lib).name.startswith(SYSTEM_LIBRARIES) for lib in libraries), libraries
         names = {s.split("@")[0] for s in undefined}
@@ -242,3 +244,36 @@ def test_a_failing_step_is_an_fmi_error(chain_fmus):
 def test_no_kernel_means_a_one_line_refusal():
     with pytest.raises(ConfigError, match="no kernel"):
         standalone_block("plain", type("Plain", (), {}))
+
+
+def test_libcosim_runs_the_all_standalone_chain(tmp_path):
+    """libcosim (C++, its own SSP loader and Jacobi algorithm) on the default chain as an SSP of
+    FMI 2.0 standalone FMUs only, against cosim's in-process Jacobi run of the same scenario.
+    Without the generator's friction no connected output depends on a changing input, so the
+    two algorithms compute the same coupling (tests/test_libcosim.py): the harvest to 1e-6,
+    every state-only output to 1e-12."""
+    from conftest import short_toml
+    from test_libcosim import DURATION, H, largest_relative_difference, run_libcosim
+
+    from cosim import scenario as scenarios
+    from cosim.export.ssp import write_ssp
+    from cosim.master import Master
+
+    source = tmp_path / "short.toml"
+    short_toml(source, DURATION)
+    scenario = scenarios.load(str(source))
+    scenario.components["generator"]["parameters"] = {
+        "friction_torque_Nm": 0.0, "viscous_friction_Nms_per_rad": 0.0,
+    }  # fmt: skip
+    ssp = write_ssp(scenario, tmp_path / "system.ssp", fmi_version=2, standalone=True)
+    theirs, _ = run_libcosim(ssp, H, DURATION)
+    system = scenario.build()
+    ours = Master(system, H, "jacobi").run(DURATION, record=list(theirs.columns)).iloc[1:]
+    harvest = "load.E_delivered_load_J"
+    assert harvest in theirs and ours[harvest].abs().iloc[-1] > 0
+    assert theirs[harvest].iloc[-1] == pytest.approx(ours[harvest].iloc[-1], rel=1e-6, abs=0)
+    deps = {f"{n}.{o}": d for n, c in system.components.items()
+            for o, d in c.output_dependencies().items()}  # fmt: skip
+    state_only = [c for c in theirs.columns if not deps[c]]
+    assert len(state_only) >= 15
+    assert largest_relative_difference(theirs[state_only], ours).max() < 1e-12

@@ -30,12 +30,13 @@ def register(sub):
         "--out",
         type=Path,
         default=Path("fmus/build"),
-        help="output folder; the FMUs go to OUT/fmi<version>/<Class>.fmu (default fmus/build)",
+        help="output folder; the FMUs go to OUT/fmi<version>/<Class>.fmu, standalone ones to "
+        "OUT/standalone<version>/ (default fmus/build)",
     )
     fmu.add_argument(
         "--standalone",
         action="store_true",
-        help="FMI 3.0 FMUs of the blocks' compiled kernels, with no Python inside "
+        help="FMUs of the blocks' compiled kernels, with no Python inside "
         "(parameters baked at export; docs/fmus.md)",
     )
     fmu.add_argument(
@@ -56,6 +57,11 @@ def register(sub):
         help="FMI version of the FMUs inside (default 3; libcosim needs 2)",
     )
     ssp.add_argument("--out", type=Path, required=True, help="the .ssp file to write")
+    ssp.add_argument(
+        "--standalone",
+        action="store_true",
+        help="its components as FMUs of their compiled kernels, with no Python inside",
+    )
     ssp.set_defaults(func=export_ssp)
 
 
@@ -85,8 +91,6 @@ def export_standalone(args) -> int:
     from ..export.fmu import COMPONENTS
     from ..export.standalone import build_standalone_fmu, standalone_block
 
-    if args.fmi != 3:
-        raise ConfigError("--standalone builds FMI 3.0 FMUs; drop --fmi 2")
     if args.scenario:
         scenario = scenarios.load(args.scenario)
         system = scenario.build()
@@ -110,15 +114,18 @@ def export_standalone(args) -> int:
                     raise
                 skipped[n] = str(refused)
         file_names = {n: type(b).__name__ for n, b in blocks.items()}
-    folder = args.out / "standalone"
+    folder = args.out / f"standalone{args.fmi}"
     targets = {n: claim(folder / f"{f}.fmu", "file") for n, f in file_names.items()}
     problems = 0
     for name, reason in skipped.items():
         print(f"{name:12s} skipped: {reason}")
     for name, block in blocks.items():
         target = targets[name]
-        built = build_standalone_fmu(block, target.temporary_folder(), name=file_names[name])
-        problems += _write_validated(target, folder / built.name, built, f"{name:12s} standalone")
+        built = build_standalone_fmu(
+            block, target.temporary_folder(), file_names[name], fmi_version=args.fmi
+        )
+        label = f"{name:12s} FMI {args.fmi}.0 standalone"
+        problems += _write_validated(target, folder / built.name, built, label)
     return 1 if problems else 0
 
 
@@ -161,9 +168,10 @@ def export_ssp(args) -> int:
     if args.out.suffix != ".ssp":
         raise ConfigError(f"--out {args.out}: an SSP archive must end in .ssp")
     scenario = scenarios.load(args.scenario)
-    write_ssp(scenario, args.out, fmi_version=args.fmi)
+    write_ssp(scenario, args.out, fmi_version=args.fmi, standalone=args.standalone)
     print(
         f"{args.out}: scenario {scenario.name!r}, {len(scenario.components)} components "
-        f"as FMI {args.fmi}.0 FMUs ({', '.join(scenario.components)})"
+        f"as FMI {args.fmi}.0 {'standalone ' if args.standalone else ''}FMUs "
+        f"({', '.join(scenario.components)})"
     )
     return 0

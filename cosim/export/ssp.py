@@ -75,15 +75,18 @@ def _q(name: str) -> str:
 # ---------------------------------------------------------------------------
 # writing
 # ---------------------------------------------------------------------------
-def write_ssp(scenario: Scenario, out, fmi_version: int = 3, option: str = "--out") -> Path:
-    """Write ``scenario`` as the SSP archive ``out`` (its FMUs built for FMI ``fmi_version``).
+def write_ssp(
+    scenario: Scenario, out, fmi_version: int = 3, option: str = "--out", standalone: bool = False
+) -> Path:
+    """Write ``scenario`` as the SSP archive ``out`` (its FMUs built for FMI ``fmi_version``;
+    ``standalone``: the kernels' FMUs without Python, :mod:`cosim.export.standalone`).
 
     ``out`` must be new or an archive cosim wrote (:func:`cosim.output.claim`; ``option``
     names it in errors); it appears only once complete."""
     out = Path(out)
     with claim(out, "file", option) as target:
         folder = target.temporary_folder()
-        fmus = scenario.with_fmus("all", folder, fmi_version)
+        fmus = scenario.with_fmus("all", folder, fmi_version, standalone=standalone)
         system = fmus.build()
         sources = {name: f"resources/{name}.fmu" for name in system.components}
         root = _ssd(fmus, system, sources)

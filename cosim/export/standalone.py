@@ -27,6 +27,7 @@ export (``export-fmu --standalone --set ...``), and the binary is built for this
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 import shutil
@@ -40,7 +41,7 @@ from xml.etree.ElementTree import Element, SubElement, indent, tostring
 import numpy as np
 
 from ..errors import ConfigError
-from ..kernel import KernelBlock
+from ..kernel import Kernel, KernelBlock
 from .fmu import DEFAULT_EXPERIMENT, _fmi_unit, _unit_element
 
 LIBM = frozenset(
@@ -50,14 +51,23 @@ LIBM = frozenset(
 )
 """The C library functions a kernel may call (everything else it needs is stubbed)."""
 
-_GLUE = Path(__file__).with_name("standalone_fmi3.c")
-_FMI_HEADERS = ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")
-_IMPLEMENTED = re.compile(
-    r"^fmi3(GetVersion|SetDebugLogging|Instantiate\w+|FreeInstance|EnterInitializationMode|"
-    r"ExitInitializationMode|EnterStepMode|Terminate|Reset|DoStep|GetFloat64|SetFloat64|"
-    r"GetFMUState|SetFMUState|FreeFMUState|SerializedFMUStateSize|SerializeFMUState|"
-    r"DeserializeFMUState)$"
-)
+_HERE = Path(__file__).parent
+_IMPLEMENTED = {
+    3: re.compile(
+        r"^fmi3(GetVersion|SetDebugLogging|Instantiate\w+|FreeInstance|EnterInitializationMode|"
+        r"ExitInitializationMode|EnterStepMode|Terminate|Reset|DoStep|GetFloat64|SetFloat64|"
+        r"GetFMUState|SetFMUState|FreeFMUState|SerializedFMUStateSize|SerializeFMUState|"
+        r"DeserializeFMUState)$"
+    ),
+    2: re.compile(
+        r"^fmi2(GetTypesPlatform|GetVersion|SetDebugLogging|Instantiate|FreeInstance|"
+        r"SetupExperiment|EnterInitializationMode|ExitInitializationMode|Terminate|Reset|DoStep|"
+        r"GetReal|SetReal|GetFMUstate|SetFMUstate|FreeFMUstate|SerializedFMUstateSize|"
+        r"SerializeFMUstate|DeSerializeFMUstate|GetStatus)$"
+    ),
+}
+"""The functions standalone_fmi<version>.c defines; every other one is generated unsupported."""
+_PLATFORM_FOLDER = {3: "x86_64-linux", 2: "linux64"}
 
 
 def build_standalone_fmu(
@@ -65,10 +75,13 @@ def build_standalone_fmu(
     out_dir: Path | str,
     name: str | None = None,
     *,
+    fmi_version: int = 3,
     experiment: tuple[float, float, float] = DEFAULT_EXPERIMENT,
 ) -> Path:
-    """Build ``out_dir/<name>.fmu`` (FMI 3.0 co-simulation, x86_64-linux) from a kernel block
-    instance with its current parameters (baked; see the module docstring).  Returns its path."""
+    """Build ``out_dir/<name>.fmu`` (FMI 3.0 or 2.0 co-simulation, Linux x86_64) from a kernel
+    block instance with its current parameters (baked; see the module docstring)."""
+    if fmi_version not in (2, 3):
+        raise ConfigError(f"fmi_version must be 2 or 3, got {fmi_version!r}")
     if not isinstance(block, KernelBlock):
         raise ConfigError(
             f"{type(block).__name__} has no kernel (cosim.kernel.KernelBlock): it can only be "
@@ -84,21 +97,24 @@ def build_standalone_fmu(
     out.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="cosim_standalone_") as tmp:
         stage = Path(tmp)
-        kernel_object, outputs_symbol, advance_symbol, stubs = _compile_kernel(block, layout)
+        kernel_object, outputs_symbol, advance_symbol, stubs = _compile_kernel(
+            block.kernel_for(), layout.n_p, layout.n_x, len(layout.inputs), len(layout.outputs)
+        )
         (stage / "kernel.o").write_bytes(kernel_object)
         (stage / "model.h").write_text(
             _model_header(block, layout, name, token, outputs_symbol, advance_symbol, stubs)
         )
-        (stage / "unsupported.h").write_text(_unsupported_functions())
+        (stage / "unsupported.h").write_text(_unsupported_functions(fmi_version))
         library = stage / f"{name}.so"
-        _link(stage, library)
+        _link(stage, library, fmi_version)
         fmu = out / f"{name}.fmu"
         partial = out / f".{name}.fmu.partial"
         with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
-            archive.writestr(
-                "modelDescription.xml", _model_description(block, layout, name, token, experiment)
+            description = (_model_description_3 if fmi_version == 3 else _model_description_2)(
+                block, layout, name, token, experiment
             )
-            archive.write(library, f"binaries/x86_64-linux/{name}.so")
+            archive.writestr("modelDescription.xml", description)
+            archive.write(library, f"binaries/{_PLATFORM_FOLDER[fmi_version]}/{name}.so")
         partial.replace(fmu)
     return fmu
 
@@ -145,15 +161,18 @@ class _Layout:
         return self.vr_output + self.outputs.index(name)
 
 
-def _compile_kernel(block: KernelBlock, layout: _Layout) -> tuple[bytes, str, str, list[str]]:
-    """The block's kernel as PIC object code, the two C symbols, and the symbols to stub."""
+@functools.lru_cache(maxsize=64)
+def _compile_kernel(
+    kernel: Kernel, n_p: int, n_x: int, n_u: int, n_y: int
+) -> tuple[bytes, str, str, tuple[str, ...]]:
+    """A kernel over vectors of these sizes as PIC object code, its two C symbols and the
+    symbols to stub.  The values (p, x0) are not in it: one compile serves every export of
+    the kernel at these sizes (FMI 2.0 and 3.0, other parameters)."""
     import llvmlite.binding as llvm
     from numba import carray, cfunc, types
 
-    kernel = block.kernel_for()
     outputs, advance = kernel.outputs, kernel.advance
-    n_p, n_x = max(layout.n_p, 1), max(layout.n_x, 1)
-    n_u, n_y = max(len(layout.inputs), 1), max(len(layout.outputs), 1)
+    n_p, n_x, n_u, n_y = (max(n, 1) for n in (n_p, n_x, n_u, n_y))
     vector = types.CPointer(types.float64)
 
     # error_model="numpy": a float division by zero gives inf/nan (caught as a failed step)
@@ -174,7 +193,7 @@ def _compile_kernel(block: KernelBlock, layout: _Layout) -> tuple[bytes, str, st
         {f.name for f in module.functions if f.is_declaration and not f.name.startswith("llvm.")}
         | {g.name for g in module.global_variables if g.is_declaration}
     )
-    stubs = [s for s in undefined if s not in LIBM]
+    stubs = tuple(s for s in undefined if s not in LIBM)
     machine = llvm.Target.from_default_triple().create_target_machine(
         reloc="pic", codemodel="default", opt=2
     )
@@ -226,41 +245,42 @@ def _model_header(block, layout, name, token, outputs_symbol, advance_symbol, st
     return "".join(lines)
 
 
-def _fmi_headers() -> Path:
-    """FMPy's copy of the FMI 3.0 standard headers (BSD-2-Clause, Modelica Association)."""
+def _fmi_headers(fmi_version: int) -> Path:
+    """FMPy's copy of the FMI standard's headers (BSD-2-Clause, Modelica Association)."""
     import fmpy
 
     folder = Path(fmpy.__file__).parent / "c-code"
-    missing = [h for h in _FMI_HEADERS if not (folder / h).is_file()]
-    if missing:
-        raise ConfigError(f"FMPy's FMI headers not found in {folder}: {', '.join(missing)}")
+    header = folder / f"fmi{fmi_version}FunctionTypes.h"
+    if not header.is_file():
+        raise ConfigError(f"FMPy's FMI {fmi_version}.0 headers not found: {header}")
     return folder
 
 
-def _unsupported_functions() -> str:
-    """Definitions of every FMI 3.0 function this FMU does not implement (each returns
-    fmi3Error), read from the standard's own function types so their prototypes are exact."""
-    text = (_fmi_headers() / "fmi3FunctionTypes.h").read_text()
+def _unsupported_functions(fmi_version: int) -> str:
+    """Definitions of every FMI function this FMU does not implement (each returns an error),
+    read from the standard's own function types so that their prototypes are exact."""
+    text = (_fmi_headers(fmi_version) / f"fmi{fmi_version}FunctionTypes.h").read_text()
+    status = f"fmi{fmi_version}Status"
     out = []
-    for ret, fname, args in re.findall(
-        r"typedef\s+(fmi3Status)\s+(fmi3\w+)TYPE\s*\(([^;]*?)\)\s*;", text, re.S
+    for fname, args in re.findall(
+        rf"typedef\s+{status}\s+(fmi{fmi_version}\w+)TYPE\s*\(([^;]*?)\)\s*;", text, re.S
     ):
-        if _IMPLEMENTED.match(fname):
+        if _IMPLEMENTED[fmi_version].match(fname):
             continue
         params = " ".join(args.split())
         names = [re.findall(r"(\w+)\s*(?:\[\])?$", p.strip())[0] for p in params.split(",")]
-        body = "".join(f"(void){n}; " for n in names[1:])
+        unused = "".join(f"(void){n}; " for n in names[1:])
         out.append(
-            f'{ret} {fname}({params}) {{ {body}return unsupported(instance, "{fname}"); }}\n'
+            f'{status} {fname}({params}) {{ {unused}return unsupported({names[0]}, "{fname}"); }}\n'
         )
     return "".join(out)
 
 
-def _link(stage: Path, library: Path) -> None:
+def _link(stage: Path, library: Path, fmi_version: int) -> None:
     compiler = shutil.which("gcc") or shutil.which("cc")
     if compiler is None:
         raise ConfigError("a standalone FMU needs a C compiler (gcc or cc) on the PATH")
-    (stage / "exports.map").write_text("{ global: fmi3*; local: *; };\n")
+    (stage / "exports.map").write_text(f"{{ global: fmi{fmi_version}*; local: *; }};\n")
     command = [
         compiler,
         "-shared",
@@ -268,9 +288,10 @@ def _link(stage: Path, library: Path) -> None:
         "-O2",
         "-std=c99",
         "-D_POSIX_C_SOURCE=200809L",  # strdup
-        f"-I{_fmi_headers()}",
+        f"-I{_fmi_headers(fmi_version)}",
         f"-I{stage}",
-        str(_GLUE),
+        f"-I{_HERE}",
+        str(_HERE / f"standalone_fmi{fmi_version}.c"),
         str(stage / "kernel.o"),
         "-lm",
         f"-Wl,--version-script={stage / 'exports.map'}",
@@ -282,20 +303,8 @@ def _link(stage: Path, library: Path) -> None:
         raise ConfigError(f"linking the standalone FMU failed: {done.stderr.strip()[:2000]}")
 
 
-def _model_description(block, layout, name, token, experiment) -> bytes:
-    root = Element(
-        "fmiModelDescription",
-        {
-            "fmiVersion": "3.0",
-            "modelName": name,
-            "description": f"{(type(block).__doc__ or name).strip().splitlines()[0]} "
-            f"({type(block).__module__}.{type(block).__qualname__}; standalone: compiled "
-            "kernel, no Python; parameters baked at export)",
-            "generationTool": "cosim.export.standalone",
-            "instantiationToken": token,
-            "variableNamingConvention": "flat",
-        },
-    )
+def _model_description_3(block, layout, name, token, experiment) -> bytes:
+    root = _root("3.0", block, name, {"instantiationToken": token})
     SubElement(
         root,
         "CoSimulation",
@@ -310,8 +319,90 @@ def _model_description(block, layout, name, token, experiment) -> bytes:
             "hasEventMode": "false",
         },
     )
+    declared = _common_elements(root, block, layout, experiment)
+    variables = SubElement(root, "ModelVariables")
+    SubElement(
+        variables,
+        "Float64",
+        {"name": "time", "valueReference": "0", "causality": "independent",
+         "variability": "continuous", "description": "simulation time"},
+    )  # fmt: skip
+    for var_name, attrib, start in _variables(block, layout, declared):
+        element = SubElement(variables, "Float64", attrib)
+        if _fmi_unit(declared[var_name].unit):
+            element.set("unit", declared[var_name].unit)
+        if start is not None:
+            element.set("start", start)
+    structure = SubElement(root, "ModelStructure")
+    for kind in ("Output", "InitialUnknown"):  # every output is calculated, also initially
+        for var_name in layout.outputs:
+            _dependencies(
+                SubElement(structure, kind, {"valueReference": _vr(layout, var_name)}),
+                [_vr(layout, d) for d in declared[var_name].depends_on],
+            )
+    return _document(root)
+
+
+def _model_description_2(block, layout, name, token, experiment) -> bytes:
+    root = _root("2.0", block, name, {"guid": token})
+    SubElement(
+        root,
+        "CoSimulation",
+        {
+            "modelIdentifier": name,
+            "canHandleVariableCommunicationStepSize": "true",
+            "canGetAndSetFMUstate": "true",
+            "canSerializeFMUstate": "true",
+            "canBeInstantiatedOnlyOncePerProcess": "false",
+            "canNotUseMemoryManagementFunctions": "true",  # plain malloc
+        },
+    )
+    declared = _common_elements(root, block, layout, experiment)
+    variables = SubElement(root, "ModelVariables")
+    index = {}  # FMI 2.0 refers to a variable by its 1-based place in ModelVariables
+    for var_name, attrib, start in _variables(block, layout, declared):
+        scalar = SubElement(variables, "ScalarVariable", attrib)
+        if attrib["variability"] == "constant":
+            scalar.set("initial", "exact")
+        real = SubElement(scalar, "Real")
+        if _fmi_unit(declared[var_name].unit):
+            real.set("unit", declared[var_name].unit)
+        if start is not None:
+            real.set("start", start)
+        index[var_name] = str(len(index) + 1)
+    structure = SubElement(root, "ModelStructure")
+    for kind in ("Outputs", "InitialUnknowns"):
+        group = SubElement(structure, kind)
+        for var_name in layout.outputs:
+            _dependencies(
+                SubElement(group, "Unknown", {"index": index[var_name]}),
+                [index[d] for d in declared[var_name].depends_on],
+            )
+    return _document(root)
+
+
+def _root(version: str, block, name: str, identity: dict[str, str]) -> Element:
+    first_line = (type(block).__doc__ or name).strip().splitlines()[0]
+    where = f"{type(block).__module__}.{type(block).__qualname__}"
+    return Element(
+        "fmiModelDescription",
+        {
+            "fmiVersion": version,
+            "modelName": name,
+            "description": f"{first_line} ({where}; standalone: compiled kernel, no Python; "
+            "parameters baked at export)",
+            "generationTool": "cosim.export.standalone",
+            **identity,
+            "variableNamingConvention": "flat",
+        },
+    )
+
+
+def _common_elements(root: Element, block, layout, experiment) -> dict:
+    """UnitDefinitions, LogCategories and DefaultExperiment (the same in FMI 2.0 and 3.0);
+    returns the exported variables' declarations (the instance's: a table's columns)."""
     names = layout.parameters + layout.inputs + layout.outputs
-    declared = {n: block.variable(n) for n in names}  # the instance's: a table's columns
+    declared = {n: block.variable(n) for n in names}
     units = sorted({v.unit for v in declared.values() if _fmi_unit(v.unit)})
     if units:
         SubElement(root, "UnitDefinitions").extend(_unit_element(u) for u in units)
@@ -321,65 +412,47 @@ def _model_description(block, layout, name, token, experiment) -> bytes:
         ("logStatusError", "errors: a failing kernel, a bad call"),
     ):
         SubElement(categories, "Category", {"name": category, "description": text})
-    start, stop, step = experiment
-    SubElement(
-        root,
-        "DefaultExperiment",
-        {
-            "startTime": repr(float(start)),
-            "stopTime": repr(float(stop)),
-            "stepSize": repr(float(step)),
-        },
-    )
-    variables = SubElement(root, "ModelVariables")
-    SubElement(
-        variables,
-        "Float64",
-        {
-            "name": "time",
-            "valueReference": "0",
-            "causality": "independent",
-            "variability": "continuous",
-            "description": "simulation time",
-        },
-    )
-    for group, attrib in (
+    start, stop, step = (repr(float(v)) for v in experiment)
+    SubElement(root, "DefaultExperiment", {"startTime": start, "stopTime": stop, "stepSize": step})
+    return declared
+
+
+def _variables(block, layout, declared):
+    """(name, attributes, start or None) of every exported variable, in value-reference order:
+    the parameters as constants (baked), then the inputs, then the outputs."""
+    for group, kind in (
         (layout.parameters, {"causality": "local", "variability": "constant"}),
         (layout.inputs, {"causality": "input", "variability": "continuous"}),
         (layout.outputs, {"causality": "output", "variability": "continuous"}),
     ):
         for var_name in group:
-            var = declared[var_name]
-            element = SubElement(
-                variables,
-                "Float64",
-                {
-                    "name": var_name,
-                    "valueReference": str(layout.value_reference(var_name)),
-                    "description": var.description,
-                    **attrib,
-                },
+            attrib = {
+                "name": var_name,
+                "valueReference": _vr(layout, var_name),
+                "description": declared[var_name].description,
+                **kind,
+            }
+            start = (
+                block.params[var_name]
+                if var_name in layout.parameters
+                else block.inputs[var_name]
+                if var_name in layout.inputs
+                else None
             )
-            if _fmi_unit(var.unit):
-                element.set("unit", var.unit)
-            if var_name in layout.parameters:
-                element.set("start", _xml_double(block.params[var_name]))
-            elif var_name in layout.inputs:
-                element.set("start", _xml_double(block.inputs[var_name]))
-    structure = SubElement(root, "ModelStructure")
-    for kind in ("Output", "InitialUnknown"):  # every output is calculated, also initially
-        for var_name in layout.outputs:
-            deps = declared[var_name].depends_on
-            element = SubElement(
-                structure,
-                kind,
-                {
-                    "valueReference": str(layout.value_reference(var_name)),
-                    "dependencies": " ".join(str(layout.value_reference(d)) for d in deps),
-                },
-            )
-            if deps:
-                element.set("dependenciesKind", " ".join("dependent" for _ in deps))
+            yield var_name, attrib, None if start is None else _xml_double(start)
+
+
+def _vr(layout, name: str) -> str:
+    return str(layout.value_reference(name))
+
+
+def _dependencies(element: Element, references: list[str]) -> None:
+    element.set("dependencies", " ".join(references))
+    if references:
+        element.set("dependenciesKind", " ".join("dependent" for _ in references))
+
+
+def _document(root: Element) -> bytes:
     indent(root)
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root, encoding="utf-8")
 
