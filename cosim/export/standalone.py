@@ -71,7 +71,7 @@ _PLATFORM_FOLDER = {3: "x86_64-linux", 2: "linux64"}
 
 
 def build_standalone_fmu(
-    block: KernelBlock,
+    block: object,
     out_dir: Path | str,
     name: str | None = None,
     *,
