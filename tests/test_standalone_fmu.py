@@ -83,15 +83,25 @@ def kernel_blocks():
     return blocks
 
 
-def test_every_kernel_block_builds_valid_and_without_python(tmp_path):
+@pytest.fixture(scope="module")
+def every_fmu(tmp_path_factory):
+    """(name, FMI version) -> (the block, its standalone FMU), for every kernel block."""
+    folder = tmp_path_factory.mktemp("every")
+    return {
+        (name, version): (block, build_standalone_fmu(block, folder / f"fmi{version}", name,
+                                                      fmi_version=version))
+        for (name, block), version in itertools.product(kernel_blocks().items(), (3, 2))
+    }  # fmt: skip
+
+
+def test_every_kernel_block_builds_valid_and_without_python(every_fmu, tmp_path):
     """Every shipped kernel block, FMI 3.0 and 2.0: FMPy's validation finds nothing, and the
     binary needs libc and libm only (ldd, nm)."""
     with pytest.raises(ConfigError, match="no profile.*--scenario"):
         standalone_block("profile_wheel", COMPONENTS["profile_wheel"])
-    for (name, block), version in itertools.product(kernel_blocks().items(), (3, 2)):
-        fmu = build_standalone_fmu(block, tmp_path / f"fmi{version}", name, fmi_version=version)
+    for (name, version), (_, fmu) in every_fmu.items():
         assert validate_fmu(str(fmu)) == [], fmu.name
-        unpacked = library_of(fmu, tmp_path / f"{fmu.stem}{version}")
+        unpacked = library_of(fmu, tmp_path / f"{name}{version}")
         libraries, undefined = runtime_dependencies(unpacked)
         assert not any("python" in lib for lib in libraries), (fmu.name, libraries)
         assert all(Path(lib).name.startswith(SYSTEM_LIBRARIES) for lib in libraries), libraries
@@ -141,8 +151,10 @@ def in_process(block, inputs: pd.DataFrame) -> np.ndarray:
 
 
 def assert_same(theirs: np.ndarray, ours: np.ndarray, names) -> None:
+    """1e-9 of each column's largest magnitude; a column that is only round-off (a pendulum
+    hanging still: 1e-18 rad/s) to 1e-15 absolute."""
     for j, name in enumerate(names):
-        scale = max(np.max(np.abs(ours[:, j])), 1e-300)
+        scale = max(np.max(np.abs(ours[:, j])), 1e-6)
         assert np.max(np.abs(theirs[:, j] - ours[:, j])) <= 1e-9 * scale, name
 
 
@@ -193,41 +205,78 @@ def fmusim() -> Path | None:
     return out / "fmusim"
 
 
-def test_fmusim_runs_it_in_an_empty_environment(default_run, chain_fmus, tmp_path):
-    """fmusim (C, independent of FMPy and cosim) runs the generator FMU over the default
-    run's inputs with no environment at all (no PATH to a Python, no LD_LIBRARY_PATH); its
-    outputs match the in-process block to 1e-9."""
+def run_fmusim(fmu: Path, inputs: pd.DataFrame, stop_s: float, folder: Path) -> pd.DataFrame:
+    """fmusim's run of ``fmu`` fed ``inputs`` (a table by time), with no environment at all (no
+    PATH to a Python, no LD_LIBRARY_PATH): its outputs every 1 ms."""
     host = fmusim()
     if host is None:
         if os.environ.get("COSIM_REQUIRE_FMUSIM"):
             pytest.fail("COSIM_REQUIRE_FMUSIM is set but fmusim is not available")
         pytest.skip("fmusim not available (../shared/tools/build-fmusim.sh)")
+    folder.mkdir(parents=True, exist_ok=True)
+    bare = folder / "bin"  # fmusim removes its unpacked FMU with rm: the only program given
+    bare.mkdir(exist_ok=True)
+    if not (bare / "rm").exists():
+        os.symlink(shutil.which("rm"), bare / "rm")
+    command = [str(host), "--interface-type", "cs", "--output-interval", "0.001",
+               "--stop-time", repr(stop_s), "--output-file", "out.csv"]  # fmt: skip
+    if len(inputs.columns):
+        inputs.rename_axis("time").to_csv(folder / "in.csv")
+        command += ["--input-file", "in.csv"]
+    subprocess.run(
+        ["env", "-i", f"PATH={bare}", *command, str(fmu)], cwd=folder, check=True,
+        capture_output=True,
+    )  # fmt: skip
+    return pd.read_csv(folder / "out.csv", index_col=0)
+
+
+def assert_state_outputs_match(theirs: pd.DataFrame, block, inputs: pd.DataFrame, label="") -> None:
+    """fmusim records after each step, with the inputs of its start: its row k + 1 is the state
+    the in-process block reaches after k + 1 steps; compared on the state-only outputs."""
+    ours = in_process(block, inputs)
+    outputs = block.names("output")
+    state_only = [n for n in outputs if not block.variable(n).depends_on]
+    picked = [outputs.index(n) for n in state_only]
+    assert list(theirs.columns) == outputs and len(theirs) == len(inputs)
+    assert_same(
+        theirs[state_only].to_numpy()[1:], ours[1:, picked], [f"{label} {n}" for n in state_only]
+    )
+
+
+def test_fmusim_runs_it_in_an_empty_environment(default_run, chain_fmus, tmp_path):
+    """fmusim (C, independent of FMPy and cosim) runs the generator FMU over the default
+    run's inputs; its outputs match the in-process block to 1e-9."""
     fmu = Path(chain_fmus.components["generator"]["type"])
     inputs = generator_inputs(default_run).iloc[:2001]
-    inputs.rename_axis("time").to_csv(tmp_path / "in.csv")
-    bare = tmp_path / "bin"  # fmusim removes its unpacked FMU with rm: the only program given
-    bare.mkdir()
-    os.symlink(shutil.which("rm"), bare / "rm")
-    subprocess.run(
-        ["env", "-i", f"PATH={bare}", str(host), "--interface-type", "cs",
-         "--input-file", "in.csv", "--output-interval", "0.001", "--stop-time", "2",
-         "--output-file", "out.csv", str(fmu)],
-        cwd=tmp_path, check=True, capture_output=True,
-    )  # fmt: skip
-    theirs = pd.read_csv(tmp_path / "out.csv", index_col=0)
-    ours = in_process(COMPONENTS["generator"]("g"), inputs)
-    # fmusim records after each step, with the inputs of its start: its row k + 1 is the
-    # state the in-process block reaches after k + 1 steps; compare the state-only outputs
-    declared = {v.name: v for v in COMPONENTS["generator"].variables}
-    state_only = [n for n in theirs.columns if not declared[n].depends_on]
-    columns = list(theirs.columns)
-    picked = [columns.index(n) for n in state_only]
-    assert len(theirs) == len(inputs)
-    assert_same(theirs.to_numpy()[1:, picked], ours[1:, picked], state_only)
+    theirs = run_fmusim(fmu, inputs, 2.0, tmp_path)
+    assert_state_outputs_match(theirs, COMPONENTS["generator"]("g"), inputs)
+
+
+def test_fmusim_runs_every_block(every_fmu, tmp_path):
+    """fmusim runs every standalone FMU, FMI 3.0 and 2.0, for 0.1 s, as the in-process block
+    does (1e-9).  The speeds, voltages, resistances and currents are fed the smooth signals of
+    tests/test_fmu.py, an inertia the generator's rotor; every other input keeps its start
+    value (a torque or damping signal of that size would throw a 10 g pendulum about without
+    bound)."""
+    from test_fmu import waveform
+
+    times = np.round(np.arange(101) * 1e-3, 12)
+    driven = ("speed", "voltage", "resistance", "current")
+    for (name, version), (block, fmu) in every_fmu.items():
+        columns = {
+            n: waveform(n, i, times)
+            if any(d in n for d in driven)
+            else np.full(len(times), 1.18e-7 if "inertia" in n else float(block.inputs[n]))
+            for i, n in enumerate(block.names("input"))
+        }
+        inputs = pd.DataFrame(columns, index=times)
+        theirs = run_fmusim(fmu, inputs, 0.1, tmp_path / f"{name}{version}")
+        assert np.isfinite(theirs.to_numpy()).all(), name
+        assert_state_outputs_match(theirs, block, inputs, f"{name} FMI {version}")
 
 
 def test_a_failing_step_is_an_fmi_error(chain_fmus):
-    """A non-finite state (a NaN input) makes doStep return an error: cosim stops with one
+    """A NaN in the state (from a NaN input) makes doStep return an error: cosim stops with one
     that names the component, it never records the NaN."""
     from cosim.errors import SimulationError
 

@@ -50,6 +50,8 @@ LIBM = frozenset(
     "copysign fmin fmax sincos".split()
 )
 """The C library functions a kernel may call (everything else it needs is stubbed)."""
+NRT = frozenset({"NRT_MemInfo_alloc_aligned", "NRT_MemInfo_call_dtor", "NRT_Free"})
+"""numba runtime functions the FMU implements (standalone_nrt.h): a kernel's array allocation."""
 
 _HERE = Path(__file__).parent
 _IMPLEMENTED = {
@@ -193,7 +195,7 @@ def _compile_kernel(
         {f.name for f in module.functions if f.is_declaration and not f.name.startswith("llvm.")}
         | {g.name for g in module.global_variables if g.is_declaration}
     )
-    stubs = tuple(s for s in undefined if s not in LIBM)
+    stubs = tuple(s for s in undefined if s not in LIBM | NRT)
     machine = llvm.Target.from_default_triple().create_target_machine(
         reloc="pic", codemodel="default", opt=2
     )

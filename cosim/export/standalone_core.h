@@ -17,6 +17,7 @@
 #include <string.h>
 
 #include "model.h"
+#include "standalone_nrt.h"
 
 enum { STATUS_OK = 0, STATUS_ERROR = 3 }; /* the same numbers in FMI 2.0 and 3.0 */
 
@@ -106,10 +107,11 @@ static int step(Instance *m, double t, double h) {
     kernel_failed = 0;
     kernel_advance(m->p, m->now.x, m->now.u, t, h);
     m->outputs_valid = 0;
-    for (k = 0; k < N_X; k++) kernel_failed |= !isfinite(m->now.x[k]);
+    /* a NaN is a failure; an infinite entry is legitimate (a node's next event at +inf) */
+    for (k = 0; k < N_X; k++) kernel_failed |= isnan(m->now.x[k]);
     if (kernel_failed) {
         log_message(m, STATUS_ERROR, "logStatusError",
-                    "%s: the step from t = %g s by %g s failed (non-finite state or a failing "
+                    "%s: the step from t = %g s by %g s failed (a NaN in the state or a failing "
                     "kernel)", m->name, t, h);
         return STATUS_ERROR;
     }
