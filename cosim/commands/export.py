@@ -30,7 +30,19 @@ def register(sub):
         "--out",
         type=Path,
         default=Path("fmus/build"),
-        help="output folder; the FMUs go to OUT/fmi<version>/<Class>.fmu (default fmus/build)",
+        help="output folder; the FMUs go to OUT/fmi<version>/<Class>.fmu, standalone ones to "
+        "OUT/standalone<version>/ (default fmus/build)",
+    )
+    fmu.add_argument(
+        "--standalone",
+        action="store_true",
+        help="FMUs of the blocks' compiled kernels, with no Python inside "
+        "(parameters baked at export; docs/fmus.md)",
+    )
+    fmu.add_argument(
+        "--scenario",
+        help="with --standalone: export this scenario's components with its parameters "
+        "(names select among them; default all)",
     )
     fmu.set_defaults(func=export_fmu)
     ssp = sub.add_parser(
@@ -45,12 +57,19 @@ def register(sub):
         help="FMI version of the FMUs inside (default 3; libcosim needs 2)",
     )
     ssp.add_argument("--out", type=Path, required=True, help="the .ssp file to write")
+    ssp.add_argument(
+        "--standalone",
+        action="store_true",
+        help="its components as FMUs of their compiled kernels, with no Python inside",
+    )
     ssp.set_defaults(func=export_ssp)
 
 
 def export_fmu(args) -> int:
-    from fmpy.validation import validate_fmu
-
+    if args.standalone:
+        return export_standalone(args)
+    if args.scenario:
+        raise ConfigError("--scenario needs --standalone (the Python route exports classes)")
     from ..export.fmu import COMPONENTS, build_fmu
 
     selected = selected_components(args.names, args.all, COMPONENTS)
@@ -63,14 +82,62 @@ def export_fmu(args) -> int:
         path = args.out / f"fmi{args.fmi}" / f"{block_class.__name__}.fmu"
         target = targets[path]
         built = build_fmu(block_class, target.temporary_folder(), fmi_version=args.fmi)
-        target.write_file(lambda tmp, built=built: os.replace(built, tmp))
-        found = validate_fmu(str(path))
-        problems += len(found)
-        print(
-            f"{name:12s} FMI {args.fmi}.0  {path}  "
-            + ("valid" if not found else "INVALID: " + "; ".join(found))
-        )
+        problems += _write_validated(target, path, built, f"{name:12s} FMI {args.fmi}.0")
     return 1 if problems else 0
+
+
+def export_standalone(args) -> int:
+    """``--standalone``: the blocks' kernels as FMUs without Python (cosim.export.standalone)."""
+    from ..export.fmu import COMPONENTS
+    from ..export.standalone import build_standalone_fmu, standalone_block
+
+    if args.scenario:
+        scenario = scenarios.load(args.scenario)
+        system = scenario.build()
+        unknown = [n for n in args.names if n not in system.components]
+        if unknown:
+            raise ConfigError(
+                f"--scenario {args.scenario}: no component {', '.join(unknown)}; "
+                f"components: {', '.join(system.components)}"
+            )
+        blocks = {n: system.components[n] for n in (args.names or system.components)}
+        file_names = {n: f"{n}_standalone" for n in blocks}
+        skipped = {}
+    else:
+        classes = selected_components(args.names, args.all, COMPONENTS)
+        blocks, skipped = {}, {}
+        for n, block_class in classes.items():
+            try:
+                blocks[n] = standalone_block(n, block_class)
+            except ConfigError as refused:
+                if not args.all:
+                    raise
+                skipped[n] = str(refused)
+        file_names = {n: type(b).__name__ for n, b in blocks.items()}
+    folder = args.out / f"standalone{args.fmi}"
+    targets = {n: claim(folder / f"{f}.fmu", "file") for n, f in file_names.items()}
+    problems = 0
+    for name, reason in skipped.items():
+        print(f"{name:12s} skipped: {reason}")
+    for name, block in blocks.items():
+        target = targets[name]
+        built = build_standalone_fmu(
+            block, target.temporary_folder(), file_names[name], fmi_version=args.fmi
+        )
+        label = f"{name:12s} FMI {args.fmi}.0 standalone"
+        problems += _write_validated(target, folder / built.name, built, label)
+    return 1 if problems else 0
+
+
+def _write_validated(target, path: Path, built: Path, label: str) -> int:
+    """Move the built FMU into its claimed place, validate it with FMPy, print one line;
+    the number of problems found."""
+    from fmpy.validation import validate_fmu
+
+    target.write_file(lambda tmp: os.replace(built, tmp))
+    found = validate_fmu(str(path))
+    print(f"{label}  {path}  " + ("valid" if not found else "INVALID: " + "; ".join(found)))
+    return len(found)
 
 
 def selected_components(names, everything: bool, components) -> dict:
@@ -101,9 +168,10 @@ def export_ssp(args) -> int:
     if args.out.suffix != ".ssp":
         raise ConfigError(f"--out {args.out}: an SSP archive must end in .ssp")
     scenario = scenarios.load(args.scenario)
-    write_ssp(scenario, args.out, fmi_version=args.fmi)
+    write_ssp(scenario, args.out, fmi_version=args.fmi, standalone=args.standalone)
     print(
         f"{args.out}: scenario {scenario.name!r}, {len(scenario.components)} components "
-        f"as FMI {args.fmi}.0 FMUs ({', '.join(scenario.components)})"
+        f"as FMI {args.fmi}.0 {'standalone ' if args.standalone else ''}FMUs "
+        f"({', '.join(scenario.components)})"
     )
     return 0

@@ -15,14 +15,20 @@ from .fmu import build_fmu
 
 
 def with_fmus(
-    scenario: Scenario, names: Iterable[str] | str, folder: Path, fmi_version: int = 3
+    scenario: Scenario,
+    names: Iterable[str] | str,
+    folder: Path,
+    fmi_version: int = 3,
+    standalone: bool = False,
 ) -> Scenario:
     """A copy in which the named in-process components (or ``'all'``) are
     replaced by FMUs built from the same classes into ``folder``, with the same
     parameters (an FMU of a ``cosim`` block knows its class' parameter sets;
     other blocks' sets are expanded into plain parameters).  ``'all'`` leaves
     components that already are FMUs, and blocks that declare ``exportable_as_fmu =
-    False`` (a table source), as they are."""
+    False`` (a table source), as they are.  ``standalone``: FMUs of the blocks' compiled
+    kernels, no Python inside (:mod:`cosim.export.standalone`), their parameters baked from
+    this scenario; a block without a kernel is refused."""
     chosen = [
         n
         for n, spec in scenario.components.items()
@@ -37,6 +43,9 @@ def with_fmus(
             "an FMU's are fixed); it stays in process with 'all'"
         )
     components = copy.deepcopy(scenario.components)
+    if standalone:
+        standalone_fmus(scenario, components, fixed, folder, fmi_version)
+        return dataclasses.replace(scenario, components=components)
     for name in fixed:
         spec = components[name]
         block_class = classes[name]
@@ -48,3 +57,19 @@ def with_fmus(
             spec["parameters"] = {**values, **spec.get("parameters", {})}
         components[name] = {**spec, "type": str(path)}
     return dataclasses.replace(scenario, components=components)
+
+
+def standalone_fmus(
+    scenario: Scenario, components: dict, names: list[str], folder: Path, fmi_version: int
+) -> None:
+    """Replace ``names`` in ``components`` by standalone FMUs of the scenario's own blocks."""
+    from .standalone import build_standalone_fmu
+
+    system = scenario.build()
+    for name in names:
+        role = scenario.role_of(name)
+        path = build_standalone_fmu(
+            system.components[name], folder, f"{name}_standalone", fmi_version=fmi_version
+        )
+        spec = {k: v for k, v in components[name].items() if k == "inputs"}
+        components[name] = {**spec, "type": str(path), **({"role": role} if role else {})}
