@@ -104,7 +104,8 @@ def test_a_renamed_chain_draws_the_same_report_figures():
     """The run report's drive, harvest and storage figures find the drive, the generator
     and the storage by role: renamed, the same pictures (bit for bit where no label names
     an instance)."""
-    from cosim.budget.html import node_view, run_figures
+    from cosim.budget.figures import node_view
+    from cosim.budget.html import run_figures
 
     sc, other = renamed_chain({"generator": "gen", "wheel": "drv", "storage": "store"})
     a, b = run(sc), run(other)

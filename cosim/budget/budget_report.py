@@ -14,6 +14,7 @@ import html
 import numpy as np
 import pandas as pd
 
+from .figures import node_thresholds
 from .html import (
     _accuracy,
     _img,
@@ -22,7 +23,6 @@ from .html import (
     banner,
     figure_png,
     ledger_rows_table,
-    node_thresholds,
     page,
     uncertainty_parts,
     versions,

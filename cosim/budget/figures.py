@@ -355,3 +355,35 @@ def nice_stretch_km(distance_km: float) -> float:
             if distance_km / stretch <= 25:
                 return stretch
     return 10.0**4
+
+
+def node_view(result):
+    """(storage voltage column, thresholds [(label, V)], node name) of a run with a TPMS
+    node (a component with ``brownout_voltage_V``) fed by a storage whose ``voltage_V`` was
+    recorded; None otherwise.  Thresholds: the node's brown-out, a PMIC's load switch."""
+    params = {(c, p): v for c, p, v, *_ in result.parameters}
+    node = next((c for c, p in params if p == "brownout_voltage_V"), None)
+    if node is None:
+        return None
+    connections = getattr(result.system, "connections", ())
+    feeds = [c.src[0] for c in connections if c.dst == (node, "supply_source_voltage_V")]
+    storage = feeds or (result.system.by_role("storage") if result.system is not None else [])
+    column = f"{storage[0]}.voltage_V" if storage else None
+    if column not in result.series:
+        return None
+    return column, node_thresholds(result.parameters, node), node
+
+
+def node_thresholds(parameters, node: str) -> list[tuple[str, float]]:
+    """[(label, V)]: the ``node``'s brown-out and every PMIC's load-switch levels, from
+    ``parameters`` ((component, parameter, value, ...) rows)."""
+    params = {(c, p): v for c, p, v, *_ in parameters}
+    thresholds = [(f"{node}: brown-out and turn-on V_bo", params[node, "brownout_voltage_V"])]
+    for c, p in params:
+        if p == "undervoltage_V" and (c, "undervoltage_hysteresis_V") in params:
+            opens = params[c, p]
+            thresholds += [
+                (f"{c}: load switch opens below", opens),
+                (f"{c}: load switch closes above", opens + params[c, "undervoltage_hysteresis_V"]),
+            ]
+    return thresholds

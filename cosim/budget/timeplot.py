@@ -69,7 +69,6 @@ def curated(result, low, high) -> list[dict]:
     speed, harvested power (terminal voltage times current), the node's storage voltage and
     frames sent, the transducer joint speed."""
     from ..metrics import role_keys
-    from .html import node_view
 
     series, t = result.series, result.series.index
     roles = role_keys(result.system, series.columns) if result.system is not None else {}
@@ -80,7 +79,7 @@ def curated(result, low, high) -> list[dict]:
     )
     if volts and amps:
         columns["harvested_power_W"] = "harvested_power_W"
-    view = node_view(result)
+    view = figures.node_view(result)
     if view is not None:
         columns["storage"] = view[0]
         if f"{view[2]}.frames_sent" in series:
