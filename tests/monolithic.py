@@ -19,8 +19,9 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 
-def thesis_chain(params: dict, duration_s: float, rtol=1e-10, atol=1e-13):
-    """Return (solution, harvested electrical energy [J]) of the default chain."""
+def thesis_chain(params: dict, duration_s: float, rtol=1e-10, atol=1e-13, method="LSODA"):
+    """Return (solution, harvested electrical energy [J]) of the default chain (``method``:
+    solve_ivp's, e.g. "Radau" for the converged stiff solve of bench/bench_coupling.py)."""
     w, p, g_, ld = params["wheel"], params["pendulum"], params["generator"], params["load"]
     v0, k, r0 = w["cruise_speed_kmh"] / 3.6, w["accel_rate_per_s"], w["rolling_radius_m"]
     big_r, r, m, c = p["pivot_radius_m"], p["length_m"], p["mass_kg"], p["damping_Nms_per_rad"]
@@ -66,7 +67,7 @@ def thesis_chain(params: dict, duration_s: float, rtol=1e-10, atol=1e-13):
 
     y0 = [p["alpha0_rad"], p.get("alpha_rate0_rad_s", 0.0), 0.0, 0.0]
     sol = solve_ivp(
-        rhs, (0.0, duration_s), y0, method="LSODA", rtol=rtol, atol=atol, dense_output=True
+        rhs, (0.0, duration_s), y0, method=method, rtol=rtol, atol=atol, dense_output=True
     )
     if not sol.success:
         raise RuntimeError(sol.message)
