@@ -176,6 +176,12 @@ class Block:
     """What the block is (:data:`ROLES`), None for a part without figures of its own: a
     run finds the generator, the storage... by role (:meth:`cosim.system.System.by_role`),
     whatever the instances are called; a scenario's ``role`` key sets it per instance."""
+    input_derivatives: ClassVar[Mapping[str, tuple[str, ...]]] = {}
+    """Inputs the block takes as polynomials over its step (``[coupling] input_order``,
+    :mod:`cosim.plan`): per input, the inputs that carry its first, second... time
+    derivative (an empty tuple: it extrapolates the input itself, from other inputs).
+    Under a polynomial coupling each is given at the step's start with its derivatives,
+    which the block integrates; otherwise the derivative inputs keep their start values."""
     parameter_sets: ClassVar[Mapping[str, Mapping[str, float | str]]] = {}
     """Named parameter sets; each maps parameter names to values and holds a
     ``"source"`` entry naming where the numbers come from."""

@@ -175,7 +175,8 @@ class Layout:
         return self._ranges(lambda c: c.x.shape[-1])
 
     def pack(self, master):
-        """P, X, U, Y from the initialised blocks and master.values (rows per variant)."""
+        """P, X, U, Y from the initialised blocks and master.values, H from master.history
+        (the polynomial inputs' sources at t, t - h, t - 2h), rows per variant."""
         comps, n = self.system.components, master.n_variants
         arrays = []
         for part in (lambda c: c.p, lambda c: c.x, lambda c: c.input_vector()):
@@ -190,12 +191,20 @@ class Layout:
             for key in self.outputs
         ]
         arrays.append(np.ascontiguousarray(np.stack(values, axis=1)))
+        history = [
+            np.broadcast_to(np.asarray(value, dtype=float), master.system.batch_shape).reshape(n)
+            for ref in master.plan.history
+            for value in master.history[ref]
+        ]
+        arrays.append(
+            np.ascontiguousarray(np.stack(history, axis=1)) if history else np.zeros((n, 0))
+        )
         return arrays if master.system.batch_shape else [a[0] for a in arrays]
 
     def unpack(self, master, arrays):
         """Hand the arrays back: block states and inputs, master.values, block times."""
         comps, batch = self.system.components, master.system.batch_shape
-        P, X, U, Y = (a.reshape(master.n_variants, -1) for a in arrays)
+        P, X, U, Y, H = (a.reshape(master.n_variants, -1) for a in arrays)
         x_range = self.x_range()
         for name in self.names:
             comp = comps[name]
@@ -207,6 +216,11 @@ class Layout:
             comp.time = master.time
         for j, key in enumerate(self.outputs):
             master.values[key] = Y[:, j].reshape(batch).copy() if batch else np.float64(Y[0, j])
+        for i, ref in enumerate(master.plan.history):
+            master.history[ref] = [
+                H[:, 3 * i + s].reshape(batch).copy() if batch else np.float64(H[0, 3 * i + s])
+                for s in range(3)
+            ]
 
     def sample_conversion(self, keys, plan) -> np.ndarray:
         """Per recorded key: (factor, offset) to its unit, a connected input's link's
@@ -292,18 +306,33 @@ def generate(layout: Layout, plan: Plan) -> tuple[str, set]:
     # outputs are a pure function of (p, x, u): a block whose state has not moved and whose
     # inputs kept their values (bit for bit, the sign of zero included) since its last
     # outputs call is not evaluated again (fresh<b>); the values are the ones it would give
+    def value_of(link):
+        """Lines that set v to the link's value: its source's latest, or a polynomial's
+        combination at the history level min(k, levels - 1) (cosim.plan.Link)."""
+        if not link.weights:
+            return [f"v = {converted(link)}"]
+        i = 3 * plan.history.index(link.source)
+        slots = (f"Y[{layout.y_index[link.source]}]", f"H[{i}]", f"H[{i + 1}]", f"H[{i + 2}]")
+        levels = len(link.weights)
+        lines = []
+        for level in range(levels - 1, 0, -1):
+            lines.append(f"{'if' if level == levels - 1 else 'elif'} k >= {level}:")
+            lines.append(f"    v = {link.combination_source(level, slots)}")
+        value = f"v = {link.combination_source(0, slots)}"
+        return lines + (["else:", "    " + value] if levels > 1 else [value])
+
     def copy_input(link):
         u = layout.u_index[link.input]
         return [
-            f"v = {converted(link)}",
+            *value_of(link),
             f"if v != U[{u}] or "
             f"(v == 0.0 and math.copysign(1.0, v) != math.copysign(1.0, U[{u}])):",
             f"    U[{u}] = v",
             f"    fresh{index[link.input[0]]} = False",
         ]
 
-    def write(n):
-        return [line for link in plan.links[n] for line in copy_input(link)]
+    def write(op):
+        return [line for link in plan.links_of(op) for line in copy_input(link)]
 
     def read(n):
         b = index[n]
@@ -356,17 +385,24 @@ def generate(layout: Layout, plan: Plan) -> tuple[str, set]:
         allocations.extend(f"{var} = np.empty({b - a})" for (a, b), var in saved)
         return lines
 
+    emit = {Step: advance, Read: read}
+
     def lines_of(operations):
         lines = []
         for op in operations:
             if isinstance(op, Iterate):
                 lines += iterate(op)
             else:
-                emit = {Write: write, Step: advance, Read: read}[type(op)]
-                lines += emit(op.component)
+                lines += write(op) if isinstance(op, Write) else emit[type(op)](op.component)
         return lines
 
-    step = lines_of(plan.step)
+    # the polynomial inputs' sources: their values at t, t - h, t - 2h (Master._shift_history)
+    step = []
+    for i, ref in enumerate(plan.history):
+        j = 3 * i
+        step += [f"H[{j + 2}] = H[{j + 1}]", f"H[{j + 1}] = H[{j}]"]
+        step += [f"H[{j}] = Y[{layout.y_index[ref]}]"]
+    step += lines_of(plan.step)
     step += ["t = t0 + (k + 1) * h"]
     step += lines_of(plan.refresh)
     n_y = len(layout.outputs)
@@ -389,7 +425,7 @@ def generate(layout: Layout, plan: Plan) -> tuple[str, set]:
     setup = [line for n in layout.names for line in views(n)]
     body = "\n".join("        " + line for line in step)
     signature = (
-        "P, X, U, Y, t0, h, k0, k1, n_steps, limit, tolerance, max_iterations, sample_index, "
+        "P, X, U, Y, H, t0, h, k0, k1, n_steps, limit, tolerance, max_iterations, sample_index, "
         "sample_conversion, every, rows, low, high, times, row, stats, status"
     )
     source = f'''"""Generated by cosim.engine: the compiled step loop of one system structure
@@ -419,7 +455,7 @@ def step_range({signature}):
 
 @njit(cache=True)
 def run_one({signature}):
-    row[0] = step_range(P, X, U, Y, t0, h, k0, k1, n_steps, limit, tolerance, max_iterations,
+    row[0] = step_range(P, X, U, Y, H, t0, h, k0, k1, n_steps, limit, tolerance, max_iterations,
                         sample_index, sample_conversion, every, rows[0], low[0], high[0],
                         times[0], row[0], stats[0], status[0])
 
@@ -427,7 +463,7 @@ def run_one({signature}):
 @njit(cache=True, parallel=True)
 def run_batch({signature}):
     for v in prange(P.shape[0]):
-        row[v] = step_range(P[v], X[v], U[v], Y[v], t0, h, k0, k1, n_steps, limit, tolerance,
+        row[v] = step_range(P[v], X[v], U[v], Y[v], H[v], t0, h, k0, k1, n_steps, limit, tolerance,
                             max_iterations, sample_index, sample_conversion, every, rows[v],
                             low[v], high[v], times[v], row[v], stats[v], status[v])
 '''

@@ -17,7 +17,9 @@ Strongly coupled groups (``iterate``) are stepped as one unit: their members
 step in order, then the step is rolled back (get/set state) and repeated with
 the members' latest outputs until the inputs they used agree with the outputs
 they produced (relative ``tolerance``), i.e. the coupling is solved
-implicitly at the end of the step.  See docs/coupling.md.  A non-finite value or one
+implicitly at the end of the step.  With ``input_order`` 1 or 2, the blocks that declare
+input derivatives take their inputs as polynomials over the step (:mod:`cosim.plan`).
+See docs/coupling.md.  A non-finite value or one
 beyond ``divergence_limit`` stops the run with a :class:`~cosim.errors.SimulationError`
 naming the variable and time.
 """
@@ -68,13 +70,21 @@ class Master:
         tolerance: float = 1e-9,
         max_iterations: int = 50,
         limits: Mapping[str, object] | None = None,
+        input_order: int = 0,
     ) -> None:
         if not step_s > 0:
             raise ConfigError(f"macro step must be > 0 s, got {step_s}")
         self.system, self.h, self.algorithm = system, float(step_s), algorithm
         self.divergence_limit = divergence_limit
         self.plan = make_plan(
-            system, algorithm, iterate, tolerance, max_iterations, divergence_limit, limits
+            system,
+            algorithm,
+            iterate,
+            tolerance,
+            max_iterations,
+            divergence_limit,
+            limits,
+            input_order,
         )
         self.limits = self.plan.limits
         self._smallest_limit = self.plan.smallest_limit
@@ -97,6 +107,8 @@ class Master:
         self.tolerance, self.max_iterations = self.plan.tolerance, self.plan.max_iterations
         self.units = list(self.plan.units)
         self._step_operations = self.plan.step + self.plan.refresh
+        # per source of a polynomial input: its values at t, t - h, t - 2h (cosim.plan)
+        self.history: dict[VariableRef, list[Value]] = {}
         self.iterations = 0
         self.active = "the master"
         self.stopped_by: StopRequested | None = None  # a block that ended the run early
@@ -121,7 +133,10 @@ class Master:
         """Do the plan's ``operations`` on the blocks, for the step from ``t``."""
         for op in operations:
             if isinstance(op, Write):
-                self._write(op.component)
+                if op.polynomial:
+                    self._write_polynomial(op.component)
+                else:
+                    self._write(op.component)
             elif isinstance(op, Step):
                 self._do_step(op.component, t, h)
             elif isinstance(op, Read):
@@ -140,6 +155,29 @@ class Master:
         inputs = self._gather(name)
         self.system.components[name].set_inputs(inputs)
         return inputs
+
+    def _write_polynomial(self, name: str) -> None:
+        """The step's write of a block with polynomial inputs (:attr:`Plan.polynomial`)."""
+        self.active = name  # named if a conversion overflows
+        inputs = {}
+        for link in self.plan.polynomial[name]:
+            value = self.values[link.source]
+            inputs[link.input[1]] = (
+                link.combine((value, *self.history[link.source]), self.steps, self.h)
+                if link.weights
+                else link.convert(value)
+            )
+        self.system.components[name].set_inputs(inputs)
+
+    def _start_history(self) -> None:
+        """The polynomial inputs' sources have no past yet: every slot their present value."""
+        self.history = {ref: [self.values[ref]] * 3 for ref in self.plan.history}
+
+    def _shift_history(self) -> None:
+        for slots in self.history.values():
+            slots[2], slots[1] = slots[1], slots[0]
+        for ref, slots in self.history.items():
+            slots[0] = self.values[ref]
 
     def read(self, name: str) -> None:
         """Get ``name``'s outputs into :attr:`values`."""
@@ -234,6 +272,7 @@ class Master:
         self._refresh_feedthrough()
         for name in order:
             comps[name].set_inputs(self._gather(name))
+        self._start_history()
         self.check_finite()
 
     def restore(self, states: Mapping[str, Any]) -> None:
@@ -256,10 +295,13 @@ class Master:
         self._refresh_feedthrough()
         for name in self.system.stepping_order:
             self.system.components[name].set_inputs(self._gather(name))
+        self._start_history()
 
     def step(self) -> None:
         """One macro step from :attr:`time`: the plan's operations, then the checks."""
         t, h = self.time, self.h
+        if self.history:
+            self._shift_history()
         # the refresh too: an error in it is "in the step from t"
         self._perform(self._step_operations, t, h)
         self.steps += 1
@@ -609,6 +651,7 @@ class _FMULoop:
             system.batch_shape
             or type(master).step is not Master.step
             or master.plan.groups
+            or master.plan.polynomial  # no FMU declares input derivatives (cosim.plan)
             or not all(type(b) is FMUBlock for b in comps.values())
         ):
             return None

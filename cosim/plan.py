@@ -19,6 +19,18 @@ A step is a sequence of operations on components:
   until every input the members used agrees with the one their sources now give
   (:meth:`Plan.converged`, relative ``tolerance``), at most ``max_iterations`` times.
 
+Polynomial inputs (``input_order`` 1 or 2; 0, the default, holds every input): a block
+that declares :attr:`~cosim.block.Block.input_derivatives` takes those inputs as
+polynomials over the step from its start -- each written with its source's value at t,
+and its derivative inputs with the source's own output connected there (an exact
+derivative, e.g. a wheel's speed for its angle), else with the slope (and curvature) of
+the polynomial through the source's values at t + h (when it stepped before: an
+interpolation) or t and the steps before (an extrapolation), lower while the run has not
+yet that many (:class:`Link` ``weights``; the values kept are :attr:`Plan.history`).  The
+block integrates the polynomial instead of a held value: the coupling's order rises by
+one or two (docs/coupling.md).  fmi2SetRealInputDerivatives and FMI 3's intermediate
+update are the FMI forms of the same; the members of an iterated group keep held inputs.
+
 ``jacobi``: every single component is written from the outputs at t, the groups
 iterate, then the singles step and are read (they could run in parallel).
 ``gauss-seidel``: in the system's stepping order each component is written, stepped and
@@ -31,6 +43,7 @@ t + h, and with the checks: every output's magnitude within its limit
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from collections.abc import Iterable, Mapping, Sequence
@@ -49,14 +62,26 @@ Unit: TypeAlias = str | tuple[str, ...]
 """What a step handles as one: a component, or an iterated group of them (by name)."""
 
 
+INPUT_ORDERS = (0, 1, 2)
+Terms: TypeAlias = tuple[tuple[float, int], ...]
+"""A linear combination of a source's values: (coefficient, slot) pairs, slot 0 its latest
+value, 1 its value at the step's start t, 2 at t - h, 3 at t - 2h."""
+AT_START: tuple[Terms, ...] = (((1.0, 1),),)
+
+
 @dataclass(frozen=True)
 class Link:
-    """A connected input: ``input = factor * source + offset`` in the input's unit."""
+    """A connected input: ``input = factor * source + offset`` in the input's unit; with
+    ``weights``, of a combination of the source's values instead (a polynomial input)."""
 
     input: VariableRef
     source: VariableRef
     factor: float = 1.0
     offset: float = 0.0
+    # per history level (the steps done, at most len - 1): the terms, divided by h**power;
+    # () the latest value; a derivative (power > 0) takes the factor, not the offset
+    weights: tuple[Terms, ...] = ()
+    power: int = 0
 
     @property
     def converts(self) -> bool:
@@ -64,19 +89,50 @@ class Link:
         return (self.factor, self.offset) != (1.0, 0.0)
 
     def convert(self, value: Value) -> Value:
-        """The source's ``value`` in the input's unit."""
+        """The source's ``value`` (or combination) in the input's unit."""
+        if self.power:
+            return value * self.factor if self.factor != 1.0 else value
         return value * self.factor + self.offset if self.converts else value
 
     def expression(self, source: str) -> str:
         """The conversion as Python source, of the source's value spelled ``source``."""
+        if self.power:
+            return f"{source} * {self.factor!r}" if self.factor != 1.0 else source
         return f"{source} * {self.factor!r} + {self.offset!r}" if self.converts else source
+
+    def terms(self, steps_done: int) -> Terms:
+        """The combination used after ``steps_done`` steps (lower orders while the source's
+        history is shorter)."""
+        return self.weights[min(steps_done, len(self.weights) - 1)]
+
+    def combine(self, slots: Sequence[Value], steps_done: int, h: float) -> Value:
+        """The combination of the source's values ``slots`` (latest, at t, t - h, t - 2h),
+        converted; term by term from the left, as :meth:`combination_source` spells it."""
+        total: Value = 0.0
+        for k, (coefficient, slot) in enumerate(self.terms(steps_done)):
+            term = coefficient * slots[slot]
+            total = term if k == 0 else total + term
+        if self.power:
+            total = total / (h if self.power == 1 else h * h)
+        return self.convert(total)
+
+    def combination_source(self, steps_done: int, slots: Sequence[str]) -> str:
+        """:meth:`combine` as Python source, the slots spelled ``slots``."""
+        terms = self.terms(steps_done)
+        total = " + ".join(f"{c!r} * {slots[slot]}" for c, slot in terms) or "0.0"
+        if self.power:
+            total = f"({total}) / {'h' if self.power == 1 else '(h * h)'}"
+        return self.expression(f"({total})")
 
 
 @dataclass(frozen=True)
 class Write:
-    """Set ``component``'s connected inputs (:attr:`Plan.links`) from their sources."""
+    """Set ``component``'s connected inputs (:attr:`Plan.links`) from their sources;
+    ``polynomial``: the step's write of a block with polynomial inputs
+    (:attr:`Plan.polynomial`)."""
 
     component: str
+    polynomial: bool = False
 
 
 @dataclass(frozen=True)
@@ -121,6 +177,14 @@ class Plan:
     tolerance: float  # relative, of an iterated group's inputs
     max_iterations: int
     limits: Mapping[VariableRef, float]  # per output: the largest magnitude it may reach
+    # polynomial inputs (input_order > 0): per component written with them, the links of its
+    # step's write; the sources whose values at t, t - h, t - 2h are kept
+    polynomial: Mapping[str, tuple[Link, ...]] = dataclasses.field(default_factory=dict)
+    history: tuple[VariableRef, ...] = ()
+
+    def links_of(self, write: Write) -> tuple[Link, ...]:
+        """The links a write sets."""
+        return self.polynomial[write.component] if write.polynomial else self.links[write.component]
 
     @property
     def groups(self) -> list[Iterate]:
@@ -154,11 +218,14 @@ def make_plan(
     max_iterations: int = 50,
     divergence_limit: float = 1e9,
     limits: Mapping[str, object] | None = None,
+    input_order: int = 0,
 ) -> Plan:
     """The plan of ``system``'s macro step (ConfigError naming a wrong algorithm, iterate
-    group or limit)."""
+    group, limit or input order)."""
     if algorithm not in ALGORITHMS:
         raise ConfigError(f"algorithm {algorithm!r} not in {ALGORITHMS}")
+    if isinstance(input_order, bool) or input_order not in INPUT_ORDERS:
+        raise ConfigError(f"[coupling] input_order = {input_order!r}: not one of {INPUT_ORDERS}")
     links = {
         name: tuple(
             Link(c.dst, c.src, *system.conversions.get(c.dst, (1.0, 0.0)))
@@ -186,6 +253,11 @@ def make_plan(
     else:
         for unit in units:
             step += advance(unit) if isinstance(unit, str) else [groups[unit]]
+    polynomial = polynomial_links(system, links, step, input_order)
+    step = [
+        Write(op.component, True) if isinstance(op, Write) and op.component in polynomial else op
+        for op in step
+    ]
     return Plan(
         algorithm=algorithm,
         units=tuple(units),
@@ -196,7 +268,76 @@ def make_plan(
         tolerance=float(tolerance),
         max_iterations=int(max_iterations),
         limits=output_limits(system, divergence_limit, limits or {}),
+        polynomial=polynomial,
+        history=tuple(
+            dict.fromkeys(link.source for ls in polynomial.values() for link in ls if link.weights)
+        ),
     )
+
+
+# the derivatives of a source's polynomial over the step, per order (1, 2) and per history
+# level, when it stepped before the write (its latest value is at t + h: an interpolation)
+# and when not (at t: an extrapolation)
+_INTERPOLATED: dict[int, dict[int, tuple[Terms, ...]]] = {
+    1: {1: (((1.0, 0), (-1.0, 1)),)},
+    2: {
+        1: (((1.0, 0), (-1.0, 1)), ((0.5, 0), (-0.5, 2))),
+        2: ((), ((1.0, 0), (-2.0, 1), (1.0, 2))),
+    },
+}
+_EXTRAPOLATED: dict[int, dict[int, tuple[Terms, ...]]] = {
+    1: {1: ((), ((1.0, 1), (-1.0, 2)))},
+    2: {
+        1: ((), ((1.0, 1), (-1.0, 2)), ((1.5, 1), (-2.0, 2), (0.5, 3))),
+        2: ((), (), ((1.0, 1), (-2.0, 2), (1.0, 3))),
+    },
+}
+
+
+def polynomial_links(
+    system: System,
+    links: Mapping[str, tuple[Link, ...]],
+    step: Sequence[Operation],
+    input_order: int,
+) -> dict[str, tuple[Link, ...]]:
+    """Per single component that declares input derivatives, the links of its step's write
+    when ``input_order`` > 0 (module docstring): its declared inputs at the step's start,
+    their unconnected derivative inputs from the sources' polynomials."""
+    if not input_order:
+        return {}
+    stepped: set[str] = set()  # the components stepped before each write
+    before: dict[str, set[str]] = {}
+    for op in step:
+        if isinstance(op, Write):
+            before[op.component] = set(stepped)
+        elif isinstance(op, Step):
+            stepped.add(op.component)
+        elif isinstance(op, Iterate):
+            stepped.update(op.members)
+    result = {}
+    for name, own in links.items():
+        declared = getattr(system.components[name], "input_derivatives", {})
+        if not declared or name not in before:  # none, or in an iterated group
+            continue
+        into = {link.input[1]: link for link in own}
+        replaced = dict(into)
+        for var, derivatives in declared.items():
+            link = into.get(var)
+            if link is None:  # a constant
+                continue
+            replaced[var] = dataclasses.replace(link, weights=AT_START)
+            fresh = link.source[0] in before[name]
+            for power, derivative in enumerate(derivatives, 1):
+                system.variable(name, derivative)  # declared (ConfigError otherwise)
+                if derivative in into:  # the source's own derivative, at the start too
+                    replaced[derivative] = dataclasses.replace(into[derivative], weights=AT_START)
+                elif derivative not in replaced and power <= input_order:
+                    table = (_INTERPOLATED if fresh else _EXTRAPOLATED)[input_order][power]
+                    replaced[derivative] = Link(
+                        (name, derivative), link.source, link.factor, 0.0, table, power
+                    )
+        result[name] = tuple(replaced.values())
+    return result
 
 
 def advance(name: str) -> list[Operation]:

@@ -98,7 +98,14 @@ SCENARIO_KEYS = {
     "engine",
     "temperature_C",
 }
-COUPLING_KEYS = {"iterate", "tolerance", "max_iterations", "divergence_limit", "limits"}
+COUPLING_KEYS = {
+    "iterate",
+    "tolerance",
+    "max_iterations",
+    "divergence_limit",
+    "limits",
+    "input_order",
+}
 FMU_KEYS = {"logging", "validate"}  # an FMU component's options (cosim.fmu.FMUBlock)
 COMPONENT_KEYS = {"type", "role", "parameter_set", "parameters", "inputs", "calibrated"} | FMU_KEYS
 ANALYSIS_KEYS = {"start_s", "end_s", "settle_tolerance", "settle_periods", "until_settled_max_s"}

@@ -184,3 +184,35 @@ class KSampledGainVolt(KSampledGain):
         out("y", "V", "-a u(t - h)"),
     )
     unit_definitions = UNITS
+
+
+# -- a polynomial input (cosim.plan, input_order) -----------------------------------------
+@njit(cache=True)
+def _state_out(p, x, u, y):
+    y[0] = x[0]
+
+
+@njit(cache=True)
+def _poly_integrator_adv(p, x, u, t, h):
+    # the input u + u' s + u'' s^2 / 2 integrated exactly over the step
+    x[0] += p[1] * (h * u[0] + h * h / 2 * u[1] + h * h * h / 6 * u[2])
+
+
+class KPolyIntegrator(KernelBlock):
+    """x' = g u, taking u as a polynomial over the step (``input_derivatives``): exact for
+    the polynomial; with held inputs (u' = u'' = 0) x(t + h) = x(t) + g h u."""
+
+    variables = (
+        param("x0", 0.0, "1", "initial value"),
+        param("g", 1.0, "1", "gain"),
+        inp("u", "1", "rate"),
+        inp("u_rate", "1/s", "du/dt at the step's start", optional=True),
+        inp("u_curvature", "1/s2", "d2u/dt2 at the step's start", optional=True),
+        out("y", "1", "x"),
+    )
+    input_derivatives = {"u": ("u_rate", "u_curvature")}
+    kernel = Kernel(_state_out, _poly_integrator_adv)
+    state_names = ("x",)
+
+    def kernel_initial_state(self):
+        return [self.params["x0"]]

@@ -12,7 +12,9 @@ w_j = (B^T q')_j with B = dF/dT from the derivation; its viscous damping
 
 Inputs are held over a macro step except the wheel angle and speed, which are
 extrapolated with the wheel acceleration input (constant angular acceleration
-over the step), so the rotating forcing keeps its phase within the step, and
+over the step), so the rotating forcing keeps its phase within the step (under
+``[coupling] input_order`` >= 1 the rim's kinematics are the wheel's at the step's
+start, :attr:`input_derivatives`; held, they are its latest, at the step's end), and
 the transducer torque, which is linearised with the interface Jacobian
 ``shaft_damping_Nms_per_rad`` (tau(s) = tau + d*(w(s) - w_start)) so that the
 electromagnetic damping acts within the step instead of one step late.
@@ -221,6 +223,15 @@ class RimPendulum(KernelBlock):
     """Base of the pendulum designs: a mechanism on the rim, driven by its motion."""
 
     role = "pendulum"
+    # the rim's motion as a Taylor polynomial from the step's start (angle, speed,
+    # acceleration held): under a polynomial coupling the wheel's outputs at t, not t + h
+    input_derivatives = {
+        "wheel_angle_rad": ("wheel_speed_rad_s", "wheel_accel_rad_s2"),
+        "wheel_speed_rad_s": ("wheel_accel_rad_s2",),
+        "wheel_accel_rad_s2": (),
+        "hub_accel_x_m_s2": (),
+        "hub_accel_y_m_s2": (),
+    }
 
     coordinates: ClassVar[tuple[str, ...]]
     symbols: ClassVar[dict[str, str]]  # sympy symbol -> parameter, derived value or input name
