@@ -223,13 +223,19 @@ class Layout:
             ]
 
     def sample_conversion(self, keys, plan) -> np.ndarray:
-        """Per recorded key: (factor, offset) to its unit, a connected input's link's
-        (Master._converted_input), else (1, 0): not applied, so -0.0 stays."""
+        """Per recorded key converted to its unit (a connected input whose link converts,
+        Master._converted_input): (its position, factor, offset); the others are left as
+        they are (-0.0 stays), and the loop does not look at them (a test per key and step
+        cost ~15 % of the default chain's step)."""
         links = [plan.link_into.get((c, v)) if kind == "input" else None for c, v, kind in keys]
         return np.array(
-            [(1.0, 0.0) if link is None else (link.factor, link.offset) for link in links],
+            [
+                (j, link.factor, link.offset)
+                for j, link in enumerate(links)
+                if link and link.converts
+            ],
             dtype=float,
-        ).reshape(len(keys), 2)
+        ).reshape(-1, 3)
 
     def sample_index(self, keys) -> np.ndarray:
         """Per recorded key: >= 0 an index into Y, < 0 an index -1 - i into U."""
@@ -417,8 +423,9 @@ def generate(layout: Layout, plan: Plan) -> tuple[str, set]:
         "for j in range(n_rec):",
         "    i = sample_index[j]",
         "    sample[j] = Y[i] if i >= 0 else U[-1 - i]",
-        "    if sample_conversion[j, 0] != 1.0 or sample_conversion[j, 1] != 0.0:",
-        "        sample[j] = sample[j] * sample_conversion[j, 0] + sample_conversion[j, 1]",
+        "for c in range(sample_conversion.shape[0]):",
+        "    j = int(sample_conversion[c, 0])",
+        "    sample[j] = sample[j] * sample_conversion[c, 1] + sample_conversion[c, 2]",
         "k_done = k + 1",
         *RECORD_STEP.splitlines(),
     ]
