@@ -9,15 +9,21 @@ Prints, measured in one run on this machine, for each coupling (``[coupling] inp
    its distance to rtol 1e-11 printed; Radau at rtol 1e-10 agrees to 1e-9), the fitted
    slope of log|error| over log(step), and the observed order of successive differences
    (log2 of (E(2h) - E(h)) / (E(h) - E(h/2)): free of a constant model difference);
-2. the wall time at 0.1 % harvest error: the largest step of the list within it, for the
-   co-simulation and for the monolithic compiled loop of the same equations (RK4 pendulum,
+2. the time at 0.1 % harvest error: the fastest run within it (its finer steps too), for
+   the co-simulation (with the pendulum's shipped RK4 sub-steps, or one per macro step as
+   the loop) and for the monolithic compiled loop of the same equations (RK4 pendulum,
    exact exponential update of the armature current, one numba function:
    :func:`monolithic_loop`), and their ratio;
 3. the WLTC chain (scenarios/wltc_budget.toml): harvest against Richardson's extrapolation of
    the two finest steps, the real-time factor at the largest step within 0.1 %
    (``--wltc-seconds`` shortens the cycle);
-4. the fixed cost per run once compiled: a whole ``run()`` of one step, and the wall time
+4. the fixed cost per run once compiled: a whole ``run()`` of one step, and the time
    outside the stepping of a 20 s run.
+
+Times are CPU times of this process (``time.process_time``; the run's stepping timer is
+switched to it), best of five: on a shared machine a wall time also counts the other
+processes' turns, and a run longer than the scheduler's slice is preempted where a short
+one is not (wall times of 1.4 ms at 4 ms and 18 ms at 1 ms for the same loop, measured).
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ import dataclasses
 import math
 import sys
 import time
+import types
 from pathlib import Path
 
 import numpy as np
@@ -36,15 +43,23 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 from monolithic import chain_constants, scenario_params, thesis_chain  # noqa: E402
 
+import cosim.master  # noqa: E402
 from cosim import scenario  # noqa: E402
 from cosim.run import run  # noqa: E402
+
+clock = time.process_time
+cosim.master.wallclock = types.SimpleNamespace(perf_counter=clock)  # the runs' wall_time_s
 
 PINNED = {
     "generator.friction_torque_Nm": 0.0,
     "generator.viscous_friction_Nms_per_rad": 0.0,
     "generator.rotor_inertia_kgm2": 0.0,
 }
-STEPS = (4e-3, 2e-3, 1e-3, 5e-4, 2.5e-4, 1.25e-4)  # [s]
+STEPS = (16e-3, 8e-3, 4e-3, 2e-3, 1e-3, 5e-4, 2.5e-4, 1.25e-4)  # [s]
+SUBSTEPS = {  # the pendulum's RK4 sub-steps: as shipped, or one per macro step (as the loop)
+    "shipped sub-steps (<= 0.5 ms)": lambda h: {},
+    "one sub-step per macro step": lambda h: {"pendulum.max_substep_s": h},
+}
 TARGET = 1e-3  # relative harvest error
 
 
@@ -54,8 +69,8 @@ def with_order(sc, order):
     return dataclasses.replace(sc, coupling=coupling)
 
 
-def timed_run(sc, overrides=None, step_s=None, repeat=3):
-    """(the run, its best stepping wall time [s] of ``repeat``)."""
+def timed_run(sc, overrides=None, step_s=None, repeat=5):
+    """(the run, its stepping's best time [s] of ``repeat``: CPU time, module docstring)."""
     results = [run(sc, overrides, step_s=step_s, engine="compiled") for _ in range(repeat)]
     return results[0], min(r.wall_time_s for r in results)
 
@@ -143,23 +158,34 @@ def largest_within(errors, walls, target):
     return within
 
 
-def order_table(sc, reference, order):
+def cheapest_within(errors, walls, target):
+    """(step, error, wall) of the fastest run within ``target`` whose finer steps all are."""
+    within = [
+        (h, errors[h], walls[h])
+        for h in errors
+        if all(abs(errors[g]) <= target for g in errors if g <= h)
+    ]
+    return min(within, key=lambda r: r[2]) if within else None
+
+
+def order_table(sc, reference, order, substeps):
     errors, walls = {}, {}
     for h in STEPS:
-        result, wall = timed_run(with_order(sc, order), PINNED, step_s=h)
+        result, wall = timed_run(with_order(sc, order), {**PINNED, **substeps(h)}, step_s=h)
         errors[h] = result.metrics["harvested_electrical_J"] / reference - 1
         walls[h] = wall
     return errors, walls
 
 
 def fitted_slope(errors):
-    hs = np.array(sorted(errors))
+    """Over the steps of 4 ms and less (the coarser ones are not yet asymptotic)."""
+    hs = np.array(sorted(h for h in errors if h <= 4e-3))
     e = np.abs([errors[h] for h in hs])
     return float(np.polyfit(np.log(hs), np.log(e), 1)[0])
 
 
 def observed_orders(errors):
-    hs = sorted(errors, reverse=True)
+    hs = sorted((h for h in errors if h <= 4e-3), reverse=True)
     diffs = [errors[a] - errors[b] for a, b in zip(hs, hs[1:])]
     return [math.log2(abs(d1 / d2)) for d1, d2 in zip(diffs, diffs[1:]) if d2]
 
@@ -175,16 +201,17 @@ def coupling_order(sc, params, orders, report):
     )
     tables = {}
     for order in orders:
-        errors, walls = order_table(sc, reference, order)
-        tables[order] = errors, walls
-        figures = {
-            f"{h * 1e3:g} ms": f"{errors[h]:+.4%}  ({walls[h] * 1e3:.1f} ms wall)" for h in STEPS
-        }
-        figures["fitted slope log|e| / log h"] = fitted_slope(errors)
-        figures["observed orders (differences)"] = " ".join(
-            f"{p:.2f}" for p in observed_orders(errors)
-        )
-        report(f"order, input_order = {order} (pinned default, compiled)", figures)
+        for label, substeps in SUBSTEPS.items():
+            errors, walls = order_table(sc, reference, order, substeps)
+            tables[order, label] = errors, walls
+            figures = {
+                f"{h * 1e3:g} ms": f"{errors[h]:+.4%}  ({walls[h] * 1e3:.1f} ms CPU)" for h in STEPS
+            }
+            figures["fitted slope log|e| / log h (<= 4 ms)"] = fitted_slope(errors)
+            figures["observed orders (differences)"] = " ".join(
+                f"{p:.2f}" for p in observed_orders(errors)
+            )
+            report(f"input_order = {order}, {label} (pinned default, compiled)", figures)
     return reference, tables
 
 
@@ -196,31 +223,34 @@ def against_monolithic(sc, params, reference, tables, report):
     errors, walls = {}, {}
     for h in STEPS:
         best = math.inf
-        for _ in range(3):
-            start = time.perf_counter()
+        for _ in range(5):
+            start = clock()
             energy = loop(constants, inductance, sc.duration_s, h)
-            best = min(best, time.perf_counter() - start)
+            best = min(best, clock() - start)
         errors[h], walls[h] = energy / reference - 1, best
-    mono = largest_within(errors, walls, TARGET)
-    figures = {
-        f"{h * 1e3:g} ms": f"{errors[h]:+.4%}  ({walls[h] * 1e3:.2f} ms wall)" for h in STEPS
-    }
+    mono = cheapest_within(errors, walls, TARGET)
+    figures = {f"{h * 1e3:g} ms": f"{errors[h]:+.4%}  ({walls[h] * 1e3:.2f} ms CPU)" for h in STEPS}
     report("monolithic compiled loop (RK4 + exact exponential current)", figures)
-    for order, (c_errors, c_walls) in tables.items():
-        cosim = largest_within(c_errors, c_walls, TARGET)
-        if cosim is None or mono is None:
+    for order in dict.fromkeys(order for order, _ in tables):
+        candidates = [
+            (within[2], label, within)
+            for (o, label), (c_errors, c_walls) in tables.items()
+            if o == order and (within := cheapest_within(c_errors, c_walls, TARGET))
+        ]
+        if not candidates or mono is None:
             report(f"at 0.1 %, input_order = {order}", {"within 0.1 %": "no step of the list"})
             continue
+        _, label, cosim = min(candidates)
         report(
             f"at 0.1 % harvest error, input_order = {order}",
             {
-                "co-simulation step / error / wall": (
-                    f"{cosim[0] * 1e3:g} ms / {cosim[1]:+.4%} / {cosim[2] * 1e3:.2f} ms"
+                "co-simulation step / error / CPU": (
+                    f"{cosim[0] * 1e3:g} ms / {cosim[1]:+.4%} / {cosim[2] * 1e3:.2f} ms, {label}"
                 ),
-                "monolithic step / error / wall": (
+                "monolithic step / error / CPU": (
                     f"{mono[0] * 1e3:g} ms / {mono[1]:+.4%} / {mono[2] * 1e3:.2f} ms"
                 ),
-                "co-simulation / monolithic wall": cosim[2] / mono[2],
+                "co-simulation / monolithic CPU time": cosim[2] / mono[2],
                 "target": "<= 2",
             },
         )
@@ -241,7 +271,7 @@ def wltc(seconds, orders, report):
         fine, finer = harvest[steps[-2]], harvest[steps[-1]]
         reference = 2 * finer - fine  # Richardson, first order
         errors = {h: harvest[h] / reference - 1 for h in steps}
-        figures = {f"{h * 1e3:g} ms": f"{errors[h]:+.4%}  ({walls[h]:.2f} s wall)" for h in steps}
+        figures = {f"{h * 1e3:g} ms": f"{errors[h]:+.4%}  ({walls[h]:.2f} s CPU)" for h in steps}
         within = largest_within(errors, walls, TARGET)
         figures["real-time factor at 0.1 %"] = (
             f"{sc.duration_s / within[2]:.0f}x at {within[0] * 1e3:g} ms" if within else "none"
@@ -258,18 +288,18 @@ def fixed_cost(orders, report):
         run(sc, engine="compiled")  # compile / load
         best = math.inf
         for _ in range(20):
-            start = time.perf_counter()
+            start = clock()
             run(sc, engine="compiled")
-            best = min(best, time.perf_counter() - start)
+            best = min(best, clock() - start)
         full = with_order(default, order)
-        start = time.perf_counter()
+        start = clock()
         result = run(full, engine="compiled")
-        outside = time.perf_counter() - start - result.wall_time_s
+        outside = clock() - start - result.wall_time_s
         report(
             f"fixed cost per run, input_order = {order} (default scenario, compiled, warm)",
             {
                 "run() of one step [ms]": best * 1e3,
-                "20 s run: wall outside the stepping [ms]": outside * 1e3,
+                "20 s run: outside the stepping [ms]": outside * 1e3,
                 "target": "<= 1 ms",
             },
         )
