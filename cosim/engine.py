@@ -251,9 +251,17 @@ class Layout:
         return np.array(index, dtype=np.int64)
 
 
+_LOADED: dict[str, object] = {}  # per loop source: its module, loaded in this process
+
+
 def load_loop(layout: Layout, plan: Plan):
-    """The compiled loop module of this system structure (from the cache if there)."""
+    """The compiled loop module of this system structure (from the cache if there; a
+    structure this process has loaded before costs its generation only, ~0.1 ms: the key's
+    hashing of the package's sources took ~2 ms of a 13 ms run, and the kernels this process
+    imported are the ones its numba dispatchers run whatever the files say now)."""
     source, modules = generate(layout, plan)
+    if source in _LOADED:
+        return _LOADED[source]
     # numba's cache of the loop only checks the loop's own file: the key carries every
     # file a kernel may call into (the kernels' modules and the whole component tree)
     kernel_sources = (
@@ -264,7 +272,9 @@ def load_loop(layout: Layout, plan: Plan):
         )
         + cache.package_source()
     )
-    return cache.generated_module("cosim_loop_" + cache.key(source, kernel_sources), source)
+    module = cache.generated_module("cosim_loop_" + cache.key(source, kernel_sources), source)
+    _LOADED[source] = module
+    return module
 
 
 def _kernel_ref(function):
