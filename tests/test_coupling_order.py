@@ -3,14 +3,19 @@ Python master and the compiled engine alike, against the closed form of a split 
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from kernel_blocks import KPolyIntegrator
+from monolithic import scenario_params, thesis_chain
 
+from cosim import scenario
 from cosim.engine import CompiledMaster
 from cosim.errors import ConfigError
 from cosim.master import Master
 from cosim.plan import AT_START, Write, make_plan
+from cosim.run import run
 from cosim.system import System
 
 OMEGA, DURATION = 2.0, 3.0  # [rad/s], [s]
@@ -83,3 +88,23 @@ def test_a_polynomial_plan_interpolates_fresh_sources_and_extrapolates_the_other
 def test_a_wrong_input_order_is_named():
     with pytest.raises(ConfigError, match=r"input_order = 3: not one of \(0, 1, 2\)"):
         make_plan(oscillator(), input_order=3)
+
+
+def test_the_pendulum_takes_the_rim_at_the_steps_start_and_the_harvest_error_falls():
+    """The default chain at 4 ms against the monolithic stiff solve: held, the pendulum sees
+    the wheel one step ahead (the wheel steps first); with polynomial inputs at its start.
+    Measured: 0.47 % -> 0.095 % (over 4 s with the shipped friction; 20 s pinned: 50x)."""
+    default = dataclasses.replace(scenario.load(None), duration_s=4.0)
+    _, reference = thesis_chain(scenario_params(default.build()), default.duration_s)
+    errors = [
+        abs(
+            run(dataclasses.replace(default, coupling={"input_order": order}), step_s=4e-3).metrics[
+                "harvested_electrical_J"
+            ]
+            / reference
+            - 1
+        )
+        for order in (0, 1)
+    ]
+    held, polynomial = errors
+    assert held > 3e-3 and polynomial < held / 4, errors
