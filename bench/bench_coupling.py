@@ -10,10 +10,10 @@ Prints, measured in one run on this machine, for each coupling (``[coupling] inp
    slope of log|error| over log(step), and the observed order of successive differences
    (log2 of (E(2h) - E(h)) / (E(h) - E(h/2)): free of a constant model difference);
 2. the time at 0.1 % harvest error: the fastest run within it (its finer steps too), for
-   the co-simulation (with the pendulum's shipped RK4 sub-steps, or one per macro step as
-   the loop) and for the monolithic compiled loop of the same equations (RK4 pendulum,
-   exact exponential update of the armature current, one numba function:
-   :func:`monolithic_loop`), and their ratio;
+   the co-simulation (with the pendulum's shipped RK4 sub-steps, one per macro step, or
+   sub-steps of at most 4 ms, the loop's step at 0.1 %) and for the monolithic compiled
+   loop of the same equations (RK4 pendulum, exact exponential update of the armature
+   current, one numba function: :func:`monolithic_loop`), and their ratio;
 3. the WLTC chain (scenarios/wltc_budget.toml): harvest against Richardson's extrapolation of
    the two finest steps, the real-time factor at the largest step within 0.1 %
    (``--wltc-seconds`` shortens the cycle);
@@ -59,6 +59,9 @@ STEPS = (16e-3, 8e-3, 4e-3, 2e-3, 1e-3, 5e-4, 2.5e-4, 1.25e-4)  # [s]
 SUBSTEPS = {  # the pendulum's RK4 sub-steps: as shipped, or one per macro step (as the loop)
     "shipped sub-steps (<= 0.5 ms)": lambda h: {},
     "one sub-step per macro step": lambda h: {"pendulum.max_substep_s": h},
+    # the monolithic loop's RK4 step at 0.1 %: the same integration of the pendulum, while the
+    # coupling's step may be longer
+    "sub-steps <= 4 ms": lambda h: {"pendulum.max_substep_s": min(h, 4e-3)},
 }
 TARGET = 1e-3  # relative harvest error
 
