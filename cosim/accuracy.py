@@ -10,11 +10,13 @@ is zero or negative, relative to the largest energy term):
 * above: ``fail`` -- the command line exits 3 without results unless the user
   accepts inaccurate results explicitly (``--accept-inaccurate``).
 
-Step adequacy: a block that integrates oscillations explicitly reports how many of
-its integration steps fit in its fastest period over the run (``Block.step_check``,
-the pendulum's radial mode at the run's top wheel speed); fewer than
-:data:`MIN_STEPS_PER_PERIOD` is a warning that names the block and the remedy.  (The
-generator's RL circuit and the electrical blocks are integrated exactly: no limit.)
+The step: a run that estimated its figures' error (:mod:`cosim.error_estimate`, step
+doubling) warns when the estimate exceeds its tolerance, once, naming the figure, by how
+much and the remedy.  The blocks' step checks (``Block.step_check``: how many integration
+steps fit in the pendulum's fastest period at the run's top wheel speed) are kept as
+figures in the summary, no longer a warning: a mode that carries no energy can be
+unresolved without changing a figure (issue 25: WLTC's 5.9 steps per period, 0.05 % of
+the harvest).
 
 Ratings: a block whose law holds only within a rated range says when the run left it
 (``Block.rating_check``: the supercapacitor charged above its rated voltage); that is a
@@ -28,10 +30,9 @@ from dataclasses import dataclass, field
 
 WARN_RELATIVE_RESIDUAL = 5e-3
 FAIL_RELATIVE_RESIDUAL = 5e-2
-MIN_STEPS_PER_PERIOD = 20
 CHECKS = {
     "residual": "energy ledger residual",
-    "step": "integration step estimate",
+    "step": "step-doubling error estimate",
     "rating": "component rating",
 }
 """The checks a run's accuracy comes from, by the key its causes carry, with their names."""
@@ -46,6 +47,7 @@ class Accuracy:
         default_factory=list
     )  # per block: period, step, steps per period
     causes: list[dict] = field(default_factory=list)  # per message: its check and text
+    error_estimate: dict | None = None  # the run's estimate (ErrorEstimate.as_dict)
 
     def add(self, check: str, message: str):
         """A problem found by ``check`` (one of :data:`CHECKS`): at least a warning."""
@@ -63,27 +65,22 @@ class Accuracy:
             "warn_above": WARN_RELATIVE_RESIDUAL,
             "fail_above": FAIL_RELATIVE_RESIDUAL,
             "step_checks": self.step_checks,
-            "min_steps_per_period": MIN_STEPS_PER_PERIOD,
+            "error_estimate": self.error_estimate,
         }
 
 
-def assess(balance, step_s: float, step_checks=(), ratings=()) -> Accuracy:
-    """The accuracy of a finished run from its energy balance, its blocks' step checks and
-    the messages of the ratings it exceeded."""
+def assess(balance, step_s: float, step_checks=(), ratings=(), estimate=None) -> Accuracy:
+    """The accuracy of a finished run from its energy balance, the messages of the ratings
+    it exceeded and its error estimate (:class:`cosim.error_estimate.ErrorEstimate`, or
+    None); its blocks' step checks are kept as figures."""
     accuracy = _residual(balance, step_s)
     for message in ratings:
         accuracy.add("rating", message)
     accuracy.step_checks = list(step_checks)
-    for check in step_checks:
-        if check["steps_per_period"] < MIN_STEPS_PER_PERIOD:
-            accuracy.add(
-                "step",
-                f"{check['component']}: its {check['what']} has a period of "
-                f"{check['period_s'] * 1e3:.3g} ms, only {check['steps_per_period']:.3g} "
-                f"integration steps of {check['integration_step_s'] * 1e3:.3g} ms "
-                f"(below {MIN_STEPS_PER_PERIOD}): the motion is not resolved; "
-                f"try {check['remedy']}",
-            )
+    if estimate is not None:
+        accuracy.error_estimate = estimate.as_dict()
+        if estimate.exceeds:
+            accuracy.add("step", estimate.message())
     return accuracy
 
 

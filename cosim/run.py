@@ -26,6 +26,7 @@ from .system import System
 if TYPE_CHECKING:
     from .accuracy import Accuracy
     from .block import Component
+    from .error_estimate import ErrorEstimate
 
 ENGINES = ("auto", "compiled", "python")
 
@@ -59,13 +60,16 @@ class RunResult:
     )  # the blocks' step adequacy (cosim.accuracy)
     stopped_by: dict[str, Any] | None = None  # a block that ended the run early: who, when, why
     ratings: list[str] = dataclasses.field(default_factory=list)  # ratings the run exceeded
+    error_estimate: ErrorEstimate | None = None  # its figures' error (cosim.error_estimate)
 
     @property
     def accuracy(self) -> Accuracy:
         """The run's own accuracy check (:mod:`cosim.accuracy`)."""
         from .accuracy import assess
 
-        return assess(self.balance, self.macro_step_s, self.step_checks, self.ratings)
+        return assess(
+            self.balance, self.macro_step_s, self.step_checks, self.ratings, self.error_estimate
+        )
 
     def final_states(self, names: Iterable[str]) -> dict[str, Any]:
         """Snapshots of the named components at the end of the run."""
@@ -92,6 +96,7 @@ class RunResult:
             },
             "energy_balance": self.balance.as_dict(),
             "accuracy": self.accuracy.as_dict(),
+            "error_estimate": self.error_estimate.as_dict() if self.error_estimate else None,
             "metrics": self.metrics,
             "ledger": self.ledger.to_dict(orient="records"),
             "parameters": [
@@ -124,6 +129,8 @@ def run(
     engine: str | None = None,
     override_origin: str = "run() overrides",
     until_settled_s: float | None = None,
+    tolerance: float | None = None,
+    estimate_error: bool = False,
 ) -> RunResult:
     """Simulate ``scenario`` (optionally with parameter overrides, another macro
     step or algorithm) and return its series, ledger balance and metrics.
@@ -135,20 +142,58 @@ def run(
     came from in the parameter table (the command line says ``"command line"``).
     ``until_settled_s`` [s] (default: ``[analysis] until_settled_max_s``, else none) continues
     the run from its final state until it has settled or lasted that long
-    (:func:`cosim.settle.continue_until_settled`)."""
-    return _simulate(
-        scenario,
-        scenario.build(overrides),
-        step_s,
-        algorithm,
-        record,
-        t0,
-        states,
-        progress,
-        engine,
-        (overrides, override_origin),
-        until_settled_s,
-    )[0]
+    (:func:`cosim.settle.continue_until_settled`).
+    ``tolerance`` (default: the scenario's ``error_tolerance``, else none): the relative error
+    the run's figures are held to; the step is chosen for it, halving from ``step_s``
+    (:func:`cosim.error_estimate.refine`).  Without one, ``estimate_error`` estimates the
+    error at the given step from a run at twice the step
+    (:func:`cosim.error_estimate.with_estimate`).  Either way ``error_estimate`` holds it,
+    and the accuracy check warns when it exceeds the tolerance (default
+    :data:`cosim.error_estimate.DEFAULT_TOLERANCE`)."""
+    from . import error_estimate as ee
+
+    def run_at(h: float, sc: Scenario = scenario, settle: float | None = None) -> RunResult:
+        return _simulate(
+            sc,
+            sc.build(overrides),
+            h,
+            algorithm,
+            record,
+            t0,
+            states,
+            progress,
+            engine,
+            (overrides, override_origin),
+            settle,
+        )[0]
+
+    def coarse_at(h: float, sc: Scenario = scenario) -> RunResult:
+        """The run at a coarser step for the estimate: never settling, rows at its default
+        interval (the scenario's need not be a multiple of the coarse step; none is kept)."""
+        analysis = {k: v for k, v in sc.analysis.items() if k != "until_settled_max_s"}
+        return run_at(h, dataclasses.replace(sc, analysis=analysis, record_interval_s=None))
+
+    tolerance = scenario.error_tolerance if tolerance is None else tolerance
+    h = step_s or scenario.macro_step_s
+    if tolerance is not None:
+        if _settles(scenario, until_settled_s):
+            raise ConfigError("--tolerance: not with --until-settled (the duration is not known)")
+        result, chosen = ee.refine(
+            run_at, coarse_at, h, scenario.duration_s, ee.check_tolerance(tolerance)
+        )
+        return dataclasses.replace(result, error_estimate=chosen)
+    result = run_at(h, settle=until_settled_s)
+    if not estimate_error:
+        return result
+    # the coarse run ends where the fine one settled
+    found = ee.with_estimate(result, lambda step: coarse_at(step, result.scenario))
+    return dataclasses.replace(result, error_estimate=found)
+
+
+def _settles(scenario: Scenario, until_settled_s: float | None) -> bool:
+    """Whether a run continues until settled (``until_settled_s`` or the scenario's)."""
+    limit = until_settled_s or scenario.analysis.get("until_settled_max_s")
+    return bool(limit and limit > scenario.duration_s)
 
 
 def make_master(
@@ -242,8 +287,8 @@ def _simulate(
         progress=progress,
     )
     ends, recordings = ledger.snapshots(master), master.recordings
-    limit = until_settled_s or scenario.analysis.get("until_settled_max_s")
-    if limit and limit > scenario.duration_s:
+    if _settles(scenario, until_settled_s):
+        limit = until_settled_s or scenario.analysis["until_settled_max_s"]
         recordings, ends, durations = continue_until_settled(
             master, scenario, limit, record, every, start, ends
         )

@@ -22,6 +22,10 @@ computed (``settle_tolerance``, ``settle_periods``: :mod:`cosim.regime`);
 wins), and a block that declares ``rated_temperature_C = (low, high, source)``
 refuses a temperature outside its rated range, since its laws are not valid there.
 
+``[scenario] error_tolerance`` (a relative error in (0, 1]): the run chooses its macro step so
+that its figures' estimated error is within it, halving from ``macro_step_s``
+(:mod:`cosim.error_estimate`; ``--tolerance`` on the command line wins).
+
 Reuse: a file may start from other files, named in its ``[scenario]`` table:
 
 * ``extends = "base.toml"``: the scenario it starts from (a path relative to this
@@ -73,6 +77,7 @@ import numpy as np
 import numpy.typing as npt
 
 from .block import ROLES, Block, Component
+from .error_estimate import check_tolerance
 from .errors import ConfigError
 from .provenance import calibrated_sources
 from .system import System
@@ -97,6 +102,7 @@ SCENARIO_KEYS = {
     "record_interval_s",
     "engine",
     "temperature_C",
+    "error_tolerance",
 }
 COUPLING_KEYS = {"iterate", "tolerance", "max_iterations", "divergence_limit", "limits"}
 FMU_KEYS = {"logging", "validate"}  # an FMU component's options (cosim.fmu.FMUBlock)
@@ -131,6 +137,7 @@ class Scenario:
     engine: str = "auto"  # "auto" | "compiled" | "python" (cosim.run.make_master)
     require_connected: bool = True  # every input connected, optional or a constant (SSP: False)
     temperature_C: float | None = None  # the parts' temperature [degC]; None: each block's own
+    error_tolerance: float | None = None  # relative error of the figures; the step is chosen
 
     def build(
         self,
@@ -286,6 +293,11 @@ def parse(text: str, source: str) -> Scenario:
         else None,
         engine=str(head.get("engine", "auto")),
         temperature_C=_number(head, "temperature_C", source) if "temperature_C" in head else None,
+        error_tolerance=check_tolerance(
+            head["error_tolerance"], f"{source}: [scenario] error_tolerance"
+        )
+        if "error_tolerance" in head
+        else None,
     )
 
 

@@ -12,7 +12,7 @@ import pytest
 from conftest import DEFAULT_TOML
 
 from cosim import scenario
-from cosim.accuracy import FAIL_RELATIVE_RESIDUAL, MIN_STEPS_PER_PERIOD, WARN_RELATIVE_RESIDUAL
+from cosim.accuracy import FAIL_RELATIVE_RESIDUAL, WARN_RELATIVE_RESIDUAL
 from cosim.cli import main
 from cosim.components.pendulum.simple import SimplePendulum
 
@@ -69,21 +69,26 @@ def test_a_weak_jacobi_coupling_fails_and_can_be_accepted(tmp_path, capsys):
     )
 
 
-def test_an_unresolved_radial_mode_warns_naming_the_pendulum_and_the_remedy(tmp_path, capsys):
-    """400 km/h at the default 1 ms step (0.5 ms sub-steps): the radial mode's period is ~6 ms."""
+def test_a_coarse_step_warns_from_its_error_estimate_once_saying_by_how_much(tmp_path, capsys):
+    """400 km/h at the default 1 ms step: the figures are ~2 % off (the harvest converges to
+    6.02 mJ: 6.14 at 1 ms, 6.09 at 0.5, 6.06 at 0.25, 6.04 at 0.125, 6.03 at 0.0625 ms)
+    while the ledger closes to 0.25 %: the step-doubling estimate says so, once."""
     code, err = cli(capsys, tmp_path, "--duration", "8", "--set", "wheel.cruise_speed_kmh=400")
     assert code == 0
-    assert (
-        "WARNING" in err
-        and "pendulum: its fastest mode" in err
-        and "--set pendulum.max_substep_s=" in err
-    )
-    accuracy = json.loads((tmp_path / "out" / "summary.json").read_text())["accuracy"]
-    check = accuracy["step_checks"][0]
-    assert accuracy["status"] == "warn" and check["steps_per_period"] < MIN_STEPS_PER_PERIOD
+    warnings = [line for line in err.splitlines() if "WARNING" in line]
+    assert len(warnings) == 1 and "estimated error of" in warnings[0]
+    assert "the tolerance 0.01; try --tolerance 0.01 or --step 0.0005" in warnings[0]
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    accuracy, found = summary["accuracy"], summary["error_estimate"]
+    assert accuracy["status"] == "warn" and accuracy["error_estimate"] == found
+    assert abs(found["relative_error"]) > 0.01 and found["coarse_step_s"] == 2e-3
+    harvest = summary["metrics"]["harvested_electrical_J"]
+    assert (harvest - 6.02e-3) / 6.02e-3 > 0.01  # the warning is right: off by more than 1 %
     assert (
         abs(accuracy["relative_residual"]) < WARN_RELATIVE_RESIDUAL
     )  # the ledger alone would not have told
+    # the pendulum's unresolved-mode figure is kept, no longer a warning of its own
+    assert accuracy["step_checks"][0]["component"] == "pendulum"
 
 
 def test_the_default_run_is_accurate_and_its_check_is_the_closed_form(tmp_path, capsys):

@@ -105,21 +105,28 @@ def test_the_budget_surplus_is_the_storage_energy_change_over_all_phases(sequenc
 
 
 def test_a_budget_names_each_accuracy_cause_once_with_its_phases():
-    message = "pendulum: not resolved"
+    rating = "storage: charged to 2.6 V, above its rated 2.5 V"
+    estimates = ["estimated error 2.1 %", "", "estimated error 3.4 %"]
     table = pd.DataFrame(
         {
             "phase": [0, 1, 2],
-            "accuracy": ["warn", "ok", "warn"],
+            "profile": ["wltc", "park:60", "wltc"],
+            "accuracy": ["warn", "warn", "warn"],
             "residual_status": ["ok", "ok", "ok"],
             "relative_residual": [1e-5, -3e-4, None],
             "accuracy_residual": ["", "", ""],
-            "accuracy_step": [message, "", message],
-            "accuracy_rating": ["", "", ""],
+            "accuracy_step": estimates,
+            "accuracy_rating": ["", rating, ""],
+            "error_estimate": [0.021, 1e-5, -0.034],
         }
     )
     accuracy = budget_accuracy(table)
     assert accuracy["status"] == "warn" and accuracy["relative_residual"] == -3e-4
-    assert accuracy["causes"] == [{"check": "step", "message": f"phase 0, 2: {message}"}]
+    # the estimates differ phase by phase: one line, the largest's (phase 2's)
+    assert accuracy["causes"] == [
+        {"check": "step", "message": "phase 0, 2, the largest in phase 2: estimated error 3.4 %"},
+        {"check": "rating", "message": f"phase 1 (park:60): {rating}"},
+    ]
     texts = [text for _, text in accuracy_lines(accuracy)]
     assert texts[1].startswith("Energy ledger: closes: largest relative residual of a phase")
 

@@ -224,7 +224,14 @@ def test_backlash_is_the_same_on_both_engines(tmp_path):
     assert_same(python, compiled)
 
 
-def test_the_step_check_warns_when_the_macro_step_misses_the_contact_mode(tmp_path):
+def test_the_estimate_warns_when_the_macro_step_misses_the_contact_mode(tmp_path):
+    """A stiff contact at 1 ms: the harvest is 1.3 % above its converged 0.2854 mJ (0.2857 at
+    0.25 ms, 0.2854 at 62.5 us); the step check names the mode, the estimate warns."""
     stiff = GEAR.format(", backlash_rad = 0.02, contact_stiffness_Nm_per_rad = 1.0")
-    r = run(thesis_with(tmp_path, stiff, seconds=0.5))
-    assert any("tooth contact mode" in m for m in r.accuracy.messages)
+    r = run(thesis_with(tmp_path, stiff, seconds=0.5), estimate_error=True)
+    check = next(c for c in r.step_checks if c["component"] == "transmission")
+    assert check["what"].startswith("tooth contact mode")
+    assert r.metrics["harvested_electrical_J"] / 0.2854e-3 - 1 > 0.01
+    assert any(
+        m.startswith("estimated error of harvested_electrical_J") for m in r.accuracy.messages
+    )

@@ -12,6 +12,7 @@ from cosim.accuracy import assess
 from cosim.budget.compare import key_figures_table
 from cosim.budget.html import _accuracy
 from cosim.budget.verdict import accuracy_lines, node_verdict, survival_sentence, sweep_verdict
+from cosim.error_estimate import ErrorEstimate
 
 # a PMIC (load switch opens below 2.2 V) in front of a node (brown-out 1.9 V), 0.22 F store
 PARAMETERS = [
@@ -96,29 +97,45 @@ STEP = {
     "steps_per_period": 6.0,
     "remedy": "--set pendulum.max_substep_s=0.00015",
 }
+HARVEST = {"value": 1e-3, "coarse": 0.97e-3, "error": -3e-5, "relative": -0.03}
+ESTIMATE = ErrorEstimate(1e-3, 2e-3, 1, 1e-2, {"harvested_electrical_J": HARVEST})
 
 
-def test_a_step_check_warning_is_not_reported_as_the_ledger_not_closing():
+def test_an_unresolved_mode_alone_is_a_figure_not_a_warning():
     accuracy = assess(closed_balance(), 5e-4, [STEP]).as_dict()
+    assert accuracy["status"] == "ok" and accuracy["step_checks"] == [STEP]
+
+
+def test_an_error_estimate_warning_is_not_reported_as_the_ledger_not_closing():
+    accuracy = assess(closed_balance(), 5e-4, [STEP], estimate=ESTIMATE).as_dict()
     assert accuracy["status"] == "warn" and accuracy["residual_status"] == "ok"
     page = "".join(_accuracy(accuracy))
     assert "does not close" not in page
     assert "Energy ledger: closes" in page
-    assert "WARNING from the integration step estimate" in page
-    assert "Integration step estimate: pendulum" in page
+    assert "WARNING from the step-doubling error estimate" in page
+    assert (
+        "Step-doubling error estimate: estimated error of harvested_electrical_J (0.001) "
+        "-3.00% at the 0.001 s step (step doubling against 0.002 s, order 1), 3x the "
+        "tolerance 0.01" in page
+    )
 
 
-def test_a_residual_warning_names_the_ledger_and_the_step_check_has_its_own_line():
+def test_an_estimate_within_the_tolerance_does_not_warn():
+    within = ErrorEstimate(1e-3, 2e-3, 1, 0.05, {"harvested_electrical_J": HARVEST})
+    assert assess(closed_balance(), 1e-3, estimate=within).status == "ok"
+
+
+def test_a_residual_warning_names_the_ledger_and_the_estimate_has_its_own_line():
     balance = SimpleNamespace(relative_residual=0.01, residual_J=0.01, terms=None)
-    lines = accuracy_lines(assess(balance, 1e-3, [STEP]).as_dict())
+    lines = accuracy_lines(assess(balance, 1e-3, [STEP], estimate=ESTIMATE).as_dict())
     texts = [text for _, text in lines]
     assert texts[0] == (
-        "Accuracy: WARNING from the energy ledger residual and the integration step estimate."
+        "Accuracy: WARNING from the energy ledger residual and the step-doubling error estimate."
     )
     assert texts[1].startswith("Energy ledger: WARNING: does not close well: relative residual")
     assert [t.split(":")[0] for t in texts[2:]] == [
         "Energy ledger residual",
-        "Integration step estimate",
+        "Step-doubling error estimate",
     ]
 
 
@@ -138,7 +155,7 @@ def test_the_comparison_keeps_each_runs_accuracy_and_names_its_cause():
     inaccurate = SimpleNamespace(relative_residual=0.08, residual_J=0.08, terms=None)
     runs = [
         summary("fine", assess(closed_balance(), 5e-4).as_dict()),
-        summary("coarse", assess(closed_balance(), 5e-4, [STEP]).as_dict()),
+        summary("coarse", assess(closed_balance(), 5e-4, [STEP], estimate=ESTIMATE).as_dict()),
         summary("broken", assess(inaccurate, 1e-3).as_dict()),
         summary("old", None),  # written before summaries kept the accuracy
     ]
@@ -147,7 +164,7 @@ def test_the_comparison_keeps_each_runs_accuracy_and_names_its_cause():
     cells = [c.split("</td>")[0] for c in row.split('<td class="num">')[1:]]
     assert cells == [
         "ok",
-        "WARNING: integration step estimate",
+        "WARNING: step-doubling error estimate",
         "INACCURATE: energy ledger residual",
         "n/a (not recorded)",
     ]

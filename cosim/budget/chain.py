@@ -117,11 +117,15 @@ def run_budget(
     options: str = "",
     overrides: dict | None = None,
     step_s: float | None = None,
+    tolerance: float | None = None,
+    estimate_error: bool = False,
 ):
     """Run the phases in sequence; returns (phase table, concatenated series), the table's
     ``attrs["parameters"]`` the last phase's parameter rows (the node's thresholds).
     ``overrides`` (``--set``) apply in every phase to the components it has; ``step_s``
-    replaces the drives' macro step (parking keeps ``park_step_s``).
+    replaces the drives' macro step (parking keeps ``park_step_s``).  ``tolerance``: every
+    phase chooses its step for it, ``estimate_error``: every phase estimates its error at
+    its step (:func:`cosim.run.run`); the table's ``macro_step_s`` is the step run.
     ``progress(label)``, if given, is a context manager yielding each phase's
     ``progress(done, total)`` callback (see :func:`cosim.run.run`); ``options``: how the
     drives' traces are read (``profile_options`` of the profile wheel)."""
@@ -156,6 +160,8 @@ def run_budget(
                 states=states,
                 progress=report,
                 override_origin="command line",
+                tolerance=tolerance,
+                estimate_error=estimate_error,
             )
         states = result.final_states(keep)
         series = result.series
@@ -166,11 +172,12 @@ def run_budget(
                 "profile": phase.ref,
                 "start_s": t0,
                 "duration_s": sc.duration_s,
-                "macro_step_s": sc.macro_step_s,
+                "macro_step_s": result.macro_step_s,
                 "wall_time_s": result.wall_time_s,
                 **_scalars(result.metrics),
                 **_minima(result.recording.statistics),
                 **_accuracy(result.accuracy),
+                **_estimate(result.error_estimate),
             }
         )
         pieces.append(series if not pieces else series.iloc[1:])
@@ -195,6 +202,19 @@ def _accuracy(accuracy):
         "residual_status": residual_status(accuracy.relative_residual),
         "accuracy_message": " ".join(accuracy.messages),
         **by_check,
+    }
+
+
+def _estimate(found):
+    """A phase's error estimate (:mod:`cosim.error_estimate`) as table columns: the largest
+    relative error, its figure, the tolerance (none when the phase made no estimate)."""
+    if found is None:
+        return {}
+    figure, relative = found.worst
+    return {
+        "error_estimate": relative,
+        "error_estimate_figure": figure,
+        "error_tolerance": found.tolerance,
     }
 
 

@@ -299,24 +299,49 @@ def budget_metrics(table) -> dict:
 def budget_accuracy(table) -> dict:
     """A budget's accuracy, as :func:`accuracy_lines` reads it, from its phase table: the
     worst phase's status, the ledger's worst status and its largest relative residual, and
-    each check's distinct messages once, with the phases that gave them."""
+    each check's distinct messages once, with the phases that gave them (the error
+    estimate's, which differ phase by phase, once: the largest estimate's)."""
     residuals = table.relative_residual.dropna().astype(float)
     relative = float(residuals.loc[residuals.abs().idxmax()]) if len(residuals) else None
     causes: dict[tuple[str, str], list[str]] = {}
-    for row in table.itertuples(index=False):
+    for row in _worst_estimate_first(table).itertuples(index=False):
         for check in CHECKS:
             if message := getattr(row, f"accuracy_{check}", ""):
-                causes.setdefault((check, message), []).append(str(row.phase))
+                key = next((k for k in causes if k[0] == check), None) if check == "step" else None
+                causes.setdefault(key or (check, message), []).append(str(row.phase))
     return {
         "status": max(table.accuracy, key=STATUS_ORDER.index),
         "residual_status": max(table.residual_status, key=STATUS_ORDER.index),
         "relative_residual": relative,
         "residual_what": "largest relative residual of a phase",
         "causes": [
-            {"check": check, "message": f"phase {', '.join(phases)}: {message}"}
+            {"check": check, "message": _phases_text(table, phases, check) + message}
             for (check, message), phases in causes.items()
         ],
     }
+
+
+def _worst_estimate_first(table):
+    """The phase table, the phase with the largest error estimate first (if any)."""
+    if "error_estimate" not in table:
+        return table
+    order = table.error_estimate.astype(float).abs().fillna(-1.0).to_numpy().argsort(kind="stable")
+    return table.iloc[order[::-1]]
+
+
+def _phases_text(table, phases: list[str], check: str) -> str:
+    """``phase 0 (us06): `` for one phase, ``phase 0, 2, 4: `` for several (the error
+    estimate's: ``..., the largest in phase 2: ``), in phase order."""
+    ordered = sorted(phases, key=int)
+    if len(ordered) == 1:
+        profile = table.set_index(table.phase.astype(str)).get("profile")
+        return (
+            f"phase {ordered[0]}"
+            + (f" ({profile[ordered[0]]})" if profile is not None else "")
+            + ": "
+        )
+    largest = f", the largest in phase {phases[0]}" if check == "step" else ""
+    return f"phase {', '.join(ordered)}{largest}: "
 
 
 def sweep_verdict(table, keys) -> Verdict:

@@ -25,11 +25,13 @@ from .common import (
     add_engine_options,
     add_force_option,
     add_profile_reader_options,
+    add_tolerance_option,
     add_uncertainty_options,
     check_limit,
     check_output_folder,
     check_uncertainty_options,
     parse_set,
+    parse_tolerance,
     profile_options,
     progress_bar,
     with_engine_options,
@@ -74,6 +76,7 @@ def register(sub):
         help="override a parameter in every phase",
     )
     cmd.add_argument("--step", type=float, metavar="SECONDS", help="macro step of the drives [s]")
+    add_tolerance_option(cmd)
     add_uncertainty_options(cmd)
     add_engine_options(cmd)
     add_force_option(cmd)
@@ -103,6 +106,7 @@ def command(args) -> int:
             )
     if args.step is not None and not args.step > 0:
         raise ConfigError(f"--step must be > 0 s, got {args.step}")
+    args.tolerance = parse_tolerance(args, scenario)
     out = args.out or Path("results") / f"{path_component(scenario.name)}_budget"
     check_output_folder(out)
     check_uncertainty_options(args, scenario)
@@ -114,6 +118,8 @@ def command(args) -> int:
         progress=lambda label: progress_bar(label, "step"),
         overrides=overrides,
         step_s=args.step,
+        tolerance=args.tolerance,
+        estimate_error=True,
     )
     check_phases(table, args)
     verdict = budget_verdict(table, series)
@@ -141,6 +147,8 @@ def command(args) -> int:
         ].to_string(index=False)
     )
     print(json.dumps(verdict, indent=1))
+    if line := estimate_line(table):
+        print(line)
     print(budget_banner(table, study))
     if study:
         from ..uncertainty import text_table
@@ -184,8 +192,9 @@ def budget_study(scenario, phases, args, overrides):
                     options=profile_options(args),
                     overrides={**overrides, **point},
                     step_s=args.step,
+                    tolerance=args.tolerance,
                 )
-                check_phases(table, args, f"uncertainty point {k}, phase", warned)
+                check_phases(table, args, f"uncertainty point {k},", warned)
                 figures.append(trace_figures(table, series))
                 if progress:
                     progress(k + 1, len(points))
@@ -194,27 +203,40 @@ def budget_study(scenario, phases, args, overrides):
     return study(parameters, args.uncertainty, args.seed, evaluate, BUDGET_OUTCOMES)
 
 
-def check_phases(table, args, what: str = "budget phase", warned: set | None = None):
-    """Each phase's accuracy check: warnings on stderr (each text once when ``warned``
-    collects those already given); a failed phase fails the budget (exit 3, nothing
-    written) unless ``--accept-inaccurate``."""
+def check_phases(table, args, what: str = "budget", warned: set | None = None):
+    """The phases' accuracy checks: one warning on stderr per check and distinct message
+    over all phases (:func:`cosim.budget.verdict.budget_accuracy`; each check once when
+    ``warned`` collects those already given); a failed phase fails the budget (exit 3,
+    nothing written) unless ``--accept-inaccurate``."""
+    from ..budget.verdict import budget_accuracy
     from ..errors import InaccurateError
 
     for row in table.itertuples(index=False):
         if row.accuracy == "fail" and not args.accept_inaccurate:
             raise InaccurateError(
-                f"{what} {row.phase} ({row.profile}) is INACCURATE, results not written: "
+                f"{what} phase {row.phase} ({row.profile}) is INACCURATE, results not written: "
                 f"{row.accuracy_message} (or --accept-inaccurate to write them anyway)"
             )
-        if row.accuracy != "ok" and (row.phase, row.accuracy) not in (warned or ()):
-            again = "" if warned is None else " (the first point to warn so; others not shown)"
-            print(
-                f"tpms-cosim: WARNING: {what} {row.phase} ({row.profile}): "
-                f"{row.accuracy_message}{again}",
-                file=sys.stderr,
-            )
-            if warned is not None:
-                warned.add((row.phase, row.accuracy))
+    for cause in budget_accuracy(table)["causes"]:
+        if cause["check"] in (warned or ()):
+            continue
+        again = "" if warned is None else " (the first point to warn so; others not shown)"
+        print(f"tpms-cosim: WARNING: {what} {cause['message']}{again}", file=sys.stderr)
+        if warned is not None:
+            warned.add(cause["check"])
+
+
+def estimate_line(table) -> str:
+    """One line: the phases' steps and their largest error estimate ("" without estimates)."""
+    if "error_estimate" not in table or table.error_estimate.isna().all():
+        return ""
+    worst = table.loc[table.error_estimate.astype(float).abs().idxmax()]
+    steps = ", ".join(f"{h:g}" for h in dict.fromkeys(table.macro_step_s))
+    return (
+        f"Steps: {steps} s; largest estimated error {worst.error_estimate:+.2e} of "
+        f"{worst.error_estimate_figure} in phase {worst.phase} (tolerance "
+        f"{worst.error_tolerance:.2g}; step doubling, phases.csv: error_estimate)."
+    )
 
 
 def budget_verdict(table, series) -> dict:
@@ -314,6 +336,7 @@ def per_trace_command(scenario, args) -> int:
     overrides = parse_set(args.set, scenario)
     if args.step is not None and not args.step > 0:
         raise ConfigError(f"--step must be > 0 s, got {args.step}")
+    args.tolerance = parse_tolerance(args, scenario)
     out = args.out or Path("results") / f"{path_component(scenario.name)}_traces"
     check_output_folder(out)
     rows = []
@@ -327,6 +350,8 @@ def per_trace_command(scenario, args) -> int:
                 progress=lambda label, t=trace: progress_bar(f"{t.name} {label}", "step"),
                 overrides=overrides,
                 step_s=args.step,
+                tolerance=args.tolerance,
+                estimate_error=True,
             )
         except ConfigError as exc:
             raise ConfigError(f"--profiles-from {trace}: {exc}") from None

@@ -156,6 +156,30 @@ def add_accuracy_option(parser):
     )
 
 
+def add_tolerance_option(parser):
+    parser.add_argument(
+        "--tolerance",
+        metavar="REL",
+        help="relative error of the reported figures (harvest, ledger terms, frames sent): "
+        "the macro step is halved from --step or the scenario's until the step-doubling "
+        "estimate is within it (default: the scenario's error_tolerance; without one the "
+        "step is kept and the run warns above 1 %%)",
+    )
+
+
+def parse_tolerance(args, scenario) -> float | None:
+    """``--tolerance``, else the scenario's ``error_tolerance``, checked (one line)."""
+    from ..error_estimate import check_tolerance
+
+    if args.tolerance is None:
+        return scenario.error_tolerance
+    try:
+        value = float(args.tolerance)
+    except ValueError:
+        value = args.tolerance  # not a number: refused below, named as given
+    return check_tolerance(value)
+
+
 def check_accuracy(results, args, what: str = "run"):
     """Say loudly on stderr when a run's own checks find it inaccurate; raise (exit 3)
     above the failure threshold unless ``--accept-inaccurate``."""

@@ -19,12 +19,14 @@ from .common import (
     add_engine_options,
     add_force_option,
     add_profile_reader_options,
+    add_tolerance_option,
     add_uncertainty_options,
     check_accuracy,
     check_limit,
     check_output_folder,
     check_uncertainty_options,
     parse_set,
+    parse_tolerance,
     profile_options,
     progress_bar,
     with_engine_options,
@@ -41,6 +43,7 @@ def register(sub):
         "--set", action="append", metavar="COMPONENT.PARAM=VALUE", help="override a parameter"
     )
     run.add_argument("--step", type=float, metavar="SECONDS", help="macro step [s]")
+    add_tolerance_option(run)
     run.add_argument(
         "--duration",
         type=float,
@@ -104,6 +107,9 @@ def _command(args, stack) -> int:
         if not 0 < args.duration < float("inf"):
             raise ConfigError(f"--duration must be a finite number > 0 s, got {args.duration}")
         scenario = dataclasses.replace(scenario, duration_s=args.duration)
+    tolerance = parse_tolerance(args, scenario)
+    if tolerance is not None and args.until_settled is not None:
+        raise ConfigError("--tolerance and --until-settled: choose one (the duration is not known)")
     longest = max(scenario.duration_s, args.until_settled or 0.0)  # the longest it may run
     steps = longest / (args.step or scenario.macro_step_s)
     check_limit("the run", steps, MAX_RUN_STEPS, args, " macro steps")
@@ -121,6 +127,8 @@ def _command(args, stack) -> int:
             progress=progress,
             override_origin="command line",
             until_settled_s=args.until_settled,
+            tolerance=tolerance,
+            estimate_error=True,
         )
     if result.engine_note:
         print(f"note: {result.engine_note}", file=sys.stderr)
@@ -130,6 +138,8 @@ def _command(args, stack) -> int:
     study = uncertainty_study(scenario, args, result)
     write_atomically(out, lambda folder: _write(result, study, folder))
     print(budget_table(result))
+    if result.error_estimate:
+        print(result.error_estimate.line())
     if result.stopped_by:
         stop = result.stopped_by
         print(f"stopped early by {stop['component']} at t = {stop['time_s']:g} s: {stop['reason']}")

@@ -1,0 +1,246 @@
+"""The error of a run's own figures, estimated by step doubling, and the step that meets a
+tolerance.
+
+A run at macro step h reports figures F(h): the harvested electrical energy, every term of
+its energy ledger, the frames its node sent.  A coupling of order p leaves
+F(h) = F* + C h^p + ..., so the same run at a coarser step r h gives, without knowing F*,
+
+    err(h) = F(h) - F*  ~  (F(r h) - F(h)) / (r^p - 1)
+
+(Richardson).  The run at r = 2 costs half the steps of the run itself.  When the run's
+steps are odd in number the coarse run takes ceil(N / 2) steps over the same time (r just
+under 2): the figures are compared at the same end time, never one step apart.
+
+Relative errors: the harvest and the frames relative to their own value; a ledger term
+relative to the energy the run drew on (:attr:`cosim.ledger.Balance.sources_J`, the scale
+the ledger's residual is judged on too): a term of nanojoules next to a joule drawn on is
+not a figure to hold to 0.1 %.  The run's estimate is the largest of them.
+
+The coupling is first order today (issue 25: the harvest's error halves with the step):
+:data:`COUPLING_ORDER`.  The estimate is conservative where the coarse run is not yet in
+the asymptotic range (WLTC at 1 ms: the 2 ms run is 2.6 % off where the 1 ms run is 0.6 %
+off; docs/accuracy.md); every function takes the order as a parameter for a coupling of
+higher order.
+
+:func:`refine` chooses the step for a tolerance: from the scenario's step, halve until the
+estimate is within it, refusing beforehand (one line) a tolerance that would need more
+than ``max_steps`` steps on the observed convergence.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+from .errors import ConfigError
+
+if TYPE_CHECKING:
+    from .run import RunResult
+
+COUPLING_ORDER = 1
+DEFAULT_TOLERANCE = 1e-2
+"""The relative error a run is held to when nobody asked for one (``--tolerance``)."""
+MAX_STEPS = 10**8
+"""The most macro steps :func:`refine` runs for a tolerance (the CLI's run limit too)."""
+MAX_HALVINGS = 12
+FIGURES = ("harvested_electrical_J", "tpms_frames_sent")
+"""The metrics held to the tolerance relative to their own value (besides the ledger)."""
+
+
+@dataclass
+class ErrorEstimate:
+    """The estimated error of a run at ``step_s`` from a run at ``coarse_step_s``."""
+
+    step_s: float
+    coarse_step_s: float
+    order: int
+    tolerance: float
+    figures: dict[str, dict[str, float]]  # name -> value, coarse, error (abs), relative
+    chosen: bool = False  # the step was chosen for the tolerance (else: the scenario's)
+    tried_steps_s: list[float] = field(default_factory=list)  # every step run, coarse first
+
+    @property
+    def worst(self) -> tuple[str, float]:
+        """(figure, relative error) of the figure with the largest relative error."""
+        if not self.figures:
+            return "", 0.0
+        name = max(self.figures, key=lambda n: _magnitude(self.figures[n]["relative"]))
+        return name, self.figures[name]["relative"]
+
+    @property
+    def relative(self) -> float:
+        """The run's estimate: the largest relative error of its figures (nan if unknown)."""
+        return abs(self.worst[1])
+
+    @property
+    def exceeds(self) -> bool:
+        return not self.relative <= self.tolerance  # nan exceeds
+
+    def message(self) -> str:
+        """The warning when the estimate exceeds the tolerance: by how much, and the remedy."""
+        name, rel = self.worst
+        value = self.figures[name]["value"] if name else math.nan
+        return (
+            f"estimated error of {name} ({value:.4g}) {rel:+.2%} at the {self.step_s:g} s step "
+            f"(step doubling against {self.coarse_step_s:g} s, order {self.order}), "
+            f"{abs(rel) / self.tolerance:.3g}x the tolerance {self.tolerance:.2g}; "
+            f"try --tolerance {self.tolerance:g} or --step {self.step_s / 2:g}"
+        )
+
+    def line(self) -> str:
+        """One line for the console: the step, how it was chosen, the estimate."""
+        name, rel = self.worst
+        if self.chosen:
+            tried = ", ".join(f"{h:g}" for h in self.tried_steps_s[1:])
+            head = (
+                f"Step: {self.step_s:g} s chosen for the tolerance {self.tolerance:.2g} "
+                f"(tried {tried} s)"
+            )
+        else:
+            head = f"Step: {self.step_s:g} s (tolerance {self.tolerance:.2g})"
+        return (
+            f"{head}; estimated error {rel:+.2e} of {name}, the largest of the figures "
+            f"(step doubling against {self.coarse_step_s:g} s)."
+        )
+
+    def as_dict(self) -> dict[str, Any]:
+        name, rel = self.worst
+        return {
+            "step_s": self.step_s,
+            "coarse_step_s": self.coarse_step_s,
+            "order": self.order,
+            "tolerance": self.tolerance,
+            "step_chosen_for_tolerance": self.chosen,
+            "tried_steps_s": self.tried_steps_s,
+            "worst_figure": name,
+            "relative_error": rel,
+            "figures": self.figures,
+        }
+
+
+def _magnitude(x: float) -> float:
+    return math.inf if math.isnan(x) else abs(x)
+
+
+def figures(result: RunResult) -> dict[str, tuple[float, float | None]]:
+    """The figures a run reports, each with the scale its error is relative to: a ledger
+    term the energy drawn on, the harvest and the frames (None) their own value."""
+    out: dict[str, tuple[float, float | None]] = {
+        k: (float(result.metrics[k]), None) for k in FIGURES if k in result.metrics
+    }
+    scale = result.balance.sources_J
+    for c, kind, mechanism, energy in result.balance.terms.itertuples(index=False):
+        out[f"{c}.E_{kind}_{mechanism}_J"] = (float(energy), scale)
+    return out
+
+
+def coarse_steps(n_steps: int) -> int:
+    """The steps of the coarse run over the same time: half, rounded up (0: no estimate)."""
+    return (n_steps + 1) // 2 if n_steps > 1 else 0
+
+
+def estimate(
+    fine: RunResult,
+    coarse: RunResult,
+    tolerance: float = DEFAULT_TOLERANCE,
+    order: int = COUPLING_ORDER,
+) -> ErrorEstimate:
+    """The error of ``fine``'s figures from the same run at a coarser step (``coarse``)."""
+    ratio = coarse.macro_step_s / fine.macro_step_s
+    divisor = ratio**order - 1.0
+    fine_figures, coarse_figures = figures(fine), figures(coarse)
+    table = {}
+    for name, (value, scale) in fine_figures.items():
+        other = coarse_figures.get(name, (math.nan, None))[0]
+        error = (other - value) / divisor  # F(h) - F*, from F(r h) - F(h) = C h^p (r^p - 1)
+        size = (abs(value) or abs(other)) if scale is None else scale
+        table[name] = {
+            "value": value,
+            "coarse": other,
+            "error": error,
+            "relative": error / size if size > 0 else (0.0 if error == 0 else math.nan),
+        }
+    return ErrorEstimate(
+        fine.macro_step_s,
+        coarse.macro_step_s,
+        order,
+        tolerance,
+        table,
+        tried_steps_s=[coarse.macro_step_s, fine.macro_step_s],
+    )
+
+
+def check_tolerance(value: float, what: str = "--tolerance") -> float:
+    """A relative tolerance in (0, 1], else a one-line ConfigError naming the value."""
+    if isinstance(value, bool) or not isinstance(value, int | float) or not 0 < value <= 1:
+        raise ConfigError(
+            f"{what} must be a relative error in (0, 1] (e.g. 0.001 for 0.1 %), got {value!r}"
+        )
+    return float(value)
+
+
+def with_estimate(
+    fine: RunResult,
+    run_at: Callable[[float], RunResult],
+    tolerance: float = DEFAULT_TOLERANCE,
+    order: int = COUPLING_ORDER,
+) -> ErrorEstimate | None:
+    """The estimate of ``fine`` from the same run at about twice its step (``run_at(step)``,
+    over the same time); None for a run of a single step."""
+    duration = fine.scenario.duration_s
+    n_coarse = coarse_steps(round(duration / fine.macro_step_s))
+    if not n_coarse:
+        return None
+    return estimate(fine, run_at(duration / n_coarse), tolerance, order)
+
+
+def refine(
+    run_at: Callable[[float], RunResult],
+    coarse_at: Callable[[float], RunResult],
+    step_s: float,
+    duration_s: float,
+    tolerance: float,
+    order: int = COUPLING_ORDER,
+    max_steps: float = MAX_STEPS,
+) -> tuple[RunResult, ErrorEstimate]:
+    """The run (``run_at(step)``) at the largest of ``step_s``, ``step_s / 2``, ... whose
+    estimate is within ``tolerance``, with that estimate (the first from ``coarse_at``, at
+    about ``2 step_s``; the others from the run at the step before).  A ConfigError (before
+    running it) when the observed convergence says meeting it needs more than ``max_steps``
+    steps."""
+    fine = run_at(step_s)
+    found = with_estimate(fine, coarse_at, tolerance, order)
+    if found is None:
+        raise ConfigError(
+            f"--tolerance {tolerance:g}: a run of a single {step_s:g} s step has no error "
+            "estimate; give a smaller --step"
+        )
+    tried = list(found.tried_steps_s)
+    for _ in range(MAX_HALVINGS):
+        if not found.exceeds:
+            break
+        _refuse_beyond(found, duration_s, tolerance, order, max_steps)
+        coarse, fine = fine, run_at(fine.macro_step_s / 2)
+        found = estimate(fine, coarse, tolerance, order)
+        tried.append(fine.macro_step_s)
+    found.chosen, found.tried_steps_s = True, tried
+    return fine, found
+
+
+def _refuse_beyond(
+    found: ErrorEstimate, duration_s: float, tolerance: float, order: int, max_steps: float
+):
+    """Refuse a tolerance whose predicted step (err ~ h^order) needs more than ``max_steps``
+    steps; a non-finite estimate predicts nothing and halves on."""
+    if not math.isfinite(found.relative) or found.relative == 0:
+        return
+    needed = found.step_s * (tolerance / found.relative) ** (1.0 / order)
+    if duration_s / needed > max_steps:
+        raise ConfigError(
+            f"--tolerance {tolerance:g}: the estimate {found.relative:.2g} at the "
+            f"{found.step_s:g} s step predicts a step of {needed:.3g} s, "
+            f"{duration_s / needed:.3g} steps, more than the cap of {max_steps:.3g}; "
+            "loosen the tolerance"
+        )
