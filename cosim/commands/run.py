@@ -152,7 +152,8 @@ def _command(args, stack) -> int:
 
 def uncertainty_study(scenario, args, nominal):
     """The ``--uncertainty`` study of the scenario, or None, with the estimates' swings of the
-    ``nominal`` run's budget terms; every point's accuracy checked."""
+    ``nominal`` run's budget terms; every point's accuracy checked; at the nominal run's step
+    (the one ``--tolerance`` chose)."""
     from types import SimpleNamespace
 
     from ..uncertainty import budget_swings, scenario_study
@@ -161,10 +162,10 @@ def uncertainty_study(scenario, args, nominal):
         return None
     scenario, fixed = words_into_scenario(scenario, parse_set(args.set, scenario))
     study, accuracies = scenario_study(
-        scenario, args.uncertainty, args.seed, args.range, args.step, fixed
+        scenario, args.uncertainty, args.seed, args.range, nominal.macro_step_s, fixed
     )
     check_accuracy([SimpleNamespace(accuracy=a) for a in accuracies], args, "uncertainty point")
-    study.swings = budget_swings(scenario, study.parameters, nominal, args.step, fixed)
+    study.swings = budget_swings(scenario, study.parameters, nominal, nominal.macro_step_s, fixed)
     return study
 
 
