@@ -57,7 +57,7 @@ class ErrorEstimate:
     coarse_step_s: float
     order: int
     tolerance: float
-    figures: dict[str, dict[str, float]]  # name -> value, coarse, error (abs), relative
+    figures: dict[str, dict[str, Any]]  # name -> value, coarse, error, relative, relative_to
     chosen: bool = False  # the step was chosen for the tolerance (else: the scenario's)
     tried_steps_s: list[float] = field(default_factory=list)  # every step run, coarse first
 
@@ -81,9 +81,11 @@ class ErrorEstimate:
     def message(self) -> str:
         """The warning when the estimate exceeds the tolerance: by how much, and the remedy."""
         name, rel = self.worst
-        value = self.figures[name]["value"] if name else math.nan
+        figure = self.figures.get(name, {})
+        of = " of the energy drawn on" if figure.get("relative_to") == "the energy drawn on" else ""
         return (
-            f"estimated error of {name} ({value:.4g}) {rel:+.2%} at the {self.step_s:g} s step "
+            f"estimated error of {name} ({figure.get('value', math.nan):.4g}) {rel:+.2%}{of} "
+            f"at the {self.step_s:g} s step "
             f"(step doubling against {self.coarse_step_s:g} s, order {self.order}), "
             f"{abs(rel) / self.tolerance:.3g}x the tolerance {self.tolerance:.2g}; "
             f"try --tolerance {self.tolerance:g} or --step {self.step_s / 2:g}"
@@ -161,6 +163,7 @@ def estimate(
             "coarse": other,
             "error": error,
             "relative": error / size if size > 0 else (0.0 if error == 0 else math.nan),
+            "relative_to": "its value" if scale is None else "the energy drawn on",
         }
     return ErrorEstimate(
         fine.macro_step_s,
