@@ -88,7 +88,7 @@ class ErrorEstimate:
             f"at the {self.step_s:g} s step "
             f"(step doubling against {self.coarse_step_s:g} s, order {self.order}), "
             f"{abs(rel) / self.tolerance:.3g}x the tolerance {self.tolerance:.2g}; "
-            f"try --tolerance {self.tolerance:g} or --step {self.step_s / 2:g}"
+            f"try --tolerance {self.tolerance:g} (or a step of {self.step_s / 2:g} s)"
         )
 
     def line(self) -> str:

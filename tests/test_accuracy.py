@@ -77,7 +77,7 @@ def test_a_coarse_step_warns_from_its_error_estimate_once_saying_by_how_much(tmp
     assert code == 0
     warnings = [line for line in err.splitlines() if "WARNING" in line]
     assert len(warnings) == 1 and "estimated error of" in warnings[0]
-    assert "the tolerance 0.01; try --tolerance 0.01 or --step 0.0005" in warnings[0]
+    assert "the tolerance 0.01; try --tolerance 0.01 (or a step of 0.0005 s)" in warnings[0]
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     accuracy, found = summary["accuracy"], summary["error_estimate"]
     assert accuracy["status"] == "warn" and accuracy["error_estimate"] == found

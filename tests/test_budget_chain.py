@@ -124,11 +124,44 @@ def test_a_budget_names_each_accuracy_cause_once_with_its_phases():
     assert accuracy["status"] == "warn" and accuracy["relative_residual"] == -3e-4
     # the estimates differ phase by phase: one line, the largest's (phase 2's)
     assert accuracy["causes"] == [
-        {"check": "step", "message": "phase 0, 2, the largest in phase 2: estimated error 3.4 %"},
+        {"check": "step", "message": "phases 0, 2, the largest in phase 2: estimated error 3.4 %"},
         {"check": "rating", "message": f"phase 1 (park:60): {rating}"},
     ]
     texts = [text for _, text in accuracy_lines(accuracy)]
     assert texts[1].startswith("Energy ledger: closes: largest relative residual of a phase")
+
+
+def test_a_day_of_phases_above_the_tolerance_prints_one_warning_line(capsys):
+    """24 drives whose estimates exceed the tolerance (a simulated day of WLTC printed the
+    old step check 24 times): one line, naming the phases and the largest estimate."""
+    from types import SimpleNamespace
+
+    from cosim.commands.budget import check_phases
+
+    n = 48
+    drives = [k % 2 == 0 for k in range(n)]
+    table = pd.DataFrame(
+        {
+            "phase": range(n),
+            "profile": ["wltc_class3b" if d else "park:1800" for d in drives],
+            "accuracy": ["warn" if d else "ok" for d in drives],
+            "residual_status": ["ok"] * n,
+            "relative_residual": [1e-5] * n,
+            "accuracy_residual": [""] * n,
+            "accuracy_step": [
+                f"estimated error {0.02 + k * 1e-4:.4f}" if d else "" for k, d in enumerate(drives)
+            ],
+            "accuracy_rating": [""] * n,
+            "error_estimate": [0.02 + k * 1e-4 if d else 1e-6 for k, d in enumerate(drives)],
+        }
+    )
+    check_phases(table, SimpleNamespace(accept_inaccurate=False))
+    lines = capsys.readouterr().err.strip().splitlines()
+    phases = ", ".join(str(k) for k in range(0, n, 2))
+    assert lines == [
+        f"tpms-cosim: WARNING: budget phases {phases}, the largest in phase 46: "
+        "estimated error 0.0246"
+    ]
 
 
 @pytest.mark.parametrize("bad", ["park:", "park:-3", "park:abc"])

@@ -330,7 +330,7 @@ def _worst_estimate_first(table):
 
 
 def _phases_text(table, phases: list[str], check: str) -> str:
-    """``phase 0 (us06): `` for one phase, ``phase 0, 2, 4: `` for several (the error
+    """``phase 0 (us06): `` for one phase, ``phases 0, 2, 4: `` for several (the error
     estimate's: ``..., the largest in phase 2: ``), in phase order."""
     ordered = sorted(phases, key=int)
     if len(ordered) == 1:
@@ -341,7 +341,7 @@ def _phases_text(table, phases: list[str], check: str) -> str:
             + ": "
         )
     largest = f", the largest in phase {phases[0]}" if check == "step" else ""
-    return f"phase {', '.join(ordered)}{largest}: "
+    return f"phases {', '.join(ordered)}{largest}: "
 
 
 def sweep_verdict(table, keys) -> Verdict:
