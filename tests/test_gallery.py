@@ -28,7 +28,7 @@ ENTRY = {
     "relative_residual": -6.5e-5,
     "residual_status": "ok",
     "accuracy": "warn",
-    "accuracy_checks": ["integration step estimate"],
+    "accuracy_checks": ["step-doubling error estimate"],
 }
 
 
@@ -43,4 +43,4 @@ def test_an_entry_shows_the_time_simulated_not_the_scenarios_duration():
 def test_a_step_check_warning_is_not_the_ledgers():
     text = gallery.entry_markdown(ENTRY)
     assert "| energy balance, relative residual | -6.50e-05 (ok) |" in text
-    assert "| the run's own checks | warn: integration step estimate |" in text
+    assert "| the run's own checks | warn: step-doubling error estimate |" in text

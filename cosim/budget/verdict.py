@@ -15,7 +15,7 @@ From a run's autonomy metrics (:mod:`cosim.budget.autonomy`) and its parameters:
   or parking mix changes it.
 
 Accuracy is stated apart, one line per check that found a problem, named by its
-cause (the energy ledger's residual, the integration step estimate, a rating;
+cause (the energy ledger's residual, the step-doubling error estimate, a rating;
 :mod:`cosim.accuracy`), never merged into the ledger's sentence.
 """
 
