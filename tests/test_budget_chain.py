@@ -131,6 +131,23 @@ def test_a_budget_names_each_accuracy_cause_once_with_its_phases():
     assert texts[1].startswith("Energy ledger: closes: largest relative residual of a phase")
 
 
+def test_with_a_tolerance_every_phase_chooses_its_step_from_the_same_start(sequence):
+    """From 4 ms, each drive refines until its estimate is within 0.2 %; each phase's runs
+    start from the previous phase's end, so the budget is the same, to the bit, as the one
+    run at the steps chosen."""
+    _, _, profile, _ = sequence
+    sc = scenario.load(CHAIN)
+    sc.components["node"]["parameters"] = {"frame_phase_s": 3.0, "frame_interval_s": 46.0}
+    phases = parse_phases([str(profile), "park:40"], repeat=2)
+    table, _ = run_budget(sc, phases, park_step_s=0.5, step_s=4e-3, tolerance=2e-3)
+    assert (table.error_estimate.abs() <= 2e-3).all() and (table.error_tolerance == 2e-3).all()
+    drives = table[table.kind == "drive"]
+    assert (drives.macro_step_s < 4e-3).all() and drives.macro_step_s.nunique() == 1
+    again, _ = run_budget(sc, phases, park_step_s=0.5, step_s=float(drives.macro_step_s.iloc[0]))
+    for column in ("harvested_electrical_J", "storage_final_voltage_V", "tpms_frames_sent"):
+        assert list(again[column].fillna(0)) == list(table[column].fillna(0))
+
+
 def test_a_day_of_phases_above_the_tolerance_prints_one_warning_line(capsys):
     """24 drives whose estimates exceed the tolerance (a simulated day of WLTC printed the
     old step check 24 times): one line, naming the phases and the largest estimate."""
