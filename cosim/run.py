@@ -177,7 +177,11 @@ def run(
     h = step_s or scenario.macro_step_s
     if tolerance is not None:
         if _settles(scenario, until_settled_s):
-            raise ConfigError("--tolerance: not with --until-settled (the duration is not known)")
+            raise ConfigError(
+                f"--tolerance: {scenario.source} continues until settled ([analysis] "
+                "until_settled_max_s or --until-settled), its duration unknown before it runs; "
+                "give --step instead"
+            )
         result, chosen = ee.refine(
             run_at, coarse_at, h, scenario.duration_s, ee.check_tolerance(tolerance)
         )

@@ -158,3 +158,13 @@ def test_the_run_says_which_step_it_chose_and_its_estimate(tmp_path, capsys):
     # --tolerance wins over the scenario's
     assert main(["run", str(path), "--tolerance", "0.05", "--out", str(tmp_path / "o2")]) == 0
     assert json.loads((tmp_path / "o2" / "summary.json").read_text())["macro_step_s"] == 1e-3
+
+
+def test_a_tolerance_on_a_run_until_settled_is_refused_before_running(tmp_path, capsys):
+    settling = "scenarios/bench_constant_simple_uncalibrated.toml"  # [analysis] until settled
+    for args in ([settling], [DEFAULT, "--until-settled", "60"]):
+        out = tmp_path / "out"
+        assert main(["run", *args, "--tolerance", "0.01", "--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and "--tolerance" in err and "--until-settled" in err
+        assert not out.exists()
