@@ -235,15 +235,16 @@ def refine(
 def _refuse_beyond(
     found: ErrorEstimate, duration_s: float, tolerance: float, order: int, max_steps: float
 ):
-    """Refuse a tolerance whose predicted step (err ~ h^order) needs more than ``max_steps``
-    steps; a non-finite estimate predicts nothing and halves on."""
-    if not math.isfinite(found.relative) or found.relative == 0:
-        return
-    needed = found.step_s * (tolerance / found.relative) ** (1.0 / order)
+    """Refuse a tolerance whose predicted step (err ~ h^order; a non-finite estimate predicts
+    nothing: the next halving) needs more than ``max_steps`` steps."""
+    if math.isfinite(found.relative) and found.relative > 0:
+        needed = found.step_s * (tolerance / found.relative) ** (1.0 / order)
+    else:
+        needed = found.step_s / 2
     if duration_s / needed > max_steps:
         raise ConfigError(
             f"--tolerance {tolerance:g}: the estimate {found.relative:.2g} at the "
             f"{found.step_s:g} s step predicts a step of {needed:.3g} s, "
-            f"{duration_s / needed:.3g} steps, more than the cap of {max_steps:.3g}; "
+            f"{duration_s / needed:.3g} steps, more than the cap of {max_steps:g}; "
             "loosen the tolerance"
         )

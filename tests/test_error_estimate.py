@@ -168,3 +168,20 @@ def test_a_tolerance_on_a_run_until_settled_is_refused_before_running(tmp_path, 
         err = capsys.readouterr().err.strip()
         assert len(err.splitlines()) == 1 and "--tolerance" in err and "--until-settled" in err
         assert not out.exists()
+
+
+def test_an_estimate_that_is_not_a_number_halves_until_the_cap_then_refuses():
+    def broken(h):
+        result = fake_run(h, 1)
+        result.metrics["harvested_electrical_J"] = float("nan")
+        return result
+
+    runs = []
+
+    def run_at(h):
+        runs.append(h)
+        return broken(h)
+
+    with pytest.raises(ConfigError, match="more than the cap of 8000"):
+        refine(run_at, run_at, 1e-3, 1.0, 1e-2, max_steps=8000)
+    assert runs == [1e-3, 2e-3, 5e-4, 2.5e-4, 1.25e-4]  # 8000 steps at 1.25e-4 s: no further
