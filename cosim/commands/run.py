@@ -108,8 +108,6 @@ def _command(args, stack) -> int:
             raise ConfigError(f"--duration must be a finite number > 0 s, got {args.duration}")
         scenario = dataclasses.replace(scenario, duration_s=args.duration)
     tolerance = parse_tolerance(args, scenario)
-    if tolerance is not None and args.until_settled is not None:
-        raise ConfigError("--tolerance and --until-settled: choose one (the duration is not known)")
     longest = max(scenario.duration_s, args.until_settled or 0.0)  # the longest it may run
     steps = longest / (args.step or scenario.macro_step_s)
     check_limit("the run", steps, MAX_RUN_STEPS, args, " macro steps")
