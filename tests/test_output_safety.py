@@ -16,6 +16,7 @@ from pathlib import Path
 import pytest
 from conftest import with_duration
 
+from cosim import scenario
 from cosim.cli import main
 from cosim.output import MANIFEST, TEMP_INFIX
 
@@ -23,8 +24,15 @@ DEFAULT = (importlib.resources.files("cosim.scenarios") / "thesis_transient.toml
 
 
 def tiny_scenario(folder: Path) -> Path:
+    """The default scenario for 0.05 s, held to 5 %: its start-up's harvest is 2 % off at
+    1 ms, and at the default 1 % its estimate would warn on the stderr these tests read."""
     path = folder / "tiny.toml"
-    path.write_text(with_duration(DEFAULT, 0.05))
+    path.write_text(
+        with_duration(DEFAULT, 0.05).replace(
+            "[scenario]\n", "[scenario]\nerror_tolerance = 0.05\n", 1
+        )
+    )
+    assert scenario.load(str(path)).error_tolerance == 0.05
     return path
 
 
