@@ -43,8 +43,10 @@ COUPLING_ORDER = 1
 DEFAULT_TOLERANCE = 1e-2
 """The relative error a run is held to when nobody asked for one (``--tolerance``)."""
 MAX_STEPS = 10**8
-"""The most macro steps :func:`refine` runs for a tolerance (the CLI's run limit too)."""
+"""The most macro steps :func:`refine` runs for a tolerance (as the CLI's ``MAX_RUN_STEPS``)."""
 MAX_HALVINGS = 12
+"""The most halvings :func:`refine` makes (4096x the steps); past them the last run is kept
+and its estimate warns."""
 FIGURES = ("harvested_electrical_J", "tpms_frames_sent")
 """The metrics held to the tolerance relative to their own value (besides the ledger)."""
 
