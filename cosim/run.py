@@ -233,11 +233,17 @@ def run_batch(
     algorithm: str | None = None,
     record: Iterable[str] | None = None,
     engine: str | None = None,
+    estimate_error: bool = False,
 ) -> list[RunResult]:
     """Simulate the variants ``[{'comp.param': value, ...}, ...]`` (all with the same
     keys) at once: every component steps them as one batch (NumPy arrays), which
     costs little more than one run, and each variant gets its own RunResult,
-    the same as :func:`run` with its overrides gives (to round-off)."""
+    the same as :func:`run` with its overrides gives (to round-off).  ``estimate_error``:
+    each variant's ``error_estimate`` from the same batch at about twice the step
+    (:mod:`cosim.error_estimate`; none for a scenario that continues until settled, whose
+    variants end at their own times)."""
+    from . import error_estimate as ee
+
     if not variants:
         raise ConfigError("run_batch needs at least one variant")
     keys = list(variants[0])
@@ -246,15 +252,28 @@ def run_batch(
             "run_batch: every variant must override the same parameters, in the same order"
         )
     overrides = {k: np.array([float(v[k]) for v in variants]) for k in keys}
-    return _simulate(
-        scenario,
-        scenario.build(overrides, batch_shape=(len(variants),)),
-        step_s,
-        algorithm,
-        record,
-        engine=engine,
-        overrides=(overrides, "batch variant"),
-    )
+
+    def batch_at(sc: Scenario, h: float | None) -> list[RunResult]:
+        return _simulate(
+            sc,
+            sc.build(overrides, batch_shape=(len(variants),)),
+            h,
+            algorithm,
+            record,
+            engine=engine,
+            overrides=(overrides, "batch variant"),
+        )
+
+    results = batch_at(scenario, step_s)
+    duration, h = scenario.duration_s, results[0].macro_step_s
+    n_coarse = ee.coarse_steps(round(duration / h))
+    if not estimate_error or not n_coarse or _settles(scenario, None):
+        return results
+    coarse = batch_at(dataclasses.replace(scenario, record_interval_s=None), duration / n_coarse)
+    return [
+        dataclasses.replace(fine, error_estimate=ee.estimate(fine, other))
+        for fine, other in zip(results, coarse)
+    ]
 
 
 def _simulate(

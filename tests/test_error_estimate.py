@@ -185,3 +185,21 @@ def test_an_estimate_that_is_not_a_number_halves_until_the_cap_then_refuses():
     with pytest.raises(ConfigError, match="more than the cap of 8000"):
         refine(run_at, run_at, 1e-3, 1.0, 1e-2, max_steps=8000)
     assert runs == [1e-3, 2e-3, 5e-4, 2.5e-4, 1.25e-4]  # 8000 steps at 1.25e-4 s: no further
+
+
+def test_a_batch_estimates_each_variant_as_its_own_run_does():
+    from cosim.run import run_batch
+
+    sc = dataclasses.replace(scenario.load(DEFAULT), duration_s=2.0)
+    variants = [{"load.resistance_ohm": r} for r in (59.0, 200.0)]
+    batch = run_batch(sc, variants, estimate_error=True)
+    for variant, result in zip(variants, batch):
+        alone = run(sc, variant, estimate_error=True).error_estimate
+        found = result.error_estimate
+        assert found.coarse_step_s == alone.coarse_step_s == 2e-3
+        for name, figure in alone.figures.items():
+            assert found.figures[name]["error"] == pytest.approx(
+                figure["error"], rel=1e-6, abs=1e-15
+            )
+    assert batch[0].error_estimate.worst != batch[1].error_estimate.worst
+    assert run_batch(sc, variants)[0].error_estimate is None  # only when asked
