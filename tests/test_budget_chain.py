@@ -159,23 +159,80 @@ def test_the_electrical_ledger_of_a_harvesting_run_starts_at_the_generator_termi
 
 
 def test_a_budget_names_each_accuracy_cause_once_with_its_phases():
-    message = "pendulum: not resolved"
+    rating = "storage: charged to 2.6 V, above its rated 2.5 V"
+    estimates = ["estimated error 2.1 %", "", "estimated error 3.4 %"]
     table = pd.DataFrame(
         {
             "phase": [0, 1, 2],
-            "accuracy": ["warn", "ok", "warn"],
+            "profile": ["wltc", "park:60", "wltc"],
+            "accuracy": ["warn", "warn", "warn"],
             "residual_status": ["ok", "ok", "ok"],
             "relative_residual": [1e-5, -3e-4, None],
             "accuracy_residual": ["", "", ""],
-            "accuracy_step": [message, "", message],
-            "accuracy_rating": ["", "", ""],
+            "accuracy_step": estimates,
+            "accuracy_rating": ["", rating, ""],
+            "error_estimate": [0.021, 1e-5, -0.034],
         }
     )
     accuracy = budget_accuracy(table)
     assert accuracy["status"] == "warn" and accuracy["relative_residual"] == -3e-4
-    assert accuracy["causes"] == [{"check": "step", "message": f"phase 0, 2: {message}"}]
+    # the estimates differ phase by phase: one line, the largest's (phase 2's)
+    assert accuracy["causes"] == [
+        {"check": "step", "message": "phases 0, 2, the largest in phase 2: estimated error 3.4 %"},
+        {"check": "rating", "message": f"phase 1 (park:60): {rating}"},
+    ]
     texts = [text for _, text in accuracy_lines(accuracy)]
     assert texts[1].startswith("Energy ledger: closes: largest relative residual of a phase")
+
+
+def test_with_a_tolerance_every_phase_chooses_its_step_from_the_same_start(sequence):
+    """From 4 ms, each drive refines until its estimate is within 0.2 %; each phase's runs
+    start from the previous phase's end, so the budget is the same, to the bit, as the one
+    run at the steps chosen."""
+    _, _, profile, _ = sequence
+    sc = scenario.load(CHAIN)
+    sc.components["node"]["parameters"] = {"frame_phase_s": 3.0, "frame_interval_s": 46.0}
+    phases = parse_phases([str(profile), "park:40"], repeat=2)
+    table, _ = run_budget(sc, phases, park_step_s=0.5, step_s=4e-3, tolerance=2e-3)
+    assert (table.error_estimate.abs() <= 2e-3).all() and (table.error_tolerance == 2e-3).all()
+    drives = table[table.kind == "drive"]
+    assert (drives.macro_step_s < 4e-3).all() and drives.macro_step_s.nunique() == 1
+    again, _ = run_budget(sc, phases, park_step_s=0.5, step_s=float(drives.macro_step_s.iloc[0]))
+    for column in ("harvested_electrical_J", "storage_final_voltage_V", "tpms_frames_sent"):
+        assert list(again[column].fillna(0)) == list(table[column].fillna(0))
+
+
+def test_a_day_of_phases_above_the_tolerance_prints_one_warning_line(capsys):
+    """24 drives whose estimates exceed the tolerance (a simulated day of WLTC printed the
+    old step check 24 times): one line, naming the phases and the largest estimate."""
+    from types import SimpleNamespace
+
+    from cosim.commands.budget import check_phases
+
+    n = 48
+    drives = [k % 2 == 0 for k in range(n)]
+    table = pd.DataFrame(
+        {
+            "phase": range(n),
+            "profile": ["wltc_class3b" if d else "park:1800" for d in drives],
+            "accuracy": ["warn" if d else "ok" for d in drives],
+            "residual_status": ["ok"] * n,
+            "relative_residual": [1e-5] * n,
+            "accuracy_residual": [""] * n,
+            "accuracy_step": [
+                f"estimated error {0.02 + k * 1e-4:.4f}" if d else "" for k, d in enumerate(drives)
+            ],
+            "accuracy_rating": [""] * n,
+            "error_estimate": [0.02 + k * 1e-4 if d else 1e-6 for k, d in enumerate(drives)],
+        }
+    )
+    check_phases(table, SimpleNamespace(accept_inaccurate=False))
+    lines = capsys.readouterr().err.strip().splitlines()
+    phases = ", ".join(str(k) for k in range(0, n, 2))
+    assert lines == [
+        f"tpms-cosim: WARNING: budget phases {phases}, the largest in phase 46: "
+        "estimated error 0.0246"
+    ]
 
 
 @pytest.mark.parametrize("bad", ["park:", "park:-3", "park:abc"])

@@ -19,12 +19,14 @@ from .common import (
     add_engine_options,
     add_force_option,
     add_profile_reader_options,
+    add_tolerance_option,
     add_uncertainty_options,
     check_accuracy,
     check_limit,
     check_output_folder,
     check_uncertainty_options,
     parse_set,
+    parse_tolerance,
     profile_options,
     progress_bar,
     with_engine_options,
@@ -41,6 +43,7 @@ def register(sub):
         "--set", action="append", metavar="COMPONENT.PARAM=VALUE", help="override a parameter"
     )
     run.add_argument("--step", type=float, metavar="SECONDS", help="macro step [s]")
+    add_tolerance_option(run)
     run.add_argument(
         "--duration",
         type=float,
@@ -104,6 +107,7 @@ def _command(args, stack) -> int:
         if not 0 < args.duration < float("inf"):
             raise ConfigError(f"--duration must be a finite number > 0 s, got {args.duration}")
         scenario = dataclasses.replace(scenario, duration_s=args.duration)
+    tolerance = parse_tolerance(args, scenario)
     longest = max(scenario.duration_s, args.until_settled or 0.0)  # the longest it may run
     steps = longest / (args.step or scenario.macro_step_s)
     check_limit("the run", steps, MAX_RUN_STEPS, args, " macro steps")
@@ -121,6 +125,8 @@ def _command(args, stack) -> int:
             progress=progress,
             override_origin="command line",
             until_settled_s=args.until_settled,
+            tolerance=tolerance,
+            estimate_error=True,
         )
     if result.engine_note:
         print(f"note: {result.engine_note}", file=sys.stderr)
@@ -130,6 +136,8 @@ def _command(args, stack) -> int:
     study = uncertainty_study(scenario, args, result)
     write_atomically(out, lambda folder: _write(result, study, folder))
     print(budget_table(result))
+    if result.error_estimate:
+        print(result.error_estimate.line())
     if result.stopped_by:
         stop = result.stopped_by
         print(f"stopped early by {stop['component']} at t = {stop['time_s']:g} s: {stop['reason']}")
@@ -142,7 +150,8 @@ def _command(args, stack) -> int:
 
 def uncertainty_study(scenario, args, nominal):
     """The ``--uncertainty`` study of the scenario, or None, with the estimates' swings of the
-    ``nominal`` run's budget terms; every point's accuracy checked."""
+    ``nominal`` run's budget terms; every point's accuracy checked; at the nominal run's step
+    (the one ``--tolerance`` chose)."""
     from types import SimpleNamespace
 
     from ..uncertainty import budget_swings, scenario_study
@@ -151,10 +160,10 @@ def uncertainty_study(scenario, args, nominal):
         return None
     scenario, fixed = words_into_scenario(scenario, parse_set(args.set, scenario))
     study, accuracies = scenario_study(
-        scenario, args.uncertainty, args.seed, args.range, args.step, fixed
+        scenario, args.uncertainty, args.seed, args.range, nominal.macro_step_s, fixed
     )
     check_accuracy([SimpleNamespace(accuracy=a) for a in accuracies], args, "uncertainty point")
-    study.swings = budget_swings(scenario, study.parameters, nominal, args.step, fixed)
+    study.swings = budget_swings(scenario, study.parameters, nominal, nominal.macro_step_s, fixed)
     return study
 
 
