@@ -37,6 +37,7 @@ import types
 from pathlib import Path
 
 import numpy as np
+from bench_report import report
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
@@ -317,13 +318,6 @@ def main():
     parser.add_argument("--only", help="comma-separated items: order,wltc,fixed")
     args = parser.parse_args()
     orders = [int(o) for o in args.orders.split(",")]
-
-    def report(title, figures):
-        print(title)
-        for key, value in figures.items():
-            text = f"{value:.4g}" if isinstance(value, float) else str(value)
-            print(f"  {key:45s} {text}")
-        sys.stdout.flush()
 
     items = args.only.split(",") if args.only else ["order", "wltc", "fixed"]
     if "order" in items:

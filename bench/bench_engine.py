@@ -32,6 +32,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from bench_report import report
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
@@ -265,13 +266,6 @@ def main():
     )
     args = parser.parse_args()
     seconds = 60.0 if args.quick else None
-
-    def report(title, figures):
-        print(title)
-        for key, value in figures.items():
-            text = f"{value:.4g}" if isinstance(value, float) else str(value)
-            print(f"  {key:45s} {text}")
-        sys.stdout.flush()
 
     items = {
         "default": lambda: default_scenario(report),

@@ -128,3 +128,18 @@ def fmus(tmp_path_factory):
         for key, cls in blocks.items()
         for v in FMI_VERSIONS
     }
+
+
+def loops_taken(monkeypatch):
+    """The list of whether each run took the FMU loop (a spy on ``_FMULoop.build``)."""
+    from cosim import master as master_module
+
+    build, taken = master_module._FMULoop.build, []
+
+    def spy(master, keys):
+        loop = build(master, keys)
+        taken.append(loop is not None)
+        return loop
+
+    monkeypatch.setattr(master_module._FMULoop, "build", spy)
+    return taken

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import loops_taken
 
-from cosim import master as master_module
 from cosim import scenario
 from cosim.errors import ConfigError, SimulationError
 from cosim.export.as_fmus import with_fmus
@@ -88,14 +88,7 @@ def test_fmus_equal_python_on_every_shipped_scenario(name, tmp_path, monkeypatch
     sc = short(name)
     python = run(sc, record=every_output(sc), engine="python")
     fmus = with_fmus(sc, "all", tmp_path)
-    build, taken = master_module._FMULoop.build, []
-
-    def spy(master, keys):
-        loop = build(master, keys)
-        taken.append(loop is not None)
-        return loop
-
-    monkeypatch.setattr(master_module._FMULoop, "build", spy)
+    taken = loops_taken(monkeypatch)
     through_fmus = run(fmus, record=every_output(sc), engine="auto")
     assert through_fmus.engine == "python" and set(taken) == {not sc.coupling.get("iterate")}
     assert_same(python, through_fmus, tolerance=0.0)

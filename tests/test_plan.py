@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import loops_taken
 from kernel_blocks import (
     KGainVoltToCelsius,
     KIntegratorKelvin,
@@ -13,7 +14,6 @@ from kernel_blocks import (
     KSineMillivolt,
 )
 
-from cosim import master as master_module
 from cosim.engine import CompiledMaster
 from cosim.master import Master
 from cosim.plan import Iterate, Read, Step, Write, make_plan
@@ -121,19 +121,6 @@ def as_fmus(system, paths, version):
     fmus = System(blocks, [str(c) for c in system.connections])
     assert fmus.conversions == system.conversions
     return fmus
-
-
-def loops_taken(monkeypatch):
-    """The list of whether each run took the FMU loop."""
-    build, taken = master_module._FMULoop.build, []
-
-    def spy(master, keys):
-        loop = build(master, keys)
-        taken.append(loop is not None)
-        return loop
-
-    monkeypatch.setattr(master_module._FMULoop, "build", spy)
-    return taken
 
 
 @pytest.mark.slow  # builds ten FMUs
