@@ -32,6 +32,7 @@ from cosim.export.standalone import (  # noqa: E402
 from cosim.run import run  # noqa: E402
 from cosim.scenario import load  # noqa: E402
 
+pytestmark = pytest.mark.slow  # it builds every block's FMU twice (FMI 3.0 and 2.0)
 ROOT = Path(__file__).resolve().parents[1]
 # what a standalone FMU may take from the system: the C library's allocation, strings and
 # formatting, libm, and the toolchain's weak hooks
