@@ -17,6 +17,7 @@ import pytest
 
 fmpy = pytest.importorskip("fmpy")
 from fmpy import extract, read_model_description  # noqa: E402
+from fmpy.fmi2 import FMU2Slave  # noqa: E402
 from fmpy.fmi3 import FMU3Slave  # noqa: E402
 from fmpy.validation import validate_fmu  # noqa: E402
 
@@ -148,38 +149,59 @@ def assert_same(theirs: np.ndarray, ours: np.ndarray, names) -> None:
         assert np.max(np.abs(theirs[:, j] - ours[:, j])) <= 1e-9 * scale, name
 
 
-def test_fmpy_steps_it_like_the_in_process_block(default_run, chain_fmus, tmp_path):
-    """FMPy's own FMI 3.0 stepping of the generator FMU over the default run's inputs, with a
-    rollback (get/set FMU state) in the middle, against the in-process block: 1e-9."""
-    fmu = chain_fmus.components["generator"]["type"]
-    inputs = generator_inputs(default_run).iloc[:4001]
-    description = read_model_description(fmu)
+def fmpy_run(fmu: Path, inputs: pd.DataFrame, folder: Path, rollback_at: int | None = None):
+    """FMPy's own stepping of ``fmu`` (FMI 3.0 or 2.0): at each row set its inputs, read every
+    output, step to the next row; at row ``rollback_at`` take the FMU state, step 0.5 s on and
+    set the state back (the rollback must be exact).  Returns (output names, rows)."""
+    description = read_model_description(str(fmu))
     vr = {v.name: v.valueReference for v in description.modelVariables}
     outputs = [v.name for v in description.modelVariables if v.causality == "output"]
-    slave = FMU3Slave(
+    three = description.fmiVersion.startswith("3")
+    slave = (FMU3Slave if three else FMU2Slave)(
         guid=description.guid,
-        unzipDirectory=extract(fmu, unzipdir=tmp_path / "x"),
+        unzipDirectory=extract(str(fmu), unzipdir=folder),
         modelIdentifier=description.coSimulation.modelIdentifier,
     )
     slave.instantiate()
-    slave.enterInitializationMode(startTime=0.0)
+    if three:
+        slave.enterInitializationMode(startTime=0.0)
+        get, set_, get_state, set_state, free_state = (
+            slave.getFloat64, slave.setFloat64, slave.getFMUState, slave.setFMUState,
+            slave.freeFMUState,
+        )  # fmt: skip
+    else:
+        slave.setupExperiment(startTime=0.0)
+        slave.enterInitializationMode()
+        get, set_, get_state, set_state, free_state = (
+            slave.getReal, slave.setReal, slave.getFMUstate, slave.setFMUstate,
+            slave.freeFMUstate,
+        )  # fmt: skip
     slave.exitInitializationMode()
-    times, rows, saved = inputs.index.to_numpy(), [], None
+    times, rows = inputs.index.to_numpy(), []
     for k, t in enumerate(times):
-        slave.setFloat64([vr[n] for n in inputs.columns], list(inputs.iloc[k]))
-        rows.append(slave.getFloat64([vr[n] for n in outputs]))
-        if k == 2000:  # step on, then come back: the rollback must be exact
-            saved = slave.getFMUState()
+        if len(inputs.columns):
+            set_([vr[n] for n in inputs.columns], list(inputs.iloc[k]))
+        rows.append(get([vr[n] for n in outputs]))
+        if k == rollback_at:
+            saved = get_state()
             slave.doStep(t, 0.5)
-            slave.setFMUState(saved)
+            set_state(saved)
+            free_state(saved)
         if k + 1 < len(times):
             slave.doStep(t, times[k + 1] - t)
-    slave.freeFMUState(saved)
     slave.terminate()
     slave.freeInstance()
-    block = chain_fmus.build().components["generator"]  # its FMU, for the names' order
-    assert block.names("output") == outputs
-    assert_same(np.array(rows), in_process(COMPONENTS["generator"]("g"), inputs), outputs)
+    return outputs, np.array(rows)
+
+
+def test_fmpy_steps_it_like_the_in_process_block(default_run, chain_fmus, tmp_path):
+    """FMPy's own FMI 3.0 stepping of the generator FMU over the default run's inputs, with a
+    rollback (get/set FMU state) in the middle, against the in-process block: 1e-9."""
+    fmu = Path(chain_fmus.components["generator"]["type"])
+    inputs = generator_inputs(default_run).iloc[:4001]
+    outputs, rows = fmpy_run(fmu, inputs, tmp_path / "x", rollback_at=2000)
+    assert COMPONENTS["generator"]("g").names("output") == outputs
+    assert_same(rows, in_process(COMPONENTS["generator"]("g"), inputs), outputs)
 
 
 def fmusim() -> Path | None:
@@ -242,12 +264,12 @@ def test_fmusim_runs_it_in_an_empty_environment(default_run, chain_fmus, tmp_pat
     assert_state_outputs_match(theirs, COMPONENTS["generator"]("g"), inputs)
 
 
-def test_fmusim_runs_every_block(every_fmu, tmp_path):
-    """fmusim runs every standalone FMU, FMI 3.0 and 2.0, for 0.1 s, as the in-process block
-    does (1e-9).  The speeds, voltages, resistances and currents are fed the smooth signals of
-    tests/test_fmu.py, an inertia the generator's rotor; every other input keeps its start
-    value (a torque or damping signal of that size would throw a 10 g pendulum about without
-    bound)."""
+def test_fmusim_and_fmpy_run_every_block(every_fmu, tmp_path):
+    """fmusim and FMPy (with a rollback in the middle) run every standalone FMU, FMI 3.0 and
+    2.0, for 0.1 s, as the in-process block does (1e-9).  The speeds, voltages, resistances
+    and currents are fed the smooth signals of tests/test_fmu.py, an inertia the generator's
+    rotor; every other input keeps its start value (a torque or damping signal of that size
+    would throw a 10 g pendulum about without bound)."""
     from test_fmu import waveform
 
     times = np.round(np.arange(101) * 1e-3, 12)
@@ -260,9 +282,14 @@ def test_fmusim_runs_every_block(every_fmu, tmp_path):
             for i, n in enumerate(block.names("input"))
         }
         inputs = pd.DataFrame(columns, index=times)
+        label = f"{name} FMI {version}"
         theirs = run_fmusim(fmu, inputs, 0.1, tmp_path / f"{name}{version}")
         assert np.isfinite(theirs.to_numpy()).all(), name
-        assert_state_outputs_match(theirs, block, inputs, f"{name} FMI {version}")
+        assert_state_outputs_match(theirs, block, inputs, label)
+        # FMPy sets the inputs before it reads: every output, the fed-through ones too
+        outputs, rows = fmpy_run(fmu, inputs, tmp_path / f"fmpy_{name}{version}", rollback_at=50)
+        assert outputs == block.names("output")
+        assert_same(rows, in_process(block, inputs), [f"{label} {n}" for n in outputs])
 
 
 def test_a_failing_step_is_an_fmi_error(chain_fmus):
