@@ -275,6 +275,15 @@ class Master:
         self._start_history()
         self.check_finite()
 
+    def resume(self) -> None:
+        """Start a new run where the last one ended: the blocks keep their state (nothing is
+        initialised), the outputs are made consistent again as after :meth:`restore`."""
+        self.t0 = self.time
+        self.steps = 0
+        self.stopped_by = None
+        self.restore({})
+        self.check_finite()
+
     def restore(self, states: Mapping[str, Any]) -> None:
         """Set the named components' snapshots (from another run) and make the
         outputs consistent again; inputs this system leaves unconnected go back to
@@ -317,6 +326,7 @@ class Master:
         t0: float = 0.0,
         states: Mapping[str, Any] | None = None,
         progress: Callable[[int, int], object] | None = None,
+        resume: bool = False,
     ) -> pd.DataFrame | list[pd.DataFrame]:
         """Initialise at ``t0``, step ``duration_s`` and return the recorded variables
         (``'component.variable'``, outputs or inputs) as a DataFrame indexed by time [s]
@@ -324,7 +334,10 @@ class Master:
         a row every ``record_every`` steps and at the end; ``self.recordings`` holds
         their envelopes and full-rate statistics too (:mod:`cosim.recording`).
         ``states`` (``{name: get_state() snapshot}``) continues those components
-        from an earlier run; ``on_start(master)`` is called once the system is initialised;
+        from an earlier run; ``resume`` continues this master's own last run from where it
+        ended, without initialising anything (``t0`` and ``states`` are then not used: an FMU
+        keeps its instance, whose snapshots a new instance could not take);
+        ``on_start(master)`` is called once the system is initialised;
         ``progress(steps_done, n_steps)`` about a thousand times over the run.
         A block that asks to stop (:class:`~cosim.errors.StopRequested`, e.g. an FMU's
         terminate request) ends the run after that step, which is recorded; ``self.stopped_by``
@@ -343,10 +356,13 @@ class Master:
         # not a warning on stderr beside garbage (compiled kernels give inf / NaN: the finite check)
         with np.errstate(over="raise", divide="raise", invalid="raise"):
             try:
-                self.initialize(t0)
-                if states:
-                    self.restore(states)
-                self.check_blocks(t0 + duration_s)
+                if resume:
+                    self.resume()
+                else:
+                    self.initialize(t0)
+                    if states:
+                        self.restore(states)
+                self.check_blocks(self.t0 + duration_s)
                 self.prepare()
                 if on_start:
                     on_start(self)

@@ -92,15 +92,13 @@ def continue_until_settled(
         chunk = round(min(total, limit_s - total) / h) * h
         if chunk < h:
             break
-        states = {name: comp.get_state() for name, comp in master.system.components.items()}
         chunk_starts: list[Snapshot] = []
         master.run(
             chunk,
             record=record,
             record_every=record_every,
             on_start=lambda m, into=chunk_starts: into.extend(ledger.snapshots(m)),
-            t0=master.time,
-            states=states,
+            resume=True,
         )
         chunk_ends = ledger.snapshots(master)
         for v in (v for v in range(len(recordings)) if not done[v]):

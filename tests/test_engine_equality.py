@@ -13,7 +13,7 @@ import pytest
 from conftest import loops_taken
 
 from cosim import scenario
-from cosim.errors import ConfigError, SimulationError
+from cosim.errors import ConfigError
 from cosim.export.as_fmus import with_fmus
 from cosim.run import run, run_batch
 
@@ -64,23 +64,8 @@ def test_compiled_equals_python_on_every_shipped_scenario(name):
     assert_same(python, compiled)
 
 
-FMU_FAILS = {  # found by this test, not fixed yet
-    **{
-        name: pytest.mark.xfail(
-            raises=SimulationError,
-            strict=True,
-            reason="continuing until settled re-initializes the FMUs: their states are lost",
-        )
-        for name in SCENARIOS
-        if name.startswith("bench_constant")
-    },
-}
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize(
-    "name", [pytest.param(n, marks=FMU_FAILS[n]) if n in FMU_FAILS else n for n in SCENARIOS]
-)
+@pytest.mark.parametrize("name", SCENARIOS)
 def test_fmus_equal_python_on_every_shipped_scenario(name, tmp_path, monkeypatch):
     """Every component an FMU of its own class (``run --as-fmu all``): bit for bit the
     Python master.  A system of FMUs alone takes the FMU loop, unless it iterates a coupled
