@@ -306,7 +306,7 @@ def test_a_run_without_storage_leaves_its_figure_out_with_a_note():
 def test_the_storage_figure_reads_the_thresholds_from_the_parameters(chain_runs):
     from conftest import shortened
 
-    from cosim.budget.html import node_view
+    from cosim.budget.figures import node_view
     from cosim.run import run
 
     column, thresholds, node = node_view(chain_runs["bridge"])
