@@ -2,27 +2,30 @@
 
 :func:`build_standalone_fmu` compiles the block's own kernel (:mod:`cosim.kernel`: the two
 numba functions the Python block and the compiled engine run) to object code and links it
-with a small C FMI layer (``standalone_fmi3.c``) into the FMU's shared library::
+with a small C FMI layer (``standalone_core.h`` under ``standalone_fmi3.c`` or
+``standalone_fmi2.c``) into the FMU's shared library::
 
     kernel.outputs, kernel.advance          the block's numba functions (one source of truth)
       -> numba.cfunc                        C-ABI wrappers over flat float64 pointers
       -> LLVM IR -> llvmlite emit_object    position-independent object code
-      -> gcc -shared with the FMI layer     binaries/x86_64-linux/<Model>.so
+      -> gcc -shared with the FMI layer     binaries/x86_64-linux (linux64)/<Model>.so
 
 Why this route: the kernels *are* the equations the engines run, so the FMU cannot drift from
 them (a sympy/C printer would cover the pendulums only, and would be a second copy).  numba's
 C wrappers carry an error path that reports a failing kernel through the Python C API; those
-few symbols (``PyErr_*``, ``numba_gil_*``, ``NRT_*``...) are defined in the FMU as stubs that
-only raise a flag, so a kernel failure becomes ``fmi3Error`` and nothing of Python is linked or
-loaded: the library needs libc and libm only (checked by :func:`runtime_dependencies`).
+few symbols (``PyErr_*``, ``numba_gil_*``...) are defined in the FMU as stubs that only raise a
+flag, so a kernel failure becomes an FMI error, and the part of numba's runtime an allocating
+kernel needs is implemented over malloc (``standalone_nrt.h``): nothing of Python is linked or
+loaded, the library needs libc and libm only (checked by :func:`runtime_dependencies`).
 
-What the FMU has: FMI 3.0 co-simulation with get/set/serialize FMU state (rollback), the
+What the FMU has: FMI 3.0 or 2.0 co-simulation with get/set/serialize FMU state (rollback), the
 variables with their units, starts, causality and variability, the output dependencies, the
 energy-ledger outputs ``E_<kind>_<mechanism>_J`` (they are kernel outputs), logging categories,
 and termination on a failed step.  What it does not: the block's parameters are *baked* at
 export (constants in the FMU: the kernel's parameter vector and initial state are computed by
 the block's Python code, which the FMU does not carry), so a different parameter set is a new
-export (``export-fmu --standalone --set ...``), and the binary is built for this platform only.
+export (``export-fmu --standalone --scenario FILE``), and the binary is built for this platform
+only (no ``sources/``: it is LLVM object code).
 """
 
 from __future__ import annotations
