@@ -22,6 +22,8 @@ unset NUMBA_CACHE_DIR PYTHONPATH
 "$work/venv/bin/tpms-cosim" run --out "$work/default"
 # a shipped driving cycle through the drive loop (cycle data, pendulum code generation)
 "$work/venv/bin/tpms-cosim" run --profile wltc_class3b --duration 60 --out "$work/wltc"
+# a standalone FMU from the installed files (the C FMI layer is package data)
+"$work/venv/bin/tpms-cosim" export-fmu generator --standalone --out "$work/fmus"
 # the same default run in the checkout, for the comparison below
 (cd "$checkout" && "$checkout/.venv/bin/tpms-cosim" run --out "$work/reference" >/dev/null)
 
