@@ -174,10 +174,9 @@ class Master:
         self.history = {ref: [self.values[ref]] * 3 for ref in self.plan.history}
 
     def _shift_history(self) -> None:
-        for slots in self.history.values():
-            slots[2], slots[1] = slots[1], slots[0]
+        """A step on: each source's values at t, t - h, t - 2h."""
         for ref, slots in self.history.items():
-            slots[0] = self.values[ref]
+            slots[2], slots[1], slots[0] = slots[1], slots[0], self.values[ref]
 
     def read(self, name: str) -> None:
         """Get ``name``'s outputs into :attr:`values`."""

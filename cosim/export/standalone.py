@@ -113,14 +113,17 @@ def build_standalone_fmu(
         library = stage / f"{name}.so"
         _link(stage, library, fmi_version)
         fmu = out / f"{name}.fmu"
-        partial = out / f".{name}.fmu.partial"
-        with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
-            description = (_model_description_3 if fmi_version == 3 else _model_description_2)(
-                block, layout, name, token, experiment
-            )
-            archive.writestr("modelDescription.xml", description)
-            archive.write(library, f"binaries/{_PLATFORM_FOLDER[fmi_version]}/{name}.so")
-        partial.replace(fmu)
+        partial = out / f".{name}.fmu.partial"  # beside it: the replace below is atomic
+        try:
+            with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
+                description = (_model_description_3 if fmi_version == 3 else _model_description_2)(
+                    block, layout, name, token, experiment
+                )
+                archive.writestr("modelDescription.xml", description)
+                archive.write(library, f"binaries/{_PLATFORM_FOLDER[fmi_version]}/{name}.so")
+            partial.replace(fmu)
+        finally:
+            partial.unlink(missing_ok=True)  # a failed archive leaves nothing behind
     return fmu
 
 
