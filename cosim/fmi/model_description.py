@@ -12,13 +12,17 @@ Distribution" (``binaries/<platform>/``, ``sources/``); FMI 3.0 §2.4 "FMI Descr
 from __future__ import annotations
 
 import importlib
+import io
 import warnings
 import zipfile
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
 from ..block import Block
 from ..errors import ConfigError
+from . import archive
+from .archive import Reading
 from .datatypes import _ACCESSORS
 
 ANNOTATION_TOOL = "cosim"
@@ -49,15 +53,15 @@ def _refuse_unsupported(path: Path, md: Any) -> None:
         )
 
 
-def _model_description(path: Path, validate: bool) -> Any:
-    """FMPy's reading of the modelDescription; ``validate=False`` reads one that breaks the
-    standard's rules (older exporters), with a warning naming the failures."""
-    from fmpy import read_model_description
+def _read(path: Path, validate: bool) -> Reading:
+    """The FMU's modelDescription (read and validated by FMPy), file names and annotation,
+    read once per content (:mod:`cosim.fmi.archive`); ``validate=False`` reads one that
+    breaks the standard's rules (older exporters), with a warning naming the failures on
+    every load."""
     from fmpy.model_description import ValidationError
-    from fmpy.validation import validate_fmu
 
     try:
-        md = read_model_description(str(path), validate=validate)
+        reading = archive.read(path, validate, lambda data: _parse(path, data, validate))
     except ValidationError as exc:
         raise ConfigError(
             f"FMU {path}: its modelDescription fails validation: {'; '.join(exc.problems)} "
@@ -65,16 +69,31 @@ def _model_description(path: Path, validate: bool) -> Any:
         ) from None
     except Exception as exc:
         raise ConfigError(f"cannot read the modelDescription of {path}: {exc}") from exc
-    if not validate:
-        problems = validate_fmu(str(path))
-        if problems:
-            warnings.warn(
-                f"FMU {path.name}: run with validate = false although its modelDescription "
-                f"fails validation: {'; '.join(problems)}",
-                FMUWarning,
-                stacklevel=3,
-            )
-    return md
+    if reading.problems:
+        warnings.warn(
+            f"FMU {path.name}: run with validate = false although its modelDescription "
+            f"fails validation: {'; '.join(reading.problems)}",
+            FMUWarning,
+            stacklevel=3,
+        )
+    return reading
+
+
+def _parse(path: Path, data: bytes | None, validate: bool) -> Reading:
+    """What :func:`_read` keeps, from the archive's bytes ``data`` (None: the FMU folder
+    ``path``)."""
+    from fmpy import read_model_description
+    from fmpy.validation import validate_fmu
+
+    if data is None:
+        md = read_model_description(str(path), validate=validate)
+        names = tuple(p.relative_to(path).as_posix() for p in path.rglob("*"))
+    else:
+        md = read_model_description(io.BytesIO(data), validate=validate)
+        with zipfile.ZipFile(io.BytesIO(data)) as zipped:
+            names = tuple(zipped.namelist())
+    problems = () if validate else tuple(validate_fmu(str(path)))
+    return Reading(md, names, _annotation(path, data, md.fmiMajorVersion), problems)
 
 
 def platforms(path: Path, model_identifier: str) -> list[str]:
@@ -83,8 +102,13 @@ def platforms(path: Path, model_identifier: str) -> list[str]:
     if path.is_dir():
         names = [p.relative_to(path).as_posix() for p in path.rglob("*")]
     else:
-        with zipfile.ZipFile(path) as archive:
-            names = archive.namelist()
+        with zipfile.ZipFile(path) as zipped:
+            names = zipped.namelist()
+    return _platforms(names, model_identifier)
+
+
+def _platforms(names: Iterable[str], model_identifier: str) -> list[str]:
+    names = list(names)
     found = {
         parts[1]
         for parts in (name.split("/") for name in names)
@@ -96,12 +120,13 @@ def platforms(path: Path, model_identifier: str) -> list[str]:
     return sorted(found) + (["sources"] if has_sources else [])
 
 
-def _check_platform(path: Path, md: Any) -> None:
+def _check_platform(path: Path, reading: Reading) -> None:
     """An FMU without a binary for this machine is refused when it loads, not when it runs."""
     import fmpy
 
+    md = reading.model_description
     needed = fmpy.platform_tuple if md.fmiMajorVersion == 3 else fmpy.platform
-    available = platforms(path, md.coSimulation.modelIdentifier)
+    available = _platforms(reading.names, md.coSimulation.modelIdentifier)
     if needed not in available:
         raise ConfigError(
             f"FMU {path.name} has no binary for this platform ({needed}); it has: "
@@ -128,17 +153,17 @@ def _annotated_block_class(annotation: str | None) -> type[Block] | None:
     return block_class
 
 
-def _annotation(path: Path, fmi_version: int) -> str | None:
+def _annotation(path: Path, data: bytes | None, fmi_version: int) -> str | None:
     """The block class (``module:Class``) an FMU exported by cosim names, None for an FMU
-    of another tool."""
+    of another tool; from the archive's bytes ``data`` (None: the FMU folder ``path``)."""
     from xml.etree import ElementTree
 
     try:
-        if path.is_dir():
+        if data is None:
             root = ElementTree.parse(path / "modelDescription.xml").getroot()
         else:
-            with zipfile.ZipFile(path) as archive:
-                root = ElementTree.fromstring(archive.read("modelDescription.xml"))
+            with zipfile.ZipFile(io.BytesIO(data)) as zipped:
+                root = ElementTree.fromstring(zipped.read("modelDescription.xml"))
     except (OSError, KeyError, zipfile.BadZipFile, ElementTree.ParseError):
         return None
     where = (

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import math
 import os
-import shutil
 import weakref
 from collections import deque
 from collections.abc import Mapping
@@ -24,13 +23,13 @@ from typing import IO, Any
 from .. import units
 from ..block import CAUSALITIES, Capability, Variable
 from ..errors import ConfigError
+from . import archive
 from .datatypes import _ACCESSORS, _FLOAT_TYPES, _OBSERVABLE, _TEXT_TYPES, _kind, _start
 from .logging import _fmi3_logger
 from .model_description import (
     _annotated_block_class,
-    _annotation,
     _check_platform,
-    _model_description,
+    _read,
     _refuse_unsupported,
 )
 from .state import FMUStateAccess, _Snapshot
@@ -60,7 +59,8 @@ class FMUBlock(VariableAccess, FMUStateAccess):
             raise ConfigError(
                 f"FMU {self.path.name}: an FMU instance is scalar, batch_shape must be ()"
             )
-        md = _model_description(self.path, validate)
+        reading = _read(self.path, validate)
+        md = reading.model_description
         if md.coSimulation is None:
             others = [
                 what
@@ -74,16 +74,15 @@ class FMUBlock(VariableAccess, FMUStateAccess):
                 f"FMU {self.path.name} does not support co-simulation, which cosim runs; it "
                 f"supports only {' and '.join(others) or 'no interface'}"
             )
-        _check_platform(self.path, md)
+        _check_platform(self.path, reading)
         _refuse_unsupported(self.path, md)
         self.model_description = md
         self.capabilities = frozenset(  # from the model description's capability flags
             {Capability.UNIT_DEFINITIONS, Capability.WRITE_LOG}
             | ({Capability.STATE} if md.coSimulation.canGetAndSetFMUstate else set())
         )
-        annotation = _annotation(self.path, md.fmiMajorVersion)  # None: another tool's FMU
-        self._foreign = annotation is None
-        self._block_class = _annotated_block_class(annotation)
+        self._foreign = reading.annotation is None  # another tool's FMU
+        self._block_class = _annotated_block_class(reading.annotation)
         self.metric_variables: tuple[str, ...] = getattr(self._block_class, "metric_variables", ())
         self.role: str | None = getattr(self._block_class, "role", None)  # or the scenario's
         self.parameter_sets: Mapping[str, Mapping[str, float | str]] = getattr(
@@ -183,7 +182,7 @@ class FMUBlock(VariableAccess, FMUStateAccess):
         self._inputs: dict[str, Any] = {}
         self._fmu: Any = None  # FMPy's FMU2Slave / FMU3Slave once initialized
         self._plan: SteppingPlan | None = None  # its direct FMI calls, while it lives
-        self._unzipdir: str | None = None
+        self._extracted: archive.Lease | None = None  # its folder, while it is loaded
         self._generation = 0
         self._snapshots: weakref.WeakSet[_Snapshot] = weakref.WeakSet()
         self._log: deque[tuple[int, str]] = deque(maxlen=20)  # (FMI status, message)
@@ -196,20 +195,15 @@ class FMUBlock(VariableAccess, FMUStateAccess):
     def initialize(self, t0: float = 0.0) -> None:
         """Instantiate, write the parameters and inputs set so far, enter and exit
         initialization mode."""
-        from fmpy import extract
-        from fmpy.fmi2 import FMU2Slave
-        from fmpy.fmi3 import FMU3Slave
-
         if self._fmu is not None:
             self.terminate()
         self.time = float(t0)
         md = self.model_description
-        self._unzipdir = extract(str(self.path))
-        cls = FMU3Slave if self.fmi_version == 3 else FMU2Slave
+        self._extracted = archive.lease(self.path)
         try:
-            fmu = cls(
+            fmu = archive.slave_class(self.fmi_version)(
                 guid=md.guid,
-                unzipDirectory=self._unzipdir,
+                unzipDirectory=self._extracted.folder,
                 instanceName=self.name,
                 modelIdentifier=md.coSimulation.modelIdentifier,
             )
@@ -293,9 +287,9 @@ class FMUBlock(VariableAccess, FMUStateAccess):
         return f"FMUBlock({str(self.path)!r}, name={self.name!r}, FMI {version})"
 
     def _cleanup(self) -> None:
-        if self._unzipdir is not None:
-            shutil.rmtree(self._unzipdir, ignore_errors=True)
-            self._unzipdir = None
+        if self._extracted is not None:
+            extracted, self._extracted = self._extracted, None
+            archive.give_back(extracted)  # the library is unloaded: the next instance's
 
 
 def load_fmu(path: str | os.PathLike[str], name: str | None = None) -> FMUBlock:
