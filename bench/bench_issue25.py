@@ -136,11 +136,16 @@ def fmu_fixed_cost(n_steps, repeat, report):
                 report(f"FMU {model} (FMI {version}.0)", {"loaded": "refused"})
                 continue
             report(
-                f"FMU {model} (FMI {version}.0): {n_steps} and 10 steps, best of {repeat}, wall",
+                f"FMU {model} (FMI {version}.0): {n_steps} and 10 steps, best of {repeat}, wall "
+                "(and CPU)",
                 {
                     "cosim fixed cost per run [ms]": row["cosim fixed ms"],
                     "FMPy simulate_fmu fixed cost per run [ms]": row["fmpy fixed ms"],
                     "fixed cosim / FMPy": row["fixed cosim / FMPy"],
+                    "CPU: cosim / FMPy fixed cost per run [ms]": (
+                        f"{row['cosim fixed ms CPU']:.3f} / {row['fmpy fixed ms CPU']:.3f}"
+                    ),
+                    "fixed cosim / FMPy CPU": row["fixed cosim / FMPy CPU"],
                     "cosim / FMPy us per step": (
                         f"{row['cosim us/step']:.2f} / {row['fmpy us/step']:.2f}"
                     ),

@@ -166,12 +166,14 @@ def per_step_row(version: int, model: str, n_steps: int, repeat: int, folder: Pa
     }
     runs[("cosim", "short")]()  # once untimed: compiled recording loaded
     best: dict[tuple[str, str], float] = {}
+    cpu: dict[tuple[str, str], float] = {}  # CPU time: the load inflates it less
     steps: dict[tuple[str, str], int] = {}
     for _ in range(repeat):  # interleaved: a busy machine slows both alike
         for key, call in runs.items():
-            start = time.perf_counter()
+            start, start_cpu = time.perf_counter(), time.process_time()
             steps[key] = steps_done(call())
             best[key] = min(best.get(key, np.inf), time.perf_counter() - start)
+            cpu[key] = min(cpu.get(key, np.inf), time.process_time() - start_cpu)
     out: dict[str, object] = {
         "FMI": f"{version}.0",
         "model": model,
@@ -179,12 +181,14 @@ def per_step_row(version: int, model: str, n_steps: int, repeat: int, folder: Pa
     }
     for who in ("cosim", "fmpy"):
         long_, short = (who, "long"), (who, "short")
-        each = (best[long_] - best[short]) / (steps[long_] - steps[short])
-        out[f"{who} us/step"] = each * 1e6
-        out[f"{who} fixed ms"] = (best[short] - steps[short] * each) * 1e3
+        for suffix, times in (("", best), (" CPU", cpu)):
+            each = (times[long_] - times[short]) / (steps[long_] - steps[short])
+            out[f"{who} us/step{suffix}"] = each * 1e6
+            out[f"{who} fixed ms{suffix}"] = (times[short] - steps[short] * each) * 1e3
         out[f"{who} long s"] = best[long_]
     out["per step cosim / FMPy"] = out["cosim us/step"] / out["fmpy us/step"]
     out["fixed cosim / FMPy"] = out["cosim fixed ms"] / out["fmpy fixed ms"]
+    out["fixed cosim / FMPy CPU"] = out["cosim fixed ms CPU"] / out["fmpy fixed ms CPU"]
     return out
 
 

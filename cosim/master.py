@@ -884,7 +884,9 @@ class _FMULoop:
         self.master.check_finite()
 
     def _flush(self, recorder: Recorder, k_first: int, rows: np.ndarray) -> None:
-        samples = rows[:, self.columns]
+        # C order whatever the columns (indexing gives F order for some): one compiled
+        # specialization of the recorder serves every system, none is loaded on a first run
+        samples = rows.take(self.columns, axis=1)
         for col, factor, offset in self.converted:  # as Master._converted_input
             samples[:, col] = samples[:, col] * factor + offset
         for col, value in self.constants.items():

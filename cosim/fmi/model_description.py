@@ -88,12 +88,14 @@ def _parse(path: Path, data: bytes | None, validate: bool) -> Reading:
     if data is None:
         md = read_model_description(str(path), validate=validate)
         names = tuple(p.relative_to(path).as_posix() for p in path.rglob("*"))
+        xml = (path / "modelDescription.xml").read_bytes()
     else:
         md = read_model_description(io.BytesIO(data), validate=validate)
         with zipfile.ZipFile(io.BytesIO(data)) as zipped:
             names = tuple(zipped.namelist())
+            xml = zipped.read("modelDescription.xml")
     problems = () if validate else tuple(validate_fmu(str(path)))
-    return Reading(md, names, _annotation(path, data, md.fmiMajorVersion), problems)
+    return Reading(md, names, _annotation(xml, md.fmiMajorVersion), problems)
 
 
 def platforms(path: Path, model_identifier: str) -> list[str]:
@@ -153,18 +155,14 @@ def _annotated_block_class(annotation: str | None) -> type[Block] | None:
     return block_class
 
 
-def _annotation(path: Path, data: bytes | None, fmi_version: int) -> str | None:
-    """The block class (``module:Class``) an FMU exported by cosim names, None for an FMU
-    of another tool; from the archive's bytes ``data`` (None: the FMU folder ``path``)."""
+def _annotation(xml: bytes, fmi_version: int) -> str | None:
+    """The block class (``module:Class``) an FMU exported by cosim names in its
+    modelDescription ``xml``, None for an FMU of another tool."""
     from xml.etree import ElementTree
 
     try:
-        if data is None:
-            root = ElementTree.parse(path / "modelDescription.xml").getroot()
-        else:
-            with zipfile.ZipFile(io.BytesIO(data)) as zipped:
-                root = ElementTree.fromstring(zipped.read("modelDescription.xml"))
-    except (OSError, KeyError, zipfile.BadZipFile, ElementTree.ParseError):
+        root = ElementTree.fromstring(xml)
+    except ElementTree.ParseError:
         return None
     where = (
         f"Annotations/Annotation[@type='{ANNOTATION_TOOL}']/Block"
