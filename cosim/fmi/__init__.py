@@ -49,7 +49,9 @@ citing the sections of the FMI 2.0 and 3.0 standards it follows:
 * :mod:`~cosim.fmi.state`: the complete FMU state (snapshots, roll-back);
 * :mod:`~cosim.fmi.logging`: log messages and their callbacks;
 * :mod:`~cosim.fmi.status`: FMI return statuses;
-* :mod:`~cosim.fmi.slave`: :class:`FMUBlock` itself, its life cycle, and :func:`load_fmu`.
+* :mod:`~cosim.fmi.slave`: :class:`FMUBlock` itself, its life cycle, and :func:`load_fmu`;
+* :mod:`~cosim.fmi.archive`: the FMU file read, extracted and its FMI functions prototyped
+  once per process and content (instances of one FMU reuse them, run after run).
 
 The FMU *writers* are :mod:`cosim.export`.
 """
