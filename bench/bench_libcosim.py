@@ -6,7 +6,7 @@ Each scenario (default: the built-in default) is written as an SSP with FMI 2.0 
 fixed-step algorithm; cosim runs the same archive with ``Master(..., 'jacobi')``.
 Prints, measured in one run on this machine: the largest relative difference of
 the outputs computed from state alone and of those with direct feedthrough (which
-libcosim reports with the inputs of the step before; see tests/test_libcosim.py),
+libcosim reports with the inputs of the step before; see tests/export/test_libcosim.py),
 the variable where it is largest, and both wall times (loading + simulating).
 """
 
@@ -19,7 +19,7 @@ import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests"))
+sys.path[:0] = [str(ROOT / "tests" / "export"), str(ROOT / "tests")]  # test_libcosim, conftest
 
 from test_libcosim import largest_relative_difference, run_jacobi, run_libcosim  # noqa: E402
 

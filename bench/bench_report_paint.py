@@ -2,7 +2,7 @@
 ``python bench/bench_report_paint.py results/wltc_budget/report.html [...] [--loads N]``).
 
 Each page is loaded ``--loads`` times in a 1400 x 900 iframe of a probe page (as
-tests/test_report_browser.py does); the probe reads the page's own performance entries: first
+tests/budget/test_report_browser.py does); the probe reads the page's own performance entries: first
 contentful paint, DOMContentLoaded and load [ms from the page's navigation start].  On a shared
 machine the times wait for a core: quote them with the load average printed.
 """

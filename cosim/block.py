@@ -475,7 +475,7 @@ class Component(Protocol):
     """What a :class:`~cosim.system.System` and its master use of a component.
 
     :class:`Block` (so every :class:`~cosim.kernel.KernelBlock`) and
-    :class:`cosim.fmi.FMUBlock` satisfy it; mypy checks that (``tests/test_types.py``).
+    :class:`cosim.fmi.FMUBlock` satisfy it; mypy checks that (``tests/block/test_types.py``).
     A snapshot from :meth:`get_state` is opaque: only the same instance's :meth:`set_state`
     takes it back.
     """

@@ -19,8 +19,6 @@ from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))  # tests/monolithic.py, the reference model
-
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_TOML = (importlib.resources.files("cosim.scenarios") / "thesis_transient.toml").read_text()
 """The built-in default scenario (thesis_transient), as text."""

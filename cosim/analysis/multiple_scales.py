@@ -156,7 +156,7 @@ def coupled_frequencies(block, speed_rad_s: float, q_rad) -> np.ndarray:
 
 def equilibrium(block) -> np.ndarray:
     """The radial equilibrium (alpha0, beta0) [rad] of the block, solved at the thesis' 55 rad/s
-    (it does not depend on the speed: tests/test_pendulums.py)."""
+    (it does not depend on the speed: tests/components/pendulum/test_pendulums.py)."""
     try:
         return radial_equilibrium(block, 55.0)
     except RuntimeError as exc:

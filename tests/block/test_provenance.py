@@ -22,7 +22,7 @@ from cosim.components.generator import DCGenerator
 from cosim.run import parameter_rows
 from cosim.uncertainty import estimated_parameters
 
-ROOT = Path(__file__).parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 TAGGED = (
     ActiveRectifier,
     SuppliedActiveRectifier,

@@ -13,7 +13,7 @@ from cosim import scenario
 from cosim.errors import ConfigError
 from cosim.run import run
 
-BENCH = str(Path(__file__).resolve().parents[1] / "scenarios" / "bench_constant_simple.toml")
+BENCH = str(Path(__file__).resolve().parents[2] / "scenarios" / "bench_constant_simple.toml")
 RENAMES = {"generator": "gen", "pendulum": "pend", "wheel": "drv"}
 
 
@@ -75,7 +75,7 @@ def test_a_scenario_gives_an_instance_its_role():
     assert "\n" not in message
 
 
-CHAIN = str(Path(__file__).resolve().parents[1] / "scenarios" / "chain_bridge_supercap_tpms.toml")
+CHAIN = str(Path(__file__).resolve().parents[2] / "scenarios" / "chain_bridge_supercap_tpms.toml")
 
 
 def test_a_renamed_generator_keeps_the_autonomy_metrics():
@@ -138,7 +138,7 @@ def test_a_renamed_storage_keeps_the_budget_verdict(tmp_path):
     assert 'data-figure="budget_storage"' in budget_report("b", tb, sb, verdict)
 
 
-SIMPLE = str(Path(__file__).resolve().parents[1] / "scenarios" / "thesis_transient_simple.toml")
+SIMPLE = str(Path(__file__).resolve().parents[2] / "scenarios" / "thesis_transient_simple.toml")
 
 
 def test_a_renamed_pendulum_keeps_the_pareto_front():

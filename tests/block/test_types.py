@@ -12,7 +12,7 @@ from cosim.fmi import FMUBlock
 from cosim.master import Master
 from cosim.system import System
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def mypy_errors(tmp_path: Path, source: str) -> list[str]:

@@ -17,7 +17,7 @@ from cosim.budget.sankey import sankey_flows
 from cosim.cli import main
 from cosim.run import run
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = sorted((ROOT / "scenarios").glob("*.toml"))
 CLOSE_WITHIN_S = 3.0  # long scenarios are checked on their first seconds (CI time)
 

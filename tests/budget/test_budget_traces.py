@@ -16,7 +16,7 @@ import pytest
 
 from cosim.cli import main
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = str(ROOT / "scenarios" / "wltc_budget.toml")
 TRACES = ("barefoot_munich_excerpt.json", "gpxpy_around-visnjan-with-car.gpx")
 

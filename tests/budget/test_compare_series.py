@@ -14,7 +14,7 @@ from cosim.budget.compare import SHARE_COLOURS, SLIVER, comparison_report, load_
 from cosim.budget.compare_series import WINDOWS, storage_traces, trace
 from cosim.cli import main
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_the_net_power_is_the_rate_of_the_stored_energy():

@@ -14,7 +14,7 @@ import pytest  # noqa: E402
 from cosim.budget import figures  # noqa: E402
 from cosim.display import labels  # noqa: E402
 
-SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
+SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 SPEED, VOLTAGE, CURRENT = figures.SPEED, figures.VOLTAGE, figures.CURRENT
 BLUE, RED, ORANGE, GREEN = (31, 119, 180), (214, 39, 40), (255, 127, 14), (44, 160, 44)
 

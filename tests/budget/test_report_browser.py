@@ -9,40 +9,20 @@ which ``--dump-dom`` prints.
 
 from __future__ import annotations
 
-import html
-import json
 import re
-import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
-from test_report_pixels import chromium
+from browser import SCREENS, chromium, measure
 
 from cosim.cli import main
 
 pytestmark = pytest.mark.slow  # renders reports in headless Chromium
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 CHAIN = str(ROOT / "scenarios" / "chain_bridge_supercap_tpms.toml")
 PMIC = str(ROOT / "scenarios" / "chain_pmic_supercap_tpms.toml")
-SCREENS = [(1400, 900), (420, 900)]  # width, height [CSS px]
-PROBE = """<!doctype html><html><body style="margin:0">
-<iframe id="f" src="{src}" style="width:{w}px;height:{h}px;border:0"></iframe><script>
-document.getElementById('f').addEventListener('load', function () {{
-  var d = this.contentDocument, w = this.contentWindow, wide = [];
-  d.querySelectorAll('body *').forEach(function (e) {{
-    var inside = e.closest('table') && e.tagName !== 'TABLE';  // tables scroll in their box
-    if (!inside && e.getBoundingClientRect().right > w.innerWidth + 1) wide.push(e.tagName);
-    var clipped = !e.closest('table') && e.clientWidth > 0 && e.scrollWidth > e.clientWidth + 1;
-    if (clipped) wide.push(e.tagName);  // text wider than its box (a long word)
-  }});
-  var b = d.querySelector('.verdict');
-  document.body.setAttribute('data-probe', JSON.stringify({{
-    page_width: d.documentElement.scrollWidth, screen_width: w.innerWidth,
-    wide: wide, banner_bottom: b ? b.getBoundingClientRect().bottom : null}}));
-}});
-</script></body></html>"""
 
 
 @pytest.fixture(scope="module")
@@ -62,30 +42,6 @@ def reports(tmp_path_factory):
         "comparison": folder / "compare.html",
         "budget": folder / "budget" / "report.html",
     }
-
-
-def measure(page: Path, width: int, height: int, probe: str = PROBE) -> dict:
-    """What ``probe`` (a wrapper page showing ``page`` in an iframe) wrote into its DOM."""
-    wrapper = page.parent / f"probe_{page.stem}_{width}_{abs(hash(probe))}.html"
-    wrapper.write_text(probe.format(src=page.name, w=width, h=height))
-    flags = [
-        "--headless",
-        "--no-sandbox",
-        "--disable-gpu",
-        "--hide-scrollbars",
-        "--allow-file-access-from-files",
-        "--no-first-run",
-        "--disable-background-networking",
-        f"--user-data-dir={page.parent / 'chromium-profile'}",
-        "--window-size=1500,1000",
-        "--virtual-time-budget=5000",
-        "--dump-dom",
-        wrapper.as_uri(),
-    ]
-    done = subprocess.run([chromium(), *flags], capture_output=True, text=True, timeout=180)
-    found = re.search(r'data-probe="([^"]*)"', done.stdout)
-    assert found, done.stderr[-2000:]
-    return json.loads(html.unescape(found.group(1)))
 
 
 @pytest.mark.parametrize(("width", "height"), SCREENS)

@@ -2,15 +2,13 @@
 every figure is found in the screenshot and shows coloured curve pixels inside its axes.
 
 Without Chromium the test skips with the reason (the figures' pixels are still checked with
-matplotlib's Agg in tests/test_figures.py); under ``CI=true`` or ``COSIM_REQUIRE_CHROMIUM=1``
+matplotlib's Agg in tests/budget/test_figures.py); under ``CI=true`` or ``COSIM_REQUIRE_CHROMIUM=1``
 a missing Chromium fails it instead.
 """
 
 import base64
 import io
-import os
 import re
-import shutil
 import subprocess
 from pathlib import Path
 
@@ -18,13 +16,14 @@ import matplotlib
 import matplotlib.image
 import numpy as np
 import pytest
+from browser import chromium
 
 from cosim.budget.html import FIGURES
 from cosim.cli import main
 
 pytestmark = pytest.mark.slow  # renders reports in headless Chromium
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 WINDOW = (1200, 8000)  # the screenshot is of the viewport: the report down to its tables
 IMG = re.compile(r'<img data-figure="(\w+)"[^>]*src="data:image/png;base64,([^"]+)"')
 EXPECTED = {  # (coloured pixels at least, share of the axes' columns they cover at least)
@@ -34,18 +33,6 @@ EXPECTED = {  # (coloured pixels at least, share of the axes' columns they cover
     "energy_per_km": (1500, 0.5),
     "sankey": (20000, 0.3),
 }
-
-
-def chromium() -> str:
-    browser = shutil.which("chromium") or shutil.which("chromium-browser")
-    if browser:
-        return browser
-    if os.environ.get("CI") == "true" or os.environ.get("COSIM_REQUIRE_CHROMIUM") == "1":
-        pytest.fail("CI=true or COSIM_REQUIRE_CHROMIUM=1: Chromium is required but not installed")
-    pytest.skip(
-        "Chromium is not installed (apt-get install chromium); the figures' pixels are "
-        "checked without it in tests/test_figures.py"
-    )
 
 
 def screenshot(html_file: Path, tmp_path: Path) -> np.ndarray:

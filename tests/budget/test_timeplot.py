@@ -1,6 +1,6 @@
 """The run report's interactive time plot (cosim.budget.timeplot): its data decode to the
 recorded envelopes, no swing is lost by merging, every recorded signal is offered once.
-That it zooms and pans in a browser: tests/test_report_browser.py."""
+That it zooms and pans in a browser: tests/budget/test_report_browser.py."""
 
 import base64
 import re
@@ -11,7 +11,7 @@ import pytest
 
 from cosim.budget import timeplot
 
-SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
+SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
 
 
 def decoded(entry) -> np.ndarray:

@@ -156,8 +156,7 @@ def test_the_brownout_current_never_ranks_first_when_no_point_browned_out(tmp_pa
     screen."""
     import json
 
-    from test_report_browser import measure
-    from test_report_pixels import chromium
+    from browser import chromium, measure
 
     from cosim.cli import main
 

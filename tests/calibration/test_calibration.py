@@ -26,7 +26,7 @@ from cosim.uncertainty import estimated_parameters
 
 pytestmark = pytest.mark.slow  # fits the bench calibration
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SIMPLE = ROOT / "scenarios" / "bench_constant_simple.toml"
 UNCALIBRATED = ROOT / "scenarios" / "bench_constant_simple_uncalibrated.toml"
 HALF_SINE = ROOT / "scenarios" / "bench_halfsine_double.toml"

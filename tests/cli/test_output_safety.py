@@ -254,7 +254,7 @@ def hold(tmp_path: Path, cwd: Path, *argv) -> tuple[subprocess.Popen, Path]:
         cwd=cwd,
         stderr=subprocess.PIPE,
         text=True,
-        env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])},
+        env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2])},
     )
     deadline = time.monotonic() + 240
     while not ready.exists():
@@ -346,7 +346,7 @@ def cli(cwd: Path, *argv, env=None, **kwargs) -> subprocess.CompletedProcess:
         stderr=subprocess.PIPE,
         text=True,
         timeout=300,
-        env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[1]), **(env or {})},
+        env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2]), **(env or {})},
         **kwargs,
     )
 
@@ -410,7 +410,7 @@ def sweeping(folder: Path) -> subprocess.Popen:
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,
-        env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])},
+        env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2])},
         start_new_session=True,  # its own process group, as a terminal's foreground job
     )
     partial = folder / "sw.partial.jsonl"
@@ -469,7 +469,7 @@ def test_a_sweep_whose_external_workers_all_died_stops_with_exit_3(tmp_path, cap
     monkeypatch.chdir(tmp_path)
     tiny_scenario(tmp_path).write_text(with_duration(DEFAULT, 300.0))
     dask = [str(Path(sys.executable).parent / "dask")]
-    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])}
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2])}
     quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL, "env": env}
     spec = tmp_path / "scheduler.json"
     scheduler = subprocess.Popen(

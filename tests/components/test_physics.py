@@ -2,18 +2,12 @@
 
 import numpy as np
 import pytest
+from python_blocks import step_block
 
 from cosim.components.electrical.resistor import Resistor
 from cosim.components.generator import RPM, DCGenerator
 from cosim.components.pendulum.simple import SimplePendulum
 from cosim.components.wheel.vehicle import AnalyticVehicleDrive
-
-
-def step_block(block, inputs, h, n):
-    block.set_inputs({k: np.asarray(v, dtype=float) for k, v in inputs.items()})
-    for _k in range(n):
-        block.do_step(block.time, h)
-    return block.get_outputs()
 
 
 # -- wheel ---------------------------------------------------------------------------

@@ -8,8 +8,8 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-import numpy as np
 import pytest
+from comparisons import assert_same, every_output
 from conftest import loops_taken
 
 from cosim import scenario
@@ -19,37 +19,13 @@ from cosim.run import run, run_batch
 
 pytestmark = pytest.mark.slow  # a compiled loop per shipped scenario, FMUs of every one
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SCENARIOS = sorted(p.stem for p in (ROOT / "scenarios").glob("*.toml"))
-TOLERANCE = 1e-9  # relative to each column's largest magnitude
 
 
 def short(name, seconds=0.3):
     sc = scenario.load(str(ROOT / "scenarios" / f"{name}.toml"))
     return dataclasses.replace(sc, duration_s=seconds)
-
-
-def every_output(sc):
-    system = sc.build()
-    return [f"{n}.{v}" for n, c in system.components.items() for v in c.names("output")]
-
-
-def assert_same(python, compiled, tolerance=TOLERANCE):
-    a, b = python.series, compiled.series
-    assert list(a.columns) == list(b.columns) and np.array_equal(a.index, b.index)
-    scale = np.maximum(np.abs(a.to_numpy()).max(axis=0), 1e-300)
-    worst = (np.abs(a.to_numpy() - b.to_numpy()).max(axis=0) / scale).max()
-    assert worst <= tolerance, worst
-    ta, tb = python.balance.terms.energy_J.to_numpy(), compiled.balance.terms.energy_J.to_numpy()
-    np.testing.assert_allclose(tb, ta, rtol=tolerance, atol=tolerance * np.abs(ta).max())
-    assert compiled.metrics.keys() == python.metrics.keys()
-    for key, value in python.metrics.items():
-        if isinstance(value, float):
-            assert compiled.metrics[key] == pytest.approx(
-                value, rel=tolerance, abs=1e-300, nan_ok=True
-            ), key
-        else:
-            assert compiled.metrics[key] == value, key
 
 
 @pytest.mark.parametrize("name", SCENARIOS)

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from python_blocks import Integrator
 
 from cosim import ledger, scenario
 from cosim.block import Block, energy, inp, out, param
@@ -28,24 +29,6 @@ class Sine(Block):
 
     def advance(self, t, h):
         pass
-
-
-class Integrator(Block):
-    """x' = u with u held: x(t + h) = x(t) + h u exactly; y = x (no feedthrough)."""
-
-    variables = (param("x0", 0.0, "1", "initial value"), inp("u", "1", "rate"), out("y", "1", "x"))
-    log: list | None = None
-
-    def initial_state(self):
-        return {"x": self.params["x0"]}
-
-    def outputs(self):
-        return {"y": self.state["x"]}
-
-    def advance(self, t, h):
-        if self.log is not None:
-            self.log.append(self.name)
-        self.state["x"] = self.state["x"] + h * self.inputs["u"]
 
 
 class Gain(Block):

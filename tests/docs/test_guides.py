@@ -29,7 +29,7 @@ import pytest
 
 pytestmark = pytest.mark.slow  # runs the guides' commands
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 DOCS = ROOT / "docs"
 PHYSICS = DOCS / "physics.md"
 GUIDES = sorted((DOCS / "guides").glob("*.md"))

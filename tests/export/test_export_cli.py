@@ -79,7 +79,7 @@ def test_export_errors_are_one_line(capsys, tmp_path):
 
 def test_export_block_types_as_a_scenario_spells_them(capsys, tmp_path, monkeypatch):
     """A shipped block by its type, and a user's block from its file, become valid FMUs."""
-    monkeypatch.chdir(Path(__file__).resolve().parents[1])
+    monkeypatch.chdir(Path(__file__).resolve().parents[2])
     assert (
         main(
             [
@@ -230,7 +230,7 @@ def test_all_fmu_chain_runs_and_reports_like_the_blocks(tmp_path, name):
     """Every component of the electrical chains as an FMU: a user's block from its file,
     the profile wheel with its text parameter (String) and the storage and TPMS node, whose
     classes the FMUs name, so the summary has the same metrics (0.2 s)."""
-    chain = scenario.load(str(Path(__file__).resolve().parents[1] / "scenarios" / f"{name}.toml"))
+    chain = scenario.load(str(Path(__file__).resolve().parents[2] / "scenarios" / f"{name}.toml"))
     chain.duration_s = 0.2
     blocks, fmus = (run(sc) for sc in (chain, with_fmus(chain, "all", tmp_path)))
     assert all(isinstance(c, FMUBlock) for c in fmus.system.components.values())

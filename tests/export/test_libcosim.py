@@ -41,7 +41,7 @@ from cosim.master import Master
 
 pytestmark = pytest.mark.slow  # the libcosim runs
 
-ELECTRICAL = Path(__file__).resolve().parents[1] / "scenarios" / "chain_active_supercap_tpms.toml"
+ELECTRICAL = Path(__file__).resolve().parents[2] / "scenarios" / "chain_active_supercap_tpms.toml"
 DURATION = 0.2
 H = 1e-3
 NS = 1_000_000_000  # libcosim's time unit: nanoseconds per second

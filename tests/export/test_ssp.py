@@ -135,7 +135,7 @@ def test_text_parameters_and_the_electrical_chain_round_trip(tmp_path):
     """The WLTC budget with the PMIC: the profile wheel's text parameter is an ssc:String
     connector with an ssv:String value, the named parameter sets are expanded; the SSD
     follows the schemas and the archive runs like the scenario, metrics included."""
-    source = Path(__file__).resolve().parents[1] / "scenarios" / "wltc_budget_pmic.toml"
+    source = Path(__file__).resolve().parents[2] / "scenarios" / "wltc_budget_pmic.toml"
     short = tmp_path / "short.toml"
     short_toml(short, DURATION, f'[scenario]\nextends = "{source.as_posix()}"\n')
     out = tmp_path / "wltc.ssp"

@@ -34,7 +34,7 @@ from cosim.run import run  # noqa: E402
 from cosim.scenario import load  # noqa: E402
 
 pytestmark = pytest.mark.slow  # it builds every block's FMU twice (FMI 3.0 and 2.0)
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 # what a standalone FMU may take from the system: the C library's allocation, strings and
 # formatting, libm, and the toolchain's weak hooks
 LIBC = {"calloc", "malloc", "free", "strcmp", "strdup", "vsnprintf", "memcpy", "memset"}
@@ -267,10 +267,10 @@ def test_fmusim_runs_it_in_an_empty_environment(default_run, chain_fmus, tmp_pat
 def test_fmusim_and_fmpy_run_every_block(every_fmu, tmp_path):
     """fmusim and FMPy (with a rollback in the middle) run every standalone FMU, FMI 3.0 and
     2.0, for 0.1 s, as the in-process block does (1e-9).  The speeds, voltages, resistances
-    and currents are fed the smooth signals of tests/test_fmu.py, an inertia the generator's
+    and currents are fed the smooth signals of tests/fmi/test_fmu.py, an inertia the generator's
     rotor; every other input keeps its start value (a torque or damping signal of that size
     would throw a 10 g pendulum about without bound)."""
-    from test_fmu import waveform
+    from fmu_blocks import waveform
 
     times = np.round(np.arange(101) * 1e-3, 12)
     driven = ("speed", "voltage", "resistance", "current")
@@ -316,7 +316,7 @@ def test_libcosim_runs_the_all_standalone_chain(tmp_path):
     """libcosim (C++, its own SSP loader and Jacobi algorithm) on the default chain as an SSP of
     FMI 2.0 standalone FMUs only, against cosim's in-process Jacobi run of the same scenario.
     Without the generator's friction no connected output depends on a changing input, so the
-    two algorithms compute the same coupling (tests/test_libcosim.py): the harvest to 1e-6,
+    two algorithms compute the same coupling (tests/export/test_libcosim.py): the harvest to 1e-6,
     every state-only output to 1e-12."""
     from conftest import short_toml
     from test_libcosim import DURATION, H, largest_relative_difference, run_libcosim

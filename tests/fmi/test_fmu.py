@@ -13,6 +13,7 @@ import zipfile
 import numpy as np
 import pandas as pd
 import pytest
+from fmu_blocks import waveform
 
 fmpy = pytest.importorskip("fmpy")
 from fmpy.validation import validate_fmu  # noqa: E402
@@ -31,17 +32,6 @@ N_STEPS = 200
 
 
 # -- input sequences (a varying shaft speed and voltage / current) ------------
-def waveform(name, i, t):
-    """A smooth test signal for the input ``name`` (the i-th input of its block)."""
-    if "speed" in name:
-        return 150 * np.sin(2 * np.pi * 5 * t) + 20  # rad/s
-    if "voltage" in name:
-        return 0.5 * np.sin(2 * np.pi * 3 * t)  # V
-    if "resistance" in name:
-        return 59 + 10 * np.cos(2 * np.pi * t)  # Ohm
-    if "current" in name:
-        return 0.01 * np.sin(2 * np.pi * 7 * t) + 0.002  # A
-    return 0.1 * (i + 1) * np.sin(2 * np.pi * (i + 1) * t)
 
 
 def input_sequence(block_class):

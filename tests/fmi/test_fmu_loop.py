@@ -3,7 +3,7 @@ FMI calls, :class:`cosim.fmi.SteppingPlan`) against the same master stepping the
 through the block protocol (``get_outputs`` / ``set_inputs`` / ``do_step``, the path every
 other system takes): the Reference FMUs give the same rows, statistics, exact integers,
 stop, final values and errors either way.  (Both against FMPy and the published results:
-tests/test_reference_fmus.py.)"""
+tests/fmi/test_reference_fmus.py.)"""
 
 from __future__ import annotations
 

@@ -14,7 +14,9 @@ import subprocess
 import sys
 from pathlib import Path
 
-FEEDTHROUGH_2 = Path(__file__).parent / "data" / "reference-fmus" / "fmi2" / "Feedthrough.fmu"
+FEEDTHROUGH_2 = (
+    Path(__file__).resolve().parents[1] / "data" / "reference-fmus" / "fmi2" / "Feedthrough.fmu"
+)
 
 # Two instances; the last one created is freed; the first then logs an error (a call out of
 # order); three more are left alive, unterminated, for the interpreter's exit to free.

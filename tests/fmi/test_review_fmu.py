@@ -1,5 +1,5 @@
 """Review of the FMU loop (cosim.master._FMULoop) against the block protocol: cases
-tests/test_fmu_loop.py does not cover."""
+tests/fmi/test_fmu_loop.py does not cover."""
 
 from __future__ import annotations
 

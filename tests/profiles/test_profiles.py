@@ -23,9 +23,9 @@ from cosim.errors import ConfigError
 from cosim.profiles import CleanParams, clean, cycle_names, load_profile, read_trace
 from cosim.profiles.trace import make_trace
 
-DATA = Path(__file__).parent / "data"
-SHARED = Path(__file__).resolve().parents[2] / "shared" / "data"
-CYCLES = Path(__file__).resolve().parents[1] / "cosim" / "data" / "cycles"
+DATA = Path(__file__).resolve().parents[1] / "data"
+SHARED = Path(__file__).resolve().parents[3] / "shared" / "data"
+CYCLES = Path(__file__).resolve().parents[2] / "cosim" / "data" / "cycles"
 EARTH_M = 6371008.8  # mean Earth radius (IUGG) for the haversine check
 EQUATOR_M = 6378137.0  # WGS84 semi-major axis: geodesic length along the equator = a * dlon
 KMH = 3.6

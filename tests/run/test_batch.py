@@ -3,39 +3,20 @@ variant by variant, what N single runs give; the sweep's --batch uses them."""
 
 from pathlib import Path
 
-import numpy as np
 import pytest
+from comparisons import assert_same_result
 
 from cosim import scenario, sweep
 from cosim.errors import ConfigError
 from cosim.run import run, run_batch
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def shortened(name, duration):
     sc = scenario.load(str(ROOT / "scenarios" / f"{name}.toml"))
     sc.duration_s = duration
     return sc
-
-
-def assert_same_result(batched, single, rtol):
-    assert batched.metrics.keys() == single.metrics.keys()
-    for key, value in single.metrics.items():
-        if isinstance(value, float):
-            assert batched.metrics[key] == pytest.approx(value, rel=rtol, abs=1e-300), key
-        else:
-            assert batched.metrics[key] == value, key
-    assert list(batched.series.columns) == list(single.series.columns)
-    scale = single.series.abs().max().replace(0.0, 1.0)
-    assert ((batched.series - single.series).abs().max() <= rtol * scale).all()
-    energy = single.ledger["energy_J"]
-    np.testing.assert_allclose(
-        batched.ledger["energy_J"], energy, rtol=0, atol=rtol * energy.abs().max()
-    )
-    assert batched.balance.relative_residual == pytest.approx(
-        single.balance.relative_residual, abs=1e-9
-    )
 
 
 @pytest.mark.parametrize(

@@ -16,7 +16,7 @@ from monolithic import scenario_params, thesis_chain
 from cosim import scenario as scenarios
 from cosim.run import run
 
-PACKAGE = Path(__file__).resolve().parents[1] / "modelica" / "TPMSHarvester.mo"
+PACKAGE = Path(__file__).resolve().parents[2] / "modelica" / "TPMSHarvester.mo"
 DURATION = 2.0
 CONFIG = rm.SimConfig(solver="bdf", rtol=1e-9, atol=1e-12)
 COMPONENTS = ("VehicleWheel", "SimplePendulum", "DCGenerator", "Resistor", "Ground", "SpeedSource")

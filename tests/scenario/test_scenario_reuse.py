@@ -22,7 +22,7 @@ from cosim import scenario
 from cosim.errors import ConfigError
 from cosim.scenario import Scenario
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 BEFORE = json.loads((ROOT / "tests" / "data" / "scenarios_loaded_before_reuse.json").read_text())
 BUILTIN = Path(str(importlib.resources.files("cosim.scenarios")))
 FRONT_END = ("wheel", "pendulum", "generator")

@@ -274,8 +274,7 @@ def test_the_report_states_the_verdict_and_report_reads_the_folder(dc, tmp_path)
 
 @pytest.mark.slow
 def test_the_optimize_report_fits_a_phone_with_the_verdict_above_the_fold(dc, tmp_path):
-    from test_report_browser import SCREENS, measure
-    from test_report_pixels import chromium
+    from browser import SCREENS, chromium, measure
 
     chromium()
     out = tmp_path / "opt"

@@ -21,7 +21,7 @@ Regularisation: with the mass only at M the mass matrix
 determinant (m r^2/4)^2 sin(beta)^2: singular at beta = 0, the start and the
 stretched steady state.  The elbow carries a small mass m_B
 (``elbow_mass_kg``, default 1 % of m); as m_B -> 0 the results converge
-(tests/test_pendulums.py shows the RMS joint speed of the thesis transient
+(tests/components/pendulum/test_pendulums.py shows the RMS joint speed of the thesis transient
 does not move with m_B), the stiff elbow mode being integrated by the
 L-stable Radau IIA (:mod:`.base`).  The generator rotor, when connected, regularises it too.
 Defaults: thesis Table 2.1 (r = 0.02 m, m = 0.01 kg, R = 0.1905 m), c2 = 1e-4.

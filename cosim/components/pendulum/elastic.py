@@ -30,7 +30,7 @@ joint), rim at constant speed W with gravity off, spring neutral at the radial p
     (m r^2 + J) q'' = -(m r R W^2 + k) q        omega^2 = (m r R W^2 + k) / (m r^2 + J),
 
 and with the wheel at rest, hanging (theta + q = -pi/2) and q_n there, omega^2 =
-(m r g + k) / (m r^2 + J) (tests/test_elastic_joint.py).
+(m r g + k) / (m r^2 + J) (tests/components/pendulum/test_elastic_joint.py).
 
 Ledger: the elastic energy is ``E_stored_spring_J`` (V, zero at the neutral angle inside the
 stops), the end-stop loss is booked in ``E_loss_damping_J`` with the joints' viscous loss.

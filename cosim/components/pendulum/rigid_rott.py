@@ -22,7 +22,7 @@ Radial equilibrium (constant wheel speed W, no gravity): the thesis' eq.
 4.16-4.17 are independent of W and it prints alpha0 = -beta0 = -3.04 deg
 (design 1), -24.73 deg (design 2) -- the values that eq. 4.17 alone gives with
 alpha0 = -beta0 imposed; :func:`radial_equilibrium` solves the derived
-equations instead (tests/test_pendulums.py compares both).
+equations instead (tests/components/pendulum/test_pendulums.py compares both).
 Parameter sets ``design1``, ``design2``: Table 4.1 (c_em = 4.7e-6 N m s/rad
 is the generator's, added by the generator block when one is connected).
 """

@@ -27,8 +27,8 @@ integrator's accuracy (the force jumps by c_t delta' at touch-down).  The block 
 the time spent airborne and the number of lift-offs (outputs and the
 ``road_airborne_time_s``, ``road_lift_offs`` metrics); ``tyre_load_ratio`` = F_t / F_s - 1
 stops at -1, the airborne wheel.  Unilateral contact and the clipped damper are a model,
-not validated here against a measured tyre: tests/test_road.py checks the located events
-against an independent event-located integration of the same equations.
+not validated here against a measured tyre: tests/components/road/test_road.py checks the
+located events against an independent event-located integration of the same equations.
 
 The contact patch envelops waves shorter than itself: the road seen by the tyre is the
 profile z_p averaged over the contact length l_c (the fixed-footprint tyre of Captain,
@@ -48,7 +48,8 @@ hub acceleration over the profile is, at s = j 2 pi f and n = f / v,
 and at a steady speed v the road's temporal PSD is S_z(f) = G_d(f / v) / v
 (:func:`.iso8608.temporal_psd_m2_per_hz`: for ISO 8608's n^-2 line, G_d(n0) n0^2 v / f^2,
 so the road's vertical speed is white with a level proportional to v), and the hub
-acceleration's PSD is |H(f)|^2 S_z(f) (tests/test_road.py checks the simulation against it).
+acceleration's PSD is |H(f)|^2 S_z(f) (tests/components/road/test_road.py checks the
+simulation against it).
 
 Energy (the car is outside the harvester's ledger: the pendulum's ``E_in_drive_J`` counts
 the hub's work on it; the car's own balance is kept in the kernel and reported)::

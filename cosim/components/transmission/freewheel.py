@@ -65,10 +65,10 @@ so each stick is entered and left once, a step late at most, instead of chattere
 lock's work, int D w^2 dt (the shaft's residual speed caught, and its creep at tau/D), winds
 nothing: ``E_loss_clutch_J``, the port's work in a stuck step.  It goes to 0 with the step and
 the creep speed (0.02 mJ of 55 mJ on WLTC's first 120 s).  Against the exact event-located
-stick-slip of the double pendulum (tests/test_transmission.py, 2 s at 30 rad/s, 38 sticks) the
-spring's wound energy is -0.52 % off at 1 ms and -0.05 % at 0.25 ms (chattered: -6.9 % and
-+0.6 %; two-way, 34 sticks: -0.19 % and -0.02 %); on WLTC's first 120 s it is 54.99, 54.98,
-54.99, 54.99 mJ at 1, 0.5, 0.25, 0.125 ms.
+stick-slip of the double pendulum (tests/components/transmission/test_transmission.py, 2 s at
+30 rad/s, 38 sticks) the spring's wound energy is -0.52 % off at 1 ms and -0.05 % at 0.25 ms
+(chattered: -6.9 % and +0.6 %; two-way, 34 sticks: -0.19 % and -0.02 %); on WLTC's first
+120 s it is 54.99, 54.98, 54.99, 54.99 mJ at 1, 0.5, 0.25, 0.125 ms.
 A shaft reversing inside a slipping step still unwinds the spring by its backward turn, once
 per stick (second order in the step).  (With the pendulum's ``bearing_friction_radius_m`` > 0
 its located bearing stick takes RK4 sub-steps fine enough for D: slow, not measured.)
@@ -81,8 +81,8 @@ over its fastest rate (sqrt(k / (n^2 J)), |d| / J, |P_in| / (k theta_lock^2)), a
 instant, where theta crosses theta_lock, is found within the crossing sub-step by regula falsi
 (Illinois) on the RK4 step's length, to rounding.  So no energy is lost or made at an event:
 the spring holds 1/2 k theta_rel^2 when it lets go (output ``release_spring_energy_J``), and
-the ledger closes through a release to the RK4's error (tests/test_transmission.py: <= 1e-9
-relative).
+the ledger closes through a release to the RK4's error
+(tests/components/transmission/test_transmission.py: <= 1e-9 relative).
 
 Ledger::
 

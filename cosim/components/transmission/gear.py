@@ -52,7 +52,7 @@ speed is held; the output side is integrated by RK4 on sub-steps of at most ``RA
 its fastest rate (omega_c, c_c / (n^2 J eta), |d_out| / J), and every touch-down and
 lift-off is located inside its sub-step by regula falsi (Illinois) on the RK4 step's length, so
 each piece has a smooth right-hand side and the ledger closes to the RK4's error
-(tests/test_transmission.py).
+(tests/components/transmission/test_transmission.py).
 
 The contact couples the pendulum and the rotor through torques held over the macro step
 (explicit coupling of a spring), so the contact mode, at least omega_c, must be resolved by the

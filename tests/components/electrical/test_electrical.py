@@ -8,9 +8,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from python_blocks import step_block
 from scipy.integrate import quad
 from scipy.optimize import fsolve
-from test_physics import step_block
 
 from cosim import scenario
 from cosim.components.electrical.active_rectifier import ActiveRectifier
@@ -30,7 +30,7 @@ from cosim.components.electrical.thin_film_cell import ThinFilmCell
 from cosim.components.electrical.tpms_node import TPMSNode
 from cosim.run import run
 
-ROOT = Path(__file__).parent.parent
+ROOT = Path(__file__).resolve().parents[3]
 BAT54_POINTS = [
     (1e-4, 0.22),
     (1e-3, 0.29),

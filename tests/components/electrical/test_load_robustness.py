@@ -12,7 +12,7 @@ same circuit within 1 % on the harvested electrical energy.
   SoC 0.5) and a TPMS node in alert mode, the generator driven at a prescribed
   speed W sin(2 pi 2.5 Hz t) (1 s; reference: tests/electrical_reference.py).
 
-``python tests/test_load_robustness.py`` prints the figures.
+``python tests/components/electrical/test_load_robustness.py`` prints the figures.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from electrical_reference import PMIC, Bridge, PrescribedDrive, chain, diode, switch  # noqa: E402
 from monolithic import scenario_params, thesis_chain  # noqa: E402
 

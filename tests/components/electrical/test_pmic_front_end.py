@@ -11,16 +11,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from comparisons import assert_same_result
 from conftest import shortened
 from scipy.optimize import brentq, root
-from test_batch import assert_same_result
 
 from cosim.components.electrical.pmic import COLD, OPEN, BoostChargerPMIC, HarvestingPMIC
 from cosim.components.electrical.schottky_bridge import BAT54, SchottkyBridge
 from cosim.components.electrical.supplied_active_rectifier import SuppliedActiveRectifier
 from cosim.run import run, run_batch
 
-ROOT = Path(__file__).parent.parent
+ROOT = Path(__file__).resolve().parents[3]
 H = 1e-3  # step [s]
 R_G = 60.5  # generator armature resistance [Ohm] (16N78 datasheet)
 V_STORE = 3.0  # a charged storage: the boost runs and samples V_oc at once [V]

@@ -91,7 +91,8 @@ def test_ledger_closes_with_the_bearing_stuck_and_slipping(speed):
 def test_zero_bearing_friction_runs_the_frictionless_kernel():
     """mu_r = 0 and a vanishing mu_r give the same swing to ~mu_r (the friction path is the
     continuous limit of the frictionless one, which mu_r = 0 runs bit for bit: the previous
-    results are the ones tests/test_pendulums.py and tests/test_engine_equality.py check)."""
+    results are the ones tests/components/pendulum/test_pendulums.py and
+    tests/coupling/test_engine_equality.py check)."""
     states = []
     for mu_r in (0.0, 1e-12):
         p = SimplePendulum(

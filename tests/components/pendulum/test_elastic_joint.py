@@ -14,7 +14,7 @@ from cosim.components.pendulum.elastic import ElasticDoublePendulum, ElasticSimp
 from cosim.errors import ConfigError
 from cosim.run import run
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 ROTOR = 1.18e-7  # kg m2, the 16N78's rotor on the joint
 M, R_ROD, R_RIM = 0.01, 0.02, 0.1905  # the defaults: thesis Table 2.1
 

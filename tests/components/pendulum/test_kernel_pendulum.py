@@ -16,7 +16,7 @@ from cosim.components.pendulum.double import DoublePendulum
 from cosim.components.pendulum.rigid_rott import RigidRottPendulum
 from cosim.components.pendulum.simple import SimplePendulum
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 HANG = -np.pi / 2
 M, R_ROD, BIG_R, G = 0.01, 0.02, 0.1905, 9.81
 SPEED0, ACCEL = -30.0, -4.0  # wheel speed [rad/s] and acceleration [rad/s2]

@@ -30,7 +30,7 @@ from cosim.components.road.quarter_car import (
 from cosim.errors import ConfigError
 from cosim.run import run, run_batch
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 SPACING_M, SAMPLES_N = 0.05, 2**16
 BAND = (0.011, 2.83)  # cycles/m
 PSD_TOLERANCE = 0.10  # Welch over 1/3-octave bands: ~60 averages a band at the low end

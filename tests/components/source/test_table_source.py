@@ -414,7 +414,7 @@ def test_what_a_stateful_consumer_gets_under_each_algorithm(tmp_path, algorithm,
     """Jacobi hands a consumer the table at the start of its step (the FMI cross-check's and
     FMPy's convention); Gauss-Seidel steps the source first, so the consumer's step from t
     gets the table at t + h (docs/fmus.md says which to use)."""
-    from test_master import Integrator
+    from python_blocks import Integrator
 
     from cosim.master import Master
     from cosim.system import System

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from comparisons import assert_same, every_output
 from scipy.integrate import solve_ivp
-from test_engine_equality import assert_same, every_output
 
 from cosim import scenario
 from cosim.components.pendulum.double import DoublePendulum
@@ -19,7 +19,7 @@ from cosim.components.transmission.gear import GearTrain
 from cosim.errors import ConfigError
 from cosim.run import run
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[3]
 ROTOR = 1.18e-7  # kg m2, the 16N78's rotor
 
 CONNECTIONS = """connections = [

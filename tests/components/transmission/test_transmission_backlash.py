@@ -8,8 +8,8 @@ import math
 
 import numpy as np
 import pytest
+from comparisons import assert_same, every_output
 from scipy.optimize import brentq
-from test_engine_equality import assert_same, every_output
 from test_transmission import ROTOR, block, thesis_with
 
 from cosim.components.transmission.gear import GearTrain

@@ -240,7 +240,7 @@ def test_profile_wheel_kinematics_are_consistent():
 def test_profile_wheel_acceleration_is_smooth_on_a_gps_trace():
     """No differentiation noise: the jerk stays within what the force lag allows,
     (a_drive + a_brake) / tau, while the raw GPS speed differentiates to far more."""
-    data = Path(__file__).parent / "data" / "barefoot_munich_excerpt.json"
+    data = Path(__file__).resolve().parents[2] / "data" / "barefoot_munich_excerpt.json"
     out, t = sample(wheel(str(data)), 100.0, 1e-3)
     jerk = np.diff(out["hub_accel_x_m_s2"]) / 1e-3
     vehicle = Vehicle()
@@ -289,7 +289,7 @@ def test_profile_wheel_metrics_over_a_cycle():
     series = pd.DataFrame(out, index=pd.Index(t, name="time_s"))
     metrics = ProfileDrive("w", {"profile": "us06"}).metrics(series)
     rows = np.loadtxt(
-        Path(__file__).resolve().parents[1] / "cosim/data/cycles/us06.csv",
+        Path(__file__).resolve().parents[3] / "cosim/data/cycles/us06.csv",
         delimiter=",",
         skiprows=1,
     )
@@ -344,7 +344,7 @@ def test_run_with_profile_writes_the_profile_metrics(short_profile, tmp_path):
 
 def test_wltc_budget_scenario_is_wired():
     scenario = scenarios.load(
-        str(Path(__file__).resolve().parents[1] / "scenarios" / "wltc_budget.toml")
+        str(Path(__file__).resolve().parents[3] / "scenarios" / "wltc_budget.toml")
     )
     system = scenario.build()
     assert system.components["wheel"].profile == "wltc_class3b"
