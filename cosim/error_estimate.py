@@ -17,10 +17,19 @@ the ledger's residual is judged on too): a term of nanojoules next to a joule dr
 not a figure to hold to 0.1 %.  The run's estimate is the largest of them.
 
 The coupling is first order today (issue 25: the harvest's error halves with the step):
-:data:`COUPLING_ORDER`.  The estimate is conservative where the coarse run is not yet in
-the asymptotic range (WLTC at 1 ms: the 2 ms run is 2.6 % off where the 1 ms run is 0.6 %
-off; docs/accuracy.md); every function takes the order as a parameter for a coupling of
+:data:`COUPLING_ORDER`; every function takes the order as a parameter for a coupling of
 higher order.
+
+The pair (2h, h) is only right when the run at 2h is in the asymptotic range.  On WLTC it
+is not: a quarter of the harvest arrives in one whip of the double pendulum (981 s), whose
+fastest mode (2.95 ms) the 2 ms exchange samples less than twice a period; the 2 ms run
+misses 11 % of that burst where the 1 ms run misses 2 %, and the pair puts the 1 ms run's
+error at -2.6 % where it is -0.65 % (docs/accuracy.md).  So an estimate above the tolerance
+is checked before it warns (:func:`checked`): a third run at h/2 gives the observed order
+from 2h, h, h/2.  Converging at least at the coupling's order, the estimate is taken from
+the pair (h, h/2), whose coarse run is then the one in range; converging slower, from that
+pair at the observed order; not converging, or not monotonically, the figure's error is not
+known from these runs, and the run says so ("not reliable") instead of giving a number.
 
 :func:`refine` chooses the step for a tolerance: from the scenario's step, halve until the
 estimate is within it, refusing beforehand (one line) a tolerance that would need more
@@ -29,6 +38,7 @@ than ``max_steps`` steps on the observed convergence.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -62,6 +72,7 @@ class ErrorEstimate:
     figures: dict[str, dict[str, Any]]  # name -> value, coarse, error, relative, relative_to
     chosen: bool = False  # the step was chosen for the tolerance (else: the scenario's)
     tried_steps_s: list[float] = field(default_factory=list)  # every step run, coarse first
+    check_step_s: float | None = None  # the run at h/2 that checked the order (or None)
 
     @property
     def worst(self) -> tuple[str, float]:
@@ -81,16 +92,38 @@ class ErrorEstimate:
         return not self.relative <= self.tolerance  # nan exceeds
 
     def message(self) -> str:
-        """The warning when the estimate exceeds the tolerance: by how much, and the remedy."""
+        """The warning when the estimate exceeds the tolerance: by how much, and the remedy;
+        or that a figure's error is not known from the runs made."""
         name, rel = self.worst
         figure = self.figures.get(name, {})
+        if figure.get("basis") == NOT_RELIABLE:
+            return self._unreliable(name, figure)
         of = " of the energy drawn on" if figure.get("relative_to") == "the energy drawn on" else ""
         return (
             f"estimated error of {name} ({figure.get('value', math.nan):.4g}) {rel:+.2%}{of} "
-            f"at the {self.step_s:g} s step "
-            f"(step doubling against {self.coarse_step_s:g} s, order {self.order}), "
+            f"at the {self.step_s:g} s step ({self.method()}), "
             f"{abs(rel) / self.tolerance:.3g}x the tolerance {self.tolerance:.2g}; "
             f"try --tolerance {self.tolerance:g} (or a step of {self.step_s / 2:g} s)"
+        )
+
+    def _unreliable(self, name: str, figure: dict[str, Any]) -> str:
+        values = ", ".join(f"{figure[k]:.6g}" for k in ("coarse", "value", "finer"))
+        steps = ", ".join(f"{h:g}" for h in (self.coarse_step_s, self.step_s, self.check_step_s))
+        return (
+            f"error estimate NOT RELIABLE: {name} is {values} at the steps {steps} s, not "
+            f"converging at order {self.order} (observed order "
+            f"{figure['observed_order']:.2g}), so its error at the {self.step_s:g} s step is "
+            f"not known and may exceed the tolerance {self.tolerance:.2g}; "
+            f"try a step of {self.step_s / 4:g} s or smaller"
+        )
+
+    def method(self) -> str:
+        """How the estimate was made, in words."""
+        if self.check_step_s is None:
+            return f"step doubling against {self.coarse_step_s:g} s, order {self.order}"
+        return (
+            f"from the runs at {self.step_s:g} and {self.check_step_s:g} s, order "
+            f"{self.order}, checked against {self.coarse_step_s:g} s"
         )
 
     def line(self) -> str:
@@ -104,9 +137,11 @@ class ErrorEstimate:
             )
         else:
             head = f"Step: {self.step_s:g} s (tolerance {self.tolerance:.2g})"
+        if math.isnan(rel):
+            return f"{head}; error estimate of {name} NOT RELIABLE ({self.method()})."
         return (
             f"{head}; estimated error {rel:+.2e} of {name}, the largest of the figures "
-            f"(step doubling against {self.coarse_step_s:g} s)."
+            f"({self.method()})."
         )
 
     def as_dict(self) -> dict[str, Any]:
@@ -118,10 +153,17 @@ class ErrorEstimate:
             "tolerance": self.tolerance,
             "step_chosen_for_tolerance": self.chosen,
             "tried_steps_s": self.tried_steps_s,
+            "check_step_s": self.check_step_s,
+            "method": self.method(),
             "worst_figure": name,
             "relative_error": rel,
             "figures": self.figures,
         }
+
+
+def _relative(error: float, size: float) -> float:
+    """``error`` relative to ``size`` (a zero size: 0 for no error, else nan)."""
+    return error / size if size > 0 else (0.0 if error == 0 else math.nan)
 
 
 def _magnitude(x: float) -> float:
@@ -164,8 +206,9 @@ def estimate(
             "value": value,
             "coarse": other,
             "error": error,
-            "relative": error / size if size > 0 else (0.0 if error == 0 else math.nan),
+            "relative": _relative(error, size),
             "relative_to": "its value" if scale is None else "the energy drawn on",
+            "size": size,
         }
     return ErrorEstimate(
         fine.macro_step_s,
@@ -193,12 +236,81 @@ def with_estimate(
     order: int = COUPLING_ORDER,
 ) -> ErrorEstimate | None:
     """The estimate of ``fine`` from the same run at about twice its step (``run_at(step)``,
-    over the same time); None for a run of a single step."""
+    over the same time); when that exceeds ``tolerance``, checked (:func:`checked`) with the
+    run at half its step.  None for a run of a single step."""
+    found = _doubled(fine, run_at, tolerance, order)
+    if found is None or not found.exceeds:
+        return found
+    duration = fine.scenario.duration_s
+    return checked(found, fine, run_at(duration / (2 * round(duration / fine.macro_step_s))))
+
+
+def _doubled(
+    fine: RunResult, run_at: Callable[[float], RunResult], tolerance: float, order: int
+) -> ErrorEstimate | None:
+    """The estimate of ``fine`` from the run at about twice its step (None: a single step)."""
     duration = fine.scenario.duration_s
     n_coarse = coarse_steps(round(duration / fine.macro_step_s))
     if not n_coarse:
         return None
     return estimate(fine, run_at(duration / n_coarse), tolerance, order)
+
+
+NOT_RELIABLE = "not reliable"
+
+
+def checked(found: ErrorEstimate, fine: RunResult, finer: RunResult) -> ErrorEstimate:
+    """``found`` (the estimate of ``fine`` from a run at r h, r about 2) checked with the run
+    at h/2 (``finer``).  Per figure, with d1 = F(r h) - F(h) and d2 = F(h) - F(h/2), order p
+    predicts d1 / d2 = (r^p - 1) / (1 - 2^-p) (2 at r = 2); the observed order is p plus the
+    log2 of the observed over the predicted ratio (exact at r = 2).
+
+    - Observed order q >= p: the error is d2 / (1 - 2^-p), from the pair (h, h/2).
+      Converging faster than order p from r h (the coarse run outside the asymptotic range)
+      is the case the check is for: the pair (r h, h) overstates it.
+    - 0 < q < p (monotone, slower than the coupling's order): d2 / (1 - 2^-q), Richardson at
+      the observed order (larger: the error left is larger than order p would leave).
+    - Not monotone, or the differences not shrinking: the error is not known ("not
+      reliable", relative nan) unless both pairs put it within the tolerance (then the
+      larger of the two: a small figure's noise is no warning)."""
+    p, r = found.order, found.coarse_step_s / found.step_s
+    predicted = (r**p - 1.0) / (1.0 - 2.0**-p)
+    finer_figures = figures(finer)
+    table = {}
+    for name, figure in found.figures.items():
+        d1 = figure["coarse"] - figure["value"]
+        d2 = figure["value"] - finer_figures.get(name, (math.nan, None))[0]
+        table[name] = figure | _checked_error(d1, d2, p, predicted, figure["size"], found.tolerance)
+        table[name]["finer"] = figure["value"] - d2
+    return dataclasses.replace(found, figures=table, check_step_s=finer.macro_step_s)
+
+
+def _checked_error(
+    d1: float, d2: float, p: int, predicted: float, size: float, tolerance: float
+) -> dict[str, Any]:
+    """A figure's error from its differences d1 = F(r h) - F(h), d2 = F(h) - F(h/2) (its
+    relative error on ``size``), with its observed order and the basis of the estimate."""
+    if d2 == 0.0:
+        ratio = predicted if d1 == 0.0 else math.copysign(math.inf, d1)
+    else:
+        ratio = d1 / d2
+    observed = p + math.log2(ratio / predicted) if ratio > 0 else -math.inf
+    doubled, halved = d1 / (predicted * (1.0 - 2.0**-p)), d2 / (1.0 - 2.0**-p)
+    if observed >= p:
+        error, basis = halved, "runs at h and h/2"
+    elif observed > 0:
+        error, basis = d2 / (1.0 - 2.0**-observed), "runs at h and h/2, at the observed order"
+    elif max(abs(doubled), abs(halved)) <= tolerance * size:
+        error, basis = max(doubled, halved, key=abs), "both pairs within the tolerance"
+    else:
+        error, basis = math.nan, NOT_RELIABLE
+    return {
+        "error": error,
+        "relative": _relative(error, size),
+        "ratio": ratio,
+        "observed_order": observed,
+        "basis": basis,
+    }
 
 
 def refine(
@@ -216,7 +328,7 @@ def refine(
     running it) when the observed convergence says meeting it needs more than ``max_steps``
     steps."""
     fine = run_at(step_s)
-    found = with_estimate(fine, coarse_at, tolerance, order)
+    found = _doubled(fine, coarse_at, tolerance, order)
     if found is None:
         raise ConfigError(
             f"--tolerance {tolerance:g}: a run of a single {step_s:g} s step has no error "

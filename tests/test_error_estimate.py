@@ -13,7 +13,7 @@ import pytest
 
 from cosim import scenario
 from cosim.cli import main
-from cosim.error_estimate import estimate, figures, refine
+from cosim.error_estimate import NOT_RELIABLE, checked, estimate, figures, refine, with_estimate
 from cosim.errors import ConfigError
 from cosim.run import run
 
@@ -21,9 +21,9 @@ DEFAULT = "scenarios/thesis_transient.toml"
 EXACT, C = 2.0e-3, 0.7  # a figure's converged value [J] and its error coefficient
 
 
-def fake_run(step_s: float, order: int) -> SimpleNamespace:
-    """A run whose figures converge as F(h) = F* + C h^order exactly."""
-    value = EXACT + C * step_s**order
+def fake_run(step_s: float, order: int = 1, value: float | None = None) -> SimpleNamespace:
+    """A run whose figures converge as F(h) = F* + C h^order exactly (or are ``value``)."""
+    value = EXACT + C * step_s**order if value is None else value
     terms = pd.DataFrame(
         {"component": ["generator"], "kind": ["port"], "mechanism": ["terminal"]}
         | {"energy_J": [-value]}
@@ -73,6 +73,106 @@ def test_a_tolerance_out_of_reach_is_refused_before_running_it():
         refine(lambda h: fake_run(h, 1), lambda h: fake_run(h, 1), 1e-3, 1.0, 1e-9, max_steps=1e6)
 
 
+# -- the check at half the step, when the estimate exceeds the tolerance ------------------
+def harvest_of(found):
+    return found.figures["harvested_electrical_J"]
+
+
+def test_a_coarse_run_outside_the_asymptotic_range_is_checked_at_half_the_step():
+    """F = F* (1 + a h + b h^8): at 2 ms the h^8 term dominates (+4 %, a burst the coarse
+    run gets wrong), so the pair (2 ms, 1 ms) puts the error at +4.5 % where it is +0.52 %;
+    the run at 0.5 ms shows the faster convergence (observed order above 1), and the pair
+    (1, 0.5 ms) gives +0.53 %, within 1 %: no warning, as on WLTC at 1 ms."""
+    a, b = 5.0, 0.04 / 2e-3**8
+
+    def value(h):
+        return EXACT * (1 + a * h + b * h**8)
+
+    runs = []
+
+    def run_at(h):
+        runs.append(h)
+        return fake_run(h, value=value(h))
+
+    found = with_estimate(fake_run(1e-3, value=value(1e-3)), run_at, tolerance=1e-2)
+    assert runs == [2e-3, 5e-4] and found.check_step_s == 5e-4
+    harvest, actual = harvest_of(found), a * 1e-3 + b * 1e-3**8
+    assert harvest["basis"] == "runs at h and h/2" and harvest["observed_order"] > 2
+    assert harvest["relative"] == pytest.approx(2 * (value(1e-3) - value(5e-4)) / value(1e-3))
+    assert 0.9 < harvest["relative"] / actual < 1.1 and not found.exceeds
+    unchecked = estimate(fake_run(1e-3, value=value(1e-3)), run_at(2e-3))
+    assert harvest_of(unchecked)["relative"] > 0.04 and unchecked.exceeds  # the old warning
+    assert "checked against 0.002 s" in found.line()
+
+
+def test_an_estimate_within_the_tolerance_makes_no_third_run():
+    runs = []
+
+    def run_at(h):
+        runs.append(h)
+        return fake_run(h)
+
+    found = with_estimate(fake_run(1e-3), run_at, tolerance=0.5)  # C h / F = 35 %
+    assert runs == [2e-3] and found.check_step_s is None and not found.exceeds
+
+
+def test_a_first_order_error_above_the_tolerance_still_warns_with_its_size():
+    """F* + C h: the check confirms order 1, the error is exact, and the run warns."""
+    found = with_estimate(fake_run(1e-3), fake_run, tolerance=1e-2)
+    harvest = harvest_of(found)
+    assert harvest["observed_order"] == pytest.approx(1.0)
+    assert harvest["error"] == pytest.approx(C * 1e-3, rel=1e-9) and found.exceeds
+    assert "from the runs at 0.001 and 0.0005 s, order 1, checked against 0.002 s" in (
+        found.message()
+    )
+
+
+@pytest.mark.parametrize(
+    "values",
+    [
+        (0.95, 1.0, 0.99),  # not monotone (the coarse run on the other side)
+        (1.0, 1.02, 1.06),  # the differences grow as the step falls
+        (1.0, 1.0, 1.05),  # 2h and h agree, h/2 moves: the pair (2h, h) says 0
+    ],
+)
+def test_a_figure_that_does_not_converge_at_the_order_is_not_reliable(values):
+    """Runs at 2, 1, 0.5 ms whose harvest does not converge at order 1: no number is given
+    for its error, the run warns that the estimate is not reliable."""
+    from cosim.accuracy import assess
+
+    coarse, fine, finer = (fake_run(h, value=EXACT * v) for h, v in zip((2e-3, 1e-3, 5e-4), values))
+    found = checked(estimate(fine, coarse), fine, finer)
+    harvest = harvest_of(found)
+    assert harvest["basis"] == NOT_RELIABLE and found.worst[0] == "harvested_electrical_J"
+    assert found.exceeds and "NOT RELIABLE" in found.line()
+    message = found.message()
+    assert message.startswith("error estimate NOT RELIABLE: harvested_electrical_J is ")
+    assert "at the steps 0.002, 0.001, 0.0005 s, not converging at order 1" in message
+    balance = SimpleNamespace(relative_residual=1e-5, residual_J=0.0, terms=fine.balance.terms)
+    accuracy = assess(balance, 1e-3, estimate=found)
+    assert accuracy.status == "warn" and accuracy.causes == [{"check": "step", "message": message}]
+
+
+def test_a_figure_slower_than_the_order_is_extrapolated_at_its_observed_order():
+    """F* + C h^0.4 (as the default chain at 400 km/h converges over 2, 1, 0.5 ms): the
+    observed order is 0.4 and the error at it exact (order 1 would say half of it)."""
+    coarse, fine, finer = (fake_run(h, order=0.4) for h in (2e-3, 1e-3, 5e-4))
+    harvest = harvest_of(checked(estimate(fine, coarse), fine, finer))
+    assert harvest["observed_order"] == pytest.approx(0.4, rel=1e-9)
+    assert harvest["error"] == pytest.approx(C * 1e-3**0.4, rel=1e-9)
+
+
+def test_a_slow_figure_whose_pairs_are_both_within_the_tolerance_is_not_flagged():
+    """Not converging at order 1, but both pairs put its error under 1 %: no warning on
+    noise (the figure keeps the larger of the two estimates)."""
+    coarse, fine, finer = (
+        fake_run(h, value=EXACT * v) for h, v in zip((2e-3, 1e-3, 5e-4), (0.995, 1.0, 0.998))
+    )
+    found = checked(estimate(fine, coarse), fine, finer)
+    harvest = harvest_of(found)
+    assert harvest["relative"] == pytest.approx(-0.005) and not found.exceeds
+
+
 # -- on the default chain, against a converged reference -----------------------------------
 @pytest.fixture(scope="module")
 def default_chain():
@@ -101,6 +201,20 @@ def test_the_estimate_is_within_a_factor_of_two_of_the_actual_error(default_chai
     assert 0.5 < harvest / truth < 2.0, (harvest, truth)
     # the run's estimate (its largest figure) bounds the actual error of every figure
     assert max(abs(e) for e in actual.values()) <= 2 * found.relative
+
+
+@pytest.mark.parametrize("step_s", [1e-3, 5e-4])
+def test_the_checked_estimate_is_within_a_factor_of_two_of_the_actual_error(default_chain, step_s):
+    """A tolerance below the estimate makes the check run (at h/2); its estimate of the
+    harvest, from the pair (h, h/2), against the converged one."""
+    sc, reference = default_chain
+    result = run(sc, step_s=step_s)
+    found = with_estimate(result, lambda h: run(sc, step_s=h), tolerance=1e-5)
+    harvest = found.figures["harvested_electrical_J"]
+    truth = actual_errors(result, reference)["harvested_electrical_J"]
+    assert found.check_step_s == step_s / 2 and harvest["basis"] == "runs at h and h/2"
+    assert 0.5 < harvest["relative"] / truth < 2.0, (harvest, truth)
+    assert 0.5 < harvest["observed_order"] < 1.5
 
 
 def test_the_step_chosen_for_a_tolerance_meets_it(default_chain):
@@ -203,3 +317,21 @@ def test_a_batch_estimates_each_variant_as_its_own_run_does():
             )
     assert batch[0].error_estimate.worst != batch[1].error_estimate.worst
     assert run_batch(sc, variants)[0].error_estimate is None  # only when asked
+
+
+@pytest.mark.slow
+def test_on_wltc_at_1_ms_the_checked_estimate_is_the_actual_error_and_does_not_warn():
+    """wltc_budget at its shipped 1 ms step, the whole cycle, against first-order Richardson
+    of runs at 0.25 and 0.125 ms: the pair (2, 1 ms) put the harvest's error at -2.6 % (a
+    warning) where it is -0.65 %; checked at 0.5 ms it is -0.71 %, within 1 %."""
+    sc = scenario.load("scenarios/wltc_budget.toml")
+    result = run(sc, estimate_error=True)
+    found = result.error_estimate
+    harvest = found.figures["harvested_electrical_J"]
+    fine, finer = (run(sc, step_s=h).metrics["harvested_electrical_J"] for h in (2.5e-4, 1.25e-4))
+    reference = 2 * finer - fine
+    truth = (harvest["value"] - reference) / reference
+    assert (harvest["coarse"] - harvest["value"]) / harvest["value"] < -0.02  # the old estimate
+    assert found.check_step_s == 5e-4 and harvest["basis"] == "runs at h and h/2"
+    assert 0.8 < harvest["relative"] / truth < 1.25, (harvest["relative"], truth)
+    assert not found.exceeds and result.accuracy.status == "ok"
