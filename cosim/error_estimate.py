@@ -11,8 +11,9 @@ F(h) = F* + C h^p + ..., so the same run at a coarser step r h gives, without kn
 steps are odd in number the coarse run takes ceil(N / 2) steps over the same time (r just
 under 2): the figures are compared at the same end time, never one step apart.
 
-Relative errors: the harvest and the frames relative to their own value; a ledger term
-relative to the energy the run drew on (:attr:`cosim.ledger.Balance.sources_J`, the scale
+Relative errors: the harvest and the frames relative to their own value (an energy below
+:data:`NEGLIGIBLE` of the energy drawn on, relative to that); a ledger term relative to the
+energy the run drew on (:attr:`cosim.ledger.Balance.sources_J`, the scale
 the ledger's residual is judged on too): a term of nanojoules next to a joule drawn on is
 not a figure to hold to 0.1 %.  The run's estimate is the largest of them.
 
@@ -59,6 +60,10 @@ MAX_HALVINGS = 12
 and its estimate warns."""
 FIGURES = ("harvested_electrical_J", "tpms_frames_sent")
 """The metrics held to the tolerance relative to their own value (besides the ledger)."""
+NEGLIGIBLE = 1e-6
+"""An energy figure smaller than this fraction of the energy the run drew on is judged on
+that fraction instead of its own value: a bridge below its threshold "harvests" 1e-40 J of
+round-off, whose relative error is noise, not a warning."""
 
 
 @dataclass
@@ -98,7 +103,8 @@ class ErrorEstimate:
         figure = self.figures.get(name, {})
         if figure.get("basis") == NOT_RELIABLE:
             return self._unreliable(name, figure)
-        of = " of the energy drawn on" if figure.get("relative_to") == "the energy drawn on" else ""
+        to = figure.get("relative_to", "its value")
+        of = f" of {to}" if to != "its value" else ""
         return (
             f"estimated error of {name} ({figure.get('value', math.nan):.4g}) {rel:+.2%}{of} "
             f"at the {self.step_s:g} s step ({self.method()}), "
@@ -197,17 +203,27 @@ def estimate(
     ratio = coarse.macro_step_s / fine.macro_step_s
     divisor = ratio**order - 1.0
     fine_figures, coarse_figures = figures(fine), figures(coarse)
+    floor = NEGLIGIBLE * max(fine.balance.sources_J, 0.0)
     table = {}
     for name, (value, scale) in fine_figures.items():
         other = coarse_figures.get(name, (math.nan, None))[0]
         error = (other - value) / divisor  # F(h) - F*, from F(r h) - F(h) = C h^p (r^p - 1)
-        size = (abs(value) or abs(other)) if scale is None else scale
+        size, relative_to = (
+            (scale, "the energy drawn on")
+            if scale is not None
+            else (
+                abs(value) or abs(other),
+                "its value",
+            )
+        )
+        if scale is None and name.endswith("_J") and size < floor:
+            size, relative_to = floor, f"{NEGLIGIBLE:g} of the energy drawn on"
         table[name] = {
             "value": value,
             "coarse": other,
             "error": error,
             "relative": _relative(error, size),
-            "relative_to": "its value" if scale is None else "the energy drawn on",
+            "relative_to": relative_to,
             "size": size,
         }
     return ErrorEstimate(
@@ -262,15 +278,17 @@ NOT_RELIABLE = "not reliable"
 def checked(found: ErrorEstimate, fine: RunResult, finer: RunResult) -> ErrorEstimate:
     """``found`` (the estimate of ``fine`` from a run at r h, r about 2) checked with the run
     at h/2 (``finer``).  Per figure, with d1 = F(r h) - F(h) and d2 = F(h) - F(h/2), order p
-    predicts d1 / d2 = (r^p - 1) / (1 - 2^-p) (2 at r = 2); the observed order is p plus the
-    log2 of the observed over the predicted ratio (exact at r = 2).
+    predicts d1 / d2 = (r^p - 1) / (1 - 2^-p) (2 at r = 2); the observed order q is p plus the
+    log2 of the observed |d1 / d2| over the predicted ratio (exact at r = 2).
 
     - Observed order q >= p: the error is d2 / (1 - 2^-p), from the pair (h, h/2).
       Converging faster than order p from r h (the coarse run outside the asymptotic range)
       is the case the check is for: the pair (r h, h) overstates it.
     - 0 < q < p (monotone, slower than the coupling's order): d2 / (1 - 2^-q), Richardson at
       the observed order (larger: the error left is larger than order p would leave).
-    - Not monotone, or the differences not shrinking: the error is not known ("not
+    - Not monotone (d1 / d2 < 0): from the pair (h, h/2) if the change shrinks at least at
+      order p + 1 (by 4x at p = 1: F(h) and F(h/2) agree, to round-off in a parked phase).
+    - Otherwise (oscillating, or the differences not shrinking) the error is not known ("not
       reliable", relative nan) unless both pairs put it within the tolerance (then the
       larger of the two: a small figure's noise is no warning)."""
     p, r = found.order, found.coarse_step_s / found.step_s
@@ -294,11 +312,11 @@ def _checked_error(
         ratio = predicted if d1 == 0.0 else math.copysign(math.inf, d1)
     else:
         ratio = d1 / d2
-    observed = p + math.log2(ratio / predicted) if ratio > 0 else -math.inf
+    observed = p + math.log2(abs(ratio) / predicted) if ratio else -math.inf
     doubled, halved = d1 / (predicted * (1.0 - 2.0**-p)), d2 / (1.0 - 2.0**-p)
-    if observed >= p:
+    if observed >= (p if ratio > 0 else p + 1):
         error, basis = halved, "runs at h and h/2"
-    elif observed > 0:
+    elif ratio > 0 and observed > 0:
         error, basis = d2 / (1.0 - 2.0**-observed), "runs at h and h/2, at the observed order"
     elif max(abs(doubled), abs(halved)) <= tolerance * size:
         error, basis = max(doubled, halved, key=abs), "both pairs within the tolerance"

@@ -183,6 +183,43 @@ def test_a_budget_names_each_accuracy_cause_once_with_its_phases():
     assert texts[1].startswith("Energy ledger: closes: largest relative residual of a phase")
 
 
+def test_an_estimate_that_is_not_reliable_is_the_budgets_worst():
+    """A phase whose estimate is not reliable (nan) outranks one whose estimate exceeds the
+    tolerance by a number: its message is the one line, on stderr and in the Steps line."""
+    from cosim.commands.budget import estimate_line
+
+    table = pd.DataFrame(
+        {
+            "phase": [0, 1, 2],
+            "profile": ["wltc", "park:60", "wltc"],
+            "macro_step_s": [1e-3, 1.0, 1e-3],
+            "accuracy": ["warn", "ok", "warn"],
+            "residual_status": ["ok"] * 3,
+            "relative_residual": [1e-5] * 3,
+            "accuracy_residual": [""] * 3,
+            "accuracy_step": ["estimated error 3.4 %", "", "error estimate NOT RELIABLE"],
+            "accuracy_rating": [""] * 3,
+            "error_estimate": [-0.034, 1e-6, float("nan")],
+            "error_estimate_figure": [
+                "harvested_electrical_J",
+                "rectifier.E_port_dc_J",
+                "generator.E_loss_copper_J",
+            ],
+            "error_tolerance": [0.01] * 3,
+        }
+    )
+    assert budget_accuracy(table)["causes"] == [
+        {
+            "check": "step",
+            "message": "phases 0, 2, the largest in phase 2: error estimate NOT RELIABLE",
+        }
+    ]
+    assert estimate_line(table) == (
+        "Steps: 0.001, 1 s; error estimate NOT RELIABLE in phase 2 (first: "
+        "generator.E_loss_copper_J; tolerance 0.01; phases.csv: error_estimate)."
+    )
+
+
 def test_with_a_tolerance_every_phase_chooses_its_step_from_the_same_start(sequence):
     """From 4 ms, each drive refines until its estimate is within 0.2 %; each phase's runs
     start from the previous phase's end, so the budget is the same, to the bit, as the one
@@ -232,6 +269,31 @@ def test_a_day_of_phases_above_the_tolerance_prints_one_warning_line(capsys):
         f"tpms-cosim: WARNING: budget phases {phases}, the largest in phase 46: "
         "estimated error 0.0246"
     ]
+
+
+def test_a_budget_says_each_accuracy_line_once_however_many_phases_warn(tmp_path, capsys):
+    """The WLTC chain (double pendulum) slowing from 12 km/h, three times with parking, at
+    2 ms: each drive's estimate, checked at 1 ms, is not reliable (its copper loss at 4, 2,
+    1 ms does not converge); the budget says so in one warning on stderr and, on stdout, in
+    one line of each kind, not one per phase; the phases' rows name the figure."""
+    profile = tmp_path / "slow.csv"
+    profile.write_text("time_s,speed_kmh\n0,0\n3,12\n6,12\n12,0\n")
+    out = tmp_path / "out"
+    args = ["budget", "scenarios/wltc_budget.toml", "--profile", str(profile)]
+    args += ["--profile", "park:20", "--repeat", "3", "--step", "0.002", "--park-step", "0.5"]
+    assert main([*args, "--out", str(out)]) == 0
+    captured = capsys.readouterr()
+    warnings = [line for line in captured.err.splitlines() if "WARNING" in line]
+    assert len(warnings) == 1 and "budget phases 0, 2, 4, " in warnings[0]
+    assert "error estimate NOT RELIABLE: " in warnings[0]
+    heads = ("Steps:", "Accuracy:", "Energy ledger:", "Step-doubling error estimate:")
+    lines = [line for line in captured.out.splitlines() if line.startswith(heads)]
+    assert [line.split(":")[0] for line in lines] == [h.rstrip(":") for h in heads]
+    assert "error estimate NOT RELIABLE in phases 0, 2, 4 " in lines[0]
+    table = pd.read_csv(out / "phases.csv")
+    drives = table[table.kind == "drive"]
+    assert drives.error_estimate.isna().all() and drives.error_estimate_figure.notna().all()
+    assert (table[table.kind == "park"].error_estimate.abs() < 1e-2).all()
 
 
 @pytest.mark.parametrize("bad", ["park:", "park:-3", "park:abc"])

@@ -130,7 +130,7 @@ def test_a_first_order_error_above_the_tolerance_still_warns_with_its_size():
 @pytest.mark.parametrize(
     "values",
     [
-        (0.95, 1.0, 0.99),  # not monotone (the coarse run on the other side)
+        (0.95, 1.0, 0.98),  # oscillating, its change shrinking by 2.5x only
         (1.0, 1.02, 1.06),  # the differences grow as the step falls
         (1.0, 1.0, 1.05),  # 2h and h agree, h/2 moves: the pair (2h, h) says 0
     ],
@@ -160,6 +160,33 @@ def test_a_figure_slower_than_the_order_is_extrapolated_at_its_observed_order():
     harvest = harvest_of(checked(estimate(fine, coarse), fine, finer))
     assert harvest["observed_order"] == pytest.approx(0.4, rel=1e-9)
     assert harvest["error"] == pytest.approx(C * 1e-3**0.4, rel=1e-9)
+
+
+def test_a_harvest_of_round_off_is_judged_on_the_energy_drawn_on():
+    """A bridge below its threshold: 1.39e-40, 1.02e-40, 1.07e-40 J at 2, 1, 0.5 ms (a
+    250 km/h hop into the BAT54 chain), not monotone; on its own value that was a warning,
+    on a millionth of the 0.1 J drawn on it is none."""
+    coarse, fine, finer = (
+        fake_run(h, value=v) for h, v in zip((2e-3, 1e-3, 5e-4), (1.39e-40, 1.02e-40, 1.07e-40))
+    )
+    harvest = harvest_of(estimate(fine, coarse))
+    assert harvest["relative_to"] == "1e-06 of the energy drawn on" and harvest["size"] == 1e-7
+    found = checked(estimate(fine, coarse), fine, finer)
+    assert not found.exceeds and abs(harvest_of(found)["relative"]) < 1e-30
+    # a harvest above the floor keeps its own value as the scale
+    assert harvest_of(estimate(fake_run(1e-3), fake_run(2e-3)))["relative_to"] == "its value"
+
+
+def test_a_figure_that_oscillates_into_agreement_at_h_and_h_over_2_is_not_flagged():
+    """A parked phase at 1, 0.5, 0.25 s: the stored energy -2.080e-4, -2.205e-4 J and the
+    same to round-off (of the other sign): converged at h, its error is that round-off."""
+    coarse, fine, finer = (
+        fake_run(h, value=v)
+        for h, v in zip((2.0, 1.0, 0.5), (2.080e-4, 2.205e-4, 2.205e-4 - 1e-19))
+    )
+    harvest = harvest_of(checked(estimate(fine, coarse), fine, finer))
+    assert harvest["ratio"] < 0 and harvest["basis"] == "runs at h and h/2"
+    assert harvest["error"] == pytest.approx(2e-19, rel=0.2)  # the round-off, 2 d2
 
 
 def test_a_slow_figure_whose_pairs_are_both_within_the_tolerance_is_not_flagged():

@@ -21,6 +21,7 @@ cause (the energy ledger's residual, the step-doubling error estimate, a rating;
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from ..accuracy import CHECKS, FAIL_RELATIVE_RESIDUAL, WARN_RELATIVE_RESIDUAL, residual_status
@@ -322,10 +323,15 @@ def budget_accuracy(table) -> dict:
 
 
 def _worst_estimate_first(table):
-    """The phase table, the phase with the largest error estimate first (if any)."""
+    """The phase table, the phase with the largest error estimate first (if any; an
+    estimate that is not reliable, nan, counts as the largest, as in ``ErrorEstimate.worst``;
+    a phase without an estimate last)."""
     if "error_estimate" not in table:
         return table
-    order = table.error_estimate.astype(float).abs().fillna(-1.0).to_numpy().argsort(kind="stable")
+    size = table.error_estimate.astype(float).abs()
+    if "error_estimate_figure" in table:
+        size = size.mask(size.isna() & table.error_estimate_figure.notna(), math.inf)
+    order = size.fillna(-1.0).to_numpy().argsort(kind="stable")
     return table.iloc[order[::-1]]
 
 

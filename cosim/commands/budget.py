@@ -231,11 +231,22 @@ def check_phases(table, args, what: str = "budget", warned: set | None = None):
 
 
 def estimate_line(table) -> str:
-    """One line: the phases' steps and their largest error estimate ("" without estimates)."""
-    if "error_estimate" not in table or table.error_estimate.isna().all():
+    """One line: the phases' steps and their largest error estimate, or the phases whose
+    estimate is not reliable ("" without estimates)."""
+    if "error_estimate_figure" not in table or table.error_estimate_figure.isna().all():
         return ""
-    worst = table.loc[table.error_estimate.astype(float).abs().idxmax()]
+    estimates = table.error_estimate.astype(float)
     steps = ", ".join(f"{h:g}" for h in dict.fromkeys(table.macro_step_s))
+    unknown = table[estimates.isna() & table.error_estimate_figure.notna()]
+    if len(unknown):
+        first = unknown.iloc[0]
+        return (
+            f"Steps: {steps} s; error estimate NOT RELIABLE in phase"
+            f"{'s' if len(unknown) > 1 else ''} {', '.join(str(k) for k in unknown.phase)} "
+            f"(first: {first.error_estimate_figure}; tolerance {first.error_tolerance:.2g}; "
+            "phases.csv: error_estimate)."
+        )
+    worst = table.loc[estimates.abs().idxmax()]
     return (
         f"Steps: {steps} s; largest estimated error {worst.error_estimate:+.2e} of "
         f"{worst.error_estimate_figure} in phase {worst.phase} (tolerance "
