@@ -11,10 +11,12 @@ is zero or negative, relative to the largest energy term):
   accepts inaccurate results explicitly (``--accept-inaccurate``).
 
 The step: a run that estimated its figures' error (:mod:`cosim.error_estimate`, step
-doubling) warns when the estimate exceeds its tolerance, once, naming the figure, by how
-much and the remedy.  The blocks' step checks (``Block.step_check``: how many integration
-steps fit in the pendulum's fastest period at the run's top wheel speed) are kept as
-figures in the summary, no longer a warning: a mode that carries no energy can be
+doubling, checked at half the step when it exceeds the tolerance) warns when the estimate
+exceeds its tolerance, once, naming the figure, by how much and the remedy; or, when the
+figure does not converge over the three steps, that its estimate is not reliable.  The
+blocks' step checks (``Block.step_check``: how many integration steps fit in the
+pendulum's fastest period at the run's top wheel speed) are kept as figures in the
+summary, no longer a warning: a mode that carries no energy can be
 unresolved without changing a figure (issue 25: WLTC's 5.9 steps per period, 0.05 % of
 the harvest).
 

@@ -28,9 +28,10 @@ misses 11 % of that burst where the 1 ms run misses 2 %, and the pair puts the 1
 error at -2.6 % where it is -0.65 % (docs/accuracy.md).  So an estimate above the tolerance
 is checked before it warns (:func:`checked`): a third run at h/2 gives the observed order
 from 2h, h, h/2.  Converging at least at the coupling's order, the estimate is taken from
-the pair (h, h/2), whose coarse run is then the one in range; converging slower, from that
-pair at the observed order; not converging, or not monotonically, the figure's error is not
-known from these runs, and the run says so ("not reliable") instead of giving a number.
+the pair (h, h/2), whose coarse run is then the one in range; converging slower (down to
+half the order), from that pair at the observed order; slower still, or not monotonically,
+the figure's error is not known from these runs, and the run says so ("not reliable")
+instead of giving a number.
 
 :func:`refine` chooses the step for a tolerance: from the scenario's step, halve until the
 estimate is within it, refusing beforehand (one line) a tolerance that would need more
@@ -60,6 +61,11 @@ MAX_HALVINGS = 12
 and its estimate warns."""
 FIGURES = ("harvested_electrical_J", "tpms_frames_sent")
 """The metrics held to the tolerance relative to their own value (besides the ledger)."""
+MIN_ORDER = 0.5
+"""The slowest convergence, as a fraction of the coupling's order, that a figure's estimate
+is extrapolated at (its error then at most 3.4x F(h) - F(h/2) at order 1); slower is "not
+reliable": at an observed order near 0 Richardson's factor 1 / (1 - 2^-q) has no bound (the
+default chain at 400 km/h: its shaft energy's order 0.03 made a +37 % of a 2 % error)."""
 NEGLIGIBLE = 1e-6
 """An energy figure smaller than this fraction of the energy the run drew on is judged on
 that fraction instead of its own value: a bridge below its threshold "harvests" 1e-40 J of
@@ -284,11 +290,12 @@ def checked(found: ErrorEstimate, fine: RunResult, finer: RunResult) -> ErrorEst
     - Observed order q >= p: the error is d2 / (1 - 2^-p), from the pair (h, h/2).
       Converging faster than order p from r h (the coarse run outside the asymptotic range)
       is the case the check is for: the pair (r h, h) overstates it.
-    - 0 < q < p (monotone, slower than the coupling's order): d2 / (1 - 2^-q), Richardson at
-      the observed order (larger: the error left is larger than order p would leave).
+    - p / 2 <= q < p (monotone, slower than the coupling's order; :data:`MIN_ORDER`):
+      d2 / (1 - 2^-q), Richardson at the observed order (larger: the error left is larger
+      than order p would leave).
     - Not monotone (d1 / d2 < 0): from the pair (h, h/2) if the change shrinks at least at
       order p + 1 (by 4x at p = 1: F(h) and F(h/2) agree, to round-off in a parked phase).
-    - Otherwise (oscillating, or the differences not shrinking) the error is not known ("not
+    - Otherwise (oscillating, or the differences shrinking slower) the error is not known ("not
       reliable", relative nan) unless both pairs put it within the tolerance (then the
       larger of the two: a small figure's noise is no warning)."""
     p, r = found.order, found.coarse_step_s / found.step_s
@@ -316,7 +323,7 @@ def _checked_error(
     doubled, halved = d1 / (predicted * (1.0 - 2.0**-p)), d2 / (1.0 - 2.0**-p)
     if observed >= (p if ratio > 0 else p + 1):
         error, basis = halved, "runs at h and h/2"
-    elif ratio > 0 and observed > 0:
+    elif ratio > 0 and observed >= MIN_ORDER * p:
         error, basis = d2 / (1.0 - 2.0**-observed), "runs at h and h/2, at the observed order"
     elif max(abs(doubled), abs(halved)) <= tolerance * size:
         error, basis = max(doubled, halved, key=abs), "both pairs within the tolerance"

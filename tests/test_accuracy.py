@@ -73,17 +73,21 @@ def test_a_weak_jacobi_coupling_fails_and_can_be_accepted(tmp_path, capsys):
 @pytest.mark.slow
 def test_a_coarse_step_warns_from_its_error_estimate_once_saying_by_how_much(tmp_path, capsys):
     """400 km/h at the default 1 ms step: the figures are ~2 % off (the harvest converges to
-    6.02 mJ: 6.14 at 1 ms, 6.09 at 0.5, 6.06 at 0.25, 6.04 at 0.125, 6.03 at 0.0625 ms)
-    while the ledger closes to 0.25 %: the step-doubling estimate says so, once."""
+    6.02 mJ: 6.22 at 2 ms, 6.14 at 1 ms, 6.09 at 0.5, 6.06 at 0.25, 6.04 at 0.125, 6.03 at
+    0.0625 ms) while the ledger closes to 0.25 %.  Over 2, 1, 0.5 ms the harvest converges
+    at order 0.42, below half the coupling's: the checked estimate says it is not reliable,
+    once, with the remedy."""
     code, err = cli(capsys, tmp_path, "--duration", "8", "--set", "wheel.cruise_speed_kmh=400")
     assert code == 0
     warnings = [line for line in err.splitlines() if "WARNING" in line]
-    assert len(warnings) == 1 and "estimated error of" in warnings[0]
-    assert "the tolerance 0.01; try --tolerance 0.01 (or a step of 0.0005 s)" in warnings[0]
+    assert len(warnings) == 1
+    assert "error estimate NOT RELIABLE: harvested_electrical_J is 0.00622" in warnings[0]
+    assert "the tolerance 0.01; try a step of 0.00025 s or smaller" in warnings[0]
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     accuracy, found = summary["accuracy"], summary["error_estimate"]
     assert accuracy["status"] == "warn" and accuracy["error_estimate"] == found
-    assert abs(found["relative_error"]) > 0.01 and found["coarse_step_s"] == 2e-3
+    assert math.isnan(found["relative_error"]) and found["coarse_step_s"] == 2e-3
+    assert found["check_step_s"] == 5e-4
     harvest = summary["metrics"]["harvested_electrical_J"]
     assert (harvest - 6.02e-3) / 6.02e-3 > 0.01  # the warning is right: off by more than 1 %
     assert (

@@ -154,12 +154,14 @@ def test_a_figure_that_does_not_converge_at_the_order_is_not_reliable(values):
 
 
 def test_a_figure_slower_than_the_order_is_extrapolated_at_its_observed_order():
-    """F* + C h^0.4 (as the default chain at 400 km/h converges over 2, 1, 0.5 ms): the
-    observed order is 0.4 and the error at it exact (order 1 would say half of it)."""
-    coarse, fine, finer = (fake_run(h, order=0.4) for h in (2e-3, 1e-3, 5e-4))
+    """F* + C h^0.6: the observed order is 0.6 and the error at it exact (order 1 would say
+    60 % of it); at order 0.4, below half the coupling's, the estimate is not reliable."""
+    coarse, fine, finer = (fake_run(h, order=0.6) for h in (2e-3, 1e-3, 5e-4))
     harvest = harvest_of(checked(estimate(fine, coarse), fine, finer))
-    assert harvest["observed_order"] == pytest.approx(0.4, rel=1e-9)
-    assert harvest["error"] == pytest.approx(C * 1e-3**0.4, rel=1e-9)
+    assert harvest["observed_order"] == pytest.approx(0.6, rel=1e-9)
+    assert harvest["error"] == pytest.approx(C * 1e-3**0.6, rel=1e-9)
+    coarse, fine, finer = (fake_run(h, order=0.4) for h in (2e-3, 1e-3, 5e-4))
+    assert harvest_of(checked(estimate(fine, coarse), fine, finer))["basis"] == NOT_RELIABLE
 
 
 def test_a_harvest_of_round_off_is_judged_on_the_energy_drawn_on():
