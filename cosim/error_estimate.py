@@ -61,6 +61,8 @@ MAX_HALVINGS = 12
 and its estimate warns."""
 FIGURES = ("harvested_electrical_J", "tpms_frames_sent")
 """The metrics held to the tolerance relative to their own value (besides the ledger)."""
+NOT_RELIABLE = "not reliable"
+"""The basis of a figure whose error the runs at 2h, h, h/2 do not tell (its relative error nan)."""
 MIN_ORDER = 0.5
 """The slowest convergence, as a fraction of the coupling's order, that a figure's estimate
 is extrapolated at (its error then at most 3.4x F(h) - F(h/2) at order 1); slower is "not
@@ -276,9 +278,6 @@ def _doubled(
     if not n_coarse:
         return None
     return estimate(fine, run_at(duration / n_coarse), tolerance, order)
-
-
-NOT_RELIABLE = "not reliable"
 
 
 def checked(found: ErrorEstimate, fine: RunResult, finer: RunResult) -> ErrorEstimate:
