@@ -134,19 +134,26 @@ def compile_times(report):
 
 
 def batches(report, seconds, n=16):
+    """run_batch of ``n`` variants of wltc_budget over ``seconds`` (None: the whole cycle).
+    A run shorter than the cycle is counted as seconds / 1800 of one, which also multiplies
+    its duration-free costs (the variant's result tables, the batch's set-up) by 1800 /
+    seconds: only whole cycles measure the throughput.  The CPU figure is the wall figure of
+    one core that the process had to itself (numba's threads summed)."""
     sc = shortened(scenario.load(str(ROOT / "scenarios" / "wltc_budget.toml")), seconds)
     variants = [{"pendulum.mass_kg": m} for m in np.linspace(0.005, 0.04, n)]
     run_batch(shortened(sc, 0.01), variants[:2], engine="compiled")  # compile / load
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     results = run_batch(sc, variants, engine="compiled")
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu
     cycles = n * sc.duration_s / 1800.0
     report(
         f"batch of {n} variants of wltc_budget ({sc.duration_s:g} s each, {os.cpu_count()} cores)",
         {
             "wall_s": wall,
+            "cpu_s": cpu,
             "variant_cycles_per_hour": cycles / wall * 3600,
-            "target": ">= 10000 per hour",
+            "variant_cycles_per_CPU_hour (per core)": cycles / cpu * 3600,
+            "target": ">= 10000 per hour on 2 cores",
             "frames_sent": [r.metrics.get("tpms_frames_sent") for r in results],
         },
     )

@@ -17,9 +17,11 @@ Prints, each measured in this run, against its target:
    (bench_reference_fmus.py: per_step_row).
 
 Times in process are CPU times (bench_coupling.py switches the runs' timer to
-``time.process_time``); the Dask items are wall times (the work is in other processes).
-``--quick`` shortens the class C and batch runs to ``--seconds`` of the cycle (120 s by
-default; a run then counts as seconds / 1800 of a cycle in the variant-cycles per hour) and
+``time.process_time``); the Dask items give wall times and the CPU time of the sweep's
+processes (the client and its workers).  Item 5 runs whole cycles (``--batch-seconds``
+shortens them; a run then counts as seconds / 1800 of a cycle, which overstates its
+duration-free costs 1800 / seconds times), 8 variants with ``--quick``, else 16.
+``--quick`` shortens the class C runs to ``--seconds`` of the cycle (120 s by default) and
 takes 2 runs per timing instead of 5; item 2 runs ``--wltc-seconds`` (the whole cycle by
 default: over its first 120 s the harvest is too small to converge, -93 % at 2 ms).  It takes a few
 minutes on a loaded 2-core machine (the first run after a change of the package also compiles
@@ -30,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import resource
 import tempfile
 import time
 import warnings
@@ -43,7 +46,7 @@ from bench_coupling import clock
 from bench_report import report
 
 from cosim import scenario
-from cosim.run import run
+from cosim.run import run, run_batch
 
 ROOT = Path(__file__).resolve().parents[1]
 CYCLE_S = 1800.0  # WLTC class 3b [s]
@@ -97,31 +100,43 @@ def matched_accuracy(seconds, report):
 
 
 def dask_cycles(seconds, report, batches, n=16):
-    """A Dask sweep of ``n`` WLTC variants (pendulum mass), ``batches``: points per task (one
-    NumPy batch each), on a local cluster of 1 and of 2 workers: variant-cycles per hour from
-    the wall time, the cluster's start included (a run of ``seconds`` counts as seconds / 1800
-    of a cycle)."""
+    """A Dask sweep of ``n`` WLTC variants (pendulum mass) over ``seconds`` each (None: the
+    whole cycle), ``batches``: points per task (one NumPy batch each), on a local cluster of 1
+    and of 2 workers: variant-cycles per hour from the wall time, the cluster's start
+    included, and from the CPU time of this process and its workers (a run of ``seconds``
+    counts as seconds / 1800 of a cycle)."""
     from cosim.sweep import run_sweep
 
     sc = shortened(scenario.load(str(ROOT / "scenarios" / "wltc_budget.toml")), seconds)
     vary = {"pendulum.mass_kg": list(np.linspace(0.005, 0.04, n))}
-    run(dataclasses.replace(sc, duration_s=0.01), engine="compiled")  # warm disk caches
+    warm = dataclasses.replace(sc, duration_s=0.01)
+    run(warm, engine="compiled")  # warm disk caches
+    run_batch(warm, [{"pendulum.mass_kg": 0.01}, {"pendulum.mass_kg": 0.02}], engine="compiled")
     figures = {}
+    cycles = n * sc.duration_s / CYCLE_S
     for batch in batches:
         walls = {}
         for jobs in (1, 2):
-            start = time.perf_counter()
+            start, cpu = time.perf_counter(), cpu_with_children()
             table = run_sweep(sc, vary, jobs=jobs, progress=False, batch=batch)
-            walls[jobs] = time.perf_counter() - start
+            walls[jobs], cpu = time.perf_counter() - start, cpu_with_children() - cpu
             failed = int((table["status"] != "ok").sum())
-            cycles = n * sc.duration_s / CYCLE_S
-            figures[f"batch {batch}, {jobs} worker(s): wall / variant-cycles per hour"] = (
-                f"{walls[jobs]:.1f} s / {cycles / walls[jobs] * 3600:.0f}"
-                + (f" ({failed} failed)" if failed else "")
+            figures[
+                f"batch {batch}, {jobs} worker(s): wall / CPU s / variant-cycles per hour / "
+                "per CPU-hour"
+            ] = (
+                f"{walls[jobs]:.1f} s / {cpu:.1f} s / {cycles / walls[jobs] * 3600:.0f} / "
+                f"{cycles / cpu * 3600:.0f}" + (f" ({failed} failed)" if failed else "")
             )
         figures[f"batch {batch}: 1 -> 2 workers speedup"] = walls[1] / walls[2]
     figures["target"] = ">= 10000 variant-cycles per hour on 2 cores"
-    report(f"Dask sweep of {n} wltc_budget variants ({sc.duration_s:g} s each, wall)", figures)
+    report(f"Dask sweep of {n} wltc_budget variants ({sc.duration_s:g} s each)", figures)
+
+
+def cpu_with_children() -> float:
+    """CPU time [s] of this process and of its ended children (a closed cluster's workers)."""
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.process_time() + children.ru_utime + children.ru_stime
 
 
 def fmu_fixed_cost(n_steps, repeat, report):
@@ -166,8 +181,15 @@ def main():
     parser.add_argument(
         "--only", help="comma-separated: default,wltc,fixed,corners,batch,python,fmu"
     )
+    parser.add_argument(
+        "--batch-seconds",
+        type=float,
+        default=None,
+        help="item 5's cycle seconds (default: the whole cycle)",
+    )
     args = parser.parse_args()
     seconds = args.seconds if args.quick else None
+    n_batch = 8 if args.quick else 16  # variants of item 5
     repeat = 2 if args.quick else 5
     bench_coupling.REPEAT = repeat
     orders = (0, 1)
@@ -176,10 +198,9 @@ def main():
         "wltc": lambda: bench_coupling.wltc(args.wltc_seconds, orders, report),
         "fixed": lambda: bench_coupling.fixed_cost(orders, report),
         "corners": lambda: matched_accuracy(seconds, report),
-        "batch": lambda: (
-            bench_engine.batches(report, seconds),
-            # batches of 8 on 2 workers took 607 s under load (1 worker: 53 s): not in --quick
-            dask_cycles(seconds, report, (1,) if args.quick else (1, 8)),
+        "batch": lambda: (  # whole cycles unless --batch-seconds: see bench_engine.batches
+            bench_engine.batches(report, args.batch_seconds, n_batch),
+            dask_cycles(args.batch_seconds, report, (1, n_batch // 2), n_batch),
         ),
         "python": lambda: bench_engine.python_master(report),
         "fmu": lambda: fmu_fixed_cost(10_000 if args.quick else 100_000, repeat + 1, report),

@@ -197,7 +197,10 @@ class Recorder:
             index = pd.Index(self.times[v], name="time_s")
 
             def frame(a, v=v, index=index):
-                return pd.DataFrame(a[v], index=index, columns=self.columns)
+                # a view of the recorder's array, no copy: each run has its own Recorder, and
+                # the transposing copy cost ~30 ms per frame of 100,000 rows (three frames a
+                # variant: in a batch of short runs more than the stepping itself)
+                return pd.DataFrame(a[v], index=index, columns=self.columns, copy=False)
 
             duration = self.n_steps * self.h
             stats = self.stats[v]
@@ -212,7 +215,13 @@ class Recorder:
                 },
                 index=self.columns,
             )
-            out.append(Recording(frame(self.rows), frame(self.low), frame(self.high), table))
+            series = frame(self.rows)
+            if self.low is self.rows:  # a row per step: shallow copies share the one array,
+                # and copy-on-write keeps a change to one frame out of the others
+                low, high = series.copy(deep=False), series.copy(deep=False)
+            else:
+                low, high = frame(self.low), frame(self.high)
+            out.append(Recording(series, low, high, table))
         return out
 
 

@@ -175,6 +175,9 @@ def client(jobs: int, scheduler: str | None):
         processes=True,
         dashboard_address=":0",
         preload=["cosim.dask_worker"],  # Ctrl-C is the main process's to handle
+        # a batch's compiled loop runs its variants on numba's threads, one per core by
+        # default in every worker: the workers share the cores instead of oversubscribing
+        env={"NUMBA_NUM_THREADS": str(max(1, (os.cpu_count() or 1) // jobs))},
     )
     dask_client = Client(cluster)
     dask_client.close = _closing(dask_client.close, cluster)

@@ -121,6 +121,22 @@ def test_recording_interval_keeps_envelopes_and_full_rate_statistics():
     assert rec.maximum["s.y"].iloc[2] == pytest.approx(y[interval].max(), rel=1e-14)
 
 
+def test_a_row_per_step_recording_frames_are_independent():
+    """A row per step: the series and its envelopes are views of one recorded array (no
+    copies), yet writing into one frame leaves the others as recorded."""
+    h, n = 0.001, 100
+    master = CompiledMaster(System({"s": KSine("s")}, []), h)
+    series = master.run(n * h, record=["s.y"])
+    rec = master.recordings[0]
+    y = np.sin(np.arange(n + 1) * h)
+    np.testing.assert_allclose(rec.minimum["s.y"], y, rtol=1e-14)
+    series.iloc[5, 0] = 7.0
+    rec.maximum.iloc[6, 0] = -7.0
+    assert rec.series is series and series.iloc[5, 0] == 7.0
+    assert rec.minimum.iloc[5, 0] == rec.maximum.iloc[5, 0] == pytest.approx(y[5], rel=1e-14)
+    assert rec.minimum.iloc[6, 0] == series.iloc[6, 0] == pytest.approx(y[6], rel=1e-14)
+
+
 def test_generated_loop_is_straight_line_index_copies():
     master = CompiledMaster(chain_system(), 0.01)
     master.initialize()
