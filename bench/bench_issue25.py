@@ -20,7 +20,8 @@ Times in process are CPU times (bench_coupling.py switches the runs' timer to
 ``time.process_time``); the Dask items give wall times and the CPU time of the sweep's
 processes (the client and its workers).  Item 5 runs whole cycles (``--batch-seconds``
 shortens them; a run then counts as seconds / 1800 of a cycle, which overstates its
-duration-free costs 1800 / seconds times), 8 variants with ``--quick``, else 16.
+duration-free costs 1800 / seconds times), 8 variants with ``--quick`` (Dask: batches of 4),
+else 16 (Dask: one point per task, and batches of 8).
 ``--quick`` shortens the class C runs to ``--seconds`` of the cycle (120 s by default) and
 takes 2 runs per timing instead of 5; item 2 runs ``--wltc-seconds`` (the whole cycle by
 default: over its first 120 s the harvest is too small to converge, -93 % at 2 ms).  It takes a few
@@ -190,6 +191,7 @@ def main():
     args = parser.parse_args()
     seconds = args.seconds if args.quick else None
     n_batch = 8 if args.quick else 16  # variants of item 5
+    dask_batches = (n_batch // 2,) if args.quick else (1, n_batch // 2)
     repeat = 2 if args.quick else 5
     bench_coupling.REPEAT = repeat
     orders = (0, 1)
@@ -200,7 +202,8 @@ def main():
         "corners": lambda: matched_accuracy(seconds, report),
         "batch": lambda: (  # whole cycles unless --batch-seconds: see bench_engine.batches
             bench_engine.batches(report, args.batch_seconds, n_batch),
-            dask_cycles(args.batch_seconds, report, (1, n_batch // 2), n_batch),
+            # batches of half the variants: one per worker of two (--quick: only those)
+            dask_cycles(args.batch_seconds, report, dask_batches, n_batch),
         ),
         "python": lambda: bench_engine.python_master(report),
         "fmu": lambda: fmu_fixed_cost(10_000 if args.quick else 100_000, repeat + 1, report),
