@@ -1,4 +1,5 @@
-"""The disk cache of generated source: pendulum equations and compiled system loops.
+"""The disk cache of generated source (pendulum equations, compiled system loops) and of
+precomputed arrays (a profile wheel's drive-loop response).
 
 numba caches compiled functions on disk (``cache=True``) only for functions
 defined in a file it can find again, so generated source is written to a
@@ -18,6 +19,7 @@ import importlib.util
 import os
 import sys
 import traceback
+import zipfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -107,6 +109,24 @@ def generated_module(name: str, source: str):
         del sys.modules[name]
         raise
     return module
+
+
+def stored_arrays(name: str, compute: Callable[[], dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    """The arrays ``compute()`` gives, kept in the cache folder as ``name``.npz (``name``
+    carries a :func:`key` of everything they depend on): later calls, in any process, read
+    them back bit for bit instead.  A damaged file is computed again and replaced."""
+    path = cache_dir() / f"{name}.npz"
+    try:
+        with np.load(path) as stored:
+            return {k: stored[k] for k in stored.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile):
+        pass  # not there yet, or damaged (written atomically, not by a concurrent run)
+    arrays = compute()
+    partial = path.with_suffix(f".{os.getpid()}.tmp")
+    with open(partial, "wb") as file:  # a file object: savez would append .npz to a name
+        np.savez(file, **arrays)
+    os.replace(partial, path)
+    return arrays
 
 
 def owned_njit(owner: str) -> Callable[[Callable[..., Any]], Any]:

@@ -221,6 +221,38 @@ def test_profile_wheel_has_the_analytic_wheels_outputs():
     assert set(wheel().get_outputs()) == set(ProfileDrive("w").names("output"))
 
 
+def test_the_stored_response_is_the_computed_one(tmp_path, monkeypatch):
+    """The drive loop's response kept in the cache folder: a new process reads back, bit for
+    bit, what the design and the simulation give (without running them); a damaged file is
+    computed again, and other parameters are another file."""
+    from cosim.components.wheel import profile
+    from cosim.profiles import load_profile
+
+    monkeypatch.setenv("COSIM_CACHE_DIR", str(tmp_path))
+    trace, driver = load_profile("us06"), DriverSpec()
+    response = simulate(design(Vehicle(), driver), trace.time_s, trace.speed_m_s)
+    expected = profile.hermite_table(response, driver.loop_step_s)
+
+    def new_process(**parameters):  # nothing cached in this process
+        profile._kinematics.cache_clear()
+        return wheel(**parameters).kinematics
+
+    def check(kinematics):
+        assert kinematics.table.tobytes() == expected.tobytes()
+        assert kinematics.end_s == response.time_s[-1] - response.time_s[0]
+
+    check(new_process())  # computed and stored
+    [stored] = tmp_path.glob("drive_response_*.npz")
+    with monkeypatch.context() as m:
+        m.setattr(profile, "simulate", None)  # read back: the loop is not simulated again
+        check(new_process())
+    stored.write_bytes(b"not a zip")
+    check(new_process())
+    new_process(mass_kg=1500.0)
+    assert len(list(tmp_path.glob("drive_response_*.npz"))) == 2
+    profile._kinematics.cache_clear()  # the other tests' wheels from the user's cache again
+
+
 def test_profile_wheel_kinematics_are_consistent():
     """theta = theta0 - x/R0 with x the integral of the hub speed; accel = d(speed)/dt."""
     r0, theta0, h = 0.3, 0.7, 1e-3

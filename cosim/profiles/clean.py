@@ -61,7 +61,6 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 import pandas as pd
-import scipy.signal
 
 from ..errors import ConfigError
 from .trace import KMH_M_S, RawTrace, geodesic_m
@@ -381,6 +380,8 @@ def uniform_grid(end_s: float, rate_hz: float) -> np.ndarray:
 def smooth(uniform: pd.DataFrame, params: CleanParams) -> pd.DataFrame:
     if params.smooth_hz is None or len(uniform) < 3:
         return uniform
+    import scipy.signal  # here, not at the top: half a second of import that a run rarely needs
+
     sos = scipy.signal.butter(
         params.smooth_order, params.smooth_hz, fs=params.resample_hz, output="sos"
     )

@@ -10,8 +10,6 @@ well-formed GPX (for example truncated) is a ConfigError.
 
 from __future__ import annotations
 
-import gpxpy
-import gpxpy.gpx
 import numpy as np
 
 from ..errors import ConfigError
@@ -19,6 +17,9 @@ from .trace import RawTrace, make_trace, seconds_since_start, to_float
 
 
 def read(path, text: str) -> RawTrace:
+    import gpxpy  # here: every run imports the readers, few read a GPX file (~20 ms)
+    import gpxpy.gpx
+
     try:
         gpx = gpxpy.parse(text)
     except gpxpy.gpx.GPXException as exc:

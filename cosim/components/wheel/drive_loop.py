@@ -39,11 +39,14 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import control
 import numpy as np
 
 from ...errors import ConfigError
+
+if TYPE_CHECKING:  # imported where used: python-control (and the matplotlib it loads) cost a
+    import control  # fresh process ~0.3 s, which a run whose drive loop is cached never pays
 
 KMH = 1 / 3.6  # m/s per km/h
 
@@ -140,6 +143,8 @@ class DriveLoopDesign:
 
 def design(vehicle: Vehicle = Vehicle(), driver: DriverSpec = DriverSpec()) -> DriveLoopDesign:
     """PI gains for the crossover target; margins, bandwidth and the discrete realisation."""
+    import control
+
     m, tau = vehicle.mass_kg, vehicle.actuator_time_constant_s
     b = 2 * vehicle.drag_N_s2_m2 * driver.design_speed_kmh * KMH
     plant = control.tf([1.0], [tau * m, tau * b + m, b])
@@ -171,6 +176,8 @@ def design(vehicle: Vehicle = Vehicle(), driver: DriverSpec = DriverSpec()) -> D
 
 
 def _figures(loop, loop_d) -> dict:
+    import control
+
     gm, pm, _, _, wgc, _ = control.stability_margins(loop)
     with warnings.catch_warnings():  # python-control falls back to frequency data for sampled loops
         warnings.simplefilter("ignore")

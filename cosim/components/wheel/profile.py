@@ -25,7 +25,8 @@ the master asks before stepping; the kernel holds the end values past it).
 Kernel layout (:mod:`cosim.kernel`): ``p`` = the declared parameters, then
 [h, end, n_rows] and the table's rows (above) row-major; ``x`` = (t, t_start);
 no inputs.  The profile reading and the drive loop's simulation run in Python
-at set-up (cached per profile and parameters).
+at set-up (cached per profile and parameters; the response also in the cache folder,
+:func:`cosim.cache.stored_arrays`).
 
 The profile is not a number: give it as ``parameters = { profile = "FILE or
 cycle name" }`` in a scenario, or ``tpms-cosim run --profile``.
@@ -35,16 +36,20 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import hashlib
+import sys
+from importlib import metadata
 from pathlib import Path
 
 import numpy as np
 from numba import njit
 
+from ... import cache
 from ...block import Capability, out, param
 from ...errors import ConfigError
 from ...kernel import Kernel, KernelBlock
 from ...metrics import rms
-from . import KMH, RIM_KINEMATICS, rim_outputs
+from . import KMH, RIM_KINEMATICS, drive_loop, rim_outputs
 from .drive_loop import DriverSpec, Vehicle, design, simulate
 
 VEHICLE_PARAMETERS = (
@@ -271,11 +276,36 @@ def _kinematics(
     from ...profiles import load_profile, parse_options
 
     profile = load_profile(ref, **parse_options(options))
-    response = simulate(design(vehicle, driver), profile.time_s, profile.speed_m_s)
-    return Kinematics(
-        driver.loop_step_s,
-        float(response.time_s[-1] - response.time_s[0]),
-        hermite_table(response, driver.loop_step_s),
+
+    def response() -> dict[str, np.ndarray]:
+        response = simulate(design(vehicle, driver), profile.time_s, profile.speed_m_s)
+        return {
+            "end_s": np.float64(response.time_s[-1] - response.time_s[0]),
+            "table": hermite_table(response, driver.loop_step_s),
+        }
+
+    # on disk: a new process skips the design's python-control and the Python loop (~0.4 s)
+    stored = cache.stored_arrays(
+        "drive_response_" + _response_key(profile.time_s, profile.speed_m_s, vehicle, driver),
+        response,
+    )
+    return Kinematics(driver.loop_step_s, float(stored["end_s"]), stored["table"])
+
+
+def _response_key(time_s, speed_m_s, vehicle: Vehicle, driver: DriverSpec) -> str:
+    """A key of everything the drive loop's response depends on: the cleaned profile's
+    samples, the parameters, the code that designs and simulates the loop and the libraries
+    the design uses."""
+    samples = hashlib.sha256()
+    for column in (time_s, speed_m_s):
+        samples.update(np.ascontiguousarray(column, dtype=float).tobytes())
+    return cache.key(
+        samples.hexdigest(),
+        repr(vehicle),
+        repr(driver),
+        cache.source_of(drive_loop, sys.modules[__name__]),
+        metadata.version("control"),
+        metadata.version("scipy"),
     )
 
 
