@@ -182,6 +182,8 @@ class Layout:
     def pack(self, master):
         """P, X, U, Y from the initialised blocks and master.values, H from master.history
         (the polynomial inputs' sources at t, t - h, t - 2h), rows per variant."""
+        if not master.system.batch_shape:
+            return self._pack_one(master)
         comps, n = self.system.components, master.n_variants
         arrays = []
         for part in (lambda c: c.p, lambda c: c.x, lambda c: c.input_vector()):
@@ -205,6 +207,19 @@ class Layout:
             np.ascontiguousarray(np.stack(history, axis=1)) if history else np.zeros((n, 0))
         )
         return arrays if master.system.batch_shape else [a[0] for a in arrays]
+
+    def _pack_one(self, master):
+        """:meth:`pack` of an unbatched system, the same 1-D arrays without the batch's
+        reshapes and broadcasts (they were a twentieth of a one-step run)."""
+        comps = self.system.components
+        arrays = [
+            np.concatenate([np.asarray(part(comps[n]), dtype=float).ravel() for n in self.names])
+            for part in (lambda c: c.p, lambda c: c.x, lambda c: c.input_vector())
+        ]
+        arrays.append(np.array([master.values[key] for key in self.outputs], dtype=float))
+        history = [value for ref in master.plan.history for value in master.history[ref]]
+        arrays.append(np.array(history, dtype=float))
+        return arrays
 
     def unpack(self, master, arrays):
         """Hand the arrays back: block states and inputs, master.values, block times."""

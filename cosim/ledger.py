@@ -127,13 +127,11 @@ def table(balance: Balance, order) -> pd.DataFrame:
     the total input.  By construction the rows after the inputs sum to the input.
     ``order``: component names upstream first."""
     rank = {name: k for k, name in enumerate(order)}
-    # built from plain rows in one DataFrame (each pandas step costs a run's fixed time)
-    terms = [row for row in balance.terms.itertuples(index=False) if row.kind != "port"]
-    terms.sort(key=lambda row: rank.get(row.component, len(rank)))  # stable: upstream first
-    rows = [(c, kind, mechanism, energy) for c, kind, mechanism, energy in terms]
-    rows += [
-        (bond, "coupling", "interface", e) for bond, e in balance.coupling.itertuples(index=False)
-    ]
+    # built from plain rows in one DataFrame (each pandas step costs a run's fixed time), the
+    # rows from the columns' lists (itertuples makes a namedtuple class at every call)
+    rows = [row for row in _rows(balance.terms) if row[1] != "port"]
+    rows.sort(key=lambda row: rank.get(row[0], len(rank)))  # stable: upstream first
+    rows += [(bond, "coupling", "interface", e) for bond, e in _rows(balance.coupling)]
     rows.append(
         ("(all blocks)", "residual", "integration", balance.residual_J - balance.coupling_J)
     )
@@ -141,3 +139,8 @@ def table(balance: Balance, order) -> pd.DataFrame:
     return pd.DataFrame(
         [(*row, row[3] / total if total else float("nan")) for row in rows], columns=TABLE_COLUMNS
     )
+
+
+def _rows(frame: pd.DataFrame) -> list[tuple]:
+    """The rows of ``frame`` as tuples of Python values."""
+    return list(zip(*(frame[c].tolist() for c in frame.columns)))

@@ -48,9 +48,20 @@ def role_keys(system, keys: Iterable[str]) -> dict[str, str]:
 
 def in_role_terms(frame: pd.DataFrame, renames: Mapping[str, str], axis: str = "columns"):
     """The rows or columns of ``frame`` that :func:`role_keys` names, renamed to them."""
+    # by position, the names set on the copy: a third of .loc and rename's cost (a run's
+    # fixed cost)
+    labels = frame.index if axis == "index" else frame.columns
+    keys = labels.tolist()
+    kept = [k for k, key in enumerate(keys) if key in renames]
+    renamed = [renames[keys[k]] for k in kept]  # none kept: the labels' type, as .loc gives
+    names = pd.Index(renamed, name=labels.name, dtype=None if renamed else labels.dtype)
     if axis == "index":
-        return frame.loc[[k for k in frame.index if k in renames]].rename(index=renames)
-    return frame[[k for k in frame.columns if k in renames]].rename(columns=renames)
+        out = frame.iloc[kept]
+        out.index = names
+    else:
+        out = frame.iloc[:, kept]
+        out.columns = names
+    return out
 
 
 def default_record(system) -> list[str]:
@@ -111,12 +122,13 @@ def harvester_metrics(stats: pd.DataFrame, energy_terms: dict, duration_s: float
     """The chain's figures from the recorded columns' statistics (:func:`statistics`)
     and the energy terms' changes over the run, both in role terms (:func:`role_keys`)."""
     out = {}
+    cell = stats.at  # cell by cell: a row selection costs more than the figures
     if "pendulum.shaft_speed_rad_s" in stats.index:
-        out["transducer_speed_rms_rad_s"] = float(stats.loc["pendulum.shaft_speed_rad_s", "rms"])
+        out["transducer_speed_rms_rad_s"] = float(cell["pendulum.shaft_speed_rad_s", "rms"])
     if "generator.terminal_voltage_V" in stats.index:
-        v = stats.loc["generator.terminal_voltage_V"]
-        out["generator_terminal_voltage_rms_V"] = float(v["rms"])
-        out["generator_terminal_voltage_pp_V"] = float(v["max"] - v["min"])
+        v = "generator.terminal_voltage_V"
+        out["generator_terminal_voltage_rms_V"] = float(cell[v, "rms"])
+        out["generator_terminal_voltage_pp_V"] = float(cell[v, "max"] - cell[v, "min"])
     if "generator.E_port_terminal_J" in energy_terms:
         harvested = -energy_terms["generator.E_port_terminal_J"]
         out["harvested_electrical_J"] = harvested

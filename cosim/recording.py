@@ -28,6 +28,7 @@ from .errors import ConfigError
 
 DEFAULT_MAX_ROWS = 100_000
 INTEGRAL, INTEGRAL_SQ, MINIMUM, MAXIMUM, PREVIOUS = range(5)
+STATISTICS = pd.Index(["mean", "rms", "min", "max"])  # the columns of Recording.statistics
 
 
 def steps_per_row(n_steps: int, step_s: float, record_interval_s: float | None) -> int:
@@ -192,27 +193,29 @@ class Recorder:
         self.times = self.times[:, :n_rows]
 
     def recordings(self) -> list[Recording]:
-        out = []
+        # the frames from 2-D arrays and Index objects made once: a DataFrame built from a
+        # dict of columns or a list of names costs 3-6x more (a run's fixed cost)
+        columns, out = pd.Index(self.columns), []
         for v in range(len(self.rows)):
             index = pd.Index(self.times[v], name="time_s")
 
             def frame(a, v=v, index=index):
-                return pd.DataFrame(a[v], index=index, columns=self.columns)
+                return pd.DataFrame(a[v], index=index, columns=columns)
 
             duration = self.n_steps * self.h
             stats = self.stats[v]
-            table = pd.DataFrame(
-                {
-                    "mean": stats[:, INTEGRAL] / duration if duration else stats[:, PREVIOUS],
-                    "rms": np.sqrt(stats[:, INTEGRAL_SQ] / duration)
+            table = np.column_stack(
+                [
+                    stats[:, INTEGRAL] / duration if duration else stats[:, PREVIOUS],
+                    np.sqrt(stats[:, INTEGRAL_SQ] / duration)
                     if duration
                     else np.abs(stats[:, PREVIOUS]),
-                    "min": stats[:, MINIMUM],
-                    "max": stats[:, MAXIMUM],
-                },
-                index=self.columns,
+                    stats[:, MINIMUM],
+                    stats[:, MAXIMUM],
+                ]
             )
-            out.append(Recording(frame(self.rows), frame(self.low), frame(self.high), table))
+            statistics = pd.DataFrame(table, index=columns, columns=STATISTICS)
+            out.append(Recording(frame(self.rows), frame(self.low), frame(self.high), statistics))
         return out
 
 

@@ -457,8 +457,11 @@ def _ask_blocks(system: System, statistics: pd.DataFrame, method: str, *args: An
 def own_statistics(statistics: pd.DataFrame, name: str) -> pd.DataFrame:
     """The rows of component ``name`` in a run's statistics, by variable name."""
     prefix = f"{name}."
-    own = statistics[[i.startswith(prefix) for i in statistics.index]]
-    return own.set_axis([i.removeprefix(prefix) for i in own.index], axis=0)
+    keys = statistics.index.tolist()
+    rows = [k for k, key in enumerate(keys) if key.startswith(prefix)]
+    own = statistics.iloc[rows]  # a copy: its index is its own (half a mask's and set_axis's cost)
+    own.index = pd.Index([keys[k].removeprefix(prefix) for k in rows], name=statistics.index.name)
+    return own
 
 
 def parameter_rows(

@@ -192,10 +192,13 @@ class System:
         )
         seen: set[str] = set()
         result: list[str] = []
+        has_ft = {
+            name: any(block.output_dependencies().values())
+            for name, block in self.components.items()
+        }
         for comp, var in order:
-            has_ft = any(self.components[comp].output_dependencies().values())
             if (
-                has_ft
+                has_ft[comp]
                 and comp not in seen
                 and self.components[comp].variable(var).causality == "output"
             ):
@@ -268,6 +271,7 @@ def _toposort(
 ) -> list[_Node]:
     """Depth-first topological order of a dict-of-sets graph (keys and targets)."""
     nodes = list(dict.fromkeys([*graph, *(v for targets in graph.values() for v in targets)]))
+    rank = {node: k for k, node in enumerate(nodes)}  # nodes.index without the search
     state: dict[_Node, str] = {}
     order: list[_Node] = []
 
@@ -279,7 +283,7 @@ def _toposort(
                 raise on_cycle(path[path.index(node) :])  # path ends with node again
             return
         state[node] = "active"
-        for nxt in sorted(graph.get(node, ()), key=nodes.index):
+        for nxt in sorted(graph.get(node, ()), key=rank.__getitem__):
             visit(nxt, path + [nxt])
         state[node] = "done"
         order.append(node)

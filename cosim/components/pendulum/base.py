@@ -364,10 +364,10 @@ class RimPendulum(KernelBlock):
         against the RK4 sub-step.  None for a batch (each variant has its own)."""
         if self.batch_shape or "wheel_speed_rad_s" not in statistics.index:
             return None
-        # NumPy on the two cells (a pandas selection costs a run's fixed time); nanmax, as
-        # pandas' max skips NaN
-        row = statistics.loc["wheel_speed_rad_s"]
-        speed = float(np.nanmax(np.abs([row["min"], row["max"]])))
+        # NumPy on the two cells, read one by one (a pandas row selection costs a run's fixed
+        # time); nanmax, as pandas' max skips NaN
+        low, high = (statistics.at["wheel_speed_rad_s", c] for c in ("min", "max"))
+        speed = float(np.nanmax(np.abs([low, high])))
         period = 2 * np.pi / self.fastest_mode_rad_s(speed)
         sub_step = macro_step_s / max(
             1, int(np.ceil(macro_step_s / float(self.params["max_substep_s"]) - 1e-9))
