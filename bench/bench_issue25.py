@@ -14,7 +14,10 @@ Prints, each measured in this run, against its target:
    a Dask sweep with 1 and 2 workers (:func:`dask_cycles`);
 6. the Python master's cost per step with trivial blocks (bench_default.py);
 7. the FMU loop's fixed cost per run against FMPy's ``simulate_fmu`` on Reference FMUs
-   (bench_reference_fmus.py: per_step_row).
+   (bench_reference_fmus.py: per_step_row);
+8. the start of a new process running the WLTC chain on the compiled engine, warm and (not
+   in ``--quick``) with empty caches, and the warm ``tpms-cosim run --duration 1``
+   (:func:`start_times`).
 
 Times in process are CPU times (bench_coupling.py switches the runs' timer to
 ``time.process_time``); the Dask items are wall times (the work is in other processes).
@@ -30,6 +33,10 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
+import resource
+import subprocess
+import sys
 import tempfile
 import time
 import warnings
@@ -149,6 +156,59 @@ def fmu_fixed_cost(n_steps, repeat, report):
             )
 
 
+START_CODE = """
+import time
+wall = time.perf_counter()
+from cosim import scenario
+from cosim.run import run
+import dataclasses
+sc = scenario.load({path!r})
+run(dataclasses.replace(sc, duration_s=10 * sc.macro_step_s), engine="compiled")
+print(time.perf_counter() - wall, time.process_time())
+"""
+
+
+def start_times(cold, report, name="wltc_budget"):
+    """A new process that imports cosim, builds ``name`` and runs 10 steps on the compiled
+    engine, with the caches it leaves warm (the user's cache folder) and, with ``cold``, also
+    with empty caches (a temporary folder: everything compiled): wall from its first line and
+    the whole process's CPU [s]; and the command ``tpms-cosim run --duration 1`` of the same
+    scenario, warm (its outputs written to a temporary folder)."""
+    path = str(ROOT / "scenarios" / f"{name}.toml")
+
+    def child(env=None):
+        out = subprocess.check_output(
+            [sys.executable, "-c", START_CODE.format(path=path)], env=env, text=True
+        )
+        return [float(x) for x in out.split()]
+
+    child()  # the user's caches warm (this code's loop compiled once)
+    figures = {}
+    if cold:
+        with tempfile.TemporaryDirectory() as tmp:
+            wall, cpu = child({**os.environ, "COSIM_CACHE_DIR": tmp, "NUMBA_CACHE_DIR": tmp})
+        figures["cold: wall / CPU [s]"] = f"{wall:.2f} / {cpu:.2f}"
+        figures["cold: wall / target 20 s"] = wall / 20.0
+    runs = [child() for _ in range(3)]
+    wall, cpu = min(r[0] for r in runs), min(r[1] for r in runs)
+    figures["warm, best of 3: wall / CPU [s]"] = f"{wall:.2f} / {cpu:.2f}"
+    figures["warm: wall / target 1 s"] = wall
+    figures["warm: CPU / target 1 s"] = cpu
+    with tempfile.TemporaryDirectory() as tmp:
+        command = [sys.executable, "-m", "cosim", "run", path, "--duration", "1", "--out", tmp]
+        best = []
+        for k in range(3):
+            before, start = resource.getrusage(resource.RUSAGE_CHILDREN), time.perf_counter()
+            subprocess.run([*command[:-1], f"{tmp}/{k}"], check=True, capture_output=True)
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            used = after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime
+            best.append((time.perf_counter() - start, used))
+    figures["tpms-cosim run --duration 1, warm, best of 3: wall / CPU [s]"] = (
+        f"{min(b[0] for b in best):.2f} / {min(b[1] for b in best):.2f}"
+    )
+    report(f"start of a new process: {name}, import, build, compiled loop, 10 steps", figures)
+
+
 def pinned_default(orders, report):
     sc = scenario.load(None)
     params = bench_coupling.scenario_params(sc.build(bench_coupling.PINNED))
@@ -164,7 +224,7 @@ def main():
         "--wltc-seconds", type=float, default=None, help="item 2's cycle seconds (all)"
     )
     parser.add_argument(
-        "--only", help="comma-separated: default,wltc,fixed,corners,batch,python,fmu"
+        "--only", help="comma-separated: default,wltc,fixed,corners,batch,python,fmu,start"
     )
     args = parser.parse_args()
     seconds = args.seconds if args.quick else None
@@ -183,6 +243,7 @@ def main():
         ),
         "python": lambda: bench_engine.python_master(report),
         "fmu": lambda: fmu_fixed_cost(10_000 if args.quick else 100_000, repeat + 1, report),
+        "start": lambda: start_times(not args.quick, report),
     }
     start = clock()
     wall = time.perf_counter()
