@@ -28,6 +28,7 @@ from .errors import ConfigError
 
 DEFAULT_MAX_ROWS = 100_000
 INTEGRAL, INTEGRAL_SQ, MINIMUM, MAXIMUM, PREVIOUS = range(5)
+STATISTICS = pd.Index(["mean", "rms", "min", "max"])  # the columns of Recording.statistics
 
 
 def steps_per_row(n_steps: int, step_s: float, record_interval_s: float | None) -> int:
@@ -192,7 +193,9 @@ class Recorder:
         self.times = self.times[:, :n_rows]
 
     def recordings(self) -> list[Recording]:
-        out = []
+        # the frames from 2-D arrays and Index objects made once: a DataFrame built from a
+        # dict of columns or a list of names costs 3-6x more (a run's fixed cost)
+        columns, out = pd.Index(self.columns), []
         for v in range(len(self.rows)):
             index = pd.Index(self.times[v], name="time_s")
 
@@ -200,28 +203,28 @@ class Recorder:
                 # a view of the recorder's array, no copy: each run has its own Recorder, and
                 # the transposing copy cost ~30 ms per frame of 100,000 rows (three frames a
                 # variant: in a batch of short runs more than the stepping itself)
-                return pd.DataFrame(a[v], index=index, columns=self.columns, copy=False)
+                return pd.DataFrame(a[v], index=index, columns=columns, copy=False)
 
             duration = self.n_steps * self.h
             stats = self.stats[v]
-            table = pd.DataFrame(
-                {
-                    "mean": stats[:, INTEGRAL] / duration if duration else stats[:, PREVIOUS],
-                    "rms": np.sqrt(stats[:, INTEGRAL_SQ] / duration)
+            table = np.column_stack(
+                [
+                    stats[:, INTEGRAL] / duration if duration else stats[:, PREVIOUS],
+                    np.sqrt(stats[:, INTEGRAL_SQ] / duration)
                     if duration
                     else np.abs(stats[:, PREVIOUS]),
-                    "min": stats[:, MINIMUM],
-                    "max": stats[:, MAXIMUM],
-                },
-                index=self.columns,
+                    stats[:, MINIMUM],
+                    stats[:, MAXIMUM],
+                ]
             )
+            statistics = pd.DataFrame(table, index=columns, columns=STATISTICS)
             series = frame(self.rows)
             if self.low is self.rows:  # a row per step: shallow copies share the one array,
                 # and copy-on-write keeps a change to one frame out of the others
                 low, high = series.copy(deep=False), series.copy(deep=False)
             else:
                 low, high = frame(self.low), frame(self.high)
-            out.append(Recording(series, low, high, table))
+            out.append(Recording(series, low, high, statistics))
         return out
 
 
