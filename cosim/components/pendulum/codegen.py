@@ -332,327 +332,95 @@ class StageCode:
         return lines
 
 
-def module_source(cls) -> str:
-    derivation = cls.model()
-    lay = layout(cls)
-    n, nj = len(cls.coordinates), len(cls.torque_names)
-    b = derivation.joint_map
-    pi, ui = lay["p"], lay["u"]
-    gear, substep = pi["gear_ratio"], pi["max_substep_s"]
-    damping = [pi[c] for c in cls.damping_parameters]
-    spring = [f"p[{pi[c]}]" for c in JOINT_SPRING] if JOINT_SPRING[0] in pi else None
+class _Design:
+    """What the generated text of a design is written from: its sizes and joint map, where its
+    parameters and inputs sit in ``p`` and ``u``, and the source names of its state, read once
+    so that each part of the module below is generated from the same layout."""
 
-    def spring_lines(indent, tag, angle, speed):
-        """The elastic joint's torque on the transducer joint and its end-stop loss ``ls``."""
-        if spring is None:
+    def __init__(self, cls):
+        self.cls = cls
+        self.derivation = cls.model()
+        self.lay = layout(cls)
+        self.n, self.nj = len(cls.coordinates), len(cls.torque_names)
+        self.ny = 2 * self.n
+        self.b = self.derivation.joint_map
+        pi, ui = self.lay["p"], self.lay["u"]
+        self.gear, self.substep = pi["gear_ratio"], pi["max_substep_s"]
+        self.mu = pi["bearing_friction_radius_m"]
+        self.damping = [pi[c] for c in self.cls.damping_parameters]
+        self.spring = [f"p[{pi[c]}]" for c in JOINT_SPRING] if JOINT_SPRING[0] in pi else None
+        self.kin = [
+            ui[v]
+            for v in (
+                "wheel_angle_rad",
+                "wheel_speed_rad_s",
+                "wheel_accel_rad_s2",
+                "hub_accel_x_m_s2",
+                "hub_accel_y_m_s2",
+            )
+        ]
+        self.tau_i, self.d_i = ui["shaft_torque_Nm"], ui["shaft_damping_Nms_per_rad"]
+        self.symbols = ", ".join(_symbol_source(self.lay, name) for name in cls.symbols.values())
+        self.ys = [f"y{i}" for i in range(self.ny)]
+        self.qd = self.ys[self.n :]
+        self.rows = [f"m{i}{j}" for i in range(self.n) for j in range(self.n)]
+        self.force = [f"f{i}" for i in range(self.n)]
+        n, b = self.n, self.b
+        self.identity = all(
+            b[i][j] == (1.0 if i == j else 0.0) for i in range(n) for j in range(self.nj)
+        )
+        # the shaft (generator, bearing, joint spring) acts on joint 0 alone, taken to be q0
+        if any(b[i][0] != (1.0 if i == 0 else 0.0) for i in range(n)):
+            raise NotImplementedError(f"{cls.__name__}: the transducer joint's torque is not on q0")
+        # the RK4 stages' polynomial, and the names the step's constants have in the stages
+        self.stages = StageCode(self.derivation)
+        self.names = {
+            name: f"s_{name}"
+            for name in (*(str(s) for s in self.stages.fixed_inputs), *cls.symbols)
+        }
+
+    def rates(self, speeds):
+        """The joints' relative speeds w_j = (B^T q')_j as expressions of ``speeds``."""
+        if self.identity:
+            return list(speeds)
+        b = self.b
+        return [
+            " + ".join(f"{b[k][j]!r} * {speeds[k]}" for k in range(self.n) if b[k][j]) or "0.0"
+            for j in range(self.nj)
+        ]
+
+    def spring_lines(self, indent, tag, angle, speed):
+        """The elastic joint's torque on the transducer joint and its end-stop loss ``ls``
+        (none for a design without the elastic joint, whose text stays as it was)."""
+        if self.spring is None:
             return []
         return [
-            f"{indent}{tag}ts, {tag}ls = joint_spring({', '.join(spring)}, {angle}, {speed})",
+            f"{indent}{tag}ts, {tag}ls = joint_spring({', '.join(self.spring)}, {angle}, {speed})",
             f"{indent}{tag}t0 = {tag}t0 - {tag}ts",
         ]
 
-    def stop_loss(tag):
-        return f" + {tag}ls" if spring else ""
+    def stop_loss(self, tag):
+        return f" + {tag}ls" if self.spring else ""
 
-    kin = [
-        ui[v]
-        for v in (
-            "wheel_angle_rad",
-            "wheel_speed_rad_s",
-            "wheel_accel_rad_s2",
-            "hub_accel_x_m_s2",
-            "hub_accel_y_m_s2",
-        )
-    ]
-    tau_i, d_i = ui["shaft_torque_Nm"], ui["shaft_damping_Nms_per_rad"]
-    symbols = ", ".join(_symbol_source(lay, name) for name in cls.symbols.values())
-    ys = [f"y{i}" for i in range(2 * n)]
-    qd = ys[n:]
-    identity = all(b[i][j] == (1.0 if i == j else 0.0) for i in range(n) for j in range(nj))
+    def step_inputs(self):
+        """The tuple ``k`` the rhs functions read the step's held inputs from (their order is
+        rhs's docstring's)."""
+        kin = ", ".join(f"u[{i}]" for i in self.kin)
+        return f"(gear, {kin}, u[{self.tau_i}], u[{self.d_i}], gear * x[{self.n}])"
 
-    def rates(speeds):
-        """The joints' relative speeds w_j = (B^T q')_j as expressions of ``speeds``."""
-        if identity:
-            return list(speeds)
-        return [
-            " + ".join(f"{b[k][j]!r} * {speeds[k]}" for k in range(n) if b[k][j]) or "0.0"
-            for j in range(nj)
-        ]
 
-    def solve(rows, force):
-        if n == 1:
-            return [f"{force[0]} / {rows[0]}"]
-        if n == 2:
-            a, bb, c, d = rows
-            return [
-                f"({d} * {force[0]} - {bb} * {force[1]}) / det",
-                f"({a} * {force[1]} - {c} * {force[0]}) / det",
-            ]
-        raise NotImplementedError("the generated kernel solves one or two coordinates")
-
-    rows = [f"m{i}{j}" for i in range(n) for j in range(n)]
-    force = [f"f{i}" for i in range(n)]
-    det = ["    det = m00 * m11 - m01 * m10"] if n == 2 else []
-    w = rates(qd)
-    if any(b[i][0] != (1.0 if i == 0 else 0.0) for i in range(n)):
-        raise NotImplementedError(f"{cls.__name__}: the transducer joint's torque is not on q0")
-    mu = pi["bearing_friction_radius_m"]
-    friction = [  # the bearing's torque -sign mu_r |F_A| on joint 0 and its loss
-        f"    load = pivot_load({', '.join(ys)}, theta, theta_d, k[3], k[4], k[5], {symbols})",
-        f"    tf = sign * p[{mu}] * load",
-        "    t0 = t0 - tf",
-    ]
-
-    def rhs_source(name, doc, extra_args="", extra_torque=(), extra_loss="", extra_acc=()):
-        """The state derivatives at s into the step, as a function ``name``."""
-        return [
-            "@njit(cache=True)",
-            f"def {name}(p, u, k, {', '.join(ys)}, s{extra_args}):",
-            *doc,
-            "    gear = k[0]",
-            "    theta = k[1] + k[2] * s + 0.5 * k[3] * s * s",
-            "    theta_d = k[2] + k[3] * s",
-            f"    shaft_speed = gear * {qd[0]}",
-            "    tau = k[6] + k[7] * (shaft_speed - k[8])",
-            *[f"    w{j} = {w[j]}" for j in range(nj)],
-            *[f"    t{j} = -p[{damping[j]}] * w{j}" for j in range(nj)],
-            "    t0 = t0 - gear * tau",
-            *spring_lines("    ", "", ys[0], "w0"),
-            *extra_torque,
-            f"    {', '.join(rows)}, {', '.join(force)}, drive, _ = "
-            f"model({', '.join(ys)}, theta, theta_d, k[3], k[4], k[5], "
-            f"{symbols}, {', '.join(f't{j}' for j in range(nj))})",
-            *det,
-            *[f"    a{i} = {e}" for i, e in enumerate(solve(rows, force))],
-            *extra_acc,
-            "    loss = "
-            + " + ".join(f"p[{damping[j]}] * w{j} * w{j}" for j in range(nj))
-            + stop_loss("")
-            + extra_loss,
-            f"    return ({', '.join(qd)}, {', '.join(f'a{i}' for i in range(n))}, "
-            "drive, loss, -tau * shaft_speed)",
-        ]
-
-    rhs = rhs_source(
-        "rhs",
-        [
-            '    """d/dt of (*q, *qd, E_drive, E_loss, E_port) at s into the step; '
-            "k = (gear, theta0, theta_d0,",
-            '    theta_dd, ax, ay, tau0, d, shaft speed at the start)."""',
-        ],
-    )
-    rhs_bearing = rhs_source(
-        "rhs_bearing",
-        [
-            '    """rhs with the bearing friction -sign mu_r |F_A| on the transducer joint (sign:',
-            "    that of its speed over the phase), the friction's power in E_loss; ``stuck``: q0",
-            '    held (q0\'\' = 0, the other rows solved with it), its speed 0 given."""',
-        ],
-        ", sign, stuck",
-        friction,
-        " + tf * w0",
-        ["    if stuck:", "        a0 = 0.0", *(["        a1 = f1 / m11"] if n == 2 else [])],
-    )
-    bearing_rates = [
-        "@njit(cache=True)",
-        "def bearing_rates(p, u, k, y, s, sign, stuck, out):",
-        '    """rhs_bearing of the state vector y into out."""',
-        f"    r = rhs_bearing(p, u, k, {', '.join(f'y[{i}]' for i in range(2 * n))}, s, sign, "
-        "stuck)",
-        *[f"    out[{i}] = r[{i}]" for i in range(2 * n + 3)],
-    ]
-
-    # trace(M^-1 C), C = B diag(c) B^T + n^2 d e0 e0^T, at the start of the step
-    cmat = {}
-    for i in range(n):
-        for k in range(n):
-            terms = [
-                f"{b[i][j] * b[k][j]!r} * p[{damping[j]}]" for j in range(nj) if b[i][j] * b[k][j]
-            ]
-            cmat[i, k] = " + ".join(terms) or "0.0"
-    if n == 1:
-        trace = "(c00) / m00"
-    else:
-        trace = "((m11 * c00 - m01 * c10) + (m00 * c11 - m10 * c01)) / det"
-
-    # the RK4 loop: every stage written out, the step's constants computed once
-    code = StageCode(derivation)
-    names = {name: f"s_{name}" for name in (*(str(s) for s in code.fixed_inputs), *cls.symbols)}
-    ny = 2 * n
-
-    def stage(tag, yq, yqd, sin_theta, cos_theta, theta_d, indent="        ", first=False):
-        """Lines of one RK4 stage at the states yq, yqd: its derivatives ``tag_0 .. tag_{ny + 2}``
-        (the sines and cosines of the coordinates turned from those at the start, unless
-        ``first``)."""
-        return [
-            indent + line[8:] for line in _stage(tag, yq, yqd, sin_theta, cos_theta, theta_d, first)
-        ]
-
-    def _stage(tag, yq, yqd, sin_theta, cos_theta, theta_d, first):
-        wr = rates(yqd)
-        if first:
-            sq, cq, lines = [f"sq{i}_0" for i in range(n)], [f"cq{i}_0" for i in range(n)], []
-        else:
-            sq, cq = [f"{tag}sq{i}" for i in range(n)], [f"{tag}cq{i}" for i in range(n)]
-            lines = [
-                f"        {sq[i]}, {cq[i]} = turn(sq{i}_0, cq{i}_0, {yq[i]}, {yq[i]} - x{i}_0)"
-                for i in range(n)
-            ]
-        lines += [
-            f"        {tag}shaft = gear * {yqd[0]}",
-            f"        {tag}tau = tau0 + d_shaft * ({tag}shaft - shaft0)",
-            *[f"        {tag}w{j} = {wr[j]}" for j in range(nj)],
-            *[f"        {tag}t{j} = -damp{j} * {tag}w{j}" for j in range(nj)],
-            f"        {tag}t0 = {tag}t0 - gear * {tag}tau",
-            *spring_lines("        ", tag, yq[0], f"{tag}w0"),
-        ]
-        lines += code.stage_lines(
-            "        ",
-            tag,
-            yq,
-            yqd,
-            sq,
-            cq,
-            sin_theta,
-            cos_theta,
-            theta_d,
-            [f"{tag}t{j}" for j in range(nj)],
-            names,
-        )
-        r = [f"{tag}m{i}{j}" for i in range(n) for j in range(n)]
-        f = [f"{tag}f{i}" for i in range(n)]
-        if n == 2:
-            lines.append(f"        {tag}det = {r[0]} * {r[3]} - {r[1]} * {r[2]}")
-            acc = [
-                f"({r[3]} * {f[0]} - {r[1]} * {f[1]}) / {tag}det",
-                f"({r[0]} * {f[1]} - {r[2]} * {f[0]}) / {tag}det",
-            ]
-        else:
-            acc = [f"{f[0]} / {r[0]}"]
-        loss = " + ".join(f"damp{j} * {tag}w{j} * {tag}w{j}" for j in range(nj)) + stop_loss(tag)
-        derivs = [*yqd, *acc, f"{tag}drive", loss, f"-{tag}tau * {tag}shaft"]
-        lines += [f"        {tag}{i} = {e}" for i, e in enumerate(derivs)]
-        return lines
-
-    def staged(tag, prev, scale):
-        """A stage from y + scale * prev (y itself without prev), as (lines, q names, qd names)."""
-        if prev is None:
-            return [], ys[:n], ys[n:ny]
-        lines = [f"        {tag}y{i} = y{i} + {scale} * {prev}{i}" for i in range(ny)]
-        return lines, [f"{tag}y{i}" for i in range(n)], [f"{tag}y{i}" for i in range(n, ny)]
-
-    def theta_at(time, suffix):
-        return [
-            f"        theta{suffix} = "
-            f"theta0 + theta_d0 * {time} + 0.5 * s_theta_dd * {time} * {time}",
-            f"        sin{suffix}, cos{suffix} = "
-            f"turn(sin_0, cos_0, theta{suffix}, theta{suffix} - theta0)",
-            f"        theta_d{suffix} = theta_d0 + s_theta_dd * {time}",
-        ]
-
-    _, q1, qd1 = staged("k1_", None, None)
-    step = [
-        "@njit(cache=True)",
-        "def advance(p, x, u, t, h):",
-        f"    gear = p[{gear}]",
-        f"    theta0 = u[{kin[0]}]",
-        f"    theta_d0 = u[{kin[1]}]",
-        *[f"    {names[str(sym)]} = u[{i}]" for sym, i in zip(code.fixed_inputs, kin[2:])],
-        *[f"    {names[sym]} = {_symbol_source(lay, name)}" for sym, name in cls.symbols.items()],
-    ]
-    step += [f"    damp{j} = p[{damping[j]}]" for j in range(nj)]
-    step += [f"    tau0 = u[{tau_i}]", f"    d_shaft = u[{d_i}]", f"    shaft0 = gear * x[{n}]"]
-    step += code.constant_lines("    ", names)
-    step += [
-        f"    n_sub = max(1, math.ceil(h / p[{substep}] - 1e-9))",
-        "    dt = h / n_sub",
-        *[f"    y{i} = x[{i}]" for i in range(ny + 3)],
-        "    sin_0 = math.sin(theta0)",
-        "    cos_0 = math.cos(theta0)",
-        *[f"    x{i}_0 = x[{i}]" for i in range(n)],
-        *[f"    sq{i}_0 = math.sin(x{i}_0)" for i in range(n)],
-        *[f"    cq{i}_0 = math.cos(x{i}_0)" for i in range(n)],
-        *stage(
-            "k1_", q1, qd1, "sin_0", "cos_0", "theta_d0", "    ", True
-        ),  # also for the stiffness check
-        *[f"    c{i}{k} = {cmat[i, k]}" for i in range(n) for k in range(n)],
-        "    c00 = c00 + d_shaft * gear * gear",
-        *[f"    {v} = k1_{v}" for v in rows],
-        *(["    det = m00 * m11 - m01 * m10"] if n == 2 else []),
-        # the located stick and slip phases, on sub-steps RK4 is stable on
-        f"    if p[{mu}] > 0.0:",
-        f"        k = (gear, {', '.join(f'u[{i}]' for i in kin)}, "
-        f"u[{tau_i}], u[{d_i}], gear * x[{n}])",
-        f"        n_rk4 = max(n_sub, math.ceil({trace} * h / {STIFF_RATE_STEP!r}))",
-        "        advance_bearing(p, u, k, x, h, n_rk4)",
-        "        return",
-        f"    if {trace} * h / n_sub > {STIFF_RATE_STEP!r}:",
-        f"        k = (gear, {', '.join(f'u[{i}]' for i in kin)}, "
-        f"u[{tau_i}], u[{d_i}], gear * x[{n}])",
-        "        advance_stiff(p, u, k, x, h, n_sub)",
-        "        return",
-        "    sin_s, cos_s, theta_d_s = sin_0, cos_0, theta_d0",
-        "    for j in range(n_sub):",
-        "        s = j * dt",
-        "        if j > 0:",
-        *stage("k1_", q1, qd1, "sin_s", "cos_s", "theta_d_s", "            "),
-        *theta_at("(s + 0.5 * dt)", "_h"),
-    ]
-    for tag, prev, scale, suffix in (
-        ("k2_", "k1_", "0.5 * dt", "_h"),
-        ("k3_", "k2_", "0.5 * dt", "_h"),
-        ("k4_", "k3_", "dt", "_1"),
-    ):
-        if tag == "k4_":
-            step += theta_at("(s + dt)", "_1")
-        lines, qn, qdn = staged(tag, prev, scale)
-        step += lines + stage(tag, qn, qdn, f"sin{suffix}", f"cos{suffix}", f"theta_d{suffix}")
-    step += [
-        f"        {y} = {y} + dt / 6 * (k1_{i} + 2 * k2_{i} + 2 * k3_{i} + k4_{i})"
-        for i, y in enumerate(f"y{i}" for i in range(ny + 3))
-    ]
-    step += ["        sin_s = sin_1", "        cos_s = cos_1", "        theta_d_s = theta_d_1"]
-    step += [f"    x[{i}] = y{i}" for i in range(ny + 3)]
-
-    out_expr = {
-        "shaft_speed_rad_s": f"gear * x[{n}]",
-        "shaft_angle_rad": "gear * x[0]",
-        "joint_speed_rad_s": f"x[{n}]",
-        "joint_angle_rad": "x[0]",
-        "E_in_drive_J": f"x[{ny}]",
-        "E_loss_damping_J": f"x[{ny + 1}]",
-        "E_port_shaft_J": f"x[{ny + 2}]",
-        "E_stored_kinetic_J": "kinetic",
-    }
-    if spring:
-        out_expr["E_stored_spring_J"] = f"joint_spring_energy({', '.join(spring[:6])}, x[0])"
-    for i, c in enumerate(cls.coordinates[1:], start=1):
-        out_expr |= {f"{c}_rad": f"x[{i}]", f"{c}_rate_rad_s": f"x[{n + i}]"}
-    missing = [name for name in lay["y"] if name not in out_expr]
-    if missing:
-        raise NotImplementedError(f"{cls.__name__}: no kernel expression for the outputs {missing}")
-    outputs = [
-        "@njit(cache=True)",
-        "def outputs(p, x, u, y):",
-        f"    gear = p[{gear}]",
-        f"    kinetic = kinetic_energy({', '.join(f'x[{i}]' for i in range(ny))}, {symbols})",
-        *[f"    y[{j}] = {out_expr[name]}  # {name}" for j, name in enumerate(lay["y"])],
-    ]
-    rhs_into = [
-        "@njit(cache=True)",
-        "def rhs_into(p, u, k, y, s, out):",
-        f"    r = rhs(p, u, k, {', '.join(f'y[{i}]' for i in range(ny))}, s)",
-        *[f"    out[{i}] = r[{i}]" for i in range(ny + 3)],
-    ]
+# -- the module's header: what it was generated from, its imports, its sizes -------------------
+def _header(d: _Design) -> str:
+    cls, lay = d.cls, d.lay
     design = f"{cls.__module__}.{cls.__qualname__}"
     spring_imports = (
         "from cosim.components.pendulum.runtime import joint_spring, joint_spring_energy"
-        if spring
+        if d.spring
         else ""
     )
     speed_names = [c + "_rate" for c in cls.coordinates]
     states = [*cls.coordinates, *speed_names, "E_drive", "E_loss", "E_port"]
-    header = f'''"""Generated by cosim.components.pendulum.codegen for {design}: do not edit.
+    return f'''"""Generated by cosim.components.pendulum.codegen for {design}: do not edit.
 
 Equations: {cls.__module__} (sympy.physics.mechanics, cosim.components.pendulum.derive).
 p: {", ".join(lay["p"])}
@@ -669,24 +437,357 @@ from cosim.components.pendulum.radau import stiff_stepper
 from cosim.components.pendulum.runtime import turn
 {spring_imports}
 
-NQ = {n}
-NY = {ny}
-NE = {ny + 3}
-JOINT_MAP = {tuple(tuple(r) for r in b)!r}
+NQ = {d.n}
+NY = {d.ny}
+NE = {d.ny + 3}
+JOINT_MAP = {tuple(tuple(r) for r in d.b)!r}
 '''
+
+
+# -- the state derivatives, for the stiff and bearing paths ------------------------------------
+def _solve(d: _Design, rows, force):
+    """M q'' = F solved in closed form (Cramer's rule for two coordinates: no LAPACK call)."""
+    if d.n == 1:
+        return [f"{force[0]} / {rows[0]}"]
+    if d.n == 2:
+        a, bb, c, dd = rows
+        return [
+            f"({dd} * {force[0]} - {bb} * {force[1]}) / det",
+            f"({a} * {force[1]} - {c} * {force[0]}) / det",
+        ]
+    raise NotImplementedError("the generated kernel solves one or two coordinates")
+
+
+def _rhs_lines(d: _Design, name, doc, extra_args="", extra_torque=(), extra_loss="", extra_acc=()):
+    """The state derivatives at s into the step, as a function ``name``; the ``extra_*`` lines
+    add the bearing's friction to the plain rhs."""
+    ys, qd, nj = d.ys, d.qd, d.nj
+    w = d.rates(qd)
+    det = ["    det = m00 * m11 - m01 * m10"] if d.n == 2 else []
+    return [
+        "@njit(cache=True)",
+        f"def {name}(p, u, k, {', '.join(ys)}, s{extra_args}):",
+        *doc,
+        "    gear = k[0]",
+        "    theta = k[1] + k[2] * s + 0.5 * k[3] * s * s",
+        "    theta_d = k[2] + k[3] * s",
+        f"    shaft_speed = gear * {qd[0]}",
+        "    tau = k[6] + k[7] * (shaft_speed - k[8])",
+        *[f"    w{j} = {w[j]}" for j in range(nj)],
+        *[f"    t{j} = -p[{d.damping[j]}] * w{j}" for j in range(nj)],
+        "    t0 = t0 - gear * tau",
+        *d.spring_lines("    ", "", ys[0], "w0"),
+        *extra_torque,
+        f"    {', '.join(d.rows)}, {', '.join(d.force)}, drive, _ = "
+        f"model({', '.join(ys)}, theta, theta_d, k[3], k[4], k[5], "
+        f"{d.symbols}, {', '.join(f't{j}' for j in range(nj))})",
+        *det,
+        *[f"    a{i} = {e}" for i, e in enumerate(_solve(d, d.rows, d.force))],
+        *extra_acc,
+        "    loss = "
+        + " + ".join(f"p[{d.damping[j]}] * w{j} * w{j}" for j in range(nj))
+        + d.stop_loss("")
+        + extra_loss,
+        f"    return ({', '.join(qd)}, {', '.join(f'a{i}' for i in range(d.n))}, "
+        "drive, loss, -tau * shaft_speed)",
+    ]
+
+
+def _rhs(d: _Design) -> str:
+    """``rhs``: what the Radau IIA path (:mod:`.radau`) integrates."""
+    doc = [
+        '    """d/dt of (*q, *qd, E_drive, E_loss, E_port) at s into the step; '
+        "k = (gear, theta0, theta_d0,",
+        '    theta_dd, ax, ay, tau0, d, shaft speed at the start)."""',
+    ]
+    return "\n".join(_rhs_lines(d, "rhs", doc))
+
+
+def _rhs_into(d: _Design) -> str:
+    """``rhs_into``: rhs of a state vector into an array, the interface :mod:`.radau` takes."""
+    ny = d.ny
+    return "\n".join(
+        [
+            "@njit(cache=True)",
+            "def rhs_into(p, u, k, y, s, out):",
+            f"    r = rhs(p, u, k, {', '.join(f'y[{i}]' for i in range(ny))}, s)",
+            *[f"    out[{i}] = r[{i}]" for i in range(ny + 3)],
+        ]
+    )
+
+
+def _rhs_bearing(d: _Design) -> str:
+    """``rhs_bearing``: rhs with the bearing's friction, what :mod:`.bearing` integrates."""
+    doc = [
+        '    """rhs with the bearing friction -sign mu_r |F_A| on the transducer joint (sign:',
+        "    that of its speed over the phase), the friction's power in E_loss; ``stuck``: q0",
+        '    held (q0\'\' = 0, the other rows solved with it), its speed 0 given."""',
+    ]
+    friction = [  # the bearing's torque -sign mu_r |F_A| on joint 0 and its loss
+        f"    load = pivot_load({', '.join(d.ys)}, theta, theta_d, k[3], k[4], k[5], {d.symbols})",
+        f"    tf = sign * p[{d.mu}] * load",
+        "    t0 = t0 - tf",
+    ]
+    stuck = ["    if stuck:", "        a0 = 0.0", *(["        a1 = f1 / m11"] if d.n == 2 else [])]
+    return "\n".join(
+        _rhs_lines(d, "rhs_bearing", doc, ", sign, stuck", friction, " + tf * w0", stuck)
+    )
+
+
+def _bearing_rates(d: _Design) -> str:
+    """``bearing_rates``: rhs_bearing of a state vector into an array, for :mod:`.bearing`."""
+    return "\n".join(
+        [
+            "@njit(cache=True)",
+            "def bearing_rates(p, u, k, y, s, sign, stuck, out):",
+            '    """rhs_bearing of the state vector y into out."""',
+            f"    r = rhs_bearing(p, u, k, {', '.join(f'y[{i}]' for i in range(d.ny))}, s, sign, "
+            "stuck)",
+            *[f"    out[{i}] = r[{i}]" for i in range(d.ny + 3)],
+        ]
+    )
+
+
+# -- advance: the RK4 path written out stage by stage, and the hand-overs ----------------------
+def _stage(d: _Design, tag, yq, yqd, sin_theta, cos_theta, theta_d, indent, first=False):
+    """Lines of one RK4 stage at the states yq, yqd: its derivatives ``tag_0 .. tag_{ny + 2}``
+    (the sines and cosines of the coordinates turned from those at the start, unless
+    ``first``: turning is cheaper than a sin and a cos per stage)."""
+    n, nj = d.n, d.nj
+    wr = d.rates(yqd)
+    if first:
+        sq, cq, lines = [f"sq{i}_0" for i in range(n)], [f"cq{i}_0" for i in range(n)], []
+    else:
+        sq, cq = [f"{tag}sq{i}" for i in range(n)], [f"{tag}cq{i}" for i in range(n)]
+        lines = [
+            f"{indent}{sq[i]}, {cq[i]} = turn(sq{i}_0, cq{i}_0, {yq[i]}, {yq[i]} - x{i}_0)"
+            for i in range(n)
+        ]
+    lines += [
+        f"{indent}{tag}shaft = gear * {yqd[0]}",
+        f"{indent}{tag}tau = tau0 + d_shaft * ({tag}shaft - shaft0)",
+        *[f"{indent}{tag}w{j} = {wr[j]}" for j in range(nj)],
+        *[f"{indent}{tag}t{j} = -damp{j} * {tag}w{j}" for j in range(nj)],
+        f"{indent}{tag}t0 = {tag}t0 - gear * {tag}tau",
+        *d.spring_lines(indent, tag, yq[0], f"{tag}w0"),
+    ]
+    torques = [f"{tag}t{j}" for j in range(nj)]
+    lines += d.stages.stage_lines(
+        indent, tag, yq, yqd, sq, cq, sin_theta, cos_theta, theta_d, torques, d.names
+    )
+    r = [f"{tag}m{i}{j}" for i in range(n) for j in range(n)]
+    f = [f"{tag}f{i}" for i in range(n)]
+    if n == 2:
+        lines.append(f"{indent}{tag}det = {r[0]} * {r[3]} - {r[1]} * {r[2]}")
+        acc = [
+            f"({r[3]} * {f[0]} - {r[1]} * {f[1]}) / {tag}det",
+            f"({r[0]} * {f[1]} - {r[2]} * {f[0]}) / {tag}det",
+        ]
+    else:
+        acc = [f"{f[0]} / {r[0]}"]
+    loss = " + ".join(f"damp{j} * {tag}w{j} * {tag}w{j}" for j in range(nj)) + d.stop_loss(tag)
+    derivs = [*yqd, *acc, f"{tag}drive", loss, f"-{tag}tau * {tag}shaft"]
+    lines += [f"{indent}{tag}{i} = {e}" for i, e in enumerate(derivs)]
+    return lines
+
+
+def _staged(d: _Design, tag, prev, scale):
+    """A stage's state y + scale * prev (y itself without prev), as (lines, q names, qd names)."""
+    n, ny = d.n, d.ny
+    if prev is None:
+        return [], d.ys[:n], d.ys[n:ny]
+    lines = [f"        {tag}y{i} = y{i} + {scale} * {prev}{i}" for i in range(ny)]
+    return lines, [f"{tag}y{i}" for i in range(n)], [f"{tag}y{i}" for i in range(n, ny)]
+
+
+def _theta_at(time, suffix):
+    """The rim's angle, its sine and cosine and its speed at ``time`` into the step (theta''
+    held): the sine and cosine turned from the start's, as the coordinates' are."""
+    return [
+        f"        theta{suffix} = theta0 + theta_d0 * {time} + 0.5 * s_theta_dd * {time} * {time}",
+        f"        sin{suffix}, cos{suffix} = "
+        f"turn(sin_0, cos_0, theta{suffix}, theta{suffix} - theta0)",
+        f"        theta_d{suffix} = theta_d0 + s_theta_dd * {time}",
+    ]
+
+
+def _advance_setup(d: _Design) -> list[str]:
+    """``advance``'s signature and what stays fixed over the step: the inputs and parameters
+    under their stage names, the stage polynomial's coefficients (once a call, not a stage),
+    the start state and its sines and cosines."""
+    n, ny, nj, cls = d.n, d.ny, d.nj, d.cls
+    fixed = zip(d.stages.fixed_inputs, d.kin[2:])
+    return [
+        "@njit(cache=True)",
+        "def advance(p, x, u, t, h):",
+        f"    gear = p[{d.gear}]",
+        f"    theta0 = u[{d.kin[0]}]",
+        f"    theta_d0 = u[{d.kin[1]}]",
+        *[f"    {d.names[str(sym)]} = u[{i}]" for sym, i in fixed],
+        *[
+            f"    {d.names[sym]} = {_symbol_source(d.lay, name)}"
+            for sym, name in cls.symbols.items()
+        ],
+        *[f"    damp{j} = p[{d.damping[j]}]" for j in range(nj)],
+        f"    tau0 = u[{d.tau_i}]",
+        f"    d_shaft = u[{d.d_i}]",
+        f"    shaft0 = gear * x[{n}]",
+        *d.stages.constant_lines("    ", d.names),
+        f"    n_sub = max(1, math.ceil(h / p[{d.substep}] - 1e-9))",
+        "    dt = h / n_sub",
+        *[f"    y{i} = x[{i}]" for i in range(ny + 3)],
+        "    sin_0 = math.sin(theta0)",
+        "    cos_0 = math.cos(theta0)",
+        *[f"    x{i}_0 = x[{i}]" for i in range(n)],
+        *[f"    sq{i}_0 = math.sin(x{i}_0)" for i in range(n)],
+        *[f"    cq{i}_0 = math.cos(x{i}_0)" for i in range(n)],
+    ]
+
+
+def _damping_trace(d: _Design) -> tuple[dict, str]:
+    """C = B diag(c) B^T + n^2 d e0 e0^T (the entries c_ik as source, the shaft's n^2 d added
+    in the text) and trace(M^-1 C), the damping rate that decides whether RK4 is stable."""
+    n, nj, b = d.n, d.nj, d.b
+    cmat = {}
+    for i in range(n):
+        for k in range(n):
+            terms = [
+                f"{b[i][j] * b[k][j]!r} * p[{d.damping[j]}]" for j in range(nj) if b[i][j] * b[k][j]
+            ]
+            cmat[i, k] = " + ".join(terms) or "0.0"
+    if n == 1:
+        return cmat, "(c00) / m00"
+    return cmat, "((m11 * c00 - m01 * c10) + (m00 * c11 - m10 * c01)) / det"
+
+
+def _advance_dispatch(d: _Design, q1, qd1) -> list[str]:
+    """The first stage at the start of the step, whose mass matrix also gives the damping
+    rate, and the hand-overs it decides: the bearing's located stick and slip phases (on
+    sub-steps RK4 is stable on) when it has friction, Radau IIA when RK4 would be unstable."""
+    n = d.n
+    cmat, trace = _damping_trace(d)
+    k = d.step_inputs()
+    return [
+        *_stage(d, "k1_", q1, qd1, "sin_0", "cos_0", "theta_d0", "    ", True),
+        *[f"    c{i}{j} = {cmat[i, j]}" for i in range(n) for j in range(n)],
+        "    c00 = c00 + d_shaft * gear * gear",
+        *[f"    {v} = k1_{v}" for v in d.rows],
+        *(["    det = m00 * m11 - m01 * m10"] if n == 2 else []),
+        f"    if p[{d.mu}] > 0.0:",
+        f"        k = {k}",
+        f"        n_rk4 = max(n_sub, math.ceil({trace} * h / {STIFF_RATE_STEP!r}))",
+        "        advance_bearing(p, u, k, x, h, n_rk4)",
+        "        return",
+        f"    if {trace} * h / n_sub > {STIFF_RATE_STEP!r}:",
+        f"        k = {k}",
+        "        advance_stiff(p, u, k, x, h, n_sub)",
+        "        return",
+    ]
+
+
+def _rk4_loop(d: _Design, q1, qd1) -> list[str]:
+    """The RK4 sub-steps, every stage written out: the first stage of sub-step 0 is the
+    dispatch's, stages 2 and 3 share theta at the half step, and the end's theta serves the
+    next sub-step's first stage."""
+    ny = d.ny
+    lines = [
+        "    sin_s, cos_s, theta_d_s = sin_0, cos_0, theta_d0",
+        "    for j in range(n_sub):",
+        "        s = j * dt",
+        "        if j > 0:",
+        *_stage(d, "k1_", q1, qd1, "sin_s", "cos_s", "theta_d_s", "            "),
+        *_theta_at("(s + 0.5 * dt)", "_h"),
+    ]
+    for tag, prev, scale, suffix in (
+        ("k2_", "k1_", "0.5 * dt", "_h"),
+        ("k3_", "k2_", "0.5 * dt", "_h"),
+        ("k4_", "k3_", "dt", "_1"),
+    ):
+        if tag == "k4_":
+            lines += _theta_at("(s + dt)", "_1")
+        staged, qn, qdn = _staged(d, tag, prev, scale)
+        lines += staged
+        lines += _stage(
+            d, tag, qn, qdn, f"sin{suffix}", f"cos{suffix}", f"theta_d{suffix}", " " * 8
+        )
+    lines += [
+        f"        {y} = {y} + dt / 6 * (k1_{i} + 2 * k2_{i} + 2 * k3_{i} + k4_{i})"
+        for i, y in enumerate(f"y{i}" for i in range(ny + 3))
+    ]
+    lines += ["        sin_s = sin_1", "        cos_s = cos_1", "        theta_d_s = theta_d_1"]
+    return lines
+
+
+def _advance(d: _Design) -> str:
+    """``advance(p, x, u, t, h)``: the kernel's step (the module docstring)."""
+    _, q1, qd1 = _staged(d, "k1_", None, None)
+    return "\n".join(
+        [
+            *_advance_setup(d),
+            *_advance_dispatch(d, q1, qd1),
+            *_rk4_loop(d, q1, qd1),
+            *[f"    x[{i}] = y{i}" for i in range(d.ny + 3)],
+        ]
+    )
+
+
+# -- outputs -----------------------------------------------------------------------------------
+def _output_expressions(d: _Design) -> dict[str, str]:
+    """Each output's expression in the state (NotImplementedError for an output the generator
+    does not know: a design's new output needs its expression here)."""
+    n, ny, cls = d.n, d.ny, d.cls
+    out_expr = {
+        "shaft_speed_rad_s": f"gear * x[{n}]",
+        "shaft_angle_rad": "gear * x[0]",
+        "joint_speed_rad_s": f"x[{n}]",
+        "joint_angle_rad": "x[0]",
+        "E_in_drive_J": f"x[{ny}]",
+        "E_loss_damping_J": f"x[{ny + 1}]",
+        "E_port_shaft_J": f"x[{ny + 2}]",
+        "E_stored_kinetic_J": "kinetic",
+    }
+    if d.spring:
+        out_expr["E_stored_spring_J"] = f"joint_spring_energy({', '.join(d.spring[:6])}, x[0])"
+    for i, c in enumerate(cls.coordinates[1:], start=1):
+        out_expr |= {f"{c}_rad": f"x[{i}]", f"{c}_rate_rad_s": f"x[{n + i}]"}
+    missing = [name for name in d.lay["y"] if name not in out_expr]
+    if missing:
+        raise NotImplementedError(f"{cls.__name__}: no kernel expression for the outputs {missing}")
+    return out_expr
+
+
+def _outputs(d: _Design) -> str:
+    """``outputs(p, x, u, y)``: the kernel's outputs, in declaration order."""
+    out_expr = _output_expressions(d)
+    state = ", ".join(f"x[{i}]" for i in range(d.ny))
+    return "\n".join(
+        [
+            "@njit(cache=True)",
+            "def outputs(p, x, u, y):",
+            f"    gear = p[{d.gear}]",
+            f"    kinetic = kinetic_energy({state}, {d.symbols})",
+            *[f"    y[{j}] = {out_expr[name]}  # {name}" for j, name in enumerate(d.lay["y"])],
+        ]
+    )
+
+
+def module_source(cls) -> str:
+    """The text of the design's generated module (the module docstring), in the order numba
+    needs: a function is defined before the functions that call it."""
+    d = _Design(cls)
     return "\n\n\n".join(
         [
-            header,
-            model_source(derivation),
-            kinetic_source(derivation),
-            "\n".join(rhs),
-            "\n".join(step),
-            "\n".join(outputs),
-            "\n".join(rhs_into),
+            _header(d),
+            model_source(d.derivation),
+            kinetic_source(d.derivation),
+            _rhs(d),
+            _advance(d),
+            _outputs(d),
+            _rhs_into(d),
             "advance_stiff = stiff_stepper(rhs_into, NY, NE, __name__)",
-            pivot_load_source(derivation),
-            "\n".join(rhs_bearing),
-            "\n".join(bearing_rates),
+            pivot_load_source(d.derivation),
+            _rhs_bearing(d),
+            _bearing_rates(d),
             "advance_bearing = bearing_stepper(bearing_rates, NQ, NY, NE, __name__)",
         ]
     )
