@@ -100,6 +100,7 @@ from ...block import energy, inp, out, param
 from ...errors import ConfigError
 from ...kernel import Kernel, KernelBlock
 from .locate import illinois
+from .rk4 import rk4
 
 RATE_STEP = 0.01  # RK4 sub-step x fastest rate while released: local error ~ 1e-12
 LOCATE_TOL = 1e-14  # regula falsi stops when theta is within this x theta_rel of theta_lock
@@ -150,9 +151,10 @@ def _coast(w_a, tau0, d, w0, inertia, s):
 
 
 @njit(cache=True)
-def _released_rates(p, th, w, power, tau0, d, w0, inertia):
-    """d/dt of (theta, w, E_in, E_out) while the barrel drives the rotor, the arbor wound at the
-    power ``power`` [W] (theta >= theta_lock > 0)."""
+def _released_rates(p, y, power, tau0, d, w0, inertia):
+    """d/dt of y = (theta, w, E_in, E_out) while the barrel drives the rotor, the arbor wound at
+    the power ``power`` [W] (theta >= theta_lock > 0)."""
+    th, w = y[0], y[1]
     tau = tau0 + d * (w - w0)
     return (
         power / (p[K] * th) - w / p[RATIO],
@@ -162,23 +164,8 @@ def _released_rates(p, th, w, power, tau0, d, w0, inertia):
     )
 
 
-@njit(cache=True)
-def _rk4(p, y, dt, power, tau0, d, w0, inertia):
-    """One RK4 step of the released system from y = (theta, w, E_in, E_out)."""
-    k1 = _released_rates(p, y[0], y[1], power, tau0, d, w0, inertia)
-    k2 = _released_rates(
-        p, y[0] + 0.5 * dt * k1[0], y[1] + 0.5 * dt * k1[1], power, tau0, d, w0, inertia
-    )
-    k3 = _released_rates(
-        p, y[0] + 0.5 * dt * k2[0], y[1] + 0.5 * dt * k2[1], power, tau0, d, w0, inertia
-    )
-    k4 = _released_rates(p, y[0] + dt * k3[0], y[1] + dt * k3[1], power, tau0, d, w0, inertia)
-    return (
-        y[0] + dt / 6.0 * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
-        y[1] + dt / 6.0 * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
-        y[2] + dt / 6.0 * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
-        y[3] + dt / 6.0 * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
-    )
+# one RK4 step of the released system from y = (theta, w, E_in, E_out)
+_rk4 = rk4(_released_rates, f"{__name__}.released")
 
 
 @njit(cache=True)

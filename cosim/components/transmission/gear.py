@@ -94,6 +94,7 @@ from ...block import Capability, energy, inp, out, param
 from ...errors import ConfigError
 from ...kernel import Kernel, KernelBlock
 from .locate import illinois
+from .rk4 import rk4
 
 RATE_STEP = 0.02  # RK4 sub-step x fastest rate of the output side: local error ~ 1e-10
 LOCATE_TOL = 1e-13  # regula falsi stops within this x (b + |phi|) of a touch-down / lift-off
@@ -168,28 +169,8 @@ def _rates(p, y, sigma, eta_f, w_in, c, tau0, d, w0, inertia):
     )
 
 
-@njit(cache=True)
-def _axpy(y, a, k):
-    """y + a k for 6-tuples."""
-    return (
-        y[0] + a * k[0],
-        y[1] + a * k[1],
-        y[2] + a * k[2],
-        y[3] + a * k[3],
-        y[4] + a * k[4],
-        y[5] + a * k[5],
-    )
-
-
-@njit(cache=True)
-def _rk4(p, y, dt, sigma, eta_f, w_in, c, tau0, d, w0, inertia):
-    """One classical RK4 step of the output side from y (a 6-tuple, :func:`_rates`)."""
-    k1 = _rates(p, y, sigma, eta_f, w_in, c, tau0, d, w0, inertia)
-    k2 = _rates(p, _axpy(y, 0.5 * dt, k1), sigma, eta_f, w_in, c, tau0, d, w0, inertia)
-    k3 = _rates(p, _axpy(y, 0.5 * dt, k2), sigma, eta_f, w_in, c, tau0, d, w0, inertia)
-    k4 = _rates(p, _axpy(y, dt, k3), sigma, eta_f, w_in, c, tau0, d, w0, inertia)
-    mean = _axpy(_axpy(k1, 2.0, k2), 2.0, k3)
-    return _axpy(y, dt / 6.0, _axpy(mean, 1.0, k4))
+# one RK4 step of the output side from y (a 6-tuple, :func:`_rates`)
+_rk4 = rk4(_rates, f"{__name__}.output_side")
 
 
 @njit(cache=True)
