@@ -96,6 +96,7 @@ from ...block import Capability, inp, out, param
 from ...errors import ConfigError
 from ...kernel import Kernel, KernelBlock
 from ...provenance import est, sec
+from ..stepping import illinois
 from . import iso8608
 
 (
@@ -281,30 +282,27 @@ def _switches(gap, airborne):
 
 
 @njit(cache=True)
-def _locate_switch(p, z, d0, v, a, s, dt, airborne, gap_start):
-    """The RK4 step length in (0, dt] at which g crosses zero (Illinois regula falsi; g has the
-    current mode's sign at 0 and the other's at dt): (length, state there), on the far side."""
-    lo, g_lo, hi = 0.0, gap_start, dt
-    g_hi, end = _gap_after(p, z, d0, v, a, s, hi, airborne)
-    side = 0
-    for _ in range(MAX_LOCATE):
-        if hi - lo <= LOCATE_TOL * dt:
-            break
-        trial_s = (lo * g_hi - hi * g_lo) / (g_hi - g_lo)
-        if not lo < trial_s < hi:  # rounding: bisect
-            trial_s = 0.5 * (lo + hi)
-        g, trial = _gap_after(p, z, d0, v, a, s, trial_s, airborne)
-        if _switches(g, airborne):
-            hi, g_hi, end = trial_s, g, trial
-            if side == -1:
-                g_lo *= 0.5
-            side = -1
-        else:
-            lo, g_lo = trial_s, g
-            if side == 1:
-                g_hi *= 0.5
-            side = 1
-    return hi, end
+def _step_with_road(p, y, dt, d0, v, a, s, airborne):
+    """An RK4 step of length dt from y = (7 states, the road's elevation there), the road's
+    elevation at its end appended: the contact gap, the locator's event, moves with the road."""
+    end = _rk4(p, y[:7], d0, v, a, s, dt, airborne)
+    road, _ = _road(p, d0, v, a, s + dt)
+    return end + (road,)
+
+
+@njit(cache=True)
+def _in_mode(p, y, airborne):
+    """> 0 while the tyre stays in its mode, <= 0 once it has switched [N]: g in contact, -g
+    airborne, where g = 0 still counts as airborne (the tyre touches the road while g > 0), so
+    it is given the smallest positive value instead of -0: as small as 0 in the regula falsi
+    (its products with the step's length underflow to 0), on the airborne side."""
+    g = _contact_gap(p, y[2], y[7])
+    if not airborne:
+        return g
+    return -g if g != 0.0 else 5e-324
+
+
+_locate_switch = illinois(_step_with_road, _in_mode, MAX_LOCATE, f"{__name__}.switch")
 
 
 @njit(cache=True)
@@ -319,9 +317,16 @@ def _sub_step(p, x, d0, v, a, s, dt):
         if not _switches(gap, airborne):
             break
         road, _ = _road(p, d0, v, a, s)
-        length, end = _locate_switch(
-            p, z, d0, v, a, s, remaining, airborne, _contact_gap(p, z[2], road)
+        length, located = _locate_switch(
+            p,
+            z + (road,),
+            remaining,
+            (d0, v, a, s, airborne),
+            (airborne,),
+            -1.0,
+            LOCATE_TOL * remaining,
         )
+        end = located[:7]
         if airborne:
             x[AIRBORNE_TIME] += length
         else:

@@ -99,8 +99,7 @@ from numba import njit
 from ...block import energy, inp, out, param
 from ...errors import ConfigError
 from ...kernel import Kernel, KernelBlock
-from .locate import illinois
-from .rk4 import rk4
+from ..stepping import illinois, rk4
 
 RATE_STEP = 0.01  # RK4 sub-step x fastest rate while released: local error ~ 1e-12
 LOCATE_TOL = 1e-14  # regula falsi stops when theta is within this x theta_rel of theta_lock
@@ -247,7 +246,7 @@ def _advance(p, x, u, t, h):
             end = _rk4(p, y, dt, power, tau0, d, w0, inertia)
             if end[0] <= p[THETA_LOCK]:
                 args = (power, tau0, d, w0, inertia)
-                dt, end = _locate_lock(p, y, dt, args, (), LOCATE_TOL * p[THETA_REL])
+                dt, end = _locate_lock(p, y, dt, args, (), LOCATE_TOL * p[THETA_REL], 0.0)
                 x[RELEASED] = 0.0
             x[TH], x[W], x[E_IN], x[E_OUT] = end
             if x[RELEASED] == 0.0:

@@ -93,8 +93,7 @@ from numba import njit
 from ...block import Capability, energy, inp, out, param
 from ...errors import ConfigError
 from ...kernel import Kernel, KernelBlock
-from .locate import illinois
-from .rk4 import rk4
+from ..stepping import illinois, rk4
 
 RATE_STEP = 0.02  # RK4 sub-step x fastest rate of the output side: local error ~ 1e-10
 LOCATE_TOL = 1e-13  # regula falsi stops within this x (b + |phi|) of a touch-down / lift-off
@@ -266,6 +265,7 @@ def _advance_backlash(p, x, u, h):
                 (sigma, eta_f, w_in, c, tau0, d, w0, inertia),
                 (sigma, w_in, c),
                 LOCATE_TOL * (p[BACKLASH] + abs(y[0])),
+                0.0,
             )
             forced = 0.0 if sigma != 0.0 else (1.0 if end[0] > 0.0 else -1.0)
         y = end
