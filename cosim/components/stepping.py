@@ -1,6 +1,9 @@
 """The integrator and the event locator that the event kernels share: the gear's touch-downs and
 lift-offs (:mod:`.transmission.gear`), the freewheel's lock (:mod:`.transmission.freewheel`) and
-the quarter car's lift-offs and touch-downs (:mod:`.road.quarter_car`).
+the quarter car's lift-offs and touch-downs (:mod:`.road.quarter_car`).  The RK4 step serves
+the gear and the freewheel; the quarter car keeps its own, because its road moves under the tyre
+within the step and its stages 2 and 3 share one evaluation of it: through this step (a fourth
+evaluation) its kernel took 27 ms instead of 18 ms CPU for 20 s on a class G road.
 
 The states are tuples of floats, so the hot loops allocate nothing.  Both helpers are factories:
 they return a compiled closure over the kernel's own functions, compiled inside the kernel that
