@@ -17,6 +17,7 @@ parked run living on its supercapacitor is judged on what it used.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 import pandas as pd
@@ -86,7 +87,7 @@ def snapshots(master) -> list[dict[tuple[str, str], float]]:
 def balance(system, start: dict, end: dict) -> Balance:
     change = {key: value - start.get(key, 0.0) for key, value in end.items()}
     rows = [(comp, *parse_ledger_name(var), value) for (comp, var), value in change.items()]
-    terms = pd.DataFrame(rows, columns=["component", "kind", "mechanism", "energy_J"])
+    terms = _frame(rows, ("component", "kind", "mechanism", "energy_J"), 3)
     bonds = [
         (
             f"{a}.{pa} <-> {b}.{pb}",
@@ -94,7 +95,7 @@ def balance(system, start: dict, end: dict) -> Balance:
         )
         for (a, pa), (b, pb) in system.bonds
     ]
-    coupling = pd.DataFrame(bonds, columns=["bond", "energy_J"])
+    coupling = _frame(bonds, ("bond", "energy_J"), 1)
     # the totals on NumPy arrays, not DataFrame selections (a run's fixed cost): a pandas
     # sum is NumPy's over the selected values with NaN as 0, so they are the same numbers
     kinds = np.array([row[1] for row in rows], dtype=object)
@@ -114,7 +115,7 @@ def balance(system, start: dict, end: dict) -> Balance:
     )
 
 
-TABLE_COLUMNS = ["component", "kind", "mechanism", "energy_J", "share"]
+TABLE_COLUMNS = ("component", "kind", "mechanism", "energy_J", "share")
 
 
 def table(balance: Balance, order) -> pd.DataFrame:
@@ -136,11 +137,31 @@ def table(balance: Balance, order) -> pd.DataFrame:
         ("(all blocks)", "residual", "integration", balance.residual_J - balance.coupling_J)
     )
     total = balance.input_J
-    return pd.DataFrame(
-        [(*row, row[3] / total if total else float("nan")) for row in rows], columns=TABLE_COLUMNS
+    return _frame(
+        [(*row, row[3] / total if total else float("nan")) for row in rows], TABLE_COLUMNS, 3
     )
 
 
 def _rows(frame: pd.DataFrame) -> list[tuple]:
     """The rows of ``frame`` as tuples of Python values."""
     return list(zip(*(frame[c].tolist() for c in frame.columns)))
+
+
+def _frame(rows: list[tuple], columns: tuple[str, ...], n_text: int) -> pd.DataFrame:
+    """``pd.DataFrame(rows, columns=columns)`` for rows of ``n_text`` text cells, then floats.
+    The text columns are the same from run to run of a system: the frame is built once per
+    set of labels, then copied with the numbers set (a frame with text columns costs
+    ~100 us to build, a copy and a column set 30-80 us: a run builds three)."""
+    if not rows:  # no rows to type the columns: pandas' own object columns
+        return pd.DataFrame(rows, columns=list(columns))
+    frame = _labelled(tuple(row[:n_text] for row in rows), columns).copy()
+    for k in range(n_text, len(columns)):
+        frame[columns[k]] = np.array([row[k] for row in rows], dtype=float)
+    return frame
+
+
+@lru_cache(maxsize=64)
+def _labelled(labels: tuple[tuple[str, ...], ...], columns: tuple[str, ...]) -> pd.DataFrame:
+    """The frame of these text rows with its number columns at 0.0 (copied, never handed out)."""
+    zeros = (0.0,) * (len(columns) - len(labels[0]))
+    return pd.DataFrame([(*row, *zeros) for row in labels], columns=list(columns))
