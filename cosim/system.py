@@ -14,7 +14,14 @@ from dataclasses import dataclass
 from typing import TypeAlias, TypeVar
 
 from . import units
-from .block import Capability, Component, Variable, check_capabilities, parse_ledger_name
+from .block import (
+    Block,
+    Capability,
+    Component,
+    Variable,
+    check_capabilities,
+    parse_ledger_name,
+)
 from .errors import ConfigError
 
 VariableRef: TypeAlias = tuple[str, str]
@@ -105,9 +112,7 @@ class System:
             self._check(c)
         self.constants = set(constants)
         self._check_unconnected_inputs(require_connected)
-        self.feedthrough_order = self._feedthrough_order()
-        self.stepping_order = self._gauss_seidel_order()
-        self.bonds = self._bonds()
+        self.feedthrough_order, self.stepping_order, self.bonds = self._graphs()
 
     def by_role(self, role: str) -> list[str]:
         """The names of the components that declare ``role`` (:data:`cosim.block.ROLES`),
@@ -173,6 +178,21 @@ class System:
                     )
 
     # -- graphs ------------------------------------------------------------------
+    def _graphs(self) -> tuple[list[str], list[str], list[Bond]]:
+        """The feedthrough and stepping orders and the bonds, derived once per structure
+        (:func:`_structure`) in a process: a run builds its system anew (~0.1 ms of it)."""
+        key = _structure(self)
+        if key is None or key not in _GRAPHS:
+            graphs = (self._feedthrough_order(), self._gauss_seidel_order(), self._bonds())
+            if key is None:
+                return graphs
+            if len(_GRAPHS) >= _GRAPHS_KEPT:
+                del _GRAPHS[next(iter(_GRAPHS))]  # the oldest
+            blocks = self.components.values()
+            _GRAPHS[key] = ([tuple(b._vars.values()) for b in blocks], graphs)  # type: ignore[attr-defined]
+        ft, stepping, bonds = _GRAPHS[key][1]
+        return list(ft), list(stepping), list(bonds)
+
     def _feedthrough_order(self) -> list[str]:
         """Components with direct feedthrough, ordered so each sees fresh inputs;
         a cycle through direct dependencies is an algebraic loop."""
@@ -263,6 +283,33 @@ class System:
             ports[comp] = [mech for kind, mech in filter(None, ledger) if kind == "port"]
         match = [p for p in ports[comp] if var.startswith(p + "_")]
         return (comp, match[0]) if match else None
+
+
+_Structure: TypeAlias = tuple[tuple[tuple[str | int, ...], ...], tuple[Connection, ...]]
+_GRAPHS: dict[
+    _Structure, tuple[list[tuple[Variable, ...]], tuple[list[str], list[str], list[Bond]]]
+] = {}
+_GRAPHS_KEPT = 64  # structures
+
+
+def _structure(system: System) -> _Structure | None:
+    """What a system's orders and bonds derive from: its connections, and its components'
+    names and declared variables, these by identity (a block's are its class's; the entry of
+    :data:`_GRAPHS` keeps them alive, so an id is not reused).  None if a component is not a
+    :class:`~cosim.block.Block` that answers ``names``, ``variable`` and
+    ``output_dependencies`` from them."""
+    parts: list[tuple[str | int, ...]] = []
+    for name, comp in system.components.items():
+        kind = type(comp)
+        if not (
+            isinstance(comp, Block)
+            and kind.names is Block.names
+            and kind.variable is Block.variable
+            and kind.output_dependencies is Block.output_dependencies
+        ):
+            return None
+        parts.append((name, *map(id, comp._vars.values())))
+    return tuple(parts), tuple(system.connections)
 
 
 def _toposort(

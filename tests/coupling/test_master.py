@@ -295,6 +295,29 @@ def test_gauss_seidel_order_inside_a_loop_starts_where_the_loop_is_fed():
     assert System(blocks, conns).stepping_order == ["src", "sum", "plant", "ctrl"]
 
 
+def test_the_orders_kept_per_structure_are_the_ones_derived_afresh():
+    from cosim import system as system_module
+
+    def chain(conns):
+        return System({"src": Sine("src"), **{n: Integrator(n) for n in "abc"}}, conns)
+
+    forward = ["src.y -> a.u", "a.y -> b.u", "b.y -> c.u"]
+    backward = ["src.y -> c.u", "c.y -> b.u", "b.y -> a.u"]
+    first = chain(forward)
+    kept = len(system_module._GRAPHS)
+    again = chain(forward)  # new blocks, same structure: served from what was kept
+    assert len(system_module._GRAPHS) == kept
+    other = chain(backward)  # same blocks' classes, other wiring: derived anew
+    for system in (first, again, other):
+        assert system.stepping_order == system._gauss_seidel_order()
+        assert system.feedthrough_order == system._feedthrough_order()
+        assert system.bonds == system._bonds()
+    assert again.stepping_order == ["src", "a", "b", "c"]
+    assert other.stepping_order == ["src", "c", "b", "a"]
+    again.stepping_order.reverse()  # a system's lists are its own
+    assert chain(forward).stepping_order == ["src", "a", "b", "c"]
+
+
 # -- direct feedthrough ---------------------------------------------------------------
 
 
