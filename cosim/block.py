@@ -53,6 +53,7 @@ import copy
 import enum
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import TYPE_CHECKING, Any, ClassVar, Protocol, TypeAlias
 
 import numpy as np
@@ -247,6 +248,7 @@ def energy(kind: str, mechanism: str, description: str) -> Variable:
     return out(f"E_{kind}_{mechanism}_J", "J", description)
 
 
+@lru_cache(maxsize=4096)  # variable names: a run asks ~100 times
 def parse_ledger_name(name: str) -> tuple[str, str] | None:
     """``'E_loss_copper_J'`` -> ``('loss', 'copper')``; None if not a ledger name."""
     if not (name.startswith("E_") and name.endswith("_J")):

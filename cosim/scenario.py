@@ -100,9 +100,10 @@ class Scenario:
                     f"components: {', '.join(self.components)}"
                 )
             per_comp.setdefault(comp, {})[par] = value
+        base_dir = self.base_dir
         blocks = {
             name: make_component(
-                name, spec, per_comp.get(name, {}), self.base_dir, batch_shape, self.temperature_C
+                name, spec, per_comp.get(name, {}), base_dir, batch_shape, self.temperature_C
             )
             for name, spec in self.components.items()
         }
