@@ -505,6 +505,10 @@ def run_batch({signature}):
                             max_iterations, sample_index, sample_conversion, every, rows[v],
                             low[v], high[v], times[v], row[v], stats[v], status[v])
 '''
+    # iterate and lines_of call each other: their closures are a reference cycle that would
+    # keep the layout, plan and system alive until the cyclic collector runs (~0.2-0.5 ms of
+    # a run's fixed cost, mostly full collections)
+    lines_of = None
     return source, modules
 
 

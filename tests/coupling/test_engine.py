@@ -181,3 +181,27 @@ def test_a_numpy_floating_point_error_in_a_python_block_names_it():
         r"in the step from t = 0.5 s",
     ):
         master.run(2.0)
+
+
+@pytest.mark.parametrize("engine", ["compiled", "python"])
+def test_a_run_leaves_no_garbage_for_the_cyclic_collector(engine):
+    """A run's objects die by reference counting: garbage in reference cycles waits for
+    the cyclic collector, whose (full) collections were ~0.2-0.5 ms of a run's fixed cost."""
+    import dataclasses
+    import gc
+
+    from cosim import scenario
+    from cosim.run import run
+
+    default = scenario.load(None)
+    one_step = dataclasses.replace(default, duration_s=default.macro_step_s)
+    run(one_step, engine=engine)  # compiled or loaded, and the process's caches filled
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        gc.collect()
+        run(one_step, engine=engine)
+        assert gc.collect() == 0
+    finally:
+        if enabled:
+            gc.enable()
