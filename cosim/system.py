@@ -8,6 +8,7 @@ mistake is a :class:`~cosim.errors.ConfigError` naming the culprit.
 
 from __future__ import annotations
 
+import threading
 from collections import defaultdict, deque
 from collections.abc import Callable, Hashable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
@@ -182,15 +183,19 @@ class System:
         """The feedthrough and stepping orders and the bonds, derived once per structure
         (:func:`_structure`) in a process: a run builds its system anew (~0.1 ms of it)."""
         key = _structure(self)
-        if key is None or key not in _GRAPHS:
+        with _GRAPHS_LOCK:  # systems are built in threads too (a Dask worker's)
+            kept = _GRAPHS.get(key) if key is not None else None
+        if kept is None:
             graphs = (self._feedthrough_order(), self._gauss_seidel_order(), self._bonds())
             if key is None:
                 return graphs
-            if len(_GRAPHS) >= _GRAPHS_KEPT:
-                del _GRAPHS[next(iter(_GRAPHS))]  # the oldest
             blocks = self.components.values()
-            _GRAPHS[key] = ([tuple(b._vars.values()) for b in blocks], graphs)  # type: ignore[attr-defined]
-        ft, stepping, bonds = _GRAPHS[key][1]
+            kept = ([tuple(b._vars.values()) for b in blocks], graphs)  # type: ignore[attr-defined]
+            with _GRAPHS_LOCK:
+                if len(_GRAPHS) >= _GRAPHS_KEPT:
+                    del _GRAPHS[next(iter(_GRAPHS))]  # the oldest
+                _GRAPHS[key] = kept
+        ft, stepping, bonds = kept[1]
         return list(ft), list(stepping), list(bonds)
 
     def _feedthrough_order(self) -> list[str]:
@@ -290,6 +295,7 @@ _GRAPHS: dict[
     _Structure, tuple[list[tuple[Variable, ...]], tuple[list[str], list[str], list[Bond]]]
 ] = {}
 _GRAPHS_KEPT = 64  # structures
+_GRAPHS_LOCK = threading.Lock()
 
 
 def _structure(system: System) -> _Structure | None:
