@@ -86,6 +86,7 @@ class ErrorEstimate:
     chosen: bool = False  # the step was chosen for the tolerance (else: the scenario's)
     tried_steps_s: list[float] = field(default_factory=list)  # every step run, coarse first
     check_step_s: float | None = None  # the run at h/2 that checked the order (or None)
+    unchecked_because: str | None = None  # why the run at h/2 could not be made (or None)
 
     @property
     def worst(self) -> tuple[str, float]:
@@ -134,7 +135,10 @@ class ErrorEstimate:
     def method(self) -> str:
         """How the estimate was made, in words."""
         if self.check_step_s is None:
-            return f"step doubling against {self.coarse_step_s:g} s, order {self.order}"
+            doubling = f"step doubling against {self.coarse_step_s:g} s, order {self.order}"
+            if self.unchecked_because:
+                return f"{doubling}, not checked at half the step: {self.unchecked_because}"
+            return doubling
         return (
             f"from the runs at {self.step_s:g} and {self.check_step_s:g} s, order "
             f"{self.order}, checked against {self.coarse_step_s:g} s"
@@ -168,6 +172,7 @@ class ErrorEstimate:
             "step_chosen_for_tolerance": self.chosen,
             "tried_steps_s": self.tried_steps_s,
             "check_step_s": self.check_step_s,
+            "unchecked_because": self.unchecked_because,
             "method": self.method(),
             "worst_figure": name,
             "relative_error": rel,
@@ -261,12 +266,18 @@ def with_estimate(
 ) -> ErrorEstimate | None:
     """The estimate of ``fine`` from the same run at about twice its step (``run_at(step)``,
     over the same time); when that exceeds ``tolerance``, checked (:func:`checked`) with the
-    run at half its step.  None for a run of a single step."""
+    run at half its step.  A system that refuses half the step (a block's own step grid,
+    ConfigError before anything runs) keeps the unchecked estimate, saying why.  None for a
+    run of a single step."""
     found = _doubled(fine, run_at, tolerance, order)
     if found is None or not found.exceeds:
         return found
     duration = fine.scenario.duration_s
-    return checked(found, fine, run_at(duration / (2 * round(duration / fine.macro_step_s))))
+    try:
+        finer = run_at(duration / (2 * round(duration / fine.macro_step_s)))
+    except ConfigError as refused:
+        return dataclasses.replace(found, unchecked_because=str(refused))
+    return checked(found, fine, finer)
 
 
 def _doubled(

@@ -116,6 +116,22 @@ def test_an_estimate_within_the_tolerance_makes_no_third_run():
     assert runs == [2e-3] and found.check_step_s is None and not found.exceeds
 
 
+def test_a_system_that_refuses_half_the_step_keeps_the_unchecked_estimate_and_says_why():
+    """The bench drive steps its speed loop on a 1 ms grid: the check at h/2 is refused
+    before running, so the (2h, h) estimate stands, exact for F* + C h, and says so."""
+
+    def run_at(h):
+        if h < 1e-3:
+            raise ConfigError("wheel: macro step 0.0005 s is not a multiple of 0.001 s")
+        return fake_run(h)
+
+    found = with_estimate(fake_run(1e-3), run_at, tolerance=1e-2)
+    assert found.check_step_s is None and found.exceeds
+    assert harvest_of(found)["error"] == pytest.approx(C * 1e-3, rel=1e-9)
+    assert "not checked at half the step: wheel: macro step 0.0005 s" in found.message()
+    assert found.as_dict()["unchecked_because"].startswith("wheel: macro step")
+
+
 def test_a_first_order_error_above_the_tolerance_still_warns_with_its_size():
     """F* + C h: the check confirms order 1, the error is exact, and the run warns."""
     found = with_estimate(fake_run(1e-3), fake_run, tolerance=1e-2)
