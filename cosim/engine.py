@@ -86,29 +86,16 @@ class CompiledMaster(Master):
     def _call(self, arrays, k0, k1, n_steps, keys, recorder, status):
         module = self.loop()
         limits = np.array([self.limits[key] for key in self.layout.outputs])
-        args = (
-            *arrays,
-            self.t0,
-            self.h,
-            k0,
-            k1,
-            n_steps,
-            limits,
-            self.tolerance,
-            self.max_iterations,
-            self.layout.sample_index(keys),
-            self.layout.sample_conversion(keys, self.plan),
-            recorder.every,
-            recorder.rows,
-            recorder.low,
-            recorder.high,
-            recorder.times,
-            recorder.row,
-            recorder.stats,
-            status,
-        )
+        sample = (self.layout.sample_index(keys), self.layout.sample_conversion(keys, self.plan))
+        head = (*arrays, self.t0, self.h, k0, k1, n_steps, limits, self.tolerance)
+        head = (*head, self.max_iterations, *sample, recorder.every)
+        tail = (recorder.rows, recorder.low, recorder.high, recorder.times, recorder.row)
+        tail = (*tail, recorder.stats, status)
         try:
-            (module.run_batch if self.system.batch_shape else module.run_one)(*args)
+            if self.system.batch_shape:
+                module.run_batch(*head, *tail)
+            else:  # the one variant's rows: a wrapper's compile would cost ~1.5 s CPU cold
+                recorder.row[0] = module.step_range(*head, *(a[0] for a in tail))
         except ZeroDivisionError:  # numba's Python error model: a kernel divided by zero
             raise SimulationError(
                 f"a component's kernel divided by zero between t = {self.t0 + k0 * self.h:.6g} s "
@@ -385,13 +372,22 @@ def generate(layout: Layout, plan: Plan) -> tuple[str, set]:
 
     allocations = []
 
+    def copy_range(target, start, source, first, n):
+        """Lines copying source[first:first + n] into target[start:start + n] element by
+        element: a slice assignment from an array makes numba compile its shape-mismatch
+        message (f-strings, str of tuples), ~2.5 s CPU of a cold WLTC compile."""
+        return [
+            f"for i_copy in range({n}):",
+            f"    {target}[{start} + i_copy] = {source}[{first} + i_copy]",
+        ]
+
     def iterate(group):
         """The group's step with rollback (Master._step_group); the inputs each member
         steps with kept in used<g>, its states in s<g>_<b>."""
         g = plan.groups.index(group)
         saved = [(x_range[n], f"s{g}_{index[n]}") for n in group.members]
         lines = lines_of(group.start)
-        lines += [f"{var}[:] = X[{a}:{b}]" for (a, b), var in saved]
+        lines += [line for (a, b), var in saved for line in copy_range(var, 0, "X", a, b - a)]
         lines += ["converged = False", "for it in range(1, max_iterations + 1):"]
         body, used = [], {}
         for op in group.advance:
@@ -407,7 +403,7 @@ def generate(layout: Layout, plan: Plan) -> tuple[str, set]:
         ]
         body.append(f"if {' and '.join(checks) or 'True'}:")
         body += ["    iterations += it", "    converged = True", "    break"]
-        body += [f"X[{a}:{b}] = {var}" for (a, b), var in saved]
+        body += [line for (a, b), var in saved for line in copy_range("X", a, var, 0, b - a)]
         body += [f"fresh{index[n]} = False" for n in group.members]
         lines += ["    " + line for line in body]
         lines += [
@@ -489,13 +485,6 @@ def step_range({signature}):
 {body}
     status[3] += iterations
     return row
-
-
-@njit(cache=True)
-def run_one({signature}):
-    row[0] = step_range(P, X, U, Y, H, t0, h, k0, k1, n_steps, limit, tolerance, max_iterations,
-                        sample_index, sample_conversion, every, rows[0], low[0], high[0],
-                        times[0], row[0], stats[0], status[0])
 
 
 @njit(cache=True, parallel=True)
