@@ -355,8 +355,30 @@ def generate(layout: Layout, plan: Plan) -> tuple[str, set]:
             f"    fresh{index[link.input[0]]} = False",
         ]
 
+    constants: dict[tuple, int] = {}  # (sources, inputs) of a copy loop: its number
+
     def write(op):
-        return [line for link in plan.links_of(op) for line in copy_input(link)]
+        """The links' copies; the plain ones (the source's latest value, unconverted) of a
+        write as one loop over constant index tuples: straight-line copies were half of the
+        loop's compile (~1 s CPU cold for the WLTC chain), for the same per-step time."""
+        links = plan.links_of(op)
+        plain = [link for link in links if not link.weights and link.expression("s") == "s"]
+        lines = [line for link in links if link not in plain for line in copy_input(link)]
+        if len(plain) < 2:
+            return [line for link in plain for line in copy_input(link)] + lines
+        key = (
+            tuple(layout.y_index[link.source] for link in plain),
+            tuple(layout.u_index[link.input] for link in plain),
+        )
+        c = constants.setdefault(key, len(constants))
+        return [
+            f"for j in range({len(plain)}):",
+            f"    v = Y[SOURCES{c}[j]]",
+            f"    u = INPUTS{c}[j]",
+            "    if v != U[u] or (v == 0.0 and math.copysign(1.0, v) != math.copysign(1.0, U[u])):",
+            "        U[u] = v",
+            f"        fresh{index[op.component]} = False",
+        ] + lines
 
     def read(n):
         b = index[n]
@@ -469,6 +491,7 @@ import math
 import numpy as np
 from numba import njit, prange
 {chr(10).join(imports)}
+{chr(10).join(f"SOURCES{c} = {y}{chr(10)}INPUTS{c} = {u}" for (y, u), c in constants.items())}
 
 
 @njit(cache=True)
