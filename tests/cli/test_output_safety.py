@@ -412,6 +412,9 @@ def sweeping(folder: Path) -> subprocess.Popen:
         text=True,
         env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2])},
         start_new_session=True,  # its own process group, as a terminal's foreground job
+        # with Ctrl-C's default action, as a terminal's foreground job has it: a suite started
+        # in the background (`(pytest &)`) passes SIGINT on ignored, and the sweep then ran on
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     partial = folder / "sw.partial.jsonl"
     deadline = time.monotonic() + 240
