@@ -193,7 +193,7 @@ class Layout:
         arrays.append(
             np.ascontiguousarray(np.stack(history, axis=1)) if history else np.zeros((n, 0))
         )
-        return arrays if master.system.batch_shape else [a[0] for a in arrays]
+        return arrays
 
     def _pack_one(self, master):
         """:meth:`pack` of an unbatched system, the same 1-D arrays without the batch's
@@ -363,9 +363,9 @@ def generate(layout: Layout, plan: Plan) -> tuple[str, set]:
         loop's compile (~1 s CPU cold for the WLTC chain), for the same per-step time."""
         links = plan.links_of(op)
         plain = [link for link in links if not link.weights and link.expression("s") == "s"]
-        lines = [line for link in links if link not in plain for line in copy_input(link)]
         if len(plain) < 2:
-            return [line for link in plain for line in copy_input(link)] + lines
+            return [line for link in links for line in copy_input(link)]
+        lines = [line for link in links if link not in plain for line in copy_input(link)]
         key = (
             tuple(layout.y_index[link.source] for link in plain),
             tuple(layout.u_index[link.input] for link in plain),
