@@ -33,9 +33,12 @@ half the order), from that pair at the observed order; slower still, or not mono
 the figure's error is not known from these runs, and the run says so ("not reliable")
 instead of giving a number.
 
-:func:`refine` chooses the step for a tolerance: from the scenario's step, halve until the
-estimate is within it, refusing beforehand (one line) a tolerance that would need more
-than ``max_steps`` steps on the observed convergence.
+:func:`refine` chooses the step for a tolerance: the scenario's step if its (checked)
+estimate is within it, else the step that each figure's error, at the order it was
+estimated at (the observed one, when slower than the coupling's), predicts meets it; that
+run is estimated in turn.  A tolerance that would need more than ``max_steps`` steps is
+refused beforehand (one line); an estimate that is not reliable stops the refinement, and
+the run says the tolerance is not met.
 """
 
 from __future__ import annotations
@@ -56,13 +59,24 @@ DEFAULT_TOLERANCE = 1e-2
 """The relative error a run is held to when nobody asked for one (``--tolerance``)."""
 MAX_STEPS = 10**8
 """The most macro steps :func:`refine` runs for a tolerance (as the CLI's ``MAX_RUN_STEPS``)."""
-MAX_HALVINGS = 12
-"""The most halvings :func:`refine` makes (4096x the steps); past them the last run is kept
-and its estimate warns."""
+MAX_REFINEMENTS = 12
+"""The most steps :func:`refine` tries after the first (each at most half the one before:
+4096x the steps); past them the last run is kept and its estimate warns."""
+UNRELIABLE_HALVINGS = 1
+"""How many times in a row :func:`refine` halves the step on an estimate that is not reliable
+before it stops there, saying the tolerance is not met.  A coarse start can be outside the
+asymptotic range (a 6 s drive from 4 ms: its harvest at 8, 4, 2 ms is 9.85, 9.82, 9.93 nJ;
+from 2 ms it converges at order 1.9); a figure that does not converge at all costs the
+check of the halved run, 4x the first run's steps, before the refinement stops."""
+SAFETY = 0.8
+"""The fraction of the tolerance :func:`refine` aims each figure's predicted error at, so
+that the estimate at the predicted step (from other runs than the prediction) meets it."""
 FIGURES = ("harvested_electrical_J", "tpms_frames_sent")
 """The metrics held to the tolerance relative to their own value (besides the ledger)."""
 NOT_RELIABLE = "not reliable"
 """The basis of a figure whose error the runs at 2h, h, h/2 do not tell (its relative error nan)."""
+AT_OBSERVED_ORDER = "runs at h and h/2, at the observed order"
+"""The basis of a figure converging slower than the coupling's order, extrapolated at its own."""
 MIN_ORDER = 0.5
 """The slowest convergence, as a fraction of the coupling's order, that a figure's estimate
 is extrapolated at (its error then at most 3.4x F(h) - F(h/2) at order 1); slower is "not
@@ -84,7 +98,7 @@ class ErrorEstimate:
     tolerance: float
     figures: dict[str, dict[str, Any]]  # name -> value, coarse, error, relative, relative_to
     chosen: bool = False  # the step was chosen for the tolerance (else: the scenario's)
-    tried_steps_s: list[float] = field(default_factory=list)  # every step run, coarse first
+    tried_steps_s: list[float] = field(default_factory=list)  # every step run, coarsest first
     check_step_s: float | None = None  # the run at h/2 that checked the order (or None)
     unchecked_because: str | None = None  # why the run at h/2 could not be made (or None)
 
@@ -107,7 +121,24 @@ class ErrorEstimate:
 
     def message(self) -> str:
         """The warning when the estimate exceeds the tolerance: by how much, and the remedy;
-        or that a figure's error is not known from the runs made."""
+        or that a figure's error is not known from the runs made (for a step chosen for the
+        tolerance: that it was not met, and where the refinement stopped)."""
+        found = self._found()
+        return f"{self._unmet()}: {found}" if self.chosen else found
+
+    def _unmet(self) -> str:
+        why = (
+            "its error estimate is not reliable"
+            if math.isnan(self.relative)
+            else f"its estimate still above it after {MAX_REFINEMENTS} refinements"
+        )
+        runs = ", ".join(f"{h:g}" for h in self.tried_steps_s)
+        return (
+            f"the tolerance {self.tolerance:.2g} asked for is NOT met: choosing the step stopped "
+            f"at {self.step_s:g} s, {why} (runs at {runs} s)"
+        )
+
+    def _found(self) -> str:
         name, rel = self.worst
         figure = self.figures.get(name, {})
         if figure.get("basis") == NOT_RELIABLE:
@@ -148,10 +179,10 @@ class ErrorEstimate:
         """One line for the console: the step, how it was chosen, the estimate."""
         name, rel = self.worst
         if self.chosen:
-            tried = ", ".join(f"{h:g}" for h in self.tried_steps_s[1:])
+            runs = ", ".join(f"{h:g}" for h in self.tried_steps_s)
             head = (
                 f"Step: {self.step_s:g} s chosen for the tolerance {self.tolerance:.2g} "
-                f"(tried {tried} s)"
+                f"{'(NOT met; ' if self.exceeds else '('}runs at {runs} s)"
             )
         else:
             head = f"Step: {self.step_s:g} s (tolerance {self.tolerance:.2g})"
@@ -263,18 +294,19 @@ def with_estimate(
     run_at: Callable[[float], RunResult],
     tolerance: float = DEFAULT_TOLERANCE,
     order: int = COUPLING_ORDER,
+    finer_at: Callable[[float], RunResult] | None = None,
 ) -> ErrorEstimate | None:
     """The estimate of ``fine`` from the same run at about twice its step (``run_at(step)``,
     over the same time); when that exceeds ``tolerance``, checked (:func:`checked`) with the
-    run at half its step.  A system that refuses half the step (a block's own step grid,
-    ConfigError before anything runs) keeps the unchecked estimate, saying why.  None for a
-    run of a single step."""
+    run at half its step (``finer_at(step)``, default ``run_at``).  A system that refuses
+    half the step (a block's own step grid, ConfigError before anything runs) keeps the
+    unchecked estimate, saying why.  None for a run of a single step."""
     found = _doubled(fine, run_at, tolerance, order)
     if found is None or not found.exceeds:
         return found
     duration = fine.scenario.duration_s
     try:
-        finer = run_at(duration / (2 * round(duration / fine.macro_step_s)))
+        finer = (finer_at or run_at)(duration / (2 * round(duration / fine.macro_step_s)))
     except ConfigError as refused:
         return dataclasses.replace(found, unchecked_because=str(refused))
     return checked(found, fine, finer)
@@ -334,7 +366,7 @@ def _checked_error(
     if observed >= (p if ratio > 0 else p + 1):
         error, basis = halved, "runs at h and h/2"
     elif ratio > 0 and observed >= MIN_ORDER * p:
-        error, basis = d2 / (1.0 - 2.0**-observed), "runs at h and h/2, at the observed order"
+        error, basis = d2 / (1.0 - 2.0**-observed), AT_OBSERVED_ORDER
     elif max(abs(doubled), abs(halved)) <= tolerance * size:
         error, basis = max(doubled, halved, key=abs), "both pairs within the tolerance"
     else:
@@ -357,43 +389,71 @@ def refine(
     order: int = COUPLING_ORDER,
     max_steps: float = MAX_STEPS,
 ) -> tuple[RunResult, ErrorEstimate]:
-    """The run (``run_at(step)``) at the largest of ``step_s``, ``step_s / 2``, ... whose
-    estimate is within ``tolerance``, with that estimate (the first from ``coarse_at``, at
-    about ``2 step_s``; the others from the run at the step before).  A ConfigError (before
-    running it) when the observed convergence says meeting it needs more than ``max_steps``
-    steps."""
-    fine = run_at(step_s)
-    found = _doubled(fine, coarse_at, tolerance, order)
+    """The run (``run_at(step)``) at ``step_s``, or at the step its observed convergence
+    predicts meets ``tolerance``, with its estimate (:func:`with_estimate`: from the run at
+    about twice its step, ``coarse_at``, checked at half its step when that exceeds the
+    tolerance).  While the estimate exceeds it, the next step is ``h / m``, the largest
+    such (m >= 2 an integer: the step still divides the duration and the record interval)
+    within :data:`SAFETY` of the tolerance on each figure's error at its order
+    (:func:`predicted_step`), and that run is estimated in turn; a run made once is not made
+    again.  An estimate that is not reliable (nan) predicts nothing: the step is halved, up to
+    :data:`UNRELIABLE_HALVINGS` times in a row, then the refinement stops there and that run
+    is returned, its estimate saying so.  A ConfigError (before running it) when the predicted
+    step needs more than ``max_steps`` steps."""
+    made: dict[tuple[int, bool], RunResult] = {}
+    tried: list[float] = []
+
+    def at(h: float, full: bool) -> RunResult:
+        """The run at ``h`` (``full``: as ``run_at`` makes it, else any), made once."""
+        n = round(duration_s / h)
+        if (n, True) not in made and (full or (n, False) not in made):
+            made[(n, full)] = (run_at if full else coarse_at)(h)
+            tried.append(h)
+        return made.get((n, True)) or made[(n, False)]
+
+    fine = at(step_s, True)
+    found = with_estimate(fine, lambda h: at(h, False), tolerance, order, lambda h: at(h, True))
     if found is None:
         raise ConfigError(
             f"--tolerance {tolerance:g}: a run of a single {step_s:g} s step has no error "
             "estimate; give a smaller --step"
         )
-    tried = list(found.tried_steps_s)
-    for _ in range(MAX_HALVINGS):
+    unreliable = 0  # estimates in a row that were not reliable
+    for _ in range(MAX_REFINEMENTS):
         if not found.exceeds:
             break
-        _refuse_beyond(found, duration_s, tolerance, order, max_steps)
-        coarse, fine = fine, run_at(fine.macro_step_s / 2)
-        found = estimate(fine, coarse, tolerance, order)
-        tried.append(fine.macro_step_s)
-    found.chosen, found.tried_steps_s = True, tried
+        h = found.step_s / max(2, math.ceil(found.step_s / predicted_step(found, tolerance)))
+        if duration_s / h > max_steps:  # the figures that have an estimate already say so
+            raise ConfigError(
+                f"--tolerance {tolerance:g}: the estimate at the {found.step_s:g} s step "
+                f"predicts a step of {h:.3g} s, {duration_s / h:.3g} steps, more than the cap "
+                f"of {max_steps:g}; loosen the tolerance"
+            )
+        unreliable = unreliable + 1 if math.isnan(found.relative) else 0
+        if unreliable > UNRELIABLE_HALVINGS:
+            break
+        if unreliable:  # a start outside the asymptotic range: its half (made) may be in it
+            h = found.step_s / 2
+        fine = at(h, True)
+        found = with_estimate(fine, lambda h: at(h, False), tolerance, order, lambda h: at(h, True))
+        assert found is not None  # more steps than the run before, which had two or more
+    found.chosen, found.tried_steps_s = True, sorted(set(tried), reverse=True)
     return fine, found
 
 
-def _refuse_beyond(
-    found: ErrorEstimate, duration_s: float, tolerance: float, order: int, max_steps: float
-):
-    """Refuse a tolerance whose predicted step (err ~ h^order; a non-finite estimate predicts
-    nothing: the next halving) needs more than ``max_steps`` steps."""
-    if math.isfinite(found.relative) and found.relative > 0:
-        needed = found.step_s * (tolerance / found.relative) ** (1.0 / order)
-    else:
-        needed = found.step_s / 2
-    if duration_s / needed > max_steps:
-        raise ConfigError(
-            f"--tolerance {tolerance:g}: the estimate {found.relative:.2g} at the "
-            f"{found.step_s:g} s step predicts a step of {needed:.3g} s, "
-            f"{duration_s / needed:.3g} steps, more than the cap of {max_steps:g}; "
-            "loosen the tolerance"
-        )
+def predicted_step(found: ErrorEstimate, tolerance: float) -> float:
+    """The step at which every figure whose estimate exceeds ``tolerance`` falls to
+    :data:`SAFETY` of it, its error ~ h^q at the order its estimate was made at (the observed
+    order when that is below the coupling's, down to :data:`MIN_ORDER` of it; else the
+    coupling's: a figure converging faster is not assumed to go on doing so)."""
+    steps = [found.step_s]
+    for figure in found.figures.values():
+        relative = abs(figure["relative"])
+        if relative > tolerance:
+            q = (
+                figure["observed_order"]
+                if figure.get("basis") == AT_OBSERVED_ORDER
+                else found.order
+            )
+            steps.append(found.step_s * (SAFETY * tolerance / relative) ** (1.0 / q))
+    return min(steps)

@@ -108,3 +108,61 @@ def test_the_pendulum_takes_the_rim_at_the_steps_start_and_the_harvest_error_fal
     ]
     held, polynomial = errors
     assert held > 3e-3 and polynomial < held / 4, errors
+
+
+def oscillator_run(h, input_order=0):
+    """The split oscillator at step ``h`` as a run whose one figure is x(T) (no ledger)."""
+    from types import SimpleNamespace
+
+    import pandas as pd
+
+    series = Master(oscillator(), h, input_order=input_order).run(DURATION, record=["position.y"])
+    return SimpleNamespace(
+        macro_step_s=h,
+        metrics={"harvested_electrical_J": float(series["position.y"].iloc[-1])},
+        balance=SimpleNamespace(terms=pd.DataFrame(columns=["c", "k", "m", "e"]), sources_J=0.0),
+        scenario=SimpleNamespace(duration_s=DURATION),
+    )
+
+
+@pytest.mark.parametrize(("input_order", "order"), [(0, 1), (1, 2)])  # held, linear inputs
+def test_the_step_refine_predicts_for_a_tolerance_meets_it_at_once(input_order, order):
+    """x(T) of the split oscillator from 60 steps (1.4 % off held, 0.85 % linear) to 0.2 %
+    of the closed form: the checked estimate's order (the coupling's, or the observed one
+    where it is slower: held inputs converge at 0.81 between 30 and 120 steps) predicts a
+    step that meets the tolerance against cos(omega T) on the first try."""
+    from cosim.error_estimate import refine
+
+    steps = []
+
+    def run_at(h):
+        steps.append(h)
+        return oscillator_run(h, input_order)
+
+    tolerance, exact = 2e-3, np.cos(OMEGA * DURATION)
+    result, found = refine(run_at, run_at, STEPS[1], DURATION, tolerance, order)
+    x = result.metrics["harvested_electrical_J"]
+    assert abs(x - exact) / abs(x) <= tolerance and not found.exceeds
+    assert steps[:3] == [STEPS[1], STEPS[0], STEPS[2]]  # the checked estimate
+    assert steps[3:] == [result.macro_step_s, 2 * result.macro_step_s]  # one prediction
+    assert result.macro_step_s < STEPS[2]
+
+
+def test_refine_stops_on_a_chain_slower_than_half_the_order_it_is_told():
+    """Held inputs (order 1) estimated as order 2: the observed order, 0.81 from 30, 60, 120
+    steps and 0.93 from 60, 120, 240, is below the half of 2 that an estimate extrapolates
+    at, so no step is predicted: refine halves once (in case the start was outside the
+    asymptotic range), then returns that run, saying its estimate is not reliable and the
+    tolerance not met (x is 0.71 % off)."""
+    from cosim.error_estimate import refine
+
+    steps = []
+
+    def run_at(h):
+        steps.append(h)
+        return oscillator_run(h)
+
+    result, found = refine(run_at, run_at, STEPS[1], DURATION, 2e-3, order=2)
+    assert steps == [STEPS[1], STEPS[0], STEPS[2], STEPS[3]] and result.macro_step_s == STEPS[2]
+    assert found.exceeds and found.figures["harvested_electrical_J"]["basis"] == "not reliable"
+    assert "NOT met" in found.message() and "NOT RELIABLE" in found.message()

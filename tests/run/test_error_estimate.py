@@ -52,20 +52,80 @@ def test_the_estimate_is_exact_on_convergence_of_its_order(order, coarse_s):
     assert found.worst == ("harvested_electrical_J", harvest["relative"])
 
 
-def test_refining_halves_to_the_first_step_within_the_tolerance():
-    """F* + C h: the estimate is exact, so the chosen step is the largest h <= tol F / C."""
-    runs = []
+def recorded(runs, value=None, order=1):
+    """A ``run_at`` that notes each step it is asked for."""
 
     def run_at(h):
         runs.append(h)
-        return fake_run(h, 1)
+        return fake_run(h, order, None if value is None else value(h))
 
-    result, found = refine(run_at, run_at, 1e-3, 1.0, tolerance=5e-2)
-    # C h / F <= 5 %: h <= 1.43e-4 s, the first halving below it 1.25e-4 s; each halving
-    # pairs with the run before it, the first with one at twice the step
-    assert result.macro_step_s == 1.25e-4 and found.chosen and not found.exceeds
-    assert runs == found.tried_steps_s[1:2] + found.tried_steps_s[:1] + found.tried_steps_s[2:]
-    assert found.tried_steps_s == [2e-3, 1e-3, 5e-4, 2.5e-4, 1.25e-4]
+    return run_at
+
+
+def test_refining_predicts_the_largest_step_within_the_tolerance_from_the_observed_order():
+    """F* + C h: checked at h/2 (order 1 exactly), the estimate C h / F(h) = 26 % at 1 ms
+    predicts 1.54e-4 s for 0.8 of the 5 % tolerance; the step is the next h / m below it,
+    h / 7, which meets it (C h / F = 4.76 %) where h / 6 does not (5.5 %).  Halving went
+    on to h / 8, through 0.5, 0.25 and 0.125 ms."""
+    runs = []
+    result, found = refine(recorded(runs), recorded(runs), 1e-3, 1.0, tolerance=5e-2)
+    h = 1e-3 / 7
+    assert result.macro_step_s == h and found.chosen and not found.exceeds
+    assert runs == [1e-3, 2e-3, 5e-4, h, 2 * h]  # the candidate's pair, within: no check
+    value = result.metrics["harvested_electrical_J"]
+    assert harvest_of(found)["relative"] == pytest.approx(C * h / value, rel=1e-9)
+    assert C * h / value <= 5e-2 < C * (1e-3 / 6) / (EXACT + C * 1e-3 / 6)
+    assert found.tried_steps_s == sorted(set(runs), reverse=True)
+
+
+def test_refining_keeps_a_step_whose_checked_estimate_meets_the_tolerance():
+    """F* (1 + a h + b h^8), a coarse run outside the asymptotic range (WLTC at 1 ms): the
+    pair (2, 1 ms) says +4.5 %, the check at 0.5 ms +0.53 %: 1 ms is kept, no halving."""
+    a, b = 5.0, 0.04 / 2e-3**8
+    runs = []
+    run_at = recorded(runs, lambda h: EXACT * (1 + a * h + b * h**8))
+    result, found = refine(run_at, run_at, 1e-3, 1.0, tolerance=1e-2)
+    assert result.macro_step_s == 1e-3 and not found.exceeds and found.check_step_s == 5e-4
+    assert runs == [1e-3, 2e-3, 5e-4]
+    assert "Step: 0.001 s chosen for the tolerance 0.01 (runs at 0.002, 0.001, 0.0005 s)" in (
+        found.line()
+    )
+
+
+def test_refining_predicts_from_the_observed_order_when_it_is_below_the_couplings():
+    """F* (1 + c h^0.6), 10 % high at 1 ms (observed order 0.6, within the accepted half of
+    order 1): the step predicted at 0.6 meets 2 % at once; predicted at order 1 it would have
+    been 0.18 ms, 3.4 % high."""
+
+    def value(h):
+        return EXACT * (1 + 0.1 * (h / 1e-3) ** 0.6)
+
+    runs = []
+    result, found = refine(recorded(runs, value), recorded(runs, value), 1e-3, 1.0, 2e-2)
+    h = result.macro_step_s
+    assert runs[:3] == [1e-3, 2e-3, 5e-4] and runs[3] == h  # one prediction
+    assert (value(h) - EXACT) / value(h) <= 2e-2 and not found.exceeds
+    at_order_1 = 1e-3 * 0.8 * 2e-2 / (0.1 / 1.1)
+    assert (value(at_order_1) - EXACT) / value(at_order_1) > 3e-2
+
+
+def test_refining_stops_where_the_estimate_is_not_reliable_and_says_the_tolerance_is_unmet():
+    """A harvest at 2, 1, 0.5, 0.25 ms that does not converge: no step can be predicted from
+    it; halved once (the run at 0.5 ms is made: only its check at 0.25 ms is new), it still
+    does not, and the run at 0.5 ms is returned, its estimate not reliable, saying so."""
+    values = {2e-3: 0.95, 1e-3: 1.0, 5e-4: 0.98, 2.5e-4: 1.01}
+    runs = []
+    run_at = recorded(runs, lambda h: EXACT * values[h])
+    result, found = refine(run_at, run_at, 1e-3, 1.0, tolerance=1e-2)
+    assert runs == [1e-3, 2e-3, 5e-4, 2.5e-4] and result.macro_step_s == 5e-4
+    assert found.exceeds and harvest_of(found)["basis"] == NOT_RELIABLE
+    message = found.message()
+    assert message.startswith(
+        "the tolerance 0.01 asked for is NOT met: choosing the step stopped at 0.0005 s, its "
+        "error estimate is not reliable (runs at 0.002, 0.001, 0.0005, 0.00025 s): error "
+        "estimate NOT RELIABLE: harvested_electrical_J is "
+    )
+    assert "(NOT met; runs at 0.002, 0.001, 0.0005, 0.00025 s)" in found.line()
 
 
 def test_a_tolerance_out_of_reach_is_refused_before_running_it():
@@ -329,7 +389,7 @@ def test_a_tolerance_on_a_run_until_settled_is_refused_before_running(tmp_path, 
         assert not out.exists()
 
 
-def test_an_estimate_that_is_not_a_number_halves_until_the_cap_then_refuses():
+def test_an_estimate_that_is_not_a_number_stops_refining_after_one_halving():
     def broken(h):
         result = fake_run(h, 1)
         result.metrics["harvested_electrical_J"] = float("nan")
@@ -341,9 +401,8 @@ def test_an_estimate_that_is_not_a_number_halves_until_the_cap_then_refuses():
         runs.append(h)
         return broken(h)
 
-    with pytest.raises(ConfigError, match="more than the cap of 8000"):
-        refine(run_at, run_at, 1e-3, 1.0, 1e-2, max_steps=8000)
-    assert runs == [1e-3, 2e-3, 5e-4, 2.5e-4, 1.25e-4]  # 8000 steps at 1.25e-4 s: no further
+    result, found = refine(run_at, run_at, 1e-3, 1.0, 1e-2, max_steps=8000)
+    assert runs == [1e-3, 2e-3, 5e-4, 2.5e-4] and found.exceeds and "NOT met" in found.message()
 
 
 def test_a_batch_estimates_each_variant_as_its_own_run_does():
