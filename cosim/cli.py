@@ -1,7 +1,10 @@
 """Command line ``tpms-cosim``: one module per subcommand in :mod:`cosim.commands`.
 
 User errors (bad file, unknown name, bad value) print one line and exit 2; a
-simulation that cannot continue (NaN, divergence, failed FMU step) exits 3.
+simulation that cannot continue (NaN, divergence, failed FMU step) exits 3, as does one
+whose energy residual exceeds 5 %; a ``run`` or ``budget`` asked for a tolerance whose own
+checked error estimate exceeds it or is not reliable writes its results and exits 4
+(:data:`cosim.commands.common.TOLERANCE_NOT_MET`).
 Every output goes through :mod:`cosim.output` (never replacing what cosim did not
 write, locked against a second writer, replaced atomically when complete).  SIGINT,
 SIGTERM and SIGHUP stop a command the same way: its temporaries are removed, one line

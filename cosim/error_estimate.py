@@ -155,11 +155,15 @@ class ErrorEstimate:
     def _unreliable(self, name: str, figure: dict[str, Any]) -> str:
         values = ", ".join(f"{figure[k]:.6g}" for k in ("coarse", "value", "finer"))
         steps = ", ".join(f"{h:g}" for h in (self.coarse_step_s, self.step_s, self.check_step_s))
+        how = (  # an oscillating figure has no order to observe
+            "oscillating"
+            if figure["ratio"] < 0
+            else f"observed order {figure['observed_order']:.2g}"
+        )
         return (
             f"error estimate NOT RELIABLE: {name} is {values} at the steps {steps} s, not "
-            f"converging at order {self.order} (observed order "
-            f"{figure['observed_order']:.2g}), so its error at the {self.step_s:g} s step is "
-            f"not known and may exceed the tolerance {self.tolerance:.2g}; "
+            f"converging at order {self.order} ({how}), so its error at the {self.step_s:g} s "
+            f"step is not known and may exceed the tolerance {self.tolerance:.2g}; "
             f"try a step of {self.step_s / 4:g} s or smaller"
         )
 

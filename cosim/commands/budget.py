@@ -34,6 +34,7 @@ from .common import (
     parse_tolerance,
     profile_options,
     progress_bar,
+    tolerance_exit,
     with_engine_options,
     write_atomically,
 )
@@ -157,7 +158,7 @@ def command(args) -> int:
 
         print(text_table(study))
     print(f"results written to {out}")
-    return 0
+    return tolerance_exit(args.tolerance, phases_unmet(table, args.tolerance), "budget")
 
 
 BUDGET_OUTCOMES = (
@@ -228,6 +229,23 @@ def check_phases(table, args, what: str = "budget", warned: set | None = None):
         print(f"tpms-cosim: WARNING: {what} {cause['message']}{again}", file=sys.stderr)
         if warned is not None:
             warned.add(cause["check"])
+
+
+def phases_unmet(table, tolerance: float | None) -> list[str]:
+    """The phases whose error estimate exceeds ``tolerance`` or is not reliable, in words
+    (nothing without a tolerance or estimates)."""
+    if tolerance is None or "error_estimate_figure" not in table:
+        return []
+    estimates = table.error_estimate.astype(float)
+    unknown = estimates.isna() & table.error_estimate_figure.notna()
+    rows = table[unknown | (estimates.abs() > tolerance)]
+    if not len(rows):
+        return []
+    which = ", ".join(str(k) for k in rows.phase)
+    return [
+        f"the error estimate of phase{'s' if len(rows) > 1 else ''} {which} exceeds it or is "
+        "not reliable (phases.csv: error_estimate)"
+    ]
 
 
 def estimate_line(table) -> str:
@@ -355,7 +373,7 @@ def per_trace_command(scenario, args) -> int:
     args.tolerance = parse_tolerance(args, scenario)
     out = args.out or Path("results") / f"{path_component(scenario.name)}_traces"
     check_output_folder(out)
-    rows = []
+    rows, unmet = [], []
     for trace in traces:
         try:
             budget = run_budget(
@@ -374,13 +392,14 @@ def per_trace_command(scenario, args) -> int:
             raise ConfigError(f"--profiles-from {trace}: {exc}") from None
         check_phases(table, args)
         rows.append({"trace": trace.name, **trace_figures(table, series)})
+        unmet += [f"{trace.name}: {words}" for words in phases_unmet(table, args.tolerance)]
     traces_table = pd.DataFrame(rows)
     summary = distribution(traces_table)
     write_atomically(out, lambda folder: _write_traces(folder, traces_table, summary))
     print(traces_table.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
     print(json.dumps(summary, indent=1))
     print(f"results written to {out}")
-    return 0
+    return tolerance_exit(args.tolerance, unmet, "budget")
 
 
 def trace_figures(table, series) -> dict:

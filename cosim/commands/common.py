@@ -160,9 +160,10 @@ def add_tolerance_option(parser):
         "--tolerance",
         metavar="REL",
         help="relative error of the reported figures (harvest, ledger terms, frames sent): "
-        "the macro step is halved from --step or the scenario's until the step-doubling "
-        "estimate is within it (default: the scenario's error_tolerance; without one the "
-        "step is kept and the run warns above 1 %%)",
+        "--step or the scenario's step when its checked estimate is within it, else the step "
+        "its observed convergence predicts, estimated in turn; exit 4 (results written) when "
+        "the estimate still exceeds it or is not reliable (default: the scenario's "
+        "error_tolerance; without one the step is kept and the run warns above 1 %%)",
     )
 
 
@@ -177,6 +178,37 @@ def parse_tolerance(args, scenario) -> float | None:
     except ValueError:
         value = args.tolerance  # not a number: refused below, named as given
     return check_tolerance(value)
+
+
+TOLERANCE_NOT_MET = 4
+"""The exit code of a ``run`` or ``budget`` given a tolerance (``--tolerance`` or the
+scenario's ``error_tolerance``) whose own checked error estimate exceeds it or is not
+reliable: its outputs are written and the warning says by how much; exit 0 means the
+figures met it.  Without a tolerance such an estimate is a warning only (exit 0)."""
+
+
+def tolerance_exit(tolerance: float | None, unmet: list[str], what: str = "run") -> int:
+    """0, or :data:`TOLERANCE_NOT_MET` with one line on stderr when a ``tolerance`` was asked
+    for and ``unmet`` (what exceeds it, in words) is not empty."""
+    if tolerance is None or not unmet:
+        return 0
+    print(
+        f"tpms-cosim: {what} does NOT meet the tolerance {tolerance:g} asked for: "
+        f"{'; '.join(unmet)} (results written; exit {TOLERANCE_NOT_MET})",
+        file=sys.stderr,
+    )
+    return TOLERANCE_NOT_MET
+
+
+def estimate_unmet(found) -> list[str]:
+    """A run's error estimate (:class:`cosim.error_estimate.ErrorEstimate` or None) in words
+    when it exceeds its tolerance or is not reliable, else nothing."""
+    if found is None or not found.exceeds:
+        return []
+    name, relative = found.worst
+    if math.isnan(relative):
+        return [f"the error estimate of {name} is not reliable at the {found.step_s:g} s step"]
+    return [f"the estimated error of {name} is {relative:+.2e} at the {found.step_s:g} s step"]
 
 
 def check_accuracy(results, args, what: str = "run"):

@@ -25,10 +25,12 @@ from .common import (
     check_limit,
     check_output_folder,
     check_uncertainty_options,
+    estimate_unmet,
     parse_set,
     parse_tolerance,
     profile_options,
     progress_bar,
+    tolerance_exit,
     with_engine_options,
     words_into_scenario,
     write_atomically,
@@ -145,7 +147,7 @@ def _command(args, stack) -> int:
         print(text_table(study))
     print(run_banner(result, study))
     print(f"results written to {out}")
-    return 0
+    return tolerance_exit(tolerance, estimate_unmet(result.error_estimate))
 
 
 def uncertainty_study(scenario, args, nominal):

@@ -296,6 +296,31 @@ def test_a_budget_says_each_accuracy_line_once_however_many_phases_warn(tmp_path
     assert (table[table.kind == "park"].error_estimate.abs() < 1e-2).all()
 
 
+def test_a_budget_whose_phase_cannot_meet_the_tolerance_asked_for_exits_4(sequence, capsys):
+    """The 6 s hop from 40 ms: its harvest at 80, 40, 20 ms converges at order 0.26, and its
+    drive energy at 40, 20, 10 ms oscillates, so the drive's step cannot be chosen; the
+    budget writes its phases and exits 4, naming the phase.  Without --tolerance, at the
+    step it stopped at: a warning, exit 0."""
+    _, _, profile, folder = sequence
+    args = ["budget", CHAIN, "--profile", str(profile), "--profile", "park:20"]
+    args += ["--step", "0.04", "--park-step", "0.5"]
+    out = folder / "unmet"
+    assert main([*args, "--tolerance", "0.01", "--out", str(out)]) == 4
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1] == (
+        "tpms-cosim: budget does NOT meet the tolerance 0.01 asked for: the error estimate of "
+        "phase 0 exceeds it or is not reliable (phases.csv: error_estimate) (results "
+        "written; exit 4)"
+    )
+    table = pd.read_csv(out / "phases.csv")
+    assert np.isnan(table.error_estimate[0]) and table.error_estimate[1] <= 0.01
+    # without --tolerance, the step it stopped at warns the same and exits 0
+    args[-3] = "0.02"
+    assert main([*args, "--out", str(folder / "no_tolerance")]) == 0
+    err = capsys.readouterr().err
+    assert "error estimate NOT RELIABLE" in err and "exit 4" not in err
+
+
 @pytest.mark.parametrize("bad", ["park:", "park:-3", "park:abc"])
 def test_bad_parking_is_a_user_error(bad):
     with pytest.raises(ConfigError, match="park:SECONDS"):

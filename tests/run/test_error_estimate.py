@@ -379,6 +379,55 @@ def test_the_run_says_which_step_it_chose_and_its_estimate(tmp_path, capsys):
     assert json.loads((tmp_path / "o2" / "summary.json").read_text())["macro_step_s"] == 1e-3
 
 
+def converges(figure, order=1):
+    """Whether a figure's values at 2h, h, h/2 converge monotonically at half the order or
+    faster, or shrink 2^(order + 1)x oscillating (what an estimate extrapolates)."""
+    d1, d2 = figure["coarse"] - figure["value"], figure["value"] - figure["finer"]
+    if d1 * d2 > 0:
+        return abs(d1 / d2) >= 2 ** (order / 2)
+    return abs(d2) <= abs(d1) / 2 ** (order + 1)
+
+
+NOT_MET = ["--duration", "2", "--step", "0.04"]
+"""The default chain from 40 ms over 2 s: a figure's estimate is not reliable from 80, 40,
+20 ms, nor (halved once) from 40, 20, 10 ms, so no step can be predicted for a tolerance."""
+
+
+def test_a_run_that_cannot_meet_the_tolerance_asked_for_writes_its_results_and_exits_4(
+    tmp_path, capsys
+):
+    out = tmp_path / "out"
+    assert main(["run", DEFAULT, *NOT_MET, "--tolerance", "0.01", "--out", str(out)]) == 4
+    err = capsys.readouterr().err.strip().splitlines()
+    summary = json.loads((out / "summary.json").read_text())
+    found = summary["error_estimate"]
+    worst = found["figures"][found["worst_figure"]]
+    assert found["step_chosen_for_tolerance"] and found["tried_steps_s"] == [0.08, 0.04, 0.02, 0.01]
+    assert found["step_s"] == 0.02 and not converges(worst)  # the reason: checked by hand
+    assert any("the tolerance 0.01 asked for is NOT met" in line for line in err)
+    assert err[-1] == (
+        "tpms-cosim: run does NOT meet the tolerance 0.01 asked for: the error estimate of "
+        f"{found['worst_figure']} is not reliable at the 0.02 s step (results written; exit 4)"
+    )
+    # without a tolerance the same estimate is a warning, as before: exit 0
+    assert main(["run", DEFAULT, *NOT_MET, "--out", str(tmp_path / "o2")]) == 0
+    err = capsys.readouterr().err
+    assert "NOT RELIABLE" in err and "exit 4" not in err and "NOT met" not in err
+
+
+def test_a_scenarios_own_tolerance_unmet_exits_4_and_one_met_exits_0(tmp_path, capsys):
+    path = tmp_path / "tolerant.toml"
+    path.write_text('[scenario]\nextends = "builtin:thesis_transient"\nerror_tolerance = 0.01\n')
+    assert main(["run", str(path), *NOT_MET, "--out", str(tmp_path / "out")]) == 4
+    assert capsys.readouterr().err.strip().endswith("(results written; exit 4)")
+    assert (tmp_path / "out" / "summary.json").exists()
+    # from 10 ms the same chain converges: the step predicted meets the tolerance
+    args = ["run", str(path), "--duration", "2", "--step", "0.01", "--out", str(tmp_path / "o2")]
+    assert main(args) == 0
+    found = json.loads((tmp_path / "o2" / "summary.json").read_text())["error_estimate"]
+    assert abs(found["relative_error"]) <= 0.01 and found["step_s"] < 0.01
+
+
 def test_a_tolerance_on_a_run_until_settled_is_refused_before_running(tmp_path, capsys):
     settling = "scenarios/bench_constant_simple_uncalibrated.toml"  # [analysis] until settled
     for args in ([settling], [DEFAULT, "--until-settled", "60"]):
