@@ -45,7 +45,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -305,26 +305,42 @@ def with_estimate(
     run at half its step (``finer_at(step)``, default ``run_at``).  A system that refuses
     half the step (a block's own step grid, ConfigError before anything runs) keeps the
     unchecked estimate, saying why.  None for a run of a single step."""
-    found = _doubled(fine, run_at, tolerance, order)
-    if found is None or not found.exceeds:
-        return found
-    duration = fine.scenario.duration_s
-    try:
-        finer = (finer_at or run_at)(duration / (2 * round(duration / fine.macro_step_s)))
-    except ConfigError as refused:
-        return dataclasses.replace(found, unchecked_because=str(refused))
-    return checked(found, fine, finer)
-
-
-def _doubled(
-    fine: RunResult, run_at: Callable[[float], RunResult], tolerance: float, order: int
-) -> ErrorEstimate | None:
-    """The estimate of ``fine`` from the run at about twice its step (None: a single step)."""
     duration = fine.scenario.duration_s
     n_coarse = coarse_steps(round(duration / fine.macro_step_s))
     if not n_coarse:
         return None
-    return estimate(fine, run_at(duration / n_coarse), tolerance, order)
+    finer = finer_at or run_at
+    return batch_estimates(
+        [fine], [run_at(duration / n_coarse)], lambda h, _: [finer(h)], tolerance, order
+    )[0]
+
+
+def batch_estimates(
+    fines: Sequence[RunResult],
+    coarse: Sequence[RunResult],
+    finer_at: Callable[[float, list[int]], Sequence[RunResult]],
+    tolerance: float = DEFAULT_TOLERANCE,
+    order: int = COUPLING_ORDER,
+) -> list[ErrorEstimate]:
+    """The estimates of the runs ``fines`` (a batch's variants, all at one step) from the
+    same at about twice the step (``coarse``, in the same order); those that exceed
+    ``tolerance`` checked as :func:`with_estimate` checks one run, with the runs
+    ``finer_at(step, indices)`` makes at half the step of just those variants (one batch).
+    A refused half step (ConfigError) keeps their unchecked estimates, saying why."""
+    found = [estimate(f, c, tolerance, order) for f, c in zip(fines, coarse)]
+    over = [k for k, e in enumerate(found) if e.exceeds]
+    if not over:
+        return found
+    duration = fines[0].scenario.duration_s
+    try:
+        finer = finer_at(duration / (2 * round(duration / fines[0].macro_step_s)), over)
+    except ConfigError as refused:
+        for k in over:
+            found[k] = dataclasses.replace(found[k], unchecked_because=str(refused))
+        return found
+    for k, result in zip(over, finer):
+        found[k] = checked(found[k], fines[k], result)
+    return found
 
 
 def checked(found: ErrorEstimate, fine: RunResult, finer: RunResult) -> ErrorEstimate:

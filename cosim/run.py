@@ -284,9 +284,10 @@ def run_batch(
     keys) at once: every component steps them as one batch (NumPy arrays), which
     costs little more than one run, and each variant gets its own RunResult,
     the same as :func:`run` with its overrides gives (to round-off).  ``estimate_error``:
-    each variant's ``error_estimate`` from the same batch at about twice the step
-    (:mod:`cosim.error_estimate`; none for a scenario that continues until settled, whose
-    variants end at their own times)."""
+    each variant's ``error_estimate`` as :func:`run` makes it, from the same batch at about
+    twice the step, checked at half the step (one batch of the variants whose estimate
+    exceeds the default tolerance) (:func:`cosim.error_estimate.batch_estimates`; none for
+    a scenario that continues until settled, whose variants end at their own times)."""
     from . import error_estimate as ee
 
     if not variants:
@@ -298,15 +299,17 @@ def run_batch(
         )
     overrides = {k: np.array([float(v[k]) for v in variants]) for k in keys}
 
-    def batch_at(sc: Scenario, h: float | None) -> list[RunResult]:
+    def batch_at(sc: Scenario, h: float | None, which: list[int] | None = None) -> list[RunResult]:
+        """The batch at step ``h`` (of the variants ``which``, default all)."""
+        chosen = overrides if which is None else {k: v[which] for k, v in overrides.items()}
         return _simulate(
             sc,
-            sc.build(overrides, batch_shape=(len(variants),)),
+            sc.build(chosen, batch_shape=(len(variants) if which is None else len(which),)),
             h,
             algorithm,
             record,
             engine=engine,
-            overrides=(overrides, "batch variant"),
+            overrides=(chosen, "batch variant"),
         )
 
     results = batch_at(scenario, step_s)
@@ -314,11 +317,11 @@ def run_batch(
     n_coarse = ee.coarse_steps(round(duration / h))
     if not estimate_error or not n_coarse or _settles(scenario, None):
         return results
-    coarse = batch_at(dataclasses.replace(scenario, record_interval_s=None), duration / n_coarse)
-    return [
-        dataclasses.replace(fine, error_estimate=ee.estimate(fine, other))
-        for fine, other in zip(results, coarse)
-    ]
+    light = dataclasses.replace(scenario, record_interval_s=None)  # no rows are kept
+    found = ee.batch_estimates(
+        results, batch_at(light, duration / n_coarse), lambda h, which: batch_at(light, h, which)
+    )
+    return [dataclasses.replace(r, error_estimate=e) for r, e in zip(results, found)]
 
 
 def _simulate(

@@ -454,22 +454,40 @@ def test_an_estimate_that_is_not_a_number_stops_refining_after_one_halving():
     assert runs == [1e-3, 2e-3, 5e-4, 2.5e-4] and found.exceeds and "NOT met" in found.message()
 
 
-def test_a_batch_estimates_each_variant_as_its_own_run_does():
+def test_a_batch_estimates_each_variant_as_its_own_run_does(monkeypatch):
+    """The default chain at 4 ms, three loads: 20 and 59 ohm are within 1 % at (8, 4 ms);
+    200 ohm is not, and only that variant is checked at 2 ms, in a batch of its own; every
+    variant's estimate, checked or not, is its own run's, figure by figure."""
+    import cosim.run as runs
     from cosim.run import run_batch
 
     sc = dataclasses.replace(scenario.load(DEFAULT), duration_s=2.0)
-    variants = [{"load.resistance_ohm": r} for r in (59.0, 200.0)]
-    batch = run_batch(sc, variants, estimate_error=True)
+    variants = [{"load.resistance_ohm": r} for r in (20.0, 59.0, 200.0)]
+    batches, simulate = [], runs._simulate
+
+    def counted(sc, system, h, *args, **kwargs):
+        made = simulate(sc, system, h, *args, **kwargs)
+        batches.append((h, len(made)))
+        return made
+
+    monkeypatch.setattr(runs, "_simulate", counted)
+    batch = run_batch(sc, variants, step_s=4e-3, estimate_error=True)
+    assert batches == [(4e-3, 3), (8e-3, 3), (2e-3, 1)]
     for variant, result in zip(variants, batch):
-        alone = run(sc, variant, estimate_error=True).error_estimate
+        alone = run(sc, variant, step_s=4e-3, estimate_error=True).error_estimate
         found = result.error_estimate
-        assert found.coarse_step_s == alone.coarse_step_s == 2e-3
+        assert (found.coarse_step_s, found.check_step_s) == (
+            alone.coarse_step_s,
+            alone.check_step_s,
+        )
         for name, figure in alone.figures.items():
+            assert found.figures[name].get("basis") == figure.get("basis")
             assert found.figures[name]["error"] == pytest.approx(
-                figure["error"], rel=1e-6, abs=1e-15
+                figure["error"], rel=1e-6, abs=1e-15, nan_ok=True
             )
-    assert batch[0].error_estimate.worst != batch[1].error_estimate.worst
-    assert run_batch(sc, variants)[0].error_estimate is None  # only when asked
+        assert result.accuracy.status == ("warn" if found.exceeds else "ok")
+    assert [r.error_estimate.check_step_s for r in batch] == [None, None, 2e-3]
+    assert run_batch(sc, variants[:2])[0].error_estimate is None  # only when asked
 
 
 @pytest.mark.slow
