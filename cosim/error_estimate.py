@@ -68,7 +68,7 @@ before it stops there, saying the tolerance is not met.  A coarse start can be o
 asymptotic range (a 6 s drive from 4 ms: its harvest at 8, 4, 2 ms is 9.85, 9.82, 9.93 nJ;
 from 2 ms it converges at order 1.9); a figure that does not converge at all costs the
 check of the halved run, 4x the first run's steps, before the refinement stops."""
-SAFETY = 0.8
+SAFETY = 0.9
 """The fraction of the tolerance :func:`refine` aims each figure's predicted error at, so
 that the estimate at the predicted step (from other runs than the prediction) meets it."""
 FIGURES = ("harvested_electrical_J", "tpms_frames_sent")
@@ -415,11 +415,11 @@ def refine(
     tolerance).  While the estimate exceeds it, the next step is ``h / m``, the largest
     such (m >= 2 an integer: the step still divides the duration and the record interval)
     within :data:`SAFETY` of the tolerance on each figure's error at its order
-    (:func:`predicted_step`), and that run is estimated in turn; a run made once is not made
-    again.  An estimate that is not reliable (nan) predicts nothing: the step is halved, up to
-    :data:`UNRELIABLE_HALVINGS` times in a row, then the refinement stops there and that run
-    is returned, its estimate saying so.  A ConfigError (before running it) when the predicted
-    step needs more than ``max_steps`` steps."""
+    (:func:`predicted_step`; h / 4 for h / 3), and that run is estimated in turn; a run made
+    once is not made again.  An estimate that is not reliable (nan) predicts nothing: the
+    step is halved, up to :data:`UNRELIABLE_HALVINGS` times in a row, then the refinement
+    stops there and that run is returned, its estimate saying so.  A ConfigError (before
+    running it) when the predicted step needs more than ``max_steps`` steps."""
     made: dict[tuple[int, bool], RunResult] = {}
     tried: list[float] = []
 
@@ -442,38 +442,48 @@ def refine(
     for _ in range(MAX_REFINEMENTS):
         if not found.exceeds:
             break
-        h = found.step_s / max(2, math.ceil(found.step_s / predicted_step(found, tolerance)))
-        if duration_s / h > max_steps:  # the figures that have an estimate already say so
-            raise ConfigError(
-                f"--tolerance {tolerance:g}: the estimate at the {found.step_s:g} s step "
-                f"predicts a step of {h:.3g} s, {duration_s / h:.3g} steps, more than the cap "
-                f"of {max_steps:g}; loosen the tolerance"
-            )
+        h = _next_step(found, tolerance, duration_s, max_steps)
         unreliable = unreliable + 1 if math.isnan(found.relative) else 0
         if unreliable > UNRELIABLE_HALVINGS:
             break
-        if unreliable:  # a start outside the asymptotic range: its half (made) may be in it
-            h = found.step_s / 2
-        fine = at(h, True)
+        # not reliable: the start may be outside the asymptotic range, its half (made) not
+        fine = at(found.step_s / 2 if unreliable else h, True)
         found = with_estimate(fine, lambda h: at(h, False), tolerance, order, lambda h: at(h, True))
         assert found is not None  # more steps than the run before, which had two or more
     found.chosen, found.tried_steps_s = True, sorted(set(tried), reverse=True)
     return fine, found
 
 
+def _next_step(found: ErrorEstimate, tolerance: float, duration_s: float, max_steps: float):
+    """h / m for the step :func:`predicted_step` predicts, m >= 2 (h / 4 for h / 3: its pair
+    at h / 2 is made, so it costs 4 runs' steps of h against 3 + 1.5); a ConfigError when
+    that needs more than ``max_steps`` steps (the figures that have an estimate say so)."""
+    predicted = predicted_step(found, tolerance)
+    m = max(2, math.ceil(found.step_s / predicted)) if predicted > 0 else math.inf
+    h = found.step_s / (4 if m == 3 else m)
+    steps = duration_s / h if h > 0 else math.inf
+    if steps > max_steps:
+        raise ConfigError(
+            f"--tolerance {tolerance:g}: the estimate at the {found.step_s:g} s step predicts "
+            f"a step of {h:.3g} s, {steps:.3g} steps, more than the cap of {max_steps:g}; "
+            "loosen the tolerance"
+        )
+    return h
+
+
 def predicted_step(found: ErrorEstimate, tolerance: float) -> float:
     """The step at which every figure whose estimate exceeds ``tolerance`` falls to
     :data:`SAFETY` of it, its error ~ h^q at the order its estimate was made at (the observed
     order when that is below the coupling's, down to :data:`MIN_ORDER` of it; else the
-    coupling's: a figure converging faster is not assumed to go on doing so)."""
+    coupling's: a figure converging faster is not assumed to go on doing so), relative to
+    its converged value F(h) - error where it is held to its own value (the harvest 26 %
+    high at h is held to 5 % of F*, not of F(h))."""
     steps = [found.step_s]
     for figure in found.figures.values():
-        relative = abs(figure["relative"])
-        if relative > tolerance:
-            q = (
-                figure["observed_order"]
-                if figure.get("basis") == AT_OBSERVED_ORDER
-                else found.order
-            )
-            steps.append(found.step_s * (SAFETY * tolerance / relative) ** (1.0 / q))
+        if not abs(figure["relative"]) > tolerance:  # within, or not known (nan)
+            continue
+        q = figure["observed_order"] if figure.get("basis") == AT_OBSERVED_ORDER else found.order
+        own = figure["relative_to"] == "its value"
+        size = abs(figure["value"] - figure["error"]) if own else figure["size"]
+        steps.append(found.step_s * (SAFETY * tolerance * size / abs(figure["error"])) ** (1 / q))
     return min(steps)

@@ -144,8 +144,8 @@ def test_the_step_refine_predicts_for_a_tolerance_meets_it_at_once(input_order, 
     x = result.metrics["harvested_electrical_J"]
     assert abs(x - exact) / abs(x) <= tolerance and not found.exceeds
     assert steps[:3] == [STEPS[1], STEPS[0], STEPS[2]]  # the checked estimate
-    assert steps[3:] == [result.macro_step_s, 2 * result.macro_step_s]  # one prediction
-    assert result.macro_step_s < STEPS[2]
+    assert steps[3] == result.macro_step_s < STEPS[2]  # one prediction...
+    assert len(steps) <= 5 and len(set(steps)) == len(steps)  # ...and its pair, made once
 
 
 def test_refine_stops_on_a_chain_slower_than_half_the_order_it_is_told():

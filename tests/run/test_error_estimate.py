@@ -63,18 +63,19 @@ def recorded(runs, value=None, order=1):
 
 
 def test_refining_predicts_the_largest_step_within_the_tolerance_from_the_observed_order():
-    """F* + C h: checked at h/2 (order 1 exactly), the estimate C h / F(h) = 26 % at 1 ms
-    predicts 1.54e-4 s for 0.8 of the 5 % tolerance; the step is the next h / m below it,
-    h / 7, which meets it (C h / F = 4.76 %) where h / 6 does not (5.5 %).  Halving went
-    on to h / 8, through 0.5, 0.25 and 0.125 ms."""
+    """F* + C h: checked at h/2 (order 1 exactly), the error C h = 7e-4 J at 1 ms predicts
+    1.03e-4 s for 0.9 of the 4 % tolerance on F*; the step is the next h / m below it,
+    h / 10 (3.4 % high), estimated from its own pair at h / 5 and within the tolerance.
+    Halving stopped at h / 16: h / 8 is 4.2 % high."""
     runs = []
-    result, found = refine(recorded(runs), recorded(runs), 1e-3, 1.0, tolerance=5e-2)
-    h = 1e-3 / 7
+    result, found = refine(recorded(runs), recorded(runs), 1e-3, 1.0, tolerance=4e-2)
+    h = 1e-3 / 10
     assert result.macro_step_s == h and found.chosen and not found.exceeds
     assert runs == [1e-3, 2e-3, 5e-4, h, 2 * h]  # the candidate's pair, within: no check
     value = result.metrics["harvested_electrical_J"]
     assert harvest_of(found)["relative"] == pytest.approx(C * h / value, rel=1e-9)
-    assert C * h / value <= 5e-2 < C * (1e-3 / 6) / (EXACT + C * 1e-3 / 6)
+    assert C * h / EXACT <= 0.9 * 4e-2 < C * (1e-3 / 9) / EXACT  # h / 9 is beyond the margin
+    assert C * 1.25e-4 / (EXACT + C * 1.25e-4) > 4e-2  # the halving's h / 8
     assert found.tried_steps_s == sorted(set(runs), reverse=True)
 
 
@@ -95,7 +96,7 @@ def test_refining_keeps_a_step_whose_checked_estimate_meets_the_tolerance():
 def test_refining_predicts_from_the_observed_order_when_it_is_below_the_couplings():
     """F* (1 + c h^0.6), 10 % high at 1 ms (observed order 0.6, within the accepted half of
     order 1): the step predicted at 0.6 meets 2 % at once; predicted at order 1 it would have
-    been 0.18 ms, 3.4 % high."""
+    been 0.18 ms, 3.5 % high."""
 
     def value(h):
         return EXACT * (1 + 0.1 * (h / 1e-3) ** 0.6)
@@ -105,7 +106,7 @@ def test_refining_predicts_from_the_observed_order_when_it_is_below_the_coupling
     h = result.macro_step_s
     assert runs[:3] == [1e-3, 2e-3, 5e-4] and runs[3] == h  # one prediction
     assert (value(h) - EXACT) / value(h) <= 2e-2 and not found.exceeds
-    at_order_1 = 1e-3 * 0.8 * 2e-2 / (0.1 / 1.1)
+    at_order_1 = 1e-3 * 0.9 * 2e-2 / 0.1  # 0.9 of 2 % of F*, from 10 % at 1 ms
     assert (value(at_order_1) - EXACT) / value(at_order_1) > 3e-2
 
 
