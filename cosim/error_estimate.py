@@ -429,7 +429,7 @@ def refine(
         if (n, True) not in made and (full or (n, False) not in made):
             made[(n, full)] = (run_at if full else coarse_at)(h)
             tried.append(h)
-        return made.get((n, True)) or made[(n, False)]
+        return made[(n, True)] if (n, True) in made else made[(n, False)]
 
     fine = at(step_s, True)
     found = with_estimate(fine, lambda h: at(h, False), tolerance, order, lambda h: at(h, True))
