@@ -476,8 +476,8 @@ def predicted_step(found: ErrorEstimate, tolerance: float) -> float:
     :data:`SAFETY` of it, its error ~ h^q at the order its estimate was made at (the observed
     order when that is below the coupling's, down to :data:`MIN_ORDER` of it; else the
     coupling's: a figure converging faster is not assumed to go on doing so), relative to
-    its converged value F(h) - error where it is held to its own value (the harvest 26 %
-    high at h is held to 5 % of F*, not of F(h))."""
+    its converged value F(h) - error where it is held to its own value (a harvest 35 %
+    above F* at h is held to the tolerance on F*, not on F(h))."""
     steps = [found.step_s]
     for figure in found.figures.values():
         if not abs(figure["relative"]) > tolerance:  # within, or not known (nan)
