@@ -232,8 +232,7 @@ class RimPendulum(KernelBlock):
         "wheel_speed_rad_s": ("wheel_accel_rad_s2",),
         "wheel_accel_rad_s2": (),
         "hub_accel_x_m_s2": (),
-        "hub_accel_y_m_s2": (),
-    }
+    }  # not hub_accel_y_m_s2: the road's is the mean over this very step, held as it comes
 
     coordinates: ClassVar[tuple[str, ...]]
     symbols: ClassVar[dict[str, str]]  # sympy symbol -> parameter, derived value or input name

@@ -70,6 +70,18 @@ acceleration, as the pendulum extrapolates the wheel), and the quarter car is
 integrated on ``ceil(h / max_substep_s)`` sub-steps with the road at each stage's
 distance.
 
+The hub acceleration the block outputs, ``hub_accel_y_m_s2``, is its mean over the macro
+step just taken, (z_u'(t + h) - z_u'(t)) / h: the impulse per unit mass the hub gave over
+the step, which the pendulum holds over that same step (the road steps before it), so the
+pendulum receives the hub's velocity change exactly, whatever the road's content above the
+step's Nyquist frequency.  An end-of-step sample z_u''(t + h) of this broadband signal
+(the road's vertical speed is white up to the contact patch's cut-off) made the harvest
+first order in the step with a large constant: on ``road_transient_c.toml`` +0.31, +0.19,
++0.10 % at 1, 0.5, 0.25 ms against Richardson's extrapolation of 0.25 and 0.125 ms, and
+-0.20, -0.069, -0.026 % with the mean (the two extrapolations agree to 3e-5).  In frequency
+the mean is sinc(f h) exp(-j pi f h) times the sample at t + h (for h = 1 ms: 3 mrad of
+phase at 1 Hz, -0.26 % of amplitude at 40 Hz).
+
 Default car: the International Roughness Index's reference quarter car, the "Golden
 Car" (Sayers, Gillespie & Paterson 1986, World Bank Technical Paper 46; ASTM E1926):
 k_s / m_s = 63.3 1/s^2, c_s / m_s = 6.0 1/s, k_t / m_s = 653 1/s^2, m_u / m_s = 0.15
@@ -119,8 +131,8 @@ from . import iso8608
 SAMPLES = MAX_SUBSTEP + 1
 PROFILE = SAMPLES + 1  # n elevations [m], then n cumulative integrals [m2], then a period's
 N_CAR = 4  # (z_s, z_s', z_u, z_u')
-DISTANCE, AIRBORNE, AIRBORNE_TIME, LIFT_OFFS, ROAD_WORK, SUSPENSION_LOSS, TYRE_LOSS = range(
-    N_CAR, N_CAR + 7
+DISTANCE, AIRBORNE, AIRBORNE_TIME, LIFT_OFFS, ROAD_WORK, SUSPENSION_LOSS, TYRE_LOSS, MEAN_ACCEL = (
+    range(N_CAR, N_CAR + 8)
 )
 HUB_SPEED_X, HUB_ACCEL_X = range(2)  # inputs, in declaration order
 MAX_EVENTS = 8  # mode switches located in one sub-step (more: the rest runs in the last mode)
@@ -350,7 +362,7 @@ def _outputs(p, x, u, y):
     static = (p[SPRUNG_MASS] + p[UNSPRUNG_MASS]) * p[GRAVITY]
     tyre = _tyre_force(p, x[2], x[3], road, rate, airborne)
     deflection = static / p[TYRE_STIFFNESS] + road - x[2]
-    y[0] = k[3]  # hub_accel_y_m_s2
+    y[0] = x[MEAN_ACCEL]  # hub_accel_y_m_s2
     y[1] = x[3]  # hub_velocity_y_m_s
     y[2] = k[1]  # body_accel_m_s2
     y[3] = x[2] - x[0]  # suspension_travel_m
@@ -378,9 +390,11 @@ def _advance(p, x, u, t, h):
     v, a, d0 = u[HUB_SPEED_X], u[HUB_ACCEL_X], x[DISTANCE]
     n = max(1, math.ceil(h / p[MAX_SUBSTEP] - 1e-9))
     hs = h / n
+    hub_speed = x[3]
     for i in range(n):
         _sub_step(p, x, d0, v, a, i * hs, hs)
     x[DISTANCE] = d0 + h * (v + 0.5 * a * h)
+    x[MEAN_ACCEL] = (x[3] - hub_speed) / h  # the impulse per unit mass (module docstring)
 
 
 def road_table(profile_m: np.ndarray, spacing_m: float) -> np.ndarray:
@@ -523,7 +537,7 @@ class QuarterCarRoad(KernelBlock):
         param("max_substep_s", 5e-4, "s", "largest RK4 sub-step inside a macro step"),
         inp("hub_velocity_x_m_s", "m/s", "hub speed along the road (moves the car on the road)"),
         inp("hub_accel_x_m_s2", "m/s2", "hub acceleration along the road (within a step)"),
-        out("hub_accel_y_m_s2", "m/s2", "hub vertical acceleration z_u'' on the road"),
+        out("hub_accel_y_m_s2", "m/s2", "hub vertical acceleration z_u'', the last step's mean"),
         out("hub_velocity_y_m_s", "m/s", "hub vertical speed z_u' on the road"),
         out("body_accel_m_s2", "m/s2", "body vertical acceleration z_s''"),
         out("suspension_travel_m", "m", "suspension travel z_u - z_s"),
@@ -554,6 +568,7 @@ class QuarterCarRoad(KernelBlock):
         "road_work",
         "suspension_loss",
         "tyre_loss",
+        "mean_accel",
     )
 
     def __init__(self, name, parameters=None, batch_shape=()):
@@ -603,7 +618,7 @@ class QuarterCarRoad(KernelBlock):
         """At rest on the road's start: both masses at the road under the tyre (no jolt)."""
         p = self.p if not self.batch_shape else self.p[0]  # one road for a batch
         start, _ = road_under_tyre(p, 0.0, 0.0)
-        return [start, 0.0, start, 0.0, *[0.0] * 7]
+        return [start, 0.0, start, 0.0, *[0.0] * 8]
 
     def kernel_parameters(self):
         table = road_table(self.road(), self.single_value("sample_spacing_m"))

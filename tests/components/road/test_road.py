@@ -56,6 +56,12 @@ def closed_form_hub_transmissibility(f_hz, ms, mu, ks, cs, kt, ct):
     return s**2 * (kt + ct * s) * body / (body * hub - (cs * s + ks) ** 2)
 
 
+def step_mean_response(f_hz, step_s):
+    """The mean over the step [t - h, t] of exp(j 2 pi f t'), over exp(j 2 pi f t): what the
+    block's hub acceleration, a step's mean, makes of a sinusoid sampled at t."""
+    return np.sinc(f_hz * step_s) * np.exp(-1j * np.pi * f_hz * step_s)
+
+
 def run_kernel(p, x, speed_m_s, seconds, step_s):
     """The block's outputs every ``step_s`` [s] at a steady ``speed_m_s``, kernel-level."""
     u, y = np.array([speed_m_s, 0.0]), np.empty(len(DEFAULT.names("output")))
@@ -134,13 +140,16 @@ def sine_road_response(f_hz, speed_m_s=20.0, seconds=6.0, step_s=1e-3):
 @pytest.mark.parametrize("f_hz", [1.0, 1.27, 5.0, 11.0, 25.0])
 def test_hub_transmissibility_matches_the_closed_form(f_hz):
     """Within 0.2 % and 3 mrad: the car's response times the contact patch's mean over l_c,
-    sinc(n l_c), and the linear interpolation's sinc^2 at 64 samples a wavelength."""
-    gain, phase = sine_road_response(f_hz)
+    sinc(n l_c), the linear interpolation's sinc^2 at 64 samples a wavelength, and the
+    output's mean over the step that ends at the sample, sinc(f h) exp(-j pi f h)."""
+    step = 1e-3
+    gain, phase = sine_road_response(f_hz, step_s=step)
     n = f_hz / 20.0
     expected = (
         closed_form_hub_transmissibility(f_hz, **CAR)
         * np.sinc(n * CONTACT_M)
         * np.sinc(1 / 64) ** 2
+        * step_mean_response(f_hz, step)
     )
     assert gain == pytest.approx(abs(expected), rel=2e-3)
     assert math.remainder(phase - np.angle(expected), 2 * math.pi) == pytest.approx(0, abs=3e-3)
@@ -197,8 +206,9 @@ def test_hub_acceleration_psd_is_the_closed_form(road_class, speed_kmh):
     """The simulated hub acceleration's PSD over one period of the road at a steady speed
     against |H(f)|^2 S_z(f), S_z(f) = G_d(f / v) / v (ISO 8608's closed form in time) and
     H the linearised car with the contact patch's sinc (quarter_car.hub_accel_response), times
-    the linear interpolation's sinc^4 at the profile's spacing: within 10 % in each third
-    octave from 1 to 40 Hz, and the RMS over the synthesised band within 1 %."""
+    the linear interpolation's sinc^4 at the profile's spacing and the step mean's sinc^2:
+    within 10 % in each third octave from 1 to 40 Hz, and the RMS over the synthesised band
+    within 1 %."""
     v = speed_kmh / 3.6
     block = QuarterCarRoad("road", {"road_class": road_class})
     block.initialize()
@@ -212,6 +222,7 @@ def test_hub_acceleration_psd_is_the_closed_form(road_class, speed_kmh):
         np.abs(hub_accel_response(f, v, block)) ** 2
         * iso8608.temporal_psd_m2_per_hz(f, v, road_class)
         * interpolation
+        * np.abs(step_mean_response(f, step)) ** 2
     )
     for low, high in zip(THIRD_OCTAVES_HZ[:-1], THIRD_OCTAVES_HZ[1:]):
         inside = (f >= low) & (f < high)
@@ -220,6 +231,21 @@ def test_hub_acceleration_psd_is_the_closed_form(road_class, speed_kmh):
     band = (f > BAND[0] * v) & (f < BAND[1] * v)
     rms = math.sqrt(np.trapezoid(expected[band], f[band]))
     assert y[:, OUT["hub_accel_y_m_s2"]].std() == pytest.approx(rms, rel=0.01)
+
+
+def test_the_hub_acceleration_carries_the_hub_s_velocity_change_exactly():
+    """Class D at 100 km/h, hundreds of lift-offs: the hub accelerations the pendulum holds
+    over its steps add up to the hub's velocity change (the impulse per unit mass) to
+    round-off, and the velocity's own swing is not small against it."""
+    block = QuarterCarRoad("road", {"road_class": "D"})
+    block.initialize()
+    step = 1e-3
+    y = run_kernel(block.p.copy(), np.array(block.kernel_initial_state()), 100 / 3.6, 20.0, step)
+    assert y[-1, OUT["lift_offs"]] > 30
+    velocity = y[:, OUT["hub_velocity_y_m_s"]]
+    impulse = np.cumsum(y[1:, OUT["hub_accel_y_m_s2"]] * step)
+    np.testing.assert_allclose(impulse, velocity[1:] - velocity[0], rtol=0, atol=1e-12)
+    assert np.abs(velocity).max() > 0.1
 
 
 def test_the_car_energy_ledger_closes_through_lift_offs():
