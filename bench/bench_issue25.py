@@ -91,6 +91,7 @@ def matched_accuracy(seconds, report):
         errors = {h: harvest[h] / reference - 1 for h in steps}
         matched = abs(errors[MATCHED_STEP_S]) * (1 + 1e-9)
         within = bench_coupling.largest_within(errors, cpu, matched)
+        differences = [abs(harvest[a] - harvest[b]) for a, b in zip(steps, steps[1:])]
         figures = {
             f"{h * 1e3:g} ms": (
                 f"{errors[h]:+.4%}  {sc.duration_s / cpu[h]:.0f}x real time (CPU), "
@@ -99,11 +100,21 @@ def matched_accuracy(seconds, report):
             for h in steps
         }
         figures["shipped step"] = f"{sc.macro_step_s * 1e3:g} ms"
-        figures["real-time factor at the 0.25 ms accuracy"] = (
-            f"{sc.duration_s / within[2]:.0f}x at {within[0] * 1e3:g} ms" if within else "none"
+        figures["real-time factor at the 0.25 ms accuracy"] = matched_verdict(
+            sc.duration_s, within, differences
         )
         figures["target"] = ">= 500x"
         report(f"{name} ({sc.duration_s:g} s, harvest vs Richardson 0.25/0.125 ms)", figures)
+
+
+def matched_verdict(duration_s, within, differences):
+    """The real-time factor at the matched accuracy, or why there is none: a harvest whose
+    successive differences between the steps do not shrink has no converged value to be
+    accurate against (a chaotic motion's, docs/physics.md)."""
+    if any(later >= earlier for earlier, later in zip(differences, differences[1:])):
+        listed = ", ".join(f"{d * 1e3:.3g}" for d in differences)
+        return f"none: the harvest does not converge (differences {listed} mJ from 1 ms on)"
+    return f"{duration_s / within[2]:.0f}x at {within[0] * 1e3:g} ms" if within else "none"
 
 
 def dask_cycles(seconds, report, batches, n=16):
