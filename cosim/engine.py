@@ -160,6 +160,14 @@ class Layout:
             ranges[n], offset = (offset, offset + k), offset + k
         return ranges
 
+    def key(self) -> tuple:
+        """What :func:`generate` reads of the blocks beyond the plan's structure: per
+        component its kernel and the lengths of its p and x."""
+        comps = self.system.components
+        return tuple(
+            (*comps[n].kernel_for(), comps[n].p.shape[-1], comps[n].x.shape[-1]) for n in self.names
+        )
+
     def p_range(self):
         return self._ranges(lambda c: c.p.shape[-1])
 
@@ -263,10 +271,27 @@ _CALLED: set[tuple[str, bool]] = set()  # (loop module, batched) called in this 
 
 
 def load_loop(layout: Layout, plan: Plan):
-    """The compiled loop module of this system structure (from the cache if there; a
-    structure this process has loaded before costs its generation only, ~0.1 ms: the key's
-    hashing of the package's sources took ~2 ms of a 13 ms run, and the kernels this process
-    imported are the ones its numba dispatchers run whatever the files say now)."""
+    """The compiled loop module of this system structure (from the cache if there).  A plan
+    kept per structure (:func:`cosim.plan.make_plan`) keeps its loops per layout key
+    (:meth:`Layout.key`): a run of a structure this process has loaded before looks it up
+    without generating its source (~0.1 ms of a run's fixed cost)."""
+    key = layout.key()
+    module = plan.loops.get(key)
+    if module is None:
+        module = _loaded(layout, plan)
+        if len(plan.loops) >= _LOOPS_PER_PLAN:
+            plan.loops.clear()
+        plan.loops[key] = module
+    return module
+
+
+_LOOPS_PER_PLAN = 16  # layouts (lengths of p and x) per plan
+
+
+def _loaded(layout: Layout, plan: Plan):
+    """The loop module of :func:`generate`'s source (loaded once per source in a process: the
+    key's hashing of the package's sources took ~2 ms of a 13 ms run, and the kernels this
+    process imported are the ones its numba dispatchers run whatever the files say now)."""
     source, modules = generate(layout, plan)
     if source in _LOADED:
         return _LOADED[source]

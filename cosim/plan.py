@@ -46,7 +46,8 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-from collections.abc import Iterable, Mapping, Sequence
+import threading
+from collections.abc import Hashable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TypeAlias
 
@@ -181,6 +182,11 @@ class Plan:
     # step's write; the sources whose values at t, t - h, t - 2h are kept
     polynomial: Mapping[str, tuple[Link, ...]] = dataclasses.field(default_factory=dict)
     history: tuple[VariableRef, ...] = ()
+    # the compiled engine's loop modules of this plan, per layout of the blocks' arrays
+    # (cosim.engine.load_loop): kept with the plan, which make_plan keeps per structure
+    loops: dict[Hashable, object] = dataclasses.field(
+        default_factory=dict, compare=False, repr=False
+    )
 
     def links_of(self, write: Write) -> tuple[Link, ...]:
         """The links a write sets."""
@@ -221,7 +227,75 @@ def make_plan(
     input_order: int = 0,
 ) -> Plan:
     """The plan of ``system``'s macro step (ConfigError naming a wrong algorithm, iterate
-    group, limit or input order)."""
+    group, limit or input order).  Kept per structure and options in a process
+    (:func:`_plan_key`): a run builds its system anew, and the same plan carries the
+    compiled loop it was found to need (:attr:`Plan.loops`)."""
+    groups = tuple(tuple(g) for g in iterate)
+    options = (algorithm, groups, tolerance, max_iterations, divergence_limit, limits, input_order)
+    key = _plan_key(system, *options)
+    with _PLANS_LOCK:  # systems are built in threads too (a Dask worker's)
+        kept = _PLANS.get(key) if key is not None else None
+    if kept is not None:
+        return kept
+    plan = _derived_plan(system, *options)
+    if key is not None:
+        with _PLANS_LOCK:
+            if len(_PLANS) >= _PLANS_KEPT:
+                del _PLANS[next(iter(_PLANS))]  # the oldest
+            _PLANS[key] = plan
+    return plan
+
+
+_PLANS: dict[Hashable, Plan] = {}
+_PLANS_KEPT = 64  # structures and options
+_PLANS_LOCK = threading.Lock()
+
+
+def _plan_key(system: System, *options: object) -> Hashable | None:
+    """Everything :func:`_derived_plan` reads: the system's structure (its components'
+    declared variables by identity: :attr:`System.structure`), their unit conversions,
+    orders, input derivatives and whether they roll back, and the options; the numbers by
+    their ``repr`` (-0.0, NaN and True stay apart from 0.0, each other and 1).  None (derive
+    afresh) when the system has no structure key or an option is not made of plain values
+    (whose ``repr`` is the value: a NumPy array's may be cut short)."""
+    if system.structure is None or not _plain(options):
+        return None
+    comps = system.components.values()
+    try:
+        return (
+            system.structure,
+            tuple(system.feedthrough_order),
+            tuple(system.stepping_order),
+            tuple(
+                (Capability.STATE in c.capabilities, *c.input_derivatives.items()) for c in comps
+            ),
+            repr((tuple(system.conversions.items()), options)),
+        )
+    except TypeError:  # an unhashable input derivative
+        return None
+
+
+def _plain(value: object) -> bool:
+    """Whether ``value`` is made of str, int, float, bool and None, in tuples and dicts."""
+    kind = type(value)
+    if kind in (tuple, list):
+        return all(map(_plain, value))  # type: ignore[call-overload]
+    if kind is dict:
+        return all(map(_plain, value.items()))  # type: ignore[attr-defined]
+    return kind in (str, int, float, bool, type(None))
+
+
+def _derived_plan(
+    system: System,
+    algorithm: str,
+    iterate: tuple[tuple[str, ...], ...],
+    tolerance: float,
+    max_iterations: int,
+    divergence_limit: float,
+    limits: Mapping[str, object] | None,
+    input_order: int,
+) -> Plan:
+    """:func:`make_plan` derived afresh."""
     if algorithm not in ALGORITHMS:
         raise ConfigError(f"algorithm {algorithm!r} not in {ALGORITHMS}")
     if isinstance(input_order, bool) or input_order not in INPUT_ORDERS:

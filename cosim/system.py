@@ -113,6 +113,9 @@ class System:
             self._check(c)
         self.constants = set(constants)
         self._check_unconnected_inputs(require_connected)
+        # what the orders, bonds and a plan (cosim.plan.make_plan) derive from; None when
+        # they are derived afresh
+        self.structure = _structure(self)
         self.feedthrough_order, self.stepping_order, self.bonds = self._graphs()
 
     def by_role(self, role: str) -> list[str]:
@@ -182,7 +185,7 @@ class System:
     def _graphs(self) -> tuple[list[str], list[str], list[Bond]]:
         """The feedthrough and stepping orders and the bonds, derived once per structure
         (:func:`_structure`) in a process: a run builds its system anew (~0.1 ms of it)."""
-        key = _structure(self)
+        key = self.structure
         with _GRAPHS_LOCK:  # systems are built in threads too (a Dask worker's)
             kept = _GRAPHS.get(key) if key is not None else None
         if kept is None:

@@ -205,3 +205,31 @@ def test_a_run_leaves_no_garbage_for_the_cyclic_collector(engine):
     finally:
         if enabled:
             gc.enable()
+
+
+class KPaddedGain(KGain):
+    """A :class:`KGain` whose p carries ``pad`` entries of 7.0 after its gain (its kernel reads
+    p[0] only): the same structure with another layout of the arrays."""
+
+    def __init__(self, name, parameters=None, pad=0):
+        super().__init__(name, parameters)
+        self.pad = pad
+
+    def kernel_parameters(self):
+        return [*super().kernel_parameters(), *[7.0] * self.pad]
+
+
+def test_a_loop_is_kept_per_layout_and_a_new_layout_never_runs_a_kept_one():
+    """s -> g -> g2 with g's p padded: g2's gain moves in P.  The loop a plan keeps
+    (Plan.loops) for another padding would read 7.0 as g2's gain."""
+    for pad in (0, 3, 0, 1):
+        blocks = {
+            "s": KSine("s"),
+            "g": KPaddedGain("g", {"k": 3.0}, pad),
+            "g2": KGain("g2", {"k": 5.0}),
+        }
+        master = CompiledMaster(System(blocks, ["s.y -> g.u", "g.y -> g2.u"]), 0.01)
+        series = master.run(0.1, record=["s.y", "g2.y"])
+        assert master.plan.loops  # the plan is kept, and keeps its loops
+        np.testing.assert_allclose(series["g2.y"], 15.0 * series["s.y"], rtol=1e-15)
+        assert series["s.y"].iloc[-1] == pytest.approx(math.sin(0.1), rel=1e-12)

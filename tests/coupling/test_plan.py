@@ -7,6 +7,8 @@ import numpy as np
 import pytest
 from conftest import loops_taken
 from kernel_blocks import (
+    UNITS,
+    VOLT,
     KGainVoltToCelsius,
     KIntegratorKelvin,
     KIntegratorMillivolt,
@@ -14,10 +16,12 @@ from kernel_blocks import (
     KSineMillivolt,
 )
 
+from cosim import plan as plan_module
 from cosim.engine import CompiledMaster
 from cosim.master import Master
 from cosim.plan import Iterate, Read, Step, Write, make_plan
 from cosim.system import System
+from cosim.units import UnitDefinition
 
 
 def converting_chain():
@@ -161,3 +165,44 @@ def test_an_iterated_pair_of_fmus_converges_as_the_other_engines(
     series = fmus.run(n * h, record=["plant.y", "ctrl.u"])
     np.testing.assert_array_equal(series.to_numpy(), expected)
     assert taken == [False] and fmus.iterations == python.iterations > 10 * n
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        {"algorithm": "jacobi"},
+        {"iterate": [["g", "i"]]},
+        {"tolerance": 1e-6},
+        {"max_iterations": 3},
+        {"divergence_limit": 5.0},
+        {"limits": {"g.y": 2.0}},
+        {"input_order": 1},
+        {"unit": "mV"},  # s.y's unit defined anew on the instance: another conversion
+    ],
+)
+def test_a_plan_is_kept_per_structure_and_options_and_a_change_is_never_a_kept_one(
+    change, monkeypatch
+):
+    """make_plan keeps its plans (cosim.plan._PLANS): a system built anew with the same
+    structure and options gets the same plan; any other, the plan derived afresh."""
+
+    def system():
+        built = converting_chain()
+        if "unit" in change:  # 1 mV = 1e-6 V on this instance
+            mv = UnitDefinition("mV", VOLT, 1e-6, origin="test")
+            built.components["s"].unit_definitions = {**UNITS, "mV": mv}
+            built = System(built.components, ["s.y -> g.u", "g.y -> i.u"])
+        return built
+
+    options = {k: v for k, v in change.items() if k != "unit"}
+    base = make_plan(converting_chain())
+    assert make_plan(converting_chain()) is base
+    kept = make_plan(system(), **options)
+    assert make_plan(system(), **options) is kept
+    monkeypatch.setattr(plan_module, "_PLANS", {})  # nothing kept: derived afresh
+    fresh = make_plan(system(), **options)
+    assert fresh is not kept and fresh == kept
+    if "unit" in change:
+        assert kept.link_into[("g", "u")].factor == 1e-6 != base.link_into[("g", "u")].factor
+    elif "input_order" not in change:  # no block here takes polynomial inputs
+        assert kept != base
