@@ -85,6 +85,19 @@ def snapshots(master) -> list[dict[tuple[str, str], float]]:
 
 
 def balance(system, start: dict, end: dict) -> Balance:
+    """The balance of the ledger terms' changes from ``start`` to ``end`` (:func:`snapshot`)."""
+    return _balance(system, start, end)[0]
+
+
+def balance_and_table(system, start: dict, end: dict, order) -> tuple[Balance, pd.DataFrame]:
+    """:func:`balance` and its :func:`table`, the table's rows taken from the balance's own
+    (read back from its frames, they were a third of the table's cost: a run's fixed cost)."""
+    found, rows, bonds = _balance(system, start, end)
+    return found, _table(found, rows, bonds, order)
+
+
+def _balance(system, start: dict, end: dict) -> tuple[Balance, list[tuple], list[tuple]]:
+    """The balance, with the rows of its terms and of its coupling."""
     change = {key: value - start.get(key, 0.0) for key, value in end.items()}
     rows = [(comp, *parse_ledger_name(var), value) for (comp, var), value in change.items()]
     terms = _frame(rows, ("component", "kind", "mechanism", "energy_J"), 3)
@@ -104,7 +117,7 @@ def balance(system, start: dict, end: dict) -> Balance:
     def total(kind):
         return float(energies[kinds == kind].sum())
 
-    return Balance(
+    found = Balance(
         terms,
         coupling,
         total("in"),
@@ -113,6 +126,7 @@ def balance(system, start: dict, end: dict) -> Balance:
         total("delivered"),
         float(np.nan_to_num(np.array([e for _, e in bonds], dtype=float), nan=0.0).sum()),
     )
+    return found, rows, bonds
 
 
 TABLE_COLUMNS = ("component", "kind", "mechanism", "energy_J", "share")
@@ -127,12 +141,17 @@ def table(balance: Balance, order) -> pd.DataFrame:
     ``residual`` the blocks' own integration left.  ``share`` is the fraction of
     the total input.  By construction the rows after the inputs sum to the input.
     ``order``: component names upstream first."""
+    # the rows from the columns' lists (itertuples makes a namedtuple class at every call)
+    return _table(balance, _rows(balance.terms), _rows(balance.coupling), order)
+
+
+def _table(balance: Balance, terms: list[tuple], bonds: list[tuple], order) -> pd.DataFrame:
+    """:func:`table` from the rows of the balance's terms and coupling."""
     rank = {name: k for k, name in enumerate(order)}
-    # built from plain rows in one DataFrame (each pandas step costs a run's fixed time), the
-    # rows from the columns' lists (itertuples makes a namedtuple class at every call)
-    rows = [row for row in _rows(balance.terms) if row[1] != "port"]
+    # built from plain rows in one DataFrame (each pandas step costs a run's fixed time)
+    rows = [row for row in terms if row[1] != "port"]
     rows.sort(key=lambda row: rank.get(row[0], len(rank)))  # stable: upstream first
-    rows += [(bond, "coupling", "interface", e) for bond, e in _rows(balance.coupling)]
+    rows += [(bond, "coupling", "interface", e) for bond, e in bonds]
     rows.append(
         ("(all blocks)", "residual", "integration", balance.residual_J - balance.coupling_J)
     )

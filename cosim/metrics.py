@@ -118,17 +118,37 @@ def statistics(series: pd.DataFrame) -> pd.DataFrame:
     )
 
 
-def harvester_metrics(stats: pd.DataFrame, energy_terms: dict, duration_s: float) -> dict:
+def harvester_metrics(
+    stats: pd.DataFrame,
+    energy_terms: dict,
+    duration_s: float,
+    labels: Mapping[str, str] | None = None,
+) -> dict:
     """The chain's figures from the recorded columns' statistics (:func:`statistics`)
-    and the energy terms' changes over the run, both in role terms (:func:`role_keys`)."""
+    and the energy terms' changes over the run, both in role terms (:func:`role_keys`);
+    ``labels``: per role term, the row of ``stats`` that holds it (default: its own name,
+    ``stats`` in role terms)."""
     out = {}
-    cell = stats.at  # cell by cell: a row selection costs more than the figures
-    if "pendulum.shaft_speed_rad_s" in stats.index:
-        out["transducer_speed_rms_rad_s"] = float(cell["pendulum.shaft_speed_rad_s", "rms"])
-    if "generator.terminal_voltage_V" in stats.index:
+    # cell by cell from the values (.at costs ~8 us a cell, a renamed frame more than the
+    # figures: a run's fixed cost)
+    values, columns = stats.to_numpy(), stats.columns.tolist()
+    rows = {key: k for k, key in enumerate(stats.index.tolist())}
+    row_of = {term: rows[key] for term, key in (labels or {}).items() if key in rows}
+    if labels is None:
+        row_of = rows
+
+    def cell(term: str, column: str):
+        return values[row_of[term], columns.index(column)]
+
+    def has(term: str) -> bool:
+        return term in row_of
+
+    if has("pendulum.shaft_speed_rad_s"):
+        out["transducer_speed_rms_rad_s"] = float(cell("pendulum.shaft_speed_rad_s", "rms"))
+    if has("generator.terminal_voltage_V"):
         v = "generator.terminal_voltage_V"
-        out["generator_terminal_voltage_rms_V"] = float(cell[v, "rms"])
-        out["generator_terminal_voltage_pp_V"] = float(cell[v, "max"] - cell[v, "min"])
+        out["generator_terminal_voltage_rms_V"] = float(cell(v, "rms"))
+        out["generator_terminal_voltage_pp_V"] = float(cell(v, "max") - cell(v, "min"))
     if "generator.E_port_terminal_J" in energy_terms:
         harvested = -energy_terms["generator.E_port_terminal_J"]
         out["harvested_electrical_J"] = harvested

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Hashable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,6 +30,18 @@ from .errors import ConfigError
 DEFAULT_MAX_ROWS = 100_000
 INTEGRAL, INTEGRAL_SQ, MINIMUM, MAXIMUM, PREVIOUS = range(5)
 STATISTICS = pd.Index(["mean", "rms", "min", "max"])  # the columns of Recording.statistics
+
+
+def labels_index(labels: Sequence[str], name: Hashable = None) -> pd.Index:
+    """``pd.Index(list(labels), name=name)``, copied from one kept per labels: an Index of
+    text costs ~20-30 us to build, a copy ~3 (a run's fixed cost builds several).  A copy,
+    so that a name set on one run's index does not reach the next run's."""
+    return _kept_index(tuple(labels), name).copy()
+
+
+@functools.lru_cache(maxsize=256)
+def _kept_index(labels: tuple[str, ...], name: Hashable) -> pd.Index:
+    return pd.Index(list(labels), name=name)
 
 
 def steps_per_row(n_steps: int, step_s: float, record_interval_s: float | None) -> int:
@@ -195,7 +208,7 @@ class Recorder:
     def recordings(self) -> list[Recording]:
         # the frames from 2-D arrays and Index objects made once: a DataFrame built from a
         # dict of columns or a list of names costs 3-6x more (a run's fixed cost)
-        columns, out = pd.Index(self.columns), []
+        columns, out = labels_index(self.columns), []
         for v in range(len(self.rows)):
             index = pd.Index(self.times[v], name="time_s")
 

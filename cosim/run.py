@@ -18,7 +18,7 @@ from .block import Capability, optional_method
 from .errors import ConfigError
 from .master import Master
 from .provenance import calibrated_sources
-from .recording import Recording, steps_per_row
+from .recording import Recording, labels_index, steps_per_row
 from .scenario import Scenario
 from .settle import continue_until_settled
 from .system import System
@@ -381,14 +381,15 @@ def _result(
 ) -> RunResult:
     """The ledger, balance and metrics of one (variant of a) finished run."""
     system, series = master.system, recording.series
-    balance = ledger.balance(system, start, end)
+    balance, table = ledger.balance_and_table(system, start, end, system.stepping_order)
     energy = {f"{c}.{v}": e - start.get((c, v), 0.0) for (c, v), e in end.items()}
     roles = metrics.role_keys(system, [*series.columns, *energy])  # the chain's, by role
     figures = {
         **metrics.harvester_metrics(
-            metrics.in_role_terms(recording.statistics, roles, "index"),
+            recording.statistics,
             {roles[k]: e for k, e in energy.items() if k in roles},
             scenario.duration_s,
+            {role: key for key, role in roles.items()},
         ),
         **metrics.component_metrics(system, series),
     }
@@ -397,7 +398,6 @@ def _result(
             metrics.in_role_terms(f, roles) for f in (series, recording.minimum, recording.maximum)
         )
         figures.update(regime.window_metrics(rows, low, high, scenario.analysis))
-    table = ledger.table(balance, system.stepping_order)
     figures.update(
         autonomy_metrics(
             table,
@@ -459,9 +459,10 @@ def own_statistics(statistics: pd.DataFrame, name: str) -> pd.DataFrame:
     prefix = f"{name}."
     keys = statistics.index.tolist()
     rows = [k for k, key in enumerate(keys) if key.startswith(prefix)]
-    own = statistics.iloc[rows]  # a copy: its index is its own (half a mask's and set_axis's cost)
-    own.index = pd.Index([keys[k].removeprefix(prefix) for k in rows], name=statistics.index.name)
-    return own
+    # the float values' rows in a new frame, its index a kept one's copy: a third of
+    # .iloc's and a new Index's cost (a run's fixed cost)
+    index = labels_index([keys[k].removeprefix(prefix) for k in rows], statistics.index.name)
+    return pd.DataFrame(statistics.to_numpy()[rows], index=index, columns=statistics.columns)
 
 
 def parameter_rows(

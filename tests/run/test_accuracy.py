@@ -15,6 +15,7 @@ from cosim import scenario
 from cosim.accuracy import FAIL_RELATIVE_RESIDUAL, WARN_RELATIVE_RESIDUAL
 from cosim.cli import main
 from cosim.components.pendulum.simple import SimplePendulum
+from cosim.run import run
 
 DEFAULT = "scenarios/thesis_transient.toml"
 
@@ -116,6 +117,50 @@ def test_the_default_run_is_accurate_and_its_check_is_the_closed_form(tmp_path, 
         expected = math.sqrt(m * r * (big_r * speed**2 + g) / (m * r * r + 1.18e-7))
         assert block.fastest_mode_rad_s(speed) == pytest.approx(expected, rel=1e-6)
     assert isinstance(block, SimplePendulum)
+
+
+def simple_pendulum_mode_rad_s(block, speed):
+    """(m r^2 + J) w^2 = m r (R W^2 + g): the simple pendulum with its rotor J at wheel
+    speed W, rim axis down."""
+    p = {k: float(v) for k, v in block.params.items()}
+    m, r, big_r, g = p["mass_kg"], p["length_m"], p["pivot_radius_m"], p["gravity_m_s2"]
+    inertia = float(block.inputs["shaft_inertia_kgm2"])
+    return math.sqrt(m * r * (big_r * speed**2 + g) / (m * r * r + inertia))
+
+
+def test_the_kept_fastest_mode_follows_every_change_of_parameters_inputs_and_speed():
+    """The mode is kept per class and values (a run's fixed cost): a changed parameter,
+    input or speed is never answered with a kept one, back and forth."""
+    block = scenario.load(DEFAULT).build().components["pendulum"]
+    block.initialize()
+    changes = [
+        ({}, {"shaft_inertia_kgm2": 1.18e-7}),
+        ({"length_m": 0.02}, {}),
+        ({"mass_kg": 0.02}, {}),
+        ({}, {"shaft_inertia_kgm2": 3e-7}),
+        ({"length_m": 0.011, "mass_kg": 0.0105}, {"shaft_inertia_kgm2": 1.18e-7}),
+    ]
+    for parameters, inputs in changes * 2:
+        block.set_parameters(parameters)
+        block.set_inputs(inputs)
+        for speed in (43.8, 350.0, 43.8):
+            expected = simple_pendulum_mode_rad_s(block, speed)
+            assert block.fastest_mode_rad_s(speed) == pytest.approx(expected, rel=1e-6)
+
+
+def test_runs_in_one_process_check_their_own_pendulum_not_a_kept_one():
+    """A parameter changed between two runs of one structure in one process: each run's step
+    check is its own pendulum's closed-form mode at its own largest wheel speed."""
+    default = scenario.load(DEFAULT)
+    short = dataclasses.replace(default, duration_s=0.05)
+    for length in (0.0125, 0.02, 0.0125):
+        result = run(short, {"pendulum.length_m": length}, engine="compiled")
+        block = result.system.components["pendulum"]
+        assert float(block.params["length_m"]) == length
+        low, high = result.recording.statistics.loc["pendulum.wheel_speed_rad_s", ["min", "max"]]
+        mode = simple_pendulum_mode_rad_s(block, max(abs(low), abs(high)))
+        (check,) = result.step_checks
+        assert check["period_s"] == pytest.approx(2 * math.pi / mode, rel=1e-6)
 
 
 def test_a_budget_with_an_inaccurate_phase_fails_unless_accepted(tmp_path, capsys):

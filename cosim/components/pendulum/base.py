@@ -72,7 +72,9 @@ relative kinetic energy.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import importlib
+import threading
 from typing import ClassVar
 
 import numpy as np
@@ -219,6 +221,11 @@ def relative_links(rim, q):
     return [rim, link1, link1.orientnew("link2", "Axis", (q[1], rim.z))]
 
 
+_MODES: dict[tuple[type, bytes], float] = {}  # RimPendulum.fastest_mode_rad_s, kept
+_MODES_KEPT = 256
+_MODES_LOCK = threading.Lock()
+
+
 class RimPendulum(KernelBlock):
     """Base of the pendulum designs: a mechanism on the rim, driven by its motion."""
 
@@ -342,19 +349,34 @@ class RimPendulum(KernelBlock):
         root of the largest eigenvalue of M^-1 K, K = -dF/dq by central differences, with the
         block's present inputs (the generator rotor's inertia on the shaft matters: it slows
         the double pendulum's elbow mode ~3x).  The centrifugal field stiffens every mode,
-        ~ theta' sqrt(R / r) for a simple pendulum."""
+        ~ theta' sqrt(R / r) for a simple pendulum.  Kept per class and values of the
+        model's symbols and the speed, by their bytes (a run's fixed cost: the model is
+        evaluated 2n + 1 times)."""
+        values = self._symbol_values(float)
+        key = (type(self), np.array([*values, wheel_speed_rad_s], dtype=float).tobytes())
+        found = _MODES.get(key)
+        if found is None:
+            found = self._fastest_mode(values, wheel_speed_rad_s)
+            with _MODES_LOCK:  # runs in a Dask worker's threads too
+                if len(_MODES) >= _MODES_KEPT:
+                    _MODES.pop(next(iter(_MODES)), None)  # the oldest
+                _MODES[key] = found
+        return found
+
+    def _fastest_mode(self, values: list[float], wheel_speed_rad_s: float) -> float:
+        """:meth:`fastest_mode_rad_s` derived afresh, the symbols at ``values``."""
         n = len(self.coordinates)
         q0, qd, kinematics = (
             np.zeros(n),
             np.zeros(n),
             (-np.pi / 2, wheel_speed_rad_s, 0.0, 0.0, 0.0),
         )
-        mass, stiffness, dq = self.evaluate_model(q0, qd, kinematics)[0], np.empty((n, n)), 1e-6
+        model = functools.partial(self.evaluate_model, symbol_values=values)
+        mass, stiffness, dq = model(q0, qd, kinematics)[0], np.empty((n, n)), 1e-6
         for j in range(n):
             step = np.eye(n)[j] * dq
             stiffness[:, j] = -(
-                self.evaluate_model(q0 + step, qd, kinematics)[1]
-                - self.evaluate_model(q0 - step, qd, kinematics)[1]
+                model(q0 + step, qd, kinematics)[1] - model(q0 - step, qd, kinematics)[1]
             ) / (2 * dq)
         return float(np.sqrt(np.max(np.abs(np.linalg.eigvals(np.linalg.solve(mass, stiffness))))))
 
@@ -364,9 +386,10 @@ class RimPendulum(KernelBlock):
         against the RK4 sub-step.  None for a batch (each variant has its own)."""
         if self.batch_shape or "wheel_speed_rad_s" not in statistics.index:
             return None
-        # NumPy on the two cells, read one by one (a pandas row selection costs a run's fixed
-        # time); nanmax, as pandas' max skips NaN
-        low, high = (statistics.at["wheel_speed_rad_s", c] for c in ("min", "max"))
+        # NumPy on the two cells, read from the values (.at or a pandas row selection costs a
+        # run's fixed time); nanmax, as pandas' max skips NaN
+        row = statistics.to_numpy()[statistics.index.get_loc("wheel_speed_rad_s")]
+        low, high = (row[statistics.columns.get_loc(c)] for c in ("min", "max"))
         speed = float(np.nanmax(np.abs([low, high])))
         period = 2 * np.pi / self.fastest_mode_rad_s(speed)
         sub_step = macro_step_s / max(
