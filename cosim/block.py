@@ -464,13 +464,19 @@ class Block:
 
     def require_positive(self, *names: str) -> None:
         for n in names:
-            if not np.all(self.params[n] > 0):
+            if not _holds(self.params[n] > 0):
                 raise ConfigError(f"{self.name}.{n} must be > 0, got {self.params[n]}")
 
     def require_non_negative(self, *names: str) -> None:
         for n in names:
-            if not np.all(self.params[n] >= 0):
+            if not _holds(self.params[n] >= 0):
                 raise ConfigError(f"{self.name}.{n} must be >= 0, got {self.params[n]}")
+
+
+def _holds(test: Any) -> bool:
+    """``np.all(test)`` of a comparison's result, without NumPy's dispatch for a scalar's
+    (~3 us a parameter, each run initialises its blocks anew)."""
+    return bool(test.all()) if isinstance(test, np.ndarray) else bool(test)
 
 
 class Component(Protocol):

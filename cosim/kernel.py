@@ -150,6 +150,8 @@ class KernelBlock(Block):
         """Floats and 1-D tables as one float64 vector; for a batch, values of the batch
         shape (one per variant) or tables of shape ``(n_variants, length)``, as ``(n, len)``."""
         if not self.batch_shape:
+            if all(isinstance(v, float) for v in values):  # floats (NumPy's float64 is one):
+                return np.array(values, dtype=float)  # one array, a tenth of the parts' cost
             parts = [np.asarray(v, dtype=float).ravel() for v in values]  # a float: (1,)
             return np.concatenate(parts) if parts else np.empty(0)
         n = int(np.prod(self.batch_shape))

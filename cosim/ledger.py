@@ -21,6 +21,7 @@ from functools import lru_cache
 
 import numpy as np
 import pandas as pd
+from pandas.api.extensions import ExtensionArray
 
 from .block import parse_ledger_name
 
@@ -168,19 +169,29 @@ def _rows(frame: pd.DataFrame) -> list[tuple]:
 
 def _frame(rows: list[tuple], columns: tuple[str, ...], n_text: int) -> pd.DataFrame:
     """``pd.DataFrame(rows, columns=columns)`` for rows of ``n_text`` text cells, then floats.
-    The text columns are the same from run to run of a system: the frame is built once per
-    set of labels, then copied with the numbers set (a frame with text columns costs
-    ~100 us to build, a copy and a column set 30-80 us: a run builds three)."""
+    The text columns are the same from run to run of a system: they are built once per set
+    of labels and copied, and the frame is made from its column arrays by pandas' own
+    ``DataFrame._from_arrays`` (what ``from_records`` ends in; a frame with text columns
+    costs ~100 us to build, a kept one's copy with its numbers set 30-80 us, this ~20:
+    a run builds three)."""
     if not rows:  # no rows to type the columns: pandas' own object columns
         return pd.DataFrame(rows, columns=list(columns))
-    frame = _labelled(tuple(row[:n_text] for row in rows), columns).copy()
-    for k in range(n_text, len(columns)):
-        frame[columns[k]] = np.array([row[k] for row in rows], dtype=float)
-    return frame
+    text, names = _labelled(tuple(row[:n_text] for row in rows), columns)
+    numbers = [np.array([row[k] for row in rows], dtype=float) for k in range(n_text, len(columns))]
+    return pd.DataFrame._from_arrays(  # type: ignore[attr-defined]
+        [array.copy() for array in text] + numbers,
+        columns=names.copy(),  # copies: a change to a frame never reaches the next one
+        index=pd.RangeIndex(len(rows)),
+        verify_integrity=False,  # the arrays are the constructor's own, of one length
+    )
 
 
 @lru_cache(maxsize=64)
-def _labelled(labels: tuple[tuple[str, ...], ...], columns: tuple[str, ...]) -> pd.DataFrame:
-    """The frame of these text rows with its number columns at 0.0 (copied, never handed out)."""
+def _labelled(
+    labels: tuple[tuple[str, ...], ...], columns: tuple[str, ...]
+) -> tuple[list[ExtensionArray], pd.Index]:
+    """The text columns' arrays of these rows and the frame's columns, as the constructor
+    types them (copied, never handed out)."""
     zeros = (0.0,) * (len(columns) - len(labels[0]))
-    return pd.DataFrame([(*row, *zeros) for row in labels], columns=list(columns))
+    frame = pd.DataFrame([(*row, *zeros) for row in labels], columns=list(columns))
+    return [frame[c].array for c in columns[: len(labels[0])]], frame.columns

@@ -33,6 +33,7 @@ them is :mod:`cosim.scenario_files`; this module builds the scenario from the me
 from __future__ import annotations
 
 import dataclasses
+import functools
 import importlib
 import importlib.util
 import math
@@ -117,7 +118,7 @@ class Scenario:
 
     @property
     def base_dir(self) -> Path:
-        return Path(self.source).parent
+        return _parent(self.source)
 
     def role_of(self, name: str) -> str | None:
         """Component ``name``'s role: its table's ``role``, else its class's (an FMU's
@@ -225,6 +226,12 @@ def _analysis(data: Mapping[str, Any], source: str) -> dict[str, float]:
     if table.get("settle_periods", 1) % 1:
         raise ConfigError(f"{source}: [analysis] settle_periods must be a whole number")
     return {k: float(v) for k, v in table.items()}
+
+
+@functools.lru_cache(maxsize=64)
+def _parent(source: str) -> Path:
+    """The folder of ``source`` (a Path costs ~10 us to make; each run builds its system)."""
+    return Path(source).parent
 
 
 def _positive(head: Mapping[str, Any], key: str, source: str) -> float:

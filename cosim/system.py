@@ -293,7 +293,9 @@ class System:
         return (comp, match[0]) if match else None
 
 
-_Structure: TypeAlias = tuple[tuple[tuple[str | int, ...], ...], tuple[Connection, ...]]
+_Structure: TypeAlias = tuple[
+    tuple[tuple[str | int, ...], ...], tuple[tuple[VariableRef, VariableRef], ...]
+]
 _GRAPHS: dict[
     _Structure, tuple[list[tuple[Variable, ...]], tuple[list[str], list[str], list[Bond]]]
 ] = {}
@@ -318,7 +320,9 @@ def _structure(system: System) -> _Structure | None:
         ):
             return None
         parts.append((name, *map(id, comp._vars.values())))
-    return tuple(parts), tuple(system.connections)
+    # the connections as tuples: a Connection's hash and == are Python code (a key is hashed
+    # and compared at every lookup)
+    return tuple(parts), tuple((c.src, c.dst) for c in system.connections)
 
 
 def _toposort(

@@ -221,6 +221,13 @@ def relative_links(rim, q):
     return [rim, link1, link1.orientnew("link2", "Axis", (q[1], rim.z))]
 
 
+@functools.cache
+def _derived_names(cls: type) -> tuple[str, ...]:
+    """The derived values' names in the kernel's p, in order (:func:`.codegen.layout`: it reads
+    every declared variable, ~8 us at each initialisation); per class, as its kernel is."""
+    return tuple(codegen.layout(cls)["derived"])
+
+
 _MODES: dict[tuple[type, bytes], float] = {}  # RimPendulum.fastest_mode_rad_s, kept
 _MODES_KEPT = 256
 _MODES_LOCK = threading.Lock()
@@ -331,7 +338,7 @@ class RimPendulum(KernelBlock):
         derived = self.derived_parameters()
         return [
             *super().kernel_parameters(),
-            *[derived[n] for n in codegen.layout(type(self))["derived"]],
+            *[derived[n] for n in _derived_names(type(self))],
         ]
 
     def kernel_initial_state(self):
