@@ -146,16 +146,22 @@ class System:
             raise ConfigError(
                 f"connection {c}: {'.'.join(c.dst)} is a {dst.causality}, not an input"
             )
-        converts = units.conversion(
-            str(c),
-            src.unit,
-            dst.unit,
-            self.components[c.src[0]].unit_definitions,
-            self.components[c.dst[0]].unit_definitions,
-            any(
-                Capability.UNIT_DEFINITIONS in self.components[end[0]].capabilities
-                for end in (c.src, c.dst)
-            ),
+        # the same unit converts nothing (the test, the connection's text and the ends'
+        # capabilities cost ~2 us a connection, and every run builds its system)
+        converts = (
+            None
+            if src.unit == dst.unit
+            else units.conversion(
+                str(c),
+                src.unit,
+                dst.unit,
+                self.components[c.src[0]].unit_definitions,
+                self.components[c.dst[0]].unit_definitions,
+                any(
+                    Capability.UNIT_DEFINITIONS in self.components[end[0]].capabilities
+                    for end in (c.src, c.dst)
+                ),
+            )
         )
         if converts:
             self.conversions[c.dst] = converts
