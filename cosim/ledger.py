@@ -113,7 +113,7 @@ def _balance(system, start: dict, end: dict) -> tuple[Balance, list[tuple], list
     # the totals on NumPy arrays, not DataFrame selections (a run's fixed cost): a pandas
     # sum is NumPy's over the selected values with NaN as 0, so they are the same numbers
     kinds = np.array([row[1] for row in rows], dtype=object)
-    energies = np.nan_to_num(np.array([row[3] for row in rows], dtype=float), nan=0.0)
+    energies = _finite(np.array([row[3] for row in rows], dtype=float))
 
     def total(kind):
         return float(energies[kinds == kind].sum())
@@ -125,9 +125,15 @@ def _balance(system, start: dict, end: dict) -> tuple[Balance, list[tuple], list
         total("loss"),
         total("stored"),
         total("delivered"),
-        float(np.nan_to_num(np.array([e for _, e in bonds], dtype=float), nan=0.0).sum()),
+        float(_finite(np.array([e for _, e in bonds], dtype=float)).sum()),
     )
     return found, rows, bonds
+
+
+def _finite(values: np.ndarray) -> np.ndarray:
+    """``np.nan_to_num(values, nan=0.0)``, which costs ~10 us even when every value is
+    finite (then ``values`` as they are)."""
+    return values if np.isfinite(values).all() else np.nan_to_num(values, nan=0.0)
 
 
 TABLE_COLUMNS = ("component", "kind", "mechanism", "energy_J", "share")

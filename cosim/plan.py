@@ -236,17 +236,19 @@ def make_plan(
     with _PLANS_LOCK:  # systems are built in threads too (a Dask worker's)
         kept = _PLANS.get(key) if key is not None else None
     if kept is not None:
-        return kept
+        return kept[1]
     plan = _derived_plan(system, *options)
     if key is not None:
+        # the entry keeps the declared variables alive: their ids in the key are not reused
+        declared = [tuple(c._vars.values()) for c in system.components.values()]  # type: ignore[attr-defined]
         with _PLANS_LOCK:
             if len(_PLANS) >= _PLANS_KEPT:
                 del _PLANS[next(iter(_PLANS))]  # the oldest
-            _PLANS[key] = plan
+            _PLANS[key] = (declared, plan)
     return plan
 
 
-_PLANS: dict[Hashable, Plan] = {}
+_PLANS: dict[Hashable, tuple[list[tuple[object, ...]], Plan]] = {}
 _PLANS_KEPT = 64  # structures and options
 _PLANS_LOCK = threading.Lock()
 
