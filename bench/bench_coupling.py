@@ -285,17 +285,20 @@ def wltc(seconds, orders, report):
         report(f"WLTC chain ({sc.duration_s:g} s), input_order = {order}", figures)
 
 
+FIXED_RUNS = 100  # one-step runs timed for the fixed cost (best and mean)
+
+
 def fixed_cost(orders, report):
     default = scenario.load(None)
     one_step = dataclasses.replace(default, duration_s=default.macro_step_s)
     for order in orders:
         sc = with_order(one_step, order)
         run(sc, engine="compiled")  # compile / load
-        best = math.inf
-        for _ in range(20):
+        times = []
+        for _ in range(FIXED_RUNS):
             start = clock()
             run(sc, engine="compiled")
-            best = min(best, clock() - start)
+            times.append(clock() - start)
         full = with_order(default, order)
         start = clock()
         result = run(full, engine="compiled")
@@ -303,7 +306,8 @@ def fixed_cost(orders, report):
         report(
             f"fixed cost per run, input_order = {order} (default scenario, compiled, warm)",
             {
-                "run() of one step [ms]": best * 1e3,
+                "run() of one step [ms]": min(times) * 1e3,
+                f"mean of {FIXED_RUNS} [ms]": sum(times) / FIXED_RUNS * 1e3,
                 "20 s run: outside the stepping [ms]": outside * 1e3,
                 "target": "<= 1 ms",
             },
