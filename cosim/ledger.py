@@ -21,6 +21,7 @@ from functools import lru_cache
 
 import numpy as np
 import pandas as pd
+from pandas.api.extensions import ExtensionArray
 
 from .block import parse_ledger_name
 
@@ -85,6 +86,19 @@ def snapshots(master) -> list[dict[tuple[str, str], float]]:
 
 
 def balance(system, start: dict, end: dict) -> Balance:
+    """The balance of the ledger terms' changes from ``start`` to ``end`` (:func:`snapshot`)."""
+    return _balance(system, start, end)[0]
+
+
+def balance_and_table(system, start: dict, end: dict, order) -> tuple[Balance, pd.DataFrame]:
+    """:func:`balance` and its :func:`table`, the table's rows taken from the balance's own
+    (read back from its frames, they were a third of the table's cost: a run's fixed cost)."""
+    found, rows, bonds = _balance(system, start, end)
+    return found, _table(found, rows, bonds, order)
+
+
+def _balance(system, start: dict, end: dict) -> tuple[Balance, list[tuple], list[tuple]]:
+    """The balance, with the rows of its terms and of its coupling."""
     change = {key: value - start.get(key, 0.0) for key, value in end.items()}
     rows = [(comp, *parse_ledger_name(var), value) for (comp, var), value in change.items()]
     terms = _frame(rows, ("component", "kind", "mechanism", "energy_J"), 3)
@@ -99,20 +113,27 @@ def balance(system, start: dict, end: dict) -> Balance:
     # the totals on NumPy arrays, not DataFrame selections (a run's fixed cost): a pandas
     # sum is NumPy's over the selected values with NaN as 0, so they are the same numbers
     kinds = np.array([row[1] for row in rows], dtype=object)
-    energies = np.nan_to_num(np.array([row[3] for row in rows], dtype=float), nan=0.0)
+    energies = _finite(np.array([row[3] for row in rows], dtype=float))
 
     def total(kind):
         return float(energies[kinds == kind].sum())
 
-    return Balance(
+    found = Balance(
         terms,
         coupling,
         total("in"),
         total("loss"),
         total("stored"),
         total("delivered"),
-        float(np.nan_to_num(np.array([e for _, e in bonds], dtype=float), nan=0.0).sum()),
+        float(_finite(np.array([e for _, e in bonds], dtype=float)).sum()),
     )
+    return found, rows, bonds
+
+
+def _finite(values: np.ndarray) -> np.ndarray:
+    """``np.nan_to_num(values, nan=0.0)``, which costs ~10 us even when every value is
+    finite (then ``values`` as they are)."""
+    return values if np.isfinite(values).all() else np.nan_to_num(values, nan=0.0)
 
 
 TABLE_COLUMNS = ("component", "kind", "mechanism", "energy_J", "share")
@@ -127,12 +148,17 @@ def table(balance: Balance, order) -> pd.DataFrame:
     ``residual`` the blocks' own integration left.  ``share`` is the fraction of
     the total input.  By construction the rows after the inputs sum to the input.
     ``order``: component names upstream first."""
+    # the rows from the columns' lists (itertuples makes a namedtuple class at every call)
+    return _table(balance, _rows(balance.terms), _rows(balance.coupling), order)
+
+
+def _table(balance: Balance, terms: list[tuple], bonds: list[tuple], order) -> pd.DataFrame:
+    """:func:`table` from the rows of the balance's terms and coupling."""
     rank = {name: k for k, name in enumerate(order)}
-    # built from plain rows in one DataFrame (each pandas step costs a run's fixed time), the
-    # rows from the columns' lists (itertuples makes a namedtuple class at every call)
-    rows = [row for row in _rows(balance.terms) if row[1] != "port"]
+    # built from plain rows in one DataFrame (each pandas step costs a run's fixed time)
+    rows = [row for row in terms if row[1] != "port"]
     rows.sort(key=lambda row: rank.get(row[0], len(rank)))  # stable: upstream first
-    rows += [(bond, "coupling", "interface", e) for bond, e in _rows(balance.coupling)]
+    rows += [(bond, "coupling", "interface", e) for bond, e in bonds]
     rows.append(
         ("(all blocks)", "residual", "integration", balance.residual_J - balance.coupling_J)
     )
@@ -149,19 +175,29 @@ def _rows(frame: pd.DataFrame) -> list[tuple]:
 
 def _frame(rows: list[tuple], columns: tuple[str, ...], n_text: int) -> pd.DataFrame:
     """``pd.DataFrame(rows, columns=columns)`` for rows of ``n_text`` text cells, then floats.
-    The text columns are the same from run to run of a system: the frame is built once per
-    set of labels, then copied with the numbers set (a frame with text columns costs
-    ~100 us to build, a copy and a column set 30-80 us: a run builds three)."""
+    The text columns are the same from run to run of a system: they are built once per set
+    of labels and copied, and the frame is made from its column arrays by pandas' own
+    ``DataFrame._from_arrays`` (what ``from_records`` ends in; a frame with text columns
+    costs ~100 us to build, a kept one's copy with its numbers set 30-80 us, this ~20:
+    a run builds three)."""
     if not rows:  # no rows to type the columns: pandas' own object columns
         return pd.DataFrame(rows, columns=list(columns))
-    frame = _labelled(tuple(row[:n_text] for row in rows), columns).copy()
-    for k in range(n_text, len(columns)):
-        frame[columns[k]] = np.array([row[k] for row in rows], dtype=float)
-    return frame
+    text, names = _labelled(tuple(row[:n_text] for row in rows), columns)
+    numbers = [np.array([row[k] for row in rows], dtype=float) for k in range(n_text, len(columns))]
+    return pd.DataFrame._from_arrays(  # type: ignore[attr-defined]
+        [array.copy() for array in text] + numbers,
+        columns=names.copy(),  # copies: a change to a frame never reaches the next one
+        index=pd.RangeIndex(len(rows)),
+        verify_integrity=False,  # the arrays are the constructor's own, of one length
+    )
 
 
 @lru_cache(maxsize=64)
-def _labelled(labels: tuple[tuple[str, ...], ...], columns: tuple[str, ...]) -> pd.DataFrame:
-    """The frame of these text rows with its number columns at 0.0 (copied, never handed out)."""
+def _labelled(
+    labels: tuple[tuple[str, ...], ...], columns: tuple[str, ...]
+) -> tuple[list[ExtensionArray], pd.Index]:
+    """The text columns' arrays of these rows and the frame's columns, as the constructor
+    types them (copied, never handed out)."""
     zeros = (0.0,) * (len(columns) - len(labels[0]))
-    return pd.DataFrame([(*row, *zeros) for row in labels], columns=list(columns))
+    frame = pd.DataFrame([(*row, *zeros) for row in labels], columns=list(columns))
+    return [frame[c].array for c in columns[: len(labels[0])]], frame.columns

@@ -113,6 +113,9 @@ class System:
             self._check(c)
         self.constants = set(constants)
         self._check_unconnected_inputs(require_connected)
+        # what the orders, bonds and a plan (cosim.plan.make_plan) derive from; None when
+        # they are derived afresh
+        self.structure = _structure(self)
         self.feedthrough_order, self.stepping_order, self.bonds = self._graphs()
 
     def by_role(self, role: str) -> list[str]:
@@ -143,16 +146,22 @@ class System:
             raise ConfigError(
                 f"connection {c}: {'.'.join(c.dst)} is a {dst.causality}, not an input"
             )
-        converts = units.conversion(
-            str(c),
-            src.unit,
-            dst.unit,
-            self.components[c.src[0]].unit_definitions,
-            self.components[c.dst[0]].unit_definitions,
-            any(
-                Capability.UNIT_DEFINITIONS in self.components[end[0]].capabilities
-                for end in (c.src, c.dst)
-            ),
+        # the same unit converts nothing (the test, the connection's text and the ends'
+        # capabilities cost ~2 us a connection, and every run builds its system)
+        converts = (
+            None
+            if src.unit == dst.unit
+            else units.conversion(
+                str(c),
+                src.unit,
+                dst.unit,
+                self.components[c.src[0]].unit_definitions,
+                self.components[c.dst[0]].unit_definitions,
+                any(
+                    Capability.UNIT_DEFINITIONS in self.components[end[0]].capabilities
+                    for end in (c.src, c.dst)
+                ),
+            )
         )
         if converts:
             self.conversions[c.dst] = converts
@@ -182,7 +191,7 @@ class System:
     def _graphs(self) -> tuple[list[str], list[str], list[Bond]]:
         """The feedthrough and stepping orders and the bonds, derived once per structure
         (:func:`_structure`) in a process: a run builds its system anew (~0.1 ms of it)."""
-        key = _structure(self)
+        key = self.structure
         with _GRAPHS_LOCK:  # systems are built in threads too (a Dask worker's)
             kept = _GRAPHS.get(key) if key is not None else None
         if kept is None:
@@ -290,7 +299,9 @@ class System:
         return (comp, match[0]) if match else None
 
 
-_Structure: TypeAlias = tuple[tuple[tuple[str | int, ...], ...], tuple[Connection, ...]]
+_Structure: TypeAlias = tuple[
+    tuple[tuple[str | int, ...], ...], tuple[tuple[VariableRef, VariableRef], ...]
+]
 _GRAPHS: dict[
     _Structure, tuple[list[tuple[Variable, ...]], tuple[list[str], list[str], list[Bond]]]
 ] = {}
@@ -315,7 +326,9 @@ def _structure(system: System) -> _Structure | None:
         ):
             return None
         parts.append((name, *map(id, comp._vars.values())))
-    return tuple(parts), tuple(system.connections)
+    # the connections as tuples: a Connection's hash and == are Python code (a key is hashed
+    # and compared at every lookup)
+    return tuple(parts), tuple((c.src, c.dst) for c in system.connections)
 
 
 def _toposort(
