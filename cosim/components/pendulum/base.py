@@ -32,8 +32,8 @@ transducer joint) -- the thesis' c = 0.01-0.5 N m s/rad on point masses --
 the sub-steps are integrated with the L-stable 3-stage Radau IIA (order 5,
 simplified Newton on the small system, :mod:`.radau`) instead, the ledger integrals as
 its quadratures.  Both are compiled: the equations and the RK4 loop are printed from the
-sympy derivation into a numba module in the cache folder (:mod:`.codegen`), which a new
-process imports without deriving (nor importing sympy).
+sympy derivation into a numba module in the cache folder (:mod:`.codegen`; shipped with the
+package for its own designs), which a new process imports without deriving (nor importing sympy).
 
 Bearing friction (``bearing_friction_radius_m`` mu_r [m]): the
 transducer joint A turns in the generator's shaft bearings, whose dry friction torque grows

@@ -29,6 +29,13 @@ version and the text of the files its equations depend on (the class's
 modules and this folder), so a new process imports it without deriving -- and
 without importing sympy -- and an edited design gets a new module.
 
+The package's designs ship that text (``shipped/``, :func:`write_shipped`): on a cold cache it
+is copied instead of derived (sympy's derivation and printing take 0.2-3 s CPU a design), if
+its key (:func:`shipped_key`: the design and the text of the files it depends on, this
+generator's among them) is today's; otherwise, and for a user's design, the module is derived
+as above.  After editing a design or the generator, ``python -m
+cosim.components.pendulum.codegen`` writes them again; a test regenerates each and compares.
+
 A design that declares the elastic joint's parameters (``JOINT_SPRING``, :mod:`.elastic`) gets
 its spring and end-stop torque on the transducer joint at every stage of both paths
 (:func:`.runtime.joint_spring`), the stops' loss in the damping integral and the output
@@ -49,6 +56,8 @@ E_loss, E_port)``; ``u``, ``y`` in declaration order.
 
 from __future__ import annotations
 
+import hashlib
+import importlib
 import inspect
 import sys
 from importlib import metadata
@@ -57,6 +66,8 @@ from pathlib import Path
 from ...cache import cache_dir, generated_module, key
 
 HERE = Path(__file__).resolve().parent
+SHIPPED = HERE / "shipped"  # the package's designs' modules, generated in advance (write_shipped)
+SHIPPED_MARK = "cosim shipped pendulum module, key"
 STIFF_RATE_STEP = 2.0  # damping rate x sub-step above which RK4 hands over to Radau IIA
 JOINT_SPRING = (  # a design declaring these has an elastic transducer joint (:mod:`.elastic`)
     "joint_stiffness_Nm_per_rad",
@@ -90,13 +101,83 @@ def module_name(cls) -> str:
 
 
 def kernel_module(cls):
-    """The generated module of the design ``cls`` (derived and written only if not cached)."""
+    """The generated module of the design ``cls``: from the cache folder, else the shipped text
+    (:func:`shipped_source`), else derived; written to the cache folder if not there."""
     name = module_name(cls)
     if name in sys.modules:
         return sys.modules[name]
     path = cache_dir() / f"{name}.py"
-    source = path.read_text() if path.is_file() else module_source(cls)
+    if path.is_file():
+        source = path.read_text()
+    else:
+        source = shipped_source(cls) or module_source(cls)
     return generated_module(name, source)
+
+
+# -- the shipped modules: the package's designs generated in advance --------------------------
+def shipped_key(cls) -> str:
+    """A hash of what the text of the design's module follows from: the class's qualified name
+    and the text of :func:`dependency_files` (this generator among them). Not sympy's version:
+    the shipped text is the same equations whichever sympy a user has, and the test that
+    regenerates it fails when CI's sympy would print it otherwise."""
+    digest = hashlib.sha256(f"{cls.__module__}.{cls.__qualname__}".encode())
+    for path in dependency_files(cls):
+        digest.update(b"\0" + path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def shipped_path(cls) -> Path:
+    return SHIPPED / f"{cls.__name__}.py.txt"
+
+
+def shipped_text(cls) -> str:
+    """What :func:`write_shipped` stores for ``cls``: a first line with its key, then the
+    module's text (derived: imports sympy)."""
+    return f"# {SHIPPED_MARK} {shipped_key(cls)}\n{module_source(cls)}"
+
+
+def shipped_source(cls) -> str | None:
+    """The module text shipped for ``cls`` if it was generated from the files it depends on now
+    (None for a design the package does not ship, or one edited since: it is derived)."""
+    if not cls.__module__.startswith(f"{__package__}."):
+        return None
+    try:
+        head, text = shipped_path(cls).read_text().split("\n", 1)
+    except (OSError, ValueError):
+        return None
+    return text if head == f"# {SHIPPED_MARK} {shipped_key(cls)}" else None
+
+
+def package_designs() -> list[type]:
+    """The designs the package ships: each class of this folder's modules (imported by name,
+    as :func:`cosim.export.fmu.shipped_blocks` does) that has a generated module (``compiled``)
+    and declares variables (a block, not a base class or a mixin)."""
+    designs = []
+    for path in sorted(HERE.glob("[!_]*.py")):
+        module = importlib.import_module(f"{__package__}.{path.stem}")
+        designs += [
+            c
+            for c in vars(module).values()
+            if isinstance(c, type)
+            and c.__module__ == module.__name__
+            and hasattr(c, "compiled")
+            and getattr(c, "variables", None)
+        ]
+    return designs
+
+
+def write_shipped(designs) -> list[Path]:
+    """Generate the shipped module of each design class and write it to :data:`SHIPPED`,
+    removing the files of designs not among them; the paths written."""
+    SHIPPED.mkdir(exist_ok=True)
+    written = []
+    for cls in designs:
+        path = shipped_path(cls)
+        path.write_text(shipped_text(cls))
+        written.append(path)
+    for stale in set(SHIPPED.glob("*.py.txt")) - set(written):
+        stale.unlink()
+    return written
 
 
 # -- the layout of p, u, x, y ----------------------------------------------------------
@@ -791,3 +872,8 @@ def module_source(cls) -> str:
             "advance_bearing = bearing_stepper(bearing_rates, NQ, NY, NE, __name__)",
         ]
     )
+
+
+if __name__ == "__main__":  # python -m cosim.components.pendulum.codegen: after editing a design
+    for written in write_shipped(package_designs()):
+        print(written)
