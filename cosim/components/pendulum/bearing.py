@@ -50,10 +50,12 @@ def bearing_stepper(bearing_rates, nq: int, ny: int, ne: int, owner: str):
         (q0'' = 0) exceeds the bearing's mu_r |F_A| and it slips that way, 0 if the bearing
         holds it.  (q0'' with the friction against +1 is (q0'' free) - mu_r |F_A| (M^-1)_00:
         its sign against the holding torque's.)"""
-        bearing_rates(p, u, k, y, s, 1.0, False, rates)
+        slipping = bool(0)  # not the literal False, which numba would compile a second
+        # bearing_rates (and rhs_bearing) for: ~1 s CPU of a cold compile, for one branch
+        bearing_rates(p, u, k, y, s, 1.0, slipping, rates)
         if rates[nq] > 0.0:
             return 1.0
-        bearing_rates(p, u, k, y, s, -1.0, False, rates)
+        bearing_rates(p, u, k, y, s, -1.0, slipping, rates)
         if rates[nq] < 0.0:
             return -1.0
         return 0.0
