@@ -10,7 +10,9 @@ conversions on connections, the finite / divergence check of every output after
 every step — but as straight-line code: every block's ``p``, ``x``, ``u`` and
 ``y`` live at fixed offsets of four flat float64 arrays, a connection is an
 index copy ``U[i] = Y[j]`` (``Y[j] * factor + offset`` between units), and each
-block is a call of its kernel.  Initialisation,
+block is a call of its kernel (a staged kernel's stage, :class:`~cosim.kernel.Staged`, only
+after its inputs changed: a block's outputs are not evaluated again either while its
+state and inputs kept their values).  Initialisation,
 restoring states and the ledger stay in Python (the Master's own code): the
 loop takes over the arrays once the system is initialised and hands them back
 at the end, so the blocks, ``master.values`` and snapshots are as after a
@@ -301,9 +303,15 @@ def generate(layout: Layout, plan: Plan) -> tuple[str, set]:
     p_range, x_range = layout.p_range(), layout.x_range()
     imports, modules = [], set()
     index = {n: b for b, n in enumerate(layout.names)}
+    staged = {}  # per block with a staged kernel: the size of its w
     for name, b in index.items():
         kernel = comps[name].kernel_for()
-        for role, function in (("out", kernel.outputs), ("adv", kernel.advance)):
+        roles = [("out", kernel.outputs), ("adv", kernel.advance)]
+        if kernel.staged is not None:
+            staged[b] = kernel.staged.size
+            roles = [("stg", kernel.staged.stage), ("out", kernel.staged.outputs)]
+            roles.append(("adv", kernel.staged.advance))
+        for role, function in roles:
             module, fname = _kernel_ref(function)
             modules.add(module)
             imports.append(f"from {module} import {fname} as k{b}_{role}")
@@ -345,6 +353,10 @@ def generate(layout: Layout, plan: Plan) -> tuple[str, set]:
         value = f"v = {link.combination_source(0, slots)}"
         return lines + (["else:", "    " + value] if levels > 1 else [value])
 
+    def changed(b):
+        """What a change of block b's inputs invalidates: its outputs, and its stage."""
+        return [f"fresh{b} = False", *([f"staged{b} = False"] if b in staged else [])]
+
     def copy_input(link):
         u = layout.u_index[link.input]
         return [
@@ -352,7 +364,7 @@ def generate(layout: Layout, plan: Plan) -> tuple[str, set]:
             f"if v != U[{u}] or "
             f"(v == 0.0 and math.copysign(1.0, v) != math.copysign(1.0, U[{u}])):",
             f"    U[{u}] = v",
-            f"    fresh{index[link.input[0]]} = False",
+            *("    " + line for line in changed(index[link.input[0]])),
         ]
 
     constants: dict[tuple, int] = {}  # (sources, inputs) of a copy loop: its number
@@ -377,20 +389,34 @@ def generate(layout: Layout, plan: Plan) -> tuple[str, set]:
             f"    u = INPUTS{c}[j]",
             "    if v != U[u] or (v == 0.0 and math.copysign(1.0, v) != math.copysign(1.0, U[u])):",
             "        U[u] = v",
-            f"        fresh{index[op.component]} = False",
+            *("        " + line for line in changed(index[op.component])),
         ] + lines
+
+    def stage(b):
+        """Lines that bring block b's stage up to date with its inputs, and the argument
+        its staged functions take it by."""
+        if b not in staged:
+            return [], ""
+        return [
+            f"if not staged{b}:",
+            f"    k{b}_stg(p{b}, u{b}, w{b})",
+            f"    staged{b} = True",
+        ], f"w{b}, "
 
     def read(n):
         b = index[n]
+        lines, w = stage(b)
         return [
             f"if not fresh{b}:",
-            f"    k{b}_out(p{b}, x{b}, u{b}, y{b})",
+            *("    " + line for line in lines),
+            f"    k{b}_out(p{b}, x{b}, u{b}, {w}y{b})",
             f"    fresh{b} = True",
         ]
 
     def advance(n):
         b = index[n]
-        return [f"k{b}_adv(p{b}, x{b}, u{b}, t, h)", f"fresh{b} = False"]
+        lines, w = stage(b)
+        return [*lines, f"k{b}_adv(p{b}, x{b}, u{b}, {w}t, h)", f"fresh{b} = False"]
 
     allocations = []
 
@@ -479,6 +505,7 @@ def generate(layout: Layout, plan: Plan) -> tuple[str, set]:
         *RECORD_STEP.splitlines(),
     ]
     setup = [line for n in layout.names for line in views(n)]
+    setup += [f"w{b} = np.empty({size})" for b, size in staged.items()]
     body = "\n".join("        " + line for line in step)
     signature = (
         "P, X, U, Y, H, t0, h, k0, k1, n_steps, limit, tolerance, max_iterations, sample_index, "
@@ -502,6 +529,7 @@ def step_range({signature}):
     n_rec = sample_index.shape[0]
     sample = np.empty(n_rec)
 {chr(10).join(f"    fresh{b} = False" for b in index.values())}
+{chr(10).join(f"    staged{b} = False" for b in staged)}
     iterations = 0
     for k in range(k0, k1):
         t = t0 + k * h

@@ -22,6 +22,18 @@ importable file, so numba's disk cache finds them again in a new process)::
     advance(p, x, u, t, h)    advance x from t to t + h  (FMI doStep), u held
 
 ``advance`` must not read ``y``: everything it needs is in ``p``, ``x``, ``u``.
+
+A block whose two functions share an expensive part that depends on ``p`` and ``u`` only
+(a rectifier's operating point: a Newton solve) may also give ``Kernel(outputs, advance,
+Staged(size, stage, outputs, advance))``::
+
+    stage(p, u, w)                w[0:size] from p and u only
+    outputs(p, x, u, w, y)        = outputs(p, x, u, y) for that w, bit for bit
+    advance(p, x, u, w, t, h)     = advance(p, x, u, t, h) for that w, bit for bit
+
+The compiled engine then evaluates ``stage`` only when the block's inputs changed (an
+iterated group calls a rectifier's outputs, advance and outputs again on the same inputs,
+and its state moves in between); the Python block keeps calling the two functions.
 The Python block calls these kernels for :meth:`Block.outputs` and
 :meth:`Block.advance`, so there is one copy of each equation; the compiled
 engine (:mod:`cosim.engine`) calls the same kernels from one compiled step
@@ -58,11 +70,45 @@ class AdvanceKernel(Protocol):
     ) -> None: ...
 
 
+class StageKernel(Protocol):
+    """``stage(p, u, w)``: fill ``w`` from ``p`` and ``u`` (a numba dispatcher)."""
+
+    def __call__(self, p: np.ndarray, u: np.ndarray, w: np.ndarray, /) -> None: ...
+
+
+class StagedOutputsKernel(Protocol):
+    """``outputs(p, x, u, w, y)``: :class:`OutputsKernel` given the stage's ``w``."""
+
+    def __call__(
+        self, p: np.ndarray, x: np.ndarray, u: np.ndarray, w: np.ndarray, y: np.ndarray, /
+    ) -> None: ...
+
+
+class StagedAdvanceKernel(Protocol):
+    """``advance(p, x, u, w, t, h)``: :class:`AdvanceKernel` given the stage's ``w``."""
+
+    def __call__(
+        self, p: np.ndarray, x: np.ndarray, u: np.ndarray, w: np.ndarray, t: float, h: float, /
+    ) -> None: ...
+
+
+class Staged(NamedTuple):
+    """A kernel's input-only part, kept between calls by the compiled engine (see the
+    module docstring)."""
+
+    size: int  # floats of w
+    stage: StageKernel
+    outputs: StagedOutputsKernel
+    advance: StagedAdvanceKernel
+
+
 class Kernel(NamedTuple):
-    """The two compiled functions of a block (see the module docstring)."""
+    """The two compiled functions of a block, and optionally their staged form (see the
+    module docstring)."""
 
     outputs: OutputsKernel
     advance: AdvanceKernel
+    staged: Staged | None = None
 
 
 class KernelBlock(Block):

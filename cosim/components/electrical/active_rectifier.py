@@ -32,11 +32,12 @@ import numpy as np
 from numba import njit
 
 from ...block import energy, param
-from ...kernel import Kernel
+from ...kernel import Kernel, Staged
 from ...provenance import est
 from .bridge import (
     DIODE,
     RECTIFIER_PORTS,
+    STAGE_SIZE,
     SWITCH,
     BridgeRectifier,
     Diode,
@@ -47,6 +48,9 @@ from .bridge import (
     rectifier_advance,
     rectifier_outputs,
     rectifier_point,
+    staged_advance,
+    store_point,
+    stored_point,
 )
 
 BODY_DIODE_TEMPERATURE_C = 25.0
@@ -84,6 +88,20 @@ def _outputs(p, x, u, y):
 def _advance(p, x, u, t, h):
     element, t_lin, i_q = _mode(p, u)
     rectifier_advance(rectifier_point(element, t_lin, i_q, u[0], u[1], u[2], u[3]), i_q, x, h)
+
+
+@njit(cache=True)
+def _stage(p, u, w):
+    """The staged kernel's w (:func:`.bridge.store_point`): _outputs' and _advance's point."""
+    element, t_lin, i_q = _mode(p, u)
+    store_point(rectifier_point(element, t_lin, i_q, u[0], u[1], u[2], u[3]), i_q, w)
+
+
+@njit(cache=True)
+def _staged_outputs(p, x, u, w, y):
+    point, i_q = stored_point(w)
+    rectifier_outputs(point, i_q, x, y)
+    y[9] = x[3]  # E_loss_quiescent_J
 
 
 class ActiveRectifier(BridgeRectifier):
@@ -147,7 +165,7 @@ class ActiveRectifier(BridgeRectifier):
         ),
         energy("loss", "quiescent", "controller supply drawn from the storage, I_q*V_dc"),
     )
-    kernel = Kernel(_outputs, _advance)
+    kernel = Kernel(_outputs, _advance, Staged(STAGE_SIZE, _stage, _staged_outputs, staged_advance))
 
     def validate_parameters(self):
         self.require_positive(

@@ -61,7 +61,11 @@ An element is a 5-tuple of floats for the compiled functions:
 ``(i_ac, v, R_th, i_dc, V_dc)``; :class:`BridgeRectifier` keeps
 x = (E_terminal, E_dc, E_loss, E_quiescent) [J], and its subclasses'
 kernels evaluate the point (:func:`rectifier_point`, with the element's t_lin
-from p) in both ``outputs`` and ``advance`` (~0.1 us; no memo).
+from p) in both ``outputs`` and ``advance`` (~0.1 us).  Their staged form
+(:class:`cosim.kernel.Staged`) evaluates it once per change of the inputs into
+w = (*point, i_q) (:func:`store_point`), which :func:`staged_outputs` and
+:func:`staged_advance` read: the compiled engine's iterated generator-rectifier
+group asks for the same point three times a step.
 """
 
 from __future__ import annotations
@@ -351,6 +355,36 @@ def rectifier_advance(point, i_q, x, h):
     x[1] = x[1] - v_dc * (i_dc - i_q) * h
     x[2] = x[2] + (v * current - v_dc * i_dc) * h
     x[3] = x[3] + v_dc * i_q * h
+
+
+STAGE_SIZE = 6  # w of a rectifier's staged kernel: its point (5 floats), then i_q
+
+
+@njit(cache=True)
+def store_point(point, i_q, w):
+    """A rectifier's stage: its ``point`` (:func:`rectifier_point`) and ``i_q`` [A] into w."""
+    w[0], w[1], w[2], w[3], w[4] = point
+    w[5] = i_q
+
+
+@njit(cache=True)
+def stored_point(w):
+    """(point, i_q) from a stage w (:func:`store_point`)."""
+    return (w[0], w[1], w[2], w[3], w[4]), w[5]
+
+
+@njit(cache=True)
+def staged_outputs(p, x, u, w, y):
+    """:func:`rectifier_outputs` at the stage's point (a staged kernel's outputs)."""
+    point, i_q = stored_point(w)
+    rectifier_outputs(point, i_q, x, y)
+
+
+@njit(cache=True)
+def staged_advance(p, x, u, w, t, h):
+    """:func:`rectifier_advance` at the stage's point (a staged kernel's advance)."""
+    point, i_q = stored_point(w)
+    rectifier_advance(point, i_q, x, h)
 
 
 # -- the Python side: elements and operating points for set-up, tests and references ------------

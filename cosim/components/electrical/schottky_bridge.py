@@ -30,11 +30,12 @@ from numba import njit
 
 from ...block import energy, param
 from ...errors import ConfigError
-from ...kernel import Kernel
+from ...kernel import Kernel, Staged
 from ...provenance import ds
 from .bridge import (
     DIODE,
     RECTIFIER_PORTS,
+    STAGE_SIZE,
     BridgeRectifier,
     Diode,
     _elementwise,
@@ -43,6 +44,9 @@ from .bridge import (
     rectifier_advance,
     rectifier_outputs,
     rectifier_point,
+    staged_advance,
+    staged_outputs,
+    store_point,
 )
 
 N_PARAMETERS = 6  # the diode's tuple follows the declared parameters in p
@@ -62,6 +66,12 @@ def _outputs(p, x, u, y):
 @njit(cache=True)
 def _advance(p, x, u, t, h):
     rectifier_advance(rectifier_point(_diode(p), p[T_LIN], 0.0, u[0], u[1], u[2], u[3]), 0.0, x, h)
+
+
+@njit(cache=True)
+def _stage(p, u, w):
+    """The staged kernel's w (:func:`.bridge.store_point`): _outputs' and _advance's point."""
+    store_point(rectifier_point(_diode(p), p[T_LIN], 0.0, u[0], u[1], u[2], u[3]), 0.0, w)
 
 
 BAT54 = {
@@ -131,7 +141,7 @@ class SchottkyBridge(BridgeRectifier):
         *RECTIFIER_PORTS,
         energy("loss", "diodes", "conduction and leakage loss of the four diodes"),
     )
-    kernel = Kernel(_outputs, _advance)
+    kernel = Kernel(_outputs, _advance, Staged(STAGE_SIZE, _stage, staged_outputs, staged_advance))
 
     def validate_parameters(self):
         self.require_positive(

@@ -174,6 +174,30 @@ def test_block_outputs_are_the_operating_point_of_their_inputs(name):
     assert float(o["terminal_source_voltage_V"]) == p.source_voltage_V
 
 
+@pytest.mark.parametrize("name", ["bridge", "active"])
+def test_staged_kernel_is_the_kernel_bit_for_bit(name):
+    """outputs and advance through the stage's w (cosim.kernel.Staged, what the compiled loop
+    calls) give the floats the plain kernel gives, in both of the active bridge's modes, at a
+    zero emf, reverse and forward conduction."""
+    block = RECTIFIERS[name]("r")
+    block.initialize(0.0)
+    kernel = block.kernel_for()
+    staged = kernel.staged
+    x0 = np.array([1e-3, -2e-3, 3e-4, 1e-6])
+    for emf in (-9.0, -0.3, -0.0, 0.0, 1e-9, 0.4, 3.0, 25.0):
+        for v_dc in (0.2, 0.5, 2.5):
+            u = np.array([emf, 60.5, v_dc, 0.1])
+            w = np.full(staged.size, np.nan)
+            staged.stage(block.p, u, w)
+            y, y_staged = (np.full(len(block.names("output")), np.nan) for _ in range(2))
+            kernel.outputs(block.p, x0, u, y)
+            staged.outputs(block.p, x0, u, w, y_staged)
+            x, x_staged = x0.copy(), x0.copy()
+            kernel.advance(block.p, x, u, 0.0, 1e-3)
+            staged.advance(block.p, x_staged, u, w, 0.0, 1e-3)
+            assert y.tobytes() == y_staged.tobytes() and x.tobytes() == x_staged.tobytes()
+
+
 def test_batched_pmic_equals_its_scalar_variants_in_every_mode():
     storage = [0.5, 3.0, 5.2]  # cold start, running (sampling), overvoltage
     batch = HarvestingPMIC("p", batch_shape=(3,))
