@@ -487,14 +487,20 @@ def generate(layout: Layout, plan: Plan) -> tuple[str, set]:
     step += ["t = t0 + (k + 1) * h"]
     step += lines_of(plan.refresh)
     n_y = len(layout.outputs)
+    # the limit check without an early exit compiles to a vector loop: the WLTC chain's
+    # 66 outputs cost ~40 ns a step less (0.96 -> 0.92 us); a failed check searches again
     step += [
+        "outside = False",
         f"for j in range({n_y}):",
-        "    if not abs(Y[j]) <= limit[j]:",
-        f"        status[0] = {STATUS_NOT_FINITE}",
-        "        status[1] = k + 1",
-        "        status[2] = j",
-        "        status[3] += iterations",
-        "        return row",
+        "    outside |= not abs(Y[j]) <= limit[j]",
+        "if outside:",
+        f"    for j in range({n_y}):",
+        "        if not abs(Y[j]) <= limit[j]:",
+        f"            status[0] = {STATUS_NOT_FINITE}",
+        "            status[1] = k + 1",
+        "            status[2] = j",
+        "            status[3] += iterations",
+        "            return row",
         "for j in range(n_rec):",
         "    i = sample_index[j]",
         "    sample[j] = Y[i] if i >= 0 else U[-1 - i]",
