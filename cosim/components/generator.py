@@ -41,7 +41,7 @@ import numpy as np
 from numba import njit
 
 from ..block import energy, inp, out, param
-from ..kernel import Kernel, KernelBlock
+from ..kernel import Kernel, KernelBlock, Staged
 from ..provenance import ds
 
 RPM = 2 * np.pi / 60  # rad/s per rpm
@@ -75,11 +75,25 @@ def _friction(p, w):
 
 
 @njit(cache=True)
-def _outputs(p, x, u, y):
-    w, v_th, r_th = u[0], u[1], u[2]
+def _shaft(p, w, r_th):
+    """The friction torque [N m] at shaft speed w [rad/s] and the shaft's damping
+    d(tau)/dw [N m s/rad] into a load of Thevenin resistance r_th [Ohm]."""
     friction, slope = _friction(p, w)
+    return friction, p[KE] * p[KT] / (p[RG] + r_th) + slope
+
+
+@njit(cache=True)
+def _outputs(p, x, u, y):
+    friction, damping = _shaft(p, u[0], u[2])
+    _outputs_at(p, x, u, friction, damping, y)
+
+
+@njit(cache=True)
+def _outputs_at(p, x, u, friction, damping, y):
+    """The outputs, given :func:`_shaft` of the inputs."""
+    w, v_th, r_th = u[0], u[1], u[2]
     y[0] = p[KT] * x[X_I] + friction  # shaft_torque_Nm
-    y[1] = p[KE] * p[KT] / (p[RG] + r_th) + slope  # shaft_damping_Nms_per_rad
+    y[1] = damping  # shaft_damping_Nms_per_rad
     y[2] = p[J]  # shaft_inertia_kgm2
     y[3] = x[X_I]  # terminal_current_A
     y[4] = (
@@ -100,8 +114,13 @@ def _outputs(p, x, u, y):
 @njit(cache=True)
 def _advance(p, x, u, t, h):
     """Exact exponential solution of the mesh over the step, with exact charge and i^2 integrals."""
+    _advance_at(p, x, u, _friction(p, u[0])[0], t, h)
+
+
+@njit(cache=True)
+def _advance_at(p, x, u, friction, t, h):
+    """:func:`_advance`, given the friction torque at the shaft speed."""
     w, v_th, r_th = u[0], u[1], u[2]
-    friction = _friction(p, w)[0]
     x[E_FRICTION] += friction * w * h
     if r_th == math.inf:  # an open circuit: no current (tau = 0), nothing crosses the terminals
         x[E_SHAFT] += friction * h * w
@@ -122,6 +141,24 @@ def _advance(p, x, u, t, h):
     x[E_COPPER] += p[RG] * i_sq
     x[E_CONVERSION] += (p[KT] - p[KE]) * w * charge
     x[X_I] = i_inf + di * math.exp(-h / tau)
+
+
+# the staged kernel (cosim.kernel.Staged): w = _shaft of the inputs, which the compiled loop
+# evaluates once per change of them (a tanh and a division; outputs ran twice and advance once
+# a step in the WLTC chains' iterated group, each with its own tanh)
+@njit(cache=True)
+def _stage(p, u, w):
+    w[0], w[1] = _shaft(p, u[0], u[2])
+
+
+@njit(cache=True)
+def _staged_outputs(p, x, u, w, y):
+    _outputs_at(p, x, u, w[0], w[1], y)
+
+
+@njit(cache=True)
+def _staged_advance(p, x, u, w, t, h):
+    _advance_at(p, x, u, w[0], t, h)
 
 
 class DCGenerator(KernelBlock):
@@ -244,7 +281,7 @@ class DCGenerator(KernelBlock):
         energy("loss", "conversion", "(kT - kE)*w*i: zero for a consistent parameter set"),
         energy("stored", "magnetic", "armature inductance energy L*i^2/2"),
     )
-    kernel = Kernel(_outputs, _advance)
+    kernel = Kernel(_outputs, _advance, Staged(2, _stage, _staged_outputs, _staged_advance))
     state_names = ("i", "E_shaft", "E_terminal", "E_copper", "E_friction", "E_conversion")
 
     def validate_parameters(self):

@@ -216,3 +216,25 @@ def test_generator_ledger_closes_to_rounding():
         + o["E_stored_magnetic_J"]
     )
     assert float(o["E_port_shaft_J"]) == pytest.approx(float(out_terms), rel=1e-12)
+
+
+def test_generator_staged_kernel_is_the_kernel_bit_for_bit():
+    """outputs and advance through the stage's w (cosim.kernel.Staged, what the compiled loop
+    calls) give the plain kernel's floats: in friction's smooth and saturated ranges, at a
+    zero speed of either sign, an open circuit and a short."""
+    g = generator()
+    kernel = g.kernel_for()
+    staged = kernel.staged
+    x0 = np.array([2e-3, 1e-4, -5e-5, 3e-5, 1e-6, 0.0])
+    for w in (-300.0, -0.7, -0.0, 0.0, 1e-6, 0.4, 80.0):
+        for v_th, r_th in ((0.0, np.inf), (0.3, 12.5), (-1.0, 0.0), (2.5, 1e6)):
+            u = np.array([w, v_th, r_th])
+            s = np.full(staged.size, np.nan)
+            staged.stage(g.p, u, s)
+            y, y_staged = (np.full(len(g.names("output")), np.nan) for _ in range(2))
+            kernel.outputs(g.p, x0, u, y)
+            staged.outputs(g.p, x0, u, s, y_staged)
+            x, x_staged = x0.copy(), x0.copy()
+            kernel.advance(g.p, x, u, 0.0, 1e-3)
+            staged.advance(g.p, x_staged, u, s, 0.0, 1e-3)
+            assert y.tobytes() == y_staged.tobytes() and x.tobytes() == x_staged.tobytes()
