@@ -31,6 +31,27 @@ kE*kT/(R_G + R_th) plus the friction slope) lets the driver linearise the
 torque over its step instead of holding it.  A nonlinear load (rectifier,
 PMIC) reads the generator's own pair (``emf_V``, ``source_resistance_ohm``)
 to place its tangent at the operating point it will reach.  See docs/coupling.md.
+
+A load that turns off
+---------------------
+The speed is held over the step, so the current relaxes to each step's point
+within L/(R_G + R_th) (~40 us through a conducting bridge) and lags it by that
+much: the charge that lag withholds while a pulse rises (tau*i per step's rise)
+is owed back as the current runs down.  When a bridge stops conducting, its
+new tangent is the off-state one (MOhm): against it, at the held EMF below the
+threshold, the armature's current would collapse within nanoseconds and the
+lag's charge would never reach the terminals, once per pulse, an error of
+tau*(the last conducting current) that a step of h makes ~h/2*|di/dt|: first
+order (-0.52 % of the harvest at 1 ms for the active bridge on a 94 Hz EMF of
+5 V peak into 2.5 V).  So in the step where the load's line turns off (its
+mesh time constant TURN_OFF_RATIO times shorter than the last step's, the two
+tangent points on either side of the lines' crossing, the current still on the
+conducting side), the current runs down along the last step's line at the EMF
+where the two lines meet (the bridge's threshold): as the real current does
+around the EMF's crossing.  The step's shaft work is booked at that EMF, so the
+generator's own ledger still closes; the difference to the held speed's work
+shows as the shaft bond's coupling error.  The state keeps the last step's
+line (v_th, R_th) and its tangent point's current for this.
 """
 
 from __future__ import annotations
@@ -61,9 +82,15 @@ _MEASURED_KE = (1 + 63.4 / 59.0) * _K_OMEGA_59  # thesis eq. 3.8
 
 
 # Kernel layout (cosim.kernel): p = the parameters in declaration order,
-# u = (shaft speed, v_th, R_th), y = the outputs in declaration order.
+# u = (shaft speed, v_th, R_th), y = the outputs in declaration order, x = the current, the
+# ledger's integrals, then the last step's load line (v_th, R_th; R_th = inf: none yet) and
+# the current of its tangent point (see "A load that turns off").
 KE, KT, RG, L, J, TC, B, WS, I0 = range(9)
-X_I, E_SHAFT, E_TERMINAL, E_COPPER, E_FRICTION, E_CONVERSION = range(6)
+X_I, E_SHAFT, E_TERMINAL, E_COPPER, E_FRICTION, E_CONVERSION, V_LAST, R_LAST, I_LAST = range(9)
+# a load line whose mesh time constant is this many times shorter than the last step's is a
+# load turning off (a bridge's switches or diodes ceasing to conduct), not the smooth bend of a
+# diode's characteristic from one step to the next
+TURN_OFF_RATIO = 10.0
 
 
 @njit(cache=True)
@@ -98,30 +125,63 @@ def _outputs(p, x, u, y):
 
 
 @njit(cache=True)
+def _relax(p, i0, e, v_th, r_th, s):
+    """The mesh from current i0 [A] against the line v = v_th + r_th*i for s [s] at EMF e [V]:
+    (end current [A], charge [C], integral of i^2 [A^2 s]), exact (an exponential)."""
+    r_total = p[RG] + r_th
+    tau = p[L] / r_total
+    i_inf = (e - v_th) / r_total
+    one_minus_d = -math.expm1(-s / tau)
+    one_minus_d2 = -math.expm1(-2 * s / tau)
+    di = i0 - i_inf
+    charge = i_inf * s + di * tau * one_minus_d
+    i_sq = i_inf**2 * s + 2 * i_inf * di * tau * one_minus_d + di**2 * tau / 2 * one_minus_d2
+    return i_inf + di * math.exp(-s / tau), charge, i_sq
+
+
+@njit(cache=True)
+def _turn_off_emf(p, x, e, v_th, r_th):
+    """The EMF [V] at which the last step's load line meets this one's, when the load has turned
+    off since: the armature's time constant TURN_OFF_RATIO times shorter on the new line, the two
+    tangent points on either side of the lines' crossing and the current still on the last
+    line's side (a bridge ceasing to conduct); else NaN."""
+    v_last, r_last = x[V_LAST], x[R_LAST]
+    if not (p[RG] + r_th) > TURN_OFF_RATIO * (p[RG] + r_last):
+        return math.nan
+    knee = (v_th - v_last) / (r_last - r_th)  # [A]
+    beyond = ((e - v_th) / (p[RG] + r_th) - knee) * (x[I_LAST] - knee) < 0
+    if beyond and (x[X_I] - knee) * (x[I_LAST] - knee) > 0:
+        return v_last + (p[RG] + r_last) * knee
+    return math.nan
+
+
+@njit(cache=True)
 def _advance(p, x, u, t, h):
-    """Exact exponential solution of the mesh over the step, with exact charge and i^2 integrals."""
+    """Exact solution of the mesh over the step at the held speed, with exact charge and i^2
+    integrals, against the load's line; in the step where the load turns off, against the last
+    step's line at the EMF where the two lines meet (module docstring)."""
     w, v_th, r_th = u[0], u[1], u[2]
     friction = _friction(p, w)[0]
     x[E_FRICTION] += friction * w * h
     if r_th == math.inf:  # an open circuit: no current (tau = 0), nothing crosses the terminals
         x[E_SHAFT] += friction * h * w
         x[X_I] = 0.0
+        x[R_LAST] = math.inf
         return
-    r_total = p[RG] + r_th
-    tau = p[L] / r_total
-    i_inf = (p[KE] * w - v_th) / r_total
-    one_minus_d = -math.expm1(-h / tau)
-    one_minus_d2 = -math.expm1(-2 * h / tau)
-    di = x[X_I] - i_inf
-    charge = i_inf * h + di * tau * one_minus_d  # [C]
-    i_sq = (
-        i_inf**2 * h + 2 * i_inf * di * tau * one_minus_d + di**2 * tau / 2 * one_minus_d2
-    )  # [A^2 s]
-    x[E_SHAFT] += (p[KT] * charge + friction * h) * w
-    x[E_TERMINAL] -= v_th * charge + r_th * i_sq
+    e = p[KE] * w
+    e_off = _turn_off_emf(p, x, e, v_th, r_th)
+    v_mesh, r_mesh, e_mesh, w_mesh = v_th, r_th, e, w
+    if e_off == e_off:
+        # the armature's current runs down through the load as it conducted, at the EMF of
+        # its turning off: the charge of its lag, which a held EMF below it would cut short
+        v_mesh, r_mesh, e_mesh, w_mesh = x[V_LAST], x[R_LAST], e_off, e_off / p[KE]
+    x[V_LAST], x[R_LAST], x[I_LAST] = v_th, r_th, (e - v_th) / (p[RG] + r_th)
+    i, charge, i_sq = _relax(p, x[X_I], e_mesh, v_mesh, r_mesh, h)
+    x[E_SHAFT] += (p[KT] * charge + friction * h) * w + p[KT] * charge * (w_mesh - w)
+    x[E_TERMINAL] -= v_mesh * charge + r_mesh * i_sq
     x[E_COPPER] += p[RG] * i_sq
-    x[E_CONVERSION] += (p[KT] - p[KE]) * w * charge
-    x[X_I] = i_inf + di * math.exp(-h / tau)
+    x[E_CONVERSION] += (p[KT] - p[KE]) * w_mesh * charge
+    x[X_I] = i
 
 
 class DCGenerator(KernelBlock):
@@ -245,7 +305,17 @@ class DCGenerator(KernelBlock):
         energy("stored", "magnetic", "armature inductance energy L*i^2/2"),
     )
     kernel = Kernel(_outputs, _advance)
-    state_names = ("i", "E_shaft", "E_terminal", "E_copper", "E_friction", "E_conversion")
+    state_names = (
+        "i",
+        "E_shaft",
+        "E_terminal",
+        "E_copper",
+        "E_friction",
+        "E_conversion",
+        "v_th_last",
+        "R_th_last",
+        "i_point_last",
+    )
 
     def validate_parameters(self):
         self.require_positive(
@@ -257,4 +327,4 @@ class DCGenerator(KernelBlock):
         )
 
     def kernel_initial_state(self):
-        return [self.params["initial_current_A"], 0.0, 0.0, 0.0, 0.0, 0.0]
+        return [self.params["initial_current_A"], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, math.inf, 0.0]

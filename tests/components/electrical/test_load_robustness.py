@@ -17,6 +17,7 @@ same circuit within 1 % on the harvested electrical energy.
 
 from __future__ import annotations
 
+import functools
 import sys
 from pathlib import Path
 
@@ -223,6 +224,75 @@ def test_rectifier_with_storage_matches_the_reference(rectifier, storage):
     assert co["harvested_J"] == pytest.approx(ref["harvested_J"], rel=0.01)
     assert co["to_storage_J"] == pytest.approx(ref["to_storage_J"], rel=0.01)
     assert co["voltage_V"] == pytest.approx(ref["voltage_V"], rel=0.01)
+
+
+# -- a bridge switching on and off within a few steps ---------------------------------------------
+# An EMF of 5 V peak at 94 Hz into the 0.22 F supercapacitor at 2.5 V: each half-wave conducts for
+# 3.5 ms, as the WLTC double pendulum's whips do (docs/coupling.md), so a 1 or 2 ms step samples
+# each pulse two to four times.  47 whole periods (0.5 s): the run ends at a zero of the EMF,
+# with no pulse cut short.
+FAST_DRIVE = {"amplitude_rad_s": 180.0, "frequency_Hz": 94.0}
+FAST_S = 0.5
+FAST_RTOL = {"active": 1e-8, "bridge": 1e-9}  # LSODA fails on the BAT54 bridge's pulses at 1e-8
+
+
+@functools.cache
+def fast_reference(name):
+    """The reference's harvested energy [J] of rectifier ``name`` on the fast drive."""
+    rect, store = RECTIFIERS[name]("r"), Supercapacitor("s", {"initial_voltage_V": 2.5})
+    rect.initialize()
+    store.initialize()
+    return chain(
+        {**FAST_DRIVE},
+        floats(DCGenerator("g")),
+        reference_rectifier(name, rect, 2.5, FAST_DRIVE["amplitude_rad_s"]),
+        reference_storage(store),
+        FAST_S,
+        rtol=FAST_RTOL[name],
+    )["harvested_J"]
+
+
+def fast_ledger(name, step_s):
+    """The generator's ledger [J] co-simulated at ``step_s`` with rectifier ``name``."""
+    comps = {
+        "drive": PrescribedDrive("drive", FAST_DRIVE),
+        "generator": DCGenerator("generator"),
+        "rectifier": RECTIFIERS[name]("rectifier"),
+        "storage": Supercapacitor("storage", {"initial_voltage_V": 2.5}),
+    }
+    conns = [
+        "drive -> generator",
+        "generator -> drive",
+        "generator -> rectifier",
+        "rectifier -> generator",
+        "rectifier -> storage",
+        "storage -> rectifier",
+    ]
+    master = Master(System(comps, conns), step_s, iterate=[["generator", "rectifier"]])
+    master.run(FAST_S)
+    return {k: float(v) for (c, k), v in master.values.items() if c == "generator" and "_J" in k}
+
+
+@pytest.mark.parametrize(
+    "name, step_s, rel",
+    [
+        ("active", 2e-3, 1e-3),
+        ("active", 1e-3, 1e-3),
+        ("bridge", 2e-3, 2e-3),
+        ("bridge", 1e-3, 2e-3),
+    ],
+)
+def test_a_bridge_switching_within_a_step_harvests_what_the_reference_does(name, step_s, rel):
+    """The armature's current, lagging the EMF by L/(R_G + R_on) ~ 40 us, runs down through the
+    bridge as it conducted when the bridge turns off: booked against the held EMF below the
+    threshold instead, the lag's charge was lost once per pulse (-0.52 % at 1 ms for the active
+    bridge, -0.78 % for the BAT54 one, halving with the step; docs/coupling.md)."""
+    ledger, reference = fast_ledger(name, step_s), fast_reference(name)
+    assert -ledger["E_port_terminal_J"] == pytest.approx(reference, rel=rel)
+    # the generator's own balance closes to rounding also where the load turned off
+    received = ledger["E_port_shaft_J"] + ledger["E_port_terminal_J"]
+    spent = sum(ledger[f"E_loss_{m}_J"] for m in ("copper", "friction", "conversion"))
+    assert received == pytest.approx(spent + ledger["E_stored_magnetic_J"], abs=1e-12 * reference)
 
 
 if __name__ == "__main__":
