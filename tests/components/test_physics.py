@@ -225,7 +225,10 @@ def test_generator_staged_kernel_is_the_kernel_bit_for_bit():
     g = generator()
     kernel = g.kernel_for()
     staged = kernel.staged
-    x0 = np.array([2e-3, 1e-4, -5e-5, 3e-5, 1e-6, 0.0])
+    # the last step's load line (0.3 V, 12.5 ohm) and tangent current: the turn-off rule runs
+    # where this step's line is the bridge's off state (2.5 V, 1 Mohm)
+    x0 = np.array([2e-3, 1e-4, -5e-5, 3e-5, 1e-6, 0.0, 0.3, 12.5, 1e-3])
+    assert len(x0) == len(g.state_names)  # the kernel does not check its arrays' bounds
     for w in (-300.0, -0.7, -0.0, 0.0, 1e-6, 0.4, 80.0):
         for v_th, r_th in ((0.0, np.inf), (0.3, 12.5), (-1.0, 0.0), (2.5, 1e6)):
             u = np.array([w, v_th, r_th])
