@@ -1,5 +1,6 @@
 """Two runs' results compared within a tolerance: the comparisons tests of several rooms share
-(the engines against each other, batched runs against single ones)."""
+(the engines against each other, batched runs against single ones), and a staged kernel
+against its plain form."""
 
 import numpy as np
 import pytest
@@ -47,3 +48,23 @@ def assert_same_result(batched, single, rtol):
     assert batched.balance.relative_residual == pytest.approx(
         single.balance.relative_residual, abs=1e-9
     )
+
+
+def assert_staged_is_plain(block, x0, inputs, step_s=1e-3):
+    """outputs and advance through the stage's w (cosim.kernel.Staged, what the compiled loop
+    calls) give the plain kernel's floats bit for bit from state ``x0`` at every input vector
+    of ``inputs``; every array starts as NaN, so a value the staged form leaves unwritten
+    fails."""
+    kernel = block.kernel_for()
+    staged = kernel.staged
+    assert len(x0) == len(block.state_names)  # the kernels do not check their arrays' bounds
+    for u in map(np.array, inputs):
+        w = np.full(staged.size, np.nan)
+        staged.stage(block.p, u, w)
+        y, y_staged = (np.full(len(block.names("output")), np.nan) for _ in range(2))
+        kernel.outputs(block.p, x0, u, y)
+        staged.outputs(block.p, x0, u, w, y_staged)
+        x, x_staged = x0.copy(), x0.copy()
+        kernel.advance(block.p, x, u, 0.0, step_s)
+        staged.advance(block.p, x_staged, u, w, 0.0, step_s)
+        assert y.tobytes() == y_staged.tobytes() and x.tobytes() == x_staged.tobytes(), u

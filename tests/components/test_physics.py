@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from comparisons import assert_staged_is_plain
 from python_blocks import step_block
 
 from cosim.components.electrical.resistor import Resistor
@@ -223,21 +224,9 @@ def test_generator_staged_kernel_is_the_kernel_bit_for_bit():
     calls) give the plain kernel's floats: in friction's smooth and saturated ranges, at a
     zero speed of either sign, an open circuit and a short."""
     g = generator()
-    kernel = g.kernel_for()
-    staged = kernel.staged
     # the last step's load line (0.3 V, 12.5 ohm) and tangent current: the turn-off rule runs
     # where this step's line is the bridge's off state (2.5 V, 1 Mohm)
     x0 = np.array([2e-3, 1e-4, -5e-5, 3e-5, 1e-6, 0.0, 0.3, 12.5, 1e-3])
-    assert len(x0) == len(g.state_names)  # the kernel does not check its arrays' bounds
-    for w in (-300.0, -0.7, -0.0, 0.0, 1e-6, 0.4, 80.0):
-        for v_th, r_th in ((0.0, np.inf), (0.3, 12.5), (-1.0, 0.0), (2.5, 1e6)):
-            u = np.array([w, v_th, r_th])
-            s = np.full(staged.size, np.nan)
-            staged.stage(g.p, u, s)
-            y, y_staged = (np.full(len(g.names("output")), np.nan) for _ in range(2))
-            kernel.outputs(g.p, x0, u, y)
-            staged.outputs(g.p, x0, u, s, y_staged)
-            x, x_staged = x0.copy(), x0.copy()
-            kernel.advance(g.p, x, u, 0.0, 1e-3)
-            staged.advance(g.p, x_staged, u, s, 0.0, 1e-3)
-            assert y.tobytes() == y_staged.tobytes() and x.tobytes() == x_staged.tobytes()
+    lines = ((0.0, np.inf), (0.3, 12.5), (-1.0, 0.0), (2.5, 1e6))
+    speeds = (-300.0, -0.7, -0.0, 0.0, 1e-6, 0.4, 80.0)
+    assert_staged_is_plain(g, x0, [(w, v_th, r_th) for w in speeds for v_th, r_th in lines])

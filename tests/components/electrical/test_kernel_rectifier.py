@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 import pytest
+from comparisons import assert_staged_is_plain
 from numba import njit
 from scipy.special import wrightomega
 
@@ -181,21 +182,9 @@ def test_staged_kernel_is_the_kernel_bit_for_bit(name):
     zero emf, reverse and forward conduction."""
     block = RECTIFIERS[name]("r")
     block.initialize(0.0)
-    kernel = block.kernel_for()
-    staged = kernel.staged
     x0 = np.array([1e-3, -2e-3, 3e-4, 1e-6])
-    for emf in (-9.0, -0.3, -0.0, 0.0, 1e-9, 0.4, 3.0, 25.0):
-        for v_dc in (0.2, 0.5, 2.5):
-            u = np.array([emf, 60.5, v_dc, 0.1])
-            w = np.full(staged.size, np.nan)
-            staged.stage(block.p, u, w)
-            y, y_staged = (np.full(len(block.names("output")), np.nan) for _ in range(2))
-            kernel.outputs(block.p, x0, u, y)
-            staged.outputs(block.p, x0, u, w, y_staged)
-            x, x_staged = x0.copy(), x0.copy()
-            kernel.advance(block.p, x, u, 0.0, 1e-3)
-            staged.advance(block.p, x_staged, u, w, 0.0, 1e-3)
-            assert y.tobytes() == y_staged.tobytes() and x.tobytes() == x_staged.tobytes()
+    emfs, v_dcs = (-9.0, -0.3, -0.0, 0.0, 1e-9, 0.4, 3.0, 25.0), (0.2, 0.5, 2.5)
+    assert_staged_is_plain(block, x0, [(emf, 60.5, v_dc, 0.1) for emf in emfs for v_dc in v_dcs])
 
 
 def test_batched_pmic_equals_its_scalar_variants_in_every_mode():
