@@ -101,17 +101,25 @@ def matched_accuracy(seconds, report):
         }
         figures["shipped step"] = f"{sc.macro_step_s * 1e3:g} ms"
         figures["real-time factor at the 0.25 ms accuracy"] = matched_verdict(
-            sc.duration_s, within, differences
+            sc.duration_s, within, differences, reference
         )
         figures["target"] = ">= 500x"
         report(f"{name} ({sc.duration_s:g} s, harvest vs Richardson 0.25/0.125 ms)", figures)
 
 
-def matched_verdict(duration_s, within, differences):
+CONVERGED = 1e-3  # of the harvest: differences below it are converged, whatever their order
+
+
+def matched_verdict(duration_s, within, differences, harvest_J):
     """The real-time factor at the matched accuracy, or why there is none: a harvest whose
-    successive differences between the steps do not shrink has no converged value to be
-    accurate against (a chaotic motion's, docs/physics.md)."""
-    if any(later >= earlier for earlier, later in zip(differences, differences[1:])):
+    successive differences between the steps do not shrink, and are not below CONVERGED of
+    it, has no converged value to be accurate against (a chaotic motion's, docs/physics.md)."""
+    growing = [
+        later
+        for earlier, later in zip(differences, differences[1:])
+        if later >= earlier and later > CONVERGED * abs(harvest_J)
+    ]
+    if growing:
         listed = ", ".join(f"{d * 1e3:.3g}" for d in differences)
         return f"none: the harvest does not converge (differences {listed} mJ from 1 ms on)"
     return f"{duration_s / within[2]:.0f}x at {within[0] * 1e3:g} ms" if within else "none"
