@@ -492,10 +492,14 @@ def test_a_batch_estimates_each_variant_as_its_own_run_does(monkeypatch):
 
 
 @pytest.mark.slow
-def test_on_wltc_at_1_ms_the_checked_estimate_is_the_actual_error_and_does_not_warn():
+def test_on_wltc_at_1_ms_the_checked_estimate_is_near_the_actual_error_and_does_not_warn():
     """wltc_budget at its shipped 1 ms step, the whole cycle, against first-order Richardson
-    of runs at 0.25 and 0.125 ms: the pair (2, 1 ms) put the harvest's error at -2.6 % (a
-    warning) where it is -0.65 %; checked at 0.5 ms it is -0.71 %, within 1 %."""
+    of runs at 0.25 and 0.125 ms: the pair (2, 1 ms) puts the harvest's error at -2.6 % (a
+    warning) where it is -0.41 %; checked at 0.5 ms it is -0.54 %, within 1 % and on the safe
+    side. Since the generator's turn-off rule the harvest converges faster than the order 1
+    the estimate assumes (~1.6-1.9 between 1 and 0.25 ms), so the checked estimate may
+    overstate the error (1.33x here; before the rule -0.71 % against -0.65 %), but not by
+    more than 1.5x, and must not understate it by more than 0.8x."""
     sc = scenario.load("scenarios/wltc_budget.toml")
     result = run(sc, estimate_error=True)
     found = result.error_estimate
@@ -505,5 +509,5 @@ def test_on_wltc_at_1_ms_the_checked_estimate_is_the_actual_error_and_does_not_w
     truth = (harvest["value"] - reference) / reference
     assert (harvest["coarse"] - harvest["value"]) / harvest["value"] < -0.02  # the old estimate
     assert found.check_step_s == 5e-4 and harvest["basis"] == "runs at h and h/2"
-    assert 0.8 < harvest["relative"] / truth < 1.25, (harvest["relative"], truth)
+    assert 0.8 < harvest["relative"] / truth < 1.5, (harvest["relative"], truth)
     assert not found.exceeds and result.accuracy.status == "ok"
