@@ -339,6 +339,7 @@ def _simulate(
 ) -> list[RunResult]:
     """Run the system; one RunResult per variant (one for an unbatched system)."""
     h = step_s or scenario.macro_step_s
+    _check_overrides_kept(system, overrides, states or {})
     master, note = make_master(
         system, h, algorithm or scenario.algorithm, scenario.coupling, engine or scenario.engine
     )
@@ -370,6 +371,28 @@ def _simulate(
         _result(dataclasses.replace(scenario, duration_s=d), master, rec, s, e, k, note, overrides)
         for rec, s, e, k, d in zip(recordings, start, ends, variants, durations)
     ]
+
+
+def _check_overrides_kept(
+    system: System, overrides: tuple[Overrides | None, str], states: Mapping[str, Any]
+) -> None:
+    """A component continued from ``states`` takes its parameters from the snapshot
+    (:meth:`cosim.block.Block.set_state`): an override of one of them that differs from the
+    snapshot's would be silently replaced, so it is a ConfigError naming it."""
+    given, origin = overrides
+    for key, value in (given or {}).items():
+        name, _, parameter = key.partition(".")
+        snapshot = states.get(name)
+        if not (isinstance(snapshot, tuple) and len(snapshot) == 4):
+            continue  # no snapshot of this component, or an opaque one (an FMU's)
+        stored = snapshot[3].get(parameter) if isinstance(snapshot[3], Mapping) else None
+        built = system.components[name].params.get(parameter)
+        if stored is not None and built is not None and not np.array_equal(stored, built):
+            raise ConfigError(
+                f"{origin}: {key} = {value!r}, but {name} continues from a state whose "
+                f"{parameter} is {np.asarray(stored).tolist()!r} (a continued component keeps "
+                "its parameters): change it in that state, or start the component afresh"
+            )
 
 
 def _result(
