@@ -63,7 +63,7 @@ x = (E_terminal, E_dc, E_loss, E_quiescent) [J], and its subclasses'
 kernels evaluate the point (:func:`rectifier_point`, with the element's t_lin
 from p) in both ``outputs`` and ``advance`` (~0.1 us).  Their staged form
 (:class:`cosim.kernel.Staged`) evaluates it once per change of the inputs into
-w = (*point, i_q) (:func:`store_point`), which :func:`staged_outputs` and
+``w = (*point, i_q)`` (:func:`store_point`), which :func:`staged_outputs` and
 :func:`staged_advance` read: the compiled engine's iterated generator-rectifier
 group asks for the same point three times a step.
 """
