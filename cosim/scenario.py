@@ -37,6 +37,7 @@ import functools
 import importlib
 import importlib.util
 import math
+import os
 import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -161,9 +162,11 @@ class Scenario:
         )
 
 
-def load(ref: str | None) -> Scenario:
-    """Load a scenario file, or the built-in scenario of that name (``NAME`` or
-    ``builtin:NAME``; the default if None)."""
+def load(ref: str | os.PathLike[str] | None) -> Scenario:
+    """Load a scenario file (a path, always read as a file), or the built-in scenario of that
+    name (``NAME`` or ``builtin:NAME``; the default if None)."""
+    if isinstance(ref, os.PathLike):
+        return parse(read_file(Path(ref), os.fspath(ref)), os.fspath(ref))
     if ref is not None and ref.startswith(BUILTIN):
         ref = ref.removeprefix(BUILTIN)
     elif ref is not None and (Path(ref).exists() or "/" in ref or ref.endswith(".toml")):

@@ -392,3 +392,15 @@ def test_reuse_errors_name_the_file_and_the_key(tmp_path, case):
         scenario.load(str(tmp_path / "a.toml"))
     assert str(error.value).startswith(f"{tmp_path / named}: ")
     assert message in str(error.value)
+
+
+def test_a_path_object_is_read_as_the_file_it_names(tmp_path, monkeypatch):
+    """A ``Path`` loads as its file's str does, and is always a file: a missing one is the
+    file's one-line error, even when named like a built-in (whose str form is the built-in)."""
+    monkeypatch.chdir(tmp_path)
+    mine = write(tmp_path, "mine.toml", BASE)
+    assert scenario.load(mine) == scenario.load(str(mine))
+    assert scenario.load("thesis_transient").name == "thesis_transient"
+    for missing in ("thesis_transient", "nope.toml"):
+        with pytest.raises(ConfigError, match=f"^{missing}: scenario file not found$"):
+            scenario.load(Path(missing))
