@@ -9,7 +9,7 @@ Prints, each measured in this run, against its target:
 2. the WLTC chain's real-time factor at 0.1 % (bench_coupling.py: wltc);
 3. the fixed cost per run: a one-step ``run()``, compiled, warm (bench_coupling.py: fixed_cost);
 4. the road and transmission class C scenarios' real-time factor at the accuracy of a
-   0.25 ms run (:func:`matched_accuracy`);
+   0.25 ms run, this code's and stop 33's (:func:`matched_accuracy`);
 5. batch variant-cycles per hour: one NumPy batch in process (bench_engine.py: batches) and
    a Dask sweep with 1 and 2 workers (:func:`dask_cycles`);
 6. the Python master's cost per step with trivial blocks (bench_default.py);
@@ -65,6 +65,15 @@ CLASS_C = (
     "transmission_freewheel_wltc_c",
 )
 MATCHED_STEP_S = 2.5e-4  # the step whose accuracy the others are held to
+# The issue's bar, "the accuracy of today's 0.25 ms runs": the 0.25 ms harvest error of
+# stop 33's code (b35fb1e), measured at stop 34 against Richardson of its 0.25/0.125 ms runs
+# (which agrees with today's to 3e-5 of the harvest), per scenario and seconds run.  This
+# run's own 0.25 ms error is the stricter bar (it moves with every improvement).
+B35FB1E_ERROR_AT_025_MS = {
+    ("road_transient_c", 20.0): 1.037e-3,
+    ("transmission_gear_wltc_c", 120.0): 2.969e-3,
+    ("transmission_gear_wltc_c", 1800.0): 0.68e-4,
+}
 REFERENCE_FMUS = Path("/work/shared/data/fmus/reference-fmus")
 FMU_MODELS = ((2, "Dahlquist"), (3, "Dahlquist"), (2, "VanDerPol"), (3, "BouncingBall"))
 
@@ -74,10 +83,11 @@ def shortened(sc, seconds):
 
 
 def matched_accuracy(seconds, report):
-    """Per class C scenario: the harvest at 1, 0.5, 0.25 and 0.125 ms against Richardson's
+    """Per class C scenario: the harvest at 2, 1, 0.5, 0.25 and 0.125 ms against Richardson's
     extrapolation of the two finest, and the real-time factor of the largest step whose error
-    (and every finer step's) is within the 0.25 ms run's."""
-    steps = (1e-3, 5e-4, MATCHED_STEP_S, MATCHED_STEP_S / 2)
+    (and every finer step's) is within this run's 0.25 ms error and, where measured, within
+    b35fb1e's (the issue's bar, :data:`B35FB1E_ERROR_AT_025_MS`)."""
+    steps = (2e-3, 1e-3, 5e-4, MATCHED_STEP_S, MATCHED_STEP_S / 2)
     for name in CLASS_C:
         sc = shortened(scenario.load(str(ROOT / "scenarios" / f"{name}.toml")), seconds)
         run(dataclasses.replace(sc, duration_s=0.01), engine="compiled")  # compile / load
@@ -89,8 +99,6 @@ def matched_accuracy(seconds, report):
             residual[h] = result.balance.relative_residual
         reference = 2 * harvest[steps[-1]] - harvest[steps[-2]]  # Richardson, first order
         errors = {h: harvest[h] / reference - 1 for h in steps}
-        matched = abs(errors[MATCHED_STEP_S]) * (1 + 1e-9)
-        within = bench_coupling.largest_within(errors, cpu, matched)
         differences = [abs(harvest[a] - harvest[b]) for a, b in zip(steps, steps[1:])]
         figures = {
             f"{h * 1e3:g} ms": (
@@ -100,9 +108,14 @@ def matched_accuracy(seconds, report):
             for h in steps
         }
         figures["shipped step"] = f"{sc.macro_step_s * 1e3:g} ms"
-        figures["real-time factor at the 0.25 ms accuracy"] = matched_verdict(
-            sc.duration_s, within, differences, reference
-        )
+        bars = {"this run's": abs(errors[MATCHED_STEP_S])}
+        if (name, sc.duration_s) in B35FB1E_ERROR_AT_025_MS:
+            bars["b35fb1e's"] = B35FB1E_ERROR_AT_025_MS[name, sc.duration_s]
+        for label, bar in bars.items():
+            within = bench_coupling.largest_within(errors, cpu, bar * (1 + 1e-9))
+            figures[f"real-time factor at {label} 0.25 ms accuracy ({bar:.3%})"] = matched_verdict(
+                sc.duration_s, within, differences, reference
+            )
         figures["target"] = ">= 500x"
         report(f"{name} ({sc.duration_s:g} s, harvest vs Richardson 0.25/0.125 ms)", figures)
 
