@@ -14,8 +14,12 @@ Inputs are held over a macro step except the wheel angle and speed, which are
 extrapolated with the wheel acceleration input (constant angular acceleration
 over the step), so the rotating forcing keeps its phase within the step (under
 ``[coupling] input_order`` >= 1 the rim's kinematics are the wheel's at the step's
-start, :attr:`input_derivatives`; held, they are its latest, at the step's end), and
-the transducer torque, which is linearised with the interface Jacobian
+start, :attr:`input_derivatives`; held, they are its latest, at the step's end), the
+hub's vertical acceleration, which is the line ``hub_accel_y_m_s2`` +
+``hub_accel_y_slope_m_s3`` (tau - h/2) over the step (a road gives the least-squares line
+through its hub's acceleration over the step it has just taken,
+:mod:`cosim.components.road.quarter_car`; unconnected, the slope is 0 and the acceleration
+held), and the transducer torque, which is linearised with the interface Jacobian
 ``shaft_damping_Nms_per_rad`` (tau(s) = tau + d*(w(s) - w_start)) so that the
 electromagnetic damping acts within the step instead of one step late.
 
@@ -103,7 +107,13 @@ KINEMATIC_VARIABLES = (
     inp("wheel_speed_rad_s", "rad/s", "rim angular speed"),
     inp("wheel_accel_rad_s2", "rad/s2", "rim angular acceleration"),
     inp("hub_accel_x_m_s2", "m/s2", "hub acceleration along the road"),
-    inp("hub_accel_y_m_s2", "m/s2", "hub vertical acceleration"),
+    inp("hub_accel_y_m_s2", "m/s2", "hub vertical acceleration (over a step: its mean)"),
+    inp(
+        "hub_accel_y_slope_m_s3",
+        "m/s3",
+        "slope of the hub vertical acceleration over the step (about its mean at mid-step)",
+        optional=True,
+    ),
 )
 SHAFT_VARIABLES = (
     inp(
@@ -246,7 +256,7 @@ class RimPendulum(KernelBlock):
         "wheel_speed_rad_s": ("wheel_accel_rad_s2",),
         "wheel_accel_rad_s2": (),
         "hub_accel_x_m_s2": (),
-    }  # not hub_accel_y_m_s2: the road's is the mean over this very step, held as it comes
+    }  # not hub_accel_y_m_s2 and its slope: the road's line over this very step, as it comes
 
     coordinates: ClassVar[tuple[str, ...]]
     symbols: ClassVar[dict[str, str]]  # sympy symbol -> parameter, derived value or input name

@@ -292,6 +292,7 @@ class StageCode:
         self.q, self.qd = args[:n], args[n : 2 * n]
         theta, self.theta_d = args[2 * n], args[2 * n + 1]
         self.fixed_inputs = args[2 * n + 2 : 2 * n + 5]
+        self.ay = args[2 * n + 4]  # the hub's vertical acceleration: linear over the step
         self.symbols = args[2 * n + 5 : 2 * n + 5 + len(derivation.parameters)]
         self.torques = args[2 * n + 5 + len(derivation.parameters) :]
         self.sin_theta, self.cos_theta = sp.Symbol("sin_theta__"), sp.Symbol("cos_theta__")
@@ -303,7 +304,7 @@ class StageCode:
             for q, sq, cq in zip(self.q, self.sin_q, self.cos_q)
             for f, v in ((sp.sin, sq), (sp.cos, cq))
         }
-        const = set(self.fixed_inputs) | set(self.symbols)
+        const = (set(self.fixed_inputs) - {self.ay}) | set(self.symbols)
         # drive power = q'^T F(T = 0) + 1/2 q'^T M' q' (as :mod:`.derive` defines it), from the
         # pieces
         mass = derivation.expressions["mass_matrix"]
@@ -368,11 +369,12 @@ class StageCode:
         return lines
 
     def stage_lines(
-        self, indent, tag, q, qd, sin_q, cos_q, sin_theta, cos_theta, theta_d, torques, names
+        self, indent, tag, q, qd, sin_q, cos_q, sin_theta, cos_theta, theta_d, ay, torques, names
     ):
         """Lines computing the stage's outputs (named ``tag + m00, ... f0, ..., drive``) from the
-        source names of the inputs (``sin_q``, ``cos_q``: of the coordinates' sines and cosines);
-        ``names`` maps the constant symbols to source names."""
+        source names of the inputs (``sin_q``, ``cos_q``: of the coordinates' sines and cosines;
+        ``ay``: of the hub's vertical acceleration at the stage); ``names`` maps the constant
+        symbols to source names."""
         sp, printer = self.sp, _balanced_printer()
         rename = {s: sp.Symbol(names[s.name]) for s in (*self.fixed_inputs, *self.symbols)}
         rename |= {
@@ -382,6 +384,7 @@ class StageCode:
             self.sin_theta: sp.Symbol(sin_theta),
             self.cos_theta: sp.Symbol(cos_theta),
             self.theta_d: sp.Symbol(theta_d),
+            self.ay: sp.Symbol(ay),
         }
         rename |= {s: sp.Symbol(v) for s, v in zip((*self.sin_q, *self.cos_q), (*sin_q, *cos_q))}
         rename |= {s: sp.Symbol(f"{tag}{s.name}") for s, _ in self.cses}
@@ -441,6 +444,7 @@ class _Design:
             )
         ]
         self.tau_i, self.d_i = ui["shaft_torque_Nm"], ui["shaft_damping_Nms_per_rad"]
+        self.slope_i = ui["hub_accel_y_slope_m_s3"]
         self.symbols = ", ".join(_symbol_source(self.lay, name) for name in cls.symbols.values())
         self.ys = [f"y{i}" for i in range(self.ny)]
         self.qd = self.ys[self.n :]
@@ -486,8 +490,8 @@ class _Design:
     def step_inputs(self):
         """The tuple ``k`` the rhs functions read the step's held inputs from (their order is
         rhs's docstring's)."""
-        kin = ", ".join(f"u[{i}]" for i in self.kin)
-        return f"(gear, {kin}, u[{self.tau_i}], u[{self.d_i}], gear * x[{self.n}])"
+        kin = ", ".join(f"u[{i}]" for i in self.kin[:4])
+        return f"(gear, {kin}, ay_0, u[{self.tau_i}], u[{self.d_i}], gear * x[{self.n}], ay_slope)"
 
 
 # -- the module's header: what it was generated from, its imports, its sizes -------------------
@@ -552,6 +556,7 @@ def _rhs_lines(d: _Design, name, doc, extra_args="", extra_torque=(), extra_loss
         "    gear = k[0]",
         "    theta = k[1] + k[2] * s + 0.5 * k[3] * s * s",
         "    theta_d = k[2] + k[3] * s",
+        "    ay = k[5] + k[9] * s",
         f"    shaft_speed = gear * {qd[0]}",
         "    tau = k[6] + k[7] * (shaft_speed - k[8])",
         *[f"    w{j} = {w[j]}" for j in range(nj)],
@@ -560,7 +565,7 @@ def _rhs_lines(d: _Design, name, doc, extra_args="", extra_torque=(), extra_loss
         *d.spring_lines("    ", "", ys[0], "w0"),
         *extra_torque,
         f"    {', '.join(d.rows)}, {', '.join(d.force)}, drive, _ = "
-        f"model({', '.join(ys)}, theta, theta_d, k[3], k[4], k[5], "
+        f"model({', '.join(ys)}, theta, theta_d, k[3], k[4], ay, "
         f"{d.symbols}, {', '.join(f't{j}' for j in range(nj))})",
         *det,
         *[f"    a{i} = {e}" for i, e in enumerate(_solve(d, d.rows, d.force))],
@@ -579,7 +584,8 @@ def _rhs(d: _Design) -> str:
     doc = [
         '    """d/dt of (*q, *qd, E_drive, E_loss, E_port) at s into the step; '
         "k = (gear, theta0, theta_d0,",
-        '    theta_dd, ax, ay, tau0, d, shaft speed at the start)."""',
+        "    theta_dd, ax, ay at the start, tau0, d, shaft speed at the start, ay's slope): ay",
+        '    linear over the step."""',
     ]
     return "\n".join(_rhs_lines(d, "rhs", doc))
 
@@ -605,7 +611,7 @@ def _rhs_bearing(d: _Design) -> str:
         '    held (q0\'\' = 0, the other rows solved with it), its speed 0 given."""',
     ]
     friction = [  # the bearing's torque -sign mu_r |F_A| on joint 0 and its loss
-        f"    load = pivot_load({', '.join(d.ys)}, theta, theta_d, k[3], k[4], k[5], {d.symbols})",
+        f"    load = pivot_load({', '.join(d.ys)}, theta, theta_d, k[3], k[4], ay, {d.symbols})",
         f"    tf = sign * p[{d.mu}] * load",
         "    t0 = t0 - tf",
     ]
@@ -630,7 +636,7 @@ def _bearing_rates(d: _Design) -> str:
 
 
 # -- advance: the RK4 path written out stage by stage, and the hand-overs ----------------------
-def _stage(d: _Design, tag, yq, yqd, sin_theta, cos_theta, theta_d, indent, first=False):
+def _stage(d: _Design, tag, yq, yqd, sin_theta, cos_theta, theta_d, ay, indent, first=False):
     """Lines of one RK4 stage at the states yq, yqd: its derivatives ``tag_0 .. tag_{ny + 2}``
     (the sines and cosines of the coordinates turned from those at the start, unless
     ``first``: turning is cheaper than a sin and a cos per stage)."""
@@ -654,7 +660,7 @@ def _stage(d: _Design, tag, yq, yqd, sin_theta, cos_theta, theta_d, indent, firs
     ]
     torques = [f"{tag}t{j}" for j in range(nj)]
     lines += d.stages.stage_lines(
-        indent, tag, yq, yqd, sq, cq, sin_theta, cos_theta, theta_d, torques, d.names
+        indent, tag, yq, yqd, sq, cq, sin_theta, cos_theta, theta_d, ay, torques, d.names
     )
     r = [f"{tag}m{i}{j}" for i in range(n) for j in range(n)]
     f = [f"{tag}f{i}" for i in range(n)]
@@ -689,6 +695,7 @@ def _theta_at(time, suffix):
         f"        sin{suffix}, cos{suffix} = "
         f"turn(sin_0, cos_0, theta{suffix}, theta{suffix} - theta0)",
         f"        theta_d{suffix} = theta_d0 + s_theta_dd * {time}",
+        f"        ay{suffix} = ay_0 + ay_slope * {time}",
     ]
 
 
@@ -713,6 +720,8 @@ def _advance_setup(d: _Design) -> list[str]:
         f"    tau0 = u[{d.tau_i}]",
         f"    d_shaft = u[{d.d_i}]",
         f"    shaft0 = gear * x[{n}]",
+        f"    ay_slope = u[{d.slope_i}]",
+        "    ay_0 = s_ay - 0.5 * h * ay_slope",  # s_ay: the step's mean
         *d.stages.constant_lines("    ", d.names),
         f"    n_sub = max(1, math.ceil(h / p[{d.substep}] - 1e-9))",
         "    dt = h / n_sub",
@@ -749,7 +758,7 @@ def _advance_dispatch(d: _Design, q1, qd1) -> list[str]:
     cmat, trace = _damping_trace(d)
     k = d.step_inputs()
     return [
-        *_stage(d, "k1_", q1, qd1, "sin_0", "cos_0", "theta_d0", "    ", True),
+        *_stage(d, "k1_", q1, qd1, "sin_0", "cos_0", "theta_d0", "ay_0", "    ", True),
         *[f"    c{i}{j} = {cmat[i, j]}" for i in range(n) for j in range(n)],
         "    c00 = c00 + d_shaft * gear * gear",
         *[f"    {v} = k1_{v}" for v in d.rows],
@@ -772,11 +781,11 @@ def _rk4_loop(d: _Design, q1, qd1) -> list[str]:
     next sub-step's first stage."""
     ny = d.ny
     lines = [
-        "    sin_s, cos_s, theta_d_s = sin_0, cos_0, theta_d0",
+        "    sin_s, cos_s, theta_d_s, ay_s = sin_0, cos_0, theta_d0, ay_0",
         "    for j in range(n_sub):",
         "        s = j * dt",
         "        if j > 0:",
-        *_stage(d, "k1_", q1, qd1, "sin_s", "cos_s", "theta_d_s", "            "),
+        *_stage(d, "k1_", q1, qd1, "sin_s", "cos_s", "theta_d_s", "ay_s", "            "),
         *_theta_at("(s + 0.5 * dt)", "_h"),
     ]
     for tag, prev, scale, suffix in (
@@ -789,13 +798,22 @@ def _rk4_loop(d: _Design, q1, qd1) -> list[str]:
         staged, qn, qdn = _staged(d, tag, prev, scale)
         lines += staged
         lines += _stage(
-            d, tag, qn, qdn, f"sin{suffix}", f"cos{suffix}", f"theta_d{suffix}", " " * 8
+            d,
+            tag,
+            qn,
+            qdn,
+            f"sin{suffix}",
+            f"cos{suffix}",
+            f"theta_d{suffix}",
+            f"ay{suffix}",
+            " " * 8,
         )
     lines += [
         f"        {y} = {y} + dt / 6 * (k1_{i} + 2 * k2_{i} + 2 * k3_{i} + k4_{i})"
         for i, y in enumerate(f"y{i}" for i in range(ny + 3))
     ]
     lines += ["        sin_s = sin_1", "        cos_s = cos_1", "        theta_d_s = theta_d_1"]
+    lines += ["        ay_s = ay_1"]
     return lines
 
 

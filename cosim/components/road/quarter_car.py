@@ -82,6 +82,20 @@ first order in the step with a large constant: on ``road_transient_c.toml`` +0.3
 the mean is sinc(f h) exp(-j pi f h) times the sample at t + h (for h = 1 ms: 3 mrad of
 phase at 1 Hz, -0.26 % of amplitude at 40 Hz).
 
+With it the block outputs ``hub_accel_y_slope_m_s3``, the slope b of the least-squares line
+through z_u'' over the same step, by parts from the hub's speeds and displacement::
+
+    b = 12 / h^3 integral z_u''(t') (t' - t - h / 2) dt'
+      = 12 / h^3 ((z_u'(t) + z_u'(t + h)) h / 2 - (z_u(t + h) - z_u(t)))
+
+and the pendulum integrates the line a + b (t' - t - h / 2) over its sub-steps: the line
+gives the hub's displacement over the step exactly too, and takes the held mean's leading
+error, the sinc^2(f h) at the pendulum's 14-28 Hz, out of the harvest: on
+``road_transient_c.toml`` -0.76, -0.20, -0.069, -0.026 % at 2, 1, 0.5, 0.25 ms with the mean
+held, -0.28, -0.057, -0.031, -0.013 % with the line (against Richardson's extrapolation of
+0.25 and 0.125 ms).  In frequency the slope is 6 j (sin x - x cos x) / (x^2 h) exp(-j x) times
+the sample at t + h, x = pi f h (j 2 pi f exp(-j x) as x -> 0).
+
 Default car: the International Roughness Index's reference quarter car, the "Golden
 Car" (Sayers, Gillespie & Paterson 1986, World Bank Technical Paper 46; ASTM E1926):
 k_s / m_s = 63.3 1/s^2, c_s / m_s = 6.0 1/s, k_t / m_s = 653 1/s^2, m_u / m_s = 0.15
@@ -131,9 +145,17 @@ from . import iso8608
 SAMPLES = MAX_SUBSTEP + 1
 PROFILE = SAMPLES + 1  # n elevations [m], then n cumulative integrals [m2], then a period's
 N_CAR = 4  # (z_s, z_s', z_u, z_u')
-DISTANCE, AIRBORNE, AIRBORNE_TIME, LIFT_OFFS, ROAD_WORK, SUSPENSION_LOSS, TYRE_LOSS, MEAN_ACCEL = (
-    range(N_CAR, N_CAR + 8)
-)
+(
+    DISTANCE,
+    AIRBORNE,
+    AIRBORNE_TIME,
+    LIFT_OFFS,
+    ROAD_WORK,
+    SUSPENSION_LOSS,
+    TYRE_LOSS,
+    MEAN_ACCEL,
+    ACCEL_SLOPE,
+) = range(N_CAR, N_CAR + 9)
 HUB_SPEED_X, HUB_ACCEL_X = range(2)  # inputs, in declaration order
 MAX_EVENTS = 8  # mode switches located in one sub-step (more: the rest runs in the last mode)
 MAX_LOCATE = 60  # Illinois iterations a crossing
@@ -383,6 +405,7 @@ def _outputs(p, x, u, y):
         + static * x[2]
         + 0.5 * p[TYRE_STIFFNESS] * (max(deflection, 0.0) ** 2 - (static / p[TYRE_STIFFNESS]) ** 2)
     )
+    y[15] = x[ACCEL_SLOPE]  # hub_accel_y_slope_m_s3
 
 
 @njit(cache=True)
@@ -390,11 +413,14 @@ def _advance(p, x, u, t, h):
     v, a, d0 = u[HUB_SPEED_X], u[HUB_ACCEL_X], x[DISTANCE]
     n = max(1, math.ceil(h / p[MAX_SUBSTEP] - 1e-9))
     hs = h / n
-    hub_speed = x[3]
+    hub, hub_speed = x[2], x[3]
     for i in range(n):
         _sub_step(p, x, d0, v, a, i * hs, hs)
     x[DISTANCE] = d0 + h * (v + 0.5 * a * h)
     x[MEAN_ACCEL] = (x[3] - hub_speed) / h  # the impulse per unit mass (module docstring)
+    # the least-squares slope, 12 / h^3 integral z_u'' (s - h / 2) ds, by parts from the
+    # hub's speeds and displacement: the mean and slope give its displacement exactly too
+    x[ACCEL_SLOPE] = 12.0 / h**3 * (0.5 * h * (hub_speed + x[3]) - (x[2] - hub))
 
 
 def road_table(profile_m: np.ndarray, spacing_m: float) -> np.ndarray:
@@ -552,6 +578,11 @@ class QuarterCarRoad(KernelBlock):
         out("suspension_loss_J", "J", "energy dissipated in the suspension damper"),
         out("tyre_loss_J", "J", "energy dissipated in the tyre damper"),
         out("car_energy_J", "J", "the quarter car's mechanical energy above its rest on z_r = 0"),
+        out(
+            "hub_accel_y_slope_m_s3",
+            "m/s3",
+            "slope of the least-squares line through z_u'' over the last step",
+        ),
     )
     metric_variables = ("hub_accel_y_m_s2", "tyre_load_ratio", "airborne_time_s", "lift_offs")
     text_parameters = {"road_class": "ISO 8608 road class A-H, or 'smooth' (no profile)"}
@@ -569,6 +600,7 @@ class QuarterCarRoad(KernelBlock):
         "suspension_loss",
         "tyre_loss",
         "mean_accel",
+        "accel_slope",
     )
 
     def __init__(self, name, parameters=None, batch_shape=()):
@@ -618,7 +650,7 @@ class QuarterCarRoad(KernelBlock):
         """At rest on the road's start: both masses at the road under the tyre (no jolt)."""
         p = self.p if not self.batch_shape else self.p[0]  # one road for a batch
         start, _ = road_under_tyre(p, 0.0, 0.0)
-        return [start, 0.0, start, 0.0, *[0.0] * 8]
+        return [start, 0.0, start, 0.0, *[0.0] * 9]
 
     def kernel_parameters(self):
         table = road_table(self.road(), self.single_value("sample_spacing_m"))

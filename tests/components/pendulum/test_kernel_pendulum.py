@@ -30,8 +30,9 @@ def wheel(t):
     }
 
 
-def simple_reference(c, t_end, shaft_torque=0.0):
-    """The simple pendulum with its ledger (drive, loss, port) written by hand, Radau rtol 1e-10."""
+def simple_reference(c, t_end, shaft_torque=0.0, hub_accel_y=lambda t: 0.0):
+    """The simple pendulum with its ledger (drive, loss, port) written by hand, Radau rtol 1e-10;
+    ``hub_accel_y(t)`` [m/s2] adds to gravity (the hub's vertical acceleration)."""
 
     def rhs(t, y):
         th, thd = SPEED0 * t + 0.5 * ACCEL * t * t, SPEED0 + ACCEL * t
@@ -39,7 +40,7 @@ def simple_reference(c, t_end, shaft_torque=0.0):
         drive_force = (
             -M * R_ROD * BIG_R * (thd**2 * np.sin(a) + ACCEL * np.cos(a))
             - M * R_ROD**2 * ACCEL
-            - M * R_ROD * G * np.cos(th + a)
+            - M * R_ROD * (G + hub_accel_y(t)) * np.cos(th + a)
         )
         add = (drive_force - c * ad - shaft_torque) / (M * R_ROD**2)
         return [ad, add, drive_force * ad, c * ad * ad, -shaft_torque * ad]
@@ -77,6 +78,50 @@ def test_stiff_radau_matches_a_tight_scipy_solution_and_the_ledger_closes(c, sub
     assert out["E_in_drive_J"] + out["E_port_shaft_J"] == pytest.approx(
         out["E_stored_kinetic_J"] + out["E_loss_damping_J"], rel=1e-9
     )
+
+
+SHAKE_M_S2, SHAKE_HZ = 30.0, 25.0  # the hub's vertical acceleration A sin(2 pi f t)
+
+
+def shake(t):
+    return SHAKE_M_S2 * np.sin(2 * np.pi * SHAKE_HZ * t)
+
+
+def shake_line(t, h):
+    """The least-squares line through :func:`shake` over [t, t + h]: (its mean, its slope),
+    by 8-point Gauss-Legendre quadrature (exact to round-off for this smooth a signal)."""
+    nodes, weights = np.polynomial.legendre.leggauss(8)
+    u = 0.5 * h * nodes  # about the middle
+    a = shake(t + 0.5 * h + u)
+    return 0.5 * np.sum(weights * a), 12 / h**3 * 0.5 * h * np.sum(weights * a * u)
+
+
+@pytest.mark.parametrize("c, substep", [(0.0, 5e-4), (0.5, 5e-4)])
+def test_the_hub_acceleration_is_a_line_over_the_step(c, substep):
+    """A 25 Hz, 30 m/s2 vertical shake given per 1 ms step as its line (mean and slope) against
+    the tight scipy solution of the exact shake, on the RK4 path (c = 0) and the Radau IIA
+    path (c = 0.5): within a hundredth of the error of the same mean held (slope unconnected),
+    which is itself not small (the line is integrated, not the mean alone)."""
+    h, n = 1e-3, 200
+    ref = simple_reference(c, h * n, hub_accel_y=shake)
+    errors = []
+    for with_slope in (True, False):
+        p = SimplePendulum(
+            "pendulum", {"damping_Nms_per_rad": c, "alpha0_rad": HANG, "max_substep_s": substep}
+        )
+        p.initialize(0.0)
+        for _ in range(n):
+            mean, slope = shake_line(p.time, h)
+            line = {"hub_accel_y_m_s2": mean, "hub_accel_y_slope_m_s3": slope * with_slope}
+            p.set_inputs(
+                {k: np.asarray(v, dtype=float) for k, v in {**wheel(p.time), **line}.items()}
+            )
+            p.do_step(p.time, h)
+        swing = np.abs(ref[:3] - [HANG, 0.0, 0.0])  # the angle from hanging, speed, drive
+        errors.append(np.abs(p.x[:3] - ref[:3]) / swing)
+    line_error, held_error = errors
+    assert np.all(line_error < held_error / 100), (line_error, held_error)
+    assert np.all(held_error > 1e-7)
 
 
 def test_stiff_path_ledger_closes_for_a_double_pendulum_with_gear_and_shaft_damping():

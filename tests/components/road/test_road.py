@@ -62,6 +62,14 @@ def step_mean_response(f_hz, step_s):
     return np.sinc(f_hz * step_s) * np.exp(-1j * np.pi * f_hz * step_s)
 
 
+def step_slope_response(f_hz, step_s):
+    """The least-squares slope over the step [t - h, t] of exp(j 2 pi f t'), 12 / h^3 times
+    the integral of exp(j 2 pi f t') (t' - t + h / 2), over exp(j 2 pi f t): with x = pi f h,
+    6 j (sin x - x cos x) / (x^2 h) exp(-j x), j 2 pi f exp(-j x) as x -> 0."""
+    x = np.pi * np.asarray(f_hz, dtype=float) * step_s
+    return 6j * (np.sin(x) - x * np.cos(x)) / (x**2 * step_s) * np.exp(-1j * x)
+
+
 def run_kernel(p, x, speed_m_s, seconds, step_s):
     """The block's outputs every ``step_s`` [s] at a steady ``speed_m_s``, kernel-level."""
     u, y = np.array([speed_m_s, 0.0]), np.empty(len(DEFAULT.names("output")))
@@ -122,9 +130,9 @@ def test_profile_is_seeded():
     assert not np.allclose(a, c)
 
 
-def sine_road_response(f_hz, speed_m_s=20.0, seconds=6.0, step_s=1e-3):
-    """Amplitude and phase [rad] of the block's hub acceleration on a 0.1 mm sine road,
-    over the road's amplitude (small: the tyre stays on the road)."""
+def sine_road_response(f_hz, speed_m_s=20.0, seconds=6.0, step_s=1e-3, output="hub_accel_y_m_s2"):
+    """Amplitude and phase [rad] of the block's ``output`` on a 0.1 mm sine road, over the
+    road's amplitude (small: the tyre stays on the road)."""
     amplitude = 1e-4
     p, x = sine_road(f_hz, amplitude, speed_m_s)
     y = run_kernel(p, x, speed_m_s, seconds, step_s)
@@ -133,23 +141,28 @@ def sine_road_response(f_hz, speed_m_s=20.0, seconds=6.0, step_s=1e-3):
     settled = t >= seconds - 2.0  # the body mode (1.27 Hz, 38 % damping) has decayed
     w = 2 * np.pi * f_hz
     basis = np.column_stack([np.sin(w * t[settled]), np.cos(w * t[settled])])
-    (b_sin, b_cos), *_ = np.linalg.lstsq(basis, y[settled, 0] / amplitude, rcond=None)
+    (b_sin, b_cos), *_ = np.linalg.lstsq(basis, y[settled, OUT[output]] / amplitude, rcond=None)
     return math.hypot(b_sin, b_cos), math.atan2(b_cos, b_sin)
 
 
 @pytest.mark.parametrize("f_hz", [1.0, 1.27, 5.0, 11.0, 25.0])
-def test_hub_transmissibility_matches_the_closed_form(f_hz):
+@pytest.mark.parametrize(
+    ("output", "over_the_step"),
+    [("hub_accel_y_m_s2", step_mean_response), ("hub_accel_y_slope_m_s3", step_slope_response)],
+)
+def test_hub_transmissibility_matches_the_closed_form(f_hz, output, over_the_step):
     """Within 0.2 % and 3 mrad: the car's response times the contact patch's mean over l_c,
-    sinc(n l_c), the linear interpolation's sinc^2 at 64 samples a wavelength, and the
-    output's mean over the step that ends at the sample, sinc(f h) exp(-j pi f h)."""
+    sinc(n l_c), the linear interpolation's sinc^2 at 64 samples a wavelength, and what the
+    output makes of a sinusoid over the step that ends at the sample: its mean,
+    sinc(f h) exp(-j pi f h), or its least-squares slope (:func:`step_slope_response`)."""
     step = 1e-3
-    gain, phase = sine_road_response(f_hz, step_s=step)
+    gain, phase = sine_road_response(f_hz, step_s=step, output=output)
     n = f_hz / 20.0
     expected = (
         closed_form_hub_transmissibility(f_hz, **CAR)
         * np.sinc(n * CONTACT_M)
         * np.sinc(1 / 64) ** 2
-        * step_mean_response(f_hz, step)
+        * over_the_step(f_hz, step)
     )
     assert gain == pytest.approx(abs(expected), rel=2e-3)
     assert math.remainder(phase - np.angle(expected), 2 * math.pi) == pytest.approx(0, abs=3e-3)
@@ -234,9 +247,11 @@ def test_hub_acceleration_psd_is_the_closed_form(road_class, speed_kmh):
 
 
 def test_the_hub_acceleration_carries_the_hub_s_velocity_change_exactly():
-    """Class D at 100 km/h, hundreds of lift-offs: the hub accelerations the pendulum holds
-    over its steps add up to the hub's velocity change (the impulse per unit mass) to
-    round-off, and the velocity's own swing is not small against it."""
+    """Class D at 100 km/h, hundreds of lift-offs: the hub accelerations the pendulum takes as
+    lines over its steps, mean a + slope b (t' - t - h / 2), add up to the hub's velocity
+    change (the impulse per unit mass) and, integrated twice, z_u(t + h) - z_u(t) = z_u'(t) h
+    + a h^2 / 2 - b h^3 / 12, to its displacement, to round-off; the velocity's and the
+    displacement's swings and the slopes' share are not small against it."""
     block = QuarterCarRoad("road", {"road_class": "D"})
     block.initialize()
     step = 1e-3
@@ -246,6 +261,12 @@ def test_the_hub_acceleration_carries_the_hub_s_velocity_change_exactly():
     impulse = np.cumsum(y[1:, OUT["hub_accel_y_m_s2"]] * step)
     np.testing.assert_allclose(impulse, velocity[1:] - velocity[0], rtol=0, atol=1e-12)
     assert np.abs(velocity).max() > 0.1
+    hub = y[:, OUT["road_elevation_m"]] - y[:, OUT["tyre_deflection_m"]]
+    slope_share = y[1:, OUT["hub_accel_y_slope_m_s3"]] * step**3 / 12
+    moves = velocity[:-1] * step + y[1:, OUT["hub_accel_y_m_s2"]] * step**2 / 2 - slope_share
+    np.testing.assert_allclose(np.cumsum(moves), hub[1:] - hub[0], rtol=0, atol=1e-12)
+    assert np.abs(hub - hub[0]).max() > 0.01
+    assert np.abs(np.cumsum(slope_share)).max() > 1e-6
 
 
 def test_the_car_energy_ledger_closes_through_lift_offs():
