@@ -66,7 +66,10 @@ The road is a periodic profile of length ``road_length_m`` sampled every
 ``sample_spacing_m`` (seeded: ``seed``), interpolated linearly; the car reaches
 distance d(t) = integral of the wheel's hub speed.  Over a macro step the hub's
 speed and acceleration along the road are held from its start (constant
-acceleration, as the pendulum extrapolates the wheel), and the quarter car is
+acceleration, as the pendulum extrapolates the wheel; under ``[coupling] input_order`` >= 1
+they are the wheel's at the step's start, as the pendulum's rim then is, held the wheel's at
+t + h for both: the road must keep its phase with the rim's turn, or the harvest of
+``road_transient_c.toml`` at 1 ms is +0.87 % instead of -0.054 %), and the quarter car is
 integrated on ``ceil(h / max_substep_s)`` sub-steps with the road at each stage's
 distance.
 
@@ -495,6 +498,10 @@ class QuarterCarRoad(KernelBlock):
     tyre that can leave the road)."""
 
     capabilities = KernelBlock.capabilities | {Capability.STEP_CHECK}
+    # the hub's motion along the road as a Taylor polynomial from the step's start, as the
+    # pendulum takes the rim's: under a polynomial coupling the wheel's outputs at t, so that
+    # the road under the tyre keeps its phase with the rim's turn
+    input_derivatives = {"hub_velocity_x_m_s": ("hub_accel_x_m_s2",), "hub_accel_x_m_s2": ()}
 
     variables = (
         param("sprung_mass_kg", 290.0, "kg", "body mass per wheel m_s", source=est(250, 400, CAR)),

@@ -446,3 +446,27 @@ def test_pendulum_harvest_under_road_noise_is_the_linear_random_vibration_closed
     simulated = (energy.iloc[-1] - energy.iloc[start]) / (t[-1] - t[start])
     expected = closed_form_load_power(sc, speed)
     assert simulated == pytest.approx(expected, rel=RANDOM_VIBRATION_TOLERANCE)
+
+
+@pytest.mark.parametrize("input_order", [0, 1])
+def test_the_road_under_the_tyre_keeps_its_phase_with_the_rim(input_order):
+    """The thesis transient on the class C road, 2 s at 1 ms: under a polynomial coupling the
+    road takes the wheel's outputs at the step's start, as the pendulum does (a Taylor
+    polynomial with the exact acceleration), and the distance the car has covered on the road
+    is the wheel's (its angle times the rolling radius) to 1e-6 m (the polynomial's j h^3 / 6 a
+    step add up to 2.3e-7 m); held, both take them at t + h and the road leads the wheel by
+    v h (5 mm at 2 s), as the pendulum's rim does."""
+    rough = scenario.load(str(ROOT / "scenarios" / "road_transient_c.toml"))
+    rough = dataclasses.replace(
+        rough, duration_s=2.0, coupling={**rough.coupling, "input_order": input_order}
+    )
+    recorded = ["road.road_distance_m", "wheel.hub_velocity_x_m_s", "wheel.wheel_angle_rad"]
+    result = run(rough, record=recorded)
+    angle = result.series["wheel.wheel_angle_rad"].to_numpy()
+    wheel = (angle[0] - angle) * 0.31725  # the drive's rolling radius [m]
+    lead = result.series["road.road_distance_m"].to_numpy() - wheel
+    if input_order:
+        np.testing.assert_allclose(lead, 0.0, rtol=0, atol=1e-6)
+    else:
+        speed = result.series["wheel.hub_velocity_x_m_s"].to_numpy()
+        np.testing.assert_allclose(lead[1:], speed[1:] * 1e-3, rtol=0.05)
