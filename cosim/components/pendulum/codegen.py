@@ -18,11 +18,12 @@
 
 The RK4 path of ``advance`` is written out stage by stage (:class:`StageCode`): the model
 as a polynomial in what changes within a step (sines and cosines of the coordinates and of
-theta, the speeds, theta', the joint torques) whose coefficients are computed once per call;
-the first stage's mass matrix also serves the stiffness check; sin/cos of the stage angles are
-turned from those at the start of the call (:func:`.runtime.turn`, to rounding), stages 2 and 3
-share theta; sums are printed as balanced trees (the stages are latency bound).  The stiff path
-and :meth:`RimPendulum.evaluate_model` use ``model``.  Same equations, rounding-level differences.
+theta, the speeds, theta', the hub's vertical acceleration, the joint torques) whose
+coefficients are computed once per call; the first stage's mass matrix also serves the
+stiffness check; sin/cos of the stage angles are turned from those at the start of the call
+(:func:`.runtime.turn`, to rounding), stages 2 and 3 share theta; sums are printed as balanced
+trees (the stages are latency bound).  The stiff path and :meth:`RimPendulum.evaluate_model`
+use ``model``.  Same equations, rounding-level differences.
 
 The module's name carries a key of the class's qualified name, the sympy
 version and the text of the files its equations depend on (the class's
@@ -278,8 +279,9 @@ def pivot_load_source(derivation) -> str:
 class StageCode:
     """The mass matrix, forcing and drive power split for a fixed-step integrator: the model is a
     polynomial in the quantities that change within a step (sines and cosines of the coordinates
-    and of theta, the speeds, theta', the joint torques) with coefficients that do not (parameters,
-    theta'', a_x, a_y).  ``constants`` are those coefficients (computed once per step), ``stage``
+    and of theta, the speeds, theta', the hub's vertical acceleration a_y -- a line over the step,
+    :mod:`.base` -- the joint torques) with coefficients that do not (parameters, theta'', a_x).
+    ``constants`` are those coefficients (computed once per step), ``stage``
     the polynomial after cse (once per stage); sin(theta), cos(theta) are inputs of a stage, so
     stages at the same time share them."""
 
