@@ -376,11 +376,12 @@ class Block:
                 )
 
     def set_inputs(self, values: Mapping[str, Value]) -> None:
+        inputs = self.inputs
         for key, value in values.items():
-            if key not in self.inputs:
+            if key not in inputs:
                 self.variable(key)
                 raise ConfigError(f"{self.name}.{key} is not an input")
-            self.inputs[key] = value
+            inputs[key] = value
 
     def get_outputs(self, names: Iterable[str] | None = None) -> Mapping[str, Value]:
         values = self.outputs()

@@ -49,6 +49,43 @@ RecordKey: TypeAlias = tuple[str, str, str]
 """A recorded variable: (component, variable, causality)."""
 
 
+# the order of a run of operations on one block (or FMU)
+_RANK: dict[type, int] = {Write: 0, Step: 1, Read: 2}
+
+
+class _OnBlock:
+    """A run of the plan's operations on one block (a write, a step, a read, in that order,
+    any of them), made as one call of :meth:`Master._on_block` with what it needs looked up
+    once: the function giving the inputs it writes (:meth:`Master._gather`, or
+    :meth:`Master._polynomial`) and the last ones written, whether it steps, and the keys of
+    the outputs it reads in :attr:`Master.values`."""
+
+    __slots__ = ("name", "block", "rank", "inputs", "written", "step", "keys")
+
+    def __init__(self, name: str, block: Any) -> None:
+        self.name, self.block, self.rank = name, block, -1
+        self.inputs: Callable[[Master, str], dict[str, Value]] | None = None
+        self.written: dict[str, Value] = {}
+        self.step = False
+        self.keys: dict[str, VariableRef] | None = None
+
+
+class _GroupCalls:
+    """An iterated group's operations as calls (:meth:`Master._calls`): its ``start``, and
+    each iteration's ``advance`` and ``refresh``; and the writes of its ``advance`` by member,
+    whose inputs :meth:`Master._step_group` compares with the sources' new outputs."""
+
+    def __init__(self, master: Master, group: Iterate) -> None:
+        self.group, self.start = group, master._calls(group.start)
+        advance = master._calls(group.advance)
+        self.iteration = advance + master._calls(group.refresh)
+        self.written = {
+            call.name: call
+            for _, call in advance
+            if isinstance(call, _OnBlock) and call.inputs is not None
+        }
+
+
 class Master:
     """Steps a :class:`System` with a fixed macro step ``h`` [s], following its
     :class:`~cosim.plan.Plan` (:attr:`plan`).
@@ -106,10 +143,9 @@ class Master:
         }
         self.tolerance, self.max_iterations = self.plan.tolerance, self.plan.max_iterations
         self.units = list(self.plan.units)
-        # the step's operations as calls (method, component or group, whether it takes t and
-        # h): the dispatch on the operation's type done once, not at every step; the class's
-        # functions, not bound methods, which would keep the master (and its blocks) in a cycle
-        self._step_calls = [self._call_of(op) for op in self.plan.step + self.plan.refresh]
+        # the step's operations as calls (:meth:`_calls`): the dispatch on the operation's
+        # type done once, not at every step
+        self._step_calls = self._calls(self.plan.step + self.plan.refresh)
         # per source of a polynomial input: its values at t, t - h, t - 2h (cosim.plan)
         self.history: dict[VariableRef, list[Value]] = {}
         self.iterations = 0
@@ -132,45 +168,66 @@ class Master:
     # -- the plan's operations over the blocks ------------------------------------
     def _perform(self, operations: Sequence[Operation], t: float, h: float) -> None:
         """Do the plan's ``operations`` on the blocks, for the step from ``t``."""
-        self._run_calls(map(self._call_of, operations), t, h)
+        for call, arg in self._calls(operations):
+            call(self, arg, t, h)
 
-    def _run_calls(
-        self, calls: Iterable[tuple[Callable[..., object], Any, bool]], t: float, h: float
-    ) -> None:
-        """Make the calls of :meth:`_call_of`, for the step from ``t``."""
-        for call, arg, timed in calls:
-            if timed:
-                call(self, arg, t, h)
+    def _calls(self, operations: Sequence[Operation]) -> list[tuple[Callable[..., None], Any]]:
+        """The plan's ``operations`` as calls ``(function, argument)``, each made as
+        ``function(master, argument, t, h)``: each run of a write, a step and a read of one
+        block (in that order, any of them) one call of :meth:`_on_block`, an iterated group
+        one of :meth:`_step_group`.  The class's functions, not bound methods, which would
+        keep the master (and its blocks) in a cycle."""
+        calls: list[tuple[Callable[..., None], Any]] = []
+        for op in operations:
+            if isinstance(op, Iterate):
+                calls.append((Master._step_group, _GroupCalls(self, op)))
+                continue
+            last = calls[-1][1] if calls else None
+            if not (
+                isinstance(last, _OnBlock)
+                and last.name == op.component
+                and _RANK[type(op)] > last.rank
+            ):
+                last = _OnBlock(op.component, self.system.components[op.component])
+                calls.append((Master._on_block, last))
+            last.rank = _RANK[type(op)]
+            if isinstance(op, Write):
+                last.inputs = Master._polynomial if op.polynomial else Master._gather
+            elif isinstance(op, Step):
+                last.step = True
             else:
-                call(self, arg)
+                last.keys = self._keys[op.component]
+        return calls
 
-    def _call_of(self, op: Operation) -> tuple[Callable[..., object], Any, bool]:
-        """What doing ``op`` calls: (the class's method, its argument after the master,
-        whether t and h follow)."""
-        cls = type(self)
-        if isinstance(op, Write):
-            return (cls._write_polynomial if op.polynomial else cls._write), op.component, False
-        if isinstance(op, Step):
-            return cls._do_step, op.component, True
-        if isinstance(op, Read):
-            return cls.read, op.component, False
-        return cls._step_group, op, True
+    def _on_block(self, call: _OnBlock, t: float, h: float) -> None:
+        """A run of operations on one block (:class:`_OnBlock`), for the step from ``t``."""
+        name, block = call.name, call.block
+        self.active = name  # named if a conversion overflows or the block's NumPy raises
+        if call.inputs is not None:
+            block.set_inputs(inputs := call.inputs(self, name))
+            call.written = inputs
+        if call.step:
+            try:
+                block.do_step(t, h)
+            except StopRequested as request:  # the others finish this step; the run ends after
+                self.stopped_by = self.stopped_by or request
+        if (keys := call.keys) is not None:
+            values = self.values
+            for var, value in block.get_outputs().items():  # a loop: no comprehension's call
+                values[keys[var]] = value
 
     def _gather(self, name: str) -> dict[str, Value]:
-        values = {var: self.values[src] for var, src in self._inputs_of[name]}
+        """``name``'s connected inputs from their sources' latest values, in its units."""
+        values, latest = {}, self.values
+        for var, src in self._inputs_of[name]:
+            values[var] = latest[src]
         for var, link in self._conversions[name]:  # to the input's unit
             self.active = name  # named if the conversion overflows
             values[var] = link.convert(values[var])
         return values
 
-    def _write(self, name: str) -> dict[str, Value]:
-        inputs = self._gather(name)
-        self.system.components[name].set_inputs(inputs)
-        return inputs
-
-    def _write_polynomial(self, name: str) -> None:
-        """The step's write of a block with polynomial inputs (:attr:`Plan.polynomial`)."""
-        self.active = name  # named if a conversion overflows
+    def _polynomial(self, name: str) -> dict[str, Value]:
+        """The step's inputs of a block with polynomial inputs (:attr:`Plan.polynomial`)."""
         inputs = {}
         for link in self.plan.polynomial[name]:
             value = self.values[link.source]
@@ -179,7 +236,7 @@ class Master:
                 if link.weights
                 else link.convert(value)
             )
-        self.system.components[name].set_inputs(inputs)
+        return inputs
 
     def _start_history(self) -> None:
         """The polynomial inputs' sources have no past yet: every slot their present value."""
@@ -193,35 +250,27 @@ class Master:
     def read(self, name: str) -> None:
         """Get ``name``'s outputs into :attr:`values`."""
         self.active = name  # named if a block's NumPy raises a floating-point error
-        keys = self._keys[name]
-        self.values.update(
-            {keys[var]: value for var, value in self.system.components[name].get_outputs().items()}
-        )
+        keys, values = self._keys[name], self.values
+        for var, value in self.system.components[name].get_outputs().items():
+            values[keys[var]] = value
 
     def _refresh_feedthrough(self) -> None:
         self._perform(self.plan.refresh, self.time, self.h)
 
-    def _do_step(self, name: str, t: float, h: float) -> None:
-        self.active = name
-        try:
-            self.system.components[name].do_step(t, h)
-        except StopRequested as request:  # the others finish this step; the run ends after it
-            self.stopped_by = self.stopped_by or request
-
-    def _step_group(self, group: Iterate, t: float, h: float) -> None:
+    def _step_group(self, calls: _GroupCalls, t: float, h: float) -> None:
         """Repeat the group's step with rollback until its coupling is consistent."""
-        comps = self.system.components
-        self._perform(group.start, t, h)
+        comps, group = self.system.components, calls.group
+        for call, arg in calls.start:
+            call(self, arg, t, h)
         saved = {n: comps[n].get_state() for n in group.members}
         for k in range(1, self.max_iterations + 1):
-            used: dict[str, dict[str, Value]] = {}
-            for op in group.advance:  # the inputs each member steps with are kept
-                if isinstance(op, Write):
-                    used[op.component] = self._write(op.component)
-                else:
-                    self._perform((op,), t, h)
-            self._perform(group.refresh, t, h)
-            if all(self._agrees(link, used[link.input[0]][link.input[1]]) for link in group.links):
+            for call, arg in calls.iteration:
+                call(self, arg, t, h)
+            used = calls.written  # the inputs each member stepped with
+            if all(
+                self._agrees(link, used[link.input[0]].written[link.input[1]])
+                for link in group.links
+            ):
                 self.iterations += k
                 return
             for n in group.members:
@@ -245,9 +294,12 @@ class Master:
             if self.exact
             else self.values.values()
         )
-        total = sum(map(abs, values))  # type: ignore[arg-type]  # abs of a Value
-        if self.system.batch_shape:
-            total = np.max(total)
+        try:  # np.float64 is a float: its magnitude and the sum in C, ~2x faster than abs()
+            total = sum(map(float.__abs__, values))  # type: ignore[arg-type]  # a Value
+        except TypeError:  # an array (a batch) or an int
+            total = sum(map(abs, values))  # type: ignore[arg-type]  # abs of a Value
+            if self.system.batch_shape:
+                total = np.max(total)
         if total <= self._smallest_limit:  # False for NaN
             return
         for key, value in self.values.items():
@@ -322,11 +374,8 @@ class Master:
         if self.history:
             self._shift_history()
         # the refresh too: an error in it is "in the step from t"
-        for call, arg, timed in self._step_calls:  # _run_calls inline: ~10 % of a step
-            if timed:
-                call(self, arg, t, h)
-            else:
-                call(self, arg)
+        for call, arg in self._step_calls:  # _perform inline: ~10 % of a step
+            call(self, arg, t, h)
         self.steps += 1
         self.time = self.t0 + self.steps * h  # no round-off drift from summing h
         self.check_finite()
@@ -646,9 +695,6 @@ class _FMUPort:
             put()
 
         return write
-
-
-_RANK: dict[type, int] = {Write: 0, Step: 1, Read: 2}  # the order of a run of operations on one FMU
 
 
 class _FMULoop:
