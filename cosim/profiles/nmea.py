@@ -20,7 +20,6 @@ from __future__ import annotations
 import datetime as dt
 
 import numpy as np
-import pynmea2
 
 from ..errors import ConfigError
 from .trace import KMH_M_S, KNOT_M_S, RawTrace, make_trace, seconds_since_start
@@ -60,6 +59,8 @@ def _parse(line: str, counts: dict):
     if not line.startswith(("$", "!")):
         counts["not_nmea"] += 1
         return None
+    import pynmea2  # here: every run imports the readers, few read an NMEA log (~6-13 ms)
+
     try:
         return pynmea2.parse(line)
     except pynmea2.ChecksumError:

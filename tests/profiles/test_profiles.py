@@ -13,6 +13,8 @@ import datetime as dt
 import functools
 import json
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -576,3 +578,14 @@ def test_cleaning_parameters_are_validated():
         CleanParams(smooth_hz=0.6)
     with pytest.raises(ConfigError, match="gap_s"):
         CleanParams(gap_s=0)
+
+
+def test_a_run_imports_the_nmea_and_gpx_parsers_only_to_read_a_log():
+    """Every run imports the readers; their parsers are imported when a log is read (pynmea2
+    ~6-13 ms, gpxpy ~20 ms of a warm start's ~1 s). The NMEA and GPX cases above read through
+    them."""
+    code = (
+        "import sys, cosim.run, cosim.profiles; "
+        "print(sorted({'pynmea2', 'gpxpy'} & set(sys.modules)))"
+    )
+    assert subprocess.check_output([sys.executable, "-c", code], text=True).strip() == "[]"
