@@ -56,15 +56,27 @@ _RANK: dict[type, int] = {Write: 0, Step: 1, Read: 2}
 class _OnBlock:
     """A run of the plan's operations on one block (a write, a step, a read, in that order,
     any of them), made as one call of :meth:`Master._on_block` with what it needs looked up
-    once: the function giving the inputs it writes (:meth:`Master._gather`, or
-    :meth:`Master._polynomial`) and the last ones written, whether it steps, and the keys of
-    the outputs it reads in :attr:`Master.values`."""
+    once: for its write, its connected inputs as (input, source) and the converted ones as
+    (input, link), or that they are polynomial (:meth:`Master._polynomial`), and the last
+    inputs written; whether it steps; the keys of the outputs it reads in :attr:`Master.values`."""
 
-    __slots__ = ("name", "block", "rank", "inputs", "written", "step", "keys")
+    __slots__ = (
+        "name",
+        "block",
+        "rank",
+        "sources",
+        "conversions",
+        "polynomial",
+        "written",
+        "step",
+        "keys",
+    )
 
     def __init__(self, name: str, block: Any) -> None:
         self.name, self.block, self.rank = name, block, -1
-        self.inputs: Callable[[Master, str], dict[str, Value]] | None = None
+        self.sources: list[tuple[str, VariableRef]] | None = None  # None: no write
+        self.conversions: list[tuple[str, Link]] = []
+        self.polynomial = False
         self.written: dict[str, Value] = {}
         self.step = False
         self.keys: dict[str, VariableRef] | None = None
@@ -82,7 +94,7 @@ class _GroupCalls:
         self.written = {
             call.name: call
             for _, call in advance
-            if isinstance(call, _OnBlock) and call.inputs is not None
+            if isinstance(call, _OnBlock) and call.sources is not None
         }
 
 
@@ -192,7 +204,8 @@ class Master:
                 calls.append((Master._on_block, last))
             last.rank = _RANK[type(op)]
             if isinstance(op, Write):
-                last.inputs = Master._polynomial if op.polynomial else Master._gather
+                last.sources, last.polynomial = self._inputs_of[op.component], op.polynomial
+                last.conversions = self._conversions[op.component]
             elif isinstance(op, Step):
                 last.step = True
             else:
@@ -203,8 +216,16 @@ class Master:
         """A run of operations on one block (:class:`_OnBlock`), for the step from ``t``."""
         name, block = call.name, call.block
         self.active = name  # named if a conversion overflows or the block's NumPy raises
-        if call.inputs is not None:
-            block.set_inputs(inputs := call.inputs(self, name))
+        if (sources := call.sources) is not None:
+            if call.polynomial:
+                inputs = self._polynomial(name)
+            else:  # from the sources' latest values, in the input's units
+                inputs, latest = {}, self.values
+                for var, src in sources:
+                    inputs[var] = latest[src]
+                for var, link in call.conversions:
+                    inputs[var] = link.convert(inputs[var])
+            block.set_inputs(inputs)
             call.written = inputs
         if call.step:
             try:
@@ -215,16 +236,6 @@ class Master:
             values = self.values
             for var, value in block.get_outputs().items():  # a loop: no comprehension's call
                 values[keys[var]] = value
-
-    def _gather(self, name: str) -> dict[str, Value]:
-        """``name``'s connected inputs from their sources' latest values, in its units."""
-        values, latest = {}, self.values
-        for var, src in self._inputs_of[name]:
-            values[var] = latest[src]
-        for var, link in self._conversions[name]:  # to the input's unit
-            self.active = name  # named if the conversion overflows
-            values[var] = link.convert(values[var])
-        return values
 
     def _polynomial(self, name: str) -> dict[str, Value]:
         """The step's inputs of a block with polynomial inputs (:attr:`Plan.polynomial`)."""
@@ -333,8 +344,7 @@ class Master:
             ):
                 self.read(name)
         self._refresh_feedthrough()
-        for name in order:
-            comps[name].set_inputs(self._gather(name))
+        self._perform([Write(name) for name in order], self.time, self.h)
         self._start_history()
         self.check_finite()
 
@@ -364,8 +374,7 @@ class Master:
         for name in self.system.stepping_order:
             self.read(name)
         self._refresh_feedthrough()
-        for name in self.system.stepping_order:
-            self.system.components[name].set_inputs(self._gather(name))
+        self._perform([Write(name) for name in self.system.stepping_order], self.time, self.h)
         self._start_history()
 
     def step(self) -> None:
@@ -690,7 +699,7 @@ class _FMUPort:
             for i, j, factor, offset in converted:
                 value = inputs[i] = state[j] * factor + offset
                 if not math.isfinite(value) and math.isfinite(state[j]):
-                    master.active = name  # as NumPy's overflow in Master._gather
+                    master.active = name  # as NumPy's overflow in Master._on_block
                     raise FloatingPointError("overflow encountered in multiply")
             put()
 
