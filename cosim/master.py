@@ -502,14 +502,24 @@ class Master:
         progress: Callable[[int, int], object] | None,
     ) -> int:
         """Step through the block protocol (:meth:`step`); the steps done (fewer when a
-        block asks to stop)."""
+        block asks to stop).  Unbatched, the samples are recorded a block of steps at a time
+        (:meth:`Recorder.add_steps`: a compiled call per step cost more than the step)."""
         report_every = max(1, n_steps // 1000) if progress else n_steps + 1
+        chunked = bool(keys) and not self.system.batch_shape
+        samples = np.empty((_FMULoop.CHUNK if chunked else 0, len(keys)))
+        times = np.empty(len(samples))
+        done = 0  # steps recorded
         for k in range(1, n_steps + 1):
             self.step()
             if self.stopped_by is not None:
                 n_steps = k
                 recorder.end_at(k)  # this step is the last row
-            if keys:
+            if chunked:
+                samples[k - 1 - done], times[k - 1 - done] = self._sample_values(keys), self.time
+                if k - done == len(samples) or k == n_steps:
+                    recorder.add_steps(done + 1, times[: k - done], samples[: k - done])
+                    done = k
+            elif keys:
                 recorder.add(k, self.time, self._samples(keys))
             if progress and (k % report_every == 0 or k == n_steps):
                 progress(k, n_steps)
@@ -581,6 +591,24 @@ class Master:
 
     def _samples(self, keys: Sequence[RecordKey]) -> np.ndarray:
         """The recorded values now, one row per variant: ``(n_variants, len(keys))``."""
+        values = self._sample_values(keys)
+        if not self.system.batch_shape:
+            return np.array([values], dtype=float)
+        n = self.n_variants
+        return (
+            np.stack(
+                [
+                    np.broadcast_to(np.asarray(v, dtype=float), self.system.batch_shape).reshape(n)
+                    for v in values
+                ],
+                axis=1,
+            )
+            if values
+            else np.empty((n, 0))
+        )
+
+    def _sample_values(self, keys: Sequence[RecordKey]) -> list[Any]:
+        """The recorded values now, by key (unbatched: the exact ones kept, text as NaN)."""
         # a connected input is sampled from its source: the value it takes at this
         # time, not the one held over the previous step
         comps, source_of = self.system.components, self.system.source_of
@@ -595,22 +623,9 @@ class Master:
             else comps[c].inputs[v]
             for c, v, kind in keys
         ]
-        if not self.system.batch_shape:
-            if self.exact_columns:
-                self._keep_exact(values)
-            return np.array([values], dtype=float)
-        n = self.n_variants
-        return (
-            np.stack(
-                [
-                    np.broadcast_to(np.asarray(v, dtype=float), self.system.batch_shape).reshape(n)
-                    for v in values
-                ],
-                axis=1,
-            )
-            if values
-            else np.empty((n, 0))
-        )
+        if self.exact_columns and not self.system.batch_shape:
+            self._keep_exact(values)
+        return values
 
 
 class _FMUPort:
