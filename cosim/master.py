@@ -172,6 +172,7 @@ class Master:
         self._exact_samples = 0
         self.exact_kept: list[Any] | None = None  # or the exact recorded values by column
         self._observed: dict[str, list[str]] = {}  # recorded variables read from blocks
+        self._copies: list[VariableRef | None] = []  # per recorded key (:meth:`_copied_refs`)
         self.record_every = 1
         self.exact = {
             (n, v): kind for n, comp in system.components.items() for v, kind in comp.exact.items()
@@ -416,6 +417,7 @@ class Master:
         then says who and when."""
         keys = [self._record_key(r) for r in record]
         self._observed = self._observed_by_block(keys)
+        self._copies = self._copied_refs(keys)
         self.record_every = max(1, int(record_every))
         n_steps = int(round(duration_s / self.h))
         if not math.isclose(n_steps * self.h, duration_s, rel_tol=1e-9, abs_tol=1e-12):
@@ -584,6 +586,21 @@ class Master:
             for v, value in zip(names, comps[c].observe(names))  # type: ignore[attr-defined]
         }
 
+    def _copied_refs(self, keys: Sequence[RecordKey]) -> list[VariableRef | None]:
+        """Per recorded key, the entry of :attr:`values` it records as it is (an output's own,
+        a connected input's source when its link does not convert), else None."""
+        refs: list[VariableRef | None] = []
+        for c, v, kind in keys:
+            connected = kind == "input" and (c, v) in self.system.source_of
+            link = self.plan.link_into[(c, v)] if connected else None
+            if kind == "output":
+                refs.append((c, v))
+            elif link is not None and not link.converts:
+                refs.append(link.source)
+            else:
+                refs.append(None)
+        return refs
+
     def _converted_input(self, c: str, v: str) -> Value:
         """A connected input's value now, from its source, in the input's own unit."""
         link = self.plan.link_into[(c, v)]
@@ -611,17 +628,17 @@ class Master:
         """The recorded values now, by key (unbatched: the exact ones kept, text as NaN)."""
         # a connected input is sampled from its source: the value it takes at this
         # time, not the one held over the previous step
-        comps, source_of = self.system.components, self.system.source_of
+        comps, source_of, latest = self.system.components, self.system.source_of, self.values
         observed = self._observe() if self._observed else {}
         values = [
-            self.values[(c, v)]
-            if kind == "output"
+            latest[ref]
+            if ref is not None
             else observed[(c, v)]
             if kind == "observed"
             else self._converted_input(c, v)
             if (c, v) in source_of
             else comps[c].inputs[v]
-            for c, v, kind in keys
+            for ref, (c, v, kind) in zip(self._copies, keys)
         ]
         if self.exact_columns and not self.system.batch_shape:
             self._keep_exact(values)
