@@ -190,10 +190,11 @@ class Master:
         block (in that order, any of them) one call of :meth:`_on_block`, an iterated group
         one of :meth:`_step_group`.  The class's functions, not bound methods, which would
         keep the master (and its blocks) in a cycle."""
+        cls = type(self)
         calls: list[tuple[Callable[..., None], Any]] = []
         for op in operations:
             if isinstance(op, Iterate):
-                calls.append((Master._step_group, _GroupCalls(self, op)))
+                calls.append((cls._step_group, _GroupCalls(self, op)))
                 continue
             last = calls[-1][1] if calls else None
             if not (
@@ -202,7 +203,7 @@ class Master:
                 and _RANK[type(op)] > last.rank
             ):
                 last = _OnBlock(op.component, self.system.components[op.component])
-                calls.append((Master._on_block, last))
+                calls.append((cls._on_block, last))
             last.rank = _RANK[type(op)]
             if isinstance(op, Write):
                 last.sources, last.polynomial = self._inputs_of[op.component], op.polynomial
