@@ -1,0 +1,137 @@
+"""The load's torque law (PROTOTYPE, cosim.components.shaft_law): its current against the
+active bridge's operating point and a bisection, its harvest against the independent
+monolithic reference (tests/electrical_reference.py)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim import scenario
+from cosim.components.electrical.bridge import SWITCH, rectifier_point
+from cosim.components.generator import _DATASHEET
+from cosim.components.shaft_law import law_current, law_torque_power, tangent_line
+from cosim.run import run
+from tests import electrical_reference as ref
+
+R_ON, R_OFF, V_ON = 1.0, 1e7, 5e-3  # the active rectifier's switches (its defaults)
+SWITCH_ELEMENT = (SWITCH, R_ON, R_OFF, V_ON, 0.0)
+R_G, V_DC, R_DC = _DATASHEET["resistance_ohm"], 2.47, 0.1  # 16N78, the WLTC store's pair
+KE, KT = _DATASHEET["emf_constant_Vs_per_rad"], _DATASHEET["torque_constant_Nm_per_A"]
+
+
+def lines(element=SWITCH_ELEMENT):
+    """The bridge's off and on lines (v0, R0, v1, R1), as the prototype rectifier reads them."""
+    off = tangent_line(rectifier_point(element, 0.0, 0.0, 1e-3, R_G, V_DC, R_DC))
+    on = tangent_line(rectifier_point(element, 0.0, 0.0, V_DC + 10.0, R_G, V_DC, R_DC))
+    return (*off, *on)
+
+
+def law(friction=(0.0, 1.0, 0.0)):
+    """The law's tuple: the 16N78's constants, friction (T_c, w_s, b), the bridge's lines."""
+    return (KE, KT, R_G, *friction, *lines())
+
+
+@pytest.mark.parametrize("emf", [0.5, 2.0, 2.47, 2.49, 2.6, 3.5, 5.2, -3.0])
+def test_the_law_current_is_the_bridges_operating_point(emf):
+    """Two lines are the switches' whole characteristic: the law's closed form is the point
+    the bridge solves from Kirchhoff's laws, on both sides of the knee."""
+    point = rectifier_point(SWITCH_ELEMENT, 0.0, 0.0, emf, R_G, V_DC, R_DC)
+    current, _ = law_current(law(), emf / KE)
+    assert current == pytest.approx(abs(point[0]), rel=1e-9, abs=1e-15)
+
+
+def test_the_largest_line_current_solves_the_concave_characteristic():
+    """|i| = max_k i_k against a bisection of R_G*i + min_k(v_k + R_k*i) = |e|."""
+    v0, r0, v1, r1 = lines()
+    for emf in np.linspace(0.0, 6.0, 61):
+
+        def g(i, emf=emf):
+            return R_G * i + min(v0 + r0 * i, v1 + r1 * i) - emf
+
+        lo, hi = 0.0, 1.0
+        for _ in range(200):
+            lo, hi = (lo, (lo + hi) / 2) if g((lo + hi) / 2) > 0 else ((lo + hi) / 2, hi)
+        assert law_current(law(), emf / KE)[0] == pytest.approx(lo, rel=1e-12, abs=1e-18)
+
+
+def test_shaft_power_is_friction_conversion_copper_and_terminal():
+    """tau*w = friction power + (kT/kE)*(P_terminal + R_G*i^2) at every speed, off and on the
+    bridge's lines: the split the ledger books from (docs/design_notes/load_torque_law.md)."""
+    t_c, w_s, b = _DATASHEET["friction_torque_Nm"], 1.0, _DATASHEET["viscous_friction_Nms_per_rad"]
+    for w in (-150.0, -20.0, 0.0, 0.7, 30.0, 95.0, 187.0):
+        tau, power = law_torque_power(law((t_c, w_s, b)), w)
+        i, _ = law_current(law(), w)
+        friction = (t_c * math.tanh(w / w_s) + b * w) * w
+        expected = friction + KT / KE * (power + R_G * i * i)
+        assert tau * w == pytest.approx(expected, rel=1e-12, abs=1e-18)
+
+
+def _stage_quadrature(power, w_of_t, duration, h, max_substep=5e-4):
+    """The harvest the prototype pendulum books: the RK4 weights (Simpson's) of its stages on
+    ceil(h/max_substep) sub-steps of each macro step h [s], here on a prescribed speed."""
+    n_sub = math.ceil(h / max_substep - 1e-9)
+    t = np.arange(0.0, duration - 1e-12, h / n_sub)
+    dt = h / n_sub
+    p = [power(w_of_t(t + s)) for s in (0.0, dt / 2, dt)]
+    return float(np.sum(dt / 6 * (p[0] + 4 * p[1] + p[2])))
+
+
+def _held_end_speed(power, w_of_t, duration, h):
+    """What the generator books today: the power at the held end-of-step speed, times h."""
+    t = np.arange(h, duration + 1e-12, h)
+    return float(np.sum(power(w_of_t(t)) * h))
+
+
+def test_the_stage_quadrature_meets_the_monolithic_reference():
+    """A whip-like spike train (187 rad/s, 83 Hz: 6 ms half-waves, conducting above ~90 rad/s)
+    into the active bridge and a 2.47 V store.  The reference integrates the armature's
+    inductance and the bridge from Kirchhoff's laws (LSODA); the law is quasi-static, so the
+    quadrature of its terminal power along the stages meets it at every macro step (+0.128 %
+    measured: +0.064 % the inductance's lag, which the converged quadrature leaves, and +0.062 %
+    Simpson's rule across the kink on 0.5 ms sub-steps), where the power at the held end speed
+    misses by +10.5 %, -2.4 % and -0.09 % at 2, 1 and 0.5 ms."""
+    amplitude, frequency, duration = 187.0, 83.0, 4 / 83.0
+    generator = {**_DATASHEET}
+    storage = {
+        "capacitance_F": 0.22,
+        "esr_ohm": R_DC,
+        "leakage_conductance_S": 0.0,
+        "initial_voltage_V": V_DC,
+    }
+    drive = {"amplitude_rad_s": amplitude, "frequency_Hz": frequency}
+    bridge = ref.Bridge(ref.switch(R_ON, R_OFF, V_ON))
+    harvest = ref.chain(drive, generator, bridge, storage, duration)["harvested_J"]
+
+    def w_of_t(t):
+        return amplitude * np.sin(2 * np.pi * frequency * t)
+
+    power = np.vectorize(lambda w: law_torque_power(law(), w)[1])
+    errors = {}
+    for h in (2e-3, 1e-3, 5e-4):
+        staged = _stage_quadrature(power, w_of_t, duration, h)
+        held = _held_end_speed(power, w_of_t, duration, h)
+        errors[h] = (staged / harvest - 1, held / harvest - 1)
+    print({h: (f"{s:+.4%}", f"{e:+.4%}") for h, (s, e) in errors.items()})
+    assert all(abs(staged) < 2e-3 for staged, _ in errors.values())
+    assert abs(errors[2e-3][1]) > 10 * abs(errors[2e-3][0])
+
+
+@pytest.mark.slow
+def test_the_prototype_chain_is_bit_identical_on_both_engines():
+    """The law's path through the generated pendulum, the generator's and the rectifier's
+    kernels: the Python master and the compiled loop end in the same states, bit for bit, on
+    WLTC's first 16 s with a store at 0.6 V (so that the bridge conducts from ~22 rad/s)."""
+    scenario_file = Path(__file__).parents[2] / "docs/design_notes/wltc_budget_law.toml"
+    sc = dataclasses.replace(scenario.load(str(scenario_file)), duration_s=16.0)
+    final = {}
+    for engine in ("python", "compiled"):
+        r = run(sc, {"storage.initial_voltage_V": 0.6}, step_s=2e-3, engine=engine)
+        final[engine] = r.final_states(["pendulum", "generator", "rectifier"])
+    assert final["python"]["pendulum"][1]["x"][7] > 1e-4  # the law's harvest [J]: it conducted
+    for name, saved in final["python"].items():
+        np.testing.assert_array_equal(saved[1]["x"], final["compiled"][name][1]["x"])
