@@ -17,10 +17,12 @@ stage of its sub-steps instead of the held torque and damping of the step's star
 
 The prototype blocks (underscored: not shipped blocks, no FMU export) wire it for the
 ``wltc_budget`` chain: :class:`_LawGenerator` outputs its constants, :class:`_LawRectifier` its
-lines, :class:`_LawDoublePendulum` takes both and integrates the terminal power along its stages
-(output ``law_terminal_work_J``, the harvest).  Not done: the generator and rectifier still book
-their ledgers at the held speed, so the shaft and terminal bonds do not close in law mode; the
-design says how they would.
+lines, :class:`_LawDoublePendulum` takes both and integrates the split of its shaft power along
+its stages (:func:`law_rates`: outputs ``law_terminal_work_J`` ... , :data:`BOOKED`), from which
+the generator books its ledger: the shaft bond closes exactly and the generator's ledger to
+rounding.  Not done: the rectifier and the storage still book at the held operating point, so
+the terminal bond shows the difference (4.5 % of the WLTC harvest at 2 ms); the design says how
+they would book from the same integrals.
 """
 
 from __future__ import annotations
@@ -40,7 +42,20 @@ from .electrical.active_rectifier import (
     _staged_outputs,
 )
 from .electrical.bridge import STAGE_SIZE, rectifier_point, staged_advance
-from .generator import KE, KT, RG, TC, WS, B, DCGenerator
+from .generator import (
+    E_CONVERSION,
+    E_COPPER,
+    E_FRICTION,
+    E_SHAFT,
+    E_TERMINAL,
+    KE,
+    KT,
+    RG,
+    TC,
+    WS,
+    B,
+    DCGenerator,
+)
 from .generator import _advance as _generator_advance
 from .generator import _outputs as _generator_outputs
 from .pendulum.double import DoublePendulum
@@ -80,12 +95,17 @@ def law_current(law, w):
 
 
 @njit(cache=True)
-def law_torque_power(law, w):
-    """(shaft torque [N m], terminal power [W]) of the law at shaft speed w [rad/s]."""
+def law_rates(law, w):
+    """At shaft speed w [rad/s]: the law's shaft torque [N m], and the powers [W] the shaft's
+    power tau*w splits into: the terminals', friction's, the copper's (R_G*i^2) and the
+    conversion's ((kT/kE - 1)*e*i), which sum to tau*w to rounding."""
     i, k = law_current(law, w)
     v_k, r_k = (law[L_V1], law[L_R1]) if k == 1 else (law[L_V0], law[L_R0])
     friction = law[L_TC] * math.tanh(w / law[L_WS]) + law[L_B] * w
-    return friction + law[L_KT] * math.copysign(i, w), (v_k + r_k * i) * i
+    terminal = (v_k + r_k * i) * i
+    copper = law[L_RG] * i * i
+    conversion = (law[L_KT] / law[L_KE] - 1.0) * (terminal + copper)
+    return friction + law[L_KT] * math.copysign(i, w), terminal, friction * w, copper, conversion
 
 
 @njit(cache=True)
@@ -146,7 +166,34 @@ def _law_generator_outputs(p, x, u, y):
 
 # the pendulum's law inputs before they are connected: no friction, an open circuit
 _LAW_START = {"law_friction_smoothing_rad_s": 1.0, "law_line0_resistance_ohm": math.inf}
+# the pendulum's integrals the generator books from (cumulative [J]), in the order of its books
+# E_SHAFT, E_TERMINAL (delivered: subtracted), E_FRICTION, E_COPPER, E_CONVERSION
+BOOKED = (
+    "law_shaft_work_J",
+    "law_terminal_work_J",
+    "law_friction_work_J",
+    "law_copper_J",
+    "law_conversion_J",
+)
+_U_BOOKED = 3  # u of the generator: speed, v_th, R_th, then BOOKED
+_X_SEEN = 9  # x of the generator: its own, then the BOOKED inputs at its last advance
 _LINE_DEPENDS = ("source_resistance_ohm", "dc_source_voltage_V", "dc_resistance_ohm")
+
+
+@njit(cache=True)
+def _law_generator_advance(p, x, u, t, h):
+    """The armature's current and the load's last line as before; the ledger booked from the
+    pendulum's stage integrals since the last step, not at the held speed."""
+    books = (x[E_SHAFT], x[E_TERMINAL], x[E_FRICTION], x[E_COPPER], x[E_CONVERSION])
+    _generator_advance(p, x, u, t, h)
+    delta = [u[_U_BOOKED + j] - x[_X_SEEN + j] for j in range(len(BOOKED))]
+    x[E_SHAFT] = books[0] + delta[0]
+    x[E_TERMINAL] = books[1] - delta[1]
+    x[E_FRICTION] = books[2] + delta[2]
+    x[E_COPPER] = books[3] + delta[3]
+    x[E_CONVERSION] = books[4] + delta[4]
+    for j in range(len(BOOKED)):
+        x[_X_SEEN + j] = u[_U_BOOKED + j]
 
 
 class _LawRectifier(ActiveRectifier):
@@ -167,21 +214,27 @@ class _LawRectifier(ActiveRectifier):
 
 
 class _LawGenerator(DCGenerator):
-    """PROTOTYPE: the DC generator, also outputting its constants (the law's)."""
+    """PROTOTYPE: the DC generator, also outputting its constants (the law's), and booking its
+    ledger from the driving pendulum's stage integrals (inputs ``BOOKED``)."""
 
     variables = (
         *DCGenerator.variables,
+        *(inp(name, "J", f"the shaft law's integral {name}") for name in BOOKED),
         *(
             out(name, unit, f"generator constant for the shaft law: {name}")
             for name, unit in zip(LAW_INPUTS[:6], LAW_UNITS[:6], strict=True)
         ),
     )
-    kernel = Kernel(_law_generator_outputs, _generator_advance)
+    kernel = Kernel(_law_generator_outputs, _law_generator_advance)
+    state_names = (*DCGenerator.state_names, *(f"{name}_seen" for name in BOOKED))
+
+    def kernel_initial_state(self):
+        return [*super().kernel_initial_state(), *[0.0] * len(BOOKED)]
 
 
 class _LawDoublePendulum(DoublePendulum):
     """PROTOTYPE: the double pendulum, its RK4 stages evaluating the shaft law (inputs
-    ``law_*``) and integrating its terminal power (``law_terminal_work_J`` [J])."""
+    ``law_*``) and integrating the split of its shaft power (outputs :data:`BOOKED` [J])."""
 
     shaft_law = True
     variables = (
@@ -190,11 +243,14 @@ class _LawDoublePendulum(DoublePendulum):
             inp(name, unit, f"shaft law: {name}", start=_LAW_START.get(name, 0.0))
             for name, unit in zip(LAW_INPUTS, LAW_UNITS, strict=True)
         ),
-        out("law_terminal_work_J", "J", "the law's terminal energy integrated along the stages"),
+        *(out(name, "J", f"the shaft law's {name} integrated along the stages") for name in BOOKED),
     )
 
     def kernel_initial_state(self):
-        return [*super().kernel_initial_state(), 0.0]
+        return [*super().kernel_initial_state(), *[0.0] * (len(BOOKED) - 1)]
 
 
-_LawDoublePendulum.state_names = (*_LawDoublePendulum.state_names, "E_law_terminal")
+_LawDoublePendulum.state_names = (
+    *_LawDoublePendulum.state_names,
+    *(f"E_{name.removesuffix('_J')}" for name in BOOKED[1:]),
+)

@@ -14,7 +14,7 @@ import pytest
 from cosim import scenario
 from cosim.components.electrical.bridge import SWITCH, rectifier_point
 from cosim.components.generator import _DATASHEET
-from cosim.components.shaft_law import law_current, law_torque_power, tangent_line
+from cosim.components.shaft_law import law_current, law_rates, tangent_line
 from cosim.run import run
 from tests import electrical_reference as ref
 
@@ -60,15 +60,20 @@ def test_the_largest_line_current_solves_the_concave_characteristic():
 
 
 def test_shaft_power_is_friction_conversion_copper_and_terminal():
-    """tau*w = friction power + (kT/kE)*(P_terminal + R_G*i^2) at every speed, off and on the
-    bridge's lines: the split the ledger books from (docs/design_notes/load_torque_law.md)."""
+    """tau*w = friction + terminal + copper + conversion power at every speed, off and on the
+    bridge's lines, with the terminal's (kE|w| - R_G*i)*i: the split the generator books from
+    (docs/design_notes/load_torque_law.md)."""
     t_c, w_s, b = _DATASHEET["friction_torque_Nm"], 1.0, _DATASHEET["viscous_friction_Nms_per_rad"]
     for w in (-150.0, -20.0, 0.0, 0.7, 30.0, 95.0, 187.0):
-        tau, power = law_torque_power(law((t_c, w_s, b)), w)
+        tau, terminal, friction, copper, conversion = law_rates(law((t_c, w_s, b)), w)
         i, _ = law_current(law(), w)
-        friction = (t_c * math.tanh(w / w_s) + b * w) * w
-        expected = friction + KT / KE * (power + R_G * i * i)
-        assert tau * w == pytest.approx(expected, rel=1e-12, abs=1e-18)
+        assert friction == pytest.approx((t_c * math.tanh(w / w_s) + b * w) * w, rel=1e-15)
+        assert terminal == pytest.approx((KE * abs(w) - R_G * i) * i, rel=1e-12, abs=1e-18)
+        assert copper == pytest.approx(R_G * i * i, rel=1e-15, abs=1e-30)
+        assert tau * w == pytest.approx(
+            friction + terminal + copper + conversion, rel=1e-14, abs=1e-18
+        )
+        assert conversion == pytest.approx((KT - KE) * abs(w) * i, rel=1e-12, abs=1e-18)
 
 
 def _stage_quadrature(power, w_of_t, duration, h, max_substep=5e-4):
@@ -110,7 +115,7 @@ def test_the_stage_quadrature_meets_the_monolithic_reference():
     def w_of_t(t):
         return amplitude * np.sin(2 * np.pi * frequency * t)
 
-    power = np.vectorize(lambda w: law_torque_power(law(), w)[1])
+    power = np.vectorize(lambda w: law_rates(law(), w)[1])
     errors = {}
     for h in (2e-3, 1e-3, 5e-4):
         staged = _stage_quadrature(power, w_of_t, duration, h)
@@ -122,16 +127,30 @@ def test_the_stage_quadrature_meets_the_monolithic_reference():
 
 
 @pytest.mark.slow
-def test_the_prototype_chain_is_bit_identical_on_both_engines():
+def test_the_prototype_chain_closes_the_shaft_bond_and_is_bit_identical_on_both_engines():
     """The law's path through the generated pendulum, the generator's and the rectifier's
-    kernels: the Python master and the compiled loop end in the same states, bit for bit, on
-    WLTC's first 16 s with a store at 0.6 V (so that the bridge conducts from ~22 rad/s)."""
+    kernels, on WLTC's first 16 s with a store at 0.6 V (so that the bridge conducts from
+    ~22 rad/s): the Python master and the compiled loop end in the same states, bit for bit;
+    the shaft bond closes exactly (both sides book the pendulum's stage quadrature) and the
+    generator's own ledger to rounding (the law's powers sum to tau*w at every stage)."""
     scenario_file = Path(__file__).parents[2] / "docs/design_notes/wltc_budget_law.toml"
     sc = dataclasses.replace(scenario.load(str(scenario_file)), duration_s=16.0)
-    final = {}
+    final, runs = {}, {}
     for engine in ("python", "compiled"):
-        r = run(sc, {"storage.initial_voltage_V": 0.6}, step_s=2e-3, engine=engine)
-        final[engine] = r.final_states(["pendulum", "generator", "rectifier"])
-    assert final["python"]["pendulum"][1]["x"][7] > 1e-4  # the law's harvest [J]: it conducted
+        runs[engine] = run(sc, {"storage.initial_voltage_V": 0.6}, step_s=2e-3, engine=engine)
+        final[engine] = runs[engine].final_states(["pendulum", "generator", "rectifier"])
     for name, saved in final["python"].items():
         np.testing.assert_array_equal(saved[1]["x"], final["compiled"][name][1]["x"])
+    balance = runs["compiled"].balance
+    terms = {
+        (c, m): e
+        for c, k, m, e in balance.terms.itertuples(index=False)
+        if c == "generator" and k != "stored"
+    }
+    harvest = -terms["generator", "terminal"]
+    assert harvest > 1e-4  # [J]: the bridge conducted
+    assert terms["generator", "shaft"] > 1e-3
+    shaft = dict(balance.coupling.itertuples(index=False))["generator.shaft <-> pendulum.shaft"]
+    assert shaft == 0.0
+    losses = sum(terms["generator", m] for m in ("copper", "friction", "conversion"))
+    assert terms["generator", "shaft"] - harvest - losses == pytest.approx(0.0, abs=1e-15)
