@@ -282,6 +282,15 @@ class Block:
     """What the block is (:data:`ROLES`), None for a part without figures of its own: a
     run finds the generator, the storage... by role (:meth:`cosim.system.System.by_role`),
     whatever the instances are called; a scenario's ``role`` key sets it per instance."""
+    shaft_law: ClassVar[str | None] = None
+    """The block's part in the load's torque law on the shaft bond (``[coupling] shaft_law``,
+    :mod:`cosim.components.shaft_law`): ``"accepts"`` (a driver whose stages evaluate it),
+    ``"provides"`` (a generator that composes it), ``"lines"`` (a load that declares its
+    lines); None: no part."""
+    shaft_law_variant: ClassVar[str | None] = None
+    """The type (``'module:Class'``, as a scenario spells it) of this block's variant that
+    takes its part in the law (:attr:`shaft_law`), which a scenario asking for the law runs
+    instead of it (:meth:`cosim.scenario.Scenario.build`); None: it has none."""
     input_derivatives: ClassVar[Mapping[str, tuple[str, ...]]] = {}
     """Inputs the block takes as polynomials over its step (``[coupling] input_order``,
     :mod:`cosim.plan`): per input, the inputs that carry its first, second... time

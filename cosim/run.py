@@ -257,6 +257,8 @@ def make_master(
 
     if engine not in ENGINES:
         raise ConfigError(f"--engine {engine!r}: expected one of {', '.join(ENGINES)}")
+    # the load's torque law is the system's (its blocks, Scenario.build), not the master's
+    coupling = {k: v for k, v in coupling.items() if k != "shaft_law"}
     missing = unsupported_components(system) if engine != "python" else []
     if engine == "compiled" and missing:
         raise ConfigError(

@@ -52,7 +52,7 @@ from .error_estimate import check_tolerance
 from .errors import ConfigError
 from .provenance import calibrated_sources
 from .scenario_files import BUILTIN, FMU_KEYS, builtin, merged, read_file, required_table
-from .system import System
+from .system import Connection, System, expand_connection
 
 ComponentSpec: TypeAlias = dict[str, Any]
 """A ``[components.NAME]`` table: ``type``, ``parameter_set``, ``parameters``, ``inputs``,
@@ -108,6 +108,8 @@ class Scenario:
             )
             for name, spec in self.components.items()
         }
+        if self.coupling.get("shaft_law", False) is not False:
+            blocks = self._with_shaft_law(blocks, per_comp, batch_shape)
         for block in blocks.values():  # a table source takes its columns' kinds from their inputs
             if connect_targets := optional_method(block, Capability.CONNECT_TARGETS):
                 connect_targets(blocks, self.connections)
@@ -115,6 +117,49 @@ class Scenario:
             (name, var) for name, spec in self.components.items() for var in spec.get("inputs", {})
         }
         return System(blocks, self.connections, constants, require_connected=self.require_connected)
+
+    def _with_shaft_law(
+        self,
+        blocks: dict[str, Component],
+        per_comp: Mapping[str, Mapping[str, npt.ArrayLike]],
+        batch_shape: tuple[int, ...],
+    ) -> dict[str, Component]:
+        """``blocks`` with each generator's shaft bond under the load's torque law
+        (``[coupling] shaft_law = true``, :mod:`cosim.components.shaft_law`): its driver, the
+        generator and its electrical load each replaced by the variant its class declares
+        (:attr:`cosim.block.Block.shaft_law_variant`, on the class itself: a subclass is
+        another model), or kept if it takes its part already (:attr:`~cosim.block.Block.
+        shaft_law`); a block that declares neither is a ConfigError naming it."""
+        head = f"{self.source}: [coupling] shaft_law"
+        if not isinstance(self.coupling["shaft_law"], bool):
+            raise ConfigError(f"{head} must be true or false, got {self.coupling['shaft_law']!r}")
+        wired = [c for text in self.connections for c in expand_connection(text, blocks)]
+        blocks = dict(blocks)
+        generators = [n for n, b in blocks.items() if b.role == "generator"]
+        if not generators:
+            raise ConfigError(f"{head} = true: no component has the role 'generator'")
+        for generator in generators:
+            for name in _shaft_bond(generator, wired, head):
+                spec = self.components[name]
+                fmu = spec["type"].endswith(".fmu")  # another tool's: it declares nothing
+                cls = None if fmu else resolve_class(spec["type"], self.base_dir)
+                if cls is not None and cls.shaft_law is not None:
+                    continue
+                variant = vars(cls).get("shaft_law_variant") if cls is not None else None
+                if variant is None:
+                    raise ConfigError(
+                        f"{head} = true: component {name!r} ({spec['type']}) does not declare "
+                        "the load's torque law (no shaft_law_variant)"
+                    )
+                blocks[name] = make_component(
+                    name,
+                    {**spec, "type": variant},
+                    per_comp.get(name, {}),
+                    self.base_dir,
+                    batch_shape,
+                    self.temperature_C,
+                )
+        return blocks
 
     @property
     def base_dir(self) -> Path:
@@ -239,6 +284,21 @@ def _positive(head: Mapping[str, Any], key: str, source: str) -> float:
     if not isinstance(value, (int, float)) or isinstance(value, bool) or not 0 < value < math.inf:
         raise ConfigError(f"{source}: [scenario] {key} must be a finite number > 0, got {value!r}")
     return float(value)
+
+
+def _shaft_bond(generator: str, wired: list[Connection], head: str) -> list[str]:
+    """The components of ``generator``'s shaft bond: its driver (which feeds its shaft speed),
+    itself, and its electrical load (which feeds its terminal voltage), from the
+    connections ``wired``."""
+
+    def source(var: str, what: str) -> str:
+        names = [c.src[0] for c in wired if c.dst == (generator, var)]
+        if not names:
+            raise ConfigError(f"{head} = true: {generator}.{var} is not connected (no {what})")
+        return names[0]
+
+    driver = source("shaft_speed_rad_s", "driver")
+    return [driver, generator, source("terminal_source_voltage_V", "electrical load")]
 
 
 def make_component(

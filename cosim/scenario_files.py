@@ -68,6 +68,7 @@ COUPLING_KEYS = {
     "divergence_limit",
     "limits",
     "input_order",
+    "shaft_law",
 }
 FMU_KEYS = {"logging", "validate"}  # an FMU component's options (cosim.fmi.FMUBlock)
 COMPONENT_KEYS = {"type", "role", "parameter_set", "parameters", "inputs", "calibrated"} | FMU_KEYS

@@ -64,9 +64,14 @@ from numba import njit
 from ..block import energy, inp, out, param
 from ..kernel import Kernel, KernelBlock, Staged
 from ..provenance import ds
+from .shaft_law import INTEGRALS, LAW_INPUTS, LAW_UNITS, LINE_NAMES, TERMINAL_INTEGRALS
 
 RPM = 2 * np.pi / 60  # rad/s per rpm
 PORTESCAP = "Portescap 16N78 Athlonix datasheet (thesis Table 3.1)"
+
+LINE_UNITS = ("V", "Ohm", "V", "Ohm")
+# the law's outputs that pass the rectifier's lines on, and the line input each depends on
+LINE_DEPENDS = {law: (line,) for law, line in zip(LAW_INPUTS[6:], LINE_NAMES, strict=True)}
 
 _DATASHEET = {
     "emf_constant_Vs_per_rad": 2.90e-3 / RPM,
@@ -365,3 +370,92 @@ class DCGenerator(KernelBlock):
 
     def kernel_initial_state(self):
         return [self.params["initial_current_A"], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, math.inf, 0.0]
+
+
+# -- the load's torque law on the shaft bond (cosim.components.shaft_law) ---------------------
+# ShaftLawGenerator's layout: u = (the three above, the pendulum's stage integrals INTEGRALS,
+# the rectifier's lines LINE_NAMES); y = (the 13 above, the law LAW_INPUTS, what it booked of
+# the terminal TERMINAL_INTEGRALS); x = (the nine above, the INTEGRALS at its last advance)
+_U_LAW = 3
+_U_LINES = _U_LAW + len(INTEGRALS)
+_Y_LAW = 13
+_Y_BOOKED = _Y_LAW + len(LAW_INPUTS)
+_X_SEEN = 9
+_LAW_CONSTANTS = (KE, KT, RG, TC, WS, B)  # the law's first entries (shaft_law.L_KE ...)
+_TERMINAL_SEEN = (1, 5, 6)  # the INTEGRALS it passes on: terminal work, charge and i^2 on
+
+
+@njit(cache=True)
+def _law_outputs(p, x, u, y):
+    _outputs(p, x, u, y)
+    for j in range(len(_LAW_CONSTANTS)):
+        y[_Y_LAW + j] = p[_LAW_CONSTANTS[j]]
+    for j in range(len(LINE_NAMES)):
+        y[_Y_LAW + len(_LAW_CONSTANTS) + j] = u[_U_LINES + j]
+    for j in range(len(_TERMINAL_SEEN)):
+        y[_Y_BOOKED + j] = x[_X_SEEN + _TERMINAL_SEEN[j]]
+
+
+@njit(cache=True)
+def _law_advance(p, x, u, t, h):
+    """The armature's current (its outputs) and the load's last line as :func:`_advance`; the
+    ledger booked from the pendulum's stage integrals since the last advance, not at the held
+    speed (ShaftLawGenerator's docstring)."""
+    books = (x[E_SHAFT], x[E_TERMINAL], x[E_FRICTION], x[E_COPPER], x[E_CONVERSION])
+    _advance(p, x, u, t, h)
+    delta = [u[_U_LAW + j] - x[_X_SEEN + j] for j in range(5)]
+    x[E_SHAFT] = books[0] + delta[0]
+    x[E_TERMINAL] = books[1] - delta[1]
+    x[E_FRICTION] = books[2] + delta[2]
+    x[E_COPPER] = books[3] + delta[3]
+    x[E_CONVERSION] = books[4] + delta[4]
+    for j in range(len(INTEGRALS)):
+        x[_X_SEEN + j] = u[_U_LAW + j]
+
+
+class ShaftLawGenerator(DCGenerator):
+    """:class:`DCGenerator` that composes the load's torque law for the driving shaft
+    (``[coupling] shaft_law = true`` runs it in place of a DCGenerator; design:
+    docs/design_notes/load_torque_law.md).
+
+    It outputs its constants kE, kT, R_G, T_c, w_s, b and passes on the rectifier's lines
+    (v_k [V], R_k [Ohm]) as the law (``shaft_law_*``, :data:`.shaft_law.LAW_INPUTS`), which the
+    pendulum evaluates at its stages.  It books its ledger from the pendulum's stage integrals
+    (cumulative inputs :data:`.shaft_law.INTEGRALS`), their change since its last advance::
+
+        E_shaft += dW_shaft,  E_terminal -= dW_terminal,  E_friction += dW_friction,
+        E_copper += dW_copper,  E_conversion += dW_conversion                     [J]
+
+    so the shaft bond closes exactly and its own ledger to rounding (the law's rates sum to
+    tau*w at every stage), one step late (the last step's energy shows as coupling error).  It
+    passes what it booked of the terminals on to the rectifier (cumulative outputs
+    :data:`.shaft_law.TERMINAL_INTEGRALS`: work [J], and the conducting line's charge [C] and
+    i^2 [A^2 s]).  The armature's current is still stepped as :class:`DCGenerator`'s (its
+    outputs); its magnetic energy L*i^2/2 is the stored term the quadrature leaves out."""
+
+    shaft_law = "provides"
+    exportable_as_fmu = False  # the standalone FMU's parity with the law is not tested
+    variables = (
+        *DCGenerator.variables,
+        *(inp(name, unit, f"the pendulum's stage integral {name}") for name, unit in INTEGRALS),
+        *(
+            inp(name, unit, f"the load's line: {name}")
+            for name, unit in zip(LINE_NAMES, LINE_UNITS)
+        ),
+        *(
+            out(name, unit, f"the load's torque law: {name}", LINE_DEPENDS.get(name, ()))
+            for name, unit in zip(LAW_INPUTS, LAW_UNITS, strict=True)
+        ),
+        *(
+            out(name, unit, f"booked at the terminals since t0: {name}")
+            for name, unit in TERMINAL_INTEGRALS
+        ),
+    )
+    kernel = Kernel(_law_outputs, _law_advance)
+    state_names = (*DCGenerator.state_names, *(f"{name}_seen" for name, _ in INTEGRALS))
+
+    def kernel_initial_state(self):
+        return [*super().kernel_initial_state(), *[0.0] * len(INTEGRALS)]
+
+
+DCGenerator.shaft_law_variant = "generator:ShaftLawGenerator"

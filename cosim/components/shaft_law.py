@@ -1,5 +1,5 @@
-"""The load's torque law on the shaft bond: a PROTOTYPE (issue 25), design in
-docs/design_notes/load_torque_law.md.
+"""The load's torque law on the shaft bond (issue 25; design in
+docs/design_notes/load_torque_law.md; opt-in: ``[coupling] shaft_law = true``).
 
 A full bridge's characteristic |v|(|i|) seen from the generator's terminals is concave (its
 conductance only grows with the voltage), so it is the minimum of its tangent lines
@@ -12,11 +12,17 @@ current is then the largest of the lines' currents, in closed form::
 
 The law is data: a tuple of ``LAW_SIZE`` floats (layout below), the generator's constants and
 the rectifier's two lines (off: its tangent at zero current; on: its tangent where it conducts;
-both exact for the active bridge's switches), which the driving pendulum evaluates at every RK4
-stage of its sub-steps instead of the held torque and damping of the step's start.
+both exact for the active bridge's switches), which the driving pendulum evaluates at every
+stage of its sub-steps instead of the held torque and damping of the step's start.  Along the
+same stages it integrates the split of the shaft power (:func:`law_rates`: terminal, friction,
+copper and conversion powers [W]) and the charge [C] and i^2 [A^2 s] on the conducting line,
+from which the generator, the rectifier and the storage book their ledgers (one step late).
 
-The prototype blocks that wire it into the ``wltc_budget`` chain are in
-:mod:`.shaft_law_proto`.
+The blocks that carry it declare it (class attribute ``shaft_law``; :mod:`cosim.scenario`
+reads it): :class:`.generator.ShaftLawGenerator`,
+:class:`.electrical.active_rectifier.ShaftLawActiveRectifier`,
+:class:`.pendulum.double.ShaftLawDoublePendulum`.  This module imports no block (the
+pendulum's generated code imports it).
 """
 
 from __future__ import annotations
@@ -25,29 +31,46 @@ import math
 
 from numba import njit
 
-from .electrical.active_rectifier import _mode
-from .electrical.bridge import rectifier_point
-
 # the law's layout: the generator's constants, then the load's lines (v_k [V], R_k [Ohm])
 L_KE, L_KT, L_RG, L_TC, L_WS, L_B, L_V0, L_R0, L_V1, L_R1 = range(10)
 LAW_SIZE = 10
-LAW_INPUTS = (
-    "law_emf_constant_Vs_per_rad",
-    "law_torque_constant_Nm_per_A",
-    "law_source_resistance_ohm",
-    "law_friction_torque_Nm",
-    "law_friction_smoothing_rad_s",
-    "law_viscous_friction_Nms_per_rad",
-    "law_line0_voltage_V",
-    "law_line0_resistance_ohm",
-    "law_line1_voltage_V",
-    "law_line1_resistance_ohm",
+LAW_INPUTS = (  # the pendulum's inputs (the generator's outputs), in the law's layout
+    "shaft_law_emf_constant_Vs_per_rad",
+    "shaft_law_torque_constant_Nm_per_A",
+    "shaft_law_source_resistance_ohm",
+    "shaft_law_friction_torque_Nm",
+    "shaft_law_friction_smoothing_rad_s",
+    "shaft_law_viscous_friction_Nms_per_rad",
+    "shaft_law_line0_voltage_V",
+    "shaft_law_line0_resistance_ohm",
+    "shaft_law_line1_voltage_V",
+    "shaft_law_line1_resistance_ohm",
 )
 LAW_UNITS = ("V.s/rad", "N.m/A", "Ohm", "N.m", "rad/s", "N.m.s/rad", "V", "Ohm", "V", "Ohm")
-# the EMF above the storage's voltage [V] at which the rectifier's on line is read: any
-# conducting point of the switches' piecewise-linear characteristic gives the same line
-ON_LINE_EMF_MARGIN_V = 10.0
-OFF_LINE_EMF_V = 1e-3  # the EMF [V] at which the off line (the tangent at i ~ 0) is read
+# the rectifier's lines (its outputs, the generator's inputs), as LAW_INPUTS[6:]
+LINE_NAMES = (
+    "terminal_line0_voltage_V",
+    "terminal_line0_resistance_ohm",
+    "terminal_line1_voltage_V",
+    "terminal_line1_resistance_ohm",
+)
+# the pendulum's stage integrals (cumulative outputs; the generator's inputs): the names after
+# the shaft's work are those of :func:`law_rates`' rates, in order
+INTEGRALS = (
+    ("shaft_law_shaft_work_J", "J"),
+    ("shaft_law_terminal_work_J", "J"),
+    ("shaft_law_friction_work_J", "J"),
+    ("shaft_law_copper_J", "J"),
+    ("shaft_law_conversion_J", "J"),
+    ("shaft_law_charge_on_C", "C"),
+    ("shaft_law_i2_on_A2s", "A2.s"),
+)
+# what the generator passes on to the rectifier (cumulative, as booked: its outputs)
+TERMINAL_INTEGRALS = (
+    ("terminal_law_work_J", "J"),
+    ("terminal_law_charge_on_C", "C"),
+    ("terminal_law_i2_on_A2s", "A2.s"),
+)
 
 
 @njit(cache=True)
@@ -64,16 +87,35 @@ def law_current(law, w):
 
 @njit(cache=True)
 def law_rates(law, w):
-    """At shaft speed w [rad/s]: the law's shaft torque [N m], and the powers [W] the shaft's
+    """At shaft speed w [rad/s]: the law's shaft torque [N m]; the powers [W] the shaft's
     power tau*w splits into: the terminals', friction's, the copper's (R_G*i^2) and the
-    conversion's ((kT/kE - 1)*e*i), which sum to tau*w to rounding."""
+    conversion's ((kT/kE - 1)*e*i), which sum to tau*w to rounding; and on the conducting
+    line (1) the current |i| [A] and i^2 [A^2] (0 on the off line)."""
     i, k = law_current(law, w)
     v_k, r_k = (law[L_V1], law[L_R1]) if k == 1 else (law[L_V0], law[L_R0])
     friction = law[L_TC] * math.tanh(w / law[L_WS]) + law[L_B] * w
     terminal = (v_k + r_k * i) * i
     copper = law[L_RG] * i * i
     conversion = (law[L_KT] / law[L_KE] - 1.0) * (terminal + copper)
-    return friction + law[L_KT] * math.copysign(i, w), terminal, friction * w, copper, conversion
+    on = float(k)
+    return (
+        friction + law[L_KT] * math.copysign(i, w),
+        terminal,
+        friction * w,
+        copper,
+        conversion,
+        on * i,
+        on * i * i,
+    )
+
+
+@njit(cache=True)
+def law_max_slope(law):
+    """The law's largest slope d(tau)/dw [N m s/rad]: the electrical damping on the line of
+    the smallest loop resistance plus the friction's largest slope (at w = 0), an upper bound
+    for the pendulum's stiffness dispatch across the bridge's kink."""
+    loop = min(law[L_RG] + law[L_R0], law[L_RG] + law[L_R1])
+    return law[L_KE] * law[L_KT] / loop + law[L_TC] / law[L_WS] + law[L_B]
 
 
 @njit(cache=True)
@@ -82,15 +124,3 @@ def tangent_line(point):
     (:func:`.electrical.bridge.bridge_point`: i_ac, v, R_th, ...)."""
     current, v, tangent = point[0], point[1], point[2]
     return v - tangent * current, tangent
-
-
-@njit(cache=True)
-def active_bridge_lines(p, u):
-    """The active rectifier's off and on lines (v0, R0, v1, R1) at its inputs u = (e, R_s,
-    v_dc, R_dc), for the mode (switches or body diodes) its storage's voltage selects."""
-    element, t_lin, i_q = _mode(p, u)
-    off = rectifier_point(element, t_lin, i_q, OFF_LINE_EMF_V, u[1], u[2], u[3])
-    on = rectifier_point(element, t_lin, i_q, u[2] + ON_LINE_EMF_MARGIN_V, u[1], u[2], u[3])
-    v0, r0 = tangent_line(off)
-    v1, r1 = tangent_line(on)
-    return v0, r0, v1, r1

@@ -1,6 +1,7 @@
-"""The load's torque law (PROTOTYPE, cosim.components.shaft_law): its current against the
-active bridge's operating point and a bisection, its harvest against the independent
-monolithic reference (tests/electrical_reference.py)."""
+"""The load's torque law (cosim.components.shaft_law, ``[coupling] shaft_law``): its current
+against the active bridge's operating point and a bisection, its harvest against the
+independent monolithic reference (tests/electrical_reference.py), the ledger of a WLTC window
+closed on every bond, the opt-in's declarations and refusals."""
 
 from __future__ import annotations
 
@@ -12,9 +13,16 @@ import numpy as np
 import pytest
 
 from cosim import scenario
+from cosim.components.electrical.active_rectifier import (
+    ActiveRectifier,
+    ShaftLawActiveRectifier,
+    active_bridge_lines,
+)
 from cosim.components.electrical.bridge import SWITCH, rectifier_point
-from cosim.components.generator import _DATASHEET
+from cosim.components.generator import _DATASHEET, DCGenerator, ShaftLawGenerator
+from cosim.components.pendulum.double import DoublePendulum, ShaftLawDoublePendulum
 from cosim.components.shaft_law import law_current, law_rates, tangent_line
+from cosim.errors import ConfigError
 from cosim.run import run
 from tests import electrical_reference as ref
 
@@ -25,7 +33,8 @@ KE, KT = _DATASHEET["emf_constant_Vs_per_rad"], _DATASHEET["torque_constant_Nm_p
 
 
 def lines(element=SWITCH_ELEMENT):
-    """The bridge's off and on lines (v0, R0, v1, R1), as the prototype rectifier reads them."""
+    """The bridge's off and on lines (v0, R0, v1, R1), as the rectifier reads them
+    (:func:`cosim.components.electrical.active_rectifier.active_bridge_lines`)."""
     off = tangent_line(rectifier_point(element, 0.0, 0.0, 1e-3, R_G, V_DC, R_DC))
     on = tangent_line(rectifier_point(element, 0.0, 0.0, V_DC + 10.0, R_G, V_DC, R_DC))
     return (*off, *on)
@@ -65,8 +74,9 @@ def test_shaft_power_is_friction_conversion_copper_and_terminal():
     (docs/design_notes/load_torque_law.md)."""
     t_c, w_s, b = _DATASHEET["friction_torque_Nm"], 1.0, _DATASHEET["viscous_friction_Nms_per_rad"]
     for w in (-150.0, -20.0, 0.0, 0.7, 30.0, 95.0, 187.0):
-        tau, terminal, friction, copper, conversion = law_rates(law((t_c, w_s, b)), w)
-        i, _ = law_current(law(), w)
+        tau, terminal, friction, copper, conversion, charge, i_sq = law_rates(law((t_c, w_s, b)), w)
+        i, k = law_current(law(), w)
+        assert (charge, i_sq) == ((i, i * i) if k == 1 else (0.0, 0.0))
         assert friction == pytest.approx((t_c * math.tanh(w / w_s) + b * w) * w, rel=1e-15)
         assert terminal == pytest.approx((KE * abs(w) - R_G * i) * i, rel=1e-12, abs=1e-18)
         assert copper == pytest.approx(R_G * i * i, rel=1e-15, abs=1e-30)
@@ -77,7 +87,7 @@ def test_shaft_power_is_friction_conversion_copper_and_terminal():
 
 
 def _stage_quadrature(power, w_of_t, duration, h, max_substep=5e-4):
-    """The harvest the prototype pendulum books: the RK4 weights (Simpson's) of its stages on
+    """The harvest the law's pendulum books: the RK4 weights (Simpson's) of its stages on
     ceil(h/max_substep) sub-steps of each macro step h [s], here on a prescribed speed."""
     n_sub = math.ceil(h / max_substep - 1e-9)
     t = np.arange(0.0, duration - 1e-12, h / n_sub)
@@ -126,31 +136,108 @@ def test_the_stage_quadrature_meets_the_monolithic_reference():
     assert abs(errors[2e-3][1]) > 10 * abs(errors[2e-3][0])
 
 
+LAW_SCENARIO = Path(__file__).parents[2] / "docs/design_notes/wltc_budget_law.toml"
+WLTC = Path(__file__).parents[2] / "scenarios/wltc_budget.toml"
+
+
+def test_the_lines_are_the_rectifiers_own():
+    """The rectifier block's lines (its kernel's) are the tangents the law was checked with."""
+    p = np.asarray(ShaftLawActiveRectifier("r").kernel_parameters(), dtype=float)
+    got = active_bridge_lines(p, np.array([0.0, R_G, V_DC, R_DC]))
+    # the block draws I_q from the storage: its lines sit R_dc*I_q lower
+    i_q = 1e-6
+    off = tangent_line(rectifier_point(SWITCH_ELEMENT, 0.0, i_q, 1e-3, R_G, V_DC, R_DC))
+    on = tangent_line(rectifier_point(SWITCH_ELEMENT, 0.0, i_q, V_DC + 10.0, R_G, V_DC, R_DC))
+    assert got == pytest.approx((*off, *on), rel=1e-12, abs=1e-15)
+    assert got[1] > 1e6 and got[3] == pytest.approx(2 * R_ON + R_DC, rel=1e-6)
+
+
+def test_the_law_is_opt_in_and_swaps_only_declaring_classes():
+    """Without the option the blocks are the shipped ones; with it the driver, the generator
+    and its load run their declared variants, the rest of the chain as it was."""
+    shipped = scenario.load(str(WLTC)).build()
+    law_system = scenario.load(str(LAW_SCENARIO)).build()
+    kinds = {n: type(b) for n, b in law_system.components.items()}
+    assert {n: type(b) for n, b in shipped.components.items()} == {
+        **kinds,
+        "pendulum": DoublePendulum,
+        "generator": DCGenerator,
+        "rectifier": ActiveRectifier,
+    }
+    assert kinds["pendulum"] is ShaftLawDoublePendulum
+    assert kinds["generator"] is ShaftLawGenerator
+    assert kinds["rectifier"] is ShaftLawActiveRectifier
+    assert [c.shaft_law for c in (kinds["pendulum"], kinds["generator"], kinds["rectifier"])] == [
+        "accepts",
+        "provides",
+        "lines",
+    ]
+
+
+def _law_scenario(tmp_path, extends, value="true"):
+    path = tmp_path / "law.toml"
+    path.write_text(f'[scenario]\nextends = "{extends}"\n[coupling]\nshaft_law = {value}\n')
+    return path
+
+
+def test_a_block_without_the_law_is_refused_by_name(tmp_path):
+    """The BAT54 bridge declares no lines: asking for the law is one line naming it."""
+    path = _law_scenario(tmp_path, WLTC.parent / "wltc_budget_bat54.toml")
+    with pytest.raises(ConfigError) as err:
+        scenario.load(str(path)).build()
+    message = str(err.value)
+    assert "\n" not in message and str(path) in message
+    assert "'rectifier'" in message and "does not declare the load's torque law" in message
+
+
+def test_the_option_is_a_bool(tmp_path):
+    path = _law_scenario(tmp_path, WLTC, '"yes"')
+    with pytest.raises(ConfigError, match=r"shaft_law must be true or false, got 'yes'"):
+        scenario.load(str(path)).build()
+
+
+def _terms(balance, component):
+    return {
+        m: e for c, k, m, e in balance.terms.itertuples(index=False) if c == component and k != "in"
+    }
+
+
+def test_every_bond_of_a_wltc_window_closes():
+    """WLTC's first 16 s with the store at 0.6 V (the bridge conducts from ~22 rad/s), 2 ms:
+    every bond's two sides book the same stage quadrature, so
+    - the shaft and terminal bonds close exactly (the same increments on both sides);
+    - the generator's and the rectifier's own ledgers close to rounding (the law's rates sum
+      to tau*w at every stage; the rectifier's split of dW is an identity);
+    - the dc bond closes to the storage's voltage drift within a step and its ESR's
+      (mean current)^2 for the mean of i^2: 1.7e-5 of the harvest measured, where booking
+      the rail's energy without R_dc*i^2 would leave 4.1e-4 (under the held point's books
+      the terminal bond was 4.5 % of the harvest)."""
+    sc = dataclasses.replace(scenario.load(str(LAW_SCENARIO)), duration_s=16.0)
+    balance = run(sc, {"storage.initial_voltage_V": 0.6}, step_s=2e-3, engine="compiled").balance
+    coupling = dict(balance.coupling.itertuples(index=False))
+    gen, rect = _terms(balance, "generator"), _terms(balance, "rectifier")
+    harvest = -gen["terminal"]
+    assert harvest > 1e-4  # [J]: the bridge conducted
+    assert coupling["generator.shaft <-> pendulum.shaft"] == 0.0
+    assert coupling["generator.terminal <-> rectifier.terminal"] == 0.0
+    assert abs(coupling["rectifier.dc <-> storage.dc"]) < 1e-4 * harvest
+    losses = gen["copper"] + gen["friction"] + gen["conversion"] + gen["magnetic"]
+    assert gen["shaft"] - harvest - losses == pytest.approx(0.0, abs=1e-15)
+    assert rect["terminal"] + rect["dc"] - rect["switches"] - rect["quiescent"] == pytest.approx(
+        0.0, abs=1e-15
+    )
+    assert rect["switches"] > 0.0
+
+
 @pytest.mark.slow
-def test_the_prototype_chain_closes_the_shaft_bond_and_is_bit_identical_on_both_engines():
+def test_the_law_chain_is_bit_identical_on_both_engines():
     """The law's path through the generated pendulum, the generator's and the rectifier's
-    kernels, on WLTC's first 16 s with a store at 0.6 V (so that the bridge conducts from
-    ~22 rad/s): the Python master and the compiled loop end in the same states, bit for bit;
-    the shaft bond closes exactly (both sides book the pendulum's stage quadrature) and the
-    generator's own ledger to rounding (the law's powers sum to tau*w at every stage)."""
-    scenario_file = Path(__file__).parents[2] / "docs/design_notes/wltc_budget_law.toml"
-    sc = dataclasses.replace(scenario.load(str(scenario_file)), duration_s=16.0)
-    final, runs = {}, {}
+    kernels, on WLTC's first 16 s with a store at 0.6 V: the Python master and the compiled
+    loop end in the same states, bit for bit."""
+    sc = dataclasses.replace(scenario.load(str(LAW_SCENARIO)), duration_s=16.0)
+    final = {}
     for engine in ("python", "compiled"):
-        runs[engine] = run(sc, {"storage.initial_voltage_V": 0.6}, step_s=2e-3, engine=engine)
-        final[engine] = runs[engine].final_states(["pendulum", "generator", "rectifier"])
+        result = run(sc, {"storage.initial_voltage_V": 0.6}, step_s=2e-3, engine=engine)
+        final[engine] = result.final_states(["pendulum", "generator", "rectifier", "storage"])
     for name, saved in final["python"].items():
         np.testing.assert_array_equal(saved[1]["x"], final["compiled"][name][1]["x"])
-    balance = runs["compiled"].balance
-    terms = {
-        (c, m): e
-        for c, k, m, e in balance.terms.itertuples(index=False)
-        if c == "generator" and k != "stored"
-    }
-    harvest = -terms["generator", "terminal"]
-    assert harvest > 1e-4  # [J]: the bridge conducted
-    assert terms["generator", "shaft"] > 1e-3
-    shaft = dict(balance.coupling.itertuples(index=False))["generator.shaft <-> pendulum.shaft"]
-    assert shaft == 0.0
-    losses = sum(terms["generator", m] for m in ("copper", "friction", "conversion"))
-    assert terms["generator", "shaft"] - harvest - losses == pytest.approx(0.0, abs=1e-15)

@@ -31,9 +31,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ...block import energy, param
+from ...block import energy, inp, out, param
 from ...kernel import Kernel, Staged
 from ...provenance import est
+from ..shaft_law import LINE_NAMES, TERMINAL_INTEGRALS, tangent_line
 from .bridge import (
     DIODE,
     RECTIFIER_PORTS,
@@ -201,3 +202,141 @@ class ActiveRectifier(BridgeRectifier):
         raise ValueError(
             f"{self.name}: the variants are in different modes; take element() per variant"
         )
+
+
+# -- the load's torque law on the shaft bond (cosim.components.shaft_law) ---------------------
+# the EMF above the storage's voltage [V] at which the on line is read: any conducting point
+# of the switches' piecewise-linear characteristic gives the same line
+ON_LINE_EMF_MARGIN_V = 10.0
+OFF_LINE_EMF_V = 1e-3  # the EMF [V] at which the off line (the tangent at i ~ 0) is read
+# ShaftLawActiveRectifier's layout: u = (e, R_s, v_dc, R_dc, then TERMINAL_INTEGRALS: the
+# generator's cumulative terminal work, charge and i^2 on the conducting line); y = (the ten
+# above, the lines LINE_NAMES); x = (the four above, the TERMINAL_INTEGRALS at its last
+# advance, the mean current [A] of its last booking); w = (the stage's point and i_q, lines)
+_U_BOOKED = 4
+_Y_LINES = 10
+_X_SEEN = 4
+_X_MEAN = _X_SEEN + len(TERMINAL_INTEGRALS)
+_W_LINES = STAGE_SIZE
+
+
+@njit(cache=True)
+def active_bridge_lines(p, u):
+    """The active rectifier's off and on lines (v0, R0, v1, R1) [V, Ohm, V, Ohm] at its inputs
+    u = (e, R_s, v_dc, R_dc): the tangents of its operating point at an EMF of OFF_LINE_EMF_V
+    and of v_dc + ON_LINE_EMF_MARGIN_V, for the mode (switches or body diodes) its storage's
+    voltage selects (exact for the switches; the body diodes' characteristic is curved)."""
+    element, t_lin, i_q = _mode(p, u)
+    off = rectifier_point(element, t_lin, i_q, OFF_LINE_EMF_V, u[1], u[2], u[3])
+    on = rectifier_point(element, t_lin, i_q, u[2] + ON_LINE_EMF_MARGIN_V, u[1], u[2], u[3])
+    v0, r0 = tangent_line(off)
+    v1, r1 = tangent_line(on)
+    return v0, r0, v1, r1
+
+
+@njit(cache=True)
+def _law_book(p, x, u, i_q, h):
+    """Book the ledger from the generator's terminal integrals since the last advance (the
+    ShaftLawActiveRectifier docstring's equations)."""
+    work = u[_U_BOOKED] - x[_X_SEEN]
+    charge = u[_U_BOOKED + 1] - x[_X_SEEN + 1]
+    i_sq = u[_U_BOOKED + 2] - x[_X_SEEN + 2]
+    v_dc, r_dc = u[2] - u[3] * i_q, u[3]
+    delivered = v_dc * charge + r_dc * i_sq
+    drawn = i_q * (v_dc * h + r_dc * charge)
+    x[0] = x[0] + work
+    x[1] = x[1] - (delivered - drawn)
+    x[2] = x[2] + (work - delivered)
+    x[3] = x[3] + drawn
+    for j in range(len(TERMINAL_INTEGRALS)):
+        x[_X_SEEN + j] = u[_U_BOOKED + j]
+    x[_X_MEAN] = charge / h
+
+
+@njit(cache=True)
+def _law_outputs(p, x, u, y):
+    _outputs(p, x, u, y)
+    y[4] = x[_X_MEAN] - _mode(p, u)[2]  # dc_current_A: the last booking's mean
+    y[_Y_LINES], y[_Y_LINES + 1], y[_Y_LINES + 2], y[_Y_LINES + 3] = active_bridge_lines(p, u)
+
+
+@njit(cache=True)
+def _law_advance(p, x, u, t, h):
+    _law_book(p, x, u, _mode(p, u)[2], h)
+
+
+@njit(cache=True)
+def _law_stage(p, u, w):
+    """The stage's point (:func:`_stage`), then the lines: once per change of u."""
+    _stage(p, u, w)
+    w[_W_LINES], w[_W_LINES + 1], w[_W_LINES + 2], w[_W_LINES + 3] = active_bridge_lines(p, u)
+
+
+@njit(cache=True)
+def _law_staged_outputs(p, x, u, w, y):
+    _staged_outputs(p, x, u, w, y)
+    y[4] = x[_X_MEAN] - w[5]  # dc_current_A: the last booking's mean (w[5] = i_q)
+    for j in range(len(LINE_NAMES)):
+        y[_Y_LINES + j] = w[_W_LINES + j]
+
+
+@njit(cache=True)
+def _law_staged_advance(p, x, u, w, t, h):
+    _law_book(p, x, u, w[5], h)
+
+
+class ShaftLawActiveRectifier(ActiveRectifier):
+    """:class:`ActiveRectifier` that declares its characteristic as two lines for the load's
+    torque law (``[coupling] shaft_law = true`` runs it in place of an ActiveRectifier;
+    design: docs/design_notes/load_torque_law.md, :mod:`cosim.components.shaft_law`).
+
+    Its outputs ``terminal_line{k}_*`` are the off line (k = 0: about (0, R_off)) and the on
+    line (k = 1: about (v_dc + 2 V_on, 2 R_on + R_dc)), :func:`active_bridge_lines`.  It books
+    its ledger from what the generator booked at the terminals since its last advance
+    (cumulative inputs: work dW [J], charge dQ [C] and i^2 dS [A^2 s] on the conducting line),
+    with the storage's pair (v_dc' = v_dc - R_dc*I_q, R_dc) of the step, on which the rail's
+    voltage is v_dc' + R_dc*i (its dc current is its ac current to R_on/R_off)::
+
+        E_terminal += dW
+        E_dc       -= v_dc'*dQ + R_dc*dS - I_q*(v_dc'*h + R_dc*dQ)
+        E_loss     += dW - (v_dc'*dQ + R_dc*dS)
+        E_quiescent += I_q*(v_dc'*h + R_dc*dQ)                               [J]
+
+    so the terminal bond closes exactly and its own ledger to rounding.  Its ``dc_current_A``
+    is the booking's mean dQ/h - I_q [A] (a state output: the storage's charge is the
+    booked one).  Its other outputs are :class:`ActiveRectifier`'s, at the held point."""
+
+    shaft_law = "lines"
+    exportable_as_fmu = False  # the standalone FMU's parity with the law is not tested
+    variables = (
+        *ActiveRectifier.variables,
+        *(
+            inp(name, unit, f"booked by the generator at the terminals since t0: {name}")
+            for name, unit in TERMINAL_INTEGRALS
+        ),
+        *(
+            out(
+                name,
+                unit,
+                f"the characteristic's line for the load's torque law: {name}",
+                ("source_resistance_ohm", "dc_source_voltage_V", "dc_resistance_ohm"),
+            )
+            for name, unit in zip(LINE_NAMES, ("V", "Ohm", "V", "Ohm"), strict=True)
+        ),
+    )
+    kernel = Kernel(
+        _law_outputs,
+        _law_advance,
+        Staged(STAGE_SIZE + len(LINE_NAMES), _law_stage, _law_staged_outputs, _law_staged_advance),
+    )
+    state_names = (
+        *ActiveRectifier.state_names,
+        *(f"{name}_seen" for name, _ in TERMINAL_INTEGRALS),
+        "i_dc_mean",
+    )
+
+    def kernel_initial_state(self):
+        return [*super().kernel_initial_state(), *[0.0] * (len(TERMINAL_INTEGRALS) + 1)]
+
+
+ActiveRectifier.shaft_law_variant = "electrical.active_rectifier:ShaftLawActiveRectifier"

@@ -74,6 +74,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import importlib
+import math
 import threading
 from typing import ClassVar
 
@@ -171,6 +172,60 @@ SECOND_DAMPING = param(
 RK4_STABLE_RATE_STEP = (
     codegen.STIFF_RATE_STEP
 )  # damping rate x sub-step above which Radau IIA takes over
+
+
+# the load's torque law's inputs before they are connected: no friction, an open circuit
+_LAW_START = {
+    "shaft_law_friction_smoothing_rad_s": 1.0,
+    "shaft_law_line0_resistance_ohm": math.inf,
+    "shaft_law_line1_resistance_ohm": math.inf,
+}
+
+
+def shaft_law_variables():
+    """A design's variables for the load's torque law (:class:`ShaftLawDesign`): the law's
+    inputs (:data:`cosim.components.shaft_law.LAW_INPUTS`) and its stage integrals' outputs
+    (:data:`cosim.components.shaft_law.INTEGRALS`, cumulative)."""
+    from ..shaft_law import INTEGRALS, LAW_INPUTS, LAW_UNITS
+
+    return (
+        *(
+            inp(
+                name,
+                unit,
+                f"the load's torque law: {name.removeprefix('shaft_law_')}",
+                start=_LAW_START.get(name, 0.0),
+            )
+            for name, unit in zip(LAW_INPUTS, LAW_UNITS, strict=True)
+        ),
+        *(
+            out(
+                name,
+                unit,
+                f"the load's torque law's {name.removeprefix('shaft_law_')}, "
+                "integrated along the stages since t0",
+            )
+            for name, unit in INTEGRALS
+        ),
+    )
+
+
+class ShaftLawDesign:
+    """Mixin of a design whose stages evaluate the load's torque law (``[coupling]
+    shaft_law``; :mod:`cosim.components.shaft_law`, :mod:`.codegen`): the held torque and
+    damping inputs are not read; the stage integrals of the law's rates are more states.
+    Its variables add :func:`shaft_law_variables` to the design's.  Not exported as an FMU
+    yet (the standalone FMU's parity with the law is not tested)."""
+
+    shaft_law: ClassVar[str | None] = "accepts"
+    exportable_as_fmu: ClassVar[bool] = False
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        cls.state_names = (*cls.state_names, *(f"law_{r}" for r in codegen.LAW_RATES))
+
+    def kernel_initial_state(self):
+        return [*super().kernel_initial_state(), *[0.0] * len(codegen.LAW_RATES)]
 
 
 def coordinate_variables(initial_angles_rad: dict[str, float]):

@@ -39,9 +39,11 @@ from .base import (
     SHAFT_VARIABLES,
     TRANSDUCER_DAMPING,
     ChainPendulum,
+    ShaftLawDesign,
     coordinate_variables,
     me,
     relative_links,
+    shaft_law_variables,
     shaft_rotor,
 )
 
@@ -73,3 +75,13 @@ class DoublePendulum(ChainPendulum):
             me.Particle("tip", elbow.locatenew("M", p["r"] / 2 * link2.x), p["m"]),
             shaft_rotor(rim, rim.z, pivot, q[0], p),
         ]
+
+
+class ShaftLawDoublePendulum(ShaftLawDesign, DoublePendulum):
+    """:class:`DoublePendulum` whose stages evaluate the load's torque law (``[coupling]
+    shaft_law = true`` runs it in place of a DoublePendulum: :class:`.base.ShaftLawDesign`)."""
+
+    variables = (*DoublePendulum.variables, *shaft_law_variables())
+
+
+DoublePendulum.shaft_law_variant = "pendulum.double:ShaftLawDoublePendulum"
