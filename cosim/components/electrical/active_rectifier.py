@@ -235,14 +235,15 @@ def active_bridge_lines(p, u):
 
 
 @njit(cache=True)
-def _law_book(p, x, u, i_q, h):
-    """Book the ledger from the generator's terminal integrals since the last advance (the
-    ShaftLawActiveRectifier docstring's equations)."""
+def _law_book(p, x, u, i_q, leak, h):
+    """Book the ledger from the generator's terminal integrals since the last advance, and the
+    elements' reverse current ``leak`` [A] (i_dc - |i_ac| at the held point: -V_dc/R_off
+    while off) over h [s] (the ShaftLawActiveRectifier docstring's equations)."""
     work = u[_U_BOOKED] - x[_X_SEEN]
-    charge = u[_U_BOOKED + 1] - x[_X_SEEN + 1]
+    charge = u[_U_BOOKED + 1] - x[_X_SEEN + 1] + leak * h
     i_sq = u[_U_BOOKED + 2] - x[_X_SEEN + 2]
     v_dc, r_dc = u[2] - u[3] * i_q, u[3]
-    delivered = v_dc * charge + r_dc * i_sq
+    delivered = v_dc * charge + r_dc * (i_sq + leak * (2.0 * charge - leak * h))
     drawn = i_q * (v_dc * h + r_dc * charge)
     x[0] = x[0] + work
     x[1] = x[1] - (delivered - drawn)
@@ -254,6 +255,13 @@ def _law_book(p, x, u, i_q, h):
 
 
 @njit(cache=True)
+def _leak(point):
+    """The elements' reverse current i_dc - |i_ac| [A] at a point (:func:`.bridge.
+    bridge_point`): what the storage loses through the bridge besides the source's charge."""
+    return point[3] - abs(point[0])
+
+
+@njit(cache=True)
 def _law_outputs(p, x, u, y):
     _outputs(p, x, u, y)
     y[4] = x[_X_MEAN] - _mode(p, u)[2]  # dc_current_A: the last booking's mean
@@ -262,7 +270,9 @@ def _law_outputs(p, x, u, y):
 
 @njit(cache=True)
 def _law_advance(p, x, u, t, h):
-    _law_book(p, x, u, _mode(p, u)[2], h)
+    element, t_lin, i_q = _mode(p, u)
+    point = rectifier_point(element, t_lin, i_q, u[0], u[1], u[2], u[3])
+    _law_book(p, x, u, i_q, _leak(point), h)
 
 
 @njit(cache=True)
@@ -282,7 +292,7 @@ def _law_staged_outputs(p, x, u, w, y):
 
 @njit(cache=True)
 def _law_staged_advance(p, x, u, w, t, h):
-    _law_book(p, x, u, w[5], h)
+    _law_book(p, x, u, w[5], _leak(w), h)
 
 
 class ShaftLawActiveRectifier(ActiveRectifier):
@@ -295,15 +305,18 @@ class ShaftLawActiveRectifier(ActiveRectifier):
     its ledger from what the generator booked at the terminals since its last advance
     (cumulative inputs: work dW [J], charge dQ [C] and i^2 dS [A^2 s] on the conducting line),
     with the storage's pair (v_dc' = v_dc - R_dc*I_q, R_dc) of the step, on which the rail's
-    voltage is v_dc' + R_dc*i (its dc current is its ac current to R_on/R_off)::
+    voltage is v_dc' + R_dc*i_dc.  The dc current is the ac current plus the elements' reverse
+    current i_r = i_dc - |i_ac| of the held point (-V_dc/R_off while the switches are off: the
+    storage's leak through the bridge, 0.25 uA at 2.5 V), so the step's dc charge is
+    dQ' = dQ + i_r*h and, with dS' = dS + i_r*(2 dQ' - i_r*h)::
 
         E_terminal += dW
-        E_dc       -= v_dc'*dQ + R_dc*dS - I_q*(v_dc'*h + R_dc*dQ)
-        E_loss     += dW - (v_dc'*dQ + R_dc*dS)
-        E_quiescent += I_q*(v_dc'*h + R_dc*dQ)                               [J]
+        E_dc       -= v_dc'*dQ' + R_dc*dS' - I_q*(v_dc'*h + R_dc*dQ')
+        E_loss     += dW - (v_dc'*dQ' + R_dc*dS')
+        E_quiescent += I_q*(v_dc'*h + R_dc*dQ')                              [J]
 
     so the terminal bond closes exactly and its own ledger to rounding.  Its ``dc_current_A``
-    is the booking's mean dQ/h - I_q [A] (a state output: the storage's charge is the
+    is the booking's mean dQ'/h - I_q [A] (a state output: the storage's charge is the
     booked one).  Its other outputs are :class:`ActiveRectifier`'s, at the held point."""
 
     shaft_law = "lines"
