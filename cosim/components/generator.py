@@ -386,8 +386,8 @@ _TERMINAL_SEEN = (1, 5, 6)  # the INTEGRALS it passes on: terminal work, charge 
 
 
 @njit(cache=True)
-def _law_outputs(p, x, u, y):
-    _outputs(p, x, u, y)
+def _law_outputs_tail(p, x, u, y):
+    """The law's outputs (y[_Y_LAW:]): the constants, the load's lines, what was booked."""
     for j in range(len(_LAW_CONSTANTS)):
         y[_Y_LAW + j] = p[_LAW_CONSTANTS[j]]
     for j in range(len(LINE_NAMES)):
@@ -397,12 +397,10 @@ def _law_outputs(p, x, u, y):
 
 
 @njit(cache=True)
-def _law_advance(p, x, u, t, h):
-    """The armature's current (its outputs) and the load's last line as :func:`_advance`; the
-    ledger booked from the pendulum's stage integrals since the last advance, not at the held
-    speed (ShaftLawGenerator's docstring)."""
-    books = (x[E_SHAFT], x[E_TERMINAL], x[E_FRICTION], x[E_COPPER], x[E_CONVERSION])
-    _advance(p, x, u, t, h)
+def _law_books(x, u, books):
+    """The ledger ``books`` (E_shaft, E_terminal, E_friction, E_copper, E_conversion before
+    the step) plus the pendulum's stage integrals since the last advance, not the held
+    speed's (ShaftLawGenerator's docstring)."""
     delta = [u[_U_LAW + j] - x[_X_SEEN + j] for j in range(5)]
     x[E_SHAFT] = books[0] + delta[0]
     x[E_TERMINAL] = books[1] - delta[1]
@@ -411,6 +409,34 @@ def _law_advance(p, x, u, t, h):
     x[E_CONVERSION] = books[4] + delta[4]
     for j in range(len(INTEGRALS)):
         x[_X_SEEN + j] = u[_U_LAW + j]
+
+
+@njit(cache=True)
+def _law_outputs(p, x, u, y):
+    _outputs(p, x, u, y)
+    _law_outputs_tail(p, x, u, y)
+
+
+@njit(cache=True)
+def _law_advance(p, x, u, t, h):
+    """The armature's current (its outputs) and the load's last line as :func:`_advance`; the
+    ledger from the pendulum's stage integrals (:func:`_law_books`)."""
+    books = (x[E_SHAFT], x[E_TERMINAL], x[E_FRICTION], x[E_COPPER], x[E_CONVERSION])
+    _advance(p, x, u, t, h)
+    _law_books(x, u, books)
+
+
+@njit(cache=True)
+def _law_staged_outputs(p, x, u, w, y):
+    _outputs_at(p, x, u, w[0], w[1], y)
+    _law_outputs_tail(p, x, u, y)
+
+
+@njit(cache=True)
+def _law_staged_advance(p, x, u, w, t, h):
+    books = (x[E_SHAFT], x[E_TERMINAL], x[E_FRICTION], x[E_COPPER], x[E_CONVERSION])
+    _advance_at(p, x, u, w[0], t, h)
+    _law_books(x, u, books)
 
 
 class ShaftLawGenerator(DCGenerator):
@@ -451,7 +477,9 @@ class ShaftLawGenerator(DCGenerator):
             for name, unit in TERMINAL_INTEGRALS
         ),
     )
-    kernel = Kernel(_law_outputs, _law_advance)
+    kernel = Kernel(
+        _law_outputs, _law_advance, Staged(2, _stage, _law_staged_outputs, _law_staged_advance)
+    )
     state_names = (*DCGenerator.state_names, *(f"{name}_seen" for name, _ in INTEGRALS))
 
     def kernel_initial_state(self):

@@ -34,6 +34,7 @@ from numba import njit
 # the law's layout: the generator's constants, then the load's lines (v_k [V], R_k [Ohm])
 L_KE, L_KT, L_RG, L_TC, L_WS, L_B, L_V0, L_R0, L_V1, L_R1 = range(10)
 LAW_SIZE = 10
+TANH_ROUNDS_TO_ONE = 20.0  # beyond, tanh is +-1 in double precision (1 - tanh(20) = 8e-18)
 LAW_INPUTS = (  # the pendulum's inputs (the generator's outputs), in the law's layout
     "shaft_law_emf_constant_Vs_per_rad",
     "shaft_law_torque_constant_Nm_per_A",
@@ -86,6 +87,15 @@ def law_current(law, w):
 
 
 @njit(cache=True)
+def smooth_sign(s):
+    """tanh(s), its value +-1 (to which it rounds) taken without the call beyond
+    |s| = TANH_ROUNDS_TO_ONE: the law's friction at every stage, mostly far from w = 0."""
+    if abs(s) > TANH_ROUNDS_TO_ONE:
+        return math.copysign(1.0, s)
+    return math.tanh(s)
+
+
+@njit(cache=True)
 def law_rates(law, w):
     """At shaft speed w [rad/s]: the law's shaft torque [N m]; the powers [W] the shaft's
     power tau*w splits into: the terminals', friction's, the copper's (R_G*i^2) and the
@@ -93,7 +103,7 @@ def law_rates(law, w):
     line (1) the current |i| [A] and i^2 [A^2] (0 on the off line)."""
     i, k = law_current(law, w)
     v_k, r_k = (law[L_V1], law[L_R1]) if k == 1 else (law[L_V0], law[L_R0])
-    friction = law[L_TC] * math.tanh(w / law[L_WS]) + law[L_B] * w
+    friction = law[L_TC] * smooth_sign(w / law[L_WS]) + law[L_B] * w
     terminal = (v_k + r_k * i) * i
     copper = law[L_RG] * i * i
     conversion = (law[L_KT] / law[L_KE] - 1.0) * (terminal + copper)

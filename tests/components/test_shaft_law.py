@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from numba import njit
 
 from cosim import scenario
 from cosim.components.electrical.active_rectifier import (
@@ -21,7 +22,7 @@ from cosim.components.electrical.active_rectifier import (
 from cosim.components.electrical.bridge import SWITCH, rectifier_point
 from cosim.components.generator import _DATASHEET, DCGenerator, ShaftLawGenerator
 from cosim.components.pendulum.double import DoublePendulum, ShaftLawDoublePendulum
-from cosim.components.shaft_law import law_current, law_rates, tangent_line
+from cosim.components.shaft_law import law_current, law_rates, smooth_sign, tangent_line
 from cosim.errors import ConfigError
 from cosim.run import run
 from tests import electrical_reference as ref
@@ -241,3 +242,17 @@ def test_the_law_chain_is_bit_identical_on_both_engines():
         final[engine] = result.final_states(["pendulum", "generator", "rectifier", "storage"])
     for name, saved in final["python"].items():
         np.testing.assert_array_equal(saved[1]["x"], final["compiled"][name][1]["x"])
+
+
+@njit
+def _compiled_tanh(s):
+    return math.tanh(s)
+
+
+def test_the_smooth_sign_is_tanh_bit_for_bit():
+    """Beyond |s| = 20 the law takes tanh's rounded value without calling it: the same bits
+    as the compiled tanh it replaced."""
+    s = np.concatenate([np.linspace(-60.0, 60.0, 240001), np.geomspace(20.0, 1e300, 10000)])
+    got = np.array([smooth_sign(v) for v in s])
+    np.testing.assert_array_equal(got, np.array([_compiled_tanh(v) for v in s]))
+    assert math.isnan(smooth_sign(math.nan))

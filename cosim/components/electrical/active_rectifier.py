@@ -212,12 +212,14 @@ OFF_LINE_EMF_V = 1e-3  # the EMF [V] at which the off line (the tangent at i ~ 0
 # ShaftLawActiveRectifier's layout: u = (e, R_s, v_dc, R_dc, then TERMINAL_INTEGRALS: the
 # generator's cumulative terminal work, charge and i^2 on the conducting line); y = (the ten
 # above, the lines LINE_NAMES); x = (the four above, the TERMINAL_INTEGRALS at its last
-# advance, the mean current [A] of its last booking); w = (the stage's point and i_q, lines)
+# advance, the mean current [A] of its last booking); w = (the stage's point and i_q, the
+# lines, the (R_s, v_dc, R_dc) they were read at)
 _U_BOOKED = 4
 _Y_LINES = 10
 _X_SEEN = 4
 _X_MEAN = _X_SEEN + len(TERMINAL_INTEGRALS)
 _W_LINES = STAGE_SIZE
+_W_KEY = _W_LINES + len(LINE_NAMES)  # the (R_s, v_dc, R_dc) the lines were read at
 
 
 @njit(cache=True)
@@ -277,9 +279,13 @@ def _law_advance(p, x, u, t, h):
 
 @njit(cache=True)
 def _law_stage(p, u, w):
-    """The stage's point (:func:`_stage`), then the lines: once per change of u."""
+    """The stage's point (:func:`_stage`), then the lines, only when the storage's pair or R_s
+    changed (w[_W_KEY:] keeps those they were read at): once a step, where the iterated
+    generator-rectifier group changes the EMF two or three times."""
     _stage(p, u, w)
-    w[_W_LINES], w[_W_LINES + 1], w[_W_LINES + 2], w[_W_LINES + 3] = active_bridge_lines(p, u)
+    if w[_W_KEY] != u[1] or w[_W_KEY + 1] != u[2] or w[_W_KEY + 2] != u[3]:
+        w[_W_LINES], w[_W_LINES + 1], w[_W_LINES + 2], w[_W_LINES + 3] = active_bridge_lines(p, u)
+        w[_W_KEY], w[_W_KEY + 1], w[_W_KEY + 2] = u[1], u[2], u[3]
 
 
 @njit(cache=True)
@@ -340,7 +346,7 @@ class ShaftLawActiveRectifier(ActiveRectifier):
     kernel = Kernel(
         _law_outputs,
         _law_advance,
-        Staged(STAGE_SIZE + len(LINE_NAMES), _law_stage, _law_staged_outputs, _law_staged_advance),
+        Staged(_W_KEY + 3, _law_stage, _law_staged_outputs, _law_staged_advance),
     )
     state_names = (
         *ActiveRectifier.state_names,
