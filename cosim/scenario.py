@@ -128,8 +128,9 @@ class Scenario:
         (``[coupling] shaft_law = true``, :mod:`cosim.components.shaft_law`): its driver, the
         generator and its electrical load each replaced by the variant its class declares
         (:attr:`cosim.block.Block.shaft_law_variant`, on the class itself: a subclass is
-        another model), or kept if it takes its part already (:attr:`~cosim.block.Block.
-        shaft_law`); a block that declares neither is a ConfigError naming it."""
+        another model), or kept if it takes its part already
+        (:attr:`cosim.block.Block.shaft_law`); a block that declares neither is a
+        ConfigError naming it."""
         head = f"{self.source}: [coupling] shaft_law"
         if not isinstance(self.coupling["shaft_law"], bool):
             raise ConfigError(f"{head} must be true or false, got {self.coupling['shaft_law']!r}")

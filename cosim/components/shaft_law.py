@@ -1,9 +1,9 @@
 """The load's torque law on the shaft bond (issue 25; design in
 docs/design_notes/load_torque_law.md; opt-in: ``[coupling] shaft_law = true``).
 
-A full bridge's characteristic |v|(|i|) seen from the generator's terminals is concave (its
+A full bridge's characteristic ``|v|(|i|)`` seen from the generator's terminals is concave (its
 conductance only grows with the voltage), so it is the minimum of its tangent lines
-v_k + R_k*|i|.  Against the generator's source kE*|w| behind R_G the quasi-static armature
+``v_k + R_k*|i|``.  Against the generator's source ``kE*|w|`` behind R_G the quasi-static armature
 current is then the largest of the lines' currents, in closed form::
 
     |i|(w) = max(0, max_k (kE*|w| - v_k)/(R_G + R_k))                       [A]
@@ -76,7 +76,7 @@ TERMINAL_INTEGRALS = (
 
 @njit(cache=True)
 def law_current(law, w):
-    """(|i| [A], the index of the active line) of the quasi-static armature current at shaft
+    """(``|i|`` [A], the index of the active line) of the quasi-static armature current at shaft
     speed w [rad/s]: the largest of the lines' currents (module docstring)."""
     e = law[L_KE] * abs(w)
     i0 = (e - law[L_V0]) / (law[L_RG] + law[L_R0])
@@ -89,7 +89,7 @@ def law_current(law, w):
 @njit(cache=True)
 def smooth_sign(s):
     """tanh(s), its value +-1 (to which it rounds) taken without the call beyond
-    |s| = TANH_ROUNDS_TO_ONE: the law's friction at every stage, mostly far from w = 0."""
+    ``|s|`` = TANH_ROUNDS_TO_ONE (the law's friction, at every stage)."""
     if abs(s) > TANH_ROUNDS_TO_ONE:
         return math.copysign(1.0, s)
     return math.tanh(s)
@@ -100,7 +100,7 @@ def law_rates(law, w):
     """At shaft speed w [rad/s]: the law's shaft torque [N m]; the powers [W] the shaft's
     power tau*w splits into: the terminals', friction's, the copper's (R_G*i^2) and the
     conversion's ((kT/kE - 1)*e*i), which sum to tau*w to rounding; and on the conducting
-    line (1) the current |i| [A] and i^2 [A^2] (0 on the off line)."""
+    line (1) the current ``|i|`` [A] and i^2 [A^2] (0 on the off line)."""
     i, k = law_current(law, w)
     v_k, r_k = (law[L_V1], law[L_R1]) if k == 1 else (law[L_V0], law[L_R0])
     friction = law[L_TC] * smooth_sign(w / law[L_WS]) + law[L_B] * w

@@ -239,7 +239,7 @@ def active_bridge_lines(p, u):
 @njit(cache=True)
 def _law_book(p, x, u, i_q, leak, h):
     """Book the ledger from the generator's terminal integrals since the last advance, and the
-    elements' reverse current ``leak`` [A] (i_dc - |i_ac| at the held point: -V_dc/R_off
+    elements' reverse current ``leak`` [A] (``i_dc - |i_ac|`` at the held point: -V_dc/R_off
     while off) over h [s] (the ShaftLawActiveRectifier docstring's equations)."""
     work = u[_U_BOOKED] - x[_X_SEEN]
     charge = u[_U_BOOKED + 1] - x[_X_SEEN + 1] + leak * h
@@ -258,8 +258,9 @@ def _law_book(p, x, u, i_q, leak, h):
 
 @njit(cache=True)
 def _leak(point):
-    """The elements' reverse current i_dc - |i_ac| [A] at a point (:func:`.bridge.
-    bridge_point`): what the storage loses through the bridge besides the source's charge."""
+    """The elements' reverse current ``i_dc - |i_ac|`` [A] at a point
+    (:func:`.bridge.bridge_point`): what the storage loses through the bridge besides the
+    source's charge."""
     return point[3] - abs(point[0])
 
 
@@ -312,7 +313,7 @@ class ShaftLawActiveRectifier(ActiveRectifier):
     (cumulative inputs: work dW [J], charge dQ [C] and i^2 dS [A^2 s] on the conducting line),
     with the storage's pair (v_dc' = v_dc - R_dc*I_q, R_dc) of the step, on which the rail's
     voltage is v_dc' + R_dc*i_dc.  The dc current is the ac current plus the elements' reverse
-    current i_r = i_dc - |i_ac| of the held point (-V_dc/R_off while the switches are off: the
+    current ``i_r = i_dc - |i_ac|`` of the held point (-V_dc/R_off while the switches are off: the
     storage's leak through the bridge, 0.25 uA at 2.5 V), so the step's dc charge is
     dQ' = dQ + i_r*h and, with dS' = dS + i_r*(2 dQ' - i_r*h)::
 
