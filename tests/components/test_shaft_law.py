@@ -256,3 +256,22 @@ def test_the_smooth_sign_is_tanh_bit_for_bit():
     got = np.array([smooth_sign(v) for v in s])
     np.testing.assert_array_equal(got, np.array([_compiled_tanh(v) for v in s]))
     assert math.isnan(smooth_sign(math.nan))
+
+
+def test_the_law_converges_to_the_shipped_chain():
+    """At 0.125 ms both couplings are converged on WLTC's first 16 s (store at 0.6 V), so they
+    must agree: the harvest to 7.5e-6 and the store's voltage rise to 1.1e-4 (measured).  Had
+    the rectifier left out the bridge's reverse current (-V_dc/R_off, which the shipped one
+    books), the rise would differ by 2.3e-3.  At 2 ms the law is +0.10 % off it, the held
+    coupling +0.70 %."""
+    results = {}
+    for path in (WLTC, LAW_SCENARIO):
+        sc = dataclasses.replace(scenario.load(str(path)), duration_s=16.0)
+        r = run(sc, {"storage.initial_voltage_V": 0.6}, step_s=1.25e-4, engine="compiled")
+        harvest = -_terms(r.balance, "generator")["terminal"]
+        rise = float(r.final_states(["storage"])["storage"][1]["x"][0]) - 0.6
+        results[path] = harvest, rise
+    (harvest, rise), (law_harvest, law_rise) = results[WLTC], results[LAW_SCENARIO]
+    assert harvest > 2e-4 and rise > 1e-3  # [J], [V]: the bridge conducted, the store charged
+    assert law_harvest == pytest.approx(harvest, rel=1e-4)
+    assert law_rise == pytest.approx(rise, rel=5e-4)
