@@ -52,6 +52,17 @@ around the EMF's crossing.  The step's shaft work is booked at that EMF, so the
 generator's own ledger still closes; the difference to the held speed's work
 shows as the shaft bond's coupling error.  The state keeps the last step's
 line (v_th, R_th) and its tangent point's current for this.
+
+The load's torque law (opt-in)
+------------------------------
+With ``[coupling] shaft_law = true`` a scenario runs :class:`ShaftLawGenerator` instead: the
+driving pendulum evaluates at every stage, on the rectifier's lines (v_k [V], R_k [Ohm])::
+
+    tau(w) = T_c*tanh(w/w_s) + b*w + kT*sign(w)*|i|(w)                 [N m]
+    |i|(w) = max(0, max_k (kE*|w| - v_k)/(R_G + R_k))  (quasi-static)  [A]
+
+and the generator books the stages' integrals (:mod:`cosim.components.shaft_law`,
+docs/design_notes/load_torque_law.md).
 """
 
 from __future__ import annotations

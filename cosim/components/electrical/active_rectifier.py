@@ -24,6 +24,11 @@ Kernel layout: p = the seven parameters in declaration order, then the body
 diode's n_b*kT/q [V] at 25 degC and its linear limit t_lin
 (:func:`.bridge.junction_limit`); x as :class:`.bridge.BridgeRectifier`;
 u = (e, R_s, v_dc, R_dc); y = the outputs in declaration order.
+
+With ``[coupling] shaft_law = true`` a scenario runs :class:`ShaftLawActiveRectifier`
+instead: it declares its characteristic as its off and on lines ``|v| = v_k + R_k*|i|`` [V]
+(:func:`active_bridge_lines`, exact for the switches) and books the generator's stage
+integrals (its docstring: the equations, [J]).
 """
 
 from __future__ import annotations
