@@ -14,7 +14,7 @@ import pandas as pd
 
 from . import ledger, metrics, regime
 from .autonomy import autonomy_metrics
-from .block import Capability, optional_method
+from .block import Block, Capability, optional_method
 from .errors import ConfigError
 from .master import Master
 from .provenance import calibrated_sources
@@ -154,7 +154,21 @@ class RunResult:
                 }
                 for component, parameter, value, unit, description in self.parameters
             ],
+            **self._shaft_law(),
         }
+
+    def _shaft_law(self) -> dict[str, Any]:
+        """``{"shaft_law": {component: its part}}`` when the load's torque law ran
+        (``[coupling] shaft_law = true``): which blocks evaluate, compose and declare it, so
+        that a reader knows why the run converges as it does; else nothing (the summary of a
+        run without it is as it was)."""
+        if not self.scenario.coupling.get("shaft_law") or self.system is None:
+            return {}
+        parts = {  # a class attribute of cosim's blocks; an FMU declares none
+            n: type(c).shaft_law if isinstance(c, Block) else None
+            for n, c in self.system.components.items()
+        }
+        return {"shaft_law": {n: part for n, part in parts.items() if part is not None}}
 
 
 def _json_value(value: float | str) -> float | str:

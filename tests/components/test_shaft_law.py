@@ -230,6 +230,18 @@ def test_every_bond_of_a_wltc_window_closes():
     assert rect["switches"] > 0.0
 
 
+def test_the_summary_names_the_law_s_blocks_only_when_it_ran():
+    """summary.json says which blocks took their part in the law; without it, no such key."""
+    sc = dataclasses.replace(scenario.load(str(LAW_SCENARIO)), duration_s=0.01)
+    assert run(sc, step_s=2e-3).summary()["shaft_law"] == {
+        "pendulum": "accepts",
+        "generator": "provides",
+        "rectifier": "lines",
+    }
+    shipped = dataclasses.replace(scenario.load(str(WLTC)), duration_s=0.01)
+    assert "shaft_law" not in run(shipped, step_s=2e-3).summary()
+
+
 @pytest.mark.slow
 def test_the_law_chain_is_bit_identical_on_both_engines():
     """The law's path through the generated pendulum, the generator's and the rectifier's
