@@ -266,8 +266,12 @@ def wltc(seconds, orders, report):
     if seconds:
         sc = dataclasses.replace(sc, duration_s=seconds)
     steps = (4e-3, 2e-3, 1e-3, 5e-4, 2.5e-4)
-    for order in orders:
-        variant = with_order(sc, order)
+    variants = {f"input_order = {order}": with_order(sc, order) for order in orders}
+    # the load's torque law on the shaft bond (docs/coupling.md), held inputs
+    variants["[coupling] shaft_law = true"] = dataclasses.replace(
+        sc, coupling={**sc.coupling, "shaft_law": True}
+    )
+    for label, variant in variants.items():
         run(dataclasses.replace(variant, duration_s=0.01), engine="compiled")  # compile / load
         harvest, walls = {}, {}
         for h in steps:
@@ -282,7 +286,7 @@ def wltc(seconds, orders, report):
             f"{sc.duration_s / within[2]:.0f}x at {within[0] * 1e3:g} ms" if within else "none"
         )
         figures["target"] = ">= 2000x"
-        report(f"WLTC chain ({sc.duration_s:g} s), input_order = {order}", figures)
+        report(f"WLTC chain ({sc.duration_s:g} s), {label}", figures)
 
 
 FIXED_RUNS = 100  # one-step runs timed for the fixed cost (best and mean)
