@@ -131,6 +131,14 @@ def signal(name: str, i: int, t):
 START = {"profile_wheel": {"profile": "us06"}}  # a block that needs a (text) parameter to run
 
 
+# Outputs formed as a difference of nearly equal quantities, compared in the units of what
+# they are formed from, at the same 1e-9 of its size: the road's slope is
+# 12 / h^3 ((z_u'(t) + z_u'(t + h)) h / 2 - (z_u(t + h) - z_u(t))), so slope h^2 / 12 is a
+# difference of two speeds.  FMPy's inputs at its accumulated times differ from the
+# reference's in the last bits, which the quotient's 12 / h^2 lifts to 5e-8 of the slope.
+DIFFERENCE_QUOTIENTS = {"hub_accel_y_slope_m_s3": ("hub_velocity_y_m_s", H**2 / 12)}
+
+
 def block_reference(cls, times, start):
     """The block driven like fmpy.simulate_fmu drives an FMU: inputs set at each
     communication point, outputs sampled after each step."""
@@ -175,6 +183,16 @@ def test_fmu_alone_matches_block(exported, name, v):
     np.testing.assert_allclose(result["time"], times, rtol=0, atol=1e-12)
     reference = block_reference(cls, times, START.get(name, {}))
     for n in outputs:
+        if n in DIFFERENCE_QUOTIENTS:
+            of, scale = DIFFERENCE_QUOTIENTS[n]
+            np.testing.assert_allclose(
+                result[n] * scale,
+                reference[n] * scale,
+                rtol=0,
+                atol=1e-9 * np.max(np.abs(reference[of])),
+                err_msg=f"{name}.{n}",
+            )
+            continue
         np.testing.assert_allclose(
             result[n], reference[n], rtol=1e-9, atol=1e-300, err_msg=f"{name}.{n}"
         )
