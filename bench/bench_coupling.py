@@ -265,12 +265,11 @@ def wltc(seconds, orders, report):
     sc = scenario.load(str(ROOT / "scenarios" / "wltc_budget.toml"))
     if seconds:
         sc = dataclasses.replace(sc, duration_s=seconds)
-    steps = (4e-3, 2e-3, 1e-3, 5e-4, 2.5e-4)
+    steps = (16e-3, 8e-3, 4e-3, 2e-3, 1e-3, 5e-4, 2.5e-4)
     variants = {f"input_order = {order}": with_order(sc, order) for order in orders}
-    # the load's torque law on the shaft bond (docs/coupling.md), held inputs
-    variants["[coupling] shaft_law = true"] = dataclasses.replace(
-        sc, coupling={**sc.coupling, "shaft_law": True}
-    )
+    # the load's torque law on the shaft bond (docs/coupling.md), with polynomial inputs
+    law = dataclasses.replace(sc, coupling={**sc.coupling, "shaft_law": True})
+    variants["[coupling] shaft_law = true, input_order = 1"] = with_order(law, 1)
     for label, variant in variants.items():
         run(dataclasses.replace(variant, duration_s=0.01), engine="compiled")  # compile / load
         harvest, walls = {}, {}
