@@ -87,12 +87,14 @@ def law_current(law, w):
 
 
 @njit(cache=True)
-def smooth_sign(s):
-    """tanh(s), its value +-1 (to which it rounds) taken without the call beyond
-    ``|s|`` = TANH_ROUNDS_TO_ONE (the law's friction, at every stage)."""
-    if abs(s) > TANH_ROUNDS_TO_ONE:
-        return math.copysign(1.0, s)
-    return math.tanh(s)
+def friction_sign(w, w_s):
+    """tanh(w/w_s) (w_s > 0 [rad/s]; the law's friction, at every stage), its value +-1 (to
+    which it rounds) taken without the division and the call beyond ``|w|`` =
+    TANH_ROUNDS_TO_ONE*w_s: near that bound the quotient is 20 to rounding, whose tanh is +-1
+    too, so the value is tanh's to the bit either side of it."""
+    if abs(w) > TANH_ROUNDS_TO_ONE * w_s:
+        return math.copysign(1.0, w)
+    return math.tanh(w / w_s)
 
 
 @njit(cache=True)
@@ -103,7 +105,7 @@ def law_rates(law, w):
     line (1) the current ``|i|`` [A] and i^2 [A^2] (0 on the off line)."""
     i, k = law_current(law, w)
     v_k, r_k = (law[L_V1], law[L_R1]) if k == 1 else (law[L_V0], law[L_R0])
-    friction = law[L_TC] * smooth_sign(w / law[L_WS]) + law[L_B] * w
+    friction = law[L_TC] * friction_sign(w, law[L_WS]) + law[L_B] * w
     terminal = (v_k + r_k * i) * i
     copper = law[L_RG] * i * i
     conversion = (law[L_KT] / law[L_KE] - 1.0) * (terminal + copper)

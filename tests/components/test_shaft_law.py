@@ -22,7 +22,7 @@ from cosim.components.electrical.active_rectifier import (
 from cosim.components.electrical.bridge import SWITCH, rectifier_point
 from cosim.components.generator import _DATASHEET, DCGenerator, ShaftLawGenerator
 from cosim.components.pendulum.double import DoublePendulum, ShaftLawDoublePendulum
-from cosim.components.shaft_law import law_current, law_rates, smooth_sign, tangent_line
+from cosim.components.shaft_law import friction_sign, law_current, law_rates, tangent_line
 from cosim.errors import ConfigError
 from cosim.run import run
 from tests import electrical_reference as ref
@@ -261,13 +261,19 @@ def _compiled_tanh(s):
     return math.tanh(s)
 
 
-def test_the_smooth_sign_is_tanh_bit_for_bit():
-    """Beyond |s| = 20 the law takes tanh's rounded value without calling it: the same bits
-    as the compiled tanh it replaced."""
+@pytest.mark.parametrize("w_s", [1.0, 0.3, 7.1e-3, 3.3e2])
+def test_the_friction_sign_is_tanh_bit_for_bit(w_s):
+    """Beyond |w| = 20 w_s the law takes tanh's rounded value without the division and the
+    call: the same bits as the compiled tanh(w/w_s) it replaced, also at the floats next to
+    the bound on either side."""
+    bound = 20.0 * w_s
+    edge = [bound, *np.nextafter(bound, [0.0, np.inf]), *(20.0 * np.nextafter(w_s, [0.0, np.inf]))]
     s = np.concatenate([np.linspace(-60.0, 60.0, 240001), np.geomspace(20.0, 1e300, 10000)])
-    got = np.array([smooth_sign(v) for v in s])
-    np.testing.assert_array_equal(got, np.array([_compiled_tanh(v) for v in s]))
-    assert math.isnan(smooth_sign(math.nan))
+    w = w_s * s
+    w = np.concatenate([w, edge, np.negative(edge)])
+    got = np.array([friction_sign(v, w_s) for v in w])
+    np.testing.assert_array_equal(got, np.array([_compiled_tanh(v / w_s) for v in w]))
+    assert math.isnan(friction_sign(math.nan, w_s))
 
 
 def test_the_law_converges_to_the_shipped_chain():

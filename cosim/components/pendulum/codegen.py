@@ -87,8 +87,12 @@ JOINT_SPRING = (  # a design declaring these has an elastic transducer joint (:m
 
 def dependency_files(cls) -> list[Path]:
     """The files the generated module of ``cls`` depends on: the modules of its
-    classes (outside cosim.block/kernel) and every file of this folder."""
+    classes (outside cosim.block/kernel), every file of this folder, and for a design that
+    accepts the load's torque law the law's module (numba compiles its functions into the
+    module's cached kernels: an edit there must change the module's name)."""
     files = {p.resolve() for p in HERE.glob("*.py")}
+    if getattr(cls, "shaft_law", None) == "accepts":
+        files.add((HERE.parent / "shaft_law.py").resolve())
     for base in cls.__mro__:
         if base.__module__ in ("builtins", "cosim.block", "cosim.kernel"):
             continue
