@@ -88,13 +88,15 @@ def law_current(law, w):
 
 @njit(cache=True)
 def friction_sign(w, w_s):
-    """tanh(w/w_s) (w_s > 0 [rad/s]; the law's friction, at every stage), its value +-1 (to
-    which it rounds) taken without the division and the call beyond ``|w|`` =
-    TANH_ROUNDS_TO_ONE*w_s: near that bound the quotient is 20 to rounding, whose tanh is +-1
-    too, so the value is tanh's to the bit either side of it."""
+    """tanh(w/w_s) (w_s > 0 [rad/s]; the law's friction, at every stage) to within 2^-52
+    absolute, as (1 - t)/(1 + t) with t = exp(-2|w/w_s|): one exp, a third of libm's tanh's
+    cost (the pendulum's stages mostly run at |w| < 20 w_s), the friction torque off by at
+    most 2^-52 T_c.  Beyond ``|w|`` = TANH_ROUNDS_TO_ONE*w_s it is +-1 (to which tanh and the
+    quotient round) without the division and the exp."""
     if abs(w) > TANH_ROUNDS_TO_ONE * w_s:
         return math.copysign(1.0, w)
-    return math.tanh(w / w_s)
+    t = math.exp(-2.0 * abs(w / w_s))
+    return math.copysign((1.0 - t) / (1.0 + t), w)
 
 
 @njit(cache=True)

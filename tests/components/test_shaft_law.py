@@ -262,17 +262,20 @@ def _compiled_tanh(s):
 
 
 @pytest.mark.parametrize("w_s", [1.0, 0.3, 7.1e-3, 3.3e2])
-def test_the_friction_sign_is_tanh_bit_for_bit(w_s):
-    """Beyond |w| = 20 w_s the law takes tanh's rounded value without the division and the
-    call: the same bits as the compiled tanh(w/w_s) it replaced, also at the floats next to
-    the bound on either side."""
+def test_the_friction_sign_is_tanh_to_one_ulp_of_one(w_s):
+    """The law's tanh(w/w_s) is within 2^-52 of the compiled tanh (the largest difference on
+    this grid is that, first at |w/w_s| = 0.554), odd to the bit, and beyond |w| = 20 w_s, also at
+    the floats next to the bound, tanh's +-1 to the bit."""
     bound = 20.0 * w_s
     edge = [bound, *np.nextafter(bound, [0.0, np.inf]), *(20.0 * np.nextafter(w_s, [0.0, np.inf]))]
-    s = np.concatenate([np.linspace(-60.0, 60.0, 240001), np.geomspace(20.0, 1e300, 10000)])
-    w = w_s * s
-    w = np.concatenate([w, edge, np.negative(edge)])
+    s = np.concatenate([np.linspace(0.0, 60.0, 240001), np.geomspace(1e-300, 1e300, 20000)])
+    w = np.concatenate([w_s * s, edge])
     got = np.array([friction_sign(v, w_s) for v in w])
-    np.testing.assert_array_equal(got, np.array([_compiled_tanh(v / w_s) for v in w]))
+    tanh = np.array([_compiled_tanh(v / w_s) for v in w])
+    np.testing.assert_allclose(got, tanh, rtol=0.0, atol=2.0**-52)
+    np.testing.assert_array_equal(got[np.abs(tanh) == 1.0], tanh[np.abs(tanh) == 1.0])
+    np.testing.assert_array_equal(got[w >= bound], 1.0)
+    np.testing.assert_array_equal(np.array([friction_sign(-v, w_s) for v in w]), -got)
     assert math.isnan(friction_sign(math.nan, w_s))
 
 
