@@ -14,7 +14,10 @@ Inputs are held over a macro step except the wheel angle and speed, which are
 extrapolated with the wheel acceleration input (constant angular acceleration
 over the step), so the rotating forcing keeps its phase within the step (under
 ``[coupling] input_order`` >= 1 the rim's kinematics are the wheel's at the step's
-start, :attr:`input_derivatives`; held, they are its latest, at the step's end), the
+start, :attr:`input_derivatives`, and its acceleration and the hub's along the road are the
+step's means a + h/2 * jerk, the jerks ``wheel_jerk_rad_s3`` and ``hub_jerk_x_m_s3`` being
+the slopes through the wheel's values at t and t + h; held, they are its latest, at the
+step's end, and the jerks 0), the
 hub's vertical acceleration, which is the line ``hub_accel_y_m_s2`` +
 ``hub_accel_y_slope_m_s3`` (tau - h/2) over the step (a road gives the least-squares line
 through its hub's acceleration over the step it has just taken,
@@ -113,6 +116,18 @@ KINEMATIC_VARIABLES = (
         "hub_accel_y_slope_m_s3",
         "m/s3",
         "slope of the hub vertical acceleration over the step (about its mean at mid-step)",
+        optional=True,
+    ),
+    inp(
+        "wheel_jerk_rad_s3",
+        "rad/s3",
+        "rim angular jerk over the step (input_order >= 1: the slope of wheel_accel_rad_s2)",
+        optional=True,
+    ),
+    inp(
+        "hub_jerk_x_m_s3",
+        "m/s3",
+        "hub jerk along the road over the step (input_order >= 1: the slope of hub_accel_x_m_s2)",
         optional=True,
     ),
 )
@@ -304,13 +319,14 @@ class RimPendulum(KernelBlock):
     capabilities = KernelBlock.capabilities | {Capability.STEP_CHECK}
 
     role = "pendulum"
-    # the rim's motion as a Taylor polynomial from the step's start (angle, speed,
-    # acceleration held): under a polynomial coupling the wheel's outputs at t, not t + h
+    # the rim's motion as a Taylor polynomial from the step's start, its acceleration the
+    # step's mean a + h/2 * jerk (held, it would lag by h/2: a first-order error): under a
+    # polynomial coupling the wheel's outputs at t, not t + h, and the jerks their slopes
     input_derivatives = {
         "wheel_angle_rad": ("wheel_speed_rad_s", "wheel_accel_rad_s2"),
         "wheel_speed_rad_s": ("wheel_accel_rad_s2",),
-        "wheel_accel_rad_s2": (),
-        "hub_accel_x_m_s2": (),
+        "wheel_accel_rad_s2": ("wheel_jerk_rad_s3",),
+        "hub_accel_x_m_s2": ("hub_jerk_x_m_s3",),
     }  # not hub_accel_y_m_s2 and its slope: the road's line over this very step, as it comes
 
     coordinates: ClassVar[tuple[str, ...]]

@@ -459,6 +459,8 @@ class _Design:
             self.law = f"({', '.join(f'u[{ui[n]}]' for n in LAW_INPUTS)})"
         self.ne = self.ny + 3 + (len(LAW_RATES) if self.law is not None else 0)
         self.slope_i = ui["hub_accel_y_slope_m_s3"]
+        # the rim's and the hub's jerks: theta'' and a_x are taken at the step's mean
+        self.jerk = {"theta_dd": ui["wheel_jerk_rad_s3"], "ax": ui["hub_jerk_x_m_s3"]}
         self.symbols = ", ".join(_symbol_source(self.lay, name) for name in cls.symbols.values())
         self.ys = [f"y{i}" for i in range(self.ny)]
         self.qd = self.ys[self.n :]
@@ -516,7 +518,7 @@ class _Design:
     def step_inputs(self):
         """The tuple ``k`` the rhs functions read the step's held inputs from (their order is
         rhs's docstring's)."""
-        kin = ", ".join(f"u[{i}]" for i in self.kin[:4])
+        kin = ", ".join([*(f"u[{i}]" for i in self.kin[:2]), "s_theta_dd", "s_ax"])
         return f"(gear, {kin}, ay_0, u[{self.tau_i}], u[{self.d_i}], gear * x[{self.n}], ay_slope)"
 
 
@@ -620,7 +622,8 @@ def _rhs(d: _Design) -> str:
     doc = [
         '    """d/dt of (*q, *qd, E_drive, E_loss, E_port) at s into the step; '
         "k = (gear, theta0, theta_d0,",
-        "    theta_dd, ax, ay at the start, tau0, d, shaft speed at the start, ay's slope): ay",
+        "    theta_dd, ax (the step's means), ay at the start, tau0, d, shaft speed at the start,",
+        "    ay's slope): ay",
         '    linear over the step."""',
     ]
     return "\n".join(_rhs_lines(d, "rhs", doc))
@@ -747,7 +750,11 @@ def _advance_setup(d: _Design) -> list[str]:
         f"    gear = p[{d.gear}]",
         f"    theta0 = u[{d.kin[0]}]",
         f"    theta_d0 = u[{d.kin[1]}]",
-        *[f"    {d.names[str(sym)]} = u[{i}]" for sym, i in fixed],
+        *[
+            f"    {d.names[str(sym)]} = u[{i}]"
+            + (f" + 0.5 * h * u[{d.jerk[str(sym)]}]" if str(sym) in d.jerk else "")
+            for sym, i in fixed
+        ],
         *[
             f"    {d.names[sym]} = {_symbol_source(d.lay, name)}"
             for sym, name in cls.symbols.items()

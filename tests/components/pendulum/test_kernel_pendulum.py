@@ -200,3 +200,67 @@ def test_a_warm_process_neither_derives_nor_imports_sympy():
         [sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True
     )
     assert done.returncode == 0, done.stderr
+
+
+RIM_JERK, HUB_JERK_X = 100.0, 300.0  # rad/s3, m/s2 per s: both accelerations ramp over the run
+
+
+def ramp_reference(c, t_end):
+    """The simple pendulum on a rim whose acceleration and hub's along the road ramp with
+    constant jerks (x0'' = HUB_JERK_X t), with its drive work, Radau rtol 1e-10."""
+
+    def rhs(t, y):
+        th = SPEED0 * t + 0.5 * ACCEL * t * t + RIM_JERK * t**3 / 6
+        thd, thdd = SPEED0 + ACCEL * t + 0.5 * RIM_JERK * t * t, ACCEL + RIM_JERK * t
+        a, ad = y[:2]
+        drive_force = (
+            -M * R_ROD * BIG_R * (thd**2 * np.sin(a) + thdd * np.cos(a))
+            - M * R_ROD**2 * thdd
+            - M * R_ROD * G * np.cos(th + a)
+            + M * R_ROD * HUB_JERK_X * t * np.sin(th + a)  # -m x0'' dx/da, x = r cos(th + a)
+        )
+        return [ad, (drive_force - c * ad) / (M * R_ROD**2), drive_force * ad]
+
+    return solve_ivp(rhs, (0, t_end), [HANG, 0.0, 0.0], method="Radau", rtol=1e-10, atol=1e-13).y[
+        :, -1
+    ]
+
+
+def ramp_errors(c, substep, h, with_jerk, t_end=0.2):
+    """The block's angle from hanging, speed and drive work after ``t_end`` in steps ``h``, the
+    rim given exactly at each step's start, relative to the swing of :func:`ramp_reference`."""
+    p = SimplePendulum(
+        "pendulum", {"damping_Nms_per_rad": c, "alpha0_rad": HANG, "max_substep_s": substep}
+    )
+    p.initialize(0.0)
+    for _ in range(round(t_end / h)):
+        t = p.time
+        rim = {
+            "wheel_angle_rad": SPEED0 * t + 0.5 * ACCEL * t * t + RIM_JERK * t**3 / 6,
+            "wheel_speed_rad_s": SPEED0 + ACCEL * t + 0.5 * RIM_JERK * t * t,
+            "wheel_accel_rad_s2": ACCEL + RIM_JERK * t,
+            "hub_accel_x_m_s2": HUB_JERK_X * t,
+            "wheel_jerk_rad_s3": RIM_JERK * with_jerk,
+            "hub_jerk_x_m_s3": HUB_JERK_X * with_jerk,
+        }
+        p.set_inputs({k: np.asarray(v, dtype=float) for k, v in rim.items()})
+        p.do_step(t, h)
+    ref = ramp_reference(c, t_end)
+    return np.abs(p.x[:3] - ref) / np.abs(ref - [HANG, 0.0, 0.0])
+
+
+# RK4 (angle, speed, drive work); Radau IIA at c / (m r^2) = 1.25e5 /s, overdamped: its speed
+# follows the forcing at the step's end, which is J h / 2 off with the mean (J h held), first
+# order either way (measured: 5.8e-3 held, 2.9e-3 mean at 4 ms), so its angle and drive work
+@pytest.mark.parametrize(("c", "substep", "checked"), [(0.0, 1e-4, [0, 1, 2]), (0.5, 5e-4, [0, 2])])
+def test_with_their_jerks_the_accelerations_are_the_steps_mean(c, substep, checked):
+    """Held at the step's start, the rim's and the hub's accelerations lag by h/2: the error
+    is first order in the step (halves from 4 to 2 ms).  With the jerks (what
+    ``input_order = 1`` gives) the pendulum takes their step's mean, and it is second order.
+    Measured at 4 / 2 ms, RK4 held: angle 1.0e-3 / 4.9e-4, speed 8.7e-2 / 4.4e-2, drive
+    1.7e-1 / 8.6e-2; mean: 1.5e-5 / 3.7e-6, 7.2e-4 / 1.8e-4, 1.4e-3 / 3.6e-4."""
+    held = [ramp_errors(c, substep, h, False)[checked] for h in (4e-3, 2e-3)]
+    mean = [ramp_errors(c, substep, h, True)[checked] for h in (4e-3, 2e-3)]
+    assert np.all((held[0] / held[1] > 1.7) & (held[0] / held[1] < 2.3)), held
+    assert np.all(mean[0] / mean[1] > 3.5), mean
+    assert np.all(mean[1] < held[1] / 20), (mean, held)
