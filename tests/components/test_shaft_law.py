@@ -275,9 +275,10 @@ def test_the_law_converges_to_the_shipped_chain():
     must agree: the harvest to 5.3e-5 and the store's voltage rise to 1.8e-4 (measured with
     the law's scenario at input_order = 1, the accelerations' step mean; at input_order = 0,
     before: 7.5e-6 and 1.1e-4; the shipped chain, held, takes the rim one step ahead: which
-    of the two carries the 5.3e-5 was not separated).  Had the rectifier left out the bridge's reverse current
-    (-V_dc/R_off, which the shipped one books), the rise would differ by 2.3e-3.  At 2 ms the
-    law is +0.0051 % off it (+0.10 % at input_order = 0), the held coupling +0.70 %."""
+    of the two carries the 5.3e-5 was not separated).  Had the rectifier left out the bridge's
+    reverse current (-V_dc/R_off, which the shipped one books), the rise would differ by
+    2.3e-3.  At 2 ms the law is +0.0051 % off it (+0.10 % at input_order = 0), the held
+    coupling +0.70 %."""
     results = {}
     for path in (WLTC, LAW_SCENARIO):
         sc = dataclasses.replace(scenario.load(str(path)), duration_s=16.0)
