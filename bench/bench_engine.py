@@ -133,21 +133,29 @@ def compile_times(report):
         )
 
 
-def batches(report, seconds, n=16):
+def batches(report, seconds, n=16, law_step_s=None):
     """run_batch of ``n`` variants of wltc_budget over ``seconds`` (None: the whole cycle).
     A run shorter than the cycle is counted as seconds / 1800 of one, which also multiplies
     its duration-free costs (the variant's result tables, the batch's set-up) by 1800 /
     seconds: only whole cycles measure the throughput.  The CPU figure is the wall figure of
-    one core that the process had to itself (numba's threads summed)."""
-    sc = shortened(scenario.load(str(ROOT / "scenarios" / "wltc_budget.toml")), seconds)
+    one core that the process had to itself (numba's threads summed).  ``law_step_s``: the
+    chain with the load's torque law and ``input_order = 1`` at that step instead (its
+    scenario docs/design_notes/wltc_budget_law.toml)."""
+    if law_step_s is None:
+        sc = scenario.load(str(ROOT / "scenarios" / "wltc_budget.toml"))
+    else:
+        law = scenario.load(str(ROOT / "docs" / "design_notes" / "wltc_budget_law.toml"))
+        sc = dataclasses.replace(law, macro_step_s=law_step_s)
+    sc = shortened(sc, seconds)
     variants = [{"pendulum.mass_kg": m} for m in np.linspace(0.005, 0.04, n)]
-    run_batch(shortened(sc, 0.01), variants[:2], engine="compiled")  # compile / load
+    run_batch(shortened(sc, 10 * sc.macro_step_s), variants[:2], engine="compiled")  # compile
     start, cpu = time.perf_counter(), time.process_time()
     results = run_batch(sc, variants, engine="compiled")
     wall, cpu = time.perf_counter() - start, time.process_time() - cpu
     cycles = n * sc.duration_s / 1800.0
     report(
-        f"batch of {n} variants of wltc_budget ({sc.duration_s:g} s each, {os.cpu_count()} cores)",
+        f"batch of {n} variants of {sc.name} ({sc.duration_s:g} s each, "
+        f"{sc.macro_step_s * 1e3:g} ms, {os.cpu_count()} cores)",
         {
             "wall_s": wall,
             "cpu_s": cpu,

@@ -10,8 +10,9 @@ Prints, each measured in this run, against its target:
 3. the fixed cost per run: a one-step ``run()``, compiled, warm (bench_coupling.py: fixed_cost);
 4. the road and transmission class C scenarios' real-time factor at the accuracy of a
    0.25 ms run, this code's and stop 33's (:func:`matched_accuracy`);
-5. batch variant-cycles per hour: one NumPy batch in process (bench_engine.py: batches) and
-   a Dask sweep with 1 and 2 workers (:func:`dask_cycles`);
+5. batch variant-cycles per hour: one NumPy batch in process (bench_engine.py: batches), as
+   shipped at 1 ms and with the load's torque law at 16 ms, and a Dask sweep with 1 and 2
+   workers (:func:`dask_cycles`);
 6. the Python master's cost per step with trivial blocks (bench_default.py);
 7. the FMU loop's fixed cost per run against FMPy's ``simulate_fmu`` on Reference FMUs
    (bench_reference_fmus.py: per_step_row);
@@ -64,6 +65,7 @@ CLASS_C = (
     "transmission_gear_wltc_c",
     "transmission_freewheel_wltc_c",
 )
+LAW_STEP_S = 16e-3  # item 5's step for the load's torque law (within 0.1 % in item 2)
 MATCHED_STEP_S = 2.5e-4  # the step whose accuracy the others are held to
 # The issue's bar, "the accuracy of today's 0.25 ms runs": the 0.25 ms harvest error of
 # stop 33's code (b35fb1e), measured at stop 34 against Richardson of its 0.25/0.125 ms runs
@@ -298,6 +300,8 @@ def main():
         "corners": lambda: matched_accuracy(seconds, report),
         "batch": lambda: (  # whole cycles unless --batch-seconds: see bench_engine.batches
             bench_engine.batches(report, args.batch_seconds, n_batch),
+            # the chain that meets 0.1 % at 16 ms (item 2): the load's torque law
+            bench_engine.batches(report, args.batch_seconds, n_batch, law_step_s=LAW_STEP_S),
             # batches of half the variants: one per worker of two (--quick: only those)
             dask_cycles(args.batch_seconds, report, dask_batches, n_batch),
         ),
