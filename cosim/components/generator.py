@@ -75,12 +75,18 @@ from numba import njit
 from ..block import energy, inp, out, param
 from ..kernel import Kernel, KernelBlock, Staged
 from ..provenance import ds
-from .shaft_law import INTEGRALS, LAW_INPUTS, LAW_UNITS, LINE_NAMES, TERMINAL_INTEGRALS
+from .shaft_law import (
+    INTEGRALS,
+    LAW_INPUTS,
+    LAW_UNITS,
+    LINE_NAMES,
+    LINE_UNITS,
+    TERMINAL_INTEGRALS,
+)
 
 RPM = 2 * np.pi / 60  # rad/s per rpm
 PORTESCAP = "Portescap 16N78 Athlonix datasheet (thesis Table 3.1)"
 
-LINE_UNITS = ("V", "Ohm", "V", "Ohm")
 # the law's outputs that pass the rectifier's lines on, and the line input each depends on
 LINE_DEPENDS = {law: (line,) for law, line in zip(LAW_INPUTS[6:], LINE_NAMES, strict=True)}
 
@@ -241,6 +247,7 @@ class DCGenerator(KernelBlock):
     """Permanent-magnet DC generator with RL armature (see module docstring)."""
 
     role = "generator"
+    shaft_law_variant = "generator:ShaftLawGenerator"  # [coupling] shaft_law (below)
 
     parameter_sets = {
         "datasheet": {
@@ -412,12 +419,11 @@ def _law_books(x, u, books):
     """The ledger ``books`` (E_shaft, E_terminal, E_friction, E_copper, E_conversion before
     the step) plus the pendulum's stage integrals since the last advance, not the held
     speed's (ShaftLawGenerator's docstring)."""
-    delta = [u[_U_LAW + j] - x[_X_SEEN + j] for j in range(5)]
-    x[E_SHAFT] = books[0] + delta[0]
-    x[E_TERMINAL] = books[1] - delta[1]
-    x[E_FRICTION] = books[2] + delta[2]
-    x[E_COPPER] = books[3] + delta[3]
-    x[E_CONVERSION] = books[4] + delta[4]
+    x[E_SHAFT] = books[0] + (u[_U_LAW] - x[_X_SEEN])
+    x[E_TERMINAL] = books[1] - (u[_U_LAW + 1] - x[_X_SEEN + 1])
+    x[E_FRICTION] = books[2] + (u[_U_LAW + 2] - x[_X_SEEN + 2])
+    x[E_COPPER] = books[3] + (u[_U_LAW + 3] - x[_X_SEEN + 3])
+    x[E_CONVERSION] = books[4] + (u[_U_LAW + 4] - x[_X_SEEN + 4])
     for j in range(len(INTEGRALS)):
         x[_X_SEEN + j] = u[_U_LAW + j]
 
@@ -495,6 +501,3 @@ class ShaftLawGenerator(DCGenerator):
 
     def kernel_initial_state(self):
         return [*super().kernel_initial_state(), *[0.0] * len(INTEGRALS)]
-
-
-DCGenerator.shaft_law_variant = "generator:ShaftLawGenerator"

@@ -55,6 +55,7 @@ LINE_NAMES = (
     "terminal_line1_voltage_V",
     "terminal_line1_resistance_ohm",
 )
+LINE_UNITS = LAW_UNITS[6:]
 # the pendulum's stage integrals (cumulative outputs; the generator's inputs): the names after
 # the shaft's work are those of :func:`law_rates`' rates, in order
 INTEGRALS = (

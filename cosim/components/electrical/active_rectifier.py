@@ -39,7 +39,7 @@ from numba import njit
 from ...block import energy, inp, out, param
 from ...kernel import Kernel, Staged
 from ...provenance import est
-from ..shaft_law import LINE_NAMES, TERMINAL_INTEGRALS, tangent_line
+from ..shaft_law import LINE_NAMES, LINE_UNITS, TERMINAL_INTEGRALS, tangent_line
 from .bridge import (
     DIODE,
     RECTIFIER_PORTS,
@@ -112,6 +112,9 @@ def _staged_outputs(p, x, u, w, y):
 
 class ActiveRectifier(BridgeRectifier):
     """MOSFET full bridge with comparators (see module docstring)."""
+
+    # [coupling] shaft_law runs this variant instead (below)
+    shaft_law_variant = "electrical.active_rectifier:ShaftLawActiveRectifier"
 
     variables = (
         param(
@@ -346,7 +349,7 @@ class ShaftLawActiveRectifier(ActiveRectifier):
                 f"the characteristic's line for the load's torque law: {name}",
                 ("source_resistance_ohm", "dc_source_voltage_V", "dc_resistance_ohm"),
             )
-            for name, unit in zip(LINE_NAMES, ("V", "Ohm", "V", "Ohm"), strict=True)
+            for name, unit in zip(LINE_NAMES, LINE_UNITS, strict=True)
         ),
     )
     kernel = Kernel(
@@ -362,6 +365,3 @@ class ShaftLawActiveRectifier(ActiveRectifier):
 
     def kernel_initial_state(self):
         return [*super().kernel_initial_state(), *[0.0] * (len(TERMINAL_INTEGRALS) + 1)]
-
-
-ActiveRectifier.shaft_law_variant = "electrical.active_rectifier:ShaftLawActiveRectifier"

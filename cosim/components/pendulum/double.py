@@ -51,6 +51,8 @@ from .base import (
 class DoublePendulum(ChainPendulum):
     """Point-mass double pendulum, parallel axes, transducer at the first joint."""
 
+    shaft_law_variant = "pendulum.double:ShaftLawDoublePendulum"  # [coupling] shaft_law (below)
+
     symbols = {**COMMON_SYMBOLS, "r": "length_m", "m": "mass_kg", "m_B": "elbow_mass_kg"}
     positive_parameters = ("length_m", "mass_kg", "elbow_mass_kg")
     variables = (
@@ -82,6 +84,3 @@ class ShaftLawDoublePendulum(ShaftLawDesign, DoublePendulum):
     shaft_law = true`` runs it in place of a DoublePendulum: :class:`.base.ShaftLawDesign`)."""
 
     variables = (*DoublePendulum.variables, *shaft_law_variables())
-
-
-DoublePendulum.shaft_law_variant = "pendulum.double:ShaftLawDoublePendulum"
